@@ -1,0 +1,56 @@
+cmake_minimum_required(VERSION 3.25)
+project(cwp VERSION 0.1.0 LANGUAGES C CXX)
+
+# Control with Patterns (CWP): D-learning of controllers with Lyapunov evidence.
+# Layer order (a lower layer never links a higher one; see docs/architecture.md):
+#   cwp_core -> cwp_systems -> cwp_lyapunov -> cwp_learn -> cwp_dlearning -> cwp_app
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+
+option(CWP_BUILD_TESTS "Build the unit tests" ON)
+option(CWP_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.11 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Torch REQUIRED)
+find_package(SDPA REQUIRED)
+find_package(Threads REQUIRED)
+
+add_compile_options(-Wall -Wextra)
+
+# Tests: one executable per *_test.cc, next to the code it tests.
+if(CWP_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+function(cwp_add_test name)
+  if(NOT CWP_BUILD_TESTS)
+    return()
+  endif()
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    CWP_BINARY_DIR="${CMAKE_BINARY_DIR}" CWP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
+endfunction()
+
+add_subdirectory(src/cwp/core)
+add_subdirectory(src/cwp/systems)
+add_subdirectory(src/cwp/lyapunov)
+add_subdirectory(src/cwp/learn)
+add_subdirectory(src/cwp/dlearning)
+add_subdirectory(src/cwp/app)
+if(CWP_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Installs every build and test dependency of cwp from Debian 12's packages.
+# Idempotent and non-interactive; run as root (or through sudo).
+set -euo pipefail
+
+packages=(
+  build-essential cmake pkg-config
+  libtorch-dev          # PyTorch C++ API (CPU, 1.13): networks and autograd
+  libeigen3-dev         # linear algebra
+  libsdpa-dev           # SDPA semidefinite-program solver (static lib + MUMPS)
+  libcli11-dev          # command-line parsing
+  nlohmann-json3-dev    # JSON reports
+  libgtest-dev libgmock-dev googletest
+  libbenchmark-dev      # Google Benchmark
+  libpng-dev            # PNG figures in reports
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed'; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages already installed"
+  exit 0
+fi
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+echo "install-deps: installing ${missing[*]}"
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

@@ -1,0 +1,167 @@
+#pragma once
+// Built-in dynamical systems with known answers, used by tests, examples and the
+// online mode of D-learning, and the closed-loop simulation around them.
+//
+// Every system is xdot = f(x, u) with equilibrium x = 0, u = 0; the plant
+// saturates actions to |u_j| <= action_bound()_j. States and actions are in SI
+// units stated per system.
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cwp/core/dataset.h"
+
+namespace cwp {
+
+/// A state-feedback controller u = c(x): state (n) -> action (m).
+using Controller = std::function<Eigen::VectorXd(const Eigen::VectorXd&)>;
+
+class System {
+ public:
+  virtual ~System() = default;
+  virtual std::string name() const = 0;
+  virtual int state_dim() const = 0;   ///< n
+  virtual int action_dim() const = 0;  ///< m
+  /// xdot = f(x, u) for state x (n) and the already saturated action u (m).
+  virtual Eigen::VectorXd Dynamics(const Eigen::VectorXd& x, const Eigen::VectorXd& u) const = 0;
+  /// The admissible (stabilizing) controller c_0 of the paper's Algorithm 1.
+  virtual Eigen::VectorXd NominalControl(const Eigen::VectorXd& x) const = 0;
+  /// Actuator limits (m), all > 0 (may be +inf).
+  virtual Eigen::VectorXd action_bound() const = 0;
+  /// Default training start states: an equally spaced grid of about `count`
+  /// points in the system's start box.
+  virtual std::vector<Eigen::VectorXd> GridStarts(int count) const = 0;
+  /// Held-out start states: `count` uniform random points in the same box.
+  virtual std::vector<Eigen::VectorXd> RandomStarts(int count, std::uint64_t seed) const = 0;
+  /// Sampling period [s] and horizon [s] that suit this system.
+  virtual double default_sample_period() const = 0;
+  virtual double default_horizon() const = 0;
+};
+
+/// Names accepted by MakeSystem: "linear", "pendulum", "multicopter".
+std::vector<std::string> SystemNames();
+/// Throws cwp::Error listing the valid names when `name` is unknown.
+std::unique_ptr<System> MakeSystem(const std::string& name);
+
+struct RolloutOptions {
+  double sample_period = 0.02;  ///< time between recorded samples [s], > 0
+  int substeps = 10;            ///< RK4 steps per sample period, >= 1
+  double horizon = 10.0;        ///< trajectory duration [s], > sample_period
+  /// Exploration: u = c(x) + exploration_noise * |x| * xi * bound, xi ~ N(0, I),
+  /// held over each sample period. Proportional to |x| so the origin stays an
+  /// equilibrium. 0 disables it.
+  double exploration_noise = 0.0;
+  double divergence_norm = 1e6;  ///< stop early when |x| exceeds this
+  bool record_xdot = true;       ///< also store f(x_i, u_i) in Trajectory::xdot
+  void Validate() const;
+};
+
+/// Simulates u = sat(c(x)) from x0 with RK4, recording (t, x, u[, xdot]) every
+/// sample period (zero-order hold of u). `rng` is used only for exploration noise
+/// and may be null when exploration_noise == 0.
+Trajectory Rollout(const System& system, const Controller& controller, const Eigen::VectorXd& x0,
+                   const RolloutOptions& options, std::mt19937_64* rng);
+
+/// Rollouts from each start, labelled "<prefix><index>".
+Dataset RolloutMany(const System& system, const Controller& controller,
+                    const std::vector<Eigen::VectorXd>& starts, const RolloutOptions& options,
+                    std::uint64_t seed, const std::string& prefix = "traj");
+
+/// Closed-loop quality of one trajectory.
+struct ClosedLoopMetrics {
+  bool converged = false;       ///< |x(T)| <= converge_fraction |x0| and stays there
+  double settling_time = 0.0;   ///< first t after which |x| <= settle_fraction |x0| [s]; inf if never
+  double decay_rate = 0.0;      ///< least-squares slope of -log|x(t)| over the settling phase [1/s]
+  double final_norm = 0.0;      ///< |x(T)|
+  double max_norm_ratio = 0.0;  ///< max_t |x(t)| / |x0| (overshoot)
+};
+
+/// settle_fraction: e.g. 0.02 for the 2% settling time.
+ClosedLoopMetrics EvaluateTrajectory(const Trajectory& trajectory, double settle_fraction = 0.02);
+
+/// Aggregate over many trajectories.
+struct ClosedLoopSummary {
+  int count = 0;
+  double converged_fraction = 0.0;
+  double median_settling_time = 0.0;  ///< over converged trajectories [s]; inf if none
+  double median_decay_rate = 0.0;     ///< [1/s]
+  double median_final_norm = 0.0;
+  double max_overshoot = 0.0;
+};
+ClosedLoopSummary Summarize(const std::vector<ClosedLoopMetrics>& metrics);
+
+// Concrete systems (also reachable through MakeSystem).
+
+/// Non-normal linear system xdot = A x + B u, c_0(x) = K x. A + BK is Hurwitz
+/// but A + BK + (A + BK)' is not negative definite, so V = |x|^2 is not a
+/// Lyapunov function and the program must find a non-trivial P. n = 3, m = 1.
+class LinearSystem : public System {
+ public:
+  LinearSystem();
+  const Eigen::MatrixXd& A() const { return A_; }
+  const Eigen::MatrixXd& B() const { return B_; }
+  const Eigen::MatrixXd& K() const { return K_; }
+  /// Closed-loop matrix A + B K.
+  Eigen::MatrixXd ClosedLoopA() const { return A_ + B_ * K_; }
+  std::string name() const override { return "linear"; }
+  int state_dim() const override { return 3; }
+  int action_dim() const override { return 1; }
+  Eigen::VectorXd Dynamics(const Eigen::VectorXd& x, const Eigen::VectorXd& u) const override;
+  Eigen::VectorXd NominalControl(const Eigen::VectorXd& x) const override;
+  Eigen::VectorXd action_bound() const override;
+  std::vector<Eigen::VectorXd> GridStarts(int count) const override;
+  std::vector<Eigen::VectorXd> RandomStarts(int count, std::uint64_t seed) const override;
+  double default_sample_period() const override { return 0.02; }
+  double default_horizon() const override { return 8.0; }
+
+ private:
+  Eigen::MatrixXd A_, B_, K_;
+};
+
+/// Torque-limited pendulum balanced upright. State x = (theta [rad] from upright,
+/// omega [rad/s]); action u = torque [N m], |u| <= u_max < m g l (it cannot hold
+/// the pendulum horizontal). ml^2 thetaddot = m g l sin(theta) - b omega + u.
+/// c_0 is a conservative PD law (stabilizing, slow).
+class PendulumSystem : public System {
+ public:
+  double mass_kg = 1.0, length_m = 1.0, damping = 0.1, gravity = 9.81;
+  double torque_limit = 6.0;  ///< [N m]
+  double kp = 14.0, kd = 2.0; ///< c_0 gains: u = -kp theta - kd omega
+  std::string name() const override { return "pendulum"; }
+  int state_dim() const override { return 2; }
+  int action_dim() const override { return 1; }
+  Eigen::VectorXd Dynamics(const Eigen::VectorXd& x, const Eigen::VectorXd& u) const override;
+  Eigen::VectorXd NominalControl(const Eigen::VectorXd& x) const override;
+  Eigen::VectorXd action_bound() const override;
+  std::vector<Eigen::VectorXd> GridStarts(int count) const override;
+  std::vector<Eigen::VectorXd> RandomStarts(int count, std::uint64_t seed) const override;
+  double default_sample_period() const override { return 0.02; }
+  double default_horizon() const override { return 6.0; }
+};
+
+/// Multicopter position under a semi-autonomous autopilot (paper eq. (drone)):
+/// x = r - r* [m] (3), u = commanded velocity v [m/s] (3), rdot = v, |v_j| <= v_max.
+/// c_0 is PBVS: v = -gain * x saturated at v_max (as with the paper's data).
+class MulticopterPositionSystem : public System {
+ public:
+  double gain = 0.6;      ///< [1/s]
+  double v_max = 0.5;     ///< [m/s]
+  Eigen::Vector3d box_half_extent_m{0.8, 0.4, 0.4};  ///< start box (real-flight preset, 1.6 x 0.8 m)
+  std::string name() const override { return "multicopter"; }
+  int state_dim() const override { return 3; }
+  int action_dim() const override { return 3; }
+  Eigen::VectorXd Dynamics(const Eigen::VectorXd& x, const Eigen::VectorXd& u) const override;
+  Eigen::VectorXd NominalControl(const Eigen::VectorXd& x) const override;
+  Eigen::VectorXd action_bound() const override;
+  std::vector<Eigen::VectorXd> GridStarts(int count) const override;
+  std::vector<Eigen::VectorXd> RandomStarts(int count, std::uint64_t seed) const override;
+  double default_sample_period() const override { return 0.05; }
+  double default_horizon() const override { return 12.0; }
+};
+
+}  // namespace cwp
