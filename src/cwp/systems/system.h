@@ -34,9 +34,11 @@ class System {
   /// Actuator limits (m), all > 0 (may be +inf).
   virtual Eigen::VectorXd action_bound() const = 0;
   /// Default training start states: an equally spaced grid of about `count`
-  /// points in the system's start box.
+  /// points in the system's start box (k = max(2, round(count^(1/n))) points per
+  /// axis including the box faces, the origin removed when it is a grid point).
   virtual std::vector<Eigen::VectorXd> GridStarts(int count) const = 0;
-  /// Held-out start states: `count` uniform random points in the same box.
+  /// Held-out start states: `count` uniform random points in the same box, drawn
+  /// with std::mt19937_64(seed), rejecting points with |x| < 0.05.
   virtual std::vector<Eigen::VectorXd> RandomStarts(int count, std::uint64_t seed) const = 0;
   /// Sampling period [s] and horizon [s] that suit this system.
   virtual double default_sample_period() const = 0;
@@ -63,35 +65,57 @@ struct RolloutOptions {
 
 /// Simulates u = sat(c(x)) from x0 with RK4, recording (t, x, u[, xdot]) every
 /// sample period (zero-order hold of u). `rng` is used only for exploration noise
-/// and may be null when exploration_noise == 0.
+/// and may be null when exploration_noise == 0 (then it is not touched).
+/// Samples are t_i = i * sample_period for i = 0..floor(horizon / sample_period);
+/// u_i is the saturated (noisy) action held over [t_i, t_i+1) and xdot_i =
+/// f(x_i, u_i). Where a bound is infinite the noise scale is 1 instead of the
+/// bound. The rollout stops after the first sample i >= 1 with |x_i| >
+/// divergence_norm, or before a non-finite state; it throws cwp::Error if fewer
+/// than two samples remain, or on bad options / shapes.
 Trajectory Rollout(const System& system, const Controller& controller, const Eigen::VectorXd& x0,
                    const RolloutOptions& options, std::mt19937_64* rng);
 
-/// Rollouts from each start, labelled "<prefix><index>".
+/// Rollouts from each start, labelled "<prefix><index>". Trajectory `index` draws
+/// its exploration noise from its own std::mt19937_64 seeded by a hash of (seed,
+/// index), so each trajectory is independent of the others and of their order.
 Dataset RolloutMany(const System& system, const Controller& controller,
                     const std::vector<Eigen::VectorXd>& starts, const RolloutOptions& options,
                     std::uint64_t seed, const std::string& prefix = "traj");
 
-/// Closed-loop quality of one trajectory.
+/// Closed-loop quality of one trajectory, from the sample norms r_i = |x(t_i)|
+/// (Euclidean) and r_0 = |x0|:
+///  - settling_time: with k the first index such that r_i <= settle_fraction r_0
+///    for every i >= k, the time where log r crosses log(settle_fraction r_0),
+///    interpolated linearly in log r between t_{k-1} and t_k (t_0 if k = 0); inf
+///    when the last sample is above the threshold.
+///  - converged: settling_time is finite, i.e. |x(T)| <= settle_fraction |x0|
+///    and |x| stays there to the end of the trajectory.
+///  - decay_rate: minus the least-squares slope of log r_i against t_i over the
+///    samples i = 0..c, c the first index with r_c <= 1e-3 r_0 (the last sample
+///    if none); samples with r_i = 0 are skipped; inf if fewer than two remain.
+/// A trajectory starting at x0 = 0 is converged with settling_time 0 if it stays
+/// at 0.
 struct ClosedLoopMetrics {
-  bool converged = false;       ///< |x(T)| <= converge_fraction |x0| and stays there
-  double settling_time = 0.0;   ///< first t after which |x| <= settle_fraction |x0| [s]; inf if never
-  double decay_rate = 0.0;      ///< least-squares slope of -log|x(t)| over the settling phase [1/s]
+  bool converged = false;       ///< settling_time < inf (see above)
+  double settling_time = 0.0;   ///< [s]; inf if never settled
+  double decay_rate = 0.0;      ///< exponential decay rate of |x| [1/s]
   double final_norm = 0.0;      ///< |x(T)|
   double max_norm_ratio = 0.0;  ///< max_t |x(t)| / |x0| (overshoot)
 };
 
-/// settle_fraction: e.g. 0.02 for the 2% settling time.
+/// settle_fraction in (0, 1): e.g. 0.02 for the 2% settling time. Throws
+/// cwp::Error for a trajectory with fewer than two samples.
 ClosedLoopMetrics EvaluateTrajectory(const Trajectory& trajectory, double settle_fraction = 0.02);
 
-/// Aggregate over many trajectories.
+/// Aggregate over many trajectories (medians average the two middle values of an
+/// even count; all zero except median_settling_time = inf for no trajectories).
 struct ClosedLoopSummary {
   int count = 0;
   double converged_fraction = 0.0;
   double median_settling_time = 0.0;  ///< over converged trajectories [s]; inf if none
-  double median_decay_rate = 0.0;     ///< [1/s]
-  double median_final_norm = 0.0;
-  double max_overshoot = 0.0;
+  double median_decay_rate = 0.0;     ///< over all trajectories [1/s]
+  double median_final_norm = 0.0;     ///< over all trajectories
+  double max_overshoot = 0.0;         ///< max of max_norm_ratio
 };
 ClosedLoopSummary Summarize(const std::vector<ClosedLoopMetrics>& metrics);
 
@@ -100,6 +124,10 @@ ClosedLoopSummary Summarize(const std::vector<ClosedLoopMetrics>& metrics);
 /// Non-normal linear system xdot = A x + B u, c_0(x) = K x. A + BK is Hurwitz
 /// but A + BK + (A + BK)' is not negative definite, so V = |x|^2 is not a
 /// Lyapunov function and the program must find a non-trivial P. n = 3, m = 1.
+///   A = [1 2 0; 0 -0.5 2; 0 0 0.5] (eigenvalues 1, 0.5, -0.5: open-loop unstable),
+///   B = [0; 0; 1], K = [-6 -7.375 -7] (eigenvalues of A + BK: -1, -2, -3).
+/// max_t |exp((A+BK)t)| ~ 2.06 (at t ~ 0.73 s); |u| <= 100 is never active on the
+/// start box, the cube [-1, 1]^3.
 class LinearSystem : public System {
  public:
   LinearSystem();
@@ -126,12 +154,15 @@ class LinearSystem : public System {
 /// Torque-limited pendulum balanced upright. State x = (theta [rad] from upright,
 /// omega [rad/s]); action u = torque [N m], |u| <= u_max < m g l (it cannot hold
 /// the pendulum horizontal). ml^2 thetaddot = m g l sin(theta) - b omega + u.
-/// c_0 is a conservative PD law (stabilizing, slow).
+/// c_0 is a conservative PD law (stabilizing, slow): from every start in the box
+/// |theta| <= 0.5 rad, |omega| <= 1 rad/s it settles to 2% of |x0| in 3-5 s
+/// (median ~4.1 s over GridStarts(25)), saturating on the extreme starts, while
+/// a saturated PD with kp = 30, kd = 6 settles in ~1.6 s.
 class PendulumSystem : public System {
  public:
   double mass_kg = 1.0, length_m = 1.0, damping = 0.1, gravity = 9.81;
-  double torque_limit = 6.0;  ///< [N m]
-  double kp = 14.0, kd = 2.0; ///< c_0 gains: u = -kp theta - kd omega
+  double torque_limit = 8.0;   ///< [N m]; 6 is too weak to recover (0.5, 1) with c_0
+  double kp = 14.0, kd = 2.0;  ///< c_0 gains: u = -kp theta - kd omega
   std::string name() const override { return "pendulum"; }
   int state_dim() const override { return 2; }
   int action_dim() const override { return 1; }
@@ -149,9 +180,10 @@ class PendulumSystem : public System {
 /// c_0 is PBVS: v = -gain * x saturated at v_max (as with the paper's data).
 class MulticopterPositionSystem : public System {
  public:
-  double gain = 0.6;      ///< [1/s]
-  double v_max = 0.5;     ///< [m/s]
-  Eigen::Vector3d box_half_extent_m{0.8, 0.4, 0.4};  ///< start box (real-flight preset, 1.6 x 0.8 m)
+  double gain = 0.6;   ///< [1/s]
+  double v_max = 0.5;  ///< [m/s]
+  /// Start box |x_j| <= box_half_extent_m_j (real-flight preset, 1.6 x 0.8 m).
+  Eigen::Vector3d box_half_extent_m{0.8, 0.4, 0.4};
   std::string name() const override { return "multicopter"; }
   int state_dim() const override { return 3; }
   int action_dim() const override { return 3; }
