@@ -1,0 +1,8 @@
+# cwp_app: the command-line program and its reports.
+add_library(cwp_app commands.cc report.cc svg_plot.cc)
+target_link_libraries(cwp_app PUBLIC cwp_dlearning nlohmann_json::nlohmann_json)
+add_executable(cwp main.cc)
+target_link_libraries(cwp PRIVATE cwp_app CLI11::CLI11)
+set_target_properties(cwp PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+cwp_add_test(cli_test SOURCES cli_test.cc LIBS cwp_app)
+add_dependencies(cli_test cwp)

@@ -1,0 +1,229 @@
+#include "cwp/app/commands.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <sstream>
+
+#include "cwp/app/report.h"
+#include "cwp/app/svg_plot.h"
+#include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+
+namespace cwp {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+json Provenance(const std::string& command) {
+  return {{"program", "cwp 0.1.0"}, {"command", command}};
+}
+
+ProgressCallback MakeProgress(bool quiet, int max_iterations, const std::string& tag) {
+  if (quiet) return {};
+  const auto t0 = Clock::now();
+  return [t0, max_iterations, tag](const IterationRecord& r) {
+    const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    std::fprintf(stderr, "[%s] %s\n", tag.c_str(), ProgressLine(r, max_iterations, elapsed).c_str());
+    std::fflush(stderr);
+  };
+}
+
+json IterationsJson(const DLearningResult& r) {
+  json its = json::array();
+  for (const auto& it : r.iterations) its.push_back(ToJson(it));
+  return its;
+}
+
+}  // namespace
+
+void CheckOutputDirectory(const fs::path& out) {
+  CWP_THROW_IF(out.empty(), "--out: an output directory is required");
+  std::error_code ec;
+  CWP_THROW_IF(fs::exists(out, ec) && !fs::is_directory(out, ec), out.string(),
+               ": exists and is not a directory");
+}
+
+int RunLyapunovCommand(const LyapunovCommand& c) {
+  c.options.Validate();
+  CheckOutputDirectory(c.out);
+  const Dataset data = ReadCsv(c.data);
+  const LyapunovSummary s = SolveLyapunov(data, c.options);
+  json j = ToJson(s);
+  j["data"] = c.data.string();
+  j["n"] = data.n;
+  j["num_trajectories"] = data.trajectories.size();
+  j["options"] = ToJson(c.options);
+  j["provenance"] = Provenance("lyapunov");
+  WriteMarginsCsv(c.out / "margins.csv", data, s);
+  WriteJson(c.out / "lyapunov.json", j);
+  if (!c.quiet) std::fprintf(stderr, "[lyapunov] %s\n", s.BriefReport().c_str());
+  return 0;
+}
+
+int RunLearnCommand(const LearnCommand& c) {
+  c.options.Validate();
+  CheckOutputDirectory(c.out);
+  const Dataset data = ReadCsv(c.data);
+  if (!c.quiet)
+    std::fprintf(stderr, "[learn] %s: %zu trajectories, %d samples, n=%d, m=%d, seed %llu\n",
+                 c.data.string().c_str(), data.trajectories.size(), data.num_samples(), data.n,
+                 data.m, static_cast<unsigned long long>(c.options.seed));
+  const DLearningResult r =
+      RunOffline(data, c.options, MakeProgress(c.quiet, c.options.max_iterations, "learn"));
+  r.policy.Save(c.out);
+  r.initial_policy.Save(c.out / "initial_policy");
+  r.d_function.Save(c.out);
+  json lyap = ToJson(r.lyapunov);
+  lyap["data"] = c.data.string();
+  WriteMarginsCsv(c.out / "margins.csv", data, r.lyapunov);
+  WriteJson(c.out / "lyapunov.json", lyap);
+  const auto& last = r.iterations.back();
+  json report = {{"mode", "offline"},
+                 {"data", c.data.string()},
+                 {"num_trajectories", data.trajectories.size()},
+                 {"num_samples", data.num_samples()},
+                 {"n", data.n},
+                 {"m", data.m},
+                 {"options", ToJson(c.options)},
+                 {"seed", c.options.seed},
+                 {"iterations", IterationsJson(r)},
+                 {"stop_reason", r.stop_reason},
+                 {"lyapunov", ToJson(r.lyapunov)},
+                 {"eta_policy", last.eta_policy},
+                 {"policy_satisfied_fraction", last.policy_satisfied_fraction},
+                 {"seconds", r.seconds},
+                 {"provenance", Provenance("learn")}};
+  WriteJson(c.out / "report.json", report);
+  if (!c.quiet)
+    std::fprintf(stderr, "[learn] %s; wrote %s (%.1f s)\n", r.stop_reason.c_str(),
+                 c.out.string().c_str(), r.seconds);
+  return 0;
+}
+
+int RunActCommand(const fs::path& policy_dir, std::istream& in, std::ostream& out) {
+  const Policy policy = Policy::Load(policy_dir);
+  const int n = policy.state_dim(), m = policy.action_dim();
+  std::string line;
+  int line_no = 1;
+  CWP_THROW_IF(!std::getline(in, line), "stdin:1:1: empty input, expected a header x1,...,x", n);
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  std::string expected = "x1";
+  for (int k = 2; k <= n; ++k) expected += ",x" + std::to_string(k);
+  CWP_THROW_IF(line != expected, "stdin:1:1: header '", line.substr(0, 80), "' does not match the policy's state, expected '", expected, "'");
+  std::string header = "u1";
+  for (int k = 2; k <= m; ++k) header += ",u" + std::to_string(k);
+  out << header << std::endl;
+  Eigen::VectorXd x(n);
+  char buf[40];
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    std::stringstream cells(line);
+    std::string cell;
+    int k = 0;
+    while (std::getline(cells, cell, ',')) {
+      CWP_THROW_IF(k >= n, "stdin:", line_no, ":", k + 1, ": row has more than ", n, " cells");
+      char* end = nullptr;
+      const double v = std::strtod(cell.c_str(), &end);
+      CWP_THROW_IF(cell.empty() || end != cell.c_str() + cell.size(), "stdin:", line_no, ":",
+                   k + 1, ": '", cell, "' is not a number");
+      CWP_THROW_IF(!std::isfinite(v), "stdin:", line_no, ":", k + 1, ": '", cell, "' is not finite");
+      x(k++) = v;
+    }
+    CWP_THROW_IF(k != n || (!line.empty() && line.back() == ','), "stdin:", line_no, ":", k + 1,
+                 ": row has ", k, " cells, expected ", n);
+    const Eigen::VectorXd u = policy.Act(x);
+    std::string row;
+    for (int j = 0; j < m; ++j) {
+      std::snprintf(buf, sizeof(buf), j == 0 ? "%.9g" : ",%.9g", u(j));
+      row += buf;
+    }
+    out << row << std::endl;  // flush every line: another program closes the loop
+  }
+  return 0;
+}
+
+int RunExampleCommand(const ExampleCommand& c) {
+  const auto system = MakeSystem(c.system);
+  // A sample period or horizon of 0 means the system's own default.
+  ExampleCommand cfg = c;
+  if (cfg.online.rollout.sample_period == 0) cfg.online.rollout.sample_period = system->default_sample_period();
+  if (cfg.online.rollout.horizon == 0) cfg.online.rollout.horizon = system->default_horizon();
+  cfg.options.Validate();
+  cfg.online.Validate();
+  CheckOutputDirectory(c.out);
+  if (!c.quiet)
+    std::fprintf(stderr, "[example %s] online D-learning: %d grid starts, %d iterations max, seed %llu\n",
+                 c.system.c_str(), cfg.online.grid_starts, cfg.options.max_iterations,
+                 static_cast<unsigned long long>(cfg.options.seed));
+  const DLearningResult r = RunOnline(*system, cfg.online, cfg.options,
+                                      MakeProgress(c.quiet, cfg.options.max_iterations, "example " + c.system));
+
+  // Closed-loop comparison on held-out random starts (not in the training grid).
+  const std::uint64_t eval_seed = cfg.options.seed + 424242;
+  const auto starts = system->RandomStarts(cfg.online.eval_starts, eval_seed);
+  RolloutOptions eval = cfg.online.rollout;
+  eval.exploration_noise = 0.0;
+  const Controller nominal = [&](const Eigen::VectorXd& x) { return system->NominalControl(x); };
+  const Dataset base = RolloutMany(*system, nominal, starts, eval, eval_seed, "c0_");
+  const Dataset learned = RolloutMany(*system, r.policy.AsController(), starts, eval, eval_seed, "learned_");
+  std::vector<ClosedLoopMetrics> mb, ml;
+  for (const auto& tr : base.trajectories) mb.push_back(EvaluateTrajectory(tr));
+  for (const auto& tr : learned.trajectories) ml.push_back(EvaluateTrajectory(tr));
+  const ClosedLoopSummary sb = Summarize(mb), sl = Summarize(ml);
+  // Certificate of the learned closed loop on the held-out starts.
+  const LyapunovSummary held_out = SolveLyapunov(learned, cfg.options.lyapunov);
+
+  r.policy.Save(c.out);
+  r.initial_policy.Save(c.out / "initial_policy");
+  r.d_function.Save(c.out);
+  WriteCsv(c.out / "data.csv", r.data);
+  Dataset both = base;
+  both.Append(learned);
+  WriteCsv(c.out / "closed_loop.csv", both);
+  WriteJson(c.out / "lyapunov.json", ToJson(r.lyapunov));
+  WriteFileAtomic(c.out / "closed_loop.svg",
+                  NormPlotSvg(base, learned, "|x(t)| from " + std::to_string(starts.size()) +
+                                                 " held-out starts: c0 (grey) vs D-learning (blue)"));
+  json report = {
+      {"mode", "online"},
+      {"system", c.system},
+      {"seed", cfg.options.seed},
+      {"options", ToJson(cfg.options)},
+      {"online", {{"grid_starts", cfg.online.grid_starts},
+                  {"eval_starts", cfg.online.eval_starts},
+                  {"exploration_noise", cfg.online.exploration_noise},
+                  {"exploratory_per_start", cfg.online.exploratory_per_start},
+                  {"sample_period", cfg.online.rollout.sample_period},
+                  {"horizon", cfg.online.rollout.horizon},
+                  {"eval_seed", eval_seed}}},
+      {"iterations", IterationsJson(r)},
+      {"stop_reason", r.stop_reason},
+      {"lyapunov", ToJson(r.lyapunov)},
+      {"held_out_lyapunov", ToJson(held_out)},
+      {"closed_loop", {{"c0", ToJson(sb)}, {"learned", ToJson(sl)},
+                       {"settling_time_ratio", sl.median_settling_time / sb.median_settling_time}}},
+      {"seconds", r.seconds},
+      {"provenance", Provenance("example " + c.system)}};
+  WriteJson(c.out / "report.json", report);
+  if (!c.quiet) {
+    std::fprintf(stderr,
+                 "[example %s] held-out closed loop (%d starts): c0 converged %.0f%%, median "
+                 "settling %.2f s | learned converged %.0f%%, median settling %.2f s\n",
+                 c.system.c_str(), sb.count, 100 * sb.converged_fraction, sb.median_settling_time,
+                 100 * sl.converged_fraction, sl.median_settling_time);
+    std::fprintf(stderr, "[example %s] learned policy certificate (held-out): %s\n",
+                 c.system.c_str(), held_out.BriefReport().c_str());
+    std::fprintf(stderr, "[example %s] wrote %s (%.1f s)\n", c.system.c_str(),
+                 c.out.string().c_str(), r.seconds);
+  }
+  return 0;
+}
+
+}  // namespace cwp

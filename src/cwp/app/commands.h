@@ -1,0 +1,49 @@
+#pragma once
+// The cwp subcommands, callable from main() and from tests. Each throws
+// cwp::Error for bad input before writing any output file.
+#include <cstdint>
+#include <filesystem>
+#include <iosfwd>
+#include <string>
+
+#include "cwp/dlearning/d_learning.h"
+#include "cwp/lyapunov/lyapunov_program.h"
+
+namespace cwp {
+
+struct LyapunovCommand {
+  std::filesystem::path data, out;
+  LyapunovOptions options;
+  bool quiet = false;
+};
+/// `cwp lyapunov`: DIR/lyapunov.json and DIR/margins.csv. Returns 0 (certified or not).
+int RunLyapunovCommand(const LyapunovCommand& c);
+
+struct LearnCommand {
+  std::filesystem::path data, out;
+  DLearningOptions options;
+  bool quiet = false;
+};
+/// `cwp learn`: offline D-learning. DIR/{lyapunov.json, report.json, policy.pt,
+/// policy.json, dfunction.pt, dfunction.json, initial_policy/}.
+int RunLearnCommand(const LearnCommand& c);
+
+/// `cwp act`: states (CSV, header x1..xn) on `in` -> actions (header u1..um) on
+/// `out`, one flushed line per row. Bad rows throw cwp::Error naming line and column.
+int RunActCommand(const std::filesystem::path& policy_dir, std::istream& in, std::ostream& out);
+
+struct ExampleCommand {
+  std::string system;
+  std::filesystem::path out;
+  DLearningOptions options;
+  OnlineOptions online;
+  bool quiet = false;
+};
+/// `cwp example NAME`: online D-learning on a built-in system and a closed-loop
+/// comparison of c_0 and the learned policy on held-out starts.
+int RunExampleCommand(const ExampleCommand& c);
+
+/// Fails early (before long work) when `out` exists and is not a directory.
+void CheckOutputDirectory(const std::filesystem::path& out);
+
+}  // namespace cwp

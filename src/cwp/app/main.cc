@@ -1,0 +1,124 @@
+// cwp: Control with Patterns. Learns controllers with Lyapunov evidence from data
+// (Quan, Cai, Wang: "Control with Patterns: A D-learning Method", CoRL 2024).
+#include <cstdio>
+#include <iostream>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "cwp/app/commands.h"
+#include "cwp/core/error.h"
+#include "cwp/systems/system.h"
+
+namespace {
+
+void AddLyapunovFlags(CLI::App* cmd, cwp::LyapunovOptions* o) {
+  cmd->add_option("--w", o->w, "weight of the conditioning term sigma against eta/rho")
+      ->capture_default_str();
+  cmd->add_option("--min-state-norm", o->min_state_norm,
+                  "exclude samples with |x| below this (sensor noise floor)")
+      ->capture_default_str();
+  cmd->add_option("--eta-tolerance", o->eta_tolerance,
+                  "certification margin on eta/rho (dimensionless)")
+      ->capture_default_str();
+}
+
+void AddLearningFlags(CLI::App* cmd, cwp::DLearningOptions* o) {
+  cmd->add_option("--iterations", o->max_iterations, "iteration cap of Algorithm 1")
+      ->capture_default_str();
+  cmd->add_option("--seed", o->seed, "seed of every random generator")->capture_default_str();
+  cmd->add_option("--hidden", o->hidden, "hidden width of the D and policy perceptrons")
+      ->capture_default_str();
+  cmd->add_option("--d-epochs", o->d_epochs, "D-function epochs per iteration")
+      ->capture_default_str();
+  cmd->add_option("--policy-epochs", o->policy_epochs, "policy-improvement epochs per iteration")
+      ->capture_default_str();
+  cmd->add_option("--trust-region", o->trust_region,
+                  "allowed policy change per iteration, fraction of the action bound")
+      ->capture_default_str();
+  cmd->add_option("--threads", o->num_threads, "libtorch threads (0: all cores)")
+      ->capture_default_str();
+  AddLyapunovFlags(cmd, &o->lyapunov);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "cwp - Control with Patterns: learn controllers with Lyapunov evidence from data "
+      "(D-learning)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "cwp 0.1.0");
+
+  cwp::LyapunovCommand lyap;
+  std::string form = "difference";
+  auto* c_lyap = app.add_subcommand(
+      "lyapunov", "learn a quadratic Lyapunov function V = x'Px from trajectories (SDP)");
+  c_lyap->add_option("--data", lyap.data, "trajectory CSV (traj,t,x1..xn[,dx1..dxn],u1..um)")
+      ->required();
+  c_lyap->add_option("--out", lyap.out, "output directory")->required();
+  c_lyap->add_option("--form", form, "difference (consecutive samples) or derivative (dx columns)")
+      ->check(CLI::IsMember({"difference", "derivative"}))
+      ->capture_default_str();
+  c_lyap->add_flag("--quiet", lyap.quiet, "no progress on stderr");
+  AddLyapunovFlags(c_lyap, &lyap.options);
+
+  cwp::LearnCommand learn;
+  auto* c_learn = app.add_subcommand("learn", "offline D-learning on a trajectory CSV");
+  c_learn->add_option("--data", learn.data, "trajectory CSV with actions")->required();
+  c_learn->add_option("--out", learn.out, "output directory")->required();
+  c_learn->add_flag("--quiet", learn.quiet, "no progress on stderr");
+  AddLearningFlags(c_learn, &learn.options);
+
+  std::string policy_dir;
+  auto* c_act = app.add_subcommand(
+      "act", "stream states (CSV x1..xn on stdin) through a learned policy to actions on stdout");
+  c_act->add_option("--policy", policy_dir, "directory written by cwp learn or cwp example")
+      ->required();
+
+  cwp::ExampleCommand example;
+  example.online.rollout.sample_period = 0;  // 0: the system's default
+  example.online.rollout.horizon = 0;
+  auto* c_example = app.add_subcommand(
+      "example", "online D-learning on a built-in system, with a closed-loop evaluation");
+  c_example->add_option("name", example.system, "linear | pendulum | multicopter")
+      ->required()
+      ->check(CLI::IsMember(cwp::SystemNames()));
+  c_example->add_option("--out", example.out, "output directory")->required();
+  c_example->add_option("--grid", example.online.grid_starts, "training start states")
+      ->capture_default_str();
+  c_example->add_option("--eval-starts", example.online.eval_starts, "held-out start states")
+      ->capture_default_str();
+  c_example->add_option("--noise", example.online.exploration_noise,
+                        "exploration noise (relative, proportional to |x|)")
+      ->capture_default_str();
+  c_example->add_option("--horizon", example.online.rollout.horizon,
+                        "rollout duration [s] (0: system default)");
+  c_example->add_flag("--quiet", example.quiet, "no progress on stderr");
+  AddLearningFlags(c_example, &example.options);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+
+  try {
+    if (*c_lyap) {
+      lyap.options.form =
+          form == "derivative" ? cwp::LyapunovForm::kDerivative : cwp::LyapunovForm::kDifference;
+      return cwp::RunLyapunovCommand(lyap);
+    }
+    if (*c_learn) return cwp::RunLearnCommand(learn);
+    if (*c_act) return cwp::RunActCommand(policy_dir, std::cin, std::cout);
+    if (*c_example) return cwp::RunExampleCommand(example);
+  } catch (const cwp::Error& e) {
+    std::fprintf(stderr, "cwp: error: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    std::fprintf(stderr, "cwp: error: %s\n", what.substr(0, what.find('\n')).c_str());
+    return 1;
+  }
+  return 0;
+}

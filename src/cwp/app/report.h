@@ -1,0 +1,30 @@
+#pragma once
+// JSON forms of the summaries, shared by the commands and the reports.
+#include <filesystem>
+#include <string>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include "cwp/dlearning/d_learning.h"
+#include "cwp/lyapunov/lyapunov_program.h"
+#include "cwp/systems/system.h"
+
+namespace cwp {
+
+nlohmann::json MatrixToJson(const Eigen::MatrixXd& m);   ///< nested list, rows first
+nlohmann::json ToJson(const LyapunovOptions& o);
+/// Every field of the summary except the per-sample margins (see WriteMarginsCsv).
+nlohmann::json ToJson(const LyapunovSummary& s);
+nlohmann::json ToJson(const IterationRecord& r);
+nlohmann::json ToJson(const DLearningOptions& o);
+nlohmann::json ToJson(const ClosedLoopSummary& s);
+/// traj,sample,t,rate,margin for every constraint of the solve.
+void WriteMarginsCsv(const std::filesystem::path& path, const Dataset& data,
+                     const LyapunovSummary& s);
+/// Writes `j` (pretty, newline-terminated) atomically.
+void WriteJson(const std::filesystem::path& path, const nlohmann::json& j);
+/// One progress line for an iteration of Algorithm 1.
+std::string ProgressLine(const IterationRecord& r, int max_iterations, double elapsed_s);
+
+}  // namespace cwp

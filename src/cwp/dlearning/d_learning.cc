@@ -1,0 +1,466 @@
+#include "cwp/dlearning/d_learning.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+
+#include <torch/autograd.h>
+#include <torch/optim/adam.h>
+
+#include "cwp/core/error.h"
+#include "cwp/dlearning/networks.h"
+#include "cwp/learn/threads.h"
+
+namespace cwp {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double SecondsSince(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// The samples of the D fit and of policy improvement: pairs (x_i, u_i, Vdot_i).
+struct PairData {
+  Eigen::MatrixXd x;      // (N x n)
+  Eigen::MatrixXd u;      // (N x m)
+  Eigen::MatrixXd x_next; // (N x n)
+  Eigen::VectorXd dt;     // (N)
+};
+
+PairData CollectPairs(const Dataset& data, double min_norm) {
+  int count = 0;
+  for (const auto& tr : data.trajectories)
+    for (int i = 0; i + 1 < tr.size(); ++i)
+      if (tr.x.row(i).norm() > min_norm) ++count;
+  PairData p;
+  p.x.resize(count, data.n);
+  p.x_next.resize(count, data.n);
+  p.u.resize(count, data.m);
+  p.dt.resize(count);
+  int r = 0;
+  for (const auto& tr : data.trajectories) {
+    for (int i = 0; i + 1 < tr.size(); ++i) {
+      if (tr.x.row(i).norm() <= min_norm) continue;
+      p.x.row(r) = tr.x.row(i);
+      p.x_next.row(r) = tr.x.row(i + 1);
+      p.u.row(r) = tr.u.row(i);
+      p.dt(r) = tr.t(i + 1) - tr.t(i);
+      ++r;
+    }
+  }
+  return p;
+}
+
+Eigen::VectorXd RmsPerColumn(const Eigen::MatrixXd& a) {
+  Eigen::VectorXd s = (a.array().square().colwise().mean()).sqrt().transpose();
+  const double floor = std::max(1e-12, 1e-9 * s.maxCoeff());
+  return s.cwiseMax(floor);
+}
+
+// A seeded permutation of [0, N) cut into batches of at most `batch`.
+std::vector<torch::Tensor> Batches(int N, int batch, std::mt19937_64& rng) {
+  std::vector<int64_t> idx(N);
+  std::iota(idx.begin(), idx.end(), 0);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  std::vector<torch::Tensor> out;
+  for (int start = 0; start < N; start += batch) {
+    const int len = std::min(batch, N - start);
+    out.push_back(torch::from_blob(idx.data() + start, {len}, torch::kInt64).clone());
+  }
+  return out;
+}
+
+// Smooth maximum of v (1-D) at temperature tau: tau log mean exp(v / tau), <= max(v).
+torch::Tensor SoftMax(const torch::Tensor& v, double tau) {
+  return tau * (torch::logsumexp(v / tau, 0) - std::log(static_cast<double>(v.size(0))));
+}
+
+std::shared_ptr<Policy::Impl> NewPolicy(int n, int m, const Eigen::VectorXd& x_scale,
+                                        const Eigen::VectorXd& u_max,
+                                        const DLearningOptions& o, std::uint64_t seed) {
+  auto impl = std::make_shared<Policy::Impl>();
+  impl->hidden = o.hidden;
+  impl->layers = o.layers;
+  impl->x_scale = x_scale;
+  impl->u_max = u_max;
+  impl->net = MakeMlp(n, o.hidden, m, o.layers, seed);
+  impl->MakeTensors();
+  return impl;
+}
+
+// Behaviour cloning: fit c(x_i) ~ u_i (MSE in units of u_max).
+double CloneBehaviour(Policy::Impl& policy, const torch::Tensor& x, const torch::Tensor& u,
+                      const DLearningOptions& o, std::mt19937_64& rng) {
+  torch::optim::Adam opt(policy.net->parameters(), torch::optim::AdamOptions(o.bc_learning_rate));
+  double last = 0.0;
+  for (int epoch = 0; epoch < o.bc_epochs; ++epoch) {
+    double sum = 0.0;
+    int batches = 0;
+    for (const auto& idx : Batches(static_cast<int>(x.size(0)), o.batch_size, rng)) {
+      const auto err = (policy.Forward(x.index_select(0, idx)) - u.index_select(0, idx)) /
+                       policy.u_max_t;
+      const auto loss = (err * err).mean();
+      opt.zero_grad();
+      loss.backward();
+      opt.step();
+      sum += loss.item<double>();
+      ++batches;
+    }
+    last = sum / std::max(1, batches);
+  }
+  return last;
+}
+
+struct Tensors {
+  torch::Tensor x, u, y, norm2;  // y: Vdot / (|x|^2 y_scale), dimensionless
+};
+
+// Policy evaluation: fits N_D to y under the constraint term at u_ref = c_k(x).
+double FitD(DFunction::Impl& d, const Tensors& t, const torch::Tensor& u_policy, double eta_k,
+            const DLearningOptions& o, std::mt19937_64& rng) {
+  torch::optim::Adam opt(d.net->parameters(), torch::optim::AdamOptions(o.d_learning_rate));
+  const double eta_scaled = eta_k / d.y_scale;
+  double last = 0.0;
+  for (int epoch = 0; epoch < o.d_epochs; ++epoch) {
+    double sum = 0.0;
+    int batches = 0;
+    for (const auto& idx : Batches(static_cast<int>(t.x.size(0)), o.batch_size, rng)) {
+      const auto xb = t.x.index_select(0, idx);
+      const auto r = d.Normalized(xb, t.u.index_select(0, idx)) - t.y.index_select(0, idx);
+      auto loss = (r * r).mean() + o.w_b * SoftMax(r.abs(), 0.1);
+      if (o.w_c > 0) {
+        const auto c = torch::relu(d.Normalized(xb, u_policy.index_select(0, idx)) + eta_scaled);
+        loss = loss + o.w_c * (c * c).mean();
+      }
+      opt.zero_grad();
+      loss.backward();
+      opt.step();
+      sum += loss.item<double>();
+      ++batches;
+    }
+    last = sum / std::max(1, batches);
+  }
+  return last;
+}
+
+// Policy improvement: maximizes the decrease q = -N_D(x, c(x)) in a trust region.
+double ImprovePolicy(Policy::Impl& policy, DFunction::Impl& d, const torch::Tensor& x,
+                     const torch::Tensor& u_ref, double trust_region, const DLearningOptions& o,
+                     std::mt19937_64& rng) {
+  for (auto& p : d.net->parameters()) p.set_requires_grad(false);
+  torch::optim::Adam opt(policy.net->parameters(),
+                         torch::optim::AdamOptions(o.policy_learning_rate));
+  double last = 0.0;
+  for (int epoch = 0; epoch < o.policy_epochs; ++epoch) {
+    double sum = 0.0;
+    int batches = 0;
+    for (const auto& idx : Batches(static_cast<int>(x.size(0)), o.batch_size, rng)) {
+      const auto xb = x.index_select(0, idx);
+      const auto u = policy.Forward(xb);
+      const auto q = -d.Normalized(xb, u);
+      const auto dev = ((u - u_ref.index_select(0, idx)).abs() / policy.u_max_t) - trust_region;
+      const auto tr = torch::relu(dev);
+      const auto loss = SoftMax(-q, o.softmin_temperature) - o.mean_weight * q.mean() +
+                        o.trust_weight * (tr * tr).mean();
+      opt.zero_grad();
+      loss.backward();
+      opt.step();
+      sum += loss.item<double>();
+      ++batches;
+    }
+    last = sum / std::max(1, batches);
+  }
+  for (auto& p : d.net->parameters()) p.set_requires_grad(true);
+  return last;
+}
+
+// min_i q_i [1/s] and the fraction of samples with D(x_i, c(x_i)) <= -eta |x_i|^2.
+std::pair<double, double> PolicyDecrease(const Policy::Impl& policy, const DFunction::Impl& d,
+                                         const torch::Tensor& x, double eta) {
+  torch::NoGradGuard no_grad;
+  const auto q = -d.Normalized(x, policy.Forward(x)) * d.y_scale;
+  const double threshold = std::max(eta, 0.0);
+  const double frac = (q > threshold).to(torch::kFloat64).mean().item<double>();
+  return {q.min().item<double>(), frac};
+}
+
+Eigen::VectorXd ActionBoundFromData(const Dataset& data) {
+  Eigen::VectorXd bound = Eigen::VectorXd::Zero(data.m);
+  for (const auto& tr : data.trajectories)
+    bound = bound.cwiseMax(tr.u.cwiseAbs().colwise().maxCoeff().transpose());
+  for (int j = 0; j < data.m; ++j)
+    CWP_THROW_IF(!(bound(j) > 0), "action column u", j + 1,
+                 " is zero in every sample: the data has no action to learn from");
+  return bound;
+}
+
+// The learning state shared by the offline and online drivers.
+class Learner {
+ public:
+  Learner(int n, int m, const DLearningOptions& o) : n_(n), m_(m), o_(o), rng_(o.seed) {}
+
+  std::shared_ptr<Policy::Impl> policy;  // current c_k
+  std::shared_ptr<DFunction::Impl> d;
+
+  // One policy-evaluation + policy-improvement step. `sdp_data`: trajectories for
+  // V; `d_data`: trajectories for D; `u_ref_fn`: c_ref at the states of d_data.
+  IterationRecord Step(int k, const Dataset& sdp_data, const Dataset& d_data,
+                       const std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)>& u_ref_fn,
+                       double trust_region, LyapunovSummary* lyap) {
+    const auto t0 = Clock::now();
+    IterationRecord rec;
+    rec.k = k;
+    rec.num_trajectories = static_cast<int>(sdp_data.trajectories.size());
+    *lyap = SolveLyapunov(sdp_data, o_.lyapunov);
+    rec.eta = lyap->eta;
+    rec.a = lyap->a;
+    rec.certified = lyap->certified;
+    rec.solver_status = lyap->solver_status;
+
+    const PairData pairs = CollectPairs(d_data, std::max(o_.lyapunov.min_state_norm, 1e-12));
+    CWP_THROW_IF(pairs.x.rows() < 2, "too few samples with |x| > 0 to fit the D-function");
+    rec.num_d_samples = static_cast<int>(pairs.x.rows());
+    const Eigen::VectorXd V0 = EvaluateV(lyap->P, pairs.x);
+    const Eigen::VectorXd V1 = EvaluateV(lyap->P, pairs.x_next);
+    const Eigen::VectorXd norm2 = pairs.x.rowwise().squaredNorm();
+    const Eigen::VectorXd vdot = (V1 - V0).cwiseQuotient(pairs.dt);
+    const Eigen::VectorXd y = vdot.cwiseQuotient(norm2);
+
+    if (!d) {
+      d = std::make_shared<DFunction::Impl>();
+      d->hidden = o_.hidden;
+      d->layers = o_.layers;
+      d->x_scale = RmsPerColumn(pairs.x);
+      d->u_scale = RmsPerColumn(pairs.u);
+      d->net = MakeMlp(n_ + m_, o_.hidden, 1, o_.layers, o_.seed + 1000 + k);
+      d->MakeTensors();
+    }
+    // y_scale follows the current V so that N_D stays O(1).
+    const double y_rms = std::sqrt(y.squaredNorm() / y.size());
+    d->y_scale = std::max(y_rms, 1e-12);
+
+    Tensors t;
+    t.x = EigenToTensor(pairs.x);
+    t.u = EigenToTensor(pairs.u);
+    t.y = EigenToTensor(y / d->y_scale).squeeze(1);
+    torch::Tensor u_policy;
+    {
+      torch::NoGradGuard no_grad;
+      u_policy = policy->Forward(t.x).detach();
+    }
+    rec.d_loss = FitD(*d, t, u_policy, lyap->eta, o_, rng_);
+    {
+      torch::NoGradGuard no_grad;
+      const auto r = (d->Normalized(t.x, t.u) - t.y).abs() * d->y_scale;
+      rec.b_relative = r.max().item<double>();
+      rec.b = (r * EigenToTensor(norm2).squeeze(1)).max().item<double>();
+    }
+    rec.eta_policy_before = PolicyDecrease(*policy, *d, t.x, lyap->eta).first;
+    const auto u_ref = EigenToTensor(u_ref_fn(pairs.x));
+    rec.policy_loss = ImprovePolicy(*policy, *d, t.x, u_ref, trust_region, o_, rng_);
+    const auto [eta_pi, frac] = PolicyDecrease(*policy, *d, t.x, lyap->eta);
+    rec.eta_policy = eta_pi;
+    rec.policy_satisfied_fraction = frac;
+    rec.seconds = SecondsSince(t0);
+    return rec;
+  }
+
+  std::mt19937_64& rng() { return rng_; }
+
+ private:
+  int n_, m_;
+  DLearningOptions o_;
+  std::mt19937_64 rng_;
+};
+
+bool Converged(const std::vector<IterationRecord>& its, double tol) {
+  if (its.size() < 2) return false;
+  const auto& a = its[its.size() - 2];
+  const auto& b = its.back();
+  return b.certified && b.eta_policy > 0 &&
+         std::abs(b.eta_policy - a.eta_policy) <= tol * std::max(std::abs(a.eta_policy), 1e-12);
+}
+
+Policy Wrap(std::shared_ptr<Policy::Impl> impl) {
+  Policy p;
+  p.impl_ = std::move(impl);
+  return p;
+}
+
+}  // namespace
+
+void DLearningOptions::Validate() const {
+  lyapunov.Validate();
+  CWP_THROW_IF(hidden < 1, "hidden must be >= 1, got ", hidden);
+  CWP_THROW_IF(layers < 2, "layers must be >= 2, got ", layers);
+  CWP_THROW_IF(d_epochs < 1 || policy_epochs < 0 || bc_epochs < 1, "epochs must be >= 1 (d_epochs=",
+               d_epochs, ", policy_epochs=", policy_epochs, ", bc_epochs=", bc_epochs, ")");
+  CWP_THROW_IF(!(d_learning_rate > 0) || !(policy_learning_rate > 0) || !(bc_learning_rate > 0),
+               "learning rates must be > 0");
+  CWP_THROW_IF(!(w_b >= 0) || !(w_c >= 0), "w_b and w_c must be >= 0, got w_b=", w_b, ", w_c=", w_c);
+  CWP_THROW_IF(!(trust_region > 0), "trust_region must be > 0, got ", trust_region);
+  CWP_THROW_IF(!(trust_weight >= 0) || !(mean_weight >= 0), "trust_weight and mean_weight must be >= 0");
+  CWP_THROW_IF(!(softmin_temperature > 0), "softmin_temperature must be > 0, got ", softmin_temperature);
+  CWP_THROW_IF(batch_size < 1, "batch_size must be >= 1, got ", batch_size);
+  CWP_THROW_IF(max_iterations < 1, "max_iterations must be >= 1, got ", max_iterations);
+  CWP_THROW_IF(!(stop_tolerance >= 0), "stop_tolerance must be >= 0, got ", stop_tolerance);
+}
+
+void OnlineOptions::Validate() const {
+  CWP_THROW_IF(grid_starts < 1, "grid_starts must be >= 1, got ", grid_starts);
+  CWP_THROW_IF(eval_starts < 0, "eval_starts must be >= 0, got ", eval_starts);
+  CWP_THROW_IF(!(exploration_noise >= 0), "exploration_noise must be >= 0, got ", exploration_noise);
+  CWP_THROW_IF(exploratory_per_start < 0, "exploratory_per_start must be >= 0");
+  rollout.Validate();
+}
+
+DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
+                           const ProgressCallback& progress) {
+  options.Validate();
+  data.Validate("training data");
+  CWP_THROW_IF(data.m < 1, "training data has no action columns u1..um: D-learning needs actions");
+  ConfigureThreads(options.num_threads);
+  const auto t0 = Clock::now();
+  DLearningResult result;
+  result.data = data;
+
+  const PairData pairs = CollectPairs(data, std::max(options.lyapunov.min_state_norm, 1e-12));
+  CWP_THROW_IF(pairs.x.rows() < 2, "training data has fewer than 2 samples with |x| > 0");
+  const Eigen::VectorXd u_max = ActionBoundFromData(data);
+  Learner learner(data.n, data.m, options);
+  learner.policy = NewPolicy(data.n, data.m, RmsPerColumn(pairs.x), u_max, options, options.seed);
+  // c_0: behaviour clone of the data's own controller.
+  CloneBehaviour(*learner.policy, EigenToTensor(pairs.x), EigenToTensor(pairs.u), options,
+                 learner.rng());
+  const auto c0 = learner.policy->Clone();
+  result.initial_policy = Wrap(c0);
+  auto u_ref = [&](const Eigen::MatrixXd& x) { return Wrap(c0).ActBatch(x); };
+
+  for (int k = 0; k < options.max_iterations; ++k) {
+    LyapunovSummary lyap;
+    result.iterations.push_back(learner.Step(k, data, data, u_ref, options.trust_region, &lyap));
+    result.lyapunov = lyap;
+    if (progress) progress(result.iterations.back());
+    if (Converged(result.iterations, options.stop_tolerance)) {
+      result.stop_reason = "converged: eta_policy > 0 and changed less than stop_tolerance";
+      break;
+    }
+  }
+  if (result.stop_reason.empty()) result.stop_reason = "iteration cap reached";
+  result.policy = Wrap(learner.policy);
+  result.d_function.impl_ = learner.d;
+  result.seconds = SecondsSince(t0);
+  return result;
+}
+
+DLearningResult RunOnline(const System& system, const OnlineOptions& online,
+                          const DLearningOptions& options, const ProgressCallback& progress) {
+  options.Validate();
+  online.Validate();
+  ConfigureThreads(options.num_threads);
+  const auto t0 = Clock::now();
+  DLearningResult result;
+  const int n = system.state_dim(), m = system.action_dim();
+  const auto starts = system.GridStarts(online.grid_starts);
+  RolloutOptions clean = online.rollout;
+  clean.exploration_noise = 0.0;
+  RolloutOptions explore = online.rollout;
+  explore.exploration_noise = online.exploration_noise;
+
+  // Data of all policies so far: clean rollouts (V) and exploratory ones (D).
+  std::uint64_t stream = options.seed * 7919 + 17;
+  auto fly = [&](const Controller& c, int k, Dataset* clean_out, Dataset* explore_out) {
+    Dataset cl = RolloutMany(system, c, starts, clean, stream++, "c" + std::to_string(k) + "_");
+    clean_out->Append(cl);
+    Dataset all = cl;
+    for (int r = 0; r < online.exploratory_per_start && online.exploration_noise > 0; ++r)
+      all.Append(RolloutMany(system, c, starts, explore, stream++,
+                             "c" + std::to_string(k) + "_explore" + std::to_string(r) + "_"));
+    explore_out->Append(all);
+    return cl;
+  };
+  const Controller nominal = [&system](const Eigen::VectorXd& x) {
+    return system.NominalControl(x);
+  };
+  Dataset sdp_data, d_data;
+  Dataset latest_clean = fly(nominal, 0, &sdp_data, &d_data);
+
+  // Action bound: the actuator limit, or where that is unbounded, the data's own
+  // range with a 25% margin (the D-function has seen nothing beyond it).
+  Eigen::VectorXd u_max = system.action_bound();
+  const Eigen::VectorXd data_bound = ActionBoundFromData(d_data);
+  for (int j = 0; j < m; ++j)
+    if (!std::isfinite(u_max(j)) || u_max(j) > 1.25 * data_bound(j)) u_max(j) = 1.25 * data_bound(j);
+
+  const PairData pairs = CollectPairs(d_data, 1e-12);
+  Learner learner(n, m, options);
+  learner.policy = NewPolicy(n, m, RmsPerColumn(pairs.x), u_max, options, options.seed);
+  // The network starts as a clone of the nominal law on the visited states.
+  {
+    Eigen::MatrixXd u0(pairs.x.rows(), m);
+    for (int i = 0; i < pairs.x.rows(); ++i) u0.row(i) = nominal(pairs.x.row(i).transpose()).transpose();
+    CloneBehaviour(*learner.policy, EigenToTensor(pairs.x), EigenToTensor(u0), options,
+                   learner.rng());
+  }
+  result.initial_policy = Wrap(learner.policy->Clone());
+
+  double trust = options.trust_region;
+  for (int k = 0; k < options.max_iterations; ++k) {
+    const auto previous = learner.policy->Clone();
+    std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)> u_ref;
+    if (k == 0) {
+      u_ref = [&](const Eigen::MatrixXd& x) {
+        Eigen::MatrixXd u(x.rows(), m);
+        for (int i = 0; i < x.rows(); ++i) u.row(i) = nominal(x.row(i).transpose()).transpose();
+        return u;
+      };
+    } else {
+      u_ref = [previous](const Eigen::MatrixXd& x) { return Wrap(previous).ActBatch(x); };
+    }
+    LyapunovSummary lyap;
+    IterationRecord rec = learner.Step(k, sdp_data, d_data, u_ref, trust, &lyap);
+    result.lyapunov = lyap;
+
+    // Fly the improved policy. A policy that fails to converge from a grid start
+    // where c_k converged is rejected: c_k is kept and the trust region halved.
+    const Policy candidate = Wrap(learner.policy);
+    Dataset cand_clean, cand_d;
+    const Dataset flown = fly(candidate.AsController(), k + 1, &cand_clean, &cand_d);
+    std::vector<ClosedLoopMetrics> metrics, before;
+    for (const auto& tr : flown.trajectories) metrics.push_back(EvaluateTrajectory(tr));
+    for (const auto& tr : latest_clean.trajectories) before.push_back(EvaluateTrajectory(tr));
+    const ClosedLoopSummary s = Summarize(metrics), s_before = Summarize(before);
+    rec.closed_loop_converged_fraction = s.converged_fraction;
+    rec.closed_loop_median_settling_time = s.median_settling_time;
+    if (s.converged_fraction + 1e-12 < s_before.converged_fraction) {
+      learner.policy = previous;
+      trust *= 0.5;
+      rec.closed_loop_converged_fraction = s_before.converged_fraction;
+      rec.closed_loop_median_settling_time = s_before.median_settling_time;
+      rec.solver_status += " (improved policy rejected: converged from fewer starts)";
+    } else {
+      sdp_data.Append(cand_clean);
+      d_data.Append(cand_d);
+      latest_clean = flown;
+    }
+    result.iterations.push_back(rec);
+    if (progress) progress(rec);
+    if (Converged(result.iterations, options.stop_tolerance)) {
+      result.stop_reason = "converged: eta_policy > 0 and changed less than stop_tolerance";
+      break;
+    }
+  }
+  if (result.stop_reason.empty()) result.stop_reason = "iteration cap reached";
+  // The final certificate: V for the final policy's own closed-loop data.
+  result.lyapunov = SolveLyapunov(latest_clean, options.lyapunov);
+  result.policy = Wrap(learner.policy);
+  result.d_function.impl_ = learner.d;
+  result.data = d_data;
+  result.seconds = SecondsSince(t0);
+  return result;
+}
+
+}  // namespace cwp

@@ -1,0 +1,40 @@
+#pragma once
+// Multilayer perceptrons (libtorch). Internal to the training layers: this header
+// includes torch and must not appear in headers of layers that do not train.
+#include <cstdint>
+
+#include <torch/nn/cloneable.h>
+#include <torch/nn/module.h>
+#include <torch/nn/modules/container/sequential.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/modules/activation.h>
+#include <torch/types.h>
+
+namespace cwp {
+
+/// A `layers`-layer perceptron in -> hidden -> ... -> hidden -> out with ReLU after
+/// every hidden layer and a linear output (the paper's "4-layer perceptron with
+/// ReLU activations after each hidden layer" for layers = 4). Double precision.
+class MlpImpl : public torch::nn::Cloneable<MlpImpl> {
+ public:
+  MlpImpl(int in_features, int hidden, int out_features, int layers = 4);
+  /// x: (batch x in_features) -> (batch x out_features).
+  torch::Tensor forward(const torch::Tensor& x);
+  /// (Re)creates the layers with fresh weights (required by Cloneable).
+  void reset() override;
+  int in_features() const { return in_; }
+  int out_features() const { return out_; }
+
+ private:
+  int in_, hidden_, out_, layers_;
+  torch::nn::Sequential net_{nullptr};
+};
+TORCH_MODULE(Mlp);
+
+/// Deterministic initialization: seeds libtorch's generator before construction.
+Mlp MakeMlp(int in_features, int hidden, int out_features, int layers, std::uint64_t seed);
+
+/// Converts a row-major Eigen-like buffer (rows x cols doubles) to a tensor copy.
+torch::Tensor ToTensor(const double* data, int64_t rows, int64_t cols);
+
+}  // namespace cwp
