@@ -29,9 +29,9 @@ void AddLearningFlags(CLI::App* cmd, cwp::DLearningOptions* o) {
   cmd->add_option("--seed", o->seed, "seed of every random generator")->capture_default_str();
   cmd->add_option("--hidden", o->hidden, "hidden width of the D and policy perceptrons")
       ->capture_default_str();
-  cmd->add_option("--d-epochs", o->d_epochs, "D-function epochs per iteration")
+  cmd->add_option("--d-steps", o->d_steps, "D-function Adam steps per iteration")
       ->capture_default_str();
-  cmd->add_option("--policy-epochs", o->policy_epochs, "policy-improvement epochs per iteration")
+  cmd->add_option("--policy-steps", o->policy_steps, "policy-improvement Adam steps per iteration")
       ->capture_default_str();
   cmd->add_option("--trust-region", o->trust_region,
                   "allowed policy change per iteration, fraction of the action bound")

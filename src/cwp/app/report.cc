@@ -80,6 +80,9 @@ json ToJson(const IterationRecord& r) {
   if (r.closed_loop_converged_fraction >= 0) {
     j["closed_loop_converged_fraction"] = r.closed_loop_converged_fraction;
     j["closed_loop_median_settling_time"] = Num(r.closed_loop_median_settling_time);
+    j["policy_accepted"] = r.policy_accepted;
+    j["candidate_converged_fraction"] = r.candidate_converged_fraction;
+    j["candidate_median_settling_time"] = Num(r.candidate_median_settling_time);
   }
   return j;
 }
@@ -88,17 +91,17 @@ json ToJson(const DLearningOptions& o) {
   return {{"hidden", o.hidden},
           {"layers", o.layers},
           {"lyapunov", ToJson(o.lyapunov)},
-          {"d_epochs", o.d_epochs},
+          {"d_steps", o.d_steps},
           {"d_learning_rate", o.d_learning_rate},
           {"w_b", o.w_b},
           {"w_c", o.w_c},
-          {"policy_epochs", o.policy_epochs},
+          {"policy_steps", o.policy_steps},
           {"policy_learning_rate", o.policy_learning_rate},
           {"trust_region", o.trust_region},
           {"trust_weight", o.trust_weight},
           {"mean_weight", o.mean_weight},
           {"softmin_temperature", o.softmin_temperature},
-          {"bc_epochs", o.bc_epochs},
+          {"bc_steps", o.bc_steps},
           {"batch_size", o.batch_size},
           {"max_iterations", o.max_iterations},
           {"stop_tolerance", o.stop_tolerance},
@@ -143,8 +146,9 @@ std::string ProgressLine(const IterationRecord& r, int max_iterations, double el
                 elapsed_s, per_iter * (max_iterations - r.k - 1));
   std::string line = buf;
   if (r.closed_loop_converged_fraction >= 0) {
-    std::snprintf(buf, sizeof(buf), "  closed loop: %.0f%% converged, settling %.2f s",
-                  100 * r.closed_loop_converged_fraction, r.closed_loop_median_settling_time);
+    std::snprintf(buf, sizeof(buf), "  closed loop: %.0f%% converged, settling %.2f s%s",
+                  100 * r.candidate_converged_fraction, r.candidate_median_settling_time,
+                  r.policy_accepted ? "" : " -> rejected, kept c_k, trust region halved");
     line += buf;
   }
   return line;

@@ -60,17 +60,49 @@ Eigen::VectorXd RmsPerColumn(const Eigen::MatrixXd& a) {
   return s.cwiseMax(floor);
 }
 
-// A seeded permutation of [0, N) cut into batches of at most `batch`.
-std::vector<torch::Tensor> Batches(int N, int batch, std::mt19937_64& rng) {
-  std::vector<int64_t> idx(N);
-  std::iota(idx.begin(), idx.end(), 0);
-  std::shuffle(idx.begin(), idx.end(), rng);
-  std::vector<torch::Tensor> out;
-  for (int start = 0; start < N; start += batch) {
-    const int len = std::min(batch, N - start);
-    out.push_back(torch::from_blob(idx.data() + start, {len}, torch::kInt64).clone());
+// Minibatches of sample indices: a seeded permutation of [0, N), cut into
+// batches of at most `batch`, reshuffled when exhausted.
+class BatchSampler {
+ public:
+  BatchSampler(int N, int batch, std::mt19937_64& rng) : idx_(N), batch_(batch), rng_(rng) {
+    std::iota(idx_.begin(), idx_.end(), 0);
+    pos_ = N;
   }
-  return out;
+  torch::Tensor Next() {
+    const int N = static_cast<int>(idx_.size());
+    if (pos_ >= N) {
+      std::shuffle(idx_.begin(), idx_.end(), rng_);
+      pos_ = 0;
+    }
+    const int len = std::min(batch_, N - pos_);
+    auto out = torch::from_blob(idx_.data() + pos_, {len}, torch::kInt64).clone();
+    pos_ += len;
+    return out;
+  }
+
+ private:
+  std::vector<int64_t> idx_;
+  int batch_, pos_;
+  std::mt19937_64& rng_;
+};
+
+// Runs `steps` Adam steps of `loss_fn(batch indices)`; returns the mean loss
+// over the last 10% of the steps.
+template <typename LossFn>
+double Train(std::vector<torch::Tensor> params, double learning_rate, int steps, int N,
+             int batch, std::mt19937_64& rng, LossFn loss_fn) {
+  torch::optim::Adam opt(std::move(params), torch::optim::AdamOptions(learning_rate));
+  BatchSampler sampler(N, batch, rng);
+  const int tail = std::max(1, steps / 10);
+  double sum = 0.0;
+  for (int step = 0; step < steps; ++step) {
+    const auto loss = loss_fn(sampler.Next());
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+    if (step >= steps - tail) sum += loss.template item<double>();
+  }
+  return sum / tail;
 }
 
 // Smooth maximum of v (1-D) at temperature tau: tau log mean exp(v / tau), <= max(v).
@@ -94,24 +126,13 @@ std::shared_ptr<Policy::Impl> NewPolicy(int n, int m, const Eigen::VectorXd& x_s
 // Behaviour cloning: fit c(x_i) ~ u_i (MSE in units of u_max).
 double CloneBehaviour(Policy::Impl& policy, const torch::Tensor& x, const torch::Tensor& u,
                       const DLearningOptions& o, std::mt19937_64& rng) {
-  torch::optim::Adam opt(policy.net->parameters(), torch::optim::AdamOptions(o.bc_learning_rate));
-  double last = 0.0;
-  for (int epoch = 0; epoch < o.bc_epochs; ++epoch) {
-    double sum = 0.0;
-    int batches = 0;
-    for (const auto& idx : Batches(static_cast<int>(x.size(0)), o.batch_size, rng)) {
-      const auto err = (policy.Forward(x.index_select(0, idx)) - u.index_select(0, idx)) /
-                       policy.u_max_t;
-      const auto loss = (err * err).mean();
-      opt.zero_grad();
-      loss.backward();
-      opt.step();
-      sum += loss.item<double>();
-      ++batches;
-    }
-    last = sum / std::max(1, batches);
-  }
-  return last;
+  return Train(policy.net->parameters(), o.bc_learning_rate, o.bc_steps,
+               static_cast<int>(x.size(0)), o.batch_size, rng, [&](const torch::Tensor& idx) {
+                 const auto err =
+                     (policy.Forward(x.index_select(0, idx)) - u.index_select(0, idx)) /
+                     policy.u_max_t;
+                 return (err * err).mean();
+               });
 }
 
 struct Tensors {
@@ -121,29 +142,20 @@ struct Tensors {
 // Policy evaluation: fits N_D to y under the constraint term at u_ref = c_k(x).
 double FitD(DFunction::Impl& d, const Tensors& t, const torch::Tensor& u_policy, double eta_k,
             const DLearningOptions& o, std::mt19937_64& rng) {
-  torch::optim::Adam opt(d.net->parameters(), torch::optim::AdamOptions(o.d_learning_rate));
   const double eta_scaled = eta_k / d.y_scale;
-  double last = 0.0;
-  for (int epoch = 0; epoch < o.d_epochs; ++epoch) {
-    double sum = 0.0;
-    int batches = 0;
-    for (const auto& idx : Batches(static_cast<int>(t.x.size(0)), o.batch_size, rng)) {
-      const auto xb = t.x.index_select(0, idx);
-      const auto r = d.Normalized(xb, t.u.index_select(0, idx)) - t.y.index_select(0, idx);
-      auto loss = (r * r).mean() + o.w_b * SoftMax(r.abs(), 0.1);
-      if (o.w_c > 0) {
-        const auto c = torch::relu(d.Normalized(xb, u_policy.index_select(0, idx)) + eta_scaled);
-        loss = loss + o.w_c * (c * c).mean();
-      }
-      opt.zero_grad();
-      loss.backward();
-      opt.step();
-      sum += loss.item<double>();
-      ++batches;
-    }
-    last = sum / std::max(1, batches);
-  }
-  return last;
+  return Train(d.net->parameters(), o.d_learning_rate, o.d_steps, static_cast<int>(t.x.size(0)),
+               o.batch_size, rng, [&](const torch::Tensor& idx) {
+                 const auto xb = t.x.index_select(0, idx);
+                 const auto r =
+                     d.Normalized(xb, t.u.index_select(0, idx)) - t.y.index_select(0, idx);
+                 auto loss = (r * r).mean() + o.w_b * SoftMax(r.abs(), 0.1);
+                 if (o.w_c > 0) {
+                   const auto c =
+                       torch::relu(d.Normalized(xb, u_policy.index_select(0, idx)) + eta_scaled);
+                   loss = loss + o.w_c * (c * c).mean();
+                 }
+                 return loss;
+               });
 }
 
 // Policy improvement: maximizes the decrease q = -N_D(x, c(x)) in a trust region.
@@ -151,28 +163,27 @@ double ImprovePolicy(Policy::Impl& policy, DFunction::Impl& d, const torch::Tens
                      const torch::Tensor& u_ref, double trust_region, const DLearningOptions& o,
                      std::mt19937_64& rng) {
   for (auto& p : d.net->parameters()) p.set_requires_grad(false);
-  torch::optim::Adam opt(policy.net->parameters(),
-                         torch::optim::AdamOptions(o.policy_learning_rate));
-  double last = 0.0;
-  for (int epoch = 0; epoch < o.policy_epochs; ++epoch) {
-    double sum = 0.0;
-    int batches = 0;
-    for (const auto& idx : Batches(static_cast<int>(x.size(0)), o.batch_size, rng)) {
-      const auto xb = x.index_select(0, idx);
-      const auto u = policy.Forward(xb);
-      const auto q = -d.Normalized(xb, u);
-      const auto dev = ((u - u_ref.index_select(0, idx)).abs() / policy.u_max_t) - trust_region;
-      const auto tr = torch::relu(dev);
-      const auto loss = SoftMax(-q, o.softmin_temperature) - o.mean_weight * q.mean() +
-                        o.trust_weight * (tr * tr).mean();
-      opt.zero_grad();
-      loss.backward();
-      opt.step();
-      sum += loss.item<double>();
-      ++batches;
-    }
-    last = sum / std::max(1, batches);
+  // Homogeneous trust region: the allowed change grows linearly with |x| up to
+  // the median radius, so that near the origin the policy changes its gain, not
+  // its offset (an offset there would chatter).
+  torch::Tensor radius;
+  {
+    torch::NoGradGuard no_grad;
+    const auto r = (x / policy.x_scale_t).norm(2, 1, /*keepdim=*/true);
+    radius = (r / r.median().clamp_min(1e-12)).clamp_max(1.0);
   }
+  const double last = Train(
+      policy.net->parameters(), o.policy_learning_rate, o.policy_steps,
+      static_cast<int>(x.size(0)), o.batch_size, rng, [&](const torch::Tensor& idx) {
+        const auto xb = x.index_select(0, idx);
+        const auto u = policy.Forward(xb);
+        const auto q = -d.Normalized(xb, u);
+        const auto dev = ((u - u_ref.index_select(0, idx)).abs() / policy.u_max_t) -
+                         trust_region * radius.index_select(0, idx);
+        const auto tr = torch::relu(dev);
+        return SoftMax(-q, o.softmin_temperature) - o.mean_weight * q.mean() +
+               o.trust_weight * (tr * tr).mean();
+      });
   for (auto& p : d.net->parameters()) p.set_requires_grad(true);
   return last;
 }
@@ -235,7 +246,7 @@ class Learner {
       d->layers = o_.layers;
       d->x_scale = RmsPerColumn(pairs.x);
       d->u_scale = RmsPerColumn(pairs.u);
-      d->net = MakeMlp(n_ + m_, o_.hidden, 1, o_.layers, o_.seed + 1000 + k);
+      d->net = MakeMlp(n_ + m_ + 1, o_.hidden, 1, o_.layers, o_.seed + 1000 + k);
       d->MakeTensors();
     }
     // y_scale follows the current V so that N_D stays O(1).
@@ -296,8 +307,9 @@ void DLearningOptions::Validate() const {
   lyapunov.Validate();
   CWP_THROW_IF(hidden < 1, "hidden must be >= 1, got ", hidden);
   CWP_THROW_IF(layers < 2, "layers must be >= 2, got ", layers);
-  CWP_THROW_IF(d_epochs < 1 || policy_epochs < 0 || bc_epochs < 1, "epochs must be >= 1 (d_epochs=",
-               d_epochs, ", policy_epochs=", policy_epochs, ", bc_epochs=", bc_epochs, ")");
+  CWP_THROW_IF(d_steps < 1 || policy_steps < 0 || bc_steps < 1,
+               "training steps must be >= 1 (d_steps=", d_steps, ", policy_steps=", policy_steps,
+               ", bc_steps=", bc_steps, ")");
   CWP_THROW_IF(!(d_learning_rate > 0) || !(policy_learning_rate > 0) || !(bc_learning_rate > 0),
                "learning rates must be > 0");
   CWP_THROW_IF(!(w_b >= 0) || !(w_c >= 0), "w_b and w_c must be >= 0, got w_b=", w_b, ", w_c=", w_c);
@@ -435,12 +447,14 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
     const ClosedLoopSummary s = Summarize(metrics), s_before = Summarize(before);
     rec.closed_loop_converged_fraction = s.converged_fraction;
     rec.closed_loop_median_settling_time = s.median_settling_time;
+    rec.candidate_converged_fraction = s.converged_fraction;
+    rec.candidate_median_settling_time = s.median_settling_time;
     if (s.converged_fraction + 1e-12 < s_before.converged_fraction) {
       learner.policy = previous;
       trust *= 0.5;
+      rec.policy_accepted = false;
       rec.closed_loop_converged_fraction = s_before.converged_fraction;
       rec.closed_loop_median_settling_time = s_before.median_settling_time;
-      rec.solver_status += " (improved policy rejected: converged from fewer starts)";
     } else {
       sdp_data.Append(cand_clean);
       d_data.Append(cand_d);

@@ -7,9 +7,11 @@
 // Torch-free interface: networks live behind the Policy / DFunction handles.
 //
 // Parametrization (docs/d-learning.md explains the choices):
-//  - D(x, u) = |x|^2 N_D(x / s_x, u / s_u), N_D a 4-layer ReLU perceptron. V has
-//    its minimum at 0, so dV/dt(0, u) = 2*0'P f = 0 for every u; the factor |x|^2
-//    makes D vanish there and turns the paper's constraint into N_D <= -eta.
+//  - D(x, u) = |x|^2 N_D(xs/|xs|, (u/s_u)/|xs|, |xs|), xs = x/s_x, N_D a 4-layer
+//    ReLU perceptron on these homogeneous features. V has its minimum at 0, so
+//    dV/dt(0, u) = 2*0'P f = 0 for every u; the factor |x|^2 makes D vanish there
+//    and turns the paper's constraint into N_D <= -eta. Near 0, dV/dt / |x|^2
+//    depends on the direction of x and on u/|x| only, hence the features.
 //  - c(x) = u_max .* tanh(N_c(x / s_x) - N_c(0)), N_c a 4-layer ReLU perceptron:
 //    c(0) = 0 (the equilibrium) and |c_j| <= u_max_j, the action bound taken from
 //    the data's own support (offline) or the actuator limit (online).
@@ -21,7 +23,8 @@
 // D(x_i, c_k(x_i)) <= -eta_k |x_i|^2"; b = max_i |D(x_i,u_i) - Vdot_i| is reported.
 //
 // Policy improvement (paper eq. PolicyImprovement):
-//    maximize_c  softmin_tau(q_i) + nu * mean(q_i) - mu * mean relu(|c(x_i) - c_ref(x_i)|/u_max - delta)^2
+//    maximize_c  softmin_tau(q_i) + nu * mean(q_i) - mu * mean relu(|c(x_i) - c_ref(x_i)|/u_max - delta r_i)^2
+//    r_i = min(1, |xs_i| / median |xs|)  (homogeneous trust region: a gain change near 0)
 //    q_i = -N_D(x_i, c(x_i)) = -D(x_i, c(x_i)) / |x_i|^2
 // eta_policy = min_i q_i is reported. The trust region (radius delta, as a
 // fraction of u_max, around c_ref) keeps c where D has seen actions: c_ref is
@@ -47,23 +50,23 @@ struct DLearningOptions {
   int layers = 4;                  ///< perceptron layers (the paper: 4)
   LyapunovOptions lyapunov;        ///< the SDP of each policy-evaluation step
   // Policy evaluation (D fit).
-  int d_epochs = 60;               ///< passes over the data per iteration (warm started)
+  int d_steps = 500;               ///< Adam steps per iteration (warm started)
   double d_learning_rate = 2e-3;   ///< Adam
   double w_b = 0.1;                ///< weight of the soft worst residual
   double w_c = 1.0;                ///< weight of the constraint D(x, c_k(x)) <= -eta |x|^2
   // Policy improvement.
-  int policy_epochs = 60;
+  int policy_steps = 500;          ///< Adam steps per iteration (warm started)
   double policy_learning_rate = 1e-3;
-  double trust_region = 0.25;      ///< delta: allowed |c - c_ref| / u_max per iteration
+  double trust_region = 0.25;      ///< delta: allowed |c - c_ref| / u_max per iteration at |x| >= median |x| (linear below)
   double trust_weight = 100.0;     ///< mu
-  double mean_weight = 0.2;        ///< nu: weight of the mean decrease next to the softmin
+  double mean_weight = 1.0;        ///< nu: weight of the mean decrease next to the softmin
   double softmin_temperature = 0.05;  ///< tau, in units of q (1/s)
   // Behaviour cloning of c_0 (offline initialization).
-  int bc_epochs = 150;
+  int bc_steps = 800;              ///< Adam steps of the initial behaviour clone
   double bc_learning_rate = 2e-3;
   int batch_size = 512;
   // Algorithm 1.
-  int max_iterations = 6;          ///< iteration cap
+  int max_iterations = 5;          ///< iteration cap
   double stop_tolerance = 0.02;    ///< stop when eta_policy > 0 and it changed less than this (relative)
   std::uint64_t seed = 1;          ///< every generator derives from it
   int num_threads = 0;             ///< libtorch threads; 0: all cores
@@ -137,6 +140,9 @@ struct IterationRecord {
   // Online mode only: closed loop of c_{k+1} from the training grid.
   double closed_loop_converged_fraction = -1.0;
   double closed_loop_median_settling_time = -1.0;
+  bool policy_accepted = true;     ///< online: false when c_{k+1} was rejected (see RunOnline)
+  double candidate_converged_fraction = -1.0;  ///< online: closed loop of the candidate c_{k+1}
+  double candidate_median_settling_time = -1.0;
 };
 
 using ProgressCallback = std::function<void(const IterationRecord&)>;

@@ -79,7 +79,13 @@ void DFunction::Impl::MakeTensors() {
 }
 
 torch::Tensor DFunction::Impl::Normalized(const torch::Tensor& x, const torch::Tensor& u) const {
-  return net->forward(torch::cat({x / x_scale_t, u / u_scale_t}, 1)).squeeze(1);
+  // Homogeneous features: direction of x, action per unit |x|, and |x|. Near the
+  // origin dV/dt / |x|^2 depends on the direction of x and on u/|x| (for a linear
+  // system it is a function of those alone), which a continuous function of (x, u)
+  // could not represent at x -> 0.
+  const auto xs = x / x_scale_t;
+  const auto r = xs.norm(2, 1, /*keepdim=*/true).clamp_min(1e-12);
+  return net->forward(torch::cat({xs / r, (u / u_scale_t) / r, r}, 1)).squeeze(1);
 }
 
 // ---- Policy ----
@@ -175,7 +181,8 @@ void DFunction::Save(const fs::path& dir) const {
   j["x_scale"] = ToVector(impl_->x_scale);
   j["u_scale"] = ToVector(impl_->u_scale);
   j["y_scale"] = impl_->y_scale;
-  j["parametrization"] = "D(x,u) = |x|^2 * y_scale * N([x / x_scale, u / u_scale])";
+  j["parametrization"] =
+      "D(x,u) = |x|^2 * y_scale * N([xs/|xs|, (u/u_scale)/|xs|, |xs|]), xs = x/x_scale";
   WriteFileAtomic(dir / "dfunction.json", j.dump(2) + "\n");
 }
 

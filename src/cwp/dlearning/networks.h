@@ -21,7 +21,7 @@ struct Policy::Impl {
   std::shared_ptr<Impl> Clone() const;
 };
 
-/// D(x, u) = |x|^2 * y_scale * N_D(x / s_x, u / s_u).
+/// D(x, u) = |x|^2 * y_scale * N_D(xs/|xs|, (u/s_u)/|xs|, |xs|), xs = x / s_x.
 struct DFunction::Impl {
   mutable Mlp net{nullptr};  // forward() of libtorch modules is not const
   int hidden = 0, layers = 0;

@@ -145,7 +145,7 @@ class LinearSystem : public System {
   std::vector<Eigen::VectorXd> GridStarts(int count) const override;
   std::vector<Eigen::VectorXd> RandomStarts(int count, std::uint64_t seed) const override;
   double default_sample_period() const override { return 0.02; }
-  double default_horizon() const override { return 8.0; }
+  double default_horizon() const override { return 12.0; }
 
  private:
   Eigen::MatrixXd A_, B_, K_;
@@ -171,8 +171,8 @@ class PendulumSystem : public System {
   Eigen::VectorXd action_bound() const override;
   std::vector<Eigen::VectorXd> GridStarts(int count) const override;
   std::vector<Eigen::VectorXd> RandomStarts(int count, std::uint64_t seed) const override;
-  double default_sample_period() const override { return 0.02; }
-  double default_horizon() const override { return 6.0; }
+  double default_sample_period() const override { return 0.05; }
+  double default_horizon() const override { return 10.0; }
 };
 
 /// Multicopter position under a semi-autonomous autopilot (paper eq. (drone)):

@@ -1,0 +1,124 @@
+// Solve time of the Lyapunov program (SDPA + constraint generation) against the
+// number of samples, for n = 4 and n = 32.
+//
+// Data: a stable random linear system xdot = A x (A = G / sqrt(n) shifted so that
+// its largest real eigenvalue is -0.5, G standard normal, fixed seed), many short
+// trajectories of 20 samples (dt = 0.05 s) from random unit-sphere starts. The
+// argument is the number of decrease constraints (consecutive pairs).
+//
+//   ./lyapunov_bench                       # all sizes, a few minutes
+//   ./lyapunov_bench --benchmark_filter=n32
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include <Eigen/Eigenvalues>
+#include <benchmark/benchmark.h>
+
+#include "cwp/lyapunov/lyapunov_program.h"
+
+namespace {
+
+Eigen::MatrixXd Expm(const Eigen::MatrixXd& A, double dt) {
+  const int steps = 100;
+  const double h = dt / steps;
+  Eigen::MatrixXd Phi = Eigen::MatrixXd::Identity(A.rows(), A.cols());
+  for (int s = 0; s < steps; ++s) {
+    const Eigen::MatrixXd k1 = A * Phi;
+    const Eigen::MatrixXd k2 = A * (Phi + 0.5 * h * k1);
+    const Eigen::MatrixXd k3 = A * (Phi + 0.5 * h * k2);
+    const Eigen::MatrixXd k4 = A * (Phi + h * k3);
+    Phi += h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4);
+  }
+  return Phi;
+}
+
+cwp::Dataset StableData(int n, int num_pairs, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd G(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) G(i, j) = normal(rng) / std::sqrt(static_cast<double>(n));
+  const double re = Eigen::EigenSolver<Eigen::MatrixXd>(G).eigenvalues().real().maxCoeff();
+  const Eigen::MatrixXd A = G - (re + 0.5) * Eigen::MatrixXd::Identity(n, n);
+  const double dt = 0.05;
+  const int len = 20;
+  const Eigen::MatrixXd Phi = Expm(A, dt);
+  cwp::Dataset data;
+  data.n = n;
+  data.m = 0;
+  data.has_xdot = false;
+  const int num_traj = (num_pairs + len - 2) / (len - 1);
+  for (int k = 0; k < num_traj; ++k) {
+    cwp::Trajectory tr;
+    tr.label = "traj" + std::to_string(k);
+    tr.t.resize(len);
+    tr.x.resize(len, n);
+    tr.u.resize(len, 0);
+    Eigen::VectorXd x(n);
+    for (int j = 0; j < n; ++j) x(j) = normal(rng);
+    x.normalize();
+    for (int i = 0; i < len; ++i) {
+      tr.t(i) = i * dt;
+      tr.x.row(i) = x.transpose();
+      x = Phi * x;
+    }
+    data.trajectories.push_back(std::move(tr));
+  }
+  return data;
+}
+
+void BM_Lyapunov(benchmark::State& state, int n, cwp::LyapunovSolver solver) {
+  const int samples = static_cast<int>(state.range(0));
+  const cwp::Dataset data = StableData(n, samples, 1234 + n);
+  cwp::LyapunovSummary s;
+  for (auto _ : state) {
+    cwp::LyapunovOptions options;
+    options.solver = solver;
+    s = cwp::SolveLyapunov(data, options);
+    // DoNotOptimize on a double lvalue corrupts it with this benchmark version's
+    // "+m,r" asm constraint (seen: eta read back as 6.9e-310); pass a pointer.
+    benchmark::DoNotOptimize(s.P.data());
+  }
+  state.counters["constraints"] = s.num_constraints;
+  state.counters["rounds"] = s.rounds;
+  state.counters["working_set"] = s.working_set_size;
+  state.counters["iters"] = s.sdpa_iterations;
+  state.counters["fallbacks"] = s.solver_fallbacks;
+  state.counters["certified"] = s.certified ? 1 : 0;
+  char label[96];
+  std::snprintf(label, sizeof(label), "%s eta/rho=%.3g k1=%.2g", s.solver_status.c_str(),
+                s.eta / s.rho, s.k1);
+  state.SetLabel(label);
+}
+
+void BM_Lyapunov_n4(benchmark::State& state) {
+  BM_Lyapunov(state, 4, cwp::LyapunovSolver::kDenseIpm);
+}
+void BM_Lyapunov_n32(benchmark::State& state) {
+  BM_Lyapunov(state, 32, cwp::LyapunovSolver::kDenseIpm);
+}
+// SDPA for reference (its LP-block Schur loop makes n = 32 slow: ~80 s at 30000).
+void BM_LyapunovSdpa_n4(benchmark::State& state) {
+  BM_Lyapunov(state, 4, cwp::LyapunovSolver::kSdpa);
+}
+void BM_LyapunovSdpa_n32(benchmark::State& state) {
+  BM_Lyapunov(state, 32, cwp::LyapunovSolver::kSdpa);
+}
+
+BENCHMARK(BM_Lyapunov_n4)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kSecond)->Iterations(1);
+// 30000 is the target point (< 30 s on 2 cores).
+BENCHMARK(BM_Lyapunov_n32)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(30000)
+    ->Arg(100000)
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
+
+BENCHMARK(BM_LyapunovSdpa_n4)->Arg(1000)->Arg(100000)->Unit(benchmark::kSecond)->Iterations(1);
+BENCHMARK(BM_LyapunovSdpa_n32)->Arg(1000)->Unit(benchmark::kSecond)->Iterations(1);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,201 @@
+// Runs the cwp program itself on tiny data and checks its output files and exit
+// codes (as MuJoCo tests its sample programs).
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "cwp/core/dataset.h"
+#include "cwp/core/file_util.h"
+#include "cwp/systems/system.h"
+
+namespace cwp {
+namespace {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using ::testing::HasSubstr;
+
+const std::string kCwp = std::string(CWP_BINARY_DIR) + "/cwp";
+
+struct RunResult {
+  int exit_code;
+  std::string out, err;
+};
+
+// Runs `cwp ARGS` with optional stdin text; captures stdout and stderr.
+RunResult RunCwp(const std::string& args, const std::string& stdin_text = "") {
+  static int counter = 0;
+  const fs::path dir = fs::temp_directory_path() / ("cwp_cli_io_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path in = dir / ("in" + std::to_string(counter)), out = dir / ("out" + std::to_string(counter)),
+                 err = dir / ("err" + std::to_string(counter));
+  ++counter;
+  { std::ofstream(in) << stdin_text; }
+  const std::string cmd = kCwp + " " + args + " <" + in.string() + " >" + out.string() + " 2>" + err.string();
+  const int status = std::system(cmd.c_str());
+  RunResult r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, ReadFile(out), ReadFile(err)};
+  return r;
+}
+
+fs::path Fresh(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("cwp_cli_" + name);
+  fs::remove_all(p);
+  return p;
+}
+
+// Trajectories of the multicopter under PBVS with exploration noise, as CSV: the
+// kind of log a user brings.
+fs::path WriteCopterCsv(const std::string& name, double noise) {
+  MulticopterPositionSystem copter;
+  RolloutOptions o;
+  o.sample_period = 0.1;
+  o.horizon = 6.0;
+  o.exploration_noise = noise;
+  o.record_xdot = false;
+  const Controller c0 = [&](const Eigen::VectorXd& x) { return copter.NominalControl(x); };
+  Dataset d = RolloutMany(copter, c0, copter.GridStarts(8), o, 4);
+  d.has_xdot = false;
+  for (auto& tr : d.trajectories) tr.xdot.resize(0, 0);
+  const fs::path p = Fresh(name + ".csv");
+  WriteCsv(p, d);
+  return p;
+}
+
+json ReadJson(const fs::path& p) { return json::parse(ReadFile(p)); }
+
+TEST(Cli, LyapunovCertifiesStableDataAndWritesJson) {
+  const fs::path data = WriteCopterCsv("stable", 0.0);
+  const fs::path out = Fresh("lyap_out");
+  const RunResult r = RunCwp("lyapunov --data " + data.string() + " --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out, "");  // stdout stays clean
+  EXPECT_THAT(r.err, HasSubstr("certified"));
+  const json j = ReadJson(out / "lyapunov.json");
+  for (const char* key : {"P", "eta", "a", "certified", "satisfied_fraction", "solver_status",
+                          "alpha", "lambda"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  EXPECT_TRUE(j["certified"].get<bool>());
+  EXPECT_EQ(j["P"].size(), 3u);
+  EXPECT_EQ(j["P"][0].size(), 3u);
+  EXPECT_GT(j["eta"].get<double>(), 0.0);
+  EXPECT_DOUBLE_EQ(j["satisfied_fraction"].get<double>(), 1.0);
+  EXPECT_TRUE(fs::exists(out / "margins.csv"));
+}
+
+TEST(Cli, LyapunovDoesNotCertifyUnstableDataButExitsZero) {
+  // x' = +0.5 x: growing trajectories.
+  std::string csv = "traj,t,x1,x2,u1\n";
+  for (int k = 0; k < 4; ++k)
+    for (int i = 0; i < 20; ++i) {
+      const double t = 0.1 * i, g = std::exp(0.5 * t);
+      csv += "r" + std::to_string(k) + "," + std::to_string(t) + "," + std::to_string(g * std::cos(k)) +
+             "," + std::to_string(g * std::sin(k)) + ",0\n";
+    }
+  const fs::path data = Fresh("unstable.csv");
+  WriteFileAtomic(data, csv);
+  const fs::path out = Fresh("unstable_out");
+  const RunResult r = RunCwp("lyapunov --quiet --data " + data.string() + " --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json j = ReadJson(out / "lyapunov.json");
+  EXPECT_FALSE(j["certified"].get<bool>());
+  EXPECT_LE(j["eta"].get<double>(), 0.0);
+}
+
+TEST(Cli, BadInputGivesOneLineErrorNonZeroExitAndNoOutput) {
+  const fs::path data = Fresh("bad.csv");
+  WriteFileAtomic(data, "traj,t,x1,u1\na,0,1,0\na,0.1,oops,0\n");
+  const fs::path out = Fresh("bad_out");
+  for (const std::string cmd : {"lyapunov", "learn"}) {
+    const RunResult r = RunCwp(cmd + " --data " + data.string() + " --out " + out.string());
+    EXPECT_EQ(r.exit_code, 1);
+    EXPECT_THAT(r.err, HasSubstr(data.string() + ":3:3"));
+    EXPECT_THAT(r.err, HasSubstr("'oops' is not a number"));
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(fs::exists(out)) << "output written despite the error";
+  }
+  const RunResult missing = RunCwp("lyapunov --data /nonexistent.csv --out " + out.string());
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_THAT(missing.err, HasSubstr("/nonexistent.csv: no such file"));
+  EXPECT_NE(RunCwp("lyapunov --data").exit_code, 0);  // CLI11 usage error
+  EXPECT_NE(RunCwp("example nosuchsystem --out " + out.string()).exit_code, 0);
+}
+
+TEST(Cli, LearnThenActClosesTheLoopThroughAPipe) {
+  const fs::path data = WriteCopterCsv("learn", 0.3);
+  const fs::path out = Fresh("learn_out");
+  const RunResult r = RunCwp("learn --data " + data.string() + " --out " + out.string() +
+                          " --iterations 2 --hidden 32 --d-steps 150 --policy-steps 150 --seed 2");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("iteration 1/2"));  // progress on stderr
+  for (const char* f : {"lyapunov.json", "report.json", "policy.pt", "policy.json",
+                        "dfunction.pt", "dfunction.json", "initial_policy/policy.pt"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  const json rep = ReadJson(out / "report.json");
+  EXPECT_EQ(rep["seed"].get<int>(), 2);
+  ASSERT_GE(rep["iterations"].size(), 1u);
+  for (const char* key : {"eta", "a", "b", "d_loss", "policy_loss", "eta_policy"})
+    EXPECT_TRUE(rep["iterations"][0].contains(key)) << key;
+
+  // act: header then one action row per state row.
+  const RunResult act = RunCwp("act --policy " + out.string(), "x1,x2,x3\n0.5,0,0\n-0.5,0.2,0.1\n0,0,0\n");
+  ASSERT_EQ(act.exit_code, 0) << act.err;
+  std::istringstream lines(act.out);
+  std::string line;
+  std::getline(lines, line);
+  EXPECT_EQ(line, "u1,u2,u3");
+  std::vector<std::vector<double>> rows;
+  while (std::getline(lines, line)) {
+    std::vector<double> v;
+    std::stringstream cells(line);
+    std::string c;
+    while (std::getline(cells, c, ',')) v.push_back(std::stod(c));
+    rows.push_back(v);
+  }
+  ASSERT_EQ(rows.size(), 3u);
+  EXPECT_LT(rows[0][0], 0.0);  // pushes x1 = +0.5 back toward the target
+  EXPECT_GT(rows[1][0], 0.0);
+  for (double u : rows[2]) EXPECT_NEAR(u, 0.0, 1e-12);  // c(0) = 0
+
+  const RunResult bad = RunCwp("act --policy " + out.string(), "x1,x2\n1,2\n");
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_THAT(bad.err, HasSubstr("does not match"));
+  const RunResult bad_row = RunCwp("act --policy " + out.string(), "x1,x2,x3\n1,2\n");
+  EXPECT_EQ(bad_row.exit_code, 1);
+  EXPECT_THAT(bad_row.err, HasSubstr("stdin:2"));
+  const RunResult no_policy = RunCwp("act --policy /nonexistent", "x1\n");
+  EXPECT_EQ(no_policy.exit_code, 1);
+  EXPECT_THAT(no_policy.err, HasSubstr("policy.json"));
+}
+
+TEST(Cli, ExampleLinearWritesReport) {
+  const fs::path out = Fresh("example_linear");
+  const RunResult r = RunCwp("example linear --out " + out.string() +
+                          " --iterations 2 --grid 8 --eval-starts 10 --hidden 32 --d-steps 150 "
+                          "--policy-steps 150 --seed 4");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json rep = ReadJson(out / "report.json");
+  EXPECT_EQ(rep["system"], "linear");
+  EXPECT_TRUE(rep["closed_loop"].contains("c0"));
+  EXPECT_TRUE(rep["closed_loop"].contains("learned"));
+  EXPECT_EQ(rep["closed_loop"]["learned"]["count"].get<int>(), 10);
+  for (const char* f : {"lyapunov.json", "policy.pt", "data.csv", "closed_loop.csv", "closed_loop.svg"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  // data.csv is in the documented format and reads back.
+  const Dataset d = ReadCsv(out / "data.csv");
+  EXPECT_EQ(d.n, 3);
+  EXPECT_EQ(d.m, 1);
+}
+
+}  // namespace
+}  // namespace cwp
