@@ -35,7 +35,8 @@ json ToJson(const LyapunovOptions& o) {
           {"sdpa_max_iterations", o.sdpa_max_iterations},
           {"initial_working_set", o.initial_working_set},
           {"max_rounds", o.max_rounds},
-          {"min_state_norm", o.min_state_norm}};
+          {"min_state_norm", o.min_state_norm},
+          {"min_state_norm_relative", o.min_state_norm_relative}};
 }
 
 json ToJson(const LyapunovSummary& s) {
@@ -54,6 +55,7 @@ json ToJson(const LyapunovSummary& s) {
           {"solver_status", s.solver_status},
           {"num_constraints", s.num_constraints},
           {"num_excluded", s.num_excluded},
+          {"state_norm_floor", s.state_norm_floor},
           {"working_set_size", s.working_set_size},
           {"rounds", s.rounds},
           {"sdpa_iterations", s.sdpa_iterations},
@@ -83,6 +85,8 @@ json ToJson(const IterationRecord& r) {
     j["policy_accepted"] = r.policy_accepted;
     j["candidate_converged_fraction"] = r.candidate_converged_fraction;
     j["candidate_median_settling_time"] = Num(r.candidate_median_settling_time);
+    j["candidate_certified"] = r.candidate_certified;
+    j["candidate_eta"] = Num(r.candidate_eta);
   }
   return j;
 }

@@ -172,6 +172,15 @@ double ImprovePolicy(Policy::Impl& policy, DFunction::Impl& d, const torch::Tens
     const auto r = (x / policy.x_scale_t).norm(2, 1, /*keepdim=*/true);
     radius = (r / r.median().clamp_min(1e-12)).clamp_max(1.0);
   }
+  // Target decrease: every sample is pushed up to the upper quartile of the
+  // decrease c_ref achieves, which lifts the slowest states first (the paper's
+  // max eta s.t. q_i >= eta, with a moving target instead of a hard min).
+  double q_target = 0.0;
+  {
+    torch::NoGradGuard no_grad;
+    const auto q_ref = -d.Normalized(x, u_ref);
+    q_target = torch::quantile(q_ref, o.target_quantile).item<double>();
+  }
   const double last = Train(
       policy.net->parameters(), o.policy_learning_rate, o.policy_steps,
       static_cast<int>(x.size(0)), o.batch_size, rng, [&](const torch::Tensor& idx) {
@@ -181,8 +190,9 @@ double ImprovePolicy(Policy::Impl& policy, DFunction::Impl& d, const torch::Tens
         const auto dev = ((u - u_ref.index_select(0, idx)).abs() / policy.u_max_t) -
                          trust_region * radius.index_select(0, idx);
         const auto tr = torch::relu(dev);
-        return SoftMax(-q, o.softmin_temperature) - o.mean_weight * q.mean() +
-               o.trust_weight * (tr * tr).mean();
+        const auto shortfall = torch::relu(q_target - q);
+        return (shortfall * shortfall).mean() + SoftMax(-q, o.softmin_temperature) -
+               o.mean_weight * q.mean() + o.trust_weight * (tr * tr).mean();
       });
   for (auto& p : d.net->parameters()) p.set_requires_grad(true);
   return last;
@@ -216,22 +226,24 @@ class Learner {
   std::shared_ptr<Policy::Impl> policy;  // current c_k
   std::shared_ptr<DFunction::Impl> d;
 
-  // One policy-evaluation + policy-improvement step. `sdp_data`: trajectories for
-  // V; `d_data`: trajectories for D; `u_ref_fn`: c_ref at the states of d_data.
-  IterationRecord Step(int k, const Dataset& sdp_data, const Dataset& d_data,
+  // One policy-evaluation + policy-improvement step. `lyap`: the SDP solved on
+  // the current policy's trajectories (V of c_k); `d_data`: trajectories of all
+  // policies so far, for D; `u_ref_fn`: c_ref at the states of d_data.
+  IterationRecord Step(int k, const LyapunovSummary& lyap_k, int num_sdp_trajectories,
+                       const Dataset& d_data,
                        const std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)>& u_ref_fn,
-                       double trust_region, LyapunovSummary* lyap) {
+                       double trust_region) {
     const auto t0 = Clock::now();
     IterationRecord rec;
     rec.k = k;
-    rec.num_trajectories = static_cast<int>(sdp_data.trajectories.size());
-    *lyap = SolveLyapunov(sdp_data, o_.lyapunov);
+    rec.num_trajectories = num_sdp_trajectories;
+    const LyapunovSummary* lyap = &lyap_k;
     rec.eta = lyap->eta;
     rec.a = lyap->a;
     rec.certified = lyap->certified;
     rec.solver_status = lyap->solver_status;
 
-    const PairData pairs = CollectPairs(d_data, std::max(o_.lyapunov.min_state_norm, 1e-12));
+    const PairData pairs = CollectPairs(d_data, std::max(StateNormFloor(d_data, o_.lyapunov), 1e-300));
     CWP_THROW_IF(pairs.x.rows() < 2, "too few samples with |x| > 0 to fit the D-function");
     rec.num_d_samples = static_cast<int>(pairs.x.rows());
     const Eigen::VectorXd V0 = EvaluateV(lyap->P, pairs.x);
@@ -240,6 +252,9 @@ class Learner {
     const Eigen::VectorXd vdot = (V1 - V0).cwiseQuotient(pairs.dt);
     const Eigen::VectorXd y = vdot.cwiseQuotient(norm2);
 
+    // D approximates dV/dt of this V: a new V (new P) needs a new fit from scratch.
+    if (d && (d_P_.rows() != lyap->P.rows() || !d_P_.isApprox(lyap->P, 1e-12))) d.reset();
+    d_P_ = lyap->P;
     if (!d) {
       d = std::make_shared<DFunction::Impl>();
       d->hidden = o_.hidden;
@@ -282,6 +297,7 @@ class Learner {
   std::mt19937_64& rng() { return rng_; }
 
  private:
+  Eigen::MatrixXd d_P_;  // the P that d was fitted for
   int n_, m_;
   DLearningOptions o_;
   std::mt19937_64 rng_;
@@ -339,7 +355,7 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
   DLearningResult result;
   result.data = data;
 
-  const PairData pairs = CollectPairs(data, std::max(options.lyapunov.min_state_norm, 1e-12));
+  const PairData pairs = CollectPairs(data, std::max(StateNormFloor(data, options.lyapunov), 1e-300));
   CWP_THROW_IF(pairs.x.rows() < 2, "training data has fewer than 2 samples with |x| > 0");
   const Eigen::VectorXd u_max = ActionBoundFromData(data);
   Learner learner(data.n, data.m, options);
@@ -351,10 +367,12 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
   result.initial_policy = Wrap(c0);
   auto u_ref = [&](const Eigen::MatrixXd& x) { return Wrap(c0).ActBatch(x); };
 
+  // The data are fixed, so V (the SDP) is solved once; D and c iterate.
+  result.lyapunov = SolveLyapunov(data, options.lyapunov);
   for (int k = 0; k < options.max_iterations; ++k) {
-    LyapunovSummary lyap;
-    result.iterations.push_back(learner.Step(k, data, data, u_ref, options.trust_region, &lyap));
-    result.lyapunov = lyap;
+    result.iterations.push_back(learner.Step(k, result.lyapunov,
+                                             static_cast<int>(data.trajectories.size()), data,
+                                             u_ref, options.trust_region));
     if (progress) progress(result.iterations.back());
     if (Converged(result.iterations, options.stop_tolerance)) {
       result.stop_reason = "converged: eta_policy > 0 and changed less than stop_tolerance";
@@ -382,23 +400,45 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
   RolloutOptions explore = online.rollout;
   explore.exploration_noise = online.exploration_noise;
 
-  // Data of all policies so far: clean rollouts (V) and exploratory ones (D).
+  double start_radius = 0.0;
+  for (const auto& x0 : starts) start_radius = std::max(start_radius, x0.norm());
+  // Flies c from every grid start: returns the clean rollouts (V of this policy)
+  // and appends clean and exploratory ones to *d_out (D, all policies so far).
   std::uint64_t stream = options.seed * 7919 + 17;
-  auto fly = [&](const Controller& c, int k, Dataset* clean_out, Dataset* explore_out) {
+  auto fly = [&](const Controller& c, int k, Dataset* d_out) {
     Dataset cl = RolloutMany(system, c, starts, clean, stream++, "c" + std::to_string(k) + "_");
-    clean_out->Append(cl);
-    Dataset all = cl;
-    for (int r = 0; r < online.exploratory_per_start && online.exploration_noise > 0; ++r)
-      all.Append(RolloutMany(system, c, starts, explore, stream++,
-                             "c" + std::to_string(k) + "_explore" + std::to_string(r) + "_"));
-    explore_out->Append(all);
+    d_out->Append(cl);
+    for (int r = 0; r < online.exploratory_per_start && online.exploration_noise > 0; ++r) {
+      Dataset ex = RolloutMany(system, c, starts, explore, stream++,
+                               "c" + std::to_string(k) + "_explore" + std::to_string(r) + "_");
+      // Exploration can push the plant out of the region the policies fly in (the
+      // pendulum falls over); D is needed there only, so an exploratory
+      // trajectory is cut where |x| first exceeds 1.5x the largest start.
+      Dataset kept;
+      kept.n = ex.n;
+      kept.m = ex.m;
+      kept.has_xdot = ex.has_xdot;
+      for (auto& tr : ex.trajectories) {
+        int N = 0;
+        while (N < tr.size() && tr.x.row(N).norm() <= 1.5 * start_radius) ++N;
+        if (N < 2) continue;
+        tr.t.conservativeResize(N);
+        tr.x.conservativeResize(N, Eigen::NoChange);
+        tr.u.conservativeResize(N, Eigen::NoChange);
+        if (tr.xdot.rows() > 0) tr.xdot.conservativeResize(N, Eigen::NoChange);
+        kept.trajectories.push_back(std::move(tr));
+      }
+      if (!kept.trajectories.empty()) d_out->Append(kept);
+    }
     return cl;
   };
   const Controller nominal = [&system](const Eigen::VectorXd& x) {
     return system.NominalControl(x);
   };
-  Dataset sdp_data, d_data;
-  Dataset latest_clean = fly(nominal, 0, &sdp_data, &d_data);
+  Dataset d_data;
+  Dataset latest_clean = fly(nominal, 0, &d_data);
+  // Policy evaluation of c_k: V from c_k's own clean closed-loop trajectories.
+  LyapunovSummary lyap = SolveLyapunov(latest_clean, options.lyapunov);
 
   // Action bound: the actuator limit, or where that is unbounded, the data's own
   // range with a 25% margin (the D-function has seen nothing beyond it).
@@ -407,7 +447,7 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
   for (int j = 0; j < m; ++j)
     if (!std::isfinite(u_max(j)) || u_max(j) > 1.25 * data_bound(j)) u_max(j) = 1.25 * data_bound(j);
 
-  const PairData pairs = CollectPairs(d_data, 1e-12);
+  const PairData pairs = CollectPairs(d_data, std::max(StateNormFloor(d_data, options.lyapunov), 1e-300));
   Learner learner(n, m, options);
   learner.policy = NewPolicy(n, m, RmsPerColumn(pairs.x), u_max, options, options.seed);
   // The network starts as a clone of the nominal law on the visited states.
@@ -432,15 +472,14 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
     } else {
       u_ref = [previous](const Eigen::MatrixXd& x) { return Wrap(previous).ActBatch(x); };
     }
-    LyapunovSummary lyap;
-    IterationRecord rec = learner.Step(k, sdp_data, d_data, u_ref, trust, &lyap);
-    result.lyapunov = lyap;
+    IterationRecord rec = learner.Step(k, lyap, static_cast<int>(latest_clean.trajectories.size()),
+                                       d_data, u_ref, trust);
 
     // Fly the improved policy. A policy that fails to converge from a grid start
     // where c_k converged is rejected: c_k is kept and the trust region halved.
     const Policy candidate = Wrap(learner.policy);
-    Dataset cand_clean, cand_d;
-    const Dataset flown = fly(candidate.AsController(), k + 1, &cand_clean, &cand_d);
+    Dataset cand_d;
+    const Dataset flown = fly(candidate.AsController(), k + 1, &cand_d);
     std::vector<ClosedLoopMetrics> metrics, before;
     for (const auto& tr : flown.trajectories) metrics.push_back(EvaluateTrajectory(tr));
     for (const auto& tr : latest_clean.trajectories) before.push_back(EvaluateTrajectory(tr));
@@ -449,16 +488,24 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
     rec.closed_loop_median_settling_time = s.median_settling_time;
     rec.candidate_converged_fraction = s.converged_fraction;
     rec.candidate_median_settling_time = s.median_settling_time;
-    if (s.converged_fraction + 1e-12 < s_before.converged_fraction) {
+    // Accept c_{k+1} only if it converges from every start c_k converged from,
+    // settles no slower (median over the grid), and, when c_k was certified, its
+    // own trajectories are certified too.
+    const LyapunovSummary lyap_candidate = SolveLyapunov(flown, options.lyapunov);
+    rec.candidate_certified = lyap_candidate.certified;
+    rec.candidate_eta = lyap_candidate.eta;
+    if (s.converged_fraction + 1e-12 < s_before.converged_fraction ||
+        (lyap.certified && !lyap_candidate.certified) ||
+        !(s.median_settling_time <= s_before.median_settling_time)) {
       learner.policy = previous;
       trust *= 0.5;
       rec.policy_accepted = false;
       rec.closed_loop_converged_fraction = s_before.converged_fraction;
       rec.closed_loop_median_settling_time = s_before.median_settling_time;
     } else {
-      sdp_data.Append(cand_clean);
       d_data.Append(cand_d);
       latest_clean = flown;
+      lyap = lyap_candidate;
     }
     result.iterations.push_back(rec);
     if (progress) progress(rec);
@@ -469,7 +516,7 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
   }
   if (result.stop_reason.empty()) result.stop_reason = "iteration cap reached";
   // The final certificate: V for the final policy's own closed-loop data.
-  result.lyapunov = SolveLyapunov(latest_clean, options.lyapunov);
+  result.lyapunov = lyap;
   result.policy = Wrap(learner.policy);
   result.d_function.impl_ = learner.d;
   result.data = d_data;

@@ -23,7 +23,9 @@
 // D(x_i, c_k(x_i)) <= -eta_k |x_i|^2"; b = max_i |D(x_i,u_i) - Vdot_i| is reported.
 //
 // Policy improvement (paper eq. PolicyImprovement):
-//    maximize_c  softmin_tau(q_i) + nu * mean(q_i) - mu * mean relu(|c(x_i) - c_ref(x_i)|/u_max - delta r_i)^2
+//    minimize_c  mean relu(q_target - q_i)^2 - softmin_tau(q_i) - nu mean(q_i)
+//                + mu mean relu(|c(x_i) - c_ref(x_i)|/u_max - delta r_i)^2
+//    q_target = upper quartile of q_i under c_ref (a moving version of "q_i >= eta")
 //    r_i = min(1, |xs_i| / median |xs|)  (homogeneous trust region: a gain change near 0)
 //    q_i = -N_D(x_i, c(x_i)) = -D(x_i, c(x_i)) / |x_i|^2
 // eta_policy = min_i q_i is reported. The trust region (radius delta, as a
@@ -57,9 +59,10 @@ struct DLearningOptions {
   // Policy improvement.
   int policy_steps = 500;          ///< Adam steps per iteration (warm started)
   double policy_learning_rate = 1e-3;
-  double trust_region = 0.25;      ///< delta: allowed |c - c_ref| / u_max per iteration at |x| >= median |x| (linear below)
-  double trust_weight = 100.0;     ///< mu
-  double mean_weight = 1.0;        ///< nu: weight of the mean decrease next to the softmin
+  double trust_region = 0.05;      ///< delta: allowed |c - c_ref| / u_max per iteration at |x| >= median |x| (linear below)
+  double trust_weight = 1e4;       ///< mu (large: the trust region is meant to hold)
+  double mean_weight = 0.05;       ///< nu: weight of the mean decrease next to the softmin
+  double target_quantile = 0.75;   ///< q_target: this quantile of q under c_ref
   double softmin_temperature = 0.05;  ///< tau, in units of q (1/s)
   // Behaviour cloning of c_0 (offline initialization).
   int bc_steps = 800;              ///< Adam steps of the initial behaviour clone
@@ -74,6 +77,12 @@ struct DLearningOptions {
 };
 
 /// Online mode: the built-in system flies the current policy every iteration.
+/// Policy evaluation of c_k solves the SDP on c_k's own clean trajectories (V
+/// certifies the policy being evaluated) and fits D on the data of all policies
+/// c_0..c_k (the paper's j = 0..k). A candidate c_{k+1} is accepted only if it
+/// converges from every grid start c_k converged from, settles no slower (median
+/// 2% settling time over the grid) and, when c_k was certified, its own
+/// trajectories are certified; otherwise c_k is kept and the trust region halved.
 struct OnlineOptions {
   int grid_starts = 25;            ///< training start states (System::GridStarts)
   int eval_starts = 50;            ///< held-out starts for the closed-loop evaluation
@@ -143,6 +152,8 @@ struct IterationRecord {
   bool policy_accepted = true;     ///< online: false when c_{k+1} was rejected (see RunOnline)
   double candidate_converged_fraction = -1.0;  ///< online: closed loop of the candidate c_{k+1}
   double candidate_median_settling_time = -1.0;
+  bool candidate_certified = false;  ///< online: SDP on the candidate's own trajectories
+  double candidate_eta = 0.0;        ///< online: its certified eta [1/s]
 };
 
 using ProgressCallback = std::function<void(const IterationRecord&)>;

@@ -35,6 +35,9 @@ void LyapunovOptions::Validate() const {
   CWP_THROW_IF(!(std::isfinite(generation_tolerance) && generation_tolerance > 0.0),
                "lyapunov option generation_tolerance must be finite and > 0, got ",
                generation_tolerance);
+  CWP_THROW_IF(!(min_state_norm_relative >= 0.0 && min_state_norm_relative < 1.0),
+               "lyapunov option min_state_norm_relative must be in [0, 1), got ",
+               min_state_norm_relative);
   CWP_THROW_IF(!(std::isfinite(min_state_norm) && min_state_norm >= 0.0),
                "lyapunov option min_state_norm must be finite and >= 0, got ", min_state_norm);
   CWP_THROW_IF(num_threads < 0, "lyapunov option num_threads must be >= 0, got ", num_threads);
@@ -100,6 +103,17 @@ double Median(std::vector<double> v) {
   return v[mid];
 }
 
+}  // namespace
+
+double StateNormFloor(const Dataset& data, const LyapunovOptions& options) {
+  double largest = 0.0;
+  for (const Trajectory& tr : data.trajectories)
+    if (tr.x.rows() > 0) largest = std::max(largest, tr.x.rowwise().norm().maxCoeff());
+  return std::max(options.min_state_norm, options.min_state_norm_relative * largest);
+}
+
+namespace {
+
 // Builds the rows from the data; fills rho and num_excluded.
 Constraints BuildConstraints(const Dataset& data, const LyapunovOptions& options, double* rho,
                              int* num_excluded) {
@@ -119,7 +133,8 @@ Constraints BuildConstraints(const Dataset& data, const LyapunovOptions& options
   int excluded = 0;
   std::vector<double> rates;
   rates.reserve(count);
-  const double floor2 = options.min_state_norm * options.min_state_norm;
+  const double floor = StateNormFloor(data, options);
+  const double floor2 = floor * floor;
   for (int k = 0; k < static_cast<int>(data.trajectories.size()); ++k) {
     const Trajectory& tr = data.trajectories[k];
     const int last = c.difference ? tr.size() - 1 : tr.size();
@@ -636,6 +651,7 @@ LyapunovSummary SolveLyapunov(const Dataset& data, const LyapunovOptions& option
 
   LyapunovSummary out;
   const Constraints c = BuildConstraints(data, options, &out.rho, &out.num_excluded);
+  out.state_norm_floor = StateNormFloor(data, options);
   const int N = c.size();
   const int n = c.n;
   const int num_unknowns = n * (n + 1) / 2 + 2;

@@ -95,6 +95,11 @@ struct LyapunovOptions {
   int max_rounds = 30;             ///< constraint-generation rounds cap
   double generation_tolerance = 1e-6;  ///< max violation of rate_i/rho left by generation (> 0)
   double min_state_norm = 0.0;     ///< samples with |x_i| below this are excluded (noise floor)
+  /// Also excluded: |x_i| below this fraction of the largest |x| in the data.
+  /// Below ~1e-6 of the start, floating-point rounding of a learned policy
+  /// (c(x) = N(x) - N(0) cancels) and any sensor noise dominate the decrease; the
+  /// certificate then holds down to that radius. 0 disables it.
+  double min_state_norm_relative = 1e-6;
   int num_threads = 0;             ///< SDPA threads (kSdpa only); 0: hardware concurrency
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
@@ -123,7 +128,8 @@ struct LyapunovSummary {
   double satisfied_fraction = 0.0;  ///< fraction of constraints with rate > eta_tolerance*rho
   std::string solver_status;        ///< phase of the last solve, e.g. "pdOPT"
   int num_constraints = 0;          ///< constraints in the full program
-  int num_excluded = 0;             ///< samples excluded by min_state_norm
+  int num_excluded = 0;             ///< samples excluded by the noise floor (StateNormFloor)
+  double state_norm_floor = 0.0;    ///< that floor, in the data's units
   int working_set_size = 0;         ///< constraints in the last working-set solve
   int rounds = 0;                   ///< constraint-generation rounds
   int sdpa_iterations = 0;          ///< solver iterations summed over rounds
@@ -140,6 +146,10 @@ struct LyapunovSummary {
 /// without xdot. Never prints to stdout (SDPA is silenced; its std::cout
 /// diagnostics are swallowed while it runs).
 LyapunovSummary SolveLyapunov(const Dataset& data, const LyapunovOptions& options);
+
+/// The noise floor on |x_i|: max(min_state_norm, min_state_norm_relative *
+/// max_i |x_i|). Samples at or below it are excluded (D-learning uses it too).
+double StateNormFloor(const Dataset& data, const LyapunovOptions& options);
 
 /// V(x) = x'Px for each row of `x` (N x n). Returns (N).
 Eigen::VectorXd EvaluateV(const Eigen::MatrixXd& P, const Eigen::MatrixXd& x);
