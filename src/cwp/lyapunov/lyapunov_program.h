@@ -83,7 +83,7 @@ enum class LyapunovSolver {
 struct LyapunovOptions {
   LyapunovForm form = LyapunovForm::kDifference;
   LyapunovSolver solver = LyapunovSolver::kDenseIpm;
-  double w = 0.01;                 ///< weight of sigma against eta/rho (dimensionless, >= 0)
+  double w = 0.1;                 ///< weight of sigma against eta/rho (dimensionless, >= 0)
   double eta_tolerance = 1e-6;     ///< certification margin on eta/rho (dimensionless, > 0)
   /// Margin on lambda_min(P) for P positive definite (lambda_max(P) <= 1, so this
   /// bounds the condition number by 1/sigma_tolerance; values near the SDPA accuracy
