@@ -91,6 +91,14 @@ TEST(Cli, LyapunovCertifiesStableDataAndWritesJson) {
   EXPECT_GT(j["eta"].get<double>(), 0.0);
   EXPECT_DOUBLE_EQ(j["satisfied_fraction"].get<double>(), 1.0);
   EXPECT_TRUE(fs::exists(out / "margins.csv"));
+  // SDPA solves the same program: the same certificate.
+  const fs::path out2 = Fresh("lyap_out_sdpa");
+  const RunResult r2 = RunCwp("lyapunov --quiet --solver sdpa --data " + data.string() + " --out " + out2.string());
+  ASSERT_EQ(r2.exit_code, 0) << r2.err;
+  EXPECT_EQ(r2.out, "");  // SDPA's own printing is silenced
+  const json j2 = ReadJson(out2 / "lyapunov.json");
+  EXPECT_TRUE(j2["certified"].get<bool>());
+  EXPECT_NEAR(j2["eta"].get<double>(), j["eta"].get<double>(), 2e-2 * j["eta"].get<double>());  // same optimum up to solver tolerance and a possibly flat optimal face
 }
 
 TEST(Cli, LyapunovDoesNotCertifyUnstableDataButExitsZero) {

@@ -2,6 +2,7 @@
 // (Quan, Cai, Wang: "Control with Patterns: A D-learning Method", CoRL 2024).
 #include <cstdio>
 #include <iostream>
+#include <map>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -18,6 +19,11 @@ void AddLyapunovFlags(CLI::App* cmd, cwp::LyapunovOptions* o) {
   cmd->add_option("--min-state-norm", o->min_state_norm,
                   "exclude samples with |x| below this (sensor noise floor)")
       ->capture_default_str();
+  cmd->add_option("--solver", o->solver, "SDP solver: dense (built-in interior point) or sdpa")
+      ->transform(CLI::CheckedTransformer(
+          std::map<std::string, cwp::LyapunovSolver>{{"dense", cwp::LyapunovSolver::kDenseIpm},
+                                                     {"sdpa", cwp::LyapunovSolver::kSdpa}},
+          CLI::ignore_case));
   cmd->add_option("--eta-tolerance", o->eta_tolerance,
                   "certification margin on eta/rho (dimensionless)")
       ->capture_default_str();

@@ -28,6 +28,7 @@ json MatrixToJson(const Eigen::MatrixXd& m) {
 
 json ToJson(const LyapunovOptions& o) {
   return {{"form", FormName(o.form)},
+          {"solver", o.solver == LyapunovSolver::kSdpa ? "sdpa" : "dense"},
           {"w", o.w},
           {"eta_tolerance", o.eta_tolerance},
           {"sigma_tolerance", o.sigma_tolerance},
