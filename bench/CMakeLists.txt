@@ -1,7 +1,7 @@
 # Google Benchmark programs. Not part of the unit tests; ctest smoke-runs the
 # smallest case of each (label "bench") so that they keep building and running.
 add_executable(lyapunov_bench lyapunov_bench.cc)
-target_link_libraries(lyapunov_bench PRIVATE cwp_lyapunov benchmark::benchmark benchmark::benchmark_main)
+target_link_libraries(lyapunov_bench PRIVATE cwp_lyapunov cwp_systems benchmark::benchmark benchmark::benchmark_main)
 add_executable(dlearning_bench dlearning_bench.cc)
 target_link_libraries(dlearning_bench PRIVATE cwp_dlearning benchmark::benchmark benchmark::benchmark_main)
 if(CWP_BUILD_TESTS)

@@ -16,22 +16,9 @@
 #include <benchmark/benchmark.h>
 
 #include "cwp/lyapunov/lyapunov_program.h"
+#include "cwp/systems/linear_trajectories.h"
 
 namespace {
-
-Eigen::MatrixXd Expm(const Eigen::MatrixXd& A, double dt) {
-  const int steps = 100;
-  const double h = dt / steps;
-  Eigen::MatrixXd Phi = Eigen::MatrixXd::Identity(A.rows(), A.cols());
-  for (int s = 0; s < steps; ++s) {
-    const Eigen::MatrixXd k1 = A * Phi;
-    const Eigen::MatrixXd k2 = A * (Phi + 0.5 * h * k1);
-    const Eigen::MatrixXd k3 = A * (Phi + 0.5 * h * k2);
-    const Eigen::MatrixXd k4 = A * (Phi + h * k3);
-    Phi += h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4);
-  }
-  return Phi;
-}
 
 cwp::Dataset StableData(int n, int num_pairs, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
@@ -41,31 +28,9 @@ cwp::Dataset StableData(int n, int num_pairs, std::uint64_t seed) {
     for (int j = 0; j < n; ++j) G(i, j) = normal(rng) / std::sqrt(static_cast<double>(n));
   const double re = Eigen::EigenSolver<Eigen::MatrixXd>(G).eigenvalues().real().maxCoeff();
   const Eigen::MatrixXd A = G - (re + 0.5) * Eigen::MatrixXd::Identity(n, n);
-  const double dt = 0.05;
   const int len = 20;
-  const Eigen::MatrixXd Phi = Expm(A, dt);
-  cwp::Dataset data;
-  data.n = n;
-  data.m = 0;
-  data.has_xdot = false;
   const int num_traj = (num_pairs + len - 2) / (len - 1);
-  for (int k = 0; k < num_traj; ++k) {
-    cwp::Trajectory tr;
-    tr.label = "traj" + std::to_string(k);
-    tr.t.resize(len);
-    tr.x.resize(len, n);
-    tr.u.resize(len, 0);
-    Eigen::VectorXd x(n);
-    for (int j = 0; j < n; ++j) x(j) = normal(rng);
-    x.normalize();
-    for (int i = 0; i < len; ++i) {
-      tr.t(i) = i * dt;
-      tr.x.row(i) = x.transpose();
-      x = Phi * x;
-    }
-    data.trajectories.push_back(std::move(tr));
-  }
-  return data;
+  return cwp::SampleLinearTrajectories(A, num_traj, len, 0.05, seed + 1, /*with_xdot=*/false);
 }
 
 void BM_Lyapunov(benchmark::State& state, int n, cwp::LyapunovSolver solver) {

@@ -46,6 +46,15 @@ TEST(DLearningOnline, PendulumPolicyStabilizesHeldOutStartsAndSettlesFaster) {
   for (const auto& it : r.iterations) EXPECT_TRUE(std::isfinite(it.b));
 }
 
+// One iteration with `steps` Adam steps per training phase: for tests of
+// plumbing (determinism, files), not of learning quality.
+DLearningOptions OneShortIteration(int steps) {
+  DLearningOptions o = FastOptions();
+  o.max_iterations = 1;
+  o.d_steps = o.policy_steps = o.bc_steps = steps;
+  return o;
+}
+
 Dataset MulticopterData(double noise, std::uint64_t seed) {
   MulticopterPositionSystem copter;
   RolloutOptions o;
@@ -76,11 +85,7 @@ TEST(DLearningOffline, MulticopterDataGivesCertifiedVAndDecreasingPolicy) {
 
 TEST(DLearningOffline, SameSeedSameResult) {
   const Dataset data = MulticopterData(0.3, 9);
-  DLearningOptions o = FastOptions();
-  o.max_iterations = 1;
-  o.d_steps = 20;
-  o.policy_steps = 20;
-  o.bc_steps = 20;
+  DLearningOptions o = OneShortIteration(20);
   o.num_threads = 1;  // bit-identical results need one thread
   const DLearningResult a = RunOffline(data, o), b = RunOffline(data, o);
   const Eigen::MatrixXd x = data.trajectories[3].x;
@@ -93,11 +98,7 @@ TEST(DLearningOffline, SameSeedSameResult) {
 
 TEST(DLearningPolicy, SaveLoadRoundTripAndCorruptCheckpoint) {
   const Dataset data = MulticopterData(0.2, 2);
-  DLearningOptions o = FastOptions();
-  o.max_iterations = 1;
-  o.d_steps = 10;
-  o.policy_steps = 10;
-  o.bc_steps = 10;
+  const DLearningOptions o = OneShortIteration(10);
   const DLearningResult r = RunOffline(data, o);
   const auto dir = std::filesystem::temp_directory_path() / "cwp_policy_roundtrip";
   std::filesystem::remove_all(dir);

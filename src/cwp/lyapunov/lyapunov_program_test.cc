@@ -7,58 +7,19 @@
 #include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
+#include "cwp/systems/linear_trajectories.h"
 
 namespace cwp {
 namespace {
-
-// exp(A dt) by 200 RK4 steps on the identity (error ~ (|A| dt / 200)^4, far below
-// every tolerance used here).
-Eigen::MatrixXd Expm(const Eigen::MatrixXd& A, double dt) {
-  const int steps = 200;
-  const double h = dt / steps;
-  Eigen::MatrixXd Phi = Eigen::MatrixXd::Identity(A.rows(), A.cols());
-  for (int s = 0; s < steps; ++s) {
-    const Eigen::MatrixXd k1 = A * Phi;
-    const Eigen::MatrixXd k2 = A * (Phi + 0.5 * h * k1);
-    const Eigen::MatrixXd k3 = A * (Phi + 0.5 * h * k2);
-    const Eigen::MatrixXd k4 = A * (Phi + h * k3);
-    Phi += h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4);
-  }
-  return Phi;
-}
 
 // Trajectories of xdot = A x from random starts on the unit sphere, sampled every dt
 // over `horizon` seconds; xdot = A x recorded when `with_xdot`.
 Dataset LinearData(const Eigen::MatrixXd& A, int num_traj, double horizon, double dt,
                    std::uint64_t seed, bool with_xdot = true) {
-  const int n = static_cast<int>(A.rows());
-  const Eigen::MatrixXd Phi = Expm(A, dt);
   const int N = static_cast<int>(std::round(horizon / dt)) + 1;
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> normal;
-  Dataset data;
-  data.n = n;
-  data.m = 0;
-  data.has_xdot = with_xdot;
-  for (int k = 0; k < num_traj; ++k) {
-    Trajectory tr;
-    tr.label = "traj" + std::to_string(k);
-    tr.t.resize(N);
-    tr.x.resize(N, n);
-    tr.u.resize(N, 0);
-    Eigen::VectorXd x(n);
-    for (int j = 0; j < n; ++j) x(j) = normal(rng);
-    x.normalize();
-    for (int i = 0; i < N; ++i) {
-      tr.t(i) = i * dt;
-      tr.x.row(i) = x.transpose();
-      x = Phi * x;
-    }
-    if (with_xdot) tr.xdot = tr.x * A.transpose();
-    data.trajectories.push_back(std::move(tr));
-  }
-  return data;
+  return SampleLinearTrajectories(A, num_traj, N, dt, seed, with_xdot);
 }
+const auto Expm = ExpmRk4;
 
 double MaxEig(const Eigen::MatrixXd& S) {
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (S + S.transpose()));
