@@ -120,6 +120,23 @@ TEST(Cli, LyapunovDoesNotCertifyUnstableDataButExitsZero) {
   EXPECT_LE(j["eta"].get<double>(), 0.0);
 }
 
+TEST(Cli, LearnRefusesDataWithoutLyapunovFunction) {
+  // Growing trajectories: no V decreases, so there is no D to learn.
+  std::string csv = "traj,t,x1,u1\n";
+  for (int k = 0; k < 3; ++k)
+    for (int i = 0; i < 10; ++i)
+      csv += "r" + std::to_string(k) + "," + std::to_string(0.1 * i) + "," +
+             std::to_string((k + 1) * std::exp(0.3 * i)) + "," + std::to_string(0.1 * (k + 1)) + "\n";
+  const fs::path data = Fresh("growing.csv");
+  WriteFileAtomic(data, csv);
+  const fs::path out = Fresh("growing_out");
+  const RunResult r = RunCwp("learn --quiet --data " + data.string() + " --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr(data.string() + ": no quadratic Lyapunov function"));
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST(Cli, BadInputGivesOneLineErrorNonZeroExitAndNoOutput) {
   const fs::path data = Fresh("bad.csv");
   WriteFileAtomic(data, "traj,t,x1,u1\na,0,1,0\na,0.1,oops,0\n");

@@ -73,8 +73,12 @@ int RunLearnCommand(const LearnCommand& c) {
     std::fprintf(stderr, "[learn] %s: %zu trajectories, %d samples, n=%d, m=%d, seed %llu\n",
                  c.data.string().c_str(), data.trajectories.size(), data.num_samples(), data.n,
                  data.m, static_cast<unsigned long long>(c.options.seed));
-  const DLearningResult r =
-      RunOffline(data, c.options, MakeProgress(c.quiet, c.options.max_iterations, "learn"));
+  DLearningResult r;
+  try {
+    r = RunOffline(data, c.options, MakeProgress(c.quiet, c.options.max_iterations, "learn"));
+  } catch (const Error& e) {
+    throw Error(c.data.string() + ": " + e.what());
+  }
   r.policy.Save(c.out);
   r.initial_policy.Save(c.out / "initial_policy");
   r.d_function.Save(c.out);

@@ -369,6 +369,14 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
 
   // The data are fixed, so V (the SDP) is solved once; D and c iterate.
   result.lyapunov = SolveLyapunov(data, options.lyapunov);
+  // D is the derivative of V: without a V that decreases on the data there is
+  // nothing to learn (D would fit dV/dt of a collapsed P ~ 0), so stop here.
+  CWP_THROW_IF(!result.lyapunov.certified,
+               "no quadratic Lyapunov function decreases along every consecutive sample pair (",
+               result.lyapunov.BriefReport(),
+               "); D-learning needs trajectories of a stabilizing controller: check that x = 0 is "
+               "the equilibrium, drop exploratory or noisy segments, or set --min-state-norm "
+               "above the sensor noise floor");
   for (int k = 0; k < options.max_iterations; ++k) {
     result.iterations.push_back(learner.Step(k, result.lyapunov,
                                              static_cast<int>(data.trajectories.size()), data,
