@@ -3,7 +3,7 @@ project(cwp VERSION 0.1.0 LANGUAGES C CXX)
 
 # Control with Patterns (CWP): D-learning of controllers with Lyapunov evidence.
 # Layer order (a lower layer never links a higher one; see docs/architecture.md):
-#   cwp_core -> cwp_systems -> cwp_lyapunov -> cwp_learn -> cwp_dlearning -> cwp_app
+#   cwp_core -> cwp_systems -> cwp_sim -> cwp_lyapunov -> cwp_learn -> cwp_dlearning -> cwp_app
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -46,6 +46,7 @@ endfunction()
 
 add_subdirectory(src/cwp/core)
 add_subdirectory(src/cwp/systems)
+add_subdirectory(src/cwp/sim)
 add_subdirectory(src/cwp/lyapunov)
 add_subdirectory(src/cwp/learn)
 add_subdirectory(src/cwp/dlearning)

@@ -1,0 +1,4 @@
+# cwp_sim: the multicopter visual-servoing simulator (vehicle models so far).
+add_library(cwp_sim vehicle.cc)
+target_link_libraries(cwp_sim PUBLIC cwp_core)
+cwp_add_test(vehicle_test SOURCES vehicle_test.cc LIBS cwp_sim)
