@@ -13,6 +13,8 @@ packages=(
   libgtest-dev libgmock-dev googletest
   libbenchmark-dev      # Google Benchmark
   libpng-dev            # PNG figures in reports
+  libvisp-dev           # ViSP 3.5 (ships VISPConfig.cmake): image simulator, visual servoing
+  libhdf5-dev           # flight datasets
 )
 
 missing=()

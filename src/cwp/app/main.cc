@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 
 #include "cwp/app/commands.h"
+#include "cwp/app/sim_commands.h"
 #include "cwp/core/error.h"
 #include "cwp/systems/system.h"
 
@@ -103,6 +104,40 @@ int main(int argc, char** argv) {
   c_example->add_flag("--quiet", example.quiet, "no progress on stderr");
   AddLearningFlags(c_example, &example.options);
 
+  cwp::CollectCommand collect;
+  auto* c_collect = app.add_subcommand(
+      "collect", "fly PBVS from every grid start in the simulator and record an HDF5 dataset");
+  c_collect->add_option("--config", collect.config, "JSON config (collect, camera, scene)")
+      ->required();
+  c_collect->add_option("--out", collect.out, "output DATA.h5")->required();
+  c_collect->add_option("--scene", collect.scene, "painting image (default assets/klimt.png)");
+  c_collect->add_flag("--no-images", collect.no_images, "numeric data only");
+  c_collect->add_flag("--quiet", collect.quiet, "no progress on stderr");
+
+  std::string export_data, export_out;
+  auto* c_export = app.add_subcommand("export-csv", "write a flight dataset's numeric columns as trajectory CSV");
+  c_export->add_option("--data", export_data, "DATA.h5")->required();
+  c_export->add_option("--out", export_out, "output CSV (traj,t,x1..x3,u1..u3)")->required();
+
+  std::string sheet_data, sheet_out;
+  int sheet_traj = 0, sheet_frames = 16;
+  auto* c_sheet = app.add_subcommand("contact-sheet", "PNG of frames along one trajectory of a dataset");
+  c_sheet->add_option("--data", sheet_data, "DATA.h5")->required();
+  c_sheet->add_option("--out", sheet_out, "output PNG")->required();
+  c_sheet->add_option("--traj", sheet_traj, "trajectory index")->capture_default_str();
+  c_sheet->add_option("--frames", sheet_frames, "frames on the sheet")->capture_default_str();
+
+  cwp::EvaluateCommand evaluate;
+  auto* c_eval = app.add_subcommand("evaluate", "closed-loop evaluation harness in the simulator");
+  c_eval->add_option("--controller", evaluate.controller, "pbvs")->capture_default_str();
+  c_eval->add_option("--vehicle", evaluate.vehicle, "quadrotor | kinematic")->capture_default_str();
+  c_eval->add_option("--preset", evaluate.preset, "real | sim")->capture_default_str();
+  c_eval->add_option("--random-starts", evaluate.random_starts, "held-out random starts")
+      ->capture_default_str();
+  c_eval->add_option("--seed", evaluate.seed, "seed")->capture_default_str();
+  c_eval->add_option("--out", evaluate.out, "output directory")->required();
+  c_eval->add_flag("--quiet", evaluate.quiet, "no progress on stderr");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -118,6 +153,10 @@ int main(int argc, char** argv) {
     if (*c_learn) return cwp::RunLearnCommand(learn);
     if (*c_act) return cwp::RunActCommand(policy_dir, std::cin, std::cout);
     if (*c_example) return cwp::RunExampleCommand(example);
+    if (*c_collect) return cwp::RunCollectCommand(collect);
+    if (*c_export) return cwp::RunExportCsvCommand(export_data, export_out);
+    if (*c_sheet) return cwp::RunContactSheetCommand(sheet_data, sheet_out, sheet_traj, sheet_frames);
+    if (*c_eval) return cwp::RunEvaluateCommand(evaluate);
   } catch (const cwp::Error& e) {
     std::fprintf(stderr, "cwp: error: %s\n", e.what());
     return 1;

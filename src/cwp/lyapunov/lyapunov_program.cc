@@ -51,7 +51,13 @@ std::string LyapunovSummary::BriefReport() const {
                 certified ? "certified" : "NOT certified", eta, rho, k1, k2, alpha, lambda,
                 satisfied_fraction, num_constraints, working_set_size, rounds, sdpa_iterations,
                 solver_fallbacks, solver_status.c_str(), solve_seconds);
-  return buf;
+  std::string out = buf;
+  // lambda_max(P) is 1 at the optimum unless no P >= 0 decreases on every pair:
+  // then the best the program can do is P -> 0 with eta -> 0.
+  if (!certified && k2 < 1e-3)
+    out += " (P collapsed to ~0: no quadratic V decreases between every pair of samples)";
+  if (num_excluded > 0) out += " excluded=" + std::to_string(num_excluded);
+  return out;
 }
 
 Eigen::VectorXd EvaluateV(const Eigen::MatrixXd& P, const Eigen::MatrixXd& x) {

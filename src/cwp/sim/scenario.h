@@ -31,6 +31,9 @@ struct ScenarioOptions {
 
 /// r* [m] in W.
 Eigen::Vector3d TargetPosition(const ScenarioOptions& s);
+/// The heading [rad] the vehicle holds so that its front (x_B) faces the painting
+/// (-x_W): pi.
+constexpr double kFacingPaintingYaw = 3.14159265358979323846;
 /// Equally spaced grid starts in the box (W, [m]); exactly s.num_starts of them,
 /// the points closest to r* (and r* itself) left out when the grid has more.
 std::vector<Eigen::Vector3d> GridStarts(const ScenarioOptions& s);

@@ -23,6 +23,7 @@ int StepsFor(double duration, double rate_hz) {
 void KinematicVehicle::Reset(const Eigen::Vector3d& p_WB) {
   state_ = VehicleState();
   state_.p_WB = p_WB;
+  state_.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(yaw_rad_, Eigen::Vector3d::UnitZ()));
 }
 
 void KinematicVehicle::Advance(const Eigen::Vector3d& v_cmd_W, double duration) {
@@ -103,6 +104,7 @@ double Quadrotor::hover_motor_thrust_N() const { return params_.mass_kg * kGravi
 void Quadrotor::Reset(const Eigen::Vector3d& p_WB) {
   state_ = VehicleState();
   state_.p_WB = p_WB;
+  state_.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(options_.yaw_rad, Eigen::Vector3d::UnitZ()));
   state_.motor_thrust_N.setConstant(hover_motor_thrust_N());
   vel_integral_.setZero();
   command_queue_.clear();
@@ -148,9 +150,10 @@ Eigen::Vector4d Quadrotor::MotorCommands(const Eigen::Vector3d& v_sp_W, double d
   if (tilt_limited) F.head<2>() *= max_horizontal / horizontal;
   // Anti-windup: integrate only when not saturated by the tilt limit.
   if (!tilt_limited) vel_integral_ += err * dt;
-  // Attitude setpoint: thrust direction, yaw held at 0.
+  // Attitude setpoint: thrust direction, heading held at yaw_rad.
   const Eigen::Vector3d z_des = F.normalized();
-  const Eigen::Vector3d y_des = z_des.cross(Eigen::Vector3d::UnitX()).normalized();
+  const Eigen::Vector3d heading(std::cos(options_.yaw_rad), std::sin(options_.yaw_rad), 0.0);
+  const Eigen::Vector3d y_des = z_des.cross(heading).normalized();
   const Eigen::Vector3d x_des = y_des.cross(z_des);
   Eigen::Matrix3d R_des;
   R_des << x_des, y_des, z_des;

@@ -10,7 +10,7 @@
 //  - KinematicVehicle: p_dot = v_cmd exactly (the paper's model).
 //  - Quadrotor: a 6-DoF rigid body (X4 airframe) under a PX4-style cascade:
 //    velocity PI -> acceleration -> thrust vector and attitude setpoint (yaw
-//    held) -> attitude P (geometric error on SO(3)) -> body-rate P with
+//    held at QuadrotorOptions::yaw_rad) -> attitude P (geometric error on SO(3)) -> body-rate P with
 //    gyroscopic feed-forward -> X4 mixer -> per-motor thrust saturation
 //    [0, max_motor_thrust] and first-order motor lag. Velocity commands are
 //    tracked with realistic lag and the body tilts while accelerating.
@@ -21,11 +21,14 @@
 // model small and is faster than any loop it replaces.
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <random>
 #include <string>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+
+#include "cwp/core/image.h"
 
 namespace cwp {
 
@@ -37,6 +40,10 @@ struct VehicleState {
   Eigen::Vector3d w_B = Eigen::Vector3d::Zero();        ///< body rates [rad/s]
   Eigen::Vector4d motor_thrust_N = Eigen::Vector4d::Zero();  ///< per motor [N]
 };
+
+/// Produces the camera frame seen from a vehicle state (the renderer composes the
+/// camera mount with the body pose). An empty function means "no camera".
+using RenderFn = std::function<GrayImage(const VehicleState&)>;
 
 /// A vehicle driven by velocity commands.
 class Vehicle {
@@ -50,15 +57,18 @@ class Vehicle {
   virtual std::string name() const = 0;
 };
 
-/// The paper's model: p_dot = v_cmd, level attitude, no lag.
+/// The paper's model: p_dot = v_cmd, level attitude at a fixed heading, no lag.
 class KinematicVehicle : public Vehicle {
  public:
+  /// yaw_rad: the held heading (rotation of B about z_W) [rad].
+  explicit KinematicVehicle(double yaw_rad = 0.0) : yaw_rad_(yaw_rad) {}
   void Reset(const Eigen::Vector3d& p_WB) override;
   void Advance(const Eigen::Vector3d& v_cmd_W, double duration) override;
   const VehicleState& state() const override { return state_; }
   std::string name() const override { return "kinematic"; }
 
  private:
+  double yaw_rad_ = 0.0;
   VehicleState state_;
 };
 
@@ -94,6 +104,7 @@ struct QuadrotorOptions {
   double att_p = 6.5;         ///< attitude gain [1/s]
   double rate_p = 20.0;       ///< body-rate loop bandwidth [1/s]
   double max_rate_rad_s = 3.5;
+  double yaw_rad = 0.0;       ///< held heading [rad] (the scenario faces the painting: pi)
   double physics_rate_hz = 400.0;
   // Disturbances.
   double wind_gust_std_m_s = 0.0;     ///< stationary std of each wind component

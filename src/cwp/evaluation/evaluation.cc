@@ -1,0 +1,386 @@
+#include "cwp/evaluation/evaluation.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <exception>
+#include <iomanip>
+#include <limits>
+#include <memory>
+#include <mutex>
+#include <numeric>
+#include <sstream>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+
+namespace cwp {
+
+using json = nlohmann::json;
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+int TotalSteps(const EvaluationOptions& o) {
+  return std::max(1, static_cast<int>(std::llround(o.time_limit_s * o.control_rate_hz)));
+}
+
+std::unique_ptr<Vehicle> MakeVehicle(const EvaluationOptions& o, std::uint64_t run_seed) {
+  // The vehicle faces the painting (the camera looks at it).
+  if (o.vehicle == "kinematic") return std::make_unique<KinematicVehicle>(kFacingPaintingYaw);
+  QuadrotorOptions qo = o.quadrotor_options;
+  qo.yaw_rad = kFacingPaintingYaw;
+  qo.seed = run_seed;
+  return std::make_unique<Quadrotor>(o.quadrotor_params, qo);
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return kNaN;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+json Vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
+
+json OptionsJson(const EvaluationOptions& o) {
+  const auto& s = o.scenario;
+  const auto& qp = o.quadrotor_params;
+  const auto& qo = o.quadrotor_options;
+  json j;
+  j["scenario"] = {{"preset", s.preset},
+                   {"target_distance_m", s.target_distance_m},
+                   {"painting_centre_height_m", s.painting_centre_height_m},
+                   {"box_size_m", Vec(s.box_size_m)},
+                   {"grid_points", {s.grid_points.x(), s.grid_points.y(), s.grid_points.z()}},
+                   {"num_starts", s.num_starts}};
+  j["vehicle"] = o.vehicle;
+  if (o.vehicle == "quadrotor") {
+    j["quadrotor_params"] = {{"name", qp.name},
+                             {"mass_kg", qp.mass_kg},
+                             {"arm_length_m", qp.arm_length_m},
+                             {"inertia_kg_m2", Vec(qp.inertia_kg_m2)},
+                             {"max_motor_thrust_N", qp.max_motor_thrust_N},
+                             {"yaw_moment_per_thrust_m", qp.yaw_moment_per_thrust_m},
+                             {"motor_time_constant_s", qp.motor_time_constant_s},
+                             {"drag_coefficient_N_s_m", qp.drag_coefficient_N_s_m}};
+    j["quadrotor_options"] = {{"vel_p_xy", qo.vel_p_xy},
+                              {"vel_i_xy", qo.vel_i_xy},
+                              {"vel_p_z", qo.vel_p_z},
+                              {"vel_i_z", qo.vel_i_z},
+                              {"max_tilt_rad", qo.max_tilt_rad},
+                              {"att_p", qo.att_p},
+                              {"rate_p", qo.rate_p},
+                              {"max_rate_rad_s", qo.max_rate_rad_s},
+                              {"physics_rate_hz", qo.physics_rate_hz},
+                              {"wind_gust_std_m_s", qo.wind_gust_std_m_s},
+                              {"wind_gust_time_s", qo.wind_gust_time_s},
+                              {"mean_wind_m_s", Vec(qo.mean_wind_m_s)},
+                              {"velocity_noise_std_m_s", qo.velocity_noise_std_m_s},
+                              {"command_latency_s", qo.command_latency_s}};
+  }
+  j["control_rate_hz"] = o.control_rate_hz;
+  j["time_limit_s"] = o.time_limit_s;
+  j["converge_radius_m"] = o.converge_radius_m;
+  j["converge_hold_s"] = o.converge_hold_s;
+  j["random_starts"] = o.random_starts;
+  j["seed"] = o.seed;
+  j["stop_on_converge"] = o.stop_on_converge;
+  j["trajectory_stride"] = o.trajectory_stride;
+  return j;  // threads is left out: it does not change the results
+}
+
+json SetJson(const SetSummary& s) {
+  return {{"set", s.set},
+          {"runs", s.runs},
+          {"converged", s.converged},
+          {"convergence_rate", s.convergence_rate},
+          {"median_final_error_m", s.median_final_error_m},
+          {"mean_final_error_m", s.mean_final_error_m},
+          {"max_final_error_m", s.max_final_error_m},
+          {"median_time_to_converge_s", s.median_time_to_converge_s},
+          {"median_path_ratio", s.median_path_ratio}};
+}
+
+json RunJson(const RunResult& r) {
+  json traj = json::object();
+  json t = json::array(), p = json::array(), v = json::array();
+  for (const auto& s : r.trajectory) {
+    t.push_back(s.t);
+    p.push_back(Vec(s.p));
+    v.push_back(Vec(s.v_cmd));
+  }
+  traj["t"] = std::move(t);
+  traj["p"] = std::move(p);
+  traj["v_cmd"] = std::move(v);
+  return {{"index", r.index},
+          {"start_set", r.start_set},
+          {"start_index", r.start_index},
+          {"start", Vec(r.start)},
+          {"final_error_m", r.final_error_m},
+          {"converged", r.converged},
+          {"time_to_converge_s", r.converged ? json(r.time_to_converge_s) : json(nullptr)},
+          {"duration_s", r.duration_s},
+          {"path_length_m", r.path_length_m},
+          {"straight_line_m", r.straight_line_m},
+          {"path_ratio", r.path_ratio},
+          {"max_command_m_s", r.max_command_m_s},
+          {"steps", r.steps},
+          {"trajectory", std::move(traj)}};
+}
+
+}  // namespace
+
+void EvaluationOptions::Validate() const {
+  scenario.Validate();
+  CWP_THROW_IF(vehicle != "kinematic" && vehicle != "quadrotor",
+               "evaluation vehicle must be \"kinematic\" or \"quadrotor\", got \"", vehicle, "\"");
+  if (vehicle == "quadrotor") {
+    quadrotor_params.Validate();
+    quadrotor_options.Validate();
+  }
+  CWP_THROW_IF(!(control_rate_hz > 0) || !std::isfinite(control_rate_hz),
+               "evaluation control_rate_hz must be > 0, got ", control_rate_hz);
+  CWP_THROW_IF(!(time_limit_s > 0) || !std::isfinite(time_limit_s),
+               "evaluation time_limit_s must be > 0, got ", time_limit_s);
+  CWP_THROW_IF(!(time_limit_s * control_rate_hz >= 1),
+               "evaluation time_limit_s=", time_limit_s, " s is shorter than one control period (",
+               1.0 / control_rate_hz, " s)");
+  CWP_THROW_IF(!(converge_radius_m > 0), "evaluation converge_radius_m must be > 0, got ",
+               converge_radius_m);
+  CWP_THROW_IF(!(converge_hold_s >= 0), "evaluation converge_hold_s must be >= 0, got ",
+               converge_hold_s);
+  CWP_THROW_IF(!(converge_hold_s < time_limit_s), "evaluation converge_hold_s=", converge_hold_s,
+               " s must be < time_limit_s=", time_limit_s, " s");
+  CWP_THROW_IF(random_starts < 0, "evaluation random_starts must be >= 0, got ", random_starts);
+  CWP_THROW_IF(trajectory_stride < 0, "evaluation trajectory_stride must be >= 0, got ",
+               trajectory_stride);
+  CWP_THROW_IF(threads < 1, "evaluation threads must be >= 1, got ", threads);
+}
+
+std::uint64_t RunSeed(std::uint64_t seed, int run_index) {
+  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (static_cast<std::uint64_t>(run_index) + 1);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& controller,
+                     const RenderFn& render_fn, const Eigen::Vector3d& start,
+                     std::uint64_t run_seed) {
+  CWP_THROW_IF(!controller, "evaluation: empty controller");
+  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  const double dt = 1.0 / o.control_rate_hz;
+  const int total_steps = TotalSteps(o);
+  const double hold_eps = 1e-9;
+
+  auto vehicle = MakeVehicle(o, run_seed);
+  vehicle->Reset(start);
+
+  RunResult r;
+  r.start = start;
+  r.straight_line_m = (start - r_star).norm();
+
+  int entry_k = -1;  // first sample of the current streak inside the radius
+  // Checks the sample at step k (state at t_k); returns true once converged.
+  auto check = [&](int k, const Eigen::Vector3d& p) {
+    if ((p - r_star).norm() <= o.converge_radius_m) {
+      if (entry_k < 0) entry_k = k;
+      if (!r.converged && (k - entry_k) * dt >= o.converge_hold_s - hold_eps) {
+        r.converged = true;
+        r.time_to_converge_s = entry_k * dt;
+      }
+    } else {
+      entry_k = -1;
+    }
+    return r.converged;
+  };
+
+  Eigen::Vector3d p = vehicle->state().p_WB;
+  bool done = check(0, p) && o.stop_on_converge;
+  int k = 0;
+  while (!done && k < total_steps) {
+    Observation obs;
+    obs.t = k * dt;
+    obs.true_state = vehicle->state();
+    obs.true_state.t = obs.t;
+    if (render_fn) obs.image = render_fn(obs.true_state);
+    const Eigen::Vector3d v = controller(obs);
+    CWP_THROW_IF(!v.allFinite(), "evaluation: controller returned a non-finite command (",
+                 v.x(), ", ", v.y(), ", ", v.z(), ") at t=", obs.t, " s from start (", start.x(),
+                 ", ", start.y(), ", ", start.z(), ")");
+    r.max_command_m_s = std::max(r.max_command_m_s, v.norm());
+    if (o.trajectory_stride > 0 && k % o.trajectory_stride == 0)
+      r.trajectory.push_back({obs.t, p, v});
+    vehicle->Advance(v, dt);
+    ++k;
+    const Eigen::Vector3d p_next = vehicle->state().p_WB;
+    r.path_length_m += (p_next - p).norm();
+    p = p_next;
+    done = check(k, p) && o.stop_on_converge;
+  }
+  r.steps = k;
+  r.duration_s = k * dt;
+  r.final_error_m = (p - r_star).norm();
+  r.path_ratio = r.straight_line_m > 0 ? r.path_length_m / r.straight_line_m : kNaN;
+  if (o.trajectory_stride > 0) r.trajectory.push_back({r.duration_s, p, Eigen::Vector3d::Zero()});
+  return r;
+}
+
+SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set) {
+  SetSummary s;
+  s.set = set;
+  s.runs = static_cast<int>(runs.size());
+  std::vector<double> err, ttc, ratio;
+  for (const auto& r : runs) {
+    err.push_back(r.final_error_m);
+    ratio.push_back(r.path_ratio);
+    if (r.converged) {
+      ++s.converged;
+      ttc.push_back(r.time_to_converge_s);
+    }
+  }
+  s.convergence_rate = runs.empty() ? kNaN : static_cast<double>(s.converged) / s.runs;
+  s.median_final_error_m = Median(err);
+  s.mean_final_error_m =
+      err.empty() ? kNaN : std::accumulate(err.begin(), err.end(), 0.0) / err.size();
+  s.max_final_error_m = err.empty() ? kNaN : *std::max_element(err.begin(), err.end());
+  s.median_time_to_converge_s = Median(ttc);
+  std::erase_if(ratio, [](double x) { return std::isnan(x); });
+  s.median_path_ratio = Median(ratio);
+  return s;
+}
+
+EvaluationSummary Evaluate(const EvaluationOptions& options,
+                           const ControllerFactory& controller_factory,
+                           const RenderFn& render_fn, const std::string& name) {
+  options.Validate();
+  CWP_THROW_IF(!controller_factory, "evaluation: empty controller factory for \"", name, "\"");
+
+  EvaluationSummary summary;
+  summary.name = name;
+  summary.options = options;
+  summary.r_star = TargetPosition(options.scenario);
+  summary.vehicle_name = MakeVehicle(options, options.seed)->name();
+
+  const auto grid = GridStarts(options.scenario);
+  const auto random = RandomStarts(options.scenario, options.random_starts, options.seed);
+  std::vector<RunResult> runs(grid.size() + random.size());
+  for (size_t i = 0; i < runs.size(); ++i) {
+    const bool is_grid = i < grid.size();
+    runs[i].index = static_cast<int>(i);
+    runs[i].start_set = is_grid ? "grid" : "random";
+    runs[i].start_index = static_cast<int>(is_grid ? i : i - grid.size());
+    runs[i].start = is_grid ? grid[i] : random[i - grid.size()];
+  }
+
+  auto run_one = [&](size_t i) {
+    const VelocityController controller = controller_factory();
+    RunResult r = RunEpisode(options, controller, render_fn, runs[i].start,
+                             RunSeed(options.seed, static_cast<int>(i)));
+    r.index = runs[i].index;
+    r.start_set = runs[i].start_set;
+    r.start_index = runs[i].start_index;
+    runs[i] = std::move(r);
+  };
+
+  const int threads = std::min<int>(options.threads, std::max<size_t>(1, runs.size()));
+  if (threads <= 1) {
+    for (size_t i = 0; i < runs.size(); ++i) run_one(i);
+  } else {
+    std::atomic<size_t> next{0};
+    std::vector<std::exception_ptr> errors(runs.size());
+    std::vector<std::thread> pool;
+    for (int t = 0; t < threads; ++t)
+      pool.emplace_back([&] {
+        for (size_t i; (i = next.fetch_add(1)) < runs.size();) {
+          try {
+            run_one(i);
+          } catch (...) {
+            errors[i] = std::current_exception();
+          }
+        }
+      });
+    for (auto& th : pool) th.join();
+    for (const auto& e : errors)
+      if (e) std::rethrow_exception(e);  // the lowest run index, as a serial run would
+  }
+
+  std::vector<RunResult> g(runs.begin(), runs.begin() + grid.size());
+  std::vector<RunResult> rnd(runs.begin() + grid.size(), runs.end());
+  summary.grid = Summarize(g, "grid");
+  summary.random = Summarize(rnd, "random");
+  summary.overall = Summarize(runs, "overall");
+  summary.runs = std::move(runs);
+  return summary;
+}
+
+std::string EvaluationJsonString(const EvaluationSummary& s) {
+  json j;
+  j["format"] = "cwp-evaluation";
+  j["version"] = 1;
+  j["name"] = s.name;
+  j["vehicle_name"] = s.vehicle_name;
+  j["r_star"] = Vec(s.r_star);
+  j["seed"] = s.options.seed;
+  j["options"] = OptionsJson(s.options);
+  j["convergence_criterion"] =
+      "converged iff ||p - r*|| <= converge_radius_m at every control sample during "
+      "[t_c, t_c + converge_hold_s] with t_c + converge_hold_s <= time_limit_s; "
+      "time_to_converge_s is the smallest such t_c";
+  j["summary"] = {{"grid", SetJson(s.grid)},
+                  {"random", SetJson(s.random)},
+                  {"overall", SetJson(s.overall)}};
+  json runs = json::array();
+  for (const auto& r : s.runs) runs.push_back(RunJson(r));
+  j["runs"] = std::move(runs);
+  return j.dump(1) + "\n";
+}
+
+std::string EvaluationCsvString(const EvaluationSummary& s) {
+  std::ostringstream out;
+  out << std::setprecision(17);
+  out << "name,index,start_set,start_index,start_x,start_y,start_z,final_error_m,converged,"
+         "time_to_converge_s,duration_s,path_length_m,straight_line_m,path_ratio,"
+         "max_command_m_s,steps\n";
+  auto name = s.name;
+  if (name.find_first_of(",\"\n") != std::string::npos) {
+    std::string q = "\"";
+    for (char c : name) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+    name = q + "\"";
+  }
+  for (const auto& r : s.runs) {
+    out << name << ',' << r.index << ',' << r.start_set << ',' << r.start_index << ','
+        << r.start.x() << ',' << r.start.y() << ',' << r.start.z() << ',' << r.final_error_m
+        << ',' << (r.converged ? 1 : 0) << ',';
+    if (r.converged) out << r.time_to_converge_s;
+    out << ',' << r.duration_s << ',' << r.path_length_m << ',' << r.straight_line_m << ','
+        << r.path_ratio << ',' << r.max_command_m_s << ',' << r.steps << '\n';
+  }
+  return out.str();
+}
+
+void WriteEvaluationJson(const std::filesystem::path& path, const EvaluationSummary& summary) {
+  WriteFileAtomic(path, EvaluationJsonString(summary));
+}
+
+void WriteEvaluationCsv(const std::filesystem::path& path, const EvaluationSummary& summary) {
+  WriteFileAtomic(path, EvaluationCsvString(summary));
+}
+
+ControllerFactory MakePbvsController(const Eigen::Vector3d& r_star, const PbvsOptions& options) {
+  CWP_THROW_IF(!r_star.allFinite(), "PBVS: non-finite r*");
+  CWP_THROW_IF(!(options.gain > 0), "PBVS gain must be > 0, got ", options.gain);
+  CWP_THROW_IF(!(options.v_max > 0), "PBVS v_max must be > 0, got ", options.v_max);
+  return [r_star, options]() -> VelocityController {
+    return [r_star, options](const Observation& obs) {
+      return PbvsCommand(obs.true_state.p_WB, r_star, options);
+    };
+  };
+}
+
+}  // namespace cwp

@@ -1,0 +1,88 @@
+#pragma once
+// Data collection (issue 3, part 3): fly every grid start of the scenario to r*
+// with the admissible controller c_0 = PBVS (true position), optionally with
+// Gaussian exploration noise on its commands, and record one row per camera
+// frame into a FlightDatasetWriter.
+//
+// Per trajectory k (label "grid_KKK"), at camera frame i (t_i = i / camera_rate_hz):
+//   state s_i = vehicle state at t_i; image_i = render(s_i) (when render is set);
+//   v_cmd_i = sat_{v_max}(PbvsCommand(p_i, r*) + noise_i), noise ~ N(0, (sigma v_max)^2) per
+//   axis, sigma = exploration_noise, drawn from a generator seeded by (seed, k);
+//   the frame (t_i, p_i, v_i, q_i, v_cmd_i, image_i) is recorded, then the vehicle
+//   holds v_cmd_i for 1 / camera_rate_hz.
+// The trajectory stops after the first frame at which |p - r*| < converge_radius_m
+// has held for converge_hold_s, or when t reaches max_duration_s (not converged).
+// The quadrotor of trajectory k uses QuadrotorOptions::seed mixed with (seed, k), so
+// its disturbances differ per trajectory but are reproducible.
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "cwp/flightdata/flight_dataset.h"
+#include "cwp/sim/scenario.h"
+#include "cwp/sim/vehicle.h"
+
+namespace cwp {
+
+struct CollectOptions {
+  ScenarioOptions scenario = ScenarioOptions::RealFlight();
+  PbvsOptions pbvs;
+  std::string vehicle = "quadrotor";   ///< "quadrotor" or "kinematic"
+  QuadrotorParams quadrotor = QuadrotorParams::Quad450();
+  QuadrotorOptions quadrotor_options;
+  double camera_rate_hz = 30.0;        ///< frames per second recorded
+  double max_duration_s = 20.0;        ///< per trajectory
+  double converge_radius_m = 0.02;
+  double converge_hold_s = 1.0;        ///< stay within the radius this long, then stop
+  double exploration_noise = 0.0;      ///< command noise std relative to pbvs.v_max
+  std::uint64_t seed = 1;
+
+  /// Throws cwp::Error naming the first invalid field.
+  void Validate() const;
+};
+
+/// The full options as JSON (every field), and back. FromJson starts from the
+/// defaults (a "preset": "real"|"sim" key in "scenario" picks the preset first),
+/// overrides the keys present, rejects unknown keys with cwp::Error naming them,
+/// and validates.
+nlohmann::json CollectOptionsToJson(const CollectOptions& o);
+CollectOptions CollectOptionsFromJson(const nlohmann::json& j);
+
+struct CollectProgress {
+  int trajectory = 0;       ///< index of the trajectory just finished
+  int total = 0;            ///< number of trajectories
+  long frames = 0;          ///< frames recorded so far
+  double final_error_m = 0; ///< |p - r*| at the last frame of that trajectory
+  bool converged = false;
+};
+/// Called after each trajectory; return false to stop the collection early.
+using CollectProgressFn = std::function<bool(const CollectProgress&)>;
+
+struct CollectSummary {
+  int trajectories = 0;     ///< trajectories flown and recorded
+  long frames = 0;
+  int converged = 0;
+  bool interrupted = false; ///< the progress callback asked to stop
+  double max_final_error_m = 0;
+  double wall_time_s = 0;
+  std::vector<double> final_error_m;  ///< per trajectory
+  std::vector<bool> converged_each;   ///< per trajectory
+  std::vector<double> duration_s;     ///< per trajectory, time of the last frame
+};
+
+/// Flies every GridStarts(options.scenario) start to r* and records it into `out`.
+/// Sets the writer metadata: config = {"format": "cwp-flightdata", "collect":
+/// CollectOptionsToJson(options), "render": render_config}, seed, r*. Does not call
+/// out.Finish() (the caller does, so an interrupted run leaves no DATA.h5).
+/// With an empty `render`, no images are stored.
+CollectSummary Collect(const CollectOptions& options, const RenderFn& render,
+                       FlightDatasetWriter& out, const CollectProgressFn& progress = {},
+                       const nlohmann::json& render_config = nullptr);
+
+/// The vehicle described by the options for trajectory `index` (seeded per trajectory).
+std::unique_ptr<Vehicle> MakeCollectVehicle(const CollectOptions& options, int index);
+
+}  // namespace cwp

@@ -1,0 +1,728 @@
+#include "cwp/flightdata/flight_dataset.h"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <system_error>
+
+#include <nlohmann/json.hpp>
+
+#include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+
+namespace cwp {
+namespace {
+
+constexpr const char* kFormatName = "cwp-flightdata";
+constexpr int kDeflateLevel = 4;
+constexpr hsize_t kNumericChunkRows = 1024;
+constexpr hsize_t kMaxImageChunkFrames = 64;
+constexpr hsize_t kImageChunkBytes = 2u << 20;
+
+void SilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+
+/// Owns one HDF5 identifier of any kind.
+class H5Id {
+ public:
+  H5Id() = default;
+  explicit H5Id(hid_t id) : id_(id) {}
+  ~H5Id() { reset(); }
+  H5Id(H5Id&& o) noexcept : id_(o.id_) { o.id_ = -1; }
+  H5Id& operator=(H5Id&& o) noexcept {
+    if (this != &o) {
+      reset();
+      id_ = o.id_;
+      o.id_ = -1;
+    }
+    return *this;
+  }
+  H5Id(const H5Id&) = delete;
+  H5Id& operator=(const H5Id&) = delete;
+  hid_t get() const { return id_; }
+  bool ok() const { return id_ >= 0; }
+  void reset() {
+    if (id_ >= 0) H5Idec_ref(id_);
+    id_ = -1;
+  }
+  hid_t release() {
+    const hid_t id = id_;
+    id_ = -1;
+    return id;
+  }
+
+ private:
+  hid_t id_ = -1;
+};
+
+H5Id StringType() {
+  H5Id t(H5Tcopy(H5T_C_S1));
+  H5Tset_size(t.get(), H5T_VARIABLE);
+  H5Tset_cset(t.get(), H5T_CSET_UTF8);
+  return t;
+}
+
+// ---------------------------------------------------------------- writing helpers
+
+/// Group creation properties without modification times, so the same data gives
+/// the same file bytes.
+H5Id UntimedGroup() {
+  H5Id gcpl(H5Pcreate(H5P_GROUP_CREATE));
+  H5Pset_obj_track_times(gcpl.get(), false);
+  return gcpl;
+}
+
+/// A dataset extendable along its first dimension, written in whole chunks from a
+/// row buffer (so no chunk is recompressed).
+class RowDataset {
+ public:
+  RowDataset() = default;
+  RowDataset(hid_t loc, const std::string& name, hid_t file_type, hid_t mem_type,
+             size_t elem_bytes, std::vector<hsize_t> row_shape, hsize_t chunk_rows,
+             const std::string& file)
+      : mem_type_(mem_type), row_shape_(std::move(row_shape)), chunk_rows_(chunk_rows),
+        name_(name), file_(file) {
+    row_elems_ = 1;
+    for (hsize_t d : row_shape_) row_elems_ *= d;
+    row_bytes_ = row_elems_ * elem_bytes;
+    const int rank = 1 + static_cast<int>(row_shape_.size());
+    std::vector<hsize_t> dims(rank, 0), maxd(rank), chunk(rank);
+    maxd[0] = H5S_UNLIMITED;
+    chunk[0] = chunk_rows_;
+    for (int i = 1; i < rank; ++i) dims[i] = maxd[i] = chunk[i] = row_shape_[i - 1];
+    H5Id space(H5Screate_simple(rank, dims.data(), maxd.data()));
+    H5Id dcpl(H5Pcreate(H5P_DATASET_CREATE));
+    H5Id dapl(H5Pcreate(H5P_DATASET_ACCESS));
+    bool ok = space.ok() && dcpl.ok() && dapl.ok() &&
+              H5Pset_chunk(dcpl.get(), rank, chunk.data()) >= 0 &&
+              H5Pset_obj_track_times(dcpl.get(), false) >= 0 &&  // reproducible bytes
+              H5Pset_fletcher32(dcpl.get()) >= 0 &&
+              H5Pset_deflate(dcpl.get(), kDeflateLevel) >= 0 &&
+              H5Pset_chunk_cache(dapl.get(), 521, 8u << 20, 1.0) >= 0;
+    if (ok) {
+      ds_ = H5Id(H5Dcreate2(loc, name.c_str(), file_type, space.get(), H5P_DEFAULT, dcpl.get(),
+                            dapl.get()));
+      ok = ds_.ok();
+    }
+    CWP_THROW_IF(!ok, file_, ": cannot create HDF5 dataset ", name_);
+    buffer_.reserve(chunk_rows_ * row_bytes_);
+  }
+
+  void Append(const void* rows, hsize_t count = 1) {
+    const auto* p = static_cast<const unsigned char*>(rows);
+    for (hsize_t r = 0; r < count; ++r) {
+      buffer_.insert(buffer_.end(), p + r * row_bytes_, p + (r + 1) * row_bytes_);
+      if (buffer_.size() >= chunk_rows_ * row_bytes_) Flush();
+    }
+  }
+
+  void Flush() {
+    if (buffer_.empty()) return;
+    const hsize_t n = buffer_.size() / row_bytes_;
+    const int rank = 1 + static_cast<int>(row_shape_.size());
+    std::vector<hsize_t> newd(rank), start(rank, 0), count(rank);
+    newd[0] = rows_ + n;
+    start[0] = rows_;
+    count[0] = n;
+    for (int i = 1; i < rank; ++i) newd[i] = count[i] = row_shape_[i - 1];
+    bool ok = H5Dset_extent(ds_.get(), newd.data()) >= 0;
+    if (ok) {
+      H5Id fs(H5Dget_space(ds_.get()));
+      H5Id ms(H5Screate_simple(rank, count.data(), nullptr));
+      ok = fs.ok() && ms.ok() &&
+           H5Sselect_hyperslab(fs.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(),
+                               nullptr) >= 0 &&
+           H5Dwrite(ds_.get(), mem_type_, ms.get(), fs.get(), H5P_DEFAULT, buffer_.data()) >= 0;
+    }
+    CWP_THROW_IF(!ok, file_, ": cannot write HDF5 dataset ", name_, " (disk full?)");
+    rows_ += n;
+    buffer_.clear();
+  }
+
+  hsize_t rows() const { return rows_ + buffer_.size() / row_bytes_; }
+  void Close() { ds_.reset(); }
+
+ private:
+  H5Id ds_;
+  hid_t mem_type_ = -1;
+  std::vector<hsize_t> row_shape_;
+  hsize_t chunk_rows_ = 1;
+  hsize_t row_elems_ = 1;
+  size_t row_bytes_ = 1;
+  hsize_t rows_ = 0;
+  std::vector<unsigned char> buffer_;
+  std::string name_, file_;
+};
+
+void WriteStringAttr(hid_t loc, const char* name, const std::string& value,
+                     const std::string& file) {
+  H5Id type = StringType();
+  H5Id space(H5Screate(H5S_SCALAR));
+  H5Id attr(H5Acreate2(loc, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT));
+  const char* p = value.c_str();
+  CWP_THROW_IF(!attr.ok() || H5Awrite(attr.get(), type.get(), &p) < 0, file,
+               ": cannot write HDF5 attribute ", name);
+}
+
+template <typename T>
+void WriteNumAttr(hid_t loc, const char* name, hid_t file_type, hid_t mem_type,
+                  const std::vector<T>& values, bool scalar, const std::string& file) {
+  const hsize_t n = values.size();
+  H5Id space(scalar ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, &n, nullptr));
+  H5Id attr(H5Acreate2(loc, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT));
+  CWP_THROW_IF(!attr.ok() || H5Awrite(attr.get(), mem_type, values.data()) < 0, file,
+               ": cannot write HDF5 attribute ", name);
+}
+
+void WriteInt64Attr(hid_t loc, const char* name, std::int64_t v, const std::string& file) {
+  WriteNumAttr<std::int64_t>(loc, name, H5T_STD_I64LE, H5T_NATIVE_INT64, {v}, true, file);
+}
+
+bool AllFinite(const Eigen::Ref<const Eigen::MatrixXd>& m) { return m.allFinite(); }
+
+// ---------------------------------------------------------------- reading helpers
+
+[[noreturn]] void Fail(const std::string& file, const std::string& what) {
+  throw Error(file + ": " + what);
+}
+
+bool HasAttr(hid_t loc, const char* name) { return H5Aexists(loc, name) > 0; }
+
+std::string ReadStringAttr(hid_t loc, const char* name, const std::string& file) {
+  if (!HasAttr(loc, name)) Fail(file, std::string("missing attribute ") + name);
+  H5Id attr(H5Aopen(loc, name, H5P_DEFAULT));
+  H5Id type = StringType();
+  H5Id space(attr.ok() ? H5Aget_space(attr.get()) : -1);
+  if (!attr.ok() || !space.ok() || H5Sget_simple_extent_npoints(space.get()) != 1)
+    Fail(file, std::string("attribute ") + name + " is not a single string");
+  char* buf = nullptr;
+  if (H5Aread(attr.get(), type.get(), &buf) < 0 || buf == nullptr)
+    Fail(file, std::string("attribute ") + name + " is not a string or is corrupt");
+  std::string s(buf);
+  H5free_memory(buf);
+  return s;
+}
+
+template <typename T>
+std::vector<T> ReadNumAttr(hid_t loc, const char* name, hid_t mem_type, const std::string& file) {
+  if (!HasAttr(loc, name)) Fail(file, std::string("missing attribute ") + name);
+  H5Id attr(H5Aopen(loc, name, H5P_DEFAULT));
+  H5Id space(attr.ok() ? H5Aget_space(attr.get()) : -1);
+  H5Id type(attr.ok() ? H5Aget_type(attr.get()) : -1);
+  if (!attr.ok() || !space.ok() || !type.ok() || H5Tget_class(type.get()) == H5T_STRING)
+    Fail(file, std::string("attribute ") + name + " is not numeric");
+  const hssize_t n = H5Sget_simple_extent_npoints(space.get());
+  if (n < 1) Fail(file, std::string("attribute ") + name + " is empty");
+  std::vector<T> v(static_cast<size_t>(n));
+  if (H5Aread(attr.get(), mem_type, v.data()) < 0)
+    Fail(file, std::string("attribute ") + name + " cannot be read");
+  return v;
+}
+
+std::int64_t ReadInt64Attr(hid_t loc, const char* name, const std::string& file) {
+  const auto v = ReadNumAttr<std::int64_t>(loc, name, H5T_NATIVE_INT64, file);
+  if (v.size() != 1) Fail(file, std::string("attribute ") + name + " is not a scalar");
+  return v[0];
+}
+
+/// Reads a whole dataset whose shape must be `expected`.
+template <typename T>
+std::vector<T> ReadDataset(hid_t file_id, const std::string& name, hid_t mem_type,
+                           const std::vector<hsize_t>& expected, const std::string& file) {
+  if (H5Lexists(file_id, name.c_str(), H5P_DEFAULT) <= 0) {
+    // H5Lexists on "/a/b" fails when "/a" is missing; report either as missing.
+    Fail(file, "missing dataset " + name);
+  }
+  H5Id ds(H5Dopen2(file_id, name.c_str(), H5P_DEFAULT));
+  if (!ds.ok()) Fail(file, "cannot open dataset " + name + " (corrupt file)");
+  H5Id space(H5Dget_space(ds.get()));
+  const int rank = space.ok() ? H5Sget_simple_extent_ndims(space.get()) : -1;
+  std::vector<hsize_t> dims(std::max(rank, 0));
+  if (rank >= 0) H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
+  if (dims != expected) {
+    auto fmt = [](const std::vector<hsize_t>& d) {
+      std::string s = "(";
+      for (size_t i = 0; i < d.size(); ++i) s += (i ? ", " : "") + std::to_string(d[i]);
+      return s + ")";
+    };
+    Fail(file, "inconsistent lengths: dataset " + name + " has shape " + fmt(dims) +
+                   ", expected " + fmt(expected));
+  }
+  size_t total = 1;
+  for (hsize_t d : expected) total *= d;
+  std::vector<T> out(total);
+  if (total > 0 && H5Dread(ds.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0)
+    Fail(file, "checksum failure or corrupt data in dataset " + name);
+  return out;
+}
+
+Eigen::MatrixXd RowsToMatrix(const std::vector<double>& v, long row0, long n, int cols) {
+  Eigen::MatrixXd m(n, cols);
+  for (long i = 0; i < n; ++i)
+    for (int j = 0; j < cols; ++j) m(i, j) = v[static_cast<size_t>((row0 + i) * cols + j)];
+  return m;
+}
+
+}  // namespace
+
+// ================================================================ data structures
+
+void FlightTrajectory::AddFrame(double t_s, const Eigen::Vector3d& p, const Eigen::Vector3d& v,
+                                const Eigen::Vector4d& q_wxyz, const Eigen::Vector3d& cmd,
+                                GrayImage image, GrayImage image_full) {
+  const long n = t.size();
+  t.conservativeResize(n + 1);
+  t(n) = t_s;
+  auto grow = [n](Eigen::MatrixXd& m, const auto& row, int cols) {
+    if (n == 0) m.resize(0, cols);
+    m.conservativeResize(n + 1, cols);
+    m.row(n) = row.transpose();
+  };
+  grow(p_WB, p, 3);
+  grow(v_WB, v, 3);
+  grow(q_WB, q_wxyz, 4);
+  grow(v_cmd, cmd, 3);
+  if (!image.empty()) images.push_back(std::move(image));
+  if (!image_full.empty()) images_full.push_back(std::move(image_full));
+}
+
+int FlightDataset::num_frames() const {
+  int n = 0;
+  for (const auto& tr : trajectories) n += tr.size();
+  return n;
+}
+
+void FlightDataset::Validate(const std::string& what) const {
+  int w = -1, h = -1, wf = -1, hf = -1;
+  bool has_img = false, has_full = false;
+  for (size_t k = 0; k < trajectories.size(); ++k) {
+    const auto& tr = trajectories[k];
+    const std::string where = what + ": trajectory " + std::to_string(k) + " ('" + tr.label + "')";
+    const long n = tr.t.size();
+    CWP_THROW_IF(n < 1, where, " has no frames");
+    CWP_THROW_IF(tr.label.empty(), where, " has an empty label");
+    CWP_THROW_IF(tr.p_WB.rows() != n || tr.p_WB.cols() != 3 || tr.v_WB.rows() != n ||
+                     tr.v_WB.cols() != 3 || tr.q_WB.rows() != n || tr.q_WB.cols() != 4 ||
+                     tr.v_cmd.rows() != n || tr.v_cmd.cols() != 3,
+                 where, ": inconsistent lengths: ", n, " times but p_WB ", tr.p_WB.rows(), "x",
+                 tr.p_WB.cols(), ", v_WB ", tr.v_WB.rows(), "x", tr.v_WB.cols(), ", q_WB ",
+                 tr.q_WB.rows(), "x", tr.q_WB.cols(), ", v_cmd ", tr.v_cmd.rows(), "x",
+                 tr.v_cmd.cols());
+    CWP_THROW_IF(!tr.start.allFinite() || !tr.t.allFinite() || !AllFinite(tr.p_WB) ||
+                     !AllFinite(tr.v_WB) || !AllFinite(tr.q_WB) || !AllFinite(tr.v_cmd),
+                 where, " has a value that is not finite");
+    for (long i = 1; i < n; ++i)
+      CWP_THROW_IF(!(tr.t(i) > tr.t(i - 1)), where, ": t does not increase at frame ", i, " (",
+                   tr.t(i - 1), " then ", tr.t(i), ")");
+    auto check_images = [&](const std::vector<GrayImage>& imgs, bool& has, int& iw, int& ih,
+                            const char* kind) {
+      if (k == 0) has = !imgs.empty();
+      CWP_THROW_IF(has && static_cast<long>(imgs.size()) != n, where, " has ", imgs.size(), " ",
+                   kind, " for ", n, " frames");
+      CWP_THROW_IF(!has && !imgs.empty(), where, " has ", kind,
+                   " but the first trajectory has none");
+      for (const auto& im : imgs) {
+        CWP_THROW_IF(im.width < 1 || im.height < 1 ||
+                         im.pixels.size() != static_cast<size_t>(im.width) * im.height,
+                     where, " has a malformed ", kind, " frame (", im.width, "x", im.height,
+                     ", ", im.pixels.size(), " bytes)");
+        if (iw < 0) {
+          iw = im.width;
+          ih = im.height;
+        }
+        CWP_THROW_IF(im.width != iw || im.height != ih, where, ": ", kind, " frame size ",
+                     im.width, "x", im.height, " differs from ", iw, "x", ih);
+      }
+    };
+    check_images(tr.images, has_img, w, h, "images");
+    check_images(tr.images_full, has_full, wf, hf, "full-resolution images");
+  }
+  CWP_THROW_IF(r_star && !r_star->allFinite(), what, ": r_star is not finite");
+}
+
+// ================================================================ writer
+
+struct FlightDatasetWriter::Impl {
+  std::string file;  // PATH.part as a string, for messages
+  H5Id h5;
+  RowDataset t, p, v, q, cmd;
+  std::optional<RowDataset> image, image_full;
+  int iw = 0, ih = 0, fw = 0, fh = 0;
+  bool images_decided = false, has_image = false, has_full = false;
+
+  std::string config_json = "{}";
+  std::uint64_t seed = 0;
+  std::optional<Eigen::Vector3d> r_star;
+
+  std::vector<std::int64_t> offsets{0};
+  std::vector<double> starts;
+  std::vector<std::string> labels;
+  bool in_trajectory = false;
+  long frames = 0, traj_frames = 0;
+  double last_t = 0;
+  bool broken = false, finished = false;
+
+  void CloseAll() {
+    t.Close(), p.Close(), v.Close(), q.Close(), cmd.Close();
+    image.reset();
+    image_full.reset();
+    h5.reset();
+  }
+};
+
+std::filesystem::path FlightDatasetWriter::part_path() const {
+  return std::filesystem::path(path_.string() + ".part");
+}
+
+FlightDatasetWriter::FlightDatasetWriter(const std::filesystem::path& path)
+    : path_(path), impl_(std::make_unique<Impl>()) {
+  SilenceHdf5();
+  CWP_THROW_IF(path.empty(), "flight dataset output path is empty");
+  if (path.has_parent_path()) EnsureDirectory(path.parent_path());
+  impl_->file = part_path().string();
+  H5Id fapl(H5Pcreate(H5P_FILE_ACCESS));
+  H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_LATEST);
+  impl_->h5 = H5Id(H5Fcreate(impl_->file.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()));
+  CWP_THROW_IF(!impl_->h5.ok(), impl_->file, ": cannot create the HDF5 file");
+  try {
+    const hid_t f = impl_->h5.get();
+    H5Id g(H5Gcreate2(f, "/frames", H5P_DEFAULT, UntimedGroup().get(), H5P_DEFAULT));
+    CWP_THROW_IF(!g.ok(), impl_->file, ": cannot create group /frames");
+    auto num = [&](const char* name, std::vector<hsize_t> shape) {
+      return RowDataset(f, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, sizeof(double),
+                        std::move(shape), kNumericChunkRows, impl_->file);
+    };
+    impl_->t = num("/frames/t", {});
+    impl_->p = num("/frames/p_WB", {3});
+    impl_->v = num("/frames/v_WB", {3});
+    impl_->q = num("/frames/q_WB", {4});
+    impl_->cmd = num("/frames/v_cmd", {3});
+  } catch (...) {
+    impl_->CloseAll();
+    std::error_code ec;
+    std::filesystem::remove(part_path(), ec);
+    throw;
+  }
+}
+
+FlightDatasetWriter::~FlightDatasetWriter() {
+  if (!impl_ || impl_->finished) return;
+  impl_->CloseAll();
+  std::error_code ec;
+  std::filesystem::remove(part_path(), ec);
+}
+
+void FlightDatasetWriter::SetMetadata(std::string config_json, std::uint64_t seed,
+                                      std::optional<Eigen::Vector3d> r_star) {
+  CWP_THROW_IF(r_star && !r_star->allFinite(), impl_->file, ": r_star is not finite");
+  impl_->config_json = std::move(config_json);
+  impl_->seed = seed;
+  impl_->r_star = r_star;
+}
+
+int FlightDatasetWriter::num_trajectories() const { return static_cast<int>(impl_->labels.size()); }
+long FlightDatasetWriter::num_frames() const { return impl_->frames; }
+
+void FlightDatasetWriter::BeginTrajectory(const std::string& label, const Eigen::Vector3d& start) {
+  Impl& m = *impl_;
+  CWP_THROW_IF(m.finished || m.broken, m.file, ": writer is finished or failed");
+  CWP_THROW_IF(m.in_trajectory, m.file, ": BeginTrajectory('", label, "') before EndTrajectory");
+  CWP_THROW_IF(label.empty(), m.file, ": trajectory label is empty");
+  CWP_THROW_IF(!start.allFinite(), m.file, ": trajectory '", label, "' start is not finite");
+  m.in_trajectory = true;
+  m.traj_frames = 0;
+  m.labels.push_back(label);
+  m.starts.insert(m.starts.end(), start.data(), start.data() + 3);
+}
+
+void FlightDatasetWriter::AddFrame(double t_s, const Eigen::Vector3d& p, const Eigen::Vector3d& v,
+                                   const Eigen::Vector4d& q_wxyz, const Eigen::Vector3d& cmd,
+                                   const GrayImage& image, const GrayImage& image_full) {
+  Impl& m = *impl_;
+  CWP_THROW_IF(!m.in_trajectory, m.file, ": AddFrame outside BeginTrajectory/EndTrajectory");
+  const std::string& label = m.labels.back();
+  CWP_THROW_IF(!std::isfinite(t_s) || !p.allFinite() || !v.allFinite() || !q_wxyz.allFinite() ||
+                   !cmd.allFinite(),
+               m.file, ": trajectory '", label, "' frame ", m.traj_frames,
+               " has a value that is not finite");
+  CWP_THROW_IF(m.traj_frames > 0 && !(t_s > m.last_t), m.file, ": trajectory '", label,
+               "': t does not increase at frame ", m.traj_frames, " (", m.last_t, " then ", t_s,
+               ")");
+  auto check = [&](const GrayImage& im, const char* kind) {
+    CWP_THROW_IF(!im.empty() && (im.width < 1 || im.height < 1 ||
+                                 im.pixels.size() != static_cast<size_t>(im.width) * im.height),
+                 m.file, ": malformed ", kind, " (", im.width, "x", im.height, ", ",
+                 im.pixels.size(), " bytes)");
+  };
+  check(image, "image");
+  check(image_full, "full-resolution image");
+  if (!m.images_decided) {
+    m.images_decided = true;
+    auto create = [&](const GrayImage& im, const char* name, std::optional<RowDataset>& ds,
+                      int& w, int& h) {
+      if (im.empty()) return false;
+      w = im.width;
+      h = im.height;
+      const hsize_t bytes = static_cast<hsize_t>(w) * h;
+      const hsize_t chunk = std::clamp<hsize_t>(kImageChunkBytes / bytes, 1, kMaxImageChunkFrames);
+      ds.emplace(m.h5.get(), name, H5T_STD_U8LE, H5T_NATIVE_UINT8, 1,
+                 std::vector<hsize_t>{static_cast<hsize_t>(h), static_cast<hsize_t>(w)}, chunk,
+                 m.file);
+      return true;
+    };
+    try {
+      m.has_image = create(image, "/frames/image", m.image, m.iw, m.ih);
+      m.has_full = create(image_full, "/frames/image_full", m.image_full, m.fw, m.fh);
+    } catch (...) {
+      m.broken = true;
+      throw;
+    }
+  }
+  auto match = [&](const GrayImage& im, bool has, int w, int h, const char* kind) {
+    CWP_THROW_IF(has && im.empty(), m.file, ": trajectory '", label, "' frame ", m.traj_frames,
+                 " has no ", kind, " but the dataset stores them");
+    CWP_THROW_IF(!has && !im.empty(), m.file, ": trajectory '", label, "' frame ", m.traj_frames,
+                 " has a ", kind, " but the first frame had none");
+    CWP_THROW_IF(has && (im.width != w || im.height != h), m.file, ": trajectory '", label,
+                 "' frame ", m.traj_frames, ": ", kind, " size ", im.width, "x", im.height,
+                 " differs from ", w, "x", h);
+  };
+  match(image, m.has_image, m.iw, m.ih, "image");
+  match(image_full, m.has_full, m.fw, m.fh, "full-resolution image");
+  try {
+    m.t.Append(&t_s);
+    m.p.Append(p.data());
+    m.v.Append(v.data());
+    m.q.Append(q_wxyz.data());
+    m.cmd.Append(cmd.data());
+    if (m.has_image) m.image->Append(image.pixels.data());
+    if (m.has_full) m.image_full->Append(image_full.pixels.data());
+  } catch (...) {
+    m.broken = true;
+    throw;
+  }
+  m.last_t = t_s;
+  ++m.traj_frames;
+  ++m.frames;
+}
+
+void FlightDatasetWriter::EndTrajectory() {
+  Impl& m = *impl_;
+  CWP_THROW_IF(!m.in_trajectory, m.file, ": EndTrajectory without BeginTrajectory");
+  CWP_THROW_IF(m.traj_frames < 1, m.file, ": trajectory '", m.labels.back(), "' has no frames");
+  m.in_trajectory = false;
+  m.offsets.push_back(m.frames);
+}
+
+void FlightDatasetWriter::AddTrajectory(const FlightTrajectory& tr) {
+  FlightDataset one;
+  one.trajectories.push_back(tr);  // cheap enough relative to compression; keeps one check
+  one.Validate(impl_->file);
+  BeginTrajectory(tr.label, tr.start);
+  for (int i = 0; i < tr.size(); ++i)
+    AddFrame(tr.t(i), tr.p_WB.row(i).transpose(), tr.v_WB.row(i).transpose(),
+             tr.q_WB.row(i).transpose(), tr.v_cmd.row(i).transpose(),
+             tr.images.empty() ? GrayImage{} : tr.images[i],
+             tr.images_full.empty() ? GrayImage{} : tr.images_full[i]);
+  EndTrajectory();
+}
+
+void FlightDatasetWriter::Finish() {
+  Impl& m = *impl_;
+  CWP_THROW_IF(m.finished, m.file, ": Finish called twice");
+  CWP_THROW_IF(m.broken, m.file, ": an earlier write failed; the dataset is incomplete");
+  CWP_THROW_IF(m.in_trajectory, m.file, ": Finish inside trajectory '", m.labels.back(), "'");
+  try {
+    const hid_t f = m.h5.get();
+    m.t.Flush(), m.p.Flush(), m.v.Flush(), m.q.Flush(), m.cmd.Flush();
+    if (m.image) m.image->Flush();
+    if (m.image_full) m.image_full->Flush();
+    {
+      H5Id g(H5Gcreate2(f, "/trajectories", H5P_DEFAULT, UntimedGroup().get(), H5P_DEFAULT));
+      CWP_THROW_IF(!g.ok(), m.file, ": cannot create group /trajectories");
+      RowDataset off(f, "/trajectories/offset", H5T_STD_I64LE, H5T_NATIVE_INT64,
+                     sizeof(std::int64_t), {}, std::max<hsize_t>(1, m.offsets.size()), m.file);
+      off.Append(m.offsets.data(), m.offsets.size());
+      off.Flush();
+      RowDataset st(f, "/trajectories/start", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, sizeof(double),
+                    {3}, std::max<hsize_t>(1, m.labels.size()), m.file);
+      st.Append(m.starts.data(), m.labels.size());
+      st.Flush();
+      WriteStringAttr(g.get(), "labels", nlohmann::json(m.labels).dump(), m.file);
+    }
+    WriteStringAttr(f, "format", kFormatName, m.file);
+    WriteInt64Attr(f, "format_version", kFlightDataFormatVersion, m.file);
+    WriteStringAttr(f, "config", m.config_json, m.file);
+    WriteNumAttr<std::uint64_t>(f, "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, {m.seed}, true,
+                                m.file);
+    WriteInt64Attr(f, "num_trajectories", static_cast<std::int64_t>(m.labels.size()), m.file);
+    WriteInt64Attr(f, "num_frames", m.frames, m.file);
+    if (m.r_star)
+      WriteNumAttr<double>(f, "r_star", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                           {m.r_star->x(), m.r_star->y(), m.r_star->z()}, false, m.file);
+    WriteInt64Attr(f, "image_width", m.iw, m.file);
+    WriteInt64Attr(f, "image_height", m.ih, m.file);
+    WriteInt64Attr(f, "full_image_width", m.fw, m.file);
+    WriteInt64Attr(f, "full_image_height", m.fh, m.file);
+    WriteInt64Attr(f, "complete", 1, m.file);  // last
+    m.t.Close(), m.p.Close(), m.v.Close(), m.q.Close(), m.cmd.Close();
+    m.image.reset();
+    m.image_full.reset();
+    const hid_t fid = m.h5.release();
+    CWP_THROW_IF(H5Fclose(fid) < 0, m.file, ": cannot close the HDF5 file (disk full?)");
+    std::error_code ec;
+    std::filesystem::rename(part_path(), path_, ec);
+    CWP_THROW_IF(ec, m.file, ": cannot rename to ", path_.string(), ": ", ec.message());
+  } catch (...) {
+    m.broken = true;
+    m.CloseAll();
+    std::error_code ec;
+    std::filesystem::remove(part_path(), ec);
+    m.finished = true;  // nothing left for the destructor
+    throw;
+  }
+  m.finished = true;
+}
+
+void WriteFlightDataset(const std::filesystem::path& path, const FlightDataset& data) {
+  data.Validate(path.string());
+  FlightDatasetWriter w(path);
+  w.SetMetadata(data.config_json, data.seed, data.r_star);
+  for (const auto& tr : data.trajectories) w.AddTrajectory(tr);
+  w.Finish();
+}
+
+// ================================================================ reader
+
+FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_images) {
+  SilenceHdf5();
+  const std::string file = path.string();
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) Fail(file, "no such file");
+  if (!std::filesystem::is_regular_file(path, ec)) Fail(file, "not a regular file");
+  if (H5Fis_hdf5(file.c_str()) <= 0) Fail(file, "not an HDF5 file");
+  H5Id h5(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+  if (!h5.ok()) Fail(file, "cannot open the HDF5 file: truncated or corrupt");
+  const hid_t f = h5.get();
+  if (!HasAttr(f, "format") || ReadStringAttr(f, "format", file) != kFormatName)
+    Fail(file, "not a cwp flight dataset (no format attribute 'cwp-flightdata')");
+  if (!HasAttr(f, "complete") || ReadInt64Attr(f, "complete", file) != 1)
+    Fail(file, "incomplete dataset: the collection was interrupted");
+  const std::int64_t version = ReadInt64Attr(f, "format_version", file);
+  if (version != kFlightDataFormatVersion)
+    Fail(file, "unsupported format version " + std::to_string(version) + " (this build reads " +
+                   std::to_string(kFlightDataFormatVersion) + ")");
+
+  FlightDataset data;
+  data.config_json = ReadStringAttr(f, "config", file);
+  {
+    const auto s = ReadNumAttr<std::uint64_t>(f, "seed", H5T_NATIVE_UINT64, file);
+    if (s.size() != 1) Fail(file, "attribute seed is not a scalar");
+    data.seed = s[0];
+  }
+  if (HasAttr(f, "r_star")) {
+    const auto r = ReadNumAttr<double>(f, "r_star", H5T_NATIVE_DOUBLE, file);
+    if (r.size() != 3) Fail(file, "attribute r_star does not have 3 values");
+    data.r_star = Eigen::Vector3d(r[0], r[1], r[2]);
+  }
+  const std::int64_t T = ReadInt64Attr(f, "num_trajectories", file);
+  const std::int64_t N = ReadInt64Attr(f, "num_frames", file);
+  if (T < 0 || N < 0) Fail(file, "inconsistent lengths: negative trajectory or frame count");
+  const std::int64_t iw = ReadInt64Attr(f, "image_width", file);
+  const std::int64_t ih = ReadInt64Attr(f, "image_height", file);
+  const std::int64_t fw = ReadInt64Attr(f, "full_image_width", file);
+  const std::int64_t fh = ReadInt64Attr(f, "full_image_height", file);
+  if (iw < 0 || ih < 0 || fw < 0 || fh < 0 || (iw == 0) != (ih == 0) || (fw == 0) != (fh == 0))
+    Fail(file, "inconsistent image size attributes");
+
+  std::vector<std::string> labels;
+  {
+    H5Id g(H5Gopen2(f, "/trajectories", H5P_DEFAULT));
+    if (!g.ok()) Fail(file, "missing group /trajectories");
+    try {
+      labels = nlohmann::json::parse(ReadStringAttr(g.get(), "labels", file))
+                   .get<std::vector<std::string>>();
+    } catch (const nlohmann::json::exception& e) {
+      Fail(file, std::string("attribute /trajectories labels is not a JSON string array: ") +
+                     e.what());
+    }
+  }
+  if (static_cast<std::int64_t>(labels.size()) != T)
+    Fail(file, "inconsistent lengths: " + std::to_string(labels.size()) + " labels for " +
+                   std::to_string(T) + " trajectories");
+  const hsize_t n = static_cast<hsize_t>(N), t = static_cast<hsize_t>(T);
+  const auto offsets =
+      ReadDataset<std::int64_t>(f, "/trajectories/offset", H5T_NATIVE_INT64, {t + 1}, file);
+  const auto starts = ReadDataset<double>(f, "/trajectories/start", H5T_NATIVE_DOUBLE, {t, 3}, file);
+  if (offsets[0] != 0 || offsets[T] != N)
+    Fail(file, "inconsistent lengths: trajectory offsets do not span the " + std::to_string(N) +
+                   " frames");
+  for (std::int64_t k = 0; k < T; ++k)
+    if (offsets[k + 1] <= offsets[k])
+      Fail(file, "inconsistent lengths: trajectory " + std::to_string(k) + " has no frames");
+  const auto tt = ReadDataset<double>(f, "/frames/t", H5T_NATIVE_DOUBLE, {n}, file);
+  const auto p = ReadDataset<double>(f, "/frames/p_WB", H5T_NATIVE_DOUBLE, {n, 3}, file);
+  const auto v = ReadDataset<double>(f, "/frames/v_WB", H5T_NATIVE_DOUBLE, {n, 3}, file);
+  const auto q = ReadDataset<double>(f, "/frames/q_WB", H5T_NATIVE_DOUBLE, {n, 4}, file);
+  const auto c = ReadDataset<double>(f, "/frames/v_cmd", H5T_NATIVE_DOUBLE, {n, 3}, file);
+  std::vector<std::uint8_t> img, full;
+  if (load_images && iw > 0)
+    img = ReadDataset<std::uint8_t>(f, "/frames/image", H5T_NATIVE_UINT8,
+                                    {n, static_cast<hsize_t>(ih), static_cast<hsize_t>(iw)}, file);
+  if (load_images && fw > 0)
+    full = ReadDataset<std::uint8_t>(f, "/frames/image_full", H5T_NATIVE_UINT8,
+                                     {n, static_cast<hsize_t>(fh), static_cast<hsize_t>(fw)},
+                                     file);
+
+  data.trajectories.resize(static_cast<size_t>(T));
+  for (std::int64_t k = 0; k < T; ++k) {
+    FlightTrajectory& tr = data.trajectories[k];
+    const long r0 = offsets[k], len = offsets[k + 1] - offsets[k];
+    tr.label = labels[k];
+    tr.start = Eigen::Vector3d(starts[3 * k], starts[3 * k + 1], starts[3 * k + 2]);
+    tr.t = Eigen::Map<const Eigen::VectorXd>(tt.data() + r0, len);
+    tr.p_WB = RowsToMatrix(p, r0, len, 3);
+    tr.v_WB = RowsToMatrix(v, r0, len, 3);
+    tr.q_WB = RowsToMatrix(q, r0, len, 4);
+    tr.v_cmd = RowsToMatrix(c, r0, len, 3);
+    auto slice = [&](const std::vector<std::uint8_t>& all, std::int64_t w, std::int64_t h,
+                     std::vector<GrayImage>& out) {
+      if (all.empty()) return;
+      const size_t bytes = static_cast<size_t>(w * h);
+      out.reserve(len);
+      for (long i = 0; i < len; ++i) {
+        GrayImage im;
+        im.width = static_cast<int>(w);
+        im.height = static_cast<int>(h);
+        const auto* b = all.data() + (r0 + i) * bytes;
+        im.pixels.assign(b, b + bytes);
+        out.push_back(std::move(im));
+      }
+    };
+    slice(img, iw, ih, tr.images);
+    slice(full, fw, fh, tr.images_full);
+  }
+  data.Validate(file);
+  return data;
+}
+
+Dataset ToTrajectoryDataset(const FlightDataset& data, std::optional<Eigen::Vector3d> r_star) {
+  if (!r_star) r_star = data.r_star;
+  CWP_THROW_IF(!r_star, "flight dataset has no r_star; pass the desired position explicitly");
+  Dataset out;
+  out.n = 3;
+  out.m = 3;
+  for (const auto& ft : data.trajectories) {
+    Trajectory tr;
+    tr.label = ft.label;
+    tr.t = ft.t;
+    tr.x = ft.p_WB.rowwise() - r_star->transpose();
+    tr.u = ft.v_cmd;
+    out.trajectories.push_back(std::move(tr));
+  }
+  out.Validate("flight dataset as trajectories");
+  return out;
+}
+
+}  // namespace cwp

@@ -1,0 +1,141 @@
+#pragma once
+// Recorded flights of the visual-servoing scenario (issue 3, part 3): per camera
+// frame the time, position, velocity, attitude, commanded velocity and image, in
+// memory and as an HDF5 file.
+//
+// HDF5 layout (format_version 1). Frames of all trajectories are concatenated in
+// flat datasets; trajectory k owns frames [offset[k], offset[k+1]).
+//
+//   /                       attributes:
+//       format            string  "cwp-flightdata"
+//       format_version    int64   1
+//       config            string  JSON: how the data was made (CollectOptions, renderer)
+//       seed              uint64
+//       num_trajectories  int64   T
+//       num_frames        int64   N
+//       r_star            float64[3]  (only when known) desired position r* [m] in W
+//       image_width, image_height            int64, 0 when no images are stored
+//       full_image_width, full_image_height  int64, 0 when no full-resolution images
+//       complete          int64   1 — written LAST, just before the file is closed
+//   /trajectories/offset    int64   (T+1)      offset[0] = 0, offset[T] = N
+//   /trajectories/start     float64 (T, 3)     start position [m] in W
+//   /trajectories           attribute labels: string, JSON array of T labels
+//   /frames/t               float64 (N)        time since the trajectory start [s]
+//   /frames/p_WB            float64 (N, 3)     position [m] in W
+//   /frames/v_WB            float64 (N, 3)     velocity [m/s] in W
+//   /frames/q_WB            float64 (N, 4)     attitude quaternion (w, x, y, z), B -> W
+//   /frames/v_cmd           float64 (N, 3)     commanded velocity sent at t [m/s] in W
+//   /frames/image           uint8 (N, H, W)    only when images are stored
+//   /frames/image_full      uint8 (N, Hf, Wf)  only when full-resolution images are stored
+//
+// Every dataset is chunked, deflate-compressed (level 4) and carries a fletcher32
+// checksum, so a corrupted chunk fails to read instead of returning wrong data.
+// Image chunks hold up to 64 frames (fewer for large frames, ~2 MiB per chunk).
+//
+// Crash safety: the writer writes PATH.part, sets `complete` last, closes the
+// file, then renames it to PATH (atomic on one filesystem). A writer destroyed
+// without Finish() deletes PATH.part. The reader refuses a file without
+// `complete`, so an interrupted collection never passes for a whole one.
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cwp/core/dataset.h"
+#include "cwp/core/image.h"
+
+namespace cwp {
+
+inline constexpr int kFlightDataFormatVersion = 1;
+
+/// One flight: N camera frames. Row i of every matrix is frame i.
+struct FlightTrajectory {
+  std::string label;
+  Eigen::Vector3d start = Eigen::Vector3d::Zero();  ///< start position [m] in W
+  Eigen::VectorXd t;        ///< (N) [s], strictly increasing
+  Eigen::MatrixXd p_WB;     ///< (N x 3) [m]
+  Eigen::MatrixXd v_WB;     ///< (N x 3) [m/s]
+  Eigen::MatrixXd q_WB;     ///< (N x 4) quaternion w, x, y, z
+  Eigen::MatrixXd v_cmd;    ///< (N x 3) commanded velocity [m/s]
+  std::vector<GrayImage> images;       ///< empty, or N frames at the learning resolution
+  std::vector<GrayImage> images_full;  ///< empty, or N full-resolution frames
+
+  int size() const { return static_cast<int>(t.size()); }
+  /// Appends one frame (images may be empty when not stored).
+  void AddFrame(double t_s, const Eigen::Vector3d& p, const Eigen::Vector3d& v,
+                const Eigen::Vector4d& q_wxyz, const Eigen::Vector3d& cmd,
+                GrayImage image = {}, GrayImage image_full = {});
+};
+
+struct FlightDataset {
+  std::string config_json = "{}";     ///< how the data was made
+  std::uint64_t seed = 0;
+  std::optional<Eigen::Vector3d> r_star;  ///< desired position [m], when known
+  std::vector<FlightTrajectory> trajectories;
+
+  int num_frames() const;
+  /// Throws cwp::Error when shapes disagree, times do not increase, values are not
+  /// finite, or images are present for some frames/trajectories but not others or
+  /// differ in size. `what` names the data in the message.
+  void Validate(const std::string& what = "flight dataset") const;
+};
+
+/// Streams trajectories into PATH.part; Finish() completes and renames to PATH.
+/// Only one trajectory's frames are buffered at a time (and at most one chunk of
+/// images), so a long collection does not hold all images in memory.
+class FlightDatasetWriter {
+ public:
+  /// Creates PATH.part (and the parent directory). Throws cwp::Error on failure.
+  explicit FlightDatasetWriter(const std::filesystem::path& path);
+  ~FlightDatasetWriter();  ///< without Finish(): closes and removes PATH.part
+  FlightDatasetWriter(const FlightDatasetWriter&) = delete;
+  FlightDatasetWriter& operator=(const FlightDatasetWriter&) = delete;
+
+  /// Sets the metadata written at Finish() (may be called any time before it).
+  void SetMetadata(std::string config_json, std::uint64_t seed,
+                   std::optional<Eigen::Vector3d> r_star = std::nullopt);
+
+  /// Frame-by-frame interface: Begin, AddFrame..., End.
+  void BeginTrajectory(const std::string& label, const Eigen::Vector3d& start);
+  void AddFrame(double t_s, const Eigen::Vector3d& p, const Eigen::Vector3d& v,
+                const Eigen::Vector4d& q_wxyz, const Eigen::Vector3d& cmd,
+                const GrayImage& image = {}, const GrayImage& image_full = {});
+  void EndTrajectory();
+  /// Whole-trajectory interface (validated first).
+  void AddTrajectory(const FlightTrajectory& trajectory);
+
+  /// Writes the trajectory tables and attributes (complete last), closes, renames
+  /// PATH.part to PATH. Throws cwp::Error on failure (PATH.part is then removed).
+  void Finish();
+
+  const std::filesystem::path& path() const { return path_; }
+  std::filesystem::path part_path() const;
+  int num_trajectories() const;
+  long num_frames() const;
+
+ private:
+  struct Impl;
+  std::filesystem::path path_;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Writes `data` (validated first) to PATH via PATH.part + rename.
+void WriteFlightDataset(const std::filesystem::path& path, const FlightDataset& data);
+
+/// Reads a flight dataset. Throws a one-line cwp::Error naming the file when it is
+/// missing, not HDF5, truncated, incomplete (no `complete` attribute), of another
+/// format version, fails a checksum, or has inconsistent lengths.
+/// `load_images` = false skips the image datasets (numeric data only).
+FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_images = true);
+
+/// The foundation's trajectory dataset: x = p_WB - r* (n = 3), u = v_cmd (m = 3),
+/// one Trajectory per flight (label kept). Uses `r_star` when given, else
+/// data.r_star, else throws cwp::Error.
+Dataset ToTrajectoryDataset(const FlightDataset& data,
+                            std::optional<Eigen::Vector3d> r_star = std::nullopt);
+
+}  // namespace cwp
