@@ -222,5 +222,63 @@ TEST(Cli, ExampleLinearWritesReport) {
   EXPECT_EQ(d.m, 1);
 }
 
+// The simulator commands end to end on a tiny scenario: collect (with frames),
+// contact-sheet, export-csv, evaluate, and the refusals.
+TEST(Cli, CollectContactSheetExportAndEvaluate) {
+  const fs::path config = Fresh("collect.json");
+  WriteFileAtomic(config, R"({
+    "collect": {"scenario": {"preset": "real", "grid_points": [1, 3, 2], "num_starts": 5},
+                "vehicle": "quadrotor", "seed": 3},
+    "camera": {"preset": "tello", "width": 32, "height": 24}
+  })");
+  const fs::path h5 = Fresh("collect.h5");
+  const RunResult r = RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(h5));
+  EXPECT_FALSE(fs::exists(h5.string() + ".part"));
+
+  const fs::path sheet = Fresh("sheet.png");
+  ASSERT_EQ(RunCwp("contact-sheet --data " + h5.string() + " --out " + sheet.string() + " --frames 6").exit_code, 0);
+  EXPECT_GT(fs::file_size(sheet), 100u);
+
+  const fs::path csv = Fresh("collect.csv");
+  ASSERT_EQ(RunCwp("export-csv --data " + h5.string() + " --out " + csv.string()).exit_code, 0);
+  const Dataset d = ReadCsv(csv);
+  EXPECT_EQ(d.trajectories.size(), 5u);
+  EXPECT_EQ(d.n, 3);
+  EXPECT_EQ(d.m, 3);
+  // PBVS flights end at r*: x = r - r* is small at the last sample.
+  for (const auto& tr : d.trajectories) EXPECT_LT(tr.x.row(tr.size() - 1).norm(), 0.05);
+  // And the foundation's commands accept the exported data.
+  const fs::path lyap = Fresh("collect_lyap");
+  EXPECT_EQ(RunCwp("lyapunov --quiet --data " + csv.string() + " --out " + lyap.string()).exit_code, 0);
+
+  const fs::path eval = Fresh("eval_out");
+  const RunResult e = RunCwp("evaluate --vehicle kinematic --random-starts 3 --out " + eval.string());
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  const json ej = ReadJson(eval / "evaluation.json");
+  EXPECT_TRUE(ej.dump().find("\"convergence_rate\"") != std::string::npos);
+  EXPECT_TRUE(fs::exists(eval / "evaluation.csv"));
+
+  // Refusals: unknown config key, a truncated dataset, an unreadable scene.
+  const fs::path bad = Fresh("bad_collect.json");
+  WriteFileAtomic(bad, R"({"collect": {}, "camra": {}})");
+  const RunResult rb = RunCwp("collect --config " + bad.string() + " --out " + Fresh("x.h5").string());
+  EXPECT_EQ(rb.exit_code, 1);
+  EXPECT_THAT(rb.err, HasSubstr("unknown key 'camra'"));
+  const fs::path cut = Fresh("cut.h5");
+  fs::copy_file(h5, cut);
+  fs::resize_file(cut, fs::file_size(cut) / 2);
+  const RunResult rc = RunCwp("export-csv --data " + cut.string() + " --out " + Fresh("cut.csv").string());
+  EXPECT_EQ(rc.exit_code, 1);
+  EXPECT_THAT(rc.err, HasSubstr(cut.string()));
+  EXPECT_FALSE(fs::exists(fs::temp_directory_path() / "cwp_cli_cut.csv"));
+  const RunResult rs = RunCwp("collect --config " + config.string() + " --scene /nonexistent.png --out " +
+                              Fresh("y.h5").string());
+  EXPECT_EQ(rs.exit_code, 1);
+  EXPECT_THAT(rs.err, HasSubstr("/nonexistent.png"));
+  EXPECT_FALSE(fs::exists(fs::temp_directory_path() / "cwp_cli_y.h5"));
+}
+
 }  // namespace
 }  // namespace cwp
