@@ -1,5 +1,7 @@
 #include "cwp/evaluation/evaluation.h"
 
+#include "cwp/sim/sim_json.h"
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -48,40 +50,14 @@ double Median(std::vector<double> v) {
 json Vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 
 json OptionsJson(const EvaluationOptions& o) {
-  const auto& s = o.scenario;
-  const auto& qp = o.quadrotor_params;
-  const auto& qo = o.quadrotor_options;
   json j;
-  j["scenario"] = {{"preset", s.preset},
-                   {"target_distance_m", s.target_distance_m},
-                   {"painting_centre_height_m", s.painting_centre_height_m},
-                   {"box_size_m", Vec(s.box_size_m)},
-                   {"grid_points", {s.grid_points.x(), s.grid_points.y(), s.grid_points.z()}},
-                   {"num_starts", s.num_starts}};
+  j["scenario"] = ToJson(o.scenario);
   j["vehicle"] = o.vehicle;
   if (o.vehicle == "quadrotor") {
-    j["quadrotor_params"] = {{"name", qp.name},
-                             {"mass_kg", qp.mass_kg},
-                             {"arm_length_m", qp.arm_length_m},
-                             {"inertia_kg_m2", Vec(qp.inertia_kg_m2)},
-                             {"max_motor_thrust_N", qp.max_motor_thrust_N},
-                             {"yaw_moment_per_thrust_m", qp.yaw_moment_per_thrust_m},
-                             {"motor_time_constant_s", qp.motor_time_constant_s},
-                             {"drag_coefficient_N_s_m", qp.drag_coefficient_N_s_m}};
-    j["quadrotor_options"] = {{"vel_p_xy", qo.vel_p_xy},
-                              {"vel_i_xy", qo.vel_i_xy},
-                              {"vel_p_z", qo.vel_p_z},
-                              {"vel_i_z", qo.vel_i_z},
-                              {"max_tilt_rad", qo.max_tilt_rad},
-                              {"att_p", qo.att_p},
-                              {"rate_p", qo.rate_p},
-                              {"max_rate_rad_s", qo.max_rate_rad_s},
-                              {"physics_rate_hz", qo.physics_rate_hz},
-                              {"wind_gust_std_m_s", qo.wind_gust_std_m_s},
-                              {"wind_gust_time_s", qo.wind_gust_time_s},
-                              {"mean_wind_m_s", Vec(qo.mean_wind_m_s)},
-                              {"velocity_noise_std_m_s", qo.velocity_noise_std_m_s},
-                              {"command_latency_s", qo.command_latency_s}};
+    j["quadrotor_params"] = ToJson(o.quadrotor_params);
+    j["quadrotor_options"] = ToJson(o.quadrotor_options);
+    j["quadrotor_options"].erase("seed");  // replaced per run (RunSeed)
+    j["quadrotor_options"].erase("yaw_rad");  // the vehicle faces the painting
   }
   j["control_rate_hz"] = o.control_rate_hz;
   j["time_limit_s"] = o.time_limit_s;

@@ -1,5 +1,7 @@
 #include "cwp/flightdata/collect.h"
 
+#include "cwp/sim/sim_json.h"
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -100,44 +102,12 @@ void CollectOptions::Validate() const {
 }
 
 json CollectOptionsToJson(const CollectOptions& o) {
-  const auto& s = o.scenario;
-  const auto& qp = o.quadrotor;
-  const auto& qo = o.quadrotor_options;
   return json{
-      {"scenario",
-       {{"preset", s.preset},
-        {"target_distance_m", s.target_distance_m},
-        {"painting_centre_height_m", s.painting_centre_height_m},
-        {"box_size_m", Vec(s.box_size_m)},
-        {"grid_points", Vec(s.grid_points)},
-        {"num_starts", s.num_starts}}},
+      {"scenario", ToJson(o.scenario)},
       {"pbvs", {{"gain", o.pbvs.gain}, {"v_max", o.pbvs.v_max}}},
       {"vehicle", o.vehicle},
-      {"quadrotor",
-       {{"name", qp.name},
-        {"mass_kg", qp.mass_kg},
-        {"arm_length_m", qp.arm_length_m},
-        {"inertia_kg_m2", Vec(qp.inertia_kg_m2)},
-        {"max_motor_thrust_N", qp.max_motor_thrust_N},
-        {"yaw_moment_per_thrust_m", qp.yaw_moment_per_thrust_m},
-        {"motor_time_constant_s", qp.motor_time_constant_s},
-        {"drag_coefficient_N_s_m", qp.drag_coefficient_N_s_m}}},
-      {"quadrotor_options",
-       {{"vel_p_xy", qo.vel_p_xy},
-        {"vel_i_xy", qo.vel_i_xy},
-        {"vel_p_z", qo.vel_p_z},
-        {"vel_i_z", qo.vel_i_z},
-        {"max_tilt_rad", qo.max_tilt_rad},
-        {"att_p", qo.att_p},
-        {"rate_p", qo.rate_p},
-        {"max_rate_rad_s", qo.max_rate_rad_s},
-        {"physics_rate_hz", qo.physics_rate_hz},
-        {"wind_gust_std_m_s", qo.wind_gust_std_m_s},
-        {"wind_gust_time_s", qo.wind_gust_time_s},
-        {"mean_wind_m_s", Vec(qo.mean_wind_m_s)},
-        {"velocity_noise_std_m_s", qo.velocity_noise_std_m_s},
-        {"command_latency_s", qo.command_latency_s},
-        {"seed", qo.seed}}},
+      {"quadrotor", ToJson(o.quadrotor)},
+      {"quadrotor_options", ToJson(o.quadrotor_options)},
       {"camera_rate_hz", o.camera_rate_hz},
       {"max_duration_s", o.max_duration_s},
       {"converge_radius_m", o.converge_radius_m},
@@ -200,6 +170,7 @@ CollectOptions CollectOptionsFromJson(const json& j) {
     q.Get("att_p", qo.att_p);
     q.Get("rate_p", qo.rate_p);
     q.Get("max_rate_rad_s", qo.max_rate_rad_s);
+    q.Get("yaw_rad", qo.yaw_rad);  // recorded; collection holds the heading facing the painting
     q.Get("physics_rate_hz", qo.physics_rate_hz);
     q.Get("wind_gust_std_m_s", qo.wind_gust_std_m_s);
     q.Get("wind_gust_time_s", qo.wind_gust_time_s);
