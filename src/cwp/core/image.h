@@ -1,5 +1,6 @@
 #pragma once
 // An 8-bit grayscale image, row-major, the pixel type of every camera frame.
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 

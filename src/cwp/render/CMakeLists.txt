@@ -7,15 +7,16 @@
 # find_package(VISP) sets CMAKE_CXX_STANDARD 17 and appends -fopenmp in the
 # calling scope, hence the function() (the imported targets stay visible).
 function(cwp_render_find_visp)
-  find_package(VISP 3.5 REQUIRED COMPONENTS visp_core visp_io visp_robot)
+  find_package(VISP 3.5 REQUIRED COMPONENTS visp_core visp_io visp_robot visp_visual_features visp_vs)
 endfunction()
 cwp_render_find_visp()
 find_package(PNG REQUIRED)
 
-add_library(cwp_render camera.cc scene_renderer.cc perturbation.cc contact_sheet.cc image_io.cc)
+add_library(cwp_render camera.cc scene_renderer.cc perturbation.cc contact_sheet.cc image_io.cc
+            photometric_vs.cc)
 set_target_properties(cwp_render PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
 target_link_libraries(cwp_render PUBLIC cwp_sim cwp_core Eigen3::Eigen
-                                 PRIVATE visp_core visp_io visp_robot PNG::PNG)
+                                 PRIVATE visp_core visp_io visp_robot visp_visual_features PNG::PNG)
 target_compile_definitions(cwp_render PRIVATE
   CWP_RENDER_DEFAULT_SCENE="${PROJECT_SOURCE_DIR}/assets/klimt.png")
 
@@ -23,3 +24,4 @@ cwp_add_test(camera_test SOURCES camera_test.cc LIBS cwp_render)
 cwp_add_test(scene_renderer_test SOURCES scene_renderer_test.cc LIBS cwp_render)
 cwp_add_test(perturbation_test SOURCES perturbation_test.cc LIBS cwp_render)
 cwp_add_test(contact_sheet_test SOURCES contact_sheet_test.cc LIBS cwp_render)
+cwp_add_test(photometric_vs_test SOURCES photometric_vs_test.cc LIBS cwp_render cwp_evaluation)
