@@ -129,7 +129,7 @@ int main(int argc, char** argv) {
 
   cwp::EvaluateCommand evaluate;
   auto* c_eval = app.add_subcommand("evaluate", "closed-loop evaluation harness in the simulator");
-  c_eval->add_option("--controller", evaluate.controller, "pbvs")->capture_default_str();
+  c_eval->add_option("--controller", evaluate.controller, "pbvs | photometric")->capture_default_str();
   c_eval->add_option("--vehicle", evaluate.vehicle, "quadrotor | kinematic")->capture_default_str();
   c_eval->add_option("--preset", evaluate.preset, "real | sim")->capture_default_str();
   c_eval->add_option("--random-starts", evaluate.random_starts, "held-out random starts")

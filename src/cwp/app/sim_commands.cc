@@ -13,6 +13,7 @@
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/render/camera.h"
 #include "cwp/render/contact_sheet.h"
+#include "cwp/render/photometric_vs.h"
 #include "cwp/render/scene_renderer.h"
 
 namespace cwp {
@@ -152,8 +153,8 @@ int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajec
 }
 
 int RunEvaluateCommand(const EvaluateCommand& c) {
-  CWP_THROW_IF(c.controller != "pbvs", "--controller '", c.controller,
-               "' is not available (available: pbvs)");
+  CWP_THROW_IF(c.controller != "pbvs" && c.controller != "photometric", "--controller '",
+               c.controller, "' is not available (available: pbvs, photometric)");
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
   EvaluationOptions o;
   CWP_THROW_IF(c.preset != "real" && c.preset != "sim", "--preset must be real or sim, got '",
@@ -163,8 +164,26 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   o.random_starts = c.random_starts;
   o.seed = c.seed;
   o.Validate();
-  const EvaluationSummary s =
-      Evaluate(o, MakePbvsController(TargetPosition(o.scenario)), RenderFn(), c.controller);
+  ControllerFactory factory = MakePbvsController(TargetPosition(o.scenario));
+  RenderFn render;
+  if (c.controller == "photometric") {
+    // Direct visual servoing on 64x48 frames of the default scene: I* is the frame
+    // at r*, the depth the distance to the painting.
+    const CameraIntrinsics cam = CameraIntrinsics::TelloEdu().Scaled(
+        CameraIntrinsics::kLearningWidth, CameraIntrinsics::kLearningHeight);
+    SceneOptions so;
+    so.painting_centre_W = TargetPosition(o.scenario);
+    so.painting_centre_W.x() = 0.0;
+    const SceneRenderer renderer(so, cam);
+    render = renderer.MakeRenderFn(CameraMount());
+    VehicleState at_target;
+    at_target.p_WB = TargetPosition(o.scenario);
+    at_target.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
+    PhotometricVsOptions po;
+    po.depth_m = o.scenario.target_distance_m;
+    factory = MakePhotometricVsController(render(at_target), cam, CameraMount(), po);
+  }
+  const EvaluationSummary s = Evaluate(o, factory, render, c.controller);
   WriteEvaluationCsv(c.out / "evaluation.csv", s);
   WriteEvaluationJson(c.out / "evaluation.json", s);
   if (!c.quiet)

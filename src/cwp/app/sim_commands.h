@@ -30,7 +30,7 @@ int RunContactSheetCommand(const std::filesystem::path& data, const std::filesys
                            int trajectory, int frames);
 
 struct EvaluateCommand {
-  std::string controller = "pbvs";  ///< "pbvs" (true position)
+  std::string controller = "pbvs";  ///< "pbvs" (true position) or "photometric" (images)
   std::string vehicle = "quadrotor";
   std::string preset = "real";
   int random_starts = 20;
