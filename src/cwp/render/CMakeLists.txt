@@ -12,7 +12,7 @@ endfunction()
 cwp_render_find_visp()
 find_package(PNG REQUIRED)
 
-add_library(cwp_render camera.cc scene_renderer.cc perturbation.cc contact_sheet.cc image_io.cc
+add_library(cwp_render camera.cc scene_renderer.cc perturbation.cc camera_stream.cc contact_sheet.cc image_io.cc
             photometric_vs.cc)
 set_target_properties(cwp_render PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
 target_link_libraries(cwp_render PUBLIC cwp_sim cwp_core Eigen3::Eigen
@@ -23,5 +23,6 @@ target_compile_definitions(cwp_render PRIVATE
 cwp_add_test(camera_test SOURCES camera_test.cc LIBS cwp_render)
 cwp_add_test(scene_renderer_test SOURCES scene_renderer_test.cc LIBS cwp_render)
 cwp_add_test(perturbation_test SOURCES perturbation_test.cc LIBS cwp_render)
+cwp_add_test(camera_stream_test SOURCES camera_stream_test.cc LIBS cwp_render)
 cwp_add_test(contact_sheet_test SOURCES contact_sheet_test.cc LIBS cwp_render)
 cwp_add_test(photometric_vs_test SOURCES photometric_vs_test.cc LIBS cwp_render cwp_evaluation)
