@@ -17,6 +17,8 @@
 #include <nlohmann/json.hpp>
 
 #include "cwp/core/dataset.h"
+#include "cwp/core/image_resize.h"
+#include "cwp/flightdata/flight_dataset.h"
 #include "cwp/core/file_util.h"
 #include "cwp/systems/system.h"
 
@@ -278,6 +280,67 @@ TEST(Cli, CollectContactSheetExportAndEvaluate) {
   EXPECT_EQ(rs.exit_code, 1);
   EXPECT_THAT(rs.err, HasSubstr("/nonexistent.png"));
   EXPECT_FALSE(fs::exists(fs::temp_directory_path() / "cwp_cli_y.h5"));
+}
+
+TEST(Cli, CollectFullResolutionThroughTheCameraStream) {
+  const fs::path config = Fresh("collect_full.json");
+  WriteFileAtomic(config, R"({
+    "collect": {"scenario": {"preset": "real", "grid_points": [1, 3, 1], "num_starts": 2},
+                "vehicle": "quadrotor", "max_duration_s": 1.0, "seed": 5},
+    "camera": {"preset": "tello", "width": 32, "height": 24, "store_full_resolution": true,
+               "stream": {"latency_s": 0.1, "brightness": 20}}
+  })");
+  const fs::path h5 = Fresh("collect_full.h5");
+  const RunResult r = RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const FlightDataset d = ReadFlightDataset(h5);
+  ASSERT_EQ(d.trajectories.size(), 2u);
+  const json meta = json::parse(d.config_json);
+  EXPECT_EQ(meta["render"]["stream"]["latency_s"], 0.1);
+  EXPECT_EQ(meta["render"]["store_full_resolution"], true);
+  for (const auto& tr : d.trajectories) {
+    ASSERT_EQ(tr.images_full.size(), tr.images.size());
+    ASSERT_GE(tr.images.size(), 10u);
+    EXPECT_EQ(tr.images_full[0].width, 960);
+    EXPECT_EQ(tr.images_full[0].height, 720);
+    for (size_t i = 0; i < tr.images.size(); ++i)  // the learning frame is the resized delivered frame
+      EXPECT_EQ(tr.images[i].pixels, ResizeArea(tr.images_full[i], 32, 24).pixels) << i;
+    // 0.1 s latency at 30 Hz: frames 0..3 all deliver the first capture, frame 4 the second.
+    EXPECT_EQ(tr.images_full[3].pixels, tr.images_full[0].pixels);
+    EXPECT_NE(tr.images_full[6].pixels, tr.images_full[0].pixels);
+  }
+}
+
+TEST(Cli, EvaluateWithAPerturbedCameraAndItsRefusals) {
+  const fs::path config = Fresh("eval_stream.json");
+  WriteFileAtomic(config, R"({"camera": {"stream": {"preset": "tello", "num_patches": 1}}})");
+  const fs::path out = Fresh("eval_stream_out");
+  // Photometric servoing from 3 random starts only (the grid of 97 takes ~30 s).
+  const RunResult e = RunCwp("evaluate --controller photometric --vehicle kinematic --no-grid --random-starts 3 "
+                             "--config " + config.string() + " --out " + out.string());
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  const json j = ReadJson(out / "evaluation.json");
+  EXPECT_EQ(j["camera"]["stream"]["latency_s"], 0.15);
+  EXPECT_EQ(j["camera"]["stream"]["num_patches"], 1);
+
+  const fs::path bad = Fresh("eval_bad.json");
+  WriteFileAtomic(bad, R"({"camera": {"stream": {"frame_drop_probability": 1.5}}})");
+  const fs::path bad_out = Fresh("eval_bad_out");
+  const RunResult b = RunCwp("evaluate --controller photometric --config " + bad.string() +
+                             " --out " + bad_out.string());
+  EXPECT_EQ(b.exit_code, 1);
+  EXPECT_THAT(b.err, HasSubstr("frame_drop_probability"));
+  EXPECT_THAT(b.err, HasSubstr(bad.string()));
+  EXPECT_FALSE(fs::exists(bad_out));
+  WriteFileAtomic(bad, R"({"camera": {"stream": {"latency": 0.1}}})");
+  const RunResult k = RunCwp("evaluate --config " + bad.string() + " --out " + bad_out.string());
+  EXPECT_EQ(k.exit_code, 1);
+  EXPECT_THAT(k.err, HasSubstr("unknown key 'camera.stream.latency'"));
+  const RunResult p = RunCwp("evaluate --controller pbvs --config " + config.string() + " --out " +
+                             bad_out.string());
+  EXPECT_EQ(p.exit_code, 1);
+  EXPECT_THAT(p.err, HasSubstr("no images"));
+  EXPECT_FALSE(fs::exists(bad_out));
 }
 
 }  // namespace

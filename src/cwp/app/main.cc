@@ -135,6 +135,11 @@ int main(int argc, char** argv) {
   c_eval->add_option("--random-starts", evaluate.random_starts, "held-out random starts")
       ->capture_default_str();
   c_eval->add_option("--seed", evaluate.seed, "seed")->capture_default_str();
+  c_eval->add_flag("--no-grid", evaluate.no_grid, "held-out random starts only (skip the training grid)");
+  c_eval->add_option("--config", evaluate.config,
+                     "JSON with camera (incl. camera.stream perturbations) and scene, as for collect")
+      ->check(CLI::ExistingFile);
+  c_eval->add_option("--scene", evaluate.scene, "painting image (default assets/klimt.png)");
   c_eval->add_option("--out", evaluate.out, "output directory")->required();
   c_eval->add_flag("--quiet", evaluate.quiet, "no progress on stderr");
 

@@ -15,9 +15,16 @@ struct CollectCommand {
 /// `cwp collect --config FILE --out DATA.h5`. The config is JSON:
 ///   {"collect": {CollectOptions fields, see flightdata/collect.h},
 ///    "camera": {"preset": "tello"|"tello_calibrated"|"paper", "width": 64, "height": 48,
-///               "store_full_resolution": false},
+///               "store_full_resolution": false,
+///               "stream": {"preset": "none"|"tello", "latency_s", "frame_drop_probability",
+///                          "brightness", "contrast", "noise_sigma", "blur_sigma",
+///                          "box_blur_radius", "num_patches", "patch_min_frac",
+///                          "patch_max_frac", "motion_blur_exposure_s"}},
 ///    "scene": {"texture": FILE, "painting_width_m": 1.8}}
-/// every key optional. Ctrl-C stops after the current trajectory and leaves no
+/// every key optional. camera.stream (render/camera_stream.h) is what the camera
+/// link delivers; perturbations act at the rendered resolution: the learning one,
+/// or the preset's full one with store_full_resolution (the learning frame is then
+/// the area-resized delivered full frame, as on the drone). Ctrl-C stops after the current trajectory and leaves no
 /// DATA.h5 (the writer removes DATA.h5.part).
 int RunCollectCommand(const CollectCommand& c);
 
@@ -34,12 +41,17 @@ struct EvaluateCommand {
   std::string vehicle = "quadrotor";
   std::string preset = "real";
   int random_starts = 20;
+  bool no_grid = false;  ///< held-out random starts only
   unsigned long long seed = 1;
+  std::filesystem::path config;  ///< optional JSON with "camera" and "scene" (as for collect)
+  std::string scene;             ///< overrides the painting image
   std::filesystem::path out;
   bool quiet = false;
 };
 /// `cwp evaluate --controller pbvs --out DIR`: the harness on the training grid and
-/// held-out random starts; DIR/evaluation.json and DIR/evaluation.csv.
+/// held-out random starts; DIR/evaluation.json and DIR/evaluation.csv. With
+/// --config, image controllers see the configured camera and stream (seeded per
+/// run from --seed).
 int RunEvaluateCommand(const EvaluateCommand& c);
 
 }  // namespace cwp

@@ -63,6 +63,7 @@ json OptionsJson(const EvaluationOptions& o) {
   j["time_limit_s"] = o.time_limit_s;
   j["converge_radius_m"] = o.converge_radius_m;
   j["converge_hold_s"] = o.converge_hold_s;
+  j["grid_starts"] = o.grid_starts;
   j["random_starts"] = o.random_starts;
   j["seed"] = o.seed;
   j["stop_on_converge"] = o.stop_on_converge;
@@ -133,6 +134,8 @@ void EvaluationOptions::Validate() const {
   CWP_THROW_IF(!(converge_hold_s < time_limit_s), "evaluation converge_hold_s=", converge_hold_s,
                " s must be < time_limit_s=", time_limit_s, " s");
   CWP_THROW_IF(random_starts < 0, "evaluation random_starts must be >= 0, got ", random_starts);
+  CWP_THROW_IF(!grid_starts && random_starts == 0,
+               "evaluation: no starts (grid_starts is off and random_starts is 0)");
   CWP_THROW_IF(trajectory_stride < 0, "evaluation trajectory_stride must be >= 0, got ",
                trajectory_stride);
   CWP_THROW_IF(threads < 1, "evaluation threads must be >= 1, got ", threads);
@@ -234,6 +237,15 @@ SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set)
 EvaluationSummary Evaluate(const EvaluationOptions& options,
                            const ControllerFactory& controller_factory,
                            const RenderFn& render_fn, const std::string& name) {
+  CameraFactory camera;
+  if (render_fn) camera = [render_fn](int, std::uint64_t) { return render_fn; };
+  return EvaluateWithCameras(options, controller_factory, camera, name);
+}
+
+EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
+                                      const ControllerFactory& controller_factory,
+                                      const CameraFactory& camera_factory,
+                                      const std::string& name) {
   options.Validate();
   CWP_THROW_IF(!controller_factory, "evaluation: empty controller factory for \"", name, "\"");
 
@@ -243,7 +255,8 @@ EvaluationSummary Evaluate(const EvaluationOptions& options,
   summary.r_star = TargetPosition(options.scenario);
   summary.vehicle_name = MakeVehicle(options, options.seed)->name();
 
-  const auto grid = GridStarts(options.scenario);
+  const auto grid =
+      options.grid_starts ? GridStarts(options.scenario) : std::vector<Eigen::Vector3d>();
   const auto random = RandomStarts(options.scenario, options.random_starts, options.seed);
   std::vector<RunResult> runs(grid.size() + random.size());
   for (size_t i = 0; i < runs.size(); ++i) {
@@ -256,8 +269,10 @@ EvaluationSummary Evaluate(const EvaluationOptions& options,
 
   auto run_one = [&](size_t i) {
     const VelocityController controller = controller_factory();
-    RunResult r = RunEpisode(options, controller, render_fn, runs[i].start,
-                             RunSeed(options.seed, static_cast<int>(i)));
+    const std::uint64_t run_seed = RunSeed(options.seed, static_cast<int>(i));
+    const RenderFn render_fn =
+        camera_factory ? camera_factory(static_cast<int>(i), run_seed) : RenderFn();
+    RunResult r = RunEpisode(options, controller, render_fn, runs[i].start, run_seed);
     r.index = runs[i].index;
     r.start_set = runs[i].start_set;
     r.start_index = runs[i].start_index;
@@ -304,6 +319,7 @@ std::string EvaluationJsonString(const EvaluationSummary& s) {
   j["r_star"] = Vec(s.r_star);
   j["seed"] = s.options.seed;
   j["options"] = OptionsJson(s.options);
+  j["camera"] = s.camera_json.empty() ? json(nullptr) : json::parse(s.camera_json);
   j["convergence_criterion"] =
       "converged iff ||p - r*|| <= converge_radius_m at every control sample during "
       "[t_c, t_c + converge_hold_s] with t_c + converge_hold_s <= time_limit_s; "

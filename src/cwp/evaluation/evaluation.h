@@ -63,6 +63,7 @@ struct EvaluationOptions {
   double time_limit_s = 30.0;
   double converge_radius_m = 0.05;
   double converge_hold_s = 2.0;
+  bool grid_starts = true;             ///< run the scenario's training grid
   int random_starts = 20;              ///< held-out starts (in addition to the grid)
   std::uint64_t seed = 1;
   bool stop_on_converge = true;        ///< end a run once it has converged
@@ -112,6 +113,9 @@ struct EvaluationSummary {
   std::string name;           ///< controller name
   std::string vehicle_name;   ///< Vehicle::name()
   EvaluationOptions options;
+  /// The camera / scene / stream configuration as JSON text (set by the caller;
+  /// written into the JSON output as "camera"; empty: null).
+  std::string camera_json;
   Eigen::Vector3d r_star = Eigen::Vector3d::Zero();
   std::vector<RunResult> runs;  ///< grid starts first, then random starts
   SetSummary grid, random, overall;
@@ -123,10 +127,20 @@ RunResult RunEpisode(const EvaluationOptions& options, const VelocityController&
                      const RenderFn& render_fn, const Eigen::Vector3d& start,
                      std::uint64_t run_seed);
 
+/// Makes the camera of run `run_index` (seeded with `run_seed`): a fresh RenderFn
+/// per run, so stateful camera streams (latency, frame drops) restart with the run.
+/// Must be thread-safe when EvaluationOptions::threads > 1.
+using CameraFactory = std::function<RenderFn(int run_index, std::uint64_t run_seed)>;
+
 /// Runs the training grid and the held-out random starts; see the header comment.
 EvaluationSummary Evaluate(const EvaluationOptions& options,
                            const ControllerFactory& controller_factory,
                            const RenderFn& render_fn, const std::string& name);
+/// The same with one camera per run from `camera_factory` (empty: no camera).
+EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
+                           const ControllerFactory& controller_factory,
+                                      const CameraFactory& camera_factory,
+                                      const std::string& name);
 
 /// Aggregates runs (any subset) under the label `set`.
 SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set);

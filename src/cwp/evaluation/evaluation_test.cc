@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
+#include <mutex>
+#include <algorithm>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -289,7 +291,7 @@ TEST(Evaluation, ObservationImageIsTheFrameOfTheCurrentState) {
       ++checked;
       return PbvsCommand(obs.true_state.p_WB, r_star, {});
     };
-  }, {}, "no camera");
+  }, RenderFn(), "no camera");
   EXPECT_GT(checked, 0);
 
   // A fake camera encoding x, y, z (cm from r*, offset 128) in three pixels.
@@ -319,6 +321,45 @@ TEST(Evaluation, ObservationImageIsTheFrameOfTheCurrentState) {
     };
   }, fake, "fake camera");
   EXPECT_GT(checked, 100);
+  EXPECT_DOUBLE_EQ(s.overall.convergence_rate, 1.0);
+}
+
+TEST(Evaluation, CameraFactoryGivesEachRunItsOwnSeededCamera) {
+  EvaluationOptions o = Small("kinematic");
+  o.threads = 2;
+  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  std::mutex mu;
+  std::vector<std::pair<int, std::uint64_t>> made;
+  const CameraFactory factory = [&](int run, std::uint64_t seed) -> RenderFn {
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      made.emplace_back(run, seed);
+    }
+    // A stateful camera: refuses time going backwards and counts its frames.
+    auto last_t = std::make_shared<double>(-1.0);
+    auto frames = std::make_shared<int>(0);
+    return [last_t, frames](const VehicleState& s) {
+      if (s.t < *last_t) throw Error("camera reused across runs");
+      *last_t = s.t;
+      return GrayImage(2, 1, static_cast<std::uint8_t>(std::min(255, (*frames)++)));
+    };
+  };
+  int first_frames = 0;
+  const auto s = EvaluateWithCameras(o, [&] {
+    return [&, k = 0](const Observation& obs) mutable {
+      // Each run's camera starts at frame 0.
+      EXPECT_EQ(obs.image.at(0, 0), std::min(255, k));
+      if (k++ == 0) ++first_frames;
+      return PbvsCommand(obs.true_state.p_WB, r_star, {});
+    };
+  }, factory, "stateful camera");
+  ASSERT_EQ(made.size(), s.runs.size());
+  std::sort(made.begin(), made.end());
+  for (size_t i = 0; i < made.size(); ++i) {
+    EXPECT_EQ(made[i].first, static_cast<int>(i));
+    EXPECT_EQ(made[i].second, RunSeed(o.seed, static_cast<int>(i)));
+  }
+  EXPECT_EQ(first_frames, static_cast<int>(s.runs.size()));
   EXPECT_DOUBLE_EQ(s.overall.convergence_rate, 1.0);
 }
 

@@ -205,6 +205,18 @@ std::unique_ptr<Vehicle> MakeCollectVehicle(const CollectOptions& options, int i
 CollectSummary Collect(const CollectOptions& options, const RenderFn& render,
                        FlightDatasetWriter& out, const CollectProgressFn& progress,
                        const nlohmann::json& render_config) {
+  CollectCameraFactory camera;
+  if (render)
+    camera = [render](int) -> CollectCameraFn {
+      return [render](const VehicleState& s) { return CollectFrames{render(s), {}}; };
+    };
+  return CollectWithCameras(options, camera, out, progress, render_config);
+}
+
+CollectSummary CollectWithCameras(const CollectOptions& options,
+                                  const CollectCameraFactory& camera, FlightDatasetWriter& out,
+                                  const CollectProgressFn& progress,
+                                  const nlohmann::json& render_config) {
   options.Validate();
   const auto wall0 = std::chrono::steady_clock::now();
   const Eigen::Vector3d r_star = TargetPosition(options.scenario);
@@ -229,6 +241,7 @@ CollectSummary Collect(const CollectOptions& options, const RenderFn& render,
     std::normal_distribution<double> normal(0.0, 1.0);
     char label[32];
     std::snprintf(label, sizeof(label), "grid_%03d", k);
+    const CollectCameraFn frames = camera ? camera(k) : CollectCameraFn();
     out.BeginTrajectory(label, starts[k]);
     long inside = 0;  // consecutive frames within the radius
     bool converged = false;
@@ -243,8 +256,11 @@ CollectSummary Collect(const CollectOptions& options, const RenderFn& render,
         cmd = cmd.cwiseMax(-options.pbvs.v_max).cwiseMin(options.pbvs.v_max);
       }
       const Eigen::Vector4d q(s.q_WB.w(), s.q_WB.x(), s.q_WB.y(), s.q_WB.z());
-      if (render) {
-        out.AddFrame(t, s.p_WB, s.v_WB, q, cmd, render(s));
+      if (frames) {
+        VehicleState at = s;
+        at.t = t;
+        CollectFrames f = frames(at);
+        out.AddFrame(t, s.p_WB, s.v_WB, q, cmd, std::move(f.image), std::move(f.image_full));
       } else {
         out.AddFrame(t, s.p_WB, s.v_WB, q, cmd);
       }

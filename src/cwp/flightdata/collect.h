@@ -73,6 +73,27 @@ struct CollectSummary {
   std::vector<double> duration_s;     ///< per trajectory, time of the last frame
 };
 
+/// The frames recorded for one state: the learning-resolution image (empty: none)
+/// and optionally the full-resolution one.
+struct CollectFrames {
+  GrayImage image;
+  GrayImage image_full;
+};
+/// The camera of one trajectory: state -> frames. Called once per recorded frame,
+/// at increasing state.t (a stateful camera stream is fine).
+using CollectCameraFn = std::function<CollectFrames(const VehicleState&)>;
+/// Makes the camera of trajectory `index` (fresh per trajectory, so streams with
+/// latency or drops restart with the trajectory; seed it from the index).
+using CollectCameraFactory = std::function<CollectCameraFn(int index)>;
+
+/// Flies every GridStarts(options.scenario) start to r* and records it into `out`,
+/// with the frames of `camera(k)` for trajectory k (no images when `camera` is
+/// empty). Metadata, interruption and Finish() as in the RenderFn overload below.
+CollectSummary CollectWithCameras(const CollectOptions& options,
+                                  const CollectCameraFactory& camera, FlightDatasetWriter& out,
+                                  const CollectProgressFn& progress = {},
+                                  const nlohmann::json& render_config = nullptr);
+
 /// Flies every GridStarts(options.scenario) start to r* and records it into `out`.
 /// Sets the writer metadata: config = {"format": "cwp-flightdata", "collect":
 /// CollectOptionsToJson(options), "render": render_config}, seed, r*. Does not call

@@ -1,0 +1,58 @@
+#include "cwp/core/image_resize.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "cwp/core/error.h"
+
+namespace cwp {
+namespace {
+struct Tap {
+  int index;
+  float weight;
+};
+// Weights of source pixels [0, n_in) for each of n_out output pixels: output
+// pixel o covers source interval [o s, (o + 1) s), s = n_in / n_out.
+std::vector<std::vector<Tap>> Taps(int n_in, int n_out) {
+  std::vector<std::vector<Tap>> taps(n_out);
+  const double s = static_cast<double>(n_in) / n_out;
+  for (int o = 0; o < n_out; ++o) {
+    const double a = o * s, b = (o + 1) * s;
+    const double len = b - a;
+    for (int i = static_cast<int>(std::floor(a)); i < std::min(n_in, static_cast<int>(std::ceil(b))); ++i) {
+      const double w = std::min<double>(b, i + 1) - std::max<double>(a, i);
+      if (w > 1e-12) taps[o].push_back({i, static_cast<float>(w / len)});
+    }
+  }
+  return taps;
+}
+}  // namespace
+
+GrayImage ResizeArea(const GrayImage& in, int width, int height) {
+  CWP_THROW_IF(in.empty(), "resize: empty input image");
+  CWP_THROW_IF(width <= 0 || height <= 0, "resize: target size must be positive, got ", width,
+               "x", height);
+  if (width == in.width && height == in.height) return in;
+  const auto tu = Taps(in.width, width), tv = Taps(in.height, height);
+  // Horizontal pass into floats, then vertical.
+  std::vector<float> rows(static_cast<size_t>(in.height) * width);
+  for (int v = 0; v < in.height; ++v) {
+    const std::uint8_t* src = &in.pixels[static_cast<size_t>(v) * in.width];
+    for (int u = 0; u < width; ++u) {
+      float s = 0;
+      for (const Tap& t : tu[u]) s += t.weight * src[t.index];
+      rows[static_cast<size_t>(v) * width + u] = s;
+    }
+  }
+  GrayImage out(width, height);
+  for (int v = 0; v < height; ++v)
+    for (int u = 0; u < width; ++u) {
+      float s = 0;
+      for (const Tap& t : tv[v]) s += t.weight * rows[static_cast<size_t>(t.index) * width + u];
+      out.at(u, v) = static_cast<std::uint8_t>(std::clamp(std::lround(s), 0L, 255L));
+    }
+  return out;
+}
+
+}  // namespace cwp

@@ -1,0 +1,15 @@
+#pragma once
+// Area-average resizing of gray images: each output pixel is the mean of the
+// source pixels it covers (fractional coverage weighted), the right filter for
+// shrinking a camera frame to the learning resolution (no aliasing) and
+// consistent with CameraIntrinsics::Scaled (pixel edges map to pixel edges).
+#include "cwp/core/image.h"
+
+namespace cwp {
+
+/// Resizes `in` to width x height (both > 0) by area averaging (box filter);
+/// enlarging falls back to the same weights (nearest-like). Throws cwp::Error on
+/// an empty input or a non-positive size.
+GrayImage ResizeArea(const GrayImage& in, int width, int height);
+
+}  // namespace cwp

@@ -1,0 +1,53 @@
+#include "cwp/core/image_resize.h"
+
+#include <gtest/gtest.h>
+
+#include "cwp/core/error.h"
+
+namespace cwp {
+namespace {
+
+TEST(ImageResizeTest, IntegerFactorIsTheBlockMean) {
+  GrayImage in(6, 4);
+  for (int v = 0; v < 4; ++v)
+    for (int u = 0; u < 6; ++u) in.at(u, v) = static_cast<std::uint8_t>(10 * u + 60 * v);
+  const GrayImage out = ResizeArea(in, 3, 2);
+  ASSERT_EQ(out.width, 3);
+  ASSERT_EQ(out.height, 2);
+  // Block (0,0): pixels 0,10,60,70 -> 35; block (2,1): 160,170,220,230 -> 195.
+  EXPECT_EQ(out.at(0, 0), 35);
+  EXPECT_EQ(out.at(1, 0), 55);
+  EXPECT_EQ(out.at(2, 1), 195);
+}
+
+TEST(ImageResizeTest, FractionalFactorWeighsCoverage) {
+  // 3 -> 2 pixels: output 0 covers [0, 1.5): (1 * a + 0.5 * b) / 1.5.
+  GrayImage in(3, 1);
+  in.at(0, 0) = 0;
+  in.at(1, 0) = 90;
+  in.at(2, 0) = 180;
+  const GrayImage out = ResizeArea(in, 2, 1);
+  EXPECT_EQ(out.at(0, 0), 30);   // (0 + 45) / 1.5
+  EXPECT_EQ(out.at(1, 0), 150);  // (45 + 180) / 1.5
+}
+
+TEST(ImageResizeTest, ConstantStaysConstantAndMeanIsKept) {
+  const GrayImage flat(960, 720, 77);
+  const GrayImage small = ResizeArea(flat, 64, 48);
+  for (auto p : small.pixels) EXPECT_EQ(p, 77);
+  GrayImage ramp(960, 720);
+  double mean_in = 0, mean_out = 0;
+  for (int v = 0; v < 720; ++v)
+    for (int u = 0; u < 960; ++u) mean_in += (ramp.at(u, v) = static_cast<std::uint8_t>((u * 7 + v * 3) % 256));
+  const GrayImage r = ResizeArea(ramp, 64, 48);
+  for (auto p : r.pixels) mean_out += p;
+  EXPECT_NEAR(mean_out / r.pixels.size(), mean_in / ramp.pixels.size(), 0.6);
+}
+
+TEST(ImageResizeTest, RefusesBadInput) {
+  EXPECT_THROW(ResizeArea(GrayImage(), 4, 4), Error);
+  EXPECT_THROW(ResizeArea(GrayImage(4, 4), 0, 4), Error);
+}
+
+}  // namespace
+}  // namespace cwp
