@@ -1,0 +1,287 @@
+#include "cwp/vision/encoder.h"
+
+#include <cmath>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+#include <torch/autograd.h>
+#include <torch/utils.h>
+
+#include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+#include "cwp/core/image_resize.h"
+#include "cwp/vision/encoder_impl.h"
+
+namespace cwp {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+void EncoderOptions::Validate() const {
+  CWP_THROW_IF(input_width < 16 || input_height < 16 || input_width > 1024 || input_height > 1024,
+               "encoder: input size must be between 16x16 and 1024x1024 px, got ", input_width, "x",
+               input_height);
+  CWP_THROW_IF(!(width_multiplier > 0 && width_multiplier <= 4),
+               "encoder: width_multiplier must be in (0, 4], got ", width_multiplier);
+  CWP_THROW_IF(latent_dim < 1 || latent_dim > 1024, "encoder: latent_dim must be in [1, 1024], got ",
+               latent_dim);
+  CWP_THROW_IF(position_hidden < 1 || position_layers < 2,
+               "encoder: position_hidden must be >= 1 and position_layers >= 2, got ",
+               position_hidden, " and ", position_layers);
+}
+
+torch::Tensor ImageEncoder::Impl::NormalizePositions(const std::vector<Eigen::Vector3d>& r) const {
+  torch::Tensor t = torch::empty({static_cast<long>(r.size()), 3}, torch::kFloat32);
+  auto a = t.accessor<float, 2>();
+  for (size_t i = 0; i < r.size(); ++i)
+    for (int k = 0; k < 3; ++k) a[i][k] = static_cast<float>((r[i](k) - offset(k)) / scale(k));
+  return t;
+}
+
+void ImageEncoder::Impl::Write(torch::serialize::OutputArchive& archive) const {
+  torch::serialize::OutputArchive psi_ar, phi_ar;
+  psi->save(psi_ar);
+  phi->save(phi_ar);
+  archive.write("psi", psi_ar);
+  archive.write("phi", phi_ar);
+  torch::Tensor norm = torch::empty({2, 3}, torch::kFloat64);
+  for (int k = 0; k < 3; ++k) {
+    norm[0][k] = offset(k);
+    norm[1][k] = scale(k);
+  }
+  archive.write("position_normalization", norm);
+}
+
+void ImageEncoder::Impl::Read(torch::serialize::InputArchive& archive) {
+  torch::serialize::InputArchive psi_ar, phi_ar;
+  archive.read("psi", psi_ar);
+  archive.read("phi", phi_ar);
+  psi->load(psi_ar);
+  phi->load(phi_ar);
+  torch::Tensor norm;
+  archive.read("position_normalization", norm);
+  CWP_THROW_IF(norm.dim() != 2 || norm.size(0) != 2 || norm.size(1) != 3,
+               "encoder archive: position_normalization must be 2x3");
+  norm = norm.to(torch::kFloat64);
+  for (int k = 0; k < 3; ++k) {
+    offset(k) = norm[0][k].item<double>();
+    scale(k) = norm[1][k].item<double>();
+  }
+}
+
+torch::Tensor ImagesToUnitTensor(const std::vector<GrayImage>& images, int width, int height) {
+  torch::Tensor t = torch::empty({static_cast<long>(images.size()), 1, height, width}, torch::kFloat32);
+  float* out = t.data_ptr<float>();
+  const size_t plane = static_cast<size_t>(width) * height;
+  for (size_t i = 0; i < images.size(); ++i) {
+    CWP_THROW_IF(images[i].empty(), "encoder: empty image ", i);
+    const GrayImage& g = (images[i].width == width && images[i].height == height)
+                             ? images[i]
+                             : ResizeArea(images[i], width, height);
+    for (size_t p = 0; p < plane; ++p) out[i * plane + p] = g.pixels[p] * (1.0f / 255.0f);
+  }
+  return t;
+}
+
+torch::Tensor NormalizeImages(const torch::Tensor& unit) { return (unit - 0.5) * 4.0; }
+
+std::string FileChecksum(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  CWP_THROW_IF(!in, path.string(), ": cannot read");
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  char buf[1 << 16];
+  while (in) {
+    in.read(buf, sizeof(buf));
+    for (std::streamsize i = 0; i < in.gcount(); ++i) {
+      h ^= static_cast<unsigned char>(buf[i]);
+      h *= 0x100000001b3ull;
+    }
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(h));
+  return hex;
+}
+
+void LoadArchive(torch::serialize::InputArchive& archive, const fs::path& path) {
+  CWP_THROW_IF(!fs::exists(path), path.string(), ": no such file");
+  try {
+    archive.load_from(path.string());
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    what = what.substr(0, what.find('\n'));
+    throw Error(internal::Concat(path.string(), ": not a valid checkpoint (", what, ")"));
+  }
+}
+
+void SaveArchive(torch::serialize::OutputArchive& archive, const fs::path& path) {
+  EnsureDirectory(path.parent_path());
+  const fs::path tmp = path.string() + ".tmp.save";
+  archive.save_to(tmp.string());
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  CWP_THROW_IF(ec, path.string(), ": cannot rename into place: ", ec.message());
+}
+
+namespace {
+json OptionsJson(const EncoderOptions& o) {
+  return {{"input_width", o.input_width},         {"input_height", o.input_height},
+          {"width_multiplier", o.width_multiplier}, {"latent_dim", o.latent_dim},
+          {"position_hidden", o.position_hidden}, {"position_layers", o.position_layers}};
+}
+EncoderOptions OptionsFromJson(const json& j, const fs::path& file) {
+  EncoderOptions o;
+  try {
+    o.input_width = j.at("input_width").get<int>();
+    o.input_height = j.at("input_height").get<int>();
+    o.width_multiplier = j.at("width_multiplier").get<double>();
+    o.latent_dim = j.at("latent_dim").get<int>();
+    o.position_hidden = j.at("position_hidden").get<int>();
+    o.position_layers = j.at("position_layers").get<int>();
+  } catch (const json::exception& e) {
+    throw Error(file.string() + ": bad encoder options (" + e.what() + ")");
+  }
+  try {
+    o.Validate();
+  } catch (const Error& e) {
+    throw Error(file.string() + ": " + e.what());
+  }
+  return o;
+}
+std::shared_ptr<ImageEncoder::Impl> MakeImpl(const EncoderOptions& options, std::uint64_t seed) {
+  options.Validate();
+  auto impl = std::make_shared<ImageEncoder::Impl>();
+  impl->options = options;
+  torch::manual_seed(seed);
+  impl->psi = ResNetEncoder(options.width_multiplier, options.latent_dim);
+  impl->phi = PositionEncoder(options.position_hidden, options.position_layers, options.latent_dim);
+  impl->psi->eval();
+  impl->phi->eval();
+  return impl;
+}
+}  // namespace
+
+std::string EncoderOptionsToJson(const EncoderOptions& o) { return OptionsJson(o).dump(); }
+
+ImageEncoder::ImageEncoder(const EncoderOptions& options, std::uint64_t seed)
+    : impl_(MakeImpl(options, seed)) {}
+ImageEncoder::ImageEncoder(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+ImageEncoder ImageEncoder::Load(const fs::path& dir) {
+  const fs::path meta = dir / "encoder.json", weights = dir / "encoder.pt";
+  CWP_THROW_IF(!fs::exists(meta), meta.string(), ": no such file (not an encoder directory?)");
+  json j;
+  try {
+    j = json::parse(ReadFile(meta));
+  } catch (const json::parse_error& e) {
+    throw Error(meta.string() + ": invalid JSON");
+  }
+  CWP_THROW_IF(j.value("format", "") != "cwp-encoder", meta.string(), ": not a cwp encoder (format '",
+               j.value("format", ""), "')");
+  const EncoderOptions o = OptionsFromJson(j.value("options", json::object()), meta);
+  CWP_THROW_IF(!fs::exists(weights), weights.string(), ": no such file");
+  const std::string sum = FileChecksum(weights);
+  CWP_THROW_IF(sum != j.value("checksum", ""), weights.string(), ": checksum ", sum,
+               " does not match ", meta.string(), " (", j.value("checksum", ""),
+               "): the file is corrupted or from another training");
+  auto impl = MakeImpl(o, 0);
+  torch::serialize::InputArchive ar;
+  LoadArchive(ar, weights);
+  try {
+    impl->Read(ar);
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    throw Error(weights.string() + ": does not match the options in encoder.json (" +
+                what.substr(0, what.find('\n')) + ")");
+  }
+  impl->psi->eval();
+  impl->phi->eval();
+  return ImageEncoder(impl);
+}
+
+void ImageEncoder::Save(const fs::path& dir, const std::string& extra_json) const {
+  EnsureDirectory(dir);
+  torch::serialize::OutputArchive ar;
+  impl_->Write(ar);
+  SaveArchive(ar, dir / "encoder.pt");
+  json j = {{"format", "cwp-encoder"},
+            {"version", 1},
+            {"options", OptionsJson(impl_->options)},
+            {"position_offset_m", {impl_->offset(0), impl_->offset(1), impl_->offset(2)}},
+            {"position_scale_m", {impl_->scale(0), impl_->scale(1), impl_->scale(2)}},
+            {"checksum", FileChecksum(dir / "encoder.pt")},
+            {"extra", json::parse(extra_json)}};
+  WriteFileAtomic(dir / "encoder.json", j.dump(1) + "\n");
+}
+
+Eigen::MatrixXd ImageEncoder::EncodeBatch(const std::vector<GrayImage>& images, int batch) const {
+  CWP_THROW_IF(batch < 1, "encoder: batch must be >= 1");
+  torch::NoGradGuard no_grad;
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(images.size()), impl_->options.latent_dim);
+  for (size_t b = 0; b < images.size(); b += batch) {
+    const size_t e = std::min(images.size(), b + batch);
+    std::vector<GrayImage> chunk(images.begin() + b, images.begin() + e);
+    const torch::Tensor x = NormalizeImages(
+        ImagesToUnitTensor(chunk, impl_->options.input_width, impl_->options.input_height));
+    const torch::Tensor y = impl_->psi->forward(x).to(torch::kFloat64).contiguous();
+    const double* p = y.data_ptr<double>();
+    for (size_t i = 0; i < e - b; ++i)
+      for (int k = 0; k < impl_->options.latent_dim; ++k)
+        out(static_cast<Eigen::Index>(b + i), k) = p[i * impl_->options.latent_dim + k];
+  }
+  return out;
+}
+
+Eigen::VectorXd ImageEncoder::Encode(const GrayImage& image) const {
+  return EncodeBatch({image}, 1).row(0).transpose();
+}
+
+Eigen::MatrixXd ImageEncoder::EmbedPositions(const std::vector<Eigen::Vector3d>& r_W) const {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor y =
+      impl_->phi->forward(impl_->NormalizePositions(r_W)).to(torch::kFloat64).contiguous();
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(r_W.size()), impl_->options.latent_dim);
+  const double* p = y.data_ptr<double>();
+  for (Eigen::Index i = 0; i < out.rows(); ++i)
+    for (Eigen::Index k = 0; k < out.cols(); ++k) out(i, k) = p[i * out.cols() + k];
+  return out;
+}
+
+Eigen::VectorXd ImageEncoder::EmbedPosition(const Eigen::Vector3d& r_W) const {
+  return EmbedPositions({r_W}).row(0).transpose();
+}
+
+Eigen::MatrixXd ImageEncoder::PositionJacobian(const Eigen::Vector3d& r_W) const {
+  // d phi / d r = (d phi / d r_n) diag(1 / scale); rows by one backward pass each.
+  torch::Tensor rn = impl_->NormalizePositions({r_W}).requires_grad_(true);
+  const torch::Tensor y = impl_->phi->forward(rn);
+  const int d = impl_->options.latent_dim;
+  Eigen::MatrixXd L(d, 3);
+  for (int i = 0; i < d; ++i) {
+    const torch::Tensor g = torch::autograd::grad({y[0][i]}, {rn}, {}, /*retain_graph=*/true)[0];
+    for (int k = 0; k < 3; ++k) L(i, k) = g[0][k].item<double>() / impl_->scale(k);
+  }
+  return L;
+}
+
+const EncoderOptions& ImageEncoder::options() const { return impl_->options; }
+Eigen::Vector3d ImageEncoder::position_offset() const { return impl_->offset; }
+Eigen::Vector3d ImageEncoder::position_scale() const { return impl_->scale; }
+void ImageEncoder::SetPositionNormalization(const Eigen::Vector3d& offset, const Eigen::Vector3d& scale) {
+  CWP_THROW_IF(!offset.allFinite() || !(scale.minCoeff() > 0) || !scale.allFinite(),
+               "encoder: position normalization needs finite offset and positive scale");
+  impl_->offset = offset;
+  impl_->scale = scale;
+}
+long ImageEncoder::num_image_parameters() const {
+  long n = 0;
+  for (const auto& p : impl_->psi->parameters()) n += p.numel();
+  return n;
+}
+long ImageEncoder::num_position_parameters() const {
+  long n = 0;
+  for (const auto& p : impl_->phi->parameters()) n += p.numel();
+  return n;
+}
+
+}  // namespace cwp

@@ -1,0 +1,104 @@
+#include "cwp/vision/encoder_nets.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <torch/nn/functional/activation.h>
+#include <torch/nn/functional/pooling.h>
+#include <torch/nn/modules/activation.h>
+
+#include "cwp/core/error.h"
+
+namespace cwp {
+namespace F = torch::nn::functional;
+
+namespace {
+torch::nn::Conv2d Conv(int in, int out, int k, int stride, int pad) {
+  return torch::nn::Conv2d(
+      torch::nn::Conv2dOptions(in, out, k).stride(stride).padding(pad).bias(false));
+}
+}  // namespace
+
+BasicBlockImpl::BasicBlockImpl(int in_channels, int out_channels, int stride) {
+  conv1_ = register_module("conv1", Conv(in_channels, out_channels, 3, stride, 1));
+  bn1_ = register_module("bn1", torch::nn::BatchNorm2d(out_channels));
+  conv2_ = register_module("conv2", Conv(out_channels, out_channels, 3, 1, 1));
+  bn2_ = register_module("bn2", torch::nn::BatchNorm2d(out_channels));
+  if (stride != 1 || in_channels != out_channels) {
+    downsample_ = register_module(
+        "downsample", torch::nn::Sequential(Conv(in_channels, out_channels, 1, stride, 0),
+                                            torch::nn::BatchNorm2d(out_channels)));
+  }
+}
+
+torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
+  torch::Tensor y = torch::relu(bn1_->forward(conv1_->forward(x)));
+  y = bn2_->forward(conv2_->forward(y));
+  const torch::Tensor shortcut = downsample_ ? downsample_->forward(x) : x;
+  return torch::relu(y + shortcut);
+}
+
+ResNetEncoderImpl::ResNetEncoderImpl(double width_multiplier, int latent_dim) {
+  CWP_THROW_IF(!(width_multiplier > 0 && width_multiplier <= 4), "encoder: width multiplier must be in (0, 4], got ",
+               width_multiplier);
+  CWP_THROW_IF(latent_dim < 1, "encoder: latent dimension must be >= 1, got ", latent_dim);
+  auto channels = [&](int base) {
+    return std::max(4, static_cast<int>(std::lround(base * width_multiplier)));
+  };
+  const int c0 = channels(64);
+  stem_ = register_module("stem", Conv(1, c0, 7, 2, 3));
+  stem_bn_ = register_module("stem_bn", torch::nn::BatchNorm2d(c0));
+  stages_ = torch::nn::Sequential();
+  int in = c0;
+  const int bases[4] = {64, 128, 256, 512};
+  for (int s = 0; s < 4; ++s) {
+    const int out = channels(bases[s]);
+    stages_->push_back(BasicBlock(in, out, s == 0 ? 1 : 2));
+    stages_->push_back(BasicBlock(out, out, 1));
+    in = out;
+  }
+  stages_ = register_module("stages", stages_);
+  head_ = register_module("head", torch::nn::Linear(in, latent_dim));
+}
+
+torch::Tensor ResNetEncoderImpl::forward(const torch::Tensor& x) {
+  torch::Tensor y = torch::relu(stem_bn_->forward(stem_->forward(x)));
+  y = F::max_pool2d(y, F::MaxPool2dFuncOptions(3).stride(2).padding(1));
+  y = stages_->forward(y);
+  y = y.mean({2, 3});  // global average pooling
+  return head_->forward(y);
+}
+
+PositionEncoderImpl::PositionEncoderImpl(int hidden, int layers, int latent_dim) {
+  CWP_THROW_IF(hidden < 1 || layers < 2 || latent_dim < 1,
+               "position encoder needs hidden >= 1, layers >= 2, latent >= 1, got hidden=", hidden,
+               " layers=", layers, " latent=", latent_dim);
+  net_ = torch::nn::Sequential();
+  int width = 3;
+  for (int l = 0; l < layers - 1; ++l) {
+    net_->push_back(torch::nn::Linear(width, hidden));
+    net_->push_back(torch::nn::ReLU());
+    width = hidden;
+  }
+  net_->push_back(torch::nn::Linear(width, latent_dim));
+  net_ = register_module("net", net_);
+}
+
+torch::Tensor PositionEncoderImpl::forward(const torch::Tensor& r) { return net_->forward(r); }
+
+torch::Tensor PairwiseDistance(const torch::Tensor& a, const torch::Tensor& b) {
+  const torch::Tensor diff = a.unsqueeze(1) - b.unsqueeze(0);  // (B, B, d)
+  return torch::sqrt(diff.pow(2).sum(-1) + 1e-10);
+}
+
+MetricLossTerms MetricLoss(const torch::Tensor& psi_I, const torch::Tensor& phi_r,
+                           const torch::Tensor& r_m) {
+  const torch::Tensor d_phi = PairwiseDistance(phi_r, phi_r);
+  MetricLossTerms t;
+  t.phi = (PairwiseDistance(r_m, r_m) - d_phi).pow(2).mean();
+  t.psi = (PairwiseDistance(psi_I, phi_r) - d_phi).pow(2).mean();
+  t.cross = (PairwiseDistance(psi_I, psi_I) - d_phi).pow(2).mean();
+  return t;
+}
+
+}  // namespace cwp

@@ -1,0 +1,512 @@
+// Training of the metric-learning encoders (see encoder.h).
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <random>
+
+#include <nlohmann/json.hpp>
+#include <torch/optim/adam.h>
+#include <torch/utils.h>
+
+#include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+#include "cwp/vision/encoder.h"
+#include "cwp/vision/encoder_impl.h"
+
+namespace cwp {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+std::uint64_t Mix(std::uint64_t seed, std::uint64_t index) {
+  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (index + 1);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+json TrainOptionsJson(const EncoderTrainOptions& o) {
+  return {{"encoder", json::parse(EncoderOptionsToJson(o.encoder))},
+          {"epochs", o.epochs},
+          {"batch_size", o.batch_size},
+          {"near_fraction", o.near_fraction},
+          {"near_window_frames", o.near_window_frames},
+          {"learning_rate", o.learning_rate},
+          {"weight_decay", o.weight_decay},
+          {"final_learning_rate_fraction", o.final_learning_rate_fraction},
+          {"validation_fraction", o.validation_fraction},
+          {"frame_stride", o.frame_stride},
+          {"augment_brightness", o.augment_brightness},
+          {"augment_contrast", o.augment_contrast},
+          {"augment_noise", o.augment_noise},
+          {"augment_erase_probability", o.augment_erase_probability},
+          {"seed", o.seed}};
+}
+
+json EpochJson(const EncoderEpochStats& e) {
+  return {{"epoch", e.epoch},         {"train_loss", e.train_loss}, {"train_phi", e.train_phi},
+          {"train_psi", e.train_psi}, {"train_cross", e.train_cross}, {"val_loss", e.val_loss},
+          {"val_phi", e.val_phi},     {"val_psi", e.val_psi},     {"val_cross", e.val_cross},
+          {"learning_rate", e.learning_rate}, {"wall_s", e.wall_s}};
+}
+EncoderEpochStats EpochFromJson(const json& j) {
+  EncoderEpochStats e;
+  e.epoch = j.at("epoch");
+  e.train_loss = j.at("train_loss");
+  e.train_phi = j.at("train_phi");
+  e.train_psi = j.at("train_psi");
+  e.train_cross = j.at("train_cross");
+  e.val_loss = j.at("val_loss");
+  e.val_phi = j.at("val_phi");
+  e.val_psi = j.at("val_psi");
+  e.val_cross = j.at("val_cross");
+  e.learning_rate = j.at("learning_rate");
+  e.wall_s = j.at("wall_s");
+  return e;
+}
+
+// The frames used for training or validation.
+struct FrameSet {
+  std::vector<int> traj, frame;           // origin of each sample
+  std::vector<std::vector<int>> by_traj;  // sample indices per trajectory, in time order
+  std::vector<GrayImage> images;
+  std::vector<Eigen::Vector3d> r;
+  torch::Tensor x_unit, r_m;              // (N,1,H,W) in [0,1]; (N,3) [m]
+};
+
+FrameSet Gather(const FlightDataset& data, const std::vector<int>& trajectories, int stride,
+                const EncoderOptions& enc) {
+  FrameSet s;
+  s.by_traj.resize(trajectories.size());
+  for (size_t ti = 0; ti < trajectories.size(); ++ti) {
+    const FlightTrajectory& tr = data.trajectories[trajectories[ti]];
+    for (int i = 0; i < tr.size(); i += stride) {
+      s.by_traj[ti].push_back(static_cast<int>(s.images.size()));
+      s.traj.push_back(static_cast<int>(ti));
+      s.frame.push_back(i);
+      s.images.push_back(tr.images[i]);
+      s.r.push_back(tr.p_WB.row(i).transpose());
+    }
+  }
+  s.x_unit = ImagesToUnitTensor(s.images, enc.input_width, enc.input_height);
+  s.r_m = torch::empty({static_cast<long>(s.r.size()), 3}, torch::kFloat32);
+  auto a = s.r_m.accessor<float, 2>();
+  for (size_t i = 0; i < s.r.size(); ++i)
+    for (int k = 0; k < 3; ++k) a[i][k] = static_cast<float>(s.r[i](k));
+  return s;
+}
+
+// Brightness/contrast, noise and erasing on (B,1,H,W) images in [0,1].
+torch::Tensor Augment(torch::Tensor x, const EncoderTrainOptions& o, std::mt19937_64& rng) {
+  const long B = x.size(0), H = x.size(2), W = x.size(3);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  torch::Tensor gain = torch::empty({B, 1, 1, 1}), offset = torch::empty({B, 1, 1, 1}),
+                sigma = torch::empty({B, 1, 1, 1});
+  for (long i = 0; i < B; ++i) {
+    gain[i] = 1.0 + o.augment_contrast * (2 * u(rng) - 1);
+    offset[i] = o.augment_brightness * (2 * u(rng) - 1) / 255.0;
+    sigma[i] = o.augment_noise * u(rng) / 255.0;
+  }
+  x = (x - 0.5) * gain + 0.5 + offset;
+  if (o.augment_noise > 0) x = x + sigma * torch::randn_like(x);
+  x = x.clone();
+  for (long i = 0; i < B; ++i) {
+    if (u(rng) >= o.augment_erase_probability) continue;
+    const long h = std::max<long>(1, std::lround(H * (0.1 + 0.3 * u(rng))));
+    const long w = std::max<long>(1, std::lround(W * (0.1 + 0.3 * u(rng))));
+    const long v0 = static_cast<long>(u(rng) * (H - h + 1)), u0 = static_cast<long>(u(rng) * (W - w + 1));
+    x[i].narrow(1, v0, h).narrow(2, u0, w).fill_(u(rng));
+  }
+  return x.clamp(0.0, 1.0);
+}
+
+// Sample indices of one step: anchors from the permutation, then near partners.
+std::vector<long> StepBatch(const FrameSet& s, const std::vector<int>& perm, size_t& cursor,
+                            int anchors, int batch, int window, std::mt19937_64& rng) {
+  std::vector<long> idx;
+  for (int a = 0; a < anchors && cursor < perm.size(); ++a) idx.push_back(perm[cursor++]);
+  const size_t n_anchor = idx.size();
+  std::uniform_int_distribution<int> off(-window, window);
+  for (int k = 0; n_anchor > 0 && static_cast<int>(idx.size()) < batch; ++k) {
+    const long anchor = idx[k % n_anchor];
+    const std::vector<int>& list = s.by_traj[s.traj[anchor]];
+    const int pos = static_cast<int>(std::lower_bound(list.begin(), list.end(), anchor) - list.begin());
+    int o = off(rng);
+    if (o == 0) o = 1;
+    idx.push_back(list[std::clamp(pos + o, 0, static_cast<int>(list.size()) - 1)]);
+  }
+  return idx;
+}
+
+struct Terms {
+  double loss = 0, phi = 0, psi = 0, cross = 0;
+};
+
+Terms ValidationLoss(ImageEncoder::Impl& m, const FrameSet& val, int batch, std::uint64_t seed) {
+  torch::NoGradGuard no_grad;
+  m.psi->eval();
+  m.phi->eval();
+  std::vector<int> perm(val.images.size());
+  std::iota(perm.begin(), perm.end(), 0);
+  std::mt19937_64 rng(Mix(seed, 0x7A1));
+  std::shuffle(perm.begin(), perm.end(), rng);
+  Terms t;
+  int n = 0;
+  for (size_t b = 0; b + 1 < perm.size(); b += batch) {
+    const size_t e = std::min(perm.size(), b + batch);
+    torch::Tensor idx = torch::from_blob(perm.data() + b, {static_cast<long>(e - b)}, torch::kInt32).to(torch::kLong);
+    const torch::Tensor x = NormalizeImages(val.x_unit.index_select(0, idx));
+    const torch::Tensor r = val.r_m.index_select(0, idx);
+    std::vector<Eigen::Vector3d> rr;
+    for (size_t i = b; i < e; ++i) rr.push_back(val.r[perm[i]]);
+    const MetricLossTerms l = MetricLoss(m.psi->forward(x), m.phi->forward(m.NormalizePositions(rr)), r);
+    t.phi += l.phi.item<double>();
+    t.psi += l.psi.item<double>();
+    t.cross += l.cross.item<double>();
+    ++n;
+  }
+  if (n > 0) {
+    t.phi /= n;
+    t.psi /= n;
+    t.cross /= n;
+  }
+  t.loss = t.phi + t.psi + t.cross;
+  return t;
+}
+
+std::string DataFingerprint(const FlightDataset& data) {
+  double sum = 0;
+  long frames = 0;
+  for (const auto& tr : data.trajectories) {
+    sum += tr.p_WB.sum() + tr.t.sum();
+    frames += tr.size();
+  }
+  char buf[128];
+  std::snprintf(buf, sizeof(buf), "%zu trajectories, %ld frames, seed %llu, sum %.9g",
+                data.trajectories.size(), frames, static_cast<unsigned long long>(data.seed), sum);
+  return buf;
+}
+
+}  // namespace
+
+void EncoderTrainOptions::Validate() const {
+  encoder.Validate();
+  CWP_THROW_IF(epochs < 1, "encoder training: epochs must be >= 1, got ", epochs);
+  CWP_THROW_IF(batch_size < 4, "encoder training: batch_size must be >= 4, got ", batch_size);
+  CWP_THROW_IF(!(near_fraction >= 0 && near_fraction < 1),
+               "encoder training: near_fraction must be in [0, 1), got ", near_fraction);
+  CWP_THROW_IF(near_window_frames < 1, "encoder training: near_window_frames must be >= 1, got ",
+               near_window_frames);
+  CWP_THROW_IF(!(learning_rate > 0), "encoder training: learning_rate must be > 0, got ", learning_rate);
+  CWP_THROW_IF(!(weight_decay >= 0), "encoder training: weight_decay must be >= 0, got ", weight_decay);
+  CWP_THROW_IF(!(final_learning_rate_fraction > 0 && final_learning_rate_fraction <= 1),
+               "encoder training: final_learning_rate_fraction must be in (0, 1], got ",
+               final_learning_rate_fraction);
+  CWP_THROW_IF(!(validation_fraction > 0 && validation_fraction < 1),
+               "encoder training: validation_fraction must be in (0, 1), got ", validation_fraction);
+  CWP_THROW_IF(frame_stride < 1, "encoder training: frame_stride must be >= 1, got ", frame_stride);
+  CWP_THROW_IF(!(augment_brightness >= 0 && augment_contrast >= 0 && augment_contrast < 1 &&
+                 augment_noise >= 0 && augment_erase_probability >= 0 &&
+                 augment_erase_probability <= 1),
+               "encoder training: augmentations must be >= 0 (contrast < 1, erase probability <= 1)");
+}
+
+std::vector<int> ValidationTrajectories(int n, double fraction, std::uint64_t seed) {
+  CWP_THROW_IF(n < 2, "encoder training needs at least 2 trajectories (one held out), got ", n);
+  const int k = std::clamp(static_cast<int>(std::lround(fraction * n)), 1, n - 1);
+  std::vector<int> all(n);
+  std::iota(all.begin(), all.end(), 0);
+  std::mt19937_64 rng(Mix(seed, 0x5E1));
+  std::shuffle(all.begin(), all.end(), rng);
+  std::vector<int> val(all.begin(), all.begin() + k);
+  std::sort(val.begin(), val.end());
+  return val;
+}
+
+EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDataset& data,
+                                 const fs::path& dir, bool resume,
+                                 const EncoderProgressFn& progress) {
+  o.Validate();
+  const auto wall0 = std::chrono::steady_clock::now();
+  for (size_t t = 0; t < data.trajectories.size(); ++t)
+    CWP_THROW_IF(data.trajectories[t].images.empty() && data.trajectories[t].size() > 0,
+                 "encoder training: trajectory ", t, " has no images (collected with --no-images?)");
+  EncoderTrainSummary summary;
+  summary.val_trajectories =
+      ValidationTrajectories(static_cast<int>(data.trajectories.size()), o.validation_fraction, o.seed);
+  std::vector<int> train_traj;
+  for (int t = 0; t < static_cast<int>(data.trajectories.size()); ++t)
+    if (!std::binary_search(summary.val_trajectories.begin(), summary.val_trajectories.end(), t))
+      train_traj.push_back(t);
+  const FrameSet train = Gather(data, train_traj, o.frame_stride, o.encoder);
+  const FrameSet val = Gather(data, summary.val_trajectories, o.frame_stride, o.encoder);
+  summary.train_images = static_cast<int>(train.images.size());
+  summary.val_images = static_cast<int>(val.images.size());
+  CWP_THROW_IF(summary.train_images < o.batch_size, "encoder training: only ", summary.train_images,
+               " training frames for batch_size ", o.batch_size);
+
+  ImageEncoder encoder(o.encoder, o.seed);
+  ImageEncoder::Impl& m = *encoder.impl();
+  {
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero(), var = Eigen::Vector3d::Zero();
+    for (const auto& r : train.r) mean += r;
+    mean /= static_cast<double>(train.r.size());
+    for (const auto& r : train.r) var += (r - mean).cwiseAbs2();
+    var /= static_cast<double>(train.r.size());
+    Eigen::Vector3d scale = var.cwiseSqrt();
+    for (int k = 0; k < 3; ++k) scale(k) = std::max(scale(k), 1e-2);
+    encoder.SetPositionNormalization(mean, scale);
+  }
+  std::vector<torch::Tensor> params = m.psi->parameters();
+  for (const auto& p : m.phi->parameters()) params.push_back(p);
+  torch::optim::Adam adam(params, torch::optim::AdamOptions(o.learning_rate).weight_decay(o.weight_decay));
+
+  const json options_json = TrainOptionsJson(o);
+  const std::string fingerprint = DataFingerprint(data);
+  const fs::path ckpt = dir / "checkpoint.pt", ckpt_meta = dir / "checkpoint.json";
+  int start_epoch = 0;
+  if (resume) {
+    CWP_THROW_IF(!fs::exists(ckpt_meta), ckpt_meta.string(), ": no checkpoint to resume from");
+    json j;
+    try {
+      j = json::parse(ReadFile(ckpt_meta));
+    } catch (const json::parse_error&) {
+      throw Error(ckpt_meta.string() + ": invalid JSON (corrupted checkpoint)");
+    }
+    CWP_THROW_IF(j.value("format", "") != "cwp-encoder-checkpoint", ckpt_meta.string(),
+                 ": not an encoder checkpoint");
+    CWP_THROW_IF(j.value("options", json()) != options_json, ckpt_meta.string(),
+                 ": made with other training options; rerun without --resume or with the same options");
+    CWP_THROW_IF(j.value("data", "") != fingerprint, ckpt_meta.string(),
+                 ": made from other data (", j.value("data", ""), "; now ", fingerprint, ")");
+    CWP_THROW_IF(!fs::exists(ckpt), ckpt.string(), ": no such file");
+    const std::string sum = FileChecksum(ckpt);
+    CWP_THROW_IF(sum != j.value("checksum", ""), ckpt.string(), ": checksum ", sum,
+                 " does not match ", ckpt_meta.string(), ": the checkpoint is corrupted");
+    torch::serialize::InputArchive ar;
+    LoadArchive(ar, ckpt);
+    try {
+      m.Read(ar);
+      torch::serialize::InputArchive opt_ar;
+      ar.read("optimizer", opt_ar);
+      adam.load(opt_ar);
+    } catch (const Error&) {
+      throw;
+    } catch (const std::exception& e) {
+      std::string what = e.what();
+      throw Error(ckpt.string() + ": cannot restore the checkpoint (" + what.substr(0, what.find('\n')) + ")");
+    }
+    start_epoch = j.at("epoch").get<int>();
+    for (const auto& e : j.at("history")) summary.history.push_back(EpochFromJson(e));
+    summary.resumed_from_epoch = start_epoch;
+  }
+
+  const int anchors = std::max(1, static_cast<int>(std::lround(o.batch_size * (1 - o.near_fraction))));
+  const int steps = static_cast<int>((train.images.size() + anchors - 1) / anchors);
+  const int window = std::max(1, o.near_window_frames / o.frame_stride);
+  const int total_steps = (o.epochs - start_epoch) * steps;
+  int done_steps = 0;
+  for (int epoch = start_epoch + 1; epoch <= o.epochs && !summary.interrupted; ++epoch) {
+    const auto e0 = std::chrono::steady_clock::now();
+    const double progress_frac = o.epochs > 1 ? (epoch - 1.0) / (o.epochs - 1.0) : 1.0;
+    const double lr = o.learning_rate * (o.final_learning_rate_fraction +
+                                         (1 - o.final_learning_rate_fraction) * 0.5 *
+                                             (1 + std::cos(M_PI * progress_frac)));
+    for (auto& group : adam.param_groups())
+      static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+    std::mt19937_64 rng(Mix(o.seed, static_cast<std::uint64_t>(epoch)));
+    torch::manual_seed(Mix(o.seed ^ 0xA5A5, static_cast<std::uint64_t>(epoch)));
+    std::vector<int> perm(train.images.size());
+    std::iota(perm.begin(), perm.end(), 0);
+    std::shuffle(perm.begin(), perm.end(), rng);
+    m.psi->train();
+    m.phi->train();
+    Terms sum;
+    size_t cursor = 0;
+    int step = 0;
+    for (; step < steps; ++step) {
+      std::vector<long> idx = StepBatch(train, perm, cursor, anchors, o.batch_size, window, rng);
+      const torch::Tensor it = torch::from_blob(idx.data(), {static_cast<long>(idx.size())}, torch::kLong);
+      const torch::Tensor x = NormalizeImages(Augment(train.x_unit.index_select(0, it), o, rng));
+      std::vector<Eigen::Vector3d> rr;
+      for (long i : idx) rr.push_back(train.r[i]);
+      const torch::Tensor r = train.r_m.index_select(0, it);
+      adam.zero_grad();
+      const MetricLossTerms l = MetricLoss(m.psi->forward(x), m.phi->forward(m.NormalizePositions(rr)), r);
+      const torch::Tensor loss = l.total();
+      loss.backward();
+      adam.step();
+      sum.loss += loss.item<double>();
+      sum.phi += l.phi.item<double>();
+      sum.psi += l.psi.item<double>();
+      sum.cross += l.cross.item<double>();
+      ++done_steps;
+      if (progress) {
+        const double elapsed =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+        EncoderTrainProgress p{epoch, o.epochs, step + 1, steps, sum.loss / (step + 1), elapsed,
+                               elapsed / done_steps * (total_steps - done_steps)};
+        if (!progress(p)) {
+          summary.interrupted = true;
+          break;
+        }
+      }
+    }
+    if (summary.interrupted) break;  // the partial epoch is discarded; the last checkpoint stays
+    EncoderEpochStats st;
+    st.epoch = epoch;
+    st.train_loss = sum.loss / steps;
+    st.train_phi = sum.phi / steps;
+    st.train_psi = sum.psi / steps;
+    st.train_cross = sum.cross / steps;
+    const Terms v = ValidationLoss(m, val, o.batch_size, o.seed);
+    st.val_loss = v.loss;
+    st.val_phi = v.phi;
+    st.val_psi = v.psi;
+    st.val_cross = v.cross;
+    st.learning_rate = lr;
+    st.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - e0).count();
+    summary.history.push_back(st);
+
+    torch::serialize::OutputArchive ar, opt_ar;
+    m.Write(ar);
+    adam.save(opt_ar);
+    ar.write("optimizer", opt_ar);
+    SaveArchive(ar, ckpt);
+    json history = json::array();
+    for (const auto& e : summary.history) history.push_back(EpochJson(e));
+    WriteFileAtomic(ckpt_meta, json{{"format", "cwp-encoder-checkpoint"},
+                                    {"epoch", epoch},
+                                    {"options", options_json},
+                                    {"data", fingerprint},
+                                    {"checksum", FileChecksum(ckpt)},
+                                    {"history", history}}
+                                   .dump(1) + "\n");
+  }
+  m.psi->eval();
+  m.phi->eval();
+  if (!summary.interrupted) {
+    std::vector<GrayImage> ref;
+    std::vector<Eigen::Vector3d> ref_r;
+    const size_t ref_stride = std::max<size_t>(1, train.images.size() / 4000);
+    for (size_t i = 0; i < train.images.size(); i += ref_stride) {
+      ref.push_back(train.images[i]);
+      ref_r.push_back(train.r[i]);
+    }
+    summary.quality = MeasureEncoderQuality(encoder, val.images, val.r, ref, ref_r, o.seed);
+    json history = json::array();
+    for (const auto& e : summary.history) history.push_back(EpochJson(e));
+    encoder.Save(dir, json{{"training", options_json},
+                           {"data", fingerprint},
+                           {"val_trajectories", summary.val_trajectories},
+                           {"history", history}}
+                          .dump());
+  }
+  summary.wall_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  return summary;
+}
+
+double PearsonCorrelation(const std::vector<double>& a, const std::vector<double>& b) {
+  CWP_THROW_IF(a.size() != b.size() || a.size() < 2, "correlation needs two samples of equal size >= 2");
+  const double n = static_cast<double>(a.size());
+  const double ma = std::accumulate(a.begin(), a.end(), 0.0) / n;
+  const double mb = std::accumulate(b.begin(), b.end(), 0.0) / n;
+  double sab = 0, saa = 0, sbb = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    sab += (a[i] - ma) * (b[i] - mb);
+    saa += (a[i] - ma) * (a[i] - ma);
+    sbb += (b[i] - mb) * (b[i] - mb);
+  }
+  return saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : std::nan("");
+}
+
+namespace {
+std::vector<double> Ranks(const std::vector<double>& x) {
+  std::vector<size_t> order(x.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](size_t i, size_t j) { return x[i] < x[j]; });
+  std::vector<double> r(x.size());
+  for (size_t i = 0; i < order.size();) {
+    size_t j = i;
+    while (j + 1 < order.size() && x[order[j + 1]] == x[order[i]]) ++j;
+    const double avg = 0.5 * (i + j) + 1.0;
+    for (size_t k = i; k <= j; ++k) r[order[k]] = avg;
+    i = j + 1;
+  }
+  return r;
+}
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const double pos = q * (v.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(v.size() - 1, lo + 1);
+  return v[lo] + (pos - lo) * (v[hi] - v[lo]);
+}
+}  // namespace
+
+double SpearmanCorrelation(const std::vector<double>& a, const std::vector<double>& b) {
+  return PearsonCorrelation(Ranks(a), Ranks(b));
+}
+
+EncoderQuality MeasureEncoderQuality(const ImageEncoder& encoder, const std::vector<GrayImage>& query,
+                                     const std::vector<Eigen::Vector3d>& query_r,
+                                     const std::vector<GrayImage>& reference,
+                                     const std::vector<Eigen::Vector3d>& reference_r,
+                                     std::uint64_t seed, long max_pairs) {
+  CWP_THROW_IF(query.size() != query_r.size() || reference.size() != reference_r.size(),
+               "encoder quality: images and positions differ in number");
+  CWP_THROW_IF(query.size() < 2 || reference.empty(), "encoder quality: needs >= 2 query and >= 1 reference images");
+  EncoderQuality q;
+  q.images = static_cast<int>(query.size());
+  q.reference_images = static_cast<int>(reference.size());
+  const Eigen::MatrixXd sq = encoder.EncodeBatch(query), sr = encoder.EncodeBatch(reference);
+  const Eigen::MatrixXd pq = encoder.EmbedPositions(query_r);
+  // Correlations over pairs.
+  std::vector<double> dl, dp;
+  const long n = static_cast<long>(query.size());
+  if (n * (n - 1) / 2 <= max_pairs) {
+    for (long j = 0; j < n; ++j)
+      for (long k = j + 1; k < n; ++k) {
+        dl.push_back((sq.row(j) - sq.row(k)).norm());
+        dp.push_back((query_r[j] - query_r[k]).norm());
+      }
+  } else {
+    std::mt19937_64 rng(Mix(seed, 0xC0));
+    std::uniform_int_distribution<long> pick(0, n - 1);
+    while (static_cast<long>(dl.size()) < max_pairs) {
+      const long j = pick(rng), k = pick(rng);
+      if (j == k) continue;
+      dl.push_back((sq.row(j) - sq.row(k)).norm());
+      dp.push_back((query_r[j] - query_r[k]).norm());
+    }
+  }
+  q.pairs = static_cast<long>(dl.size());
+  q.pearson = PearsonCorrelation(dl, dp);
+  q.spearman = SpearmanCorrelation(dl, dp);
+  // Retrieval.
+  std::vector<double> nn, floor, match;
+  const Eigen::VectorXd ref_sq = sr.rowwise().squaredNorm();
+  for (long i = 0; i < n; ++i) {
+    const Eigen::VectorXd d2 = ref_sq - 2.0 * sr * sq.row(i).transpose();
+    Eigen::Index best;
+    d2.minCoeff(&best);
+    nn.push_back(100.0 * (query_r[i] - reference_r[best]).norm());
+    double f = INFINITY;
+    for (const auto& r : reference_r) f = std::min(f, (query_r[i] - r).norm());
+    floor.push_back(100.0 * f);
+    match.push_back((sq.row(i) - pq.row(i)).norm());
+  }
+  q.nn_median_cm = Quantile(nn, 0.5);
+  q.nn_mean_cm = std::accumulate(nn.begin(), nn.end(), 0.0) / nn.size();
+  q.nn_p90_cm = Quantile(nn, 0.9);
+  q.nn_floor_median_cm = Quantile(floor, 0.5);
+  q.match_median = Quantile(match, 0.5);
+  q.match_mean = std::accumulate(match.begin(), match.end(), 0.0) / match.size();
+  return q;
+}
+
+}  // namespace cwp
