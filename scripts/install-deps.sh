@@ -15,6 +15,8 @@ packages=(
   libpng-dev            # PNG figures in reports
   libvisp-dev           # ViSP 3.5 (ships VISPConfig.cmake): image simulator, visual servoing
   libhdf5-dev           # flight datasets
+  libcairo2-dev         # PNG figures (2D drawing, text)
+  fonts-dejavu-core     # the font the figures use
 )
 
 missing=()
