@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 
 #include "cwp/app/commands.h"
+#include "cwp/app/encoder_commands.h"
 #include "cwp/app/sim_commands.h"
 #include "cwp/core/error.h"
 #include "cwp/systems/system.h"
@@ -129,7 +130,8 @@ int main(int argc, char** argv) {
 
   cwp::EvaluateCommand evaluate;
   auto* c_eval = app.add_subcommand("evaluate", "closed-loop evaluation harness in the simulator");
-  c_eval->add_option("--controller", evaluate.controller, "pbvs | photometric")->capture_default_str();
+  c_eval->add_option("--controller", evaluate.controller, "pbvs | photometric | mlvs")->capture_default_str();
+  c_eval->add_option("--encoder", evaluate.encoder, "for mlvs: a `cwp train-encoder` output directory");
   c_eval->add_option("--vehicle", evaluate.vehicle, "quadrotor | kinematic")->capture_default_str();
   c_eval->add_option("--preset", evaluate.preset, "real | sim")->capture_default_str();
   c_eval->add_option("--random-starts", evaluate.random_starts, "held-out random starts")
@@ -142,6 +144,20 @@ int main(int argc, char** argv) {
   c_eval->add_option("--scene", evaluate.scene, "painting image (default assets/klimt.png)");
   c_eval->add_option("--out", evaluate.out, "output directory")->required();
   c_eval->add_flag("--quiet", evaluate.quiet, "no progress on stderr");
+
+  cwp::TrainEncoderCommand train_enc;
+  auto* c_train_enc = app.add_subcommand(
+      "train-encoder", "learn the image encoder by metric learning on a flight dataset");
+  c_train_enc->add_option("--data", train_enc.data, "DATA.h5 with images")->required();
+  c_train_enc->add_option("--out", train_enc.out, "output directory")->required();
+  c_train_enc->add_option("--config", train_enc.config, "JSON {encoder: {...}, training: {...}}")
+      ->check(CLI::ExistingFile);
+  c_train_enc->add_flag("--resume", train_enc.resume, "continue from DIR's last checkpoint");
+  c_train_enc->add_option("--epochs", train_enc.epochs, "epochs (overrides the config)");
+  c_train_enc->add_option("--seed", train_enc.seed, "seed (overrides the config)");
+  c_train_enc->add_option("--threads", train_enc.threads, "libtorch threads (0: all cores)")
+      ->capture_default_str();
+  c_train_enc->add_flag("--quiet", train_enc.quiet, "no progress on stderr");
 
   try {
     app.parse(argc, argv);
@@ -162,6 +178,7 @@ int main(int argc, char** argv) {
     if (*c_export) return cwp::RunExportCsvCommand(export_data, export_out);
     if (*c_sheet) return cwp::RunContactSheetCommand(sheet_data, sheet_out, sheet_traj, sheet_frames);
     if (*c_eval) return cwp::RunEvaluateCommand(evaluate);
+    if (*c_train_enc) return cwp::RunTrainEncoderCommand(train_enc);
   } catch (const cwp::Error& e) {
     std::fprintf(stderr, "cwp: error: %s\n", e.what());
     return 1;

@@ -37,7 +37,8 @@ int RunContactSheetCommand(const std::filesystem::path& data, const std::filesys
                            int trajectory, int frames);
 
 struct EvaluateCommand {
-  std::string controller = "pbvs";  ///< "pbvs" (true position) or "photometric" (images)
+  std::string controller = "pbvs";  ///< "pbvs" (true position), "photometric" or "mlvs" (images)
+  std::filesystem::path encoder;    ///< for mlvs: a `cwp train-encoder` directory
   std::string vehicle = "quadrotor";
   std::string preset = "real";
   int random_starts = 20;

@@ -99,7 +99,7 @@ struct EncoderTrainOptions {
   /// Cosine decay of the learning rate to this fraction over the epochs.
   double final_learning_rate_fraction = 0.05;
   double validation_fraction = 0.15;  ///< of trajectories, held out
-  int frame_stride = 2;               ///< use every n-th frame of each trajectory
+  int frame_stride = 3;               ///< use every n-th frame of each trajectory (30 Hz frames are 1-2 cm apart)
   // Augmentations of psi's input (invariance to them), per image:
   double augment_brightness = 25.0;  ///< uniform offset in [-b, b] gray levels
   double augment_contrast = 0.25;    ///< gain uniform in [1 - c, 1 + c]

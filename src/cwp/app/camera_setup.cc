@@ -1,0 +1,184 @@
+#include "cwp/app/camera_setup.h"
+
+#include <algorithm>
+
+#include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+#include "cwp/core/image_resize.h"
+
+namespace cwp {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+json ParseConfig(const fs::path& path) {
+  try {
+    return json::parse(ReadFile(path));
+  } catch (const json::parse_error& e) {
+    std::string what = e.what();
+    throw Error(path.string() + ": invalid JSON: " + what.substr(what.find(':') + 1));
+  }
+}
+
+CameraIntrinsics CameraPreset(const std::string& name, const fs::path& config) {
+  if (name == "tello") return CameraIntrinsics::TelloEdu();
+  if (name == "tello_calibrated") return CameraIntrinsics::TelloEduCalibrated();
+  if (name == "paper") return CameraIntrinsics::PaperSim();
+  throw Error(config.string() + ": camera.preset '" + name +
+              "' is not one of tello, tello_calibrated, paper");
+}
+
+void CheckKeys(const json& j, const std::vector<std::string>& allowed, const std::string& where,
+               const fs::path& config) {
+  CWP_THROW_IF(!j.is_object(), config.string(), ": '", where, "' must be a JSON object");
+  for (const auto& [key, value] : j.items()) {
+    (void)value;
+    CWP_THROW_IF(std::find(allowed.begin(), allowed.end(), key) == allowed.end(), config.string(),
+                 ": unknown key '", where.empty() ? key : where + "." + key, "'");
+  }
+}
+
+namespace {
+template <typename T>
+T Get(const json& j, const char* key, T fallback, const std::string& where, const fs::path& config) {
+  if (!j.contains(key)) return fallback;
+  try {
+    return j.at(key).get<T>();
+  } catch (const json::exception&) {
+    throw Error(config.string() + ": " + where + "." + key + " has the wrong type (" +
+                j.at(key).dump() + ")");
+  }
+}
+
+CameraStreamOptions ParseStream(const json& j, const fs::path& config) {
+  CheckKeys(j,
+            {"preset", "latency_s", "frame_drop_probability", "brightness", "contrast",
+             "noise_sigma", "blur_sigma", "box_blur_radius", "num_patches", "patch_min_frac",
+             "patch_max_frac", "motion_blur_exposure_s"},
+            "camera.stream", config);
+  const std::string w = "camera.stream";
+  const std::string preset = Get<std::string>(j, "preset", "none", w, config);
+  CWP_THROW_IF(preset != "none" && preset != "tello", config.string(), ": camera.stream.preset '",
+               preset, "' is not one of none, tello");
+  CameraStreamOptions o = preset == "tello" ? CameraStreamOptions::TelloLink() : CameraStreamOptions();
+  PerturbationOptions& p = o.perturbation;
+  o.latency_s = Get(j, "latency_s", o.latency_s, w, config);
+  o.frame_drop_probability = Get(j, "frame_drop_probability", o.frame_drop_probability, w, config);
+  p.brightness = Get(j, "brightness", p.brightness, w, config);
+  p.contrast = Get(j, "contrast", p.contrast, w, config);
+  p.noise_sigma = Get(j, "noise_sigma", p.noise_sigma, w, config);
+  p.blur_sigma = Get(j, "blur_sigma", p.blur_sigma, w, config);
+  p.box_blur_radius = Get(j, "box_blur_radius", p.box_blur_radius, w, config);
+  p.num_patches = Get(j, "num_patches", p.num_patches, w, config);
+  p.patch_min_frac = Get(j, "patch_min_frac", p.patch_min_frac, w, config);
+  p.patch_max_frac = Get(j, "patch_max_frac", p.patch_max_frac, w, config);
+  p.motion_blur_exposure_s = Get(j, "motion_blur_exposure_s", p.motion_blur_exposure_s, w, config);
+  try {
+    o.Validate();
+  } catch (const Error& e) {
+    throw Error(config.string() + ": " + e.what());
+  }
+  return o;
+}
+
+json StreamToJson(const CameraStreamOptions& o) {
+  const PerturbationOptions& p = o.perturbation;
+  return {{"latency_s", o.latency_s},
+          {"frame_drop_probability", o.frame_drop_probability},
+          {"brightness", p.brightness},
+          {"contrast", p.contrast},
+          {"noise_sigma", p.noise_sigma},
+          {"blur_sigma", p.blur_sigma},
+          {"box_blur_radius", p.box_blur_radius},
+          {"num_patches", p.num_patches},
+          {"patch_min_frac", p.patch_min_frac},
+          {"patch_max_frac", p.patch_max_frac},
+          {"motion_blur_exposure_s", p.motion_blur_exposure_s}};
+}
+
+}  // namespace
+
+std::uint64_t MixSeed(std::uint64_t seed, std::uint64_t index) {
+  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (index + 1);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+json CameraSetup::ToJson() const {
+    return {{"camera_preset", preset},
+            {"width", learn.width},
+            {"height", learn.height},
+            {"fx", learn.fx},
+            {"fy", learn.fy},
+            {"cx", learn.cx},
+            {"cy", learn.cy},
+            {"store_full_resolution", store_full},
+            {"full_width", full.width},
+            {"full_height", full.height},
+            {"stream", StreamToJson(stream)},
+            {"stream_seed", stream_seed},
+            {"texture", scene.texture_path},
+            {"painting_width_m", scene.painting_width_m},
+            {"wall_seed", scene.wall_seed}};
+}
+
+CameraSetup ParseCameraSetup(const json& config, const fs::path& path,
+                             const ScenarioOptions& scenario, const std::string& scene_override,
+                             std::uint64_t seed) {
+  const json camera = config.value("camera", json::object());
+  CheckKeys(camera, {"preset", "width", "height", "store_full_resolution", "stream"}, "camera", path);
+  const json scene = config.value("scene", json::object());
+  CheckKeys(scene, {"texture", "painting_width_m"}, "scene", path);
+  CameraSetup c;
+  c.preset = Get<std::string>(camera, "preset", "tello", "camera", path);
+  c.full = CameraPreset(c.preset, path);
+  const int w = Get(camera, "width", CameraIntrinsics::kLearningWidth, "camera", path);
+  const int h = Get(camera, "height", CameraIntrinsics::kLearningHeight, "camera", path);
+  CWP_THROW_IF(w <= 0 || h <= 0 || w > c.full.width || h > c.full.height, path.string(),
+               ": camera.width x height must be between 1x1 and the preset's ", c.full.width, "x",
+               c.full.height, ", got ", w, "x", h);
+  c.learn = c.full.Scaled(w, h);
+  c.store_full = Get(camera, "store_full_resolution", false, "camera", path);
+  c.stream = ParseStream(camera.value("stream", json::object()), path);
+  c.stream_seed = seed;
+  c.scene.painting_centre_W = TargetPosition(scenario);
+  c.scene.painting_centre_W.x() = 0.0;
+  c.scene.texture_path = Get(scene, "texture", c.scene.texture_path, "scene", path);
+  if (!scene_override.empty()) c.scene.texture_path = scene_override;
+  c.scene.painting_width_m = Get(scene, "painting_width_m", c.scene.painting_width_m, "scene", path);
+  try {
+    c.scene.Validate();
+  } catch (const Error& e) {
+    throw Error(path.string() + ": " + e.what());
+  }
+  return c;
+}
+
+/// The delivered frames of one run or trajectory at the render camera's
+/// resolution: `clean` through the configured stream, seeded.
+RenderFn DeliveredFrames(const CameraSetup& cam, const RenderFn& clean, std::uint64_t seed) {
+  if (cam.stream.IsIdentity()) return clean;
+  return MakeCameraStream(clean, cam.render_camera(), CameraMount(), cam.stream, seed);
+}
+
+
+json ConfigFromRenderJson(const json& render) {
+  CWP_THROW_IF(!render.is_object(), "render configuration missing (data collected without images?)");
+  json camera = {{"preset", render.value("camera_preset", std::string("tello"))},
+                 {"width", render.at("width")},
+                 {"height", render.at("height")}};
+  if (render.contains("store_full_resolution")) camera["store_full_resolution"] = render["store_full_resolution"];
+  json scene = {{"painting_width_m", render.at("painting_width_m")}};
+  if (render.contains("texture")) scene["texture"] = render["texture"];
+  return {{"camera", camera}, {"scene", scene}};
+}
+
+RenderFn LearningFrames(const CameraSetup& cam, const RenderFn& clean, std::uint64_t seed) {
+  const RenderFn frame = DeliveredFrames(cam, clean, seed);
+  if (!cam.store_full) return frame;
+  return [frame, w = cam.learn.width, h = cam.learn.height](const VehicleState& s) {
+    return ResizeArea(frame(s), w, h);
+  };
+}
+
+}  // namespace cwp

@@ -1,0 +1,59 @@
+#pragma once
+// Camera, scene and camera-stream configuration shared by the simulator's
+// commands (collect, evaluate, train-encoder): the "camera" and "scene" sections
+// of a JSON config (see sim_commands.h for the keys).
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "cwp/render/camera.h"
+#include "cwp/render/camera_stream.h"
+#include "cwp/render/scene_renderer.h"
+#include "cwp/sim/scenario.h"
+
+namespace cwp {
+
+/// Parses a JSON file; cwp::Error naming the file on a syntax error.
+nlohmann::json ParseConfig(const std::filesystem::path& path);
+/// Rejects keys of object `j` not in `allowed` (cwp::Error naming config and key).
+void CheckKeys(const nlohmann::json& j, const std::vector<std::string>& allowed,
+               const std::string& where, const std::filesystem::path& config);
+CameraIntrinsics CameraPreset(const std::string& name, const std::filesystem::path& config);
+/// SplitMix64 mix of (seed, index).
+std::uint64_t MixSeed(std::uint64_t seed, std::uint64_t index);
+
+struct CameraSetup {
+  CameraIntrinsics full, learn;
+  bool store_full = false;
+  CameraStreamOptions stream;
+  SceneOptions scene;
+  std::string preset;
+  std::uint64_t stream_seed = 1;
+
+  /// The renderer's camera: full resolution when full frames are stored (the
+  /// learning frame is then the area-resized full frame, as on the drone).
+  const CameraIntrinsics& render_camera() const { return store_full ? full : learn; }
+  /// Everything above, for the outputs' metadata ("render" in datasets).
+  nlohmann::json ToJson() const;
+};
+
+/// Reads config["camera"] and config["scene"] (both optional); the painting is
+/// centred on r*'s y, z on the wall x = 0; `scene_override` (--scene) wins.
+CameraSetup ParseCameraSetup(const nlohmann::json& config, const std::filesystem::path& path,
+                             const ScenarioOptions& scenario, const std::string& scene_override,
+                             std::uint64_t seed);
+/// The inverse of CameraSetup::ToJson for the keys a config carries: a config
+/// {"camera": ..., "scene": ...} that reproduces a dataset's camera and scene.
+nlohmann::json ConfigFromRenderJson(const nlohmann::json& render);
+
+/// The delivered frames of one run or trajectory at the render camera's
+/// resolution: `clean` through the configured stream, seeded.
+RenderFn DeliveredFrames(const CameraSetup& cam, const RenderFn& clean, std::uint64_t seed);
+/// DeliveredFrames resized to the learning resolution when the render camera is
+/// the full one.
+RenderFn LearningFrames(const CameraSetup& cam, const RenderFn& clean, std::uint64_t seed);
+
+}  // namespace cwp

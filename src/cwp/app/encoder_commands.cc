@@ -1,0 +1,319 @@
+#include "cwp/app/encoder_commands.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+
+#include <Eigen/SVD>
+#include <nlohmann/json.hpp>
+
+#include "cwp/app/camera_setup.h"
+#include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+#include "cwp/flightdata/flight_dataset.h"
+#include "cwp/learn/threads.h"
+#include "cwp/plot/figure.h"
+#include "cwp/vision/encoder.h"
+
+namespace cwp {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+volatile std::sig_atomic_t g_stop = 0;
+void OnStop(int) { g_stop = 1; }
+
+template <typename T>
+void Read(const json& j, const char* key, T& out, const std::string& where, const fs::path& file) {
+  if (!j.contains(key)) return;
+  try {
+    out = j.at(key).get<T>();
+  } catch (const json::exception&) {
+    throw Error(file.string() + ": " + where + "." + key + " has the wrong type (" + j.at(key).dump() + ")");
+  }
+}
+
+EncoderTrainOptions OptionsFromConfig(const fs::path& path) {
+  EncoderTrainOptions o;
+  if (path.empty()) return o;
+  const json j = ParseConfig(path);
+  CheckKeys(j, {"encoder", "training"}, "", path);
+  const json e = j.value("encoder", json::object());
+  CheckKeys(e, {"input_width", "input_height", "width_multiplier", "latent_dim", "position_hidden", "position_layers"},
+            "encoder", path);
+  Read(e, "input_width", o.encoder.input_width, "encoder", path);
+  Read(e, "input_height", o.encoder.input_height, "encoder", path);
+  Read(e, "width_multiplier", o.encoder.width_multiplier, "encoder", path);
+  Read(e, "latent_dim", o.encoder.latent_dim, "encoder", path);
+  Read(e, "position_hidden", o.encoder.position_hidden, "encoder", path);
+  Read(e, "position_layers", o.encoder.position_layers, "encoder", path);
+  const json t = j.value("training", json::object());
+  CheckKeys(t, {"epochs", "batch_size", "near_fraction", "near_window_frames", "learning_rate", "weight_decay",
+                "final_learning_rate_fraction", "validation_fraction", "frame_stride", "augment_brightness",
+                "augment_contrast", "augment_noise", "augment_erase_probability", "seed"},
+            "training", path);
+  Read(t, "epochs", o.epochs, "training", path);
+  Read(t, "batch_size", o.batch_size, "training", path);
+  Read(t, "near_fraction", o.near_fraction, "training", path);
+  Read(t, "near_window_frames", o.near_window_frames, "training", path);
+  Read(t, "learning_rate", o.learning_rate, "training", path);
+  Read(t, "weight_decay", o.weight_decay, "training", path);
+  Read(t, "final_learning_rate_fraction", o.final_learning_rate_fraction, "training", path);
+  Read(t, "validation_fraction", o.validation_fraction, "training", path);
+  Read(t, "frame_stride", o.frame_stride, "training", path);
+  Read(t, "augment_brightness", o.augment_brightness, "training", path);
+  Read(t, "augment_contrast", o.augment_contrast, "training", path);
+  Read(t, "augment_noise", o.augment_noise, "training", path);
+  Read(t, "augment_erase_probability", o.augment_erase_probability, "training", path);
+  Read(t, "seed", o.seed, "training", path);
+  return o;
+}
+
+std::string Duration(double s) {
+  char buf[32];
+  if (!std::isfinite(s) || s < 0) return "?";
+  if (s >= 3600)
+    std::snprintf(buf, sizeof(buf), "%dh%02dm", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
+  else if (s >= 60)
+    std::snprintf(buf, sizeof(buf), "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
+  else
+    std::snprintf(buf, sizeof(buf), "%.0fs", s);
+  return buf;
+}
+
+json QualityJson(const EncoderQuality& q) {
+  return {{"held_out_images", q.images},
+          {"reference_images", q.reference_images},
+          {"pairs", q.pairs},
+          {"pearson_latent_vs_position_distance", q.pearson},
+          {"spearman_latent_vs_position_distance", q.spearman},
+          {"nn_retrieval_error_median_cm", q.nn_median_cm},
+          {"nn_retrieval_error_mean_cm", q.nn_mean_cm},
+          {"nn_retrieval_error_p90_cm", q.nn_p90_cm},
+          {"nn_position_spacing_median_cm", q.nn_floor_median_cm},
+          {"match_psi_phi_median", q.match_median},
+          {"match_psi_phi_mean", q.match_mean}};
+}
+
+// The paper's MetricLearning panel b: latent trajectories s(I) - s(I*) of planar
+// motions (straight lines to r* from a ring in the y-z plane), projected on their
+// two principal directions, and circles of radius d: the latent distance the
+// metric promises for a position error of d metres.
+json WriteLatentPca(const fs::path& png, const ImageEncoder& encoder, const FlightDataset& data) {
+  const json render = json::parse(data.config_json).value("render", json());
+  const json config = ConfigFromRenderJson(render);
+  ScenarioOptions scenario;  // only r* matters for the scene placement
+  const Eigen::Vector3d r_star = *data.r_star;
+  const CameraSetup cam = ParseCameraSetup(config, "dataset render config", scenario, "", 1);
+  SceneOptions so = cam.scene;
+  so.painting_centre_W = r_star;
+  so.painting_centre_W.x() = 0.0;
+  const SceneRenderer renderer(so, cam.render_camera());
+  const RenderFn frame = LearningFrames(cam, renderer.MakeRenderFn(CameraMount()), 1);
+  VehicleState s;
+  s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
+  s.p_WB = r_star;
+  const Eigen::VectorXd s_star = encoder.Encode(frame(s));
+  const Eigen::VectorXd phi_star = encoder.EmbedPosition(r_star);
+  // Ring radius: the smaller half-extent of the data's positions around r* in y, z.
+  double ry = 0, rz = 0;
+  for (const auto& tr : data.trajectories)
+    for (int i = 0; i < tr.size(); ++i) {
+      ry = std::max(ry, std::abs(tr.p_WB(i, 1) - r_star.y()));
+      rz = std::max(rz, std::abs(tr.p_WB(i, 2) - r_star.z()));
+    }
+  const double radius = 0.8 * std::max(0.05, std::min(ry, rz));
+  const int kDirections = 8, kSamples = 25;
+  std::vector<Eigen::MatrixXd> latent(kDirections), embed(kDirections);
+  Eigen::MatrixXd all(kDirections * kSamples, encoder.options().latent_dim);
+  for (int d = 0; d < kDirections; ++d) {
+    const double a = 2 * M_PI * d / kDirections;
+    std::vector<GrayImage> frames;
+    std::vector<Eigen::Vector3d> rs;
+    for (int k = 0; k < kSamples; ++k) {
+      const double f = 1.0 - static_cast<double>(k) / (kSamples - 1);
+      s.p_WB = r_star + f * radius * Eigen::Vector3d(0, std::cos(a), std::sin(a));
+      frames.push_back(frame(s));
+      rs.push_back(s.p_WB);
+    }
+    latent[d] = encoder.EncodeBatch(frames).rowwise() - s_star.transpose();
+    embed[d] = encoder.EmbedPositions(rs).rowwise() - phi_star.transpose();
+    all.middleRows(d * kSamples, kSamples) = latent[d];
+  }
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(all.rowwise() - all.colwise().mean(), Eigen::ComputeThinV);
+  const Eigen::MatrixXd axes = svd.matrixV().leftCols(2);
+  const Eigen::VectorXd sv = svd.singularValues();
+  const double explained = (sv(0) * sv(0) + sv(1) * sv(1)) / sv.squaredNorm();
+  PlotPanel p;
+  p.title = "latent s(I) - s(I*) along planar motions (PCA)";
+  p.xlabel = "PC 1 [latent ~ m]";
+  p.ylabel = "PC 2 [latent ~ m]";
+  p.equal_aspect = true;
+  for (int d = 0; d < kDirections; ++d) {
+    const Eigen::MatrixXd proj = latent[d] * axes, pe = embed[d] * axes;
+    PlotLine l, e;
+    for (int k = 0; k < kSamples; ++k) {
+      l.x.push_back(proj(k, 0));
+      l.y.push_back(proj(k, 1));
+      e.x.push_back(pe(k, 0));
+      e.y.push_back(pe(k, 1));
+    }
+    l.color = e.color = PaletteColor(d);
+    l.markers = true;
+    l.width_px = 1.4;
+    e.dashed = true;
+    e.width_px = 1.0;
+    if (d == 0) {
+      l.label = "psi(I) - psi(I*), 8 directions";
+      e.label = "phi(r) - phi(r*)";
+    }
+    p.lines.push_back(l);
+    p.lines.push_back(e);
+  }
+  for (int c = 1; c <= 3; ++c) {
+    const double dist = radius * c / 3.0;
+    char label[64];
+    std::snprintf(label, sizeof(label), "|r - r*| = %.2f m", dist);
+    p.circles.push_back({0, 0, dist, {0.35, 0.35, 0.35}, 1.0, true, c == 3 ? label : ""});
+  }
+  WriteFigurePng(png, {p}, {.title = "", .columns = 1, .panel_width_px = 720, .panel_height_px = 620});
+  // The latent distance per metre along the rings (ideal 1).
+  double ratio = 0;
+  int n = 0;
+  for (int d = 0; d < kDirections; ++d)
+    for (int k = 0; k + 1 < kSamples; ++k) {
+      const double dist = radius * (1.0 - static_cast<double>(k) / (kSamples - 1));
+      ratio += latent[d].row(k).norm() / dist;
+      ++n;
+    }
+  return {{"ring_radius_m", radius},
+          {"directions", kDirections},
+          {"samples", kSamples},
+          {"pca_explained_variance", explained},
+          {"mean_latent_distance_per_m", ratio / n}};
+}
+
+void WriteLossFigure(const fs::path& png, const EncoderTrainSummary& s) {
+  PlotPanel p;
+  p.title = "metric-learning loss L_S";
+  p.xlabel = "epoch";
+  p.ylabel = "loss";
+  p.log_y = true;
+  PlotLine tr, va;
+  for (const auto& e : s.history) {
+    tr.x.push_back(e.epoch);
+    tr.y.push_back(e.train_loss);
+    va.x.push_back(e.epoch);
+    va.y.push_back(e.val_loss);
+  }
+  tr.label = "training (augmented)";
+  va.label = "held-out flights";
+  tr.color = PaletteColor(0);
+  va.color = PaletteColor(1);
+  tr.markers = va.markers = true;
+  p.lines = {tr, va};
+  WriteFigurePng(png, {p});
+}
+
+}  // namespace
+
+int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
+  EncoderTrainOptions o = OptionsFromConfig(c.config);
+  if (c.epochs > 0) o.epochs = c.epochs;
+  if (c.seed >= 0) o.seed = static_cast<std::uint64_t>(c.seed);
+  o.Validate();
+  CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
+  const FlightDataset data = ReadFlightDataset(c.data, /*load_images=*/true);
+  CWP_THROW_IF(!data.r_star, c.data.string(), ": the dataset has no r* (not made by `cwp collect`?)");
+  CWP_THROW_IF(data.trajectories.empty() || data.trajectories[0].images.empty(), c.data.string(),
+               ": no images (collected with --no-images?)");
+  const int threads = ConfigureThreads(c.threads);
+  EnsureDirectory(c.out);
+
+  g_stop = 0;
+  auto prev_int = std::signal(SIGINT, OnStop);
+  auto prev_term = std::signal(SIGTERM, OnStop);
+  auto last_print = std::chrono::steady_clock::now() - std::chrono::seconds(1);
+  EncoderTrainSummary s;
+  try {
+    s = TrainEncoder(o, data, c.out, c.resume, [&](const EncoderTrainProgress& p) {
+      const auto now = std::chrono::steady_clock::now();
+      if (!c.quiet && (now - last_print > std::chrono::milliseconds(250) || p.step == p.steps)) {
+        last_print = now;
+        const int width = 24, filled = static_cast<int>(width * p.step / std::max(1, p.steps));
+        std::fprintf(stderr, "\r[train-encoder] epoch %d/%d [%s%s] %d/%d  loss %.4f  elapsed %s  ETA %s   ",
+                     p.epoch, p.epochs, std::string(filled, '#').c_str(),
+                     std::string(width - filled, '.').c_str(), p.step, p.steps, p.loss,
+                     Duration(p.elapsed_s).c_str(), Duration(p.eta_s).c_str());
+        if (p.step == p.steps) std::fprintf(stderr, "\n");
+        std::fflush(stderr);
+      }
+      return g_stop == 0;
+    });
+  } catch (...) {
+    std::signal(SIGINT, prev_int);
+    std::signal(SIGTERM, prev_term);
+    throw;
+  }
+  std::signal(SIGINT, prev_int);
+  std::signal(SIGTERM, prev_term);
+  if (!c.quiet) std::fprintf(stderr, "\n");
+  CWP_THROW_IF(s.interrupted, "training interrupted; ", s.history.size(),
+               " epoch(s) checkpointed in ", c.out.string(), ": rerun with --resume to continue");
+
+  const ImageEncoder encoder = ImageEncoder::Load(c.out);
+  // Latency of the control loop's case: one frame, batch 1.
+  std::vector<double> ms;
+  const GrayImage& probe = data.trajectories[0].images[0];
+  for (int i = 0; i < 30; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    (void)encoder.Encode(probe);
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  }
+  std::sort(ms.begin(), ms.end());
+  const json pca = WriteLatentPca(c.out / "latent_pca.png", encoder, data);
+  WriteLossFigure(c.out / "training_loss.png", s);
+
+  json history = json::array();
+  for (const auto& e : s.history)
+    history.push_back({{"epoch", e.epoch}, {"train_loss", e.train_loss}, {"train_phi", e.train_phi},
+                       {"train_psi", e.train_psi}, {"train_cross", e.train_cross}, {"val_loss", e.val_loss},
+                       {"val_phi", e.val_phi}, {"val_psi", e.val_psi}, {"val_cross", e.val_cross},
+                       {"learning_rate", e.learning_rate}, {"wall_s", e.wall_s}});
+  const json report = {
+      {"format", "cwp-encoder-report"},
+      {"data", c.data.string()},
+      {"data_seed", data.seed},
+      {"r_star", {(*data.r_star)(0), (*data.r_star)(1), (*data.r_star)(2)}},
+      {"render", json::parse(data.config_json).value("render", json())},
+      {"seed", o.seed},
+      {"options", json::parse(EncoderOptionsToJson(o.encoder))},
+      {"epochs", o.epochs},
+      {"threads", threads},
+      {"train_images", s.train_images},
+      {"val_images", s.val_images},
+      {"val_trajectories", s.val_trajectories},
+      {"resumed_from_epoch", s.resumed_from_epoch},
+      {"wall_time_s", s.wall_time_s},
+      {"image_parameters", encoder.num_image_parameters()},
+      {"position_parameters", encoder.num_position_parameters()},
+      {"encode_latency_ms_median", ms[ms.size() / 2]},
+      {"history", history},
+      {"quality_held_out", QualityJson(s.quality)},
+      {"latent_pca", pca},
+      {"figures", {"latent_pca.png", "training_loss.png"}}};
+  WriteFileAtomic(c.out / "encoder_report.json", report.dump(1) + "\n");
+  if (!c.quiet)
+    std::fprintf(stderr,
+                 "[train-encoder] %zu epochs, %.0f s; held-out: Pearson %.3f, Spearman %.3f, NN retrieval "
+                 "%.1f cm median (data spacing %.1f cm), |psi - phi| %.3f; encode %.2f ms -> %s\n",
+                 s.history.size(), s.wall_time_s, s.quality.pearson, s.quality.spearman,
+                 s.quality.nn_median_cm, s.quality.nn_floor_median_cm, s.quality.match_median,
+                 ms[ms.size() / 2], c.out.string().c_str());
+  return 0;
+}
+
+}  // namespace cwp

@@ -1,0 +1,25 @@
+#pragma once
+// `cwp train-encoder` (issue 4): metric learning of the image encoder on a
+// flight dataset, with progress, checkpoints, resume, a report and figures.
+#include <filesystem>
+#include <string>
+
+namespace cwp {
+
+struct TrainEncoderCommand {
+  std::filesystem::path data, out;
+  std::filesystem::path config;  ///< optional JSON {"encoder": {...}, "training": {...}}
+  bool resume = false;
+  int epochs = 0;                ///< > 0 overrides the config
+  long long seed = -1;           ///< >= 0 overrides the config
+  int threads = 0;               ///< libtorch threads (0: all cores)
+  bool quiet = false;
+};
+/// Writes DIR/checkpoint.{pt,json} every epoch, then DIR/encoder.{pt,json},
+/// DIR/encoder_report.json (options, seed, data, per-epoch losses, held-out
+/// quality, latency), DIR/latent_pca.png (PCA of s(I) - s(I*) along planar
+/// motions with the metric's circles) and DIR/training_loss.png. Ctrl-C stops
+/// after the current step, keeping the last epoch's checkpoint (`--resume`).
+int RunTrainEncoderCommand(const TrainEncoderCommand& c);
+
+}  // namespace cwp
