@@ -2,7 +2,7 @@
 // batch 1, the control loop's case (target for the default encoder: < 4 ms on 2
 // cores), and training throughput of the metric-learning step (images per
 // second, batch 64 with the B^2-pair loss, Adam). Arguments: input width,
-// input height, width multiplier x 100.
+// input height, width multiplier x 100 (and libtorch threads for inference).
 #include <benchmark/benchmark.h>
 
 #include <torch/optim/adam.h>
@@ -10,6 +10,7 @@
 #include "cwp/core/image.h"
 #include "cwp/learn/threads.h"
 #include "cwp/vision/encoder.h"
+#include "cwp/vision/encoder_impl.h"
 #include "cwp/vision/encoder_nets.h"
 
 namespace {
@@ -23,8 +24,9 @@ cwp::EncoderOptions Options(const benchmark::State& state) {
 }
 
 void BM_EncodeBatch1(benchmark::State& state) {
-  static const int threads = cwp::ConfigureThreads(0);
+  const int threads = cwp::ConfigureThreads(state.range(3));
   const cwp::ImageEncoder enc(Options(state), 1);
+  enc.impl()->psi->FuseBatchNorm();  // as ImageEncoder::Load does
   cwp::GrayImage img(enc.options().input_width, enc.options().input_height);
   for (size_t i = 0; i < img.pixels.size(); ++i) img.pixels[i] = static_cast<std::uint8_t>(i * 31 % 251);
   for (auto _ : state) benchmark::DoNotOptimize(enc.Encode(img).data());
@@ -57,7 +59,8 @@ void BM_TrainStep64(benchmark::State& state) {
 }  // namespace
 
 // Default encoder (64x48, width 0.5), the paper's full width, and larger inputs.
-BENCHMARK(BM_EncodeBatch1)->Args({64, 48, 50})->Args({64, 48, 100})->Args({64, 64, 100})
-    ->Args({128, 96, 50})->Args({128, 128, 100})->Unit(benchmark::kMillisecond)->UseRealTime();
+// Last argument: libtorch threads (0: all cores).
+BENCHMARK(BM_EncodeBatch1)->Args({64, 48, 50, 0})->Args({64, 48, 50, 1})->Args({64, 48, 100, 0})
+    ->Args({64, 64, 100, 0})->Args({128, 96, 50, 0})->Args({128, 128, 100, 0})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainStep64)->Args({64, 48, 50})->Args({64, 48, 100})->Args({128, 96, 50})
     ->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -4,6 +4,7 @@
 #include <fstream>
 
 #include <nlohmann/json.hpp>
+#include <c10/core/InferenceMode.h>
 #include <torch/autograd.h>
 #include <torch/utils.h>
 
@@ -196,6 +197,7 @@ ImageEncoder ImageEncoder::Load(const fs::path& dir) {
   }
   impl->psi->eval();
   impl->phi->eval();
+  impl->psi->FuseBatchNorm();  // a loaded encoder is for inference
   return ImageEncoder(impl);
 }
 
@@ -216,7 +218,7 @@ void ImageEncoder::Save(const fs::path& dir, const std::string& extra_json) cons
 
 Eigen::MatrixXd ImageEncoder::EncodeBatch(const std::vector<GrayImage>& images, int batch) const {
   CWP_THROW_IF(batch < 1, "encoder: batch must be >= 1");
-  torch::NoGradGuard no_grad;
+  c10::InferenceMode inference;  // no autograd bookkeeping at all (cheaper than NoGradGuard)
   Eigen::MatrixXd out(static_cast<Eigen::Index>(images.size()), impl_->options.latent_dim);
   for (size_t b = 0; b < images.size(); b += batch) {
     const size_t e = std::min(images.size(), b + batch);

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
+#include <variant>
 
 #include <torch/nn/functional/activation.h>
 #include <torch/nn/functional/pooling.h>
@@ -31,7 +33,38 @@ BasicBlockImpl::BasicBlockImpl(int in_channels, int out_channels, int stride) {
   }
 }
 
+namespace {
+// (w, b) of conv followed by BatchNorm in eval mode: w' = w s, b' = beta - mu s,
+// s = gamma / sqrt(var + eps) per output channel.
+std::pair<torch::Tensor, torch::Tensor> Fold(const torch::nn::Conv2d& conv, const torch::nn::BatchNorm2d& bn) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor s = bn->weight / torch::sqrt(bn->running_var + bn->options.eps());
+  return {(conv->weight * s.view({-1, 1, 1, 1})).contiguous(), (bn->bias - bn->running_mean * s).contiguous()};
+}
+}  // namespace
+
+void BasicBlockImpl::FuseBatchNorm() {
+  folded_.clear();
+  auto add = [&](const torch::nn::Conv2d& c, const torch::nn::BatchNorm2d& b) {
+    auto [w, bias] = Fold(c, b);
+    folded_.push_back({w, bias, c->options.stride()->at(0), c->options.kernel_size()->at(0) / 2});
+  };
+  add(conv1_, bn1_);
+  add(conv2_, bn2_);
+  if (downsample_)
+    add(torch::nn::Conv2d(std::dynamic_pointer_cast<torch::nn::Conv2dImpl>(downsample_->ptr(0))),
+        torch::nn::BatchNorm2d(std::dynamic_pointer_cast<torch::nn::BatchNorm2dImpl>(downsample_->ptr(1))));
+}
+
 torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
+  if (!folded_.empty()) {
+    auto conv = [](const torch::Tensor& in, const Folded& f) {
+      return torch::conv2d(in, f.weight, f.bias, f.stride, f.padding);
+    };
+    torch::Tensor y = torch::relu(conv(x, folded_[0]));
+    y = conv(y, folded_[1]);
+    return torch::relu(y + (folded_.size() > 2 ? conv(x, folded_[2]) : x));
+  }
   torch::Tensor y = torch::relu(bn1_->forward(conv1_->forward(x)));
   y = bn2_->forward(conv2_->forward(y));
   const torch::Tensor shortcut = downsample_ ? downsample_->forward(x) : x;
@@ -61,8 +94,14 @@ ResNetEncoderImpl::ResNetEncoderImpl(double width_multiplier, int latent_dim) {
   head_ = register_module("head", torch::nn::Linear(in, latent_dim));
 }
 
+void ResNetEncoderImpl::FuseBatchNorm() {
+  std::tie(stem_w_, stem_b_) = Fold(stem_, stem_bn_);
+  for (size_t i = 0; i < stages_->size(); ++i) stages_->ptr<BasicBlockImpl>(i)->FuseBatchNorm();
+}
+
 torch::Tensor ResNetEncoderImpl::forward(const torch::Tensor& x) {
-  torch::Tensor y = torch::relu(stem_bn_->forward(stem_->forward(x)));
+  torch::Tensor y = stem_w_.defined() ? torch::relu(torch::conv2d(x, stem_w_, stem_b_, 2, 3))
+                                      : torch::relu(stem_bn_->forward(stem_->forward(x)));
   y = F::max_pool2d(y, F::MaxPool2dFuncOptions(3).stride(2).padding(1));
   y = stages_->forward(y);
   y = y.mean({2, 3});  // global average pooling

@@ -10,6 +10,7 @@
 //  phi: position [normalized] -> R^d, a perceptron with ReLU hidden layers.
 // Float32 throughout (the control loop's precision).
 #include <cstdint>
+#include <vector>
 
 #include <torch/nn/cloneable.h>
 #include <torch/nn/module.h>
@@ -25,8 +26,17 @@ class BasicBlockImpl : public torch::nn::Module {
  public:
   BasicBlockImpl(int in_channels, int out_channels, int stride);
   torch::Tensor forward(const torch::Tensor& x);
+  /// Folds each BatchNorm (running statistics) into its convolution; forward then
+  /// skips the BatchNorm layers. For inference only (training would not update
+  /// the folded copies).
+  void FuseBatchNorm();
 
  private:
+  struct Folded {
+    torch::Tensor weight, bias;
+    int64_t stride = 1, padding = 0;
+  };
+  std::vector<Folded> folded_;  // conv1, conv2[, downsample]; empty when not fused
   torch::nn::Conv2d conv1_{nullptr}, conv2_{nullptr};
   torch::nn::BatchNorm2d bn1_{nullptr}, bn2_{nullptr};
   torch::nn::Sequential downsample_{nullptr};  // 1x1 conv + BN when the shape changes
@@ -39,8 +49,11 @@ class ResNetEncoderImpl : public torch::nn::Module {
   ResNetEncoderImpl(double width_multiplier, int latent_dim);
   /// x: (B, 1, H, W) normalized image -> (B, latent_dim).
   torch::Tensor forward(const torch::Tensor& x);
+  /// BasicBlockImpl::FuseBatchNorm for the stem and every block (inference only).
+  void FuseBatchNorm();
 
  private:
+  torch::Tensor stem_w_, stem_b_;  // folded stem, when fused
   torch::nn::Conv2d stem_{nullptr};
   torch::nn::BatchNorm2d stem_bn_{nullptr};
   torch::nn::Sequential stages_{nullptr};

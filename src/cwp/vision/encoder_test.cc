@@ -55,6 +55,20 @@ TEST(EncoderTest, ShapesAndDeterminism) {
   EXPECT_THROW(ImageEncoder(bad, 1), Error);
 }
 
+TEST(EncoderTest, FoldingBatchNormKeepsTheOutput) {
+  torch::manual_seed(3);
+  ResNetEncoder net(0.25, 32);
+  // Non-trivial running statistics: a few training-mode passes.
+  net->train();
+  for (int i = 0; i < 3; ++i) net->forward(torch::randn({8, 1, 24, 32}) * 2 + 0.5);
+  net->eval();
+  const torch::Tensor x = torch::randn({2, 1, 24, 32});
+  const torch::Tensor before = net->forward(x);
+  net->FuseBatchNorm();
+  const torch::Tensor after = net->forward(x);
+  EXPECT_LT((before - after).abs().max().item<double>(), 1e-4 * (1 + before.abs().max().item<double>()));
+}
+
 TEST(EncoderTest, LossTermsOnAHandComputedPair) {
   const torch::Tensor psi = torch::tensor({0.0f, 0.0f, 3.0f, 4.0f}).reshape({2, 2});
   const torch::Tensor phi = torch::tensor({0.0f, 0.0f, 0.0f, 1.0f}).reshape({2, 2});
