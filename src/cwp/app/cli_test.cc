@@ -343,5 +343,54 @@ TEST(Cli, EvaluateWithAPerturbedCameraAndItsRefusals) {
   EXPECT_FALSE(fs::exists(bad_out));
 }
 
+TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
+  const fs::path config = Fresh("enc_collect.json");
+  WriteFileAtomic(config, R"({
+    "collect": {"scenario": {"preset": "real", "grid_points": [2, 3, 3], "num_starts": 12},
+                "vehicle": "kinematic", "max_duration_s": 4.0, "seed": 2},
+    "camera": {"preset": "tello", "width": 32, "height": 24}
+  })");
+  const fs::path h5 = Fresh("enc_data.h5");
+  ASSERT_EQ(RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string()).exit_code, 0);
+  const fs::path tconf = Fresh("enc_train.json");
+  WriteFileAtomic(tconf, R"({"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
+                             "training": {"epochs": 2, "batch_size": 32, "frame_stride": 2,
+                                          "validation_fraction": 0.25, "seed": 4}})");
+  const fs::path dir = Fresh("enc_out");
+  // --resume without a checkpoint: refused, nothing written.
+  const RunResult nr = RunCwp("train-encoder --resume --data " + h5.string() + " --config " + tconf.string() +
+                              " --out " + dir.string());
+  EXPECT_EQ(nr.exit_code, 1);
+  EXPECT_THAT(nr.err, HasSubstr("no checkpoint to resume from"));
+  const RunResult r = RunCwp("train-encoder --data " + h5.string() + " --config " + tconf.string() +
+                             " --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("ETA"));  // the progress bar
+  const json report = ReadJson(dir / "encoder_report.json");
+  EXPECT_EQ(report["seed"], 4);
+  EXPECT_EQ(report["history"].size(), 2u);
+  EXPECT_GT(report["quality_held_out"]["spearman_latent_vs_position_distance"].get<double>(), 0.5);
+  for (const char* f : {"encoder.pt", "encoder.json", "checkpoint.pt", "latent_pca.png", "training_loss.png"})
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  // Unknown config key: refused.
+  const fs::path bad = Fresh("enc_bad.json");
+  WriteFileAtomic(bad, R"({"training": {"epoch": 2}})");
+  const RunResult b = RunCwp("train-encoder --data " + h5.string() + " --config " + bad.string() + " --out " +
+                             Fresh("enc_bad_out").string());
+  EXPECT_EQ(b.exit_code, 1);
+  EXPECT_THAT(b.err, HasSubstr("unknown key 'training.epoch'"));
+  // MLVS on the trained encoder, camera and scene taken from its report.
+  const fs::path eval = Fresh("enc_mlvs");
+  const RunResult e = RunCwp("evaluate --controller mlvs --encoder " + dir.string() +
+                             " --vehicle kinematic --no-grid --random-starts 2 --out " + eval.string());
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  const json ej = ReadJson(eval / "evaluation.json");
+  EXPECT_EQ(ej["camera"]["width"], 32);
+  EXPECT_EQ(ej["runs"].size(), 2u);
+  const RunResult m = RunCwp("evaluate --controller mlvs --out " + Fresh("enc_mlvs2").string());
+  EXPECT_EQ(m.exit_code, 1);
+  EXPECT_THAT(m.err, HasSubstr("--encoder"));
+}
+
 }  // namespace
 }  // namespace cwp
