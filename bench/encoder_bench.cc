@@ -60,7 +60,7 @@ void BM_TrainStep64(benchmark::State& state) {
 
 // Default encoder (64x48, width 0.5), the paper's full width, and larger inputs.
 // Last argument: libtorch threads (0: all cores).
-BENCHMARK(BM_EncodeBatch1)->Args({64, 48, 50, 0})->Args({64, 48, 50, 1})->Args({64, 48, 100, 0})
+BENCHMARK(BM_EncodeBatch1)->Args({64, 48, 50, 0})->Args({64, 48, 50, 1})->Args({64, 48, 38, 0})->Args({64, 48, 38, 1})->Args({64, 48, 25, 0})->Args({64, 48, 100, 0})
     ->Args({64, 64, 100, 0})->Args({128, 96, 50, 0})->Args({128, 128, 100, 0})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainStep64)->Args({64, 48, 50})->Args({64, 48, 100})->Args({128, 96, 50})
     ->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -173,6 +173,18 @@ json ConfigFromRenderJson(const json& render) {
   return {{"camera", camera}, {"scene", scene}};
 }
 
+GrayImage DesiredImage(const CameraSetup& cam, const Eigen::Vector3d& r_star) {
+  SceneOptions so = cam.scene;
+  so.painting_centre_W = r_star;
+  so.painting_centre_W.x() = 0.0;
+  const SceneRenderer renderer(so, cam.render_camera());
+  VehicleState s;
+  s.p_WB = r_star;
+  s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
+  GrayImage g = renderer.Render(CameraPoseInWorld(s, CameraMount()));
+  return cam.store_full ? ResizeArea(g, cam.learn.width, cam.learn.height) : g;
+}
+
 RenderFn LearningFrames(const CameraSetup& cam, const RenderFn& clean, std::uint64_t seed) {
   const RenderFn frame = DeliveredFrames(cam, clean, seed);
   if (!cam.store_full) return frame;

@@ -49,6 +49,9 @@ CameraSetup ParseCameraSetup(const nlohmann::json& config, const std::filesystem
 /// {"camera": ..., "scene": ...} that reproduces a dataset's camera and scene.
 nlohmann::json ConfigFromRenderJson(const nlohmann::json& render);
 
+/// I*: the clean learning-resolution frame at r*, facing the painting.
+GrayImage DesiredImage(const CameraSetup& cam, const Eigen::Vector3d& r_star);
+
 /// The delivered frames of one run or trajectory at the render camera's
 /// resolution: `clean` through the configured stream, seeded.
 RenderFn DeliveredFrames(const CameraSetup& cam, const RenderFn& clean, std::uint64_t seed);

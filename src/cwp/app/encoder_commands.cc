@@ -14,6 +14,7 @@
 #include "cwp/core/file_util.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/learn/threads.h"
+#include "cwp/pipeline/latent.h"
 #include "cwp/plot/figure.h"
 #include "cwp/vision/encoder.h"
 
@@ -313,6 +314,23 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                  s.history.size(), s.wall_time_s, s.quality.pearson, s.quality.spearman,
                  s.quality.nn_median_cm, s.quality.nn_floor_median_cm, s.quality.match_median,
                  ms[ms.size() / 2], c.out.string().c_str());
+  return 0;
+}
+
+int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_dir, const fs::path& out,
+                            int stride) {
+  CWP_THROW_IF(stride < 1, "--stride must be >= 1, got ", stride);
+  const ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
+  const FlightDataset data = ReadFlightDataset(data_path, /*load_images=*/true);
+  CWP_THROW_IF(!data.r_star, data_path.string(), ": the dataset has no r*");
+  const json render = json::parse(data.config_json).value("render", json());
+  const CameraSetup cam = ParseCameraSetup(ConfigFromRenderJson(render), data_path.string() + " (render config)",
+                                           ScenarioOptions(), "", 1);
+  CWP_THROW_IF(cam.learn.width != encoder.options().input_width || cam.learn.height != encoder.options().input_height,
+               data_path.string(), ": frames are ", cam.learn.width, "x", cam.learn.height, ", the encoder takes ",
+               encoder.options().input_width, "x", encoder.options().input_height);
+  const Eigen::VectorXd s_star = encoder.Encode(DesiredImage(cam, *data.r_star));
+  WriteCsv(out, BuildLatentDataset(encoder, data, s_star, stride));
   return 0;
 }
 

@@ -22,4 +22,11 @@ struct TrainEncoderCommand {
 /// after the current step, keeping the last epoch's checkpoint (`--resume`).
 int RunTrainEncoderCommand(const TrainEncoderCommand& c);
 
+/// `cwp encode-dataset --data DATA.h5 --encoder DIR --out LATENT.csv [--stride N]`:
+/// the latent dataset of the paper's section 4 in the foundation's CSV format:
+/// x = s(I) - s(I*) (latent_dim columns), u = v_cmd, t; I* is rendered at r* with
+/// the dataset's camera and scene. `cwp lyapunov` and `cwp learn` take the file.
+int RunEncodeDatasetCommand(const std::filesystem::path& data, const std::filesystem::path& encoder,
+                            const std::filesystem::path& out, int stride);
+
 }  // namespace cwp

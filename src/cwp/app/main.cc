@@ -130,7 +130,8 @@ int main(int argc, char** argv) {
 
   cwp::EvaluateCommand evaluate;
   auto* c_eval = app.add_subcommand("evaluate", "closed-loop evaluation harness in the simulator");
-  c_eval->add_option("--controller", evaluate.controller, "pbvs | photometric | mlvs")->capture_default_str();
+  c_eval->add_option("--controller", evaluate.controller, "pbvs | photometric | mlvs | dlearning")->capture_default_str();
+  c_eval->add_option("--policy", evaluate.policy, "for dlearning: a `cwp learn` directory trained on `cwp encode-dataset` data");
   c_eval->add_option("--encoder", evaluate.encoder, "for mlvs: a `cwp train-encoder` output directory");
   c_eval->add_option("--vehicle", evaluate.vehicle, "quadrotor | kinematic")->capture_default_str();
   c_eval->add_option("--preset", evaluate.preset, "real | sim")->capture_default_str();
@@ -159,6 +160,15 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   c_train_enc->add_flag("--quiet", train_enc.quiet, "no progress on stderr");
 
+  std::string enc_data, enc_encoder, enc_out;
+  int enc_stride = 1;
+  auto* c_encode = app.add_subcommand(
+      "encode-dataset", "latent dataset x = s(I) - s(I*), u = v_cmd as trajectory CSV (for lyapunov / learn)");
+  c_encode->add_option("--data", enc_data, "DATA.h5 with images")->required();
+  c_encode->add_option("--encoder", enc_encoder, "a `cwp train-encoder` directory")->required();
+  c_encode->add_option("--out", enc_out, "output CSV")->required();
+  c_encode->add_option("--stride", enc_stride, "use every n-th frame")->capture_default_str();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -179,6 +189,7 @@ int main(int argc, char** argv) {
     if (*c_sheet) return cwp::RunContactSheetCommand(sheet_data, sheet_out, sheet_traj, sheet_frames);
     if (*c_eval) return cwp::RunEvaluateCommand(evaluate);
     if (*c_train_enc) return cwp::RunTrainEncoderCommand(train_enc);
+    if (*c_encode) return cwp::RunEncodeDatasetCommand(enc_data, enc_encoder, enc_out, enc_stride);
   } catch (const cwp::Error& e) {
     std::fprintf(stderr, "cwp: error: %s\n", e.what());
     return 1;

@@ -21,6 +21,8 @@
 #include "cwp/render/scene_renderer.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/mlvs.h"
+#include "cwp/pipeline/latent.h"
+#include "cwp/dlearning/d_learning.h"
 
 #include <optional>
 
@@ -123,10 +125,15 @@ int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajec
 }
 
 int RunEvaluateCommand(const EvaluateCommand& c) {
-  CWP_THROW_IF(c.controller != "pbvs" && c.controller != "photometric" && c.controller != "mlvs",
-               "--controller '", c.controller, "' is not available (available: pbvs, photometric, mlvs)");
-  CWP_THROW_IF(c.controller == "mlvs" && c.encoder.empty(),
-               "--controller mlvs needs --encoder DIR (from `cwp train-encoder`)");
+  CWP_THROW_IF(c.controller != "pbvs" && c.controller != "photometric" && c.controller != "mlvs" &&
+                   c.controller != "dlearning",
+               "--controller '", c.controller,
+               "' is not available (available: pbvs, photometric, mlvs, dlearning)");
+  const bool latent = c.controller == "mlvs" || c.controller == "dlearning";
+  CWP_THROW_IF(latent && c.encoder.empty(), "--controller ", c.controller,
+               " needs --encoder DIR (from `cwp train-encoder`)");
+  CWP_THROW_IF(c.controller == "dlearning" && c.policy.empty(),
+               "--controller dlearning needs --policy DIR (from `cwp learn` on `cwp encode-dataset` data)");
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
   EvaluationOptions o;
   CWP_THROW_IF(c.preset != "real" && c.preset != "sim", "--preset must be real or sim, got '",
@@ -139,7 +146,9 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   o.Validate();
   json config = c.config.empty() ? json::object() : ParseConfig(c.config);
   std::optional<ImageEncoder> encoder;
-  if (c.controller == "mlvs") {
+  std::optional<Policy> policy;
+  if (c.controller == "dlearning") policy = Policy::Load(c.policy);
+  if (latent) {
     encoder = ImageEncoder::Load(c.encoder);
     // Without --config, the camera and scene the encoder was trained on.
     const fs::path report = c.encoder / "encoder_report.json";
@@ -156,7 +165,7 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
                "the true position and no images");
   ControllerFactory factory = MakePbvsController(TargetPosition(o.scenario));
   CameraFactory cameras;
-  if (c.controller == "photometric" || c.controller == "mlvs") {
+  if (c.controller == "photometric" || latent) {
     // Direct visual servoing on the learning-resolution frames: I* is the clean
     // frame at r*, the depth the distance to the painting.
     const SceneRenderer renderer(cam.scene, cam.render_camera());
@@ -176,7 +185,10 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
                    "--encoder ", c.encoder.string(), " takes ", encoder->options().input_width, "x",
                    encoder->options().input_height, " frames but the camera gives ", cam.learn.width,
                    "x", cam.learn.height);
-      factory = MakeMlvsController(*encoder, desired, TargetPosition(o.scenario));
+      if (c.controller == "mlvs")
+        factory = MakeMlvsController(*encoder, desired, TargetPosition(o.scenario));
+      else
+        factory = MakeLatentPolicyController(*encoder, *policy, encoder->Encode(desired));
     }
     cameras = [cam, clean](int, std::uint64_t run_seed) -> RenderFn {
       return LearningFrames(cam, clean, run_seed);

@@ -37,8 +37,9 @@ int RunContactSheetCommand(const std::filesystem::path& data, const std::filesys
                            int trajectory, int frames);
 
 struct EvaluateCommand {
-  std::string controller = "pbvs";  ///< "pbvs" (true position), "photometric" or "mlvs" (images)
-  std::filesystem::path encoder;    ///< for mlvs: a `cwp train-encoder` directory
+  std::string controller = "pbvs";  ///< "pbvs" (true position), "photometric", "mlvs" or "dlearning" (images)
+  std::filesystem::path encoder;    ///< for mlvs, dlearning: a `cwp train-encoder` directory
+  std::filesystem::path policy;     ///< for dlearning: a `cwp learn` directory (latent policy)
   std::string vehicle = "quadrotor";
   std::string preset = "real";
   int random_starts = 20;

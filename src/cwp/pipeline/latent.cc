@@ -1,0 +1,57 @@
+#include "cwp/pipeline/latent.h"
+
+#include "cwp/core/error.h"
+
+namespace cwp {
+
+Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
+                           const Eigen::VectorXd& s_star, int stride) {
+  const int d = encoder.options().latent_dim;
+  CWP_THROW_IF(s_star.size() != d, "latent dataset: s* has ", s_star.size(), " entries, the encoder ", d);
+  CWP_THROW_IF(stride < 1, "latent dataset: stride must be >= 1, got ", stride);
+  Dataset out;
+  out.n = d;
+  out.m = 3;
+  for (size_t k = 0; k < data.trajectories.size(); ++k) {
+    const FlightTrajectory& tr = data.trajectories[k];
+    CWP_THROW_IF(tr.images.empty() && tr.size() > 0, "latent dataset: trajectory ", k, " (", tr.label,
+                 ") has no images");
+    std::vector<GrayImage> frames;
+    std::vector<int> rows;
+    for (int i = 0; i < tr.size(); i += stride) {
+      frames.push_back(tr.images[i]);
+      rows.push_back(i);
+    }
+    if (rows.size() < 2) continue;
+    const Eigen::MatrixXd s = encoder.EncodeBatch(frames);
+    Trajectory t;
+    t.label = tr.label;
+    t.t.resize(static_cast<Eigen::Index>(rows.size()));
+    t.x = s.rowwise() - s_star.transpose();
+    t.u.resize(static_cast<Eigen::Index>(rows.size()), 3);
+    for (size_t j = 0; j < rows.size(); ++j) {
+      t.t(static_cast<Eigen::Index>(j)) = tr.t(rows[j]);
+      t.u.row(static_cast<Eigen::Index>(j)) = tr.v_cmd.row(rows[j]);
+    }
+    out.trajectories.push_back(std::move(t));
+  }
+  out.Validate("latent dataset");
+  return out;
+}
+
+ControllerFactory MakeLatentPolicyController(const ImageEncoder& encoder, const Policy& policy,
+                                             const Eigen::VectorXd& s_star) {
+  CWP_THROW_IF(policy.state_dim() != encoder.options().latent_dim, "latent controller: the policy takes ",
+               policy.state_dim(), "-dimensional states, the encoder gives ", encoder.options().latent_dim);
+  CWP_THROW_IF(policy.action_dim() != 3, "latent controller: the policy gives ", policy.action_dim(),
+               " actions, a velocity command has 3");
+  CWP_THROW_IF(s_star.size() != encoder.options().latent_dim, "latent controller: s* has the wrong size");
+  return [encoder, policy, s_star]() -> VelocityController {
+    return [encoder, policy, s_star](const Observation& obs) -> Eigen::Vector3d {
+      CWP_THROW_IF(obs.image.empty(), "latent controller: the observation has no image");
+      return policy.Act(encoder.Encode(obs.image) - s_star);
+    };
+  };
+}
+
+}  // namespace cwp

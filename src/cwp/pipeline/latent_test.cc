@@ -1,0 +1,92 @@
+#include "cwp/pipeline/latent.h"
+
+#include <filesystem>
+
+#include <gtest/gtest.h>
+
+#include "cwp/core/error.h"
+#include "cwp/flightdata/collect.h"
+#include "cwp/render/camera.h"
+#include "cwp/render/scene_renderer.h"
+
+namespace cwp {
+namespace {
+namespace fs = std::filesystem;
+
+EncoderOptions Tiny() {
+  EncoderOptions o;
+  o.input_width = 32;
+  o.input_height = 24;
+  o.width_multiplier = 0.25;
+  return o;
+}
+
+// 6 PBVS flights of the kinematic vehicle with 32x24 frames.
+const FlightDataset& Flights() {
+  static const FlightDataset data = [] {
+    CollectOptions o;
+    o.scenario.grid_points = {2, 3, 3};
+    o.scenario.num_starts = 8;
+    o.vehicle = "kinematic";
+    o.max_duration_s = 3.0;
+    SceneOptions so;
+    so.painting_centre_W = TargetPosition(o.scenario);
+    so.painting_centre_W.x() = 0.0;
+    const SceneRenderer renderer(so, CameraIntrinsics::TelloEdu().Scaled(32, 24));
+    const fs::path path = fs::temp_directory_path() / "cwp_latent_test.h5";
+    {
+      FlightDatasetWriter w(path);
+      Collect(o, renderer.MakeRenderFn(CameraMount()), w);
+      w.Finish();
+    }
+    return ReadFlightDataset(path);
+  }();
+  return data;
+}
+
+TEST(LatentTest, DatasetRowsAreLatentErrorsAndCommands) {
+  const ImageEncoder enc(Tiny(), 2);
+  const FlightDataset& f = Flights();
+  const Eigen::VectorXd s_star = enc.Encode(f.trajectories[0].images.back());
+  const Dataset d = BuildLatentDataset(enc, f, s_star, 2);
+  EXPECT_EQ(d.n, 32);
+  EXPECT_EQ(d.m, 3);
+  ASSERT_EQ(d.trajectories.size(), f.trajectories.size());
+  const FlightTrajectory& tr = f.trajectories[1];
+  const Trajectory& lt = d.trajectories[1];
+  ASSERT_EQ(lt.size(), (tr.size() + 1) / 2);
+  for (int j : {0, 1, lt.size() - 1}) {
+    EXPECT_DOUBLE_EQ(lt.t(j), tr.t(2 * j));
+    EXPECT_LT((lt.x.row(j).transpose() - (enc.Encode(tr.images[2 * j]) - s_star)).norm(), 1e-5);
+    EXPECT_EQ(lt.u.row(j), tr.v_cmd.row(2 * j));
+  }
+  EXPECT_THROW(BuildLatentDataset(enc, f, Eigen::VectorXd::Zero(5)), Error);
+  EXPECT_THROW(BuildLatentDataset(enc, f, s_star, 0), Error);
+}
+
+TEST(LatentTest, PolicyClosesTheLoopThroughTheImage) {
+  const ImageEncoder enc(Tiny(), 2);
+  const FlightDataset& f = Flights();
+  const Eigen::VectorXd s_star = enc.Encode(f.trajectories[0].images.back());
+  const Dataset d = BuildLatentDataset(enc, f, s_star, 3);
+  DLearningOptions o;
+  o.bc_steps = 50;
+  o.d_steps = 20;
+  o.policy_steps = 20;
+  o.max_iterations = 1;
+  o.hidden = 16;
+  o.num_threads = 1;
+  const DLearningResult r = RunOffline(d, o);
+  const ControllerFactory factory = MakeLatentPolicyController(enc, r.policy, s_star);
+  const VelocityController c = factory();
+  Observation obs;
+  obs.image = f.trajectories[2].images[0];
+  const Eigen::Vector3d u = c(obs);
+  EXPECT_LT((u - r.policy.Act(enc.Encode(obs.image) - s_star)).norm(), 1e-9);
+  EXPECT_TRUE((u.cwiseAbs().array() <= r.policy.action_bound().array() + 1e-9).all());
+  obs.image = GrayImage();
+  EXPECT_THROW(c(obs), Error);
+}
+
+}  // namespace
+}  // namespace cwp
