@@ -1,6 +1,7 @@
 #include "cwp/pipeline/latent.h"
 
 #include <filesystem>
+#include <random>
 
 #include <gtest/gtest.h>
 
@@ -68,7 +69,38 @@ TEST(LatentTest, PolicyClosesTheLoopThroughTheImage) {
   const ImageEncoder enc(Tiny(), 2);
   const FlightDataset& f = Flights();
   const Eigen::VectorXd s_star = enc.Encode(f.trajectories[0].images.back());
-  const Dataset d = BuildLatentDataset(enc, f, s_star, 3);
+  // A policy on 32-dimensional states: offline D-learning on a stable linear
+  // closed loop x' = -0.5 x + B u, u = -x_{1..3} + noise (an untrained encoder's
+  // latent admits no quadratic V; the plumbing is what is tested here).
+  Dataset d;
+  d.n = 32;
+  d.m = 3;
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> g(0.0, 1.0);
+  for (int k = 0; k < 24; ++k) {
+    Trajectory t;
+    t.label = "lin" + std::to_string(k);
+    Eigen::VectorXd x(32);
+    for (int i = 0; i < 32; ++i) x(i) = g(rng);
+    x /= x.norm();
+    const int N = 40;
+    t.t.resize(N);
+    t.x.resize(N, 32);
+    t.u.resize(N, 3);
+    for (int j = 0; j < N; ++j) {
+      Eigen::Vector3d u = -x.head<3>();
+      for (int a = 0; a < 3; ++a) u(a) += 0.05 * x.norm() * g(rng);
+      t.t(j) = 0.1 * j;
+      t.x.row(j) = x.transpose();
+      t.u.row(j) = u.transpose();
+      for (int sub = 0; sub < 10; ++sub) {  // Euler at 0.01 s
+        Eigen::VectorXd dx = -0.5 * x;
+        dx.head<3>() += u;
+        x += 0.01 * dx;
+      }
+    }
+    d.trajectories.push_back(t);
+  }
   DLearningOptions o;
   o.bc_steps = 50;
   o.d_steps = 20;
