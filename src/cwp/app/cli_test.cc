@@ -392,5 +392,49 @@ TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
   EXPECT_THAT(m.err, HasSubstr("--encoder"));
 }
 
+TEST(Cli, RunPipelineEndToEndWithCachingAndFrom) {
+  const fs::path config = Fresh("run_tiny.json");
+  WriteFileAtomic(config, R"({
+    "collect": {"collect": {"scenario": {"preset": "real", "grid_points": [2, 3, 3], "num_starts": 17},
+                            "vehicle": "kinematic", "max_duration_s": 8.0, "seed": 3},
+                "camera": {"preset": "tello", "width": 32, "height": 24}},
+    "encoder": {"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
+                "training": {"epochs": 4, "batch_size": 32, "frame_stride": 2, "validation_fraction": 0.2,
+                             "seed": 2}},
+    "latent": {"stride": 15, "min_state_norm": 0.1},
+    "dlearning": {"iterations": 2, "d_steps": 200, "policy_steps": 200, "seed": 1},
+    "evaluate": {"vehicle": "kinematic", "random_starts": 6, "no_grid": true, "seed": 5,
+                 "controllers": ["dlearning", "pbvs"]}
+  })");
+  const fs::path dir = Fresh("run_tiny_out");
+  const RunResult r = RunCwp("run " + config.string() + " --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* f : {"data.h5", "encoder/encoder.pt", "latent.csv", "policy/policy.pt", "eval/dlearning/evaluation.json",
+                        "eval/pbvs/evaluation.json", "metrics.json", "report.html", "figures/servo_error.png"})
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  const json m = ReadJson(dir / "metrics.json");
+  EXPECT_EQ(m["controllers"]["pbvs"]["random"]["converged"], 6);
+  EXPECT_TRUE(m["lyapunov"]["certified"].get<bool>());
+  // The learned image controller converges from most held-out starts.
+  EXPECT_GE(m["controllers"]["dlearning"]["random"]["converged"].get<int>(), 4) << m["controllers"]["dlearning"].dump();
+  const std::string html = ReadFile(dir / "report.html");
+  EXPECT_THAT(html, HasSubstr("data:image/png;base64,"));
+  EXPECT_THAT(html, HasSubstr("D-learning (images)"));
+  // A rerun skips every stage; --from latent redoes latent and after.
+  const RunResult again = RunCwp("run " + config.string() + " --out " + dir.string());
+  ASSERT_EQ(again.exit_code, 0) << again.err;
+  int skipped = 0;
+  for (size_t pos = 0; (pos = again.err.find("up to date", pos)) != std::string::npos; ++pos) ++skipped;
+  EXPECT_EQ(skipped, 6) << again.err;
+  EXPECT_THAT(again.err, HasSubstr("encoder   up to date"));
+  const RunResult from = RunCwp("run " + config.string() + " --out " + dir.string() + " --from latent");
+  ASSERT_EQ(from.exit_code, 0) << from.err;
+  EXPECT_THAT(from.err, HasSubstr("encoder   up to date"));
+  EXPECT_THAT(from.err, HasSubstr("latent    done"));
+  EXPECT_THAT(from.err, HasSubstr("report    done"));
+  // An unknown stage or controller: refused before any work.
+  EXPECT_EQ(RunCwp("run " + config.string() + " --out " + dir.string() + " --from nothing").exit_code, 1);
+}
+
 }  // namespace
 }  // namespace cwp

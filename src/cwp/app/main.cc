@@ -9,6 +9,7 @@
 
 #include "cwp/app/commands.h"
 #include "cwp/app/encoder_commands.h"
+#include "cwp/app/run_command.h"
 #include "cwp/app/sim_commands.h"
 #include "cwp/core/error.h"
 #include "cwp/systems/system.h"
@@ -169,6 +170,15 @@ int main(int argc, char** argv) {
   c_encode->add_option("--out", enc_out, "output CSV")->required();
   c_encode->add_option("--stride", enc_stride, "use every n-th frame")->capture_default_str();
 
+  cwp::RunCommand run;
+  auto* c_run = app.add_subcommand(
+      "run", "the paper's visual-servoing experiment end to end: collect, encoder, D-learning, evaluation, report");
+  c_run->add_option("config", run.config, "JSON config (configs/run_default.json)")->required()->check(CLI::ExistingFile);
+  c_run->add_option("--out", run.out, "output directory")->required();
+  c_run->add_option("--from", run.from, "rerun from this stage: collect, encoder, latent, dlearning, evaluate, report");
+  c_run->add_option("--scene", run.scene, "painting image (default assets/klimt.png)");
+  c_run->add_flag("--quiet", run.quiet, "no progress on stderr");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -189,6 +199,7 @@ int main(int argc, char** argv) {
     if (*c_sheet) return cwp::RunContactSheetCommand(sheet_data, sheet_out, sheet_traj, sheet_frames);
     if (*c_eval) return cwp::RunEvaluateCommand(evaluate);
     if (*c_train_enc) return cwp::RunTrainEncoderCommand(train_enc);
+    if (*c_run) return cwp::RunPipelineCommand(run);
     if (*c_encode) return cwp::RunEncodeDatasetCommand(enc_data, enc_encoder, enc_out, enc_stride);
   } catch (const cwp::Error& e) {
     std::fprintf(stderr, "cwp: error: %s\n", e.what());
