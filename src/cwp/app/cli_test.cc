@@ -395,11 +395,11 @@ TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
 TEST(Cli, RunPipelineEndToEndWithCachingAndFrom) {
   const fs::path config = Fresh("run_tiny.json");
   WriteFileAtomic(config, R"({
-    "collect": {"collect": {"scenario": {"preset": "real", "grid_points": [2, 3, 3], "num_starts": 17},
+    "collect": {"collect": {"scenario": {"preset": "real", "grid_points": [3, 3, 3], "num_starts": 26},
                             "vehicle": "kinematic", "max_duration_s": 8.0, "seed": 3},
-                "camera": {"preset": "tello", "width": 32, "height": 24}},
-    "encoder": {"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
-                "training": {"epochs": 4, "batch_size": 32, "frame_stride": 2, "validation_fraction": 0.2,
+                "camera": {"preset": "tello", "width": 64, "height": 48}},
+    "encoder": {"encoder": {"width_multiplier": 0.25, "latent_dim": 3},
+                "training": {"epochs": 10, "batch_size": 32, "frame_stride": 3, "validation_fraction": 0.15,
                              "seed": 2}},
     "latent": {"stride": 15, "min_state_norm": 0.1},
     "dlearning": {"iterations": 2, "d_steps": 200, "policy_steps": 200, "seed": 1},
