@@ -44,6 +44,21 @@ TEST(ImageResizeTest, ConstantStaysConstantAndMeanIsKept) {
   EXPECT_NEAR(mean_out / r.pixels.size(), mean_in / ramp.pixels.size(), 0.6);
 }
 
+TEST(ImageResizeTest, IntegerFactorFastPathIsTheRoundedBlockMean) {
+  // 960x720 -> 64x48 (integer 15x15 blocks) is the rounded exact block mean.
+  GrayImage in(960, 720);
+  for (int v = 0; v < 720; ++v)
+    for (int u = 0; u < 960; ++u) in.at(u, v) = static_cast<std::uint8_t>((u * 7 + v * 13 + (u * v) % 17) % 256);
+  const GrayImage fast = ResizeArea(in, 64, 48);
+  for (int v = 0; v < 48; ++v)
+    for (int u = 0; u < 64; ++u) {
+      double m = 0;
+      for (int r = 0; r < 15; ++r)
+        for (int c = 0; c < 15; ++c) m += in.at(u * 15 + c, v * 15 + r);
+      EXPECT_NEAR(fast.at(u, v), m / 225.0, 0.5 + 1e-9);
+    }
+}
+
 TEST(ImageResizeTest, RefusesBadInput) {
   EXPECT_THROW(ResizeArea(GrayImage(), 4, 4), Error);
   EXPECT_THROW(ResizeArea(GrayImage(4, 4), 0, 4), Error);
