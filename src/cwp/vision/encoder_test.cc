@@ -86,7 +86,7 @@ TEST(EncoderTest, LossTermsOnAHandComputedPair) {
 TEST(EncoderTest, InteractionMatrixMatchesCentralDifferences) {
   ImageEncoder e(Tiny(), 5);
   e.SetPositionNormalization({1.5, 0.0, 1.5}, {0.2, 0.5, 0.3});
-  for (const Eigen::Vector3d r : {Eigen::Vector3d(1.5, 0.0, 1.5), Eigen::Vector3d(1.3, 0.4, 1.2)}) {
+  for (const Eigen::Vector3d& r : {Eigen::Vector3d(1.5, 0.0, 1.5), Eigen::Vector3d(1.3, 0.4, 1.2)}) {
     const Eigen::MatrixXd L = e.PositionJacobian(r);
     ASSERT_EQ(L.rows(), 32);
     ASSERT_EQ(L.cols(), 3);
