@@ -97,12 +97,6 @@ json StreamToJson(const CameraStreamOptions& o) {
 
 }  // namespace
 
-std::uint64_t MixSeed(std::uint64_t seed, std::uint64_t index) {
-  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (index + 1);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
 
 json CameraSetup::ToJson() const {
     return {{"camera_preset", preset},
@@ -173,15 +167,11 @@ json ConfigFromRenderJson(const json& render) {
   return {{"camera", camera}, {"scene", scene}};
 }
 
-GrayImage DesiredImage(const CameraSetup& cam, const Eigen::Vector3d& r_star) {
-  SceneOptions so = cam.scene;
-  so.painting_centre_W = r_star;
-  so.painting_centre_W.x() = 0.0;
-  const SceneRenderer renderer(so, cam.render_camera());
+GrayImage DesiredImage(const CameraSetup& cam, const RenderFn& clean, const Eigen::Vector3d& r_star) {
   VehicleState s;
   s.p_WB = r_star;
   s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
-  GrayImage g = renderer.Render(CameraPoseInWorld(s, CameraMount()));
+  const GrayImage g = clean(s);
   return cam.store_full ? ResizeArea(g, cam.learn.width, cam.learn.height) : g;
 }
 

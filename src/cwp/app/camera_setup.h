@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cwp/core/hash.h"
 #include "cwp/render/camera.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/render/scene_renderer.h"
@@ -22,8 +23,6 @@ nlohmann::json ParseConfig(const std::filesystem::path& path);
 void CheckKeys(const nlohmann::json& j, const std::vector<std::string>& allowed,
                const std::string& where, const std::filesystem::path& config);
 CameraIntrinsics CameraPreset(const std::string& name, const std::filesystem::path& config);
-/// SplitMix64 mix of (seed, index).
-std::uint64_t MixSeed(std::uint64_t seed, std::uint64_t index);
 
 struct CameraSetup {
   CameraIntrinsics full, learn;
@@ -49,8 +48,9 @@ CameraSetup ParseCameraSetup(const nlohmann::json& config, const std::filesystem
 /// {"camera": ..., "scene": ...} that reproduces a dataset's camera and scene.
 nlohmann::json ConfigFromRenderJson(const nlohmann::json& render);
 
-/// I*: the clean learning-resolution frame at r*, facing the painting.
-GrayImage DesiredImage(const CameraSetup& cam, const Eigen::Vector3d& r_star);
+/// I*: the clean frame `clean` renders at r*, facing the painting, at the learning
+/// resolution (resized when the render camera is the full one).
+GrayImage DesiredImage(const CameraSetup& cam, const RenderFn& clean, const Eigen::Vector3d& r_star);
 
 /// The delivered frames of one run or trajectory at the render camera's
 /// resolution: `clean` through the configured stream, seeded.

@@ -114,10 +114,9 @@ json WriteLatentPca(const fs::path& png, const ImageEncoder& encoder, const Flig
   so.painting_centre_W.x() = 0.0;
   const SceneRenderer renderer(so, cam.render_camera());
   const RenderFn frame = LearningFrames(cam, renderer.MakeRenderFn(CameraMount()), 1);
+  const Eigen::VectorXd s_star = encoder.Encode(DesiredImage(cam, renderer.MakeRenderFn(CameraMount()), r_star));
   VehicleState s;
   s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
-  s.p_WB = r_star;
-  const Eigen::VectorXd s_star = encoder.Encode(frame(s));
   const Eigen::VectorXd phi_star = encoder.EmbedPosition(r_star);
   // Ring radius: the smaller half-extent of the data's positions around r* in y, z.
   double ry = 0, rz = 0;
@@ -324,12 +323,16 @@ int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_d
   const FlightDataset data = ReadFlightDataset(data_path, /*load_images=*/true);
   CWP_THROW_IF(!data.r_star, data_path.string(), ": the dataset has no r*");
   const json render = json::parse(data.config_json).value("render", json());
-  const CameraSetup cam = ParseCameraSetup(ConfigFromRenderJson(render), data_path.string() + " (render config)",
-                                           ScenarioOptions(), "", 1);
+  CameraSetup cam = ParseCameraSetup(ConfigFromRenderJson(render), data_path.string() + " (render config)",
+                                     ScenarioOptions(), "", 1);
+  cam.scene.painting_centre_W = *data.r_star;  // the dataset's scenario, whatever its preset
+  cam.scene.painting_centre_W.x() = 0.0;
   CWP_THROW_IF(cam.learn.width != encoder.options().input_width || cam.learn.height != encoder.options().input_height,
                data_path.string(), ": frames are ", cam.learn.width, "x", cam.learn.height, ", the encoder takes ",
                encoder.options().input_width, "x", encoder.options().input_height);
-  const Eigen::VectorXd s_star = encoder.Encode(DesiredImage(cam, *data.r_star));
+  const SceneRenderer renderer(cam.scene, cam.render_camera());
+  const Eigen::VectorXd s_star =
+      encoder.Encode(DesiredImage(cam, renderer.MakeRenderFn(CameraMount()), *data.r_star));
   WriteCsv(out, BuildLatentDataset(encoder, data, s_star, stride));
   return 0;
 }

@@ -12,6 +12,7 @@
 #include "cwp/app/run_report.h"
 #include "cwp/app/sim_commands.h"
 #include "cwp/core/error.h"
+#include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
 
 namespace cwp {
@@ -23,16 +24,7 @@ namespace {
 constexpr const char* kStages[] = {"collect", "encoder", "latent", "dlearning", "evaluate", "report", nullptr};
 constexpr int kVersion = 1;  // bump when a stage's meaning changes
 
-std::string Hash(const std::string& s) {
-  std::uint64_t h = 0xcbf29ce484222325ull;
-  for (unsigned char c : s) {
-    h ^= c;
-    h *= 0x100000001b3ull;
-  }
-  char hex[17];
-  std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(h));
-  return hex;
-}
+std::string Hash(const std::string& s) { return Hex64(Fnv1a64(s.data(), s.size())); }
 
 int StageIndex(const std::string& name) {
   for (int i = 0; kStages[i]; ++i)

@@ -170,11 +170,7 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
     // frame at r*, the depth the distance to the painting.
     const SceneRenderer renderer(cam.scene, cam.render_camera());
     const RenderFn clean = renderer.MakeRenderFn(CameraMount());
-    VehicleState at_target;
-    at_target.p_WB = TargetPosition(o.scenario);
-    at_target.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
-    GrayImage desired = clean(at_target);
-    if (cam.store_full) desired = ResizeArea(desired, cam.learn.width, cam.learn.height);
+    const GrayImage desired = DesiredImage(cam, clean, TargetPosition(o.scenario));
     PhotometricVsOptions po;
     po.depth_m = o.scenario.target_distance_m;
     if (c.controller == "photometric") {

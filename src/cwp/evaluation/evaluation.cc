@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cwp/core/error.h"
+#include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
 
 namespace cwp {
@@ -142,10 +143,7 @@ void EvaluationOptions::Validate() const {
 }
 
 std::uint64_t RunSeed(std::uint64_t seed, int run_index) {
-  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (static_cast<std::uint64_t>(run_index) + 1);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
+  return MixSeed(seed, static_cast<std::uint64_t>(run_index));
 }
 
 RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& controller,

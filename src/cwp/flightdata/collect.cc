@@ -9,18 +9,13 @@
 #include <set>
 
 #include "cwp/core/error.h"
+#include "cwp/core/hash.h"
 
 namespace cwp {
 namespace {
 
 using json = nlohmann::json;
 
-std::uint64_t SplitMix64(std::uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
 std::uint64_t TrajectorySeed(std::uint64_t seed, int index, std::uint64_t stream) {
   return SplitMix64(SplitMix64(seed ^ (stream * 0x632be59bd9b4e019ull)) + static_cast<std::uint64_t>(index));
 }

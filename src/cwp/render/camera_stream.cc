@@ -6,16 +6,9 @@
 #include <utility>
 
 #include "cwp/core/error.h"
+#include "cwp/core/hash.h"
 
 namespace cwp {
-namespace {
-std::uint64_t Mix(std::uint64_t seed, std::uint64_t index) {
-  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (index + 1);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-}  // namespace
 
 void CameraStreamOptions::Validate() const {
   perturbation.Validate();
@@ -67,7 +60,7 @@ RenderFn MakeCameraStream(RenderFn clean, const CameraIntrinsics& intrinsics,
     double last_t = -INFINITY;
   };
   auto st = std::make_shared<State>();
-  st->drop_rng.seed(Mix(seed, 0xD809));
+  st->drop_rng.seed(MixSeed(seed, 0xD809));
   return [clean = std::move(clean), intrinsics, mount, options, seed, stats,
           st](const VehicleState& s) -> GrayImage {
     CWP_THROW_IF(s.t < st->last_t, "camera stream: time went backwards (", s.t, " s after ",
@@ -90,7 +83,7 @@ RenderFn MakeCameraStream(RenderFn clean, const CameraIntrinsics& intrinsics,
     } else {
       GrayImage frame = clean(s);
       if (!options.IsIdentity())
-        frame = Perturb(frame, options.perturbation, Mix(seed, static_cast<std::uint64_t>(index)),
+        frame = Perturb(frame, options.perturbation, MixSeed(seed, static_cast<std::uint64_t>(index)),
                         motion);
       st->ring.push_back({s.t, std::move(frame)});
     }

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "cwp/core/error.h"
+#include "cwp/core/hash.h"
 
 namespace cwp {
 namespace {
@@ -36,13 +37,6 @@ double SampleBilinear(const GrayImage& in, double u, double v) {
   const double a = u - u0, b = v - v0;
   return (1 - b) * ((1 - a) * in.at(u0, v0) + a * in.at(u1, v0)) +
          b * ((1 - a) * in.at(u0, v1) + a * in.at(u1, v1));
-}
-// Independent sub-seed per perturbation kind (splitmix64 step).
-std::uint64_t SubSeed(std::uint64_t seed, std::uint64_t stream) {
-  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (stream + 1);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
 }
 }  // namespace
 
@@ -148,8 +142,8 @@ GrayImage Perturb(const GrayImage& in, const PerturbationOptions& o, std::uint64
   if (o.box_blur_radius > 0) img = BoxBlur(img, o.box_blur_radius);
   if (o.brightness != 0 || o.contrast != 1) img = AdjustBrightnessContrast(img, o.brightness, o.contrast);
   if (o.num_patches > 0)
-    img = AddOccludingPatches(img, o.num_patches, o.patch_min_frac, o.patch_max_frac, SubSeed(seed, 1));
-  if (o.noise_sigma > 0) img = AddGaussianNoise(img, o.noise_sigma, SubSeed(seed, 2));
+    img = AddOccludingPatches(img, o.num_patches, o.patch_min_frac, o.patch_max_frac, MixSeed(seed, 1));
+  if (o.noise_sigma > 0) img = AddGaussianNoise(img, o.noise_sigma, MixSeed(seed, 2));
   return img;
 }
 

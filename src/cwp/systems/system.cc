@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "cwp/core/error.h"
+#include "cwp/core/hash.h"
 
 namespace cwp {
 namespace {
@@ -68,13 +69,6 @@ std::vector<Eigen::VectorXd> RandomInBox(const Eigen::VectorXd& half, int count,
   return starts;
 }
 
-/// SplitMix64 finalizer: a well-mixed 64-bit hash.
-std::uint64_t Mix(std::uint64_t z) {
-  z += 0x9e3779b97f4a7c15ULL;
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
 
 double Median(std::vector<double> v) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
@@ -186,7 +180,7 @@ Dataset RolloutMany(const System& system, const Controller& controller,
   data.has_xdot = options.record_xdot;
   data.trajectories.reserve(starts.size());
   for (size_t index = 0; index < starts.size(); ++index) {
-    std::mt19937_64 rng(Mix(seed ^ Mix(static_cast<std::uint64_t>(index))));
+    std::mt19937_64 rng(SplitMix64(seed ^ SplitMix64(static_cast<std::uint64_t>(index))));
     Trajectory trajectory = Rollout(system, controller, starts[index], options, &rng);
     trajectory.label = prefix + std::to_string(index);
     data.trajectories.push_back(std::move(trajectory));

@@ -9,6 +9,7 @@
 #include <torch/utils.h>
 
 #include "cwp/core/error.h"
+#include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/image_resize.h"
 #include "cwp/vision/encoder_impl.h"
@@ -88,18 +89,13 @@ torch::Tensor NormalizeImages(const torch::Tensor& unit) { return (unit - 0.5) *
 std::string FileChecksum(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   CWP_THROW_IF(!in, path.string(), ": cannot read");
-  std::uint64_t h = 0xcbf29ce484222325ull;
+  std::uint64_t h = kFnv1aOffset;
   char buf[1 << 16];
   while (in) {
     in.read(buf, sizeof(buf));
-    for (std::streamsize i = 0; i < in.gcount(); ++i) {
-      h ^= static_cast<unsigned char>(buf[i]);
-      h *= 0x100000001b3ull;
-    }
+    h = Fnv1a64(buf, static_cast<std::size_t>(in.gcount()), h);
   }
-  char hex[17];
-  std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(h));
-  return hex;
+  return Hex64(h);
 }
 
 void LoadArchive(torch::serialize::InputArchive& archive, const fs::path& path) {

@@ -10,6 +10,7 @@
 #include <torch/utils.h>
 
 #include "cwp/core/error.h"
+#include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/encoder_impl.h"
@@ -20,12 +21,6 @@ using json = nlohmann::json;
 
 namespace {
 
-std::uint64_t Mix(std::uint64_t seed, std::uint64_t index) {
-  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (index + 1);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
 
 json TrainOptionsJson(const EncoderTrainOptions& o) {
   return {{"encoder", json::parse(EncoderOptionsToJson(o.encoder))},
@@ -150,7 +145,7 @@ Terms ValidationLoss(ImageEncoder::Impl& m, const FrameSet& val, int batch, std:
   m.phi->eval();
   std::vector<int> perm(val.images.size());
   std::iota(perm.begin(), perm.end(), 0);
-  std::mt19937_64 rng(Mix(seed, 0x7A1));
+  std::mt19937_64 rng(MixSeed(seed, 0x7A1));
   std::shuffle(perm.begin(), perm.end(), rng);
   Terms t;
   int n = 0;
@@ -218,7 +213,7 @@ std::vector<int> ValidationTrajectories(int n, double fraction, std::uint64_t se
   const int k = std::clamp(static_cast<int>(std::lround(fraction * n)), 1, n - 1);
   std::vector<int> all(n);
   std::iota(all.begin(), all.end(), 0);
-  std::mt19937_64 rng(Mix(seed, 0x5E1));
+  std::mt19937_64 rng(MixSeed(seed, 0x5E1));
   std::shuffle(all.begin(), all.end(), rng);
   std::vector<int> val(all.begin(), all.begin() + k);
   std::sort(val.begin(), val.end());
@@ -316,8 +311,8 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
                                              (1 + std::cos(M_PI * progress_frac)));
     for (auto& group : adam.param_groups())
       static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
-    std::mt19937_64 rng(Mix(o.seed, static_cast<std::uint64_t>(epoch)));
-    torch::manual_seed(Mix(o.seed ^ 0xA5A5, static_cast<std::uint64_t>(epoch)));
+    std::mt19937_64 rng(MixSeed(o.seed, static_cast<std::uint64_t>(epoch)));
+    torch::manual_seed(MixSeed(o.seed ^ 0xA5A5, static_cast<std::uint64_t>(epoch)));
     std::vector<int> perm(train.images.size());
     std::iota(perm.begin(), perm.end(), 0);
     std::shuffle(perm.begin(), perm.end(), rng);
@@ -475,7 +470,7 @@ EncoderQuality MeasureEncoderQuality(const ImageEncoder& encoder, const std::vec
         dp.push_back((query_r[j] - query_r[k]).norm());
       }
   } else {
-    std::mt19937_64 rng(Mix(seed, 0xC0));
+    std::mt19937_64 rng(MixSeed(seed, 0xC0));
     std::uniform_int_distribution<long> pick(0, n - 1);
     while (static_cast<long>(dl.size()) < max_pairs) {
       const long j = pick(rng), k = pick(rng);
