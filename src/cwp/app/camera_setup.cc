@@ -183,4 +183,24 @@ RenderFn LearningFrames(const CameraSetup& cam, const RenderFn& clean, std::uint
   };
 }
 
+ImageLoop MakeImageLoop(const CameraSetup& cam, const Eigen::Vector3d& r_star) {
+  ImageLoop loop;
+  loop.cam = cam;
+  const SceneRenderer renderer(cam.scene, cam.render_camera());
+  loop.clean = renderer.MakeRenderFn(CameraMount());  // keeps the renderer's state alive
+  loop.desired = DesiredImage(cam, loop.clean, r_star);
+  loop.cameras = [cam, clean = loop.clean](int, std::uint64_t run_seed) -> RenderFn {
+    return LearningFrames(cam, clean, run_seed);
+  };
+  return loop;
+}
+
+json EncoderCameraConfig(const fs::path& encoder_dir) {
+  const fs::path report = encoder_dir / "encoder_report.json";
+  if (!fs::exists(report)) return json::object();
+  const json r = ParseConfig(report);
+  if (r.contains("render") && r["render"].is_object()) return ConfigFromRenderJson(r["render"]);
+  return json::object();
+}
+
 }  // namespace cwp

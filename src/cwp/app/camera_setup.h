@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cwp/core/hash.h"
+#include "cwp/evaluation/evaluation.h"
 #include "cwp/render/camera.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/render/scene_renderer.h"
@@ -58,5 +59,20 @@ RenderFn DeliveredFrames(const CameraSetup& cam, const RenderFn& clean, std::uin
 /// DeliveredFrames resized to the learning resolution when the render camera is
 /// the full one.
 RenderFn LearningFrames(const CameraSetup& cam, const RenderFn& clean, std::uint64_t seed);
+
+/// The camera loop of the image controllers: the camera and scene of `cam`, the
+/// clean renderer, I* at r*, and one camera per run (LearningFrames seeded with
+/// the run's seed).
+struct ImageLoop {
+  CameraSetup cam;
+  RenderFn clean;
+  GrayImage desired;
+  CameraFactory cameras;
+};
+ImageLoop MakeImageLoop(const CameraSetup& cam, const Eigen::Vector3d& r_star);
+
+/// {"camera", "scene"} of the frames an encoder was trained on (its
+/// encoder_report.json "render"); an empty object when the report has none.
+nlohmann::json EncoderCameraConfig(const std::filesystem::path& encoder_dir);
 
 }  // namespace cwp

@@ -18,6 +18,7 @@
 
 #include "cwp/core/dataset.h"
 #include "cwp/core/image_resize.h"
+#include "cwp/render/image_io.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/core/file_util.h"
 #include "cwp/systems/system.h"
@@ -392,7 +393,21 @@ TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
   EXPECT_THAT(m.err, HasSubstr("--encoder"));
 }
 
-TEST(Cli, RunPipelineEndToEndWithCachingAndFrom) {
+// A painting that is not the Klimt: a smooth synthetic texture (--scene FILE).
+fs::path SyntheticScene() {
+  const fs::path path = Fresh("synthetic_scene.png");
+  GrayImage img(320, 240);
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; ++x) {
+      const double v = 128 + 55 * std::sin(x / 9.0) * std::cos(y / 13.0) + 35 * std::sin((x + 2.0 * y) / 23.0) +
+                       20 * (((x / 40) + (y / 40)) % 2 ? 1 : -1);
+      img.at(x, y) = static_cast<std::uint8_t>(std::clamp(v, 0.0, 255.0));
+    }
+  WritePngAtomic(path, img);
+  return path;
+}
+
+TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   const fs::path config = Fresh("run_tiny.json");
   WriteFileAtomic(config, R"({
     "collect": {"collect": {"scenario": {"preset": "real", "grid_points": [3, 3, 3], "num_starts": 26},
@@ -403,37 +418,91 @@ TEST(Cli, RunPipelineEndToEndWithCachingAndFrom) {
                              "seed": 2}},
     "latent": {"stride": 15, "min_state_norm": 0.1},
     "dlearning": {"iterations": 2, "d_steps": 200, "policy_steps": 200, "seed": 1},
+    "ddpg": {"steps": 1500, "hidden": 32, "seed": 1},
     "evaluate": {"vehicle": "kinematic", "random_starts": 6, "no_grid": true, "seed": 5,
-                 "controllers": ["dlearning", "pbvs"]}
+                 "controllers": ["dlearning", "ddpg", "pbvs"],
+                 "perturbed": {"brightness": 10, "noise_sigma": 2}}
   })");
+  const fs::path scene = SyntheticScene();
   const fs::path dir = Fresh("run_tiny_out");
-  const RunResult r = RunCwp("run " + config.string() + " --out " + dir.string());
+  const std::string args = "run " + config.string() + " --out " + dir.string() + " --scene " + scene.string();
+  // --check validates and plans without running anything.
+  const RunResult plan = RunCwp(args + " --check");
+  ASSERT_EQ(plan.exit_code, 0) << plan.err;
+  EXPECT_THAT(plan.out, HasSubstr("collect   would run"));
+  EXPECT_FALSE(fs::exists(dir / "data.h5"));
+
+  const RunResult r = RunCwp(args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  for (const char* f : {"data.h5", "encoder/encoder.pt", "latent.csv", "policy/policy.pt", "eval/dlearning/evaluation.json",
-                        "eval/pbvs/evaluation.json", "metrics.json", "report.html", "figures/servo_error.png"})
+  for (const char* f : {"data.h5", "encoder/encoder.pt", "latent.csv", "policy/policy.pt", "ddpg/policy.pt",
+                        "ddpg/critic.pt", "ddpg/ddpg_report.json", "eval/dlearning/evaluation.json",
+                        "eval/ddpg/evaluation.json", "eval/pbvs/evaluation.json",
+                        "eval/perturbed/dlearning/evaluation.json", "metrics.json", "report.html",
+                        "figures/servo_error.png", "figures/lyapunov_along_runs.png", "figures/v_pca.png",
+                        "figures/one_flight.png"})
     EXPECT_TRUE(fs::exists(dir / f)) << f;
+  EXPECT_FALSE(fs::exists(dir / "eval" / "perturbed" / "pbvs")) << "PBVS reads no images";
+  // The whole pipeline ran on the other painting.
+  const json enc = ReadJson(dir / "encoder" / "encoder_report.json");
+  EXPECT_THAT(enc.dump(), HasSubstr("synthetic_scene.png"));
   const json m = ReadJson(dir / "metrics.json");
   EXPECT_EQ(m["controllers"]["pbvs"]["random"]["converged"], 6);
   EXPECT_TRUE(m["lyapunov"]["certified"].get<bool>());
   // The learned image controller converges from most held-out starts.
   EXPECT_GE(m["controllers"]["dlearning"]["random"]["converged"].get<int>(), 4) << m["controllers"]["dlearning"].dump();
+  EXPECT_TRUE(m["controllers"].contains("ddpg"));
+  EXPECT_TRUE(m["perturbed"].contains("dlearning"));
+  // V(e(t)) along the D-learning flights: measured on every held-out run, and
+  // decreasing on most pairs.
+  const json& v = m["closed_loop_lyapunov"]["dlearning"]["random"];
+  EXPECT_EQ(v["runs"], 6) << v.dump();
+  EXPECT_GT(v["pairs"].get<int>(), 6) << v.dump();
+  EXPECT_GT(v["decreasing_fraction"].get<double>(), 0.6) << v.dump();
+  EXPECT_TRUE(m["closed_loop_lyapunov"]["ddpg"]["random"]["pairs"].is_number());
   const std::string html = ReadFile(dir / "report.html");
   EXPECT_THAT(html, HasSubstr("data:image/png;base64,"));
   EXPECT_THAT(html, HasSubstr("D-learning (images)"));
-  // A rerun skips every stage; --from latent redoes latent and after.
-  const RunResult again = RunCwp("run " + config.string() + " --out " + dir.string());
+  EXPECT_THAT(html, HasSubstr("DDPG (images)"));
+  EXPECT_THAT(html, HasSubstr("perturbed images"));
+  // A rerun skips every stage.
+  const RunResult again = RunCwp(args);
   ASSERT_EQ(again.exit_code, 0) << again.err;
   int skipped = 0;
   for (size_t pos = 0; (pos = again.err.find("up to date", pos)) != std::string::npos; ++pos) ++skipped;
-  EXPECT_EQ(skipped, 6) << again.err;
-  EXPECT_THAT(again.err, HasSubstr("encoder   up to date"));
-  const RunResult from = RunCwp("run " + config.string() + " --out " + dir.string() + " --from latent");
+  EXPECT_EQ(skipped, 7) << again.err;
+  // An encoder stage interrupted after its last checkpoint resumes from it
+  // (no retraining), and every later stage reruns on its output.
+  fs::remove(dir / "stages" / "encoder.json");
+  fs::remove(dir / "encoder" / "encoder.json");
+  const RunResult resumed = RunCwp(args);
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.err;
+  EXPECT_THAT(resumed.err, HasSubstr("collect   up to date"));
+  EXPECT_THAT(resumed.err, HasSubstr("latent    done"));
+  EXPECT_THAT(resumed.err, HasSubstr("report    done"));
+  EXPECT_EQ(ReadJson(dir / "encoder" / "encoder_report.json")["resumed_from_epoch"], 10);
+  // --from reruns from a stage on.
+  const RunResult from = RunCwp(args + " --from report");
   ASSERT_EQ(from.exit_code, 0) << from.err;
-  EXPECT_THAT(from.err, HasSubstr("encoder   up to date"));
-  EXPECT_THAT(from.err, HasSubstr("latent    done"));
+  EXPECT_THAT(from.err, HasSubstr("evaluate  up to date"));
   EXPECT_THAT(from.err, HasSubstr("report    done"));
-  // An unknown stage or controller: refused before any work.
-  EXPECT_EQ(RunCwp("run " + config.string() + " --out " + dir.string() + " --from nothing").exit_code, 1);
+  // An unknown stage or controller, or a bad section: refused before any work.
+  EXPECT_EQ(RunCwp(args + " --from nothing").exit_code, 1);
+  const fs::path bad = Fresh("run_bad.json");
+  WriteFileAtomic(bad, R"({"ddpg": {"gamma": 1.5}})");
+  const RunResult refused = RunCwp("run " + bad.string() + " --out " + Fresh("run_bad_out").string());
+  EXPECT_EQ(refused.exit_code, 1);
+  EXPECT_THAT(refused.err, HasSubstr("gamma"));
+  EXPECT_FALSE(fs::exists(Fresh("run_bad_out") / "stages"));
+}
+
+// The committed configs parse and plan (the paper-scale one is too big to run here).
+TEST(Cli, CommittedRunConfigsValidate) {
+  for (const char* name : {"run_default.json", "run_paper.json"}) {
+    const fs::path cfg = fs::path(CWP_SOURCE_DIR) / "configs" / name;
+    const RunResult r = RunCwp("run " + cfg.string() + " --out " + Fresh(std::string("plan_") + name).string() + " --check");
+    EXPECT_EQ(r.exit_code, 0) << name << ": " << r.err;
+    EXPECT_THAT(r.out, HasSubstr("dlearning would run")) << name;
+  }
 }
 
 }  // namespace

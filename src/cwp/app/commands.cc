@@ -65,6 +65,37 @@ int RunLyapunovCommand(const LyapunovCommand& c) {
   return 0;
 }
 
+void WriteLearnOutputs(const fs::path& out, const std::string& mode, const std::string& data_label,
+                       const Dataset& data, const DLearningOptions& options, const DLearningResult& r,
+                       const json& extra) {
+  r.policy.Save(out);
+  r.initial_policy.Save(out / "initial_policy");
+  r.d_function.Save(out);
+  json lyap = ToJson(r.lyapunov);
+  lyap["data"] = data_label;
+  // Offline the certificate is on `data`; online on the final policy's own flights.
+  if (mode == "offline") WriteMarginsCsv(out / "margins.csv", data, r.lyapunov);
+  WriteJson(out / "lyapunov.json", lyap);
+  const auto& last = r.iterations.back();
+  json report = {{"mode", mode},
+                 {"data", data_label},
+                 {"num_trajectories", data.trajectories.size()},
+                 {"num_samples", data.num_samples()},
+                 {"n", data.n},
+                 {"m", data.m},
+                 {"options", ToJson(options)},
+                 {"seed", options.seed},
+                 {"iterations", IterationsJson(r)},
+                 {"stop_reason", r.stop_reason},
+                 {"lyapunov", ToJson(r.lyapunov)},
+                 {"eta_policy", last.eta_policy},
+                 {"policy_satisfied_fraction", last.policy_satisfied_fraction},
+                 {"seconds", r.seconds},
+                 {"provenance", Provenance(mode == "offline" ? "learn" : "run (online)")}};
+  for (const auto& [k, v] : extra.items()) report[k] = v;
+  WriteJson(out / "report.json", report);
+}
+
 int RunLearnCommand(const LearnCommand& c) {
   c.options.Validate();
   CheckOutputDirectory(c.out);
@@ -79,30 +110,7 @@ int RunLearnCommand(const LearnCommand& c) {
   } catch (const Error& e) {
     throw Error(c.data.string() + ": " + e.what());
   }
-  r.policy.Save(c.out);
-  r.initial_policy.Save(c.out / "initial_policy");
-  r.d_function.Save(c.out);
-  json lyap = ToJson(r.lyapunov);
-  lyap["data"] = c.data.string();
-  WriteMarginsCsv(c.out / "margins.csv", data, r.lyapunov);
-  WriteJson(c.out / "lyapunov.json", lyap);
-  const auto& last = r.iterations.back();
-  json report = {{"mode", "offline"},
-                 {"data", c.data.string()},
-                 {"num_trajectories", data.trajectories.size()},
-                 {"num_samples", data.num_samples()},
-                 {"n", data.n},
-                 {"m", data.m},
-                 {"options", ToJson(c.options)},
-                 {"seed", c.options.seed},
-                 {"iterations", IterationsJson(r)},
-                 {"stop_reason", r.stop_reason},
-                 {"lyapunov", ToJson(r.lyapunov)},
-                 {"eta_policy", last.eta_policy},
-                 {"policy_satisfied_fraction", last.policy_satisfied_fraction},
-                 {"seconds", r.seconds},
-                 {"provenance", Provenance("learn")}};
-  WriteJson(c.out / "report.json", report);
+  WriteLearnOutputs(c.out, "offline", c.data.string(), data, c.options, r, json::object());
   if (!c.quiet)
     std::fprintf(stderr, "[learn] %s; wrote %s (%.1f s)\n", r.stop_reason.c_str(),
                  c.out.string().c_str(), r.seconds);

@@ -6,6 +6,9 @@
 #include <iosfwd>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
+#include "cwp/ddpg/ddpg.h"
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/lyapunov/lyapunov_program.h"
 
@@ -24,9 +27,26 @@ struct LearnCommand {
   DLearningOptions options;
   bool quiet = false;
 };
+/// Writes a D-learning result: DIR/{policy.*, initial_policy/, dfunction.*,
+/// lyapunov.json, margins.csv (offline: of `data`), report.json (mode, options, seed,
+/// iterations, certificate; plus the keys of `extra`)}.
+void WriteLearnOutputs(const std::filesystem::path& out, const std::string& mode, const std::string& data_label,
+                       const Dataset& data, const DLearningOptions& options, const DLearningResult& r,
+                       const nlohmann::json& extra);
+
 /// `cwp learn`: offline D-learning. DIR/{lyapunov.json, report.json, policy.pt,
 /// policy.json, dfunction.pt, dfunction.json, initial_policy/}.
 int RunLearnCommand(const LearnCommand& c);
+
+struct TrainDdpgCommand {
+  std::filesystem::path data, out;
+  DdpgOptions options;
+  bool quiet = false;
+};
+/// `cwp train-ddpg`: the offline DDPG baseline on a trajectory CSV (the same data
+/// as `cwp learn`). DIR/{policy.pt, policy.json (the actor, usable wherever a
+/// learned policy is), critic.pt, ddpg_report.json, training.png}.
+int RunTrainDdpgCommand(const TrainDdpgCommand& c);
 
 /// `cwp act`: states (CSV, header x1..xn) on `in` -> actions (header u1..um) on
 /// `out`, one flushed line per row. Bad rows throw cwp::Error naming line and column.

@@ -1,4 +1,5 @@
 #include "cwp/app/encoder_commands.h"
+#include "cwp/app/report.h"
 
 #include <algorithm>
 #include <chrono>
@@ -37,10 +38,10 @@ void Read(const json& j, const char* key, T& out, const std::string& where, cons
   }
 }
 
-EncoderTrainOptions OptionsFromConfig(const fs::path& path) {
+}  // namespace
+
+EncoderTrainOptions EncoderOptionsFromJson(const json& j, const fs::path& path) {
   EncoderTrainOptions o;
-  if (path.empty()) return o;
-  const json j = ParseConfig(path);
   CheckKeys(j, {"encoder", "training"}, "", path);
   const json e = j.value("encoder", json::object());
   CheckKeys(e, {"input_width", "input_height", "width_multiplier", "latent_dim", "position_hidden", "position_layers"},
@@ -73,16 +74,11 @@ EncoderTrainOptions OptionsFromConfig(const fs::path& path) {
   return o;
 }
 
-std::string Duration(double s) {
-  char buf[32];
-  if (!std::isfinite(s) || s < 0) return "?";
-  if (s >= 3600)
-    std::snprintf(buf, sizeof(buf), "%dh%02dm", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
-  else if (s >= 60)
-    std::snprintf(buf, sizeof(buf), "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
-  else
-    std::snprintf(buf, sizeof(buf), "%.0fs", s);
-  return buf;
+namespace {
+
+EncoderTrainOptions OptionsFromConfig(const fs::path& path) {
+  if (path.empty()) return EncoderTrainOptions();
+  return EncoderOptionsFromJson(ParseConfig(path), path);
 }
 
 json QualityJson(const EncoderQuality& q) {
@@ -247,7 +243,7 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
         std::fprintf(stderr, "\r[train-encoder] epoch %d/%d [%s%s] %d/%d  loss %.4f  elapsed %s  ETA %s   ",
                      p.epoch, p.epochs, std::string(filled, '#').c_str(),
                      std::string(width - filled, '.').c_str(), p.step, p.steps, p.loss,
-                     Duration(p.elapsed_s).c_str(), Duration(p.eta_s).c_str());
+                     FormatDuration(p.elapsed_s).c_str(), FormatDuration(p.eta_s).c_str());
         if (p.step == p.steps) std::fprintf(stderr, "\n");
         std::fflush(stderr);
       }

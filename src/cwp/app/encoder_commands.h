@@ -4,7 +4,15 @@
 #include <filesystem>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
+#include "cwp/vision/encoder.h"
+
 namespace cwp {
+
+/// The options of a train-encoder config {"encoder": {...}, "training": {...}}
+/// (unknown keys and wrong types refused, naming `path`).
+EncoderTrainOptions EncoderOptionsFromJson(const nlohmann::json& config, const std::filesystem::path& path);
 
 struct TrainEncoderCommand {
   std::filesystem::path data, out;

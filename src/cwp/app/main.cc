@@ -79,6 +79,23 @@ int main(int argc, char** argv) {
   c_learn->add_flag("--quiet", learn.quiet, "no progress on stderr");
   AddLearningFlags(c_learn, &learn.options);
 
+  cwp::TrainDdpgCommand ddpg;
+  auto* c_ddpg = app.add_subcommand(
+      "train-ddpg", "the offline DDPG baseline on a trajectory CSV (reward -(|x|^2/X2 + rho |u|^2/U2))");
+  c_ddpg->add_option("--data", ddpg.data, "trajectory CSV with actions")->required();
+  c_ddpg->add_option("--out", ddpg.out, "output directory")->required();
+  c_ddpg->add_option("--steps", ddpg.options.steps, "gradient steps")->capture_default_str();
+  c_ddpg->add_option("--batch", ddpg.options.batch_size, "minibatch size")->capture_default_str();
+  c_ddpg->add_option("--actor-lr", ddpg.options.actor_learning_rate, "actor Adam learning rate")->capture_default_str();
+  c_ddpg->add_option("--critic-lr", ddpg.options.critic_learning_rate, "critic Adam learning rate")->capture_default_str();
+  c_ddpg->add_option("--tau", ddpg.options.tau, "soft target update rate")->capture_default_str();
+  c_ddpg->add_option("--gamma", ddpg.options.gamma, "discount per transition")->capture_default_str();
+  c_ddpg->add_option("--action-weight", ddpg.options.action_weight, "rho: weight of |u|^2 in the reward")->capture_default_str();
+  c_ddpg->add_option("--hidden", ddpg.options.hidden, "hidden width of actor and critic")->capture_default_str();
+  c_ddpg->add_option("--seed", ddpg.options.seed, "seed")->capture_default_str();
+  c_ddpg->add_option("--threads", ddpg.options.num_threads, "libtorch threads (0: all cores)")->capture_default_str();
+  c_ddpg->add_flag("--quiet", ddpg.quiet, "no progress on stderr");
+
   std::string policy_dir;
   auto* c_act = app.add_subcommand(
       "act", "stream states (CSV x1..xn on stdin) through a learned policy to actions on stdout");
@@ -131,8 +148,8 @@ int main(int argc, char** argv) {
 
   cwp::EvaluateCommand evaluate;
   auto* c_eval = app.add_subcommand("evaluate", "closed-loop evaluation harness in the simulator");
-  c_eval->add_option("--controller", evaluate.controller, "pbvs | photometric | mlvs | dlearning")->capture_default_str();
-  c_eval->add_option("--policy", evaluate.policy, "for dlearning: a `cwp learn` directory trained on `cwp encode-dataset` data");
+  c_eval->add_option("--controller", evaluate.controller, "pbvs | photometric | mlvs | dlearning | ddpg")->capture_default_str();
+  c_eval->add_option("--policy", evaluate.policy, "for dlearning / ddpg: a `cwp learn` / `cwp train-ddpg` directory trained on `cwp encode-dataset` data");
   c_eval->add_option("--encoder", evaluate.encoder, "for mlvs: a `cwp train-encoder` output directory");
   c_eval->add_option("--vehicle", evaluate.vehicle, "quadrotor | kinematic")->capture_default_str();
   c_eval->add_option("--preset", evaluate.preset, "real | sim")->capture_default_str();
@@ -172,11 +189,12 @@ int main(int argc, char** argv) {
 
   cwp::RunCommand run;
   auto* c_run = app.add_subcommand(
-      "run", "the paper's visual-servoing experiment end to end: collect, encoder, D-learning, evaluation, report");
+      "run", "the paper's visual-servoing experiment end to end: collect, encoder, D-learning, DDPG, evaluation, report");
   c_run->add_option("config", run.config, "JSON config (configs/run_default.json)")->required()->check(CLI::ExistingFile);
   c_run->add_option("--out", run.out, "output directory")->required();
-  c_run->add_option("--from", run.from, "rerun from this stage: collect, encoder, latent, dlearning, evaluate, report");
+  c_run->add_option("--from", run.from, "rerun from this stage: collect, encoder, latent, dlearning, ddpg, evaluate, report");
   c_run->add_option("--scene", run.scene, "painting image (default assets/klimt.png)");
+  c_run->add_flag("--check", run.check, "validate the config and print which stages would run; run nothing");
   c_run->add_flag("--quiet", run.quiet, "no progress on stderr");
 
   try {
@@ -192,6 +210,7 @@ int main(int argc, char** argv) {
       return cwp::RunLyapunovCommand(lyap);
     }
     if (*c_learn) return cwp::RunLearnCommand(learn);
+    if (*c_ddpg) return cwp::RunTrainDdpgCommand(ddpg);
     if (*c_act) return cwp::RunActCommand(policy_dir, std::cin, std::cout);
     if (*c_example) return cwp::RunExampleCommand(example);
     if (*c_collect) return cwp::RunCollectCommand(collect);

@@ -26,6 +26,18 @@ json MatrixToJson(const Eigen::MatrixXd& m) {
   return rows;
 }
 
+std::string FormatDuration(double s) {
+  char buf[32];
+  if (!std::isfinite(s) || s < 0) return "?";
+  if (s >= 3600)
+    std::snprintf(buf, sizeof(buf), "%dh%02dm", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
+  else if (s >= 60)
+    std::snprintf(buf, sizeof(buf), "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
+  else
+    std::snprintf(buf, sizeof(buf), "%.0fs", s);
+  return buf;
+}
+
 json ToJson(const LyapunovOptions& o) {
   return {{"form", FormName(o.form)},
           {"solver", o.solver == LyapunovSolver::kSdpa ? "sdpa" : "dense"},

@@ -13,6 +13,8 @@
 namespace cwp {
 
 nlohmann::json MatrixToJson(const Eigen::MatrixXd& m);   ///< nested list, rows first
+/// A duration for progress lines: "42s", "3m07s", "1h05m"; "?" when unknown.
+std::string FormatDuration(double seconds);
 nlohmann::json ToJson(const LyapunovOptions& o);
 /// Every field of the summary except the per-sample margins (see WriteMarginsCsv).
 nlohmann::json ToJson(const LyapunovSummary& s);

@@ -1,5 +1,6 @@
 #include "cwp/app/run_command.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -9,9 +10,11 @@
 #include "cwp/app/camera_setup.h"
 #include "cwp/app/commands.h"
 #include "cwp/app/encoder_commands.h"
+#include "cwp/app/online_command.h"
 #include "cwp/app/run_report.h"
 #include "cwp/app/sim_commands.h"
 #include "cwp/core/error.h"
+#include "cwp/flightdata/collect.h"
 #include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
 
@@ -21,8 +24,9 @@ using json = nlohmann::json;
 
 namespace {
 
-constexpr const char* kStages[] = {"collect", "encoder", "latent", "dlearning", "evaluate", "report", nullptr};
-constexpr int kVersion = 1;  // bump when a stage's meaning changes
+constexpr const char* kStages[] = {"collect", "encoder", "latent", "dlearning", "ddpg", "evaluate", "report", nullptr};
+constexpr int kVersion = 2;  // bump when a stage's meaning changes
+const std::vector<std::string> kControllers = {"dlearning", "ddpg", "mlvs", "pbvs", "photometric"};
 
 std::string Hash(const std::string& s) { return Hex64(Fnv1a64(s.data(), s.size())); }
 
@@ -40,45 +44,98 @@ const char* const* RunStageNames() { return kStages; }
 
 int RunPipelineCommand(const RunCommand& c) {
   const json config = ParseConfig(c.config);
-  CheckKeys(config, {"collect", "encoder", "latent", "dlearning", "evaluate"}, "", c.config);
+  CheckKeys(config, {"collect", "encoder", "latent", "dlearning", "ddpg", "evaluate"}, "", c.config);
   const json collect = config.value("collect", json::object());
   const json encoder = config.value("encoder", json::object());
   const json latent = config.value("latent", json::object());
   const json dlearn = config.value("dlearning", json::object());
+  const json ddpg = config.value("ddpg", json::object());
   const json evaluate = config.value("evaluate", json::object());
   CheckKeys(latent, {"stride", "min_state_norm"}, "latent", c.config);
-  CheckKeys(dlearn, {"iterations", "seed", "hidden", "d_steps", "policy_steps", "trust_region", "threads"},
+  CheckKeys(dlearn, {"mode", "iterations", "seed", "hidden", "d_steps", "policy_steps", "trust_region", "threads"},
             "dlearning", c.config);
-  CheckKeys(evaluate, {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera"}, "evaluate",
-            c.config);
+  const std::string mode = dlearn.value("mode", "offline");
+  CWP_THROW_IF(mode != "offline" && mode != "online", c.config.string(), ": dlearning.mode '", mode,
+               "' is not one of offline, online");
+  CheckKeys(ddpg, {"steps", "seed", "hidden", "batch_size", "actor_learning_rate", "critic_learning_rate", "tau",
+                  "gamma", "action_weight", "threads"},
+            "ddpg", c.config);
+  CheckKeys(evaluate, {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed"},
+            "evaluate", c.config);
+  // Options are read (and their types checked) before any work.
+  TrainDdpgCommand dc;
+  try {
+    dc.options.steps = ddpg.value("steps", dc.options.steps);
+    dc.options.seed = ddpg.value("seed", dc.options.seed);
+    dc.options.hidden = ddpg.value("hidden", dc.options.hidden);
+    dc.options.batch_size = ddpg.value("batch_size", dc.options.batch_size);
+    dc.options.actor_learning_rate = ddpg.value("actor_learning_rate", dc.options.actor_learning_rate);
+    dc.options.critic_learning_rate = ddpg.value("critic_learning_rate", dc.options.critic_learning_rate);
+    dc.options.tau = ddpg.value("tau", dc.options.tau);
+    dc.options.gamma = ddpg.value("gamma", dc.options.gamma);
+    dc.options.action_weight = ddpg.value("action_weight", dc.options.action_weight);
+    dc.options.num_threads = ddpg.value("threads", dc.options.num_threads);
+    dc.options.Validate();
+  } catch (const json::exception& e) {
+    throw Error(c.config.string() + ": ddpg: a value has the wrong type (" + e.what() + ")");
+  } catch (const Error& e) {
+    throw Error(c.config.string() + ": " + e.what());
+  }
+  // The collection and encoder sections too: a typo fails here, not an hour in.
+  CheckKeys(collect, {"collect", "camera", "scene"}, "collect", c.config);
+  CollectOptions co;
+  try {
+    co = CollectOptionsFromJson(collect.value("collect", json::object()));
+    const CameraSetup cam = ParseCameraSetup(collect, c.config, co.scenario, c.scene, co.seed);
+    const EncoderTrainOptions eo = EncoderOptionsFromJson(encoder, c.config);
+    eo.Validate();
+    CWP_THROW_IF(eo.encoder.input_width != cam.learn.width || eo.encoder.input_height != cam.learn.height,
+                 "encoder.encoder.input_width/height ", eo.encoder.input_width, "x", eo.encoder.input_height,
+                 " differ from the collected frames ", cam.learn.width, "x", cam.learn.height,
+                 " (collect.camera.width/height)");
+    if (evaluate.contains("perturbed")) {
+      CWP_THROW_IF(!evaluate["perturbed"].is_object(), "evaluate.perturbed must be an object of camera.stream keys");
+      json with_stream = collect;
+      with_stream["camera"]["stream"] = evaluate["perturbed"];
+      ParseCameraSetup(with_stream, c.config.string() + " (evaluate.perturbed)", co.scenario, c.scene, co.seed);
+    }
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    if (what.rfind(c.config.string(), 0) == 0) throw;
+    throw Error(c.config.string() + ": " + what);
+  }
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
   const int from = c.from.empty() ? static_cast<int>(std::size(kStages)) : StageIndex(c.from);
   // Validate the evaluation's controller list up front (no partial pipeline on a typo).
-  std::vector<std::string> controllers = {"dlearning", "mlvs", "pbvs", "photometric"};
+  std::vector<std::string> controllers = kControllers;
   if (evaluate.contains("controllers")) {
     CWP_THROW_IF(!evaluate["controllers"].is_array(), c.config.string(), ": evaluate.controllers must be an array");
     controllers = evaluate["controllers"].get<std::vector<std::string>>();
     for (const auto& k : controllers)
-      CWP_THROW_IF(k != "dlearning" && k != "mlvs" && k != "pbvs" && k != "photometric", c.config.string(),
-                   ": evaluate.controllers: '", k, "' is not one of dlearning, mlvs, pbvs, photometric");
+      CWP_THROW_IF(std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(), c.config.string(),
+                   ": evaluate.controllers: '", k, "' is not one of dlearning, ddpg, mlvs, pbvs, photometric");
   }
 
   const fs::path dir = c.out;
-  EnsureDirectory(dir / "stages");
-  EnsureDirectory(dir / "config");
-  const json sections[] = {json{{"collect", collect}, {"scene", c.scene}}, encoder, latent, dlearn,
+  if (!c.check) {
+    EnsureDirectory(dir / "stages");
+    EnsureDirectory(dir / "config");
+  }
+  const json sections[] = {json{{"collect", collect}, {"scene", c.scene}}, encoder, latent, dlearn, ddpg,
                            json{{"evaluate", evaluate}, {"scene", c.scene}}, json::object()};
   const fs::path data = dir / "data.h5", enc_dir = dir / "encoder", latent_csv = dir / "latent.csv",
-                 policy_dir = dir / "policy", eval_dir = dir / "eval";
+                 policy_dir = dir / "policy", ddpg_dir = dir / "ddpg", eval_dir = dir / "eval";
   const std::vector<fs::path> outputs[] = {{data},
                                            {enc_dir / "encoder.json", enc_dir / "encoder_report.json"},
                                            {latent_csv},
                                            {policy_dir / "policy.json", policy_dir / "report.json"},
+                                           {ddpg_dir / "policy.json", ddpg_dir / "ddpg_report.json"},
                                            {eval_dir},
                                            {dir / "report.html", dir / "metrics.json"}};
   std::string key = Hash("cwp-run v" + std::to_string(kVersion));
   const auto t_all = std::chrono::steady_clock::now();
   json timings = json::object();
+  bool ran_earlier = false;
   for (int s = 0; kStages[s]; ++s) {
     const std::string name = kStages[s];
     key = Hash(key + "|" + name + "|" + sections[s].dump());
@@ -92,11 +149,19 @@ int RunPipelineCommand(const RunCommand& c) {
       }
     }
     for (const auto& o : outputs[s]) fresh = fresh && fs::exists(o);
+    // A stage that reruns invalidates every later one (its outputs are their inputs).
+    fresh = fresh && !ran_earlier;
+    if (c.check) {
+      std::printf("%-9s %s\n", name.c_str(), fresh ? "up to date" : "would run");
+      ran_earlier = ran_earlier || !fresh;
+      continue;
+    }
     if (fresh) {
       if (!c.quiet) std::fprintf(stderr, "[run] %-9s up to date (skipped)\n", name.c_str());
       timings[name] = "cached";
       continue;
     }
+    ran_earlier = true;
     fs::remove(stamp);
     if (!c.quiet) std::fprintf(stderr, "[run] %-9s ...\n", name.c_str());
     const auto t0 = std::chrono::steady_clock::now();
@@ -131,46 +196,87 @@ int RunPipelineCommand(const RunCommand& c) {
     } else if (name == "latent") {
       RunEncodeDatasetCommand(data, enc_dir, latent_csv, latent.value("stride", 15));
     } else if (name == "dlearning") {
-      LearnCommand lc;
-      lc.data = latent_csv;
-      lc.out = policy_dir;
-      lc.quiet = c.quiet;
-      lc.options.max_iterations = dlearn.value("iterations", lc.options.max_iterations);
-      lc.options.seed = dlearn.value("seed", lc.options.seed);
-      lc.options.hidden = dlearn.value("hidden", lc.options.hidden);
-      lc.options.d_steps = dlearn.value("d_steps", lc.options.d_steps);
-      lc.options.policy_steps = dlearn.value("policy_steps", lc.options.policy_steps);
-      lc.options.trust_region = dlearn.value("trust_region", lc.options.trust_region);
-      lc.options.num_threads = dlearn.value("threads", lc.options.num_threads);
-      lc.options.lyapunov.min_state_norm = latent.value("min_state_norm", 0.05);
-      RunLearnCommand(lc);
+      DLearningOptions lo;
+      lo.max_iterations = dlearn.value("iterations", lo.max_iterations);
+      lo.seed = dlearn.value("seed", lo.seed);
+      lo.hidden = dlearn.value("hidden", lo.hidden);
+      lo.d_steps = dlearn.value("d_steps", lo.d_steps);
+      lo.policy_steps = dlearn.value("policy_steps", lo.policy_steps);
+      lo.trust_region = dlearn.value("trust_region", lo.trust_region);
+      lo.num_threads = dlearn.value("threads", lo.num_threads);
+      lo.lyapunov.min_state_norm = latent.value("min_state_norm", 0.05);
+      fs::remove_all(policy_dir);  // no mix of an earlier mode's files
+      if (mode == "online") {
+        OnlineImagesCommand oc;
+        oc.latent_csv = latent_csv;
+        oc.encoder = enc_dir;
+        oc.out = policy_dir;
+        oc.options = lo;
+        oc.vehicle = evaluate.value("vehicle", oc.vehicle);
+        oc.scenario = co.scenario;
+        oc.stride = latent.value("stride", 15);
+        oc.seed = dlearn.value("seed", 1ULL) * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
+        oc.scene = c.scene;
+        oc.quiet = c.quiet;
+        RunOnlineImagesCommand(oc);
+      } else {
+        LearnCommand lc;
+        lc.data = latent_csv;
+        lc.out = policy_dir;
+        lc.quiet = c.quiet;
+        lc.options = lo;
+        RunLearnCommand(lc);
+      }
+    } else if (name == "ddpg") {
+      dc.data = latent_csv;
+      dc.out = ddpg_dir;
+      dc.quiet = c.quiet;
+      RunTrainDdpgCommand(dc);
     } else if (name == "evaluate") {
       fs::remove_all(eval_dir);
       const fs::path tmp = dir / "eval.part";
       fs::remove_all(tmp);
+      // The encoder's camera and scene, with the configured stream on top; the
+      // perturbed condition adds evaluate.perturbed to that stream.
+      const json rep = ParseConfig(enc_dir / "encoder_report.json");
+      json clean_cfg = ConfigFromRenderJson(rep.at("render"));
+      for (const auto& [k, v] : evaluate.value("camera", json::object()).items()) clean_cfg["camera"][k] = v;
+      struct Condition {
+        fs::path out, cam_cfg;
+        bool images_only;
+      };
+      std::vector<Condition> conditions;
       fs::path cam_cfg;
       if (evaluate.contains("camera")) {
         cam_cfg = dir / "config" / "evaluate_camera.json";
-        // The encoder's camera and scene, with the configured stream on top.
-        const json rep = ParseConfig(enc_dir / "encoder_report.json");
-        json cfg = ConfigFromRenderJson(rep.at("render"));
-        for (const auto& [k, v] : evaluate["camera"].items()) cfg["camera"][k] = v;
-        WriteFileAtomic(cam_cfg, cfg.dump(1) + "\n");
+        WriteFileAtomic(cam_cfg, clean_cfg.dump(1) + "\n");
       }
-      for (const auto& k : controllers) {
-        EvaluateCommand ec;
-        ec.controller = k;
-        ec.vehicle = evaluate.value("vehicle", ec.vehicle);
-        ec.random_starts = evaluate.value("random_starts", ec.random_starts);
-        ec.seed = evaluate.value("seed", ec.seed);
-        ec.no_grid = evaluate.value("no_grid", false);
-        ec.encoder = enc_dir;
-        ec.policy = policy_dir;
-        ec.scene = c.scene;
-        if (k != "pbvs") ec.config = cam_cfg;
-        ec.out = tmp / k;
-        ec.quiet = c.quiet;
-        RunEvaluateCommand(ec);
+      conditions.push_back({tmp, cam_cfg, false});
+      if (evaluate.contains("perturbed")) {
+        json cfg = clean_cfg;
+        for (const auto& [k, v] : evaluate["perturbed"].items()) cfg["camera"]["stream"][k] = v;
+        const fs::path p = dir / "config" / "evaluate_camera_perturbed.json";
+        WriteFileAtomic(p, cfg.dump(1) + "\n");
+        conditions.push_back({tmp / "perturbed", p, true});
+      }
+      for (const auto& cond : conditions) {
+        for (const auto& k : controllers) {
+          if (cond.images_only && k == "pbvs") continue;  // reads no images
+          EvaluateCommand ec;
+          ec.controller = k;
+          ec.vehicle = evaluate.value("vehicle", ec.vehicle);
+          ec.random_starts = evaluate.value("random_starts", ec.random_starts);
+          ec.scenario = co.scenario;  // the collection's grid and box
+          ec.seed = evaluate.value("seed", ec.seed);
+          ec.no_grid = evaluate.value("no_grid", false);
+          ec.encoder = enc_dir;
+          ec.policy = k == "ddpg" ? ddpg_dir : policy_dir;
+          ec.scene = c.scene;
+          if (k != "pbvs") ec.config = cond.cam_cfg;
+          ec.out = cond.out / k;
+          ec.quiet = c.quiet;
+          RunEvaluateCommand(ec);
+        }
       }
       fs::rename(tmp, eval_dir);
     } else if (name == "report") {
@@ -181,6 +287,7 @@ int RunPipelineCommand(const RunCommand& c) {
     WriteFileAtomic(stamp, json{{"stage", name}, {"key", key}, {"seconds", secs}}.dump(1) + "\n");
     if (!c.quiet) std::fprintf(stderr, "[run] %-9s done in %.1f s\n", name.c_str(), secs);
   }
+  if (c.check) return 0;
   if (!c.quiet)
     std::fprintf(stderr, "[run] finished in %.1f s -> %s/report.html\n",
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t_all).count(),

@@ -1,15 +1,20 @@
 #pragma once
 // `cwp run CONFIG --out DIR` (issue 5): the paper's section-4 system end to end —
 // collect (PBVS) -> train the encoder -> latent dataset e = s(I) - s(I*) ->
-// offline D-learning in the latent space -> closed-loop evaluation of the image
-// controller u = c(s(I) - s(I*)) and the baselines -> report.
+// D-learning in the latent space (offline on the dataset, or online: flying each
+// candidate from images, online_command.h) -> the DDPG baseline on the same
+// latent data -> closed-loop evaluation of the image controllers u = c(s(I) -
+// s(I*)) and the baselines, with clean and (evaluate.perturbed) perturbed
+// images -> report.
 //
 // Every stage writes its artefacts under DIR and a stamp DIR/stages/STAGE.json
 // with a key hashed from its configuration section and the keys of the stages
 // before it; a stage whose stamp key matches (and whose outputs exist) is
-// skipped, so a rerun after an edit redoes only what changed. `--from STAGE`
-// reruns from STAGE on. An interrupted encoder stage resumes from its last
-// epoch checkpoint. Each stage is one of the standalone commands (collect,
+// skipped, so a rerun after an edit redoes only what changed; a stage that runs
+// makes every later stage run. `--from STAGE` reruns from STAGE on. The stamp is
+// written last, so an interrupted stage is rerun on the next call (its partial
+// outputs are replaced: evaluation writes to DIR/eval.part and renames), and
+// an interrupted encoder stage resumes from its last epoch checkpoint. Each stage is one of the standalone commands (collect,
 // train-encoder, encode-dataset, learn, evaluate), with the same outputs.
 #include <filesystem>
 #include <string>
@@ -20,6 +25,7 @@ struct RunCommand {
   std::filesystem::path config, out;
   std::string from;   ///< "" or a stage name: rerun from it
   std::string scene;  ///< --scene FILE: the painting (collect, evaluation)
+  bool check = false; ///< --check: validate the config, print each stage's status, run nothing
   bool quiet = false;
 };
 /// The stage names, in order.

@@ -5,6 +5,10 @@
 #include <map>
 #include <sstream>
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+
+#include "cwp/app/run_evidence.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/plot/figure.h"
@@ -62,16 +66,46 @@ std::string Num(const json& v, const char* fmt = "%.3f") {
 }
 
 const std::map<std::string, std::string> kLabels = {{"dlearning", "D-learning (images)"},
+                                                    {"ddpg", "DDPG (images)"},
                                                     {"mlvs", "MLVS (images)"},
                                                     {"pbvs", "PBVS (true position)"},
                                                     {"photometric", "photometric VS (images)"}};
+
+Eigen::MatrixXd MatrixFromJson(const json& j) {
+  const int n = static_cast<int>(j.size());
+  Eigen::MatrixXd m(n, n);
+  for (int i = 0; i < n; ++i) {
+    CWP_THROW_IF(static_cast<int>(j[i].size()) != n, "policy report: P is not square");
+    for (int c = 0; c < n; ++c) m(i, c) = j[i][c].get<double>();
+  }
+  return m;
+}
+
+// The median over series (x ascending) on a grid of step dt; a series that
+// ended holds its last value.
+PlotLine MedianSeries(const std::vector<std::pair<std::vector<double>, std::vector<double>>>& all, double dt) {
+  PlotLine out;
+  double t_end = 0;
+  for (const auto& [ts, ys] : all)
+    if (!ts.empty()) t_end = std::max(t_end, ts.back());
+  for (double t = 0; t <= t_end + 1e-9 && !all.empty(); t += dt) {
+    std::vector<double> vals;
+    for (const auto& [ts, ys] : all) {
+      if (ts.empty()) continue;
+      const auto it = std::upper_bound(ts.begin(), ts.end(), t + 1e-9);
+      vals.push_back(ys[it == ts.begin() ? 0 : static_cast<size_t>(it - ts.begin() - 1)]);
+    }
+    std::sort(vals.begin(), vals.end());
+    out.x.push_back(t);
+    out.y.push_back(vals.empty() ? NAN : vals[vals.size() / 2]);
+  }
+  return out;
+}
 
 // |r - r*| against time for every run of one controller, and the median at each time.
 void ErrorSeries(const json& eval, std::vector<double>& t_med, std::vector<double>& e_med,
                  std::vector<PlotLine>& runs, const Rgb& color, int max_runs) {
   const std::vector<double> r_star = eval.at("r_star").get<std::vector<double>>();
-  std::map<long, std::vector<double>> by_time;  // t in ms -> errors (the held value after a run ends)
-  double t_end = 0;
   std::vector<std::pair<std::vector<double>, std::vector<double>>> all;
   for (const auto& r : eval.at("runs")) {
     const auto& tr = r.at("trajectory");
@@ -81,7 +115,6 @@ void ErrorSeries(const json& eval, std::vector<double>& t_med, std::vector<doubl
                    dz = p[2].get<double>() - r_star[2];
       e.push_back(std::sqrt(dx * dx + dy * dy + dz * dz));
     }
-    if (!t.empty()) t_end = std::max(t_end, t.back());
     all.push_back({t, e});
   }
   for (size_t i = 0; i < all.size(); ++i) {
@@ -95,18 +128,9 @@ void ErrorSeries(const json& eval, std::vector<double>& t_med, std::vector<doubl
       runs.push_back(l);
     }
   }
-  for (double t = 0; t <= t_end + 1e-9; t += 0.2) {
-    std::vector<double> vals;
-    for (const auto& [ts, es] : all) {
-      if (ts.empty()) continue;
-      const auto it = std::upper_bound(ts.begin(), ts.end(), t + 1e-9);
-      const size_t idx = it == ts.begin() ? 0 : static_cast<size_t>(it - ts.begin() - 1);
-      vals.push_back(es[idx]);  // stopped runs hold their last error
-    }
-    std::sort(vals.begin(), vals.end());
-    t_med.push_back(t);
-    e_med.push_back(vals.empty() ? NAN : vals[vals.size() / 2]);
-  }
+  const PlotLine med = MedianSeries(all, 0.2);
+  t_med = med.x;
+  e_med = med.y;
 }
 
 }  // namespace
@@ -117,6 +141,11 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     const fs::path p = dir / "eval" / k / "evaluation.json";
     CWP_THROW_IF(!fs::exists(p), p.string(), ": missing (run the evaluate stage)");
     evals[k] = json::parse(ReadFile(p));
+  }
+  std::map<std::string, json> perturbed;
+  for (const auto& k : controllers) {
+    const fs::path p = dir / "eval" / "perturbed" / k / "evaluation.json";
+    if (fs::exists(p)) perturbed[k] = json::parse(ReadFile(p));
   }
   const json policy = json::parse(ReadFile(dir / "policy" / "report.json"));
   const json encoder = json::parse(ReadFile(dir / "encoder" / "encoder_report.json"));
@@ -137,6 +166,28 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
                          {"noise_floor", ly.at("state_norm_floor")},
                          {"policy_eta_per_s", policy.at("eta_policy")},
                          {"policy_satisfied_fraction", policy.at("policy_satisfied_fraction")}};
+  for (const auto& [k, e] : perturbed) {
+    const json& s = e.at("summary");
+    metrics["perturbed"][k] = {{"grid", s.at("grid")}, {"random", s.at("random")}, {"overall", s.at("overall")},
+                               {"camera", e.at("camera")}};
+  }
+  // V(e(t)) along the closed-loop runs of the latent controllers.
+  const Eigen::MatrixXd P = MatrixFromJson(ly.at("P"));
+  const double eta = ly.at("eta").get<double>(), floor = ly.at("state_norm_floor").get<double>();
+  const double spacing_s = config.value("latent", json::object()).value("stride", 15) / 30.0;
+  std::map<std::string, std::vector<LatentRun>> latent_runs;
+  for (const auto& k : controllers) {
+    std::vector<LatentRun> runs = LatentRuns(evals[k]);
+    if (runs.empty()) continue;
+    json j = {{"pair_spacing_s", spacing_s}, {"noise_floor", floor}, {"eta_per_s", eta}};
+    for (const char* set : {"grid", "random"}) j[set] = MeasureDecrease(runs, P, eta, floor, spacing_s, set).ToJson();
+    if (perturbed.count(k)) {
+      const auto pr = LatentRuns(perturbed[k]);
+      j["perturbed_random"] = MeasureDecrease(pr, P, eta, floor, spacing_s, "random").ToJson();
+    }
+    metrics["closed_loop_lyapunov"][k] = j;
+    latent_runs[k] = std::move(runs);
+  }
   metrics["encoder"] = encoder.at("quality_held_out");
   metrics["encoder"]["encode_latency_ms_median"] = encoder.at("encode_latency_ms_median");
 
@@ -197,6 +248,165 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   if (!views[0].lines.empty())
     WriteFigurePng(dir / "figures" / "trajectories.png", views, {.title = "", .columns = 2, .panel_width_px = 560, .panel_height_px = 480});
 
+  // V(e(t)) / V(e(0)) along the held-out runs: D-learning against DDPG (and MLVS).
+  {
+    PlotPanel panel;
+    panel.title = "V(e(t)) / V(e(0)) along the held-out flights (thin) and median (thick)";
+    panel.xlabel = "t [s]";
+    panel.ylabel = "V(e(t)) / V(e(0))";
+    panel.log_y = true;
+    ci = 0;
+    for (const auto& k : controllers) {
+      const Rgb color = PaletteColor(ci++);
+      if (!latent_runs.count(k) || k == "mlvs") continue;
+      std::vector<std::pair<std::vector<double>, std::vector<double>>> series;
+      for (const auto& r : latent_runs[k]) {
+        if (r.set != "random") continue;
+        PlotLine l;
+        const double v0 = QuadraticV(P, r.e.front());
+        for (size_t i = 0; i < r.t.size(); ++i) {
+          l.x.push_back(r.t[i]);
+          l.y.push_back(QuadraticV(P, r.e[i]) / v0);
+        }
+        l.color = color;
+        l.alpha = 0.25;
+        l.width_px = 0.8;
+        series.push_back({l.x, l.y});
+        panel.lines.push_back(l);
+      }
+      PlotLine med = MedianSeries(series, 0.2);
+      med.color = color;
+      med.width_px = 2.6;
+      med.label = kLabels.at(k);
+      panel.lines.push_back(med);
+    }
+    if (!panel.lines.empty())
+      WriteFigurePng(dir / "figures" / "lyapunov_along_runs.png", {panel},
+                     {.title = "", .columns = 1, .panel_width_px = 900, .panel_height_px = 500});
+  }
+  // The learned V on the PCA plane of the closed-loop latent errors, with the
+  // held-out flights of D-learning and DDPG (cf. cwpvsrl c).
+  if (latent_runs.count("dlearning")) {
+    std::vector<Eigen::VectorXd> pts;
+    for (const auto& [k, runs] : latent_runs)
+      if (k == "dlearning" || k == "ddpg")
+        for (const auto& r : runs)
+          if (r.set == "random") pts.insert(pts.end(), r.e.begin(), r.e.end());
+    if (pts.size() >= 3) {
+      Eigen::MatrixXd A(static_cast<Eigen::Index>(pts.size()), P.rows());
+      for (size_t i = 0; i < pts.size(); ++i) A.row(static_cast<Eigen::Index>(i)) = pts[i].transpose();
+      // Axes through e = 0 (the equilibrium), so no centring.
+      Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeThinV);
+      const Eigen::MatrixXd W = svd.matrixV().leftCols(2);
+      const Eigen::Matrix2d Q = W.transpose() * P * W;  // V restricted to the plane
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(Q);
+      PlotPanel panel;
+      panel.title = "V(e) = e'Pe on the PCA plane of the flights (level sets) and held-out flights";
+      panel.xlabel = "PC 1 of e";
+      panel.ylabel = "PC 2 of e";
+      panel.equal_aspect = true;
+      double v_max = 0;
+      for (const auto& e : pts) {
+        const Eigen::Vector2d z = W.transpose() * e;
+        v_max = std::max(v_max, z.dot(Q * z));
+      }
+      if (es.eigenvalues().minCoeff() > 0 && v_max > 0) {
+        for (int level = 0; level < 6; ++level) {
+          const double c = v_max * std::pow(0.3, level);
+          PlotLine l;
+          for (int a = 0; a <= 120; ++a) {
+            const double th = 2 * M_PI * a / 120;
+            const Eigen::Vector2d u(std::cos(th) * std::sqrt(c / es.eigenvalues()(0)),
+                                    std::sin(th) * std::sqrt(c / es.eigenvalues()(1)));
+            const Eigen::Vector2d z = es.eigenvectors() * u;
+            l.x.push_back(z(0));
+            l.y.push_back(z(1));
+          }
+          l.color = Rgb{0.55, 0.55, 0.55};
+          l.dashed = true;
+          l.width_px = 1.0;
+          if (level == 0) l.label = "level sets of V (factor 0.3)";
+          panel.lines.push_back(l);
+        }
+      }
+      ci = 0;
+      for (const auto& k : controllers) {
+        const Rgb color = PaletteColor(ci++);
+        if (k != "dlearning" && k != "ddpg") continue;
+        if (!latent_runs.count(k)) continue;
+        bool first = true;
+        for (const auto& r : latent_runs[k]) {
+          if (r.set != "random") continue;
+          PlotLine l;
+          for (const auto& e : r.e) {
+            const Eigen::Vector2d z = W.transpose() * e;
+            l.x.push_back(z(0));
+            l.y.push_back(z(1));
+          }
+          l.color = color;
+          l.width_px = 1.1;
+          if (first) l.label = kLabels.at(k);
+          first = false;
+          panel.lines.push_back(l);
+        }
+      }
+      WriteFigurePng(dir / "figures" / "v_pca.png", {panel},
+                     {.title = "", .columns = 1, .panel_width_px = 760, .panel_height_px = 620});
+    }
+  }
+  // One flight of the D-learning controller (cf. RealResult a): position error,
+  // latent error and commanded velocity against time.
+  if (latent_runs.count("dlearning")) {
+    const LatentRun* run = nullptr;
+    for (const auto& r : latent_runs["dlearning"])
+      if (r.set == "random") {
+        run = &r;
+        break;
+      }
+    if (run) {
+      const std::vector<double> r_star = evals["dlearning"].at("r_star").get<std::vector<double>>();
+      std::vector<PlotPanel> panels(3);
+      panels[0].title = "position error r - r*";
+      panels[0].ylabel = "[m]";
+      panels[1].title = "latent error";
+      panels[1].ylabel = "|e| and sqrt(V(e))";
+      panels[2].title = "commanded velocity";
+      panels[2].ylabel = "[m/s]";
+      const char* axis[] = {"x", "y", "z"};
+      for (int a = 0; a < 3; ++a) {
+        PlotLine pe, ve;
+        for (size_t i = 0; i < run->t.size(); ++i) {
+          pe.x.push_back(run->t[i]);
+          pe.y.push_back(run->p[i](a) - r_star[a]);
+          ve.x.push_back(run->t[i]);
+          ve.y.push_back(run->v[i](a));
+        }
+        pe.color = ve.color = PaletteColor(a);
+        pe.label = ve.label = axis[a];
+        panels[0].lines.push_back(pe);
+        panels[2].lines.push_back(ve);
+      }
+      PlotLine en, vn;
+      for (size_t i = 0; i < run->t.size(); ++i) {
+        en.x.push_back(run->t[i]);
+        en.y.push_back(run->e[i].norm());
+        vn.x.push_back(run->t[i]);
+        vn.y.push_back(std::sqrt(std::max(0.0, QuadraticV(P, run->e[i]))));
+      }
+      en.color = PaletteColor(3);
+      en.label = "|e|";
+      vn.color = PaletteColor(4);
+      vn.label = "sqrt(V(e))";
+      panels[1].lines = {en, vn};
+      for (auto& pn : panels) pn.xlabel = "t [s]";
+      char title[160];
+      std::snprintf(title, sizeof(title), "one held-out flight of the D-learning controller from (%.2f, %.2f, %.2f) m",
+                    run->p.front()(0), run->p.front()(1), run->p.front()(2));
+      WriteFigurePng(dir / "figures" / "one_flight.png", panels,
+                     {.title = title, .columns = 3, .panel_width_px = 420, .panel_height_px = 340});
+    }
+  }
+
   WriteFileAtomic(dir / "metrics.json", metrics.dump(1) + "\n");
 
   // HTML.
@@ -213,15 +423,21 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   h << "<h2>Closed loop</h2><table><tr><th>controller</th><th>grid converged</th><th>held-out converged</th>"
        "<th>median final error [m]</th><th>mean final error [m]</th><th>median time to converge [s]</th>"
        "<th>median path ratio</th></tr>";
-  for (const auto& k : controllers) {
-    const json& s = evals[k].at("summary");
-    h << "<tr><td>" << kLabels.at(k) << "</td><td>" << s["grid"]["converged"] << "/" << s["grid"]["runs"]
+  auto row = [&](const std::string& label, const json& s) {
+    h << "<tr><td>" << label << "</td><td>" << s["grid"]["converged"] << "/" << s["grid"]["runs"]
       << "</td><td>" << s["random"]["converged"] << "/" << s["random"]["runs"] << "</td><td>"
       << Num(s["overall"]["median_final_error_m"]) << "</td><td>" << Num(s["overall"]["mean_final_error_m"])
       << "</td><td>" << Num(s["overall"]["median_time_to_converge_s"], "%.2f") << "</td><td>"
       << Num(s["overall"]["median_path_ratio"], "%.2f") << "</td></tr>";
-  }
-  h << "</table><p>Converged: within " << Num(evals.begin()->second["options"]["converge_radius_m"], "%.2f")
+  };
+  for (const auto& k : controllers) row(kLabels.at(k), evals[k].at("summary"));
+  for (const auto& k : controllers)
+    if (perturbed.count(k)) row(kLabels.at(k) + ", perturbed images", perturbed[k].at("summary"));
+  h << "</table>";
+  if (!perturbed.empty())
+    h << "<p>Perturbed images: the camera stream " << Html(perturbed.begin()->second.at("camera").dump())
+      << " (seeded per run).</p>";
+  h << "<p>Converged: within " << Num(evals.begin()->second["options"]["converge_radius_m"], "%.2f")
     << " m of r* for " << Num(evals.begin()->second["options"]["converge_hold_s"], "%.1f") << " s.</p>";
   h << "<h2>Lyapunov evidence</h2><ul>";
   h << "<li>V(e) = e'Pe on the latent training data: " << (ly.at("certified").get<bool>() ? "certified" : "NOT certified")
@@ -231,6 +447,16 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     << ly["num_excluded"] << " samples below it).</li>";
   h << "<li>Learned policy: D(e, c(e)) &le; -eta |e|^2 with eta = " << Num(policy["eta_policy"], "%.4f")
     << " 1/s on " << Num(policy["policy_satisfied_fraction"], "%.4f") << " of the training samples.</li>";
+  for (const auto& [k, j] : metrics.value("closed_loop_lyapunov", json::object()).items()) {
+    h << "<li>" << kLabels.at(k) << " in closed loop (held-out starts, pairs " << Num(j["pair_spacing_s"], "%.2f")
+      << " s apart): V decreasing on " << Num(j["random"]["decreasing_fraction"], "%.3f") << " of "
+      << j["random"]["pairs"] << " pairs, at the certified rate on " << Num(j["random"]["decreasing_at_certified_rate_fraction"], "%.3f")
+      << "; V decreasing at every pair in " << Num(j["random"]["monotone_runs_fraction"], "%.2f")
+      << " of the runs; median V(end)/V(start) " << Num(j["random"]["median_final_over_initial_V"], "%.3g");
+    if (j.contains("perturbed_random"))
+      h << "; with perturbed images: decreasing on " << Num(j["perturbed_random"]["decreasing_fraction"], "%.3f");
+    h << ".</li>";
+  }
   h << "</ul>";
   h << "<h2>Encoder</h2><p>Held-out flights: Pearson " << Num(metrics["encoder"]["pearson_latent_vs_position_distance"])
     << ", Spearman " << Num(metrics["encoder"]["spearman_latent_vs_position_distance"])
@@ -243,7 +469,11 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       << "\"><figcaption>" << Html(caption) << "</figcaption></figure>";
   };
   img(dir / "figures" / "servo_error.png", "Servo error |r - r*| against time (cf. the paper's figure cwpvsrl b).");
+  img(dir / "figures" / "lyapunov_along_runs.png", "V(e(t)) / V(e(0)) along the held-out flights, D-learning against DDPG.");
+  img(dir / "figures" / "v_pca.png", "The learned V on the PCA plane of the latent errors, with the held-out flights of both learned controllers (cf. cwpvsrl c).");
+  img(dir / "figures" / "one_flight.png", "One held-out flight: position error, latent error, commanded velocity (cf. RealResult a).");
   img(dir / "figures" / "trajectories.png", "Held-out flights of PBVS and of the D-learning controller (cf. RealResult b).");
+  img(dir / "ddpg" / "training.png", "DDPG training (offline, on the same latent data).");
   img(dir / "encoder" / "latent_pca.png", "Latent trajectories of planar motions (cf. MetricLearning b).");
   img(dir / "encoder" / "training_loss.png", "Encoder training loss.");
   h << "<h2>Configuration</h2><pre>" << Html(config.dump(2)) << "</pre></body></html>\n";

@@ -11,7 +11,9 @@ namespace cwp {
 
 /// Reads DIR/eval/<controller>/evaluation.json for every controller,
 /// DIR/policy/report.json and DIR/encoder/encoder_report.json, and writes
-/// DIR/metrics.json, DIR/figures/{servo_error,trajectories}.png and DIR/report.html.
+/// DIR/eval/perturbed/<controller>/evaluation.json where present, and writes
+/// DIR/metrics.json, DIR/figures/{servo_error,trajectories,lyapunov_along_runs,
+/// v_pca,one_flight}.png and DIR/report.html.
 void WriteRunReport(const std::filesystem::path& dir, const std::vector<std::string>& controllers,
                     const nlohmann::json& config);
 

@@ -126,19 +126,21 @@ int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajec
 
 int RunEvaluateCommand(const EvaluateCommand& c) {
   CWP_THROW_IF(c.controller != "pbvs" && c.controller != "photometric" && c.controller != "mlvs" &&
-                   c.controller != "dlearning",
+                   c.controller != "dlearning" && c.controller != "ddpg",
                "--controller '", c.controller,
-               "' is not available (available: pbvs, photometric, mlvs, dlearning)");
-  const bool latent = c.controller == "mlvs" || c.controller == "dlearning";
+               "' is not available (available: pbvs, photometric, mlvs, dlearning, ddpg)");
+  const bool learned = c.controller == "dlearning" || c.controller == "ddpg";
+  const bool latent = c.controller == "mlvs" || learned;
   CWP_THROW_IF(latent && c.encoder.empty(), "--controller ", c.controller,
                " needs --encoder DIR (from `cwp train-encoder`)");
-  CWP_THROW_IF(c.controller == "dlearning" && c.policy.empty(),
-               "--controller dlearning needs --policy DIR (from `cwp learn` on `cwp encode-dataset` data)");
+  CWP_THROW_IF(learned && c.policy.empty(), "--controller ", c.controller, " needs --policy DIR (from `cwp ",
+               c.controller == "ddpg" ? "train-ddpg" : "learn", "` on `cwp encode-dataset` data)");
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
   EvaluationOptions o;
   CWP_THROW_IF(c.preset != "real" && c.preset != "sim", "--preset must be real or sim, got '",
                c.preset, "'");
   o.scenario = c.preset == "sim" ? ScenarioOptions::Simulation() : ScenarioOptions::RealFlight();
+  if (c.scenario) o.scenario = *c.scenario;
   o.vehicle = c.vehicle;
   o.random_starts = c.random_starts;
   o.grid_starts = !c.no_grid;
@@ -147,15 +149,11 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   json config = c.config.empty() ? json::object() : ParseConfig(c.config);
   std::optional<ImageEncoder> encoder;
   std::optional<Policy> policy;
-  if (c.controller == "dlearning") policy = Policy::Load(c.policy);
+  if (learned) policy = Policy::Load(c.policy);
   if (latent) {
     encoder = ImageEncoder::Load(c.encoder);
     // Without --config, the camera and scene the encoder was trained on.
-    const fs::path report = c.encoder / "encoder_report.json";
-    if (c.config.empty() && fs::exists(report)) {
-      const json r = ParseConfig(report);
-      if (r.contains("render") && r["render"].is_object()) config = ConfigFromRenderJson(r["render"]);
-    }
+    if (c.config.empty()) config = EncoderCameraConfig(c.encoder);
   }
   CheckKeys(config, {"camera", "scene"}, "", c.config);
   const CameraSetup cam = ParseCameraSetup(config, c.config, o.scenario, c.scene, o.seed);
@@ -168,13 +166,11 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   if (c.controller == "photometric" || latent) {
     // Direct visual servoing on the learning-resolution frames: I* is the clean
     // frame at r*, the depth the distance to the painting.
-    const SceneRenderer renderer(cam.scene, cam.render_camera());
-    const RenderFn clean = renderer.MakeRenderFn(CameraMount());
-    const GrayImage desired = DesiredImage(cam, clean, TargetPosition(o.scenario));
+    const ImageLoop loop = MakeImageLoop(cam, TargetPosition(o.scenario));
     PhotometricVsOptions po;
     po.depth_m = o.scenario.target_distance_m;
     if (c.controller == "photometric") {
-      factory = MakePhotometricVsController(desired, cam.learn, CameraMount(), po);
+      factory = MakePhotometricVsController(loop.desired, cam.learn, CameraMount(), po);
     } else {
       CWP_THROW_IF(cam.learn.width != encoder->options().input_width ||
                        cam.learn.height != encoder->options().input_height,
@@ -182,13 +178,11 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
                    encoder->options().input_height, " frames but the camera gives ", cam.learn.width,
                    "x", cam.learn.height);
       if (c.controller == "mlvs")
-        factory = MakeMlvsController(*encoder, desired, TargetPosition(o.scenario));
+        factory = MakeMlvsController(*encoder, loop.desired, TargetPosition(o.scenario));
       else
-        factory = MakeLatentPolicyController(*encoder, *policy, encoder->Encode(desired));
+        factory = MakeLatentPolicyController(*encoder, *policy, encoder->Encode(loop.desired));
     }
-    cameras = [cam, clean](int, std::uint64_t run_seed) -> RenderFn {
-      return LearningFrames(cam, clean, run_seed);
-    };
+    cameras = loop.cameras;
   }
   EvaluationSummary s = EvaluateWithCameras(o, factory, cameras, c.controller);
   if (cameras) s.camera_json = cam.ToJson().dump();

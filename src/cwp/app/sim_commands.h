@@ -2,7 +2,10 @@
 // The simulator's subcommands (issue 3): collect, export-csv, contact-sheet,
 // evaluate. Each throws cwp::Error for bad input before writing any output.
 #include <filesystem>
+#include <optional>
 #include <string>
+
+#include "cwp/sim/scenario.h"
 
 namespace cwp {
 
@@ -37,11 +40,12 @@ int RunContactSheetCommand(const std::filesystem::path& data, const std::filesys
                            int trajectory, int frames);
 
 struct EvaluateCommand {
-  std::string controller = "pbvs";  ///< "pbvs" (true position), "photometric", "mlvs" or "dlearning" (images)
-  std::filesystem::path encoder;    ///< for mlvs, dlearning: a `cwp train-encoder` directory
-  std::filesystem::path policy;     ///< for dlearning: a `cwp learn` directory (latent policy)
+  std::string controller = "pbvs";  ///< "pbvs" (true position), "photometric", "mlvs", "dlearning" or "ddpg" (images)
+  std::filesystem::path encoder;    ///< for mlvs, dlearning, ddpg: a `cwp train-encoder` directory
+  std::filesystem::path policy;     ///< for dlearning / ddpg: a `cwp learn` / `cwp train-ddpg` directory (latent policy)
   std::string vehicle = "quadrotor";
   std::string preset = "real";
+  std::optional<ScenarioOptions> scenario;  ///< when set, replaces the preset (cwp run: the collection's)
   int random_starts = 20;
   bool no_grid = false;  ///< held-out random starts only
   unsigned long long seed = 1;

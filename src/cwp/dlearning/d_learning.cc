@@ -532,4 +532,80 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
   return result;
 }
 
+DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFunction& fly,
+                                     const DLearningOptions& options, bool require_no_slower,
+                                     const ProgressCallback& progress) {
+  options.Validate();
+  initial.data.Validate("initial flights");
+  CWP_THROW_IF(initial.data.m < 1, "initial flights have no action columns: D-learning needs actions");
+  CWP_THROW_IF(!fly, "online D-learning needs a flight function");
+  ConfigureThreads(options.num_threads);
+  const auto t0 = Clock::now();
+  DLearningResult result;
+  const int n = initial.data.n, m = initial.data.m;
+  Dataset d_data = initial.data;
+  FlightBatch latest = initial;
+  LyapunovSummary lyap = SolveLyapunov(latest.data, options.lyapunov);
+  CWP_THROW_IF(!lyap.certified, "no quadratic Lyapunov function decreases along the initial flights (",
+               lyap.BriefReport(), "); online D-learning needs c_0 to be a stabilizing controller");
+
+  const PairData pairs = CollectPairs(d_data, std::max(StateNormFloor(d_data, options.lyapunov), 1e-300));
+  CWP_THROW_IF(pairs.x.rows() < 2, "initial flights have fewer than 2 samples with |x| > 0");
+  Learner learner(n, m, options);
+  learner.policy = NewPolicy(n, m, RmsPerColumn(pairs.x), ActionBoundFromData(d_data), options, options.seed);
+  CloneBehaviour(*learner.policy, EigenToTensor(pairs.x), EigenToTensor(pairs.u), options, learner.rng());
+  const auto c0 = learner.policy->Clone();
+  result.initial_policy = Wrap(c0);
+
+  double trust = options.trust_region;
+  for (int k = 0; k < options.max_iterations; ++k) {
+    const auto previous = learner.policy->Clone();
+    const auto ref = k == 0 ? c0 : previous;
+    auto u_ref = [ref](const Eigen::MatrixXd& x) { return Wrap(ref).ActBatch(x); };
+    IterationRecord rec = learner.Step(k, lyap, static_cast<int>(latest.data.trajectories.size()), d_data,
+                                       u_ref, trust);
+    const Policy candidate = Wrap(learner.policy->Clone());
+    FlightBatch flown = fly(candidate, k + 1);
+    CWP_THROW_IF(flown.data.n != n || flown.data.m != m, "online D-learning: the flights of c_", k + 1, " have n=",
+                 flown.data.n, ", m=", flown.data.m, "; expected n=", n, ", m=", m);
+    rec.candidate_converged_fraction = flown.converged_fraction;
+    rec.candidate_median_settling_time = flown.median_settling_time_s;
+    LyapunovSummary lyap_candidate;
+    lyap_candidate.certified = false;
+    if (!flown.data.trajectories.empty()) {
+      try {
+        lyap_candidate = SolveLyapunov(flown.data, options.lyapunov);
+      } catch (const Error&) {
+        lyap_candidate.certified = false;  // e.g. too few samples above the noise floor
+      }
+    }
+    rec.candidate_certified = lyap_candidate.certified;
+    rec.candidate_eta = lyap_candidate.eta;
+    const bool slower = require_no_slower && !(flown.median_settling_time_s <= latest.median_settling_time_s);
+    if (!flown.data.trajectories.empty()) d_data.Append(flown.data);
+    if (flown.converged_fraction + 1e-12 < latest.converged_fraction || (lyap.certified && !lyap_candidate.certified) ||
+        slower) {
+      learner.policy = previous;
+      trust *= 0.5;
+      rec.policy_accepted = false;
+      rec.closed_loop_converged_fraction = latest.converged_fraction;
+      rec.closed_loop_median_settling_time = latest.median_settling_time_s;
+    } else {
+      latest = std::move(flown);
+      lyap = lyap_candidate;
+      rec.closed_loop_converged_fraction = latest.converged_fraction;
+      rec.closed_loop_median_settling_time = latest.median_settling_time_s;
+    }
+    result.iterations.push_back(rec);
+    if (progress) progress(rec);
+  }
+  result.stop_reason = "iteration cap reached";
+  result.lyapunov = lyap;
+  result.policy = Wrap(learner.policy);
+  result.d_function.impl_ = learner.d;
+  result.data = d_data;
+  result.seconds = SecondsSince(t0);
+  return result;
+}
+
 }  // namespace cwp

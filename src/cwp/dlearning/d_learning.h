@@ -173,6 +173,31 @@ struct DLearningResult {
 DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
                            const ProgressCallback& progress = {});
 
+/// One batch of closed-loop flights of a policy from the training starts: its
+/// trajectories in the learning state (x, e.g. the latent error e) with the
+/// actions it took, and how the flights went.
+struct FlightBatch {
+  Dataset data;                        ///< clean closed-loop trajectories (SDP data of this policy)
+  double converged_fraction = 0.0;     ///< fraction of flights that converged
+  double median_settling_time_s = 0.0; ///< over the converged flights (NaN if none)
+};
+/// Flies policy c_k (k = 1, 2, ...) and returns its batch; called once per iteration.
+using FlyFunction = std::function<FlightBatch(const Policy& policy, int k)>;
+
+/// Online D-learning where the flights come from outside (the simulator flying
+/// from images, or a real vehicle): `initial` is the admissible controller c_0's
+/// batch (e.g. the PBVS dataset in the latent space). Each iteration evaluates c_k
+/// (SDP on c_k's own trajectories, D on the data of all policies so far), improves
+/// it, flies the candidate with `fly`, and accepts it when it converges from at
+/// least the fraction of starts c_k did and, when c_k was certified, its own
+/// trajectories are certified; with `require_no_slower` also when its median
+/// settling time is no longer. A rejected candidate's flights still join the D
+/// data (they are data of a policy); c_k is kept and the trust region halved.
+/// c_0's network is a behaviour clone of the initial data, as offline.
+DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFunction& fly,
+                                     const DLearningOptions& options, bool require_no_slower = false,
+                                     const ProgressCallback& progress = {});
+
 /// Online D-learning on a built-in system: c_0 is the system's nominal law; each
 /// iteration flies c_k from the grid (clean rollouts: SDP data; exploratory
 /// rollouts: D data) and the data of all policies so far is kept.

@@ -83,6 +83,58 @@ TEST(DLearningOffline, MulticopterDataGivesCertifiedVAndDecreasingPolicy) {
   EXPECT_LT(r.policy.Act(Eigen::VectorXd::Zero(3)).norm(), 1e-12);
 }
 
+// Online mode with flights supplied from outside (as the image pipeline flies the
+// simulator): the multicopter position system stands in for the camera loop.
+TEST(DLearningOnlineWithFlights, MulticopterCandidatesAreFlownJudgedAndKeptCertified) {
+  MulticopterPositionSystem copter;
+  const auto starts = copter.GridStarts(27);
+  RolloutOptions ro;
+  ro.sample_period = 0.1;
+  ro.horizon = 8.0;
+  auto batch = [&](const Controller& c, std::uint64_t seed) {
+    FlightBatch b;
+    b.data = RolloutMany(copter, c, starts, ro, seed);
+    std::vector<ClosedLoopMetrics> m;
+    for (const auto& tr : b.data.trajectories) m.push_back(EvaluateTrajectory(tr));
+    const ClosedLoopSummary s = Summarize(m);
+    b.converged_fraction = s.converged_fraction;
+    b.median_settling_time_s = s.median_settling_time;
+    return b;
+  };
+  const Controller c0 = [&](const Eigen::VectorXd& x) { return copter.NominalControl(x); };
+  const FlightBatch initial = batch(c0, 1);
+  ASSERT_EQ(initial.converged_fraction, 1.0);
+  int flights = 0;
+  DLearningOptions o = FastOptions();
+  o.max_iterations = 2;
+  const DLearningResult r = RunOnlineWithFlights(initial, [&](const Policy& p, int k) {
+    ++flights;
+    EXPECT_EQ(k, flights);
+    return batch(p.AsController(), 100 + k);
+  }, o);
+  EXPECT_EQ(flights, 2);
+  ASSERT_EQ(r.iterations.size(), 2u);
+  // Every flight joined the D data: c_0's and both candidates'.
+  EXPECT_EQ(r.data.trajectories.size(), 3 * starts.size());
+  EXPECT_TRUE(r.lyapunov.certified) << r.lyapunov.BriefReport();
+  for (const auto& it : r.iterations) {
+    EXPECT_GE(it.candidate_converged_fraction, 0.0);
+    if (it.policy_accepted) EXPECT_TRUE(it.candidate_certified);
+  }
+  // The final policy (accepted or c_0's clone) converges from held-out starts.
+  std::vector<ClosedLoopMetrics> held;
+  for (const auto& tr : RolloutMany(copter, r.policy.AsController(), copter.RandomStarts(20, 5), ro, 3).trajectories)
+    held.push_back(EvaluateTrajectory(tr));
+  EXPECT_EQ(Summarize(held).converged_fraction, 1.0);
+  // A flight function of the wrong dimension is refused.
+  EXPECT_THROW(RunOnlineWithFlights(initial, [&](const Policy&, int) {
+    FlightBatch b;
+    b.data.n = 2;
+    b.data.m = 3;
+    return b;
+  }, o), Error);
+}
+
 TEST(DLearningOffline, SameSeedSameResult) {
   const Dataset data = MulticopterData(0.3, 9);
   DLearningOptions o = OneShortIteration(20);

@@ -86,15 +86,20 @@ json SetJson(const SetSummary& s) {
 
 json RunJson(const RunResult& r) {
   json traj = json::object();
-  json t = json::array(), p = json::array(), v = json::array();
+  json t = json::array(), p = json::array(), v = json::array(), e = json::array();
+  bool any_feature = false;
   for (const auto& s : r.trajectory) {
     t.push_back(s.t);
     p.push_back(Vec(s.p));
     v.push_back(Vec(s.v_cmd));
+    e.push_back(std::vector<double>(s.feature.data(), s.feature.data() + s.feature.size()));
+    any_feature = any_feature || s.feature.size() > 0;
   }
   traj["t"] = std::move(t);
   traj["p"] = std::move(p);
   traj["v_cmd"] = std::move(v);
+  // The controllers' recorded state (latent e), aligned with t; [] where none.
+  if (any_feature) traj["feature"] = std::move(e);
   return {{"index", r.index},
           {"start_set", r.start_set},
           {"start_index", r.start_index},
@@ -186,13 +191,15 @@ RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& contr
     obs.true_state = vehicle->state();
     obs.true_state.t = obs.t;
     if (render_fn) obs.image = render_fn(obs.true_state);
+    const bool record = o.trajectory_stride > 0 && k % o.trajectory_stride == 0;
+    Eigen::VectorXd feature;
+    if (record) obs.feature = &feature;
     const Eigen::Vector3d v = controller(obs);
     CWP_THROW_IF(!v.allFinite(), "evaluation: controller returned a non-finite command (",
                  v.x(), ", ", v.y(), ", ", v.z(), ") at t=", obs.t, " s from start (", start.x(),
                  ", ", start.y(), ", ", start.z(), ")");
     r.max_command_m_s = std::max(r.max_command_m_s, v.norm());
-    if (o.trajectory_stride > 0 && k % o.trajectory_stride == 0)
-      r.trajectory.push_back({obs.t, p, v});
+    if (record) r.trajectory.push_back({obs.t, p, v, std::move(feature)});
     vehicle->Advance(v, dt);
     ++k;
     const Eigen::Vector3d p_next = vehicle->state().p_WB;
@@ -204,7 +211,7 @@ RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& contr
   r.duration_s = k * dt;
   r.final_error_m = (p - r_star).norm();
   r.path_ratio = r.straight_line_m > 0 ? r.path_length_m / r.straight_line_m : kNaN;
-  if (o.trajectory_stride > 0) r.trajectory.push_back({r.duration_s, p, Eigen::Vector3d::Zero()});
+  if (o.trajectory_stride > 0) r.trajectory.push_back({r.duration_s, p, Eigen::Vector3d::Zero(), {}});
   return r;
 }
 

@@ -47,6 +47,10 @@ struct Observation {
   double t = 0.0;          ///< time since the start of the run [s]
   GrayImage image;         ///< camera frame of the current state; empty when no camera
   VehicleState true_state; ///< ground truth, for baselines (PBVS) only
+  /// Optional output channel: a controller may store its internal state here
+  /// (the latent controllers write e = s(I) - s(I*)); the harness records it with
+  /// the trajectory sample of this step. Null when nothing is recorded.
+  Eigen::VectorXd* feature = nullptr;
 };
 
 /// A controller: observation -> commanded velocity in W [m/s]. It may keep state.
@@ -77,6 +81,7 @@ struct TrajectorySample {
   double t = 0.0;                                   ///< [s]
   Eigen::Vector3d p = Eigen::Vector3d::Zero();      ///< position at t [m]
   Eigen::Vector3d v_cmd = Eigen::Vector3d::Zero();  ///< command issued at t [m/s] (zero at the final state)
+  Eigen::VectorXd feature;  ///< what the controller stored in Observation::feature at t (empty: nothing)
 };
 
 struct RunResult {

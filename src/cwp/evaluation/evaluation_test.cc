@@ -242,6 +242,39 @@ TEST(Evaluation, JsonAndCsvContainEveryRun) {
   EXPECT_EQ(rows, 12);
 }
 
+// Observation::feature: what a controller stores is recorded with each recorded
+// sample (and nothing at the final state, where no command is issued).
+TEST(Evaluation, ControllerFeaturesAreRecordedWithTheTrajectory) {
+  EvaluationOptions o = Small("kinematic");
+  o.trajectory_stride = 4;
+  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  const ControllerFactory pbvs = MakePbvsController(r_star);
+  const ControllerFactory reporting = [pbvs, r_star] {
+    VelocityController inner = pbvs();
+    return [inner, r_star](const Observation& obs) {
+      if (obs.feature) *obs.feature = (obs.true_state.p_WB - r_star) * 10.0;
+      return inner(obs);
+    };
+  };
+  const EvaluationSummary s = Evaluate(o, reporting, RenderFn(), "reporting");
+  for (const auto& run : s.runs) {
+    ASSERT_GE(run.trajectory.size(), 2u);
+    for (size_t k = 0; k + 1 < run.trajectory.size(); ++k) {
+      ASSERT_EQ(run.trajectory[k].feature.size(), 3);
+      EXPECT_LT((run.trajectory[k].feature - 10.0 * (run.trajectory[k].p - r_star)).norm(), 1e-12);
+    }
+    EXPECT_EQ(run.trajectory.back().feature.size(), 0);
+  }
+  const json j = json::parse(EvaluationJsonString(s));
+  const json& f = j["runs"][0]["trajectory"]["feature"];
+  ASSERT_EQ(f.size(), j["runs"][0]["trajectory"]["t"].size());
+  EXPECT_EQ(f[0].size(), 3u);
+  EXPECT_TRUE(f.back().empty());
+  // Controllers that record nothing leave no "feature" key.
+  const json plain = json::parse(EvaluationJsonString(Evaluate(o, MakePbvsController(r_star), RenderFn(), "pbvs")));
+  EXPECT_FALSE(plain["runs"][0]["trajectory"].contains("feature"));
+}
+
 TEST(Evaluation, OptionsValidation) {
   auto expect_error = [](auto mutate, const std::string& field) {
     EvaluationOptions o;

@@ -39,6 +39,37 @@ Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& dat
   return out;
 }
 
+FlightBatch FlightBatchFromEvaluation(const EvaluationSummary& s, int latent_dim) {
+  FlightBatch b;
+  b.data.n = latent_dim;
+  b.data.m = 3;
+  for (const auto& r : s.runs) {
+    Trajectory t;
+    t.label = r.start_set + std::to_string(r.start_index);
+    std::vector<const TrajectorySample*> kept;
+    for (const auto& smp : r.trajectory) {
+      if (smp.feature.size() == 0) continue;
+      CWP_THROW_IF(smp.feature.size() != latent_dim, "flights: run ", r.index, " recorded a ",
+                   smp.feature.size(), "-dimensional feature, expected ", latent_dim);
+      kept.push_back(&smp);
+    }
+    if (kept.size() < 2) continue;
+    const auto N = static_cast<Eigen::Index>(kept.size());
+    t.t.resize(N);
+    t.x.resize(N, latent_dim);
+    t.u.resize(N, 3);
+    for (Eigen::Index i = 0; i < N; ++i) {
+      t.t(i) = kept[static_cast<size_t>(i)]->t;
+      t.x.row(i) = kept[static_cast<size_t>(i)]->feature.transpose();
+      t.u.row(i) = kept[static_cast<size_t>(i)]->v_cmd.transpose();
+    }
+    b.data.trajectories.push_back(std::move(t));
+  }
+  b.converged_fraction = s.overall.convergence_rate;
+  b.median_settling_time_s = s.overall.median_time_to_converge_s;
+  return b;
+}
+
 ControllerFactory MakeLatentPolicyController(const ImageEncoder& encoder, const Policy& policy,
                                              const Eigen::VectorXd& s_star) {
   CWP_THROW_IF(policy.state_dim() != encoder.options().latent_dim, "latent controller: the policy takes ",
@@ -49,7 +80,9 @@ ControllerFactory MakeLatentPolicyController(const ImageEncoder& encoder, const 
   return [encoder, policy, s_star]() -> VelocityController {
     return [encoder, policy, s_star](const Observation& obs) -> Eigen::Vector3d {
       CWP_THROW_IF(obs.image.empty(), "latent controller: the observation has no image");
-      return policy.Act(encoder.Encode(obs.image) - s_star);
+      const Eigen::VectorXd e = encoder.Encode(obs.image) - s_star;
+      if (obs.feature) *obs.feature = e;
+      return policy.Act(e);
     };
   };
 }

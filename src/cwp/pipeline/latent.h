@@ -20,6 +20,14 @@ namespace cwp {
 Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
                            const Eigen::VectorXd& s_star, int stride = 1);
 
+/// The latent trajectories a latent controller recorded in an evaluation
+/// (Observation::feature, stored every trajectory_stride steps): t, x = e,
+/// u = v_cmd per recorded step, one trajectory per run ("<set><index>"); runs with
+/// fewer than 2 recorded samples are left out. With the converged fraction and
+/// the median time to converge of the runs: a FlightBatch for online D-learning.
+/// Throws cwp::Error if a recorded feature is not latent_dim long.
+FlightBatch FlightBatchFromEvaluation(const EvaluationSummary& s, int latent_dim);
+
 /// u = c(psi(I) - s*): a latent-space policy closed through the camera. Reads only
 /// the observation's image. Throws on a policy whose state dimension is not the
 /// encoder's latent dimension, or an observation without an image.

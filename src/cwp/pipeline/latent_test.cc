@@ -113,8 +113,41 @@ TEST(LatentTest, PolicyClosesTheLoopThroughTheImage) {
   const VelocityController c = factory();
   Observation obs;
   obs.image = f.trajectories[2].images[0];
+  Eigen::VectorXd recorded;
+  obs.feature = &recorded;  // the controller reports its latent error
   const Eigen::Vector3d u = c(obs);
   EXPECT_LT((u - r.policy.Act(enc.Encode(obs.image) - s_star)).norm(), 1e-9);
+  EXPECT_LT((recorded - (enc.Encode(obs.image) - s_star)).norm(), 1e-12);
+  obs.feature = nullptr;
+
+  // Through the harness: the recorded latent errors become a FlightBatch.
+  EvaluationOptions eo;
+  eo.scenario.grid_points = {2, 3, 3};
+  eo.scenario.num_starts = 8;
+  eo.grid_starts = false;
+  eo.random_starts = 3;
+  eo.time_limit_s = 2.0;
+  eo.trajectory_stride = 5;
+  SceneOptions so;
+  so.painting_centre_W = TargetPosition(eo.scenario);
+  so.painting_centre_W.x() = 0.0;
+  const SceneRenderer renderer(so, CameraIntrinsics::TelloEdu().Scaled(32, 24));
+  const EvaluationSummary es = Evaluate(eo, factory, renderer.MakeRenderFn(CameraMount()), "latent");
+  const FlightBatch b = FlightBatchFromEvaluation(es, 32);
+  ASSERT_EQ(b.data.trajectories.size(), 3u);
+  for (size_t k = 0; k < 3; ++k) {
+    const RunResult& run = es.runs[k];
+    const Trajectory& t = b.data.trajectories[k];
+    ASSERT_EQ(t.size() + 1, static_cast<int>(run.trajectory.size()));  // the final state has no command
+    EXPECT_EQ(t.label, "random" + std::to_string(k));
+    for (int j = 0; j < t.size(); ++j) {
+      EXPECT_DOUBLE_EQ(t.t(j), run.trajectory[static_cast<size_t>(j)].t);
+      EXPECT_EQ(t.u.row(j), run.trajectory[static_cast<size_t>(j)].v_cmd.transpose());
+      EXPECT_EQ(t.x.row(j), run.trajectory[static_cast<size_t>(j)].feature.transpose());
+    }
+  }
+  EXPECT_DOUBLE_EQ(b.converged_fraction, es.overall.convergence_rate);
+  EXPECT_THROW(FlightBatchFromEvaluation(es, 7), Error);
   EXPECT_TRUE((u.cwiseAbs().array() <= r.policy.action_bound().array() + 1e-9).all());
   obs.image = GrayImage();
   EXPECT_THROW(c(obs), Error);

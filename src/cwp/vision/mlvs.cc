@@ -25,6 +25,7 @@ ControllerFactory MakeMlvsController(const ImageEncoder& encoder, const GrayImag
     return [encoder, gain_matrix, s_star, o](const Observation& obs) -> Eigen::Vector3d {
       CWP_THROW_IF(obs.image.empty(), "MLVS: the observation has no image");
       const Eigen::VectorXd e = encoder.Encode(obs.image) - s_star;
+      if (obs.feature) *obs.feature = e;
       const Eigen::Vector3d v = -o.gain * (gain_matrix * e);
       return v.cwiseMax(-o.v_max).cwiseMin(o.v_max);
     };

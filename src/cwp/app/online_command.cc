@@ -1,0 +1,102 @@
+#include "cwp/app/online_command.h"
+
+#include <chrono>
+#include <cstdio>
+
+#include <nlohmann/json.hpp>
+
+#include "cwp/app/camera_setup.h"
+#include "cwp/app/commands.h"
+#include "cwp/app/report.h"
+#include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+#include "cwp/evaluation/evaluation.h"
+#include "cwp/pipeline/latent.h"
+#include "cwp/vision/encoder.h"
+
+namespace cwp {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
+  c.options.Validate();
+  CheckOutputDirectory(c.out);
+  CWP_THROW_IF(c.stride < 1, "online: stride must be >= 1, got ", c.stride);
+  const Dataset data = ReadCsv(c.latent_csv);
+  const ImageEncoder encoder = ImageEncoder::Load(c.encoder);
+  CWP_THROW_IF(data.n != encoder.options().latent_dim, c.latent_csv.string(), ": states have ", data.n,
+               " dimensions, the encoder's latent ", encoder.options().latent_dim);
+  EvaluationOptions o;
+  o.scenario = c.scenario;
+  o.vehicle = c.vehicle;
+  o.grid_starts = true;
+  o.random_starts = 0;
+  o.seed = c.seed;
+  o.trajectory_stride = c.stride;
+  o.Validate();
+  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  const json config = EncoderCameraConfig(c.encoder);
+  const CameraSetup cam = ParseCameraSetup(config, c.encoder / "encoder_report.json", o.scenario, c.scene, o.seed);
+  const ImageLoop loop = MakeImageLoop(cam, r_star);
+  const Eigen::VectorXd s_star = encoder.Encode(loop.desired);
+
+  // c_0 = PBVS: its closed loop from the grid (true position), its flights the data.
+  FlightBatch initial;
+  initial.data = data;
+  {
+    const EvaluationSummary s = Evaluate(o, MakePbvsController(r_star), RenderFn(), "pbvs");
+    initial.converged_fraction = s.overall.convergence_rate;
+    initial.median_settling_time_s = s.overall.median_time_to_converge_s;
+  }
+  EnsureDirectory(c.out / "online");
+  json flights = json::array();
+  const auto t0 = std::chrono::steady_clock::now();
+  const FlyFunction fly = [&](const Policy& p, int k) {
+    const EvaluationSummary s = EvaluateWithCameras(
+        o, MakeLatentPolicyController(encoder, p, s_star), loop.cameras, "c" + std::to_string(k));
+    WriteEvaluationCsv(c.out / "online" / ("flights_" + std::to_string(k) + ".csv"), s);
+    flights.push_back({{"k", k},
+                       {"runs", s.overall.runs},
+                       {"converged", s.overall.converged},
+                       {"median_final_error_m", s.overall.median_final_error_m},
+                       {"median_time_to_converge_s", s.overall.median_time_to_converge_s}});
+    if (!c.quiet)
+      std::fprintf(stderr, "[online] flew c_%d from %d grid starts: %d converged, median final error %.3f m (%s)\n",
+                   k, s.overall.runs, s.overall.converged, s.overall.median_final_error_m,
+                   FormatDuration(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()).c_str());
+    return FlightBatchFromEvaluation(s, encoder.options().latent_dim);
+  };
+  ProgressCallback progress;
+  if (!c.quiet)
+    progress = [&](const IterationRecord& r) {
+      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      std::fprintf(stderr, "[online] %s\n", ProgressLine(r, c.options.max_iterations, el).c_str());
+    };
+  if (!c.quiet)
+    std::fprintf(stderr, "[online] c_0 = PBVS: %zu flights, %.0f%% converged; %d iterations, seed %llu\n",
+                 data.trajectories.size(), 100 * initial.converged_fraction, c.options.max_iterations,
+                 static_cast<unsigned long long>(c.options.seed));
+  DLearningResult r;
+  try {
+    r = RunOnlineWithFlights(initial, fly, c.options, /*require_no_slower=*/false, progress);
+  } catch (const Error& e) {
+    throw Error(c.latent_csv.string() + ": " + e.what());
+  }
+  int accepted = 0;
+  for (const auto& it : r.iterations) accepted += it.policy_accepted ? 1 : 0;
+  WriteLearnOutputs(c.out, "online", c.latent_csv.string(), r.data, c.options, r,
+                    {{"online", {{"initial_pbvs_converged_fraction", initial.converged_fraction},
+                                 {"initial_pbvs_median_settling_time_s", initial.median_settling_time_s},
+                                 {"flights", flights},
+                                 {"accepted_candidates", accepted},
+                                 {"vehicle", c.vehicle},
+                                 {"flight_seed", c.seed},
+                                 {"stride", c.stride}}}});
+  if (!c.quiet)
+    std::fprintf(stderr, "[online] %d of %zu candidates accepted; final V %s; wrote %s (%.1f s)\n", accepted,
+                 r.iterations.size(), r.lyapunov.certified ? "certified" : "NOT certified", c.out.string().c_str(),
+                 r.seconds);
+  return 0;
+}
+
+}  // namespace cwp

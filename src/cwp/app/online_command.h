@@ -1,0 +1,29 @@
+#pragma once
+// Online D-learning from images (issue 5, Algorithm 1 with flights): c_0 is PBVS
+// (its flights are the collected dataset in the latent space); each iteration
+// flies the candidate controller u = c(s(I) - s(I*)) in the simulator from the
+// training grid, from rendered images, adds its flights to the data and
+// re-solves policy evaluation (dlearning/d_learning.h, RunOnlineWithFlights).
+#include <filesystem>
+#include <string>
+
+#include "cwp/dlearning/d_learning.h"
+#include "cwp/sim/scenario.h"
+
+namespace cwp {
+
+struct OnlineImagesCommand {
+  std::filesystem::path latent_csv;  ///< c_0's flights in the latent space (`cwp encode-dataset`)
+  std::filesystem::path encoder;     ///< a `cwp train-encoder` directory
+  std::filesystem::path out;         ///< as `cwp learn`, plus DIR/online/flights_<k>.csv
+  DLearningOptions options;
+  std::string vehicle = "quadrotor"; ///< the simulated vehicle of the flights
+  ScenarioOptions scenario = ScenarioOptions::RealFlight();  ///< its training grid are the starts
+  int stride = 15;                   ///< record every n-th frame, as the latent dataset
+  unsigned long long seed = 1;       ///< flights (vehicle noise, camera stream)
+  std::string scene;                 ///< overrides the painting image
+  bool quiet = false;
+};
+int RunOnlineImagesCommand(const OnlineImagesCommand& c);
+
+}  // namespace cwp
