@@ -26,6 +26,8 @@ json ToJson(const DdpgOptions& o) {
           {"tau", o.tau},
           {"gamma", o.gamma},
           {"action_weight", o.action_weight},
+          {"clip_targets", o.clip_targets},
+          {"behaviour_clone_steps", o.behaviour_clone_steps},
           {"seed", o.seed},
           {"num_threads", o.num_threads}};
 }

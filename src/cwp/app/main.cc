@@ -91,6 +91,9 @@ int main(int argc, char** argv) {
   c_ddpg->add_option("--tau", ddpg.options.tau, "soft target update rate")->capture_default_str();
   c_ddpg->add_option("--gamma", ddpg.options.gamma, "discount per transition")->capture_default_str();
   c_ddpg->add_option("--action-weight", ddpg.options.action_weight, "rho: weight of |u|^2 in the reward")->capture_default_str();
+  c_ddpg->add_option("--bc-steps", ddpg.options.behaviour_clone_steps,
+                     "behaviour-clone the data's actions before DDPG (0: random actor, plain DDPG)")->capture_default_str();
+  c_ddpg->add_flag("!--no-clip-targets", ddpg.options.clip_targets, "do not clip TD targets to the return range");
   c_ddpg->add_option("--hidden", ddpg.options.hidden, "hidden width of actor and critic")->capture_default_str();
   c_ddpg->add_option("--seed", ddpg.options.seed, "seed")->capture_default_str();
   c_ddpg->add_option("--threads", ddpg.options.num_threads, "libtorch threads (0: all cores)")->capture_default_str();

@@ -53,7 +53,7 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   const auto t0 = std::chrono::steady_clock::now();
   const FlyFunction fly = [&](const Policy& p, int k) {
     const EvaluationSummary s = EvaluateWithCameras(
-        o, MakeLatentPolicyController(encoder, p, s_star), loop.cameras, "c" + std::to_string(k));
+        o, MakeLatentPolicyController(encoder, p, s_star), loop.cameras, std::string("c").append(std::to_string(k)));
     WriteEvaluationCsv(c.out / "online" / ("flights_" + std::to_string(k) + ".csv"), s);
     flights.push_back({{"k", k},
                        {"runs", s.overall.runs},

@@ -58,7 +58,7 @@ int RunPipelineCommand(const RunCommand& c) {
   CWP_THROW_IF(mode != "offline" && mode != "online", c.config.string(), ": dlearning.mode '", mode,
                "' is not one of offline, online");
   CheckKeys(ddpg, {"steps", "seed", "hidden", "batch_size", "actor_learning_rate", "critic_learning_rate", "tau",
-                  "gamma", "action_weight", "threads"},
+                  "gamma", "action_weight", "clip_targets", "behaviour_clone_steps", "threads"},
             "ddpg", c.config);
   CheckKeys(evaluate, {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed"},
             "evaluate", c.config);
@@ -75,6 +75,8 @@ int RunPipelineCommand(const RunCommand& c) {
     dc.options.gamma = ddpg.value("gamma", dc.options.gamma);
     dc.options.action_weight = ddpg.value("action_weight", dc.options.action_weight);
     dc.options.num_threads = ddpg.value("threads", dc.options.num_threads);
+    dc.options.clip_targets = ddpg.value("clip_targets", dc.options.clip_targets);
+    dc.options.behaviour_clone_steps = ddpg.value("behaviour_clone_steps", dc.options.behaviour_clone_steps);
     dc.options.Validate();
   } catch (const json::exception& e) {
     throw Error(c.config.string() + ": ddpg: a value has the wrong type (" + e.what() + ")");
@@ -268,7 +270,9 @@ int RunPipelineCommand(const RunCommand& c) {
           ec.random_starts = evaluate.value("random_starts", ec.random_starts);
           ec.scenario = co.scenario;  // the collection's grid and box
           ec.seed = evaluate.value("seed", ec.seed);
-          ec.no_grid = evaluate.value("no_grid", false);
+          // The perturbed condition flies the held-out starts only (the grid is
+          // the training set; it would double the stage's time).
+          ec.no_grid = evaluate.value("no_grid", false) || cond.images_only;
           ec.encoder = enc_dir;
           ec.policy = k == "ddpg" ? ddpg_dir : policy_dir;
           ec.scene = c.scene;

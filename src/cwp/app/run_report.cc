@@ -287,11 +287,11 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   // The learned V on the PCA plane of the closed-loop latent errors, with the
   // held-out flights of D-learning and DDPG (cf. cwpvsrl c).
   if (latent_runs.count("dlearning")) {
+    // The plane and the view are those of the D-learning flights; a DDPG flight
+    // that leaves them is clipped at the frame.
     std::vector<Eigen::VectorXd> pts;
-    for (const auto& [k, runs] : latent_runs)
-      if (k == "dlearning" || k == "ddpg")
-        for (const auto& r : runs)
-          if (r.set == "random") pts.insert(pts.end(), r.e.begin(), r.e.end());
+    for (const auto& r : latent_runs["dlearning"])
+      if (r.set == "random") pts.insert(pts.end(), r.e.begin(), r.e.end());
     if (pts.size() >= 3) {
       Eigen::MatrixXd A(static_cast<Eigen::Index>(pts.size()), P.rows());
       for (size_t i = 0; i < pts.size(); ++i) A.row(static_cast<Eigen::Index>(i)) = pts[i].transpose();
@@ -305,10 +305,15 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       panel.xlabel = "PC 1 of e";
       panel.ylabel = "PC 2 of e";
       panel.equal_aspect = true;
-      double v_max = 0;
+      double v_max = 0, extent = 0;
       for (const auto& e : pts) {
         const Eigen::Vector2d z = W.transpose() * e;
         v_max = std::max(v_max, z.dot(Q * z));
+        extent = std::max(extent, z.cwiseAbs().maxCoeff());
+      }
+      if (extent > 0) {
+        panel.xlim = std::make_pair(-1.3 * extent, 1.3 * extent);
+        panel.ylim = std::make_pair(-1.3 * extent, 1.3 * extent);
       }
       if (es.eigenvalues().minCoeff() > 0 && v_max > 0) {
         for (int level = 0; level < 6; ++level) {
@@ -424,8 +429,10 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
        "<th>median final error [m]</th><th>mean final error [m]</th><th>median time to converge [s]</th>"
        "<th>median path ratio</th></tr>";
   auto row = [&](const std::string& label, const json& s) {
-    h << "<tr><td>" << label << "</td><td>" << s["grid"]["converged"] << "/" << s["grid"]["runs"]
-      << "</td><td>" << s["random"]["converged"] << "/" << s["random"]["runs"] << "</td><td>"
+    h << "<tr><td>" << label << "</td><td>";
+    if (s["grid"]["runs"].get<int>() > 0) h << s["grid"]["converged"] << "/" << s["grid"]["runs"];
+    else h << "&ndash;";
+    h << "</td><td>" << s["random"]["converged"] << "/" << s["random"]["runs"] << "</td><td>"
       << Num(s["overall"]["median_final_error_m"]) << "</td><td>" << Num(s["overall"]["mean_final_error_m"])
       << "</td><td>" << Num(s["overall"]["median_time_to_converge_s"], "%.2f") << "</td><td>"
       << Num(s["overall"]["median_path_ratio"], "%.2f") << "</td></tr>";
@@ -447,7 +454,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     << ly["num_excluded"] << " samples below it).</li>";
   h << "<li>Learned policy: D(e, c(e)) &le; -eta |e|^2 with eta = " << Num(policy["eta_policy"], "%.4f")
     << " 1/s on " << Num(policy["policy_satisfied_fraction"], "%.4f") << " of the training samples.</li>";
-  for (const auto& [k, j] : metrics.value("closed_loop_lyapunov", json::object()).items()) {
+  const json closed_loop = metrics.value("closed_loop_lyapunov", json::object());
+  for (const auto& [k, j] : closed_loop.items()) {
     h << "<li>" << kLabels.at(k) << " in closed loop (held-out starts, pairs " << Num(j["pair_spacing_s"], "%.2f")
       << " s apart): V decreasing on " << Num(j["random"]["decreasing_fraction"], "%.3f") << " of "
       << j["random"]["pairs"] << " pairs, at the certified rate on " << Num(j["random"]["decreasing_at_certified_rate_fraction"], "%.3f")

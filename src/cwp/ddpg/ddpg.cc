@@ -50,6 +50,7 @@ void DdpgOptions::Validate() const {
   CWP_THROW_IF(!(tau > 0 && tau <= 1), "ddpg: tau must be in (0, 1], got ", tau);
   CWP_THROW_IF(!(gamma >= 0 && gamma < 1), "ddpg: gamma must be in [0, 1), got ", gamma);
   CWP_THROW_IF(!(action_weight >= 0), "ddpg: action_weight must be >= 0, got ", action_weight);
+  CWP_THROW_IF(behaviour_clone_steps < 0, "ddpg: behaviour_clone_steps must be >= 0, got ", behaviour_clone_steps);
   CWP_THROW_IF(history_points < 1, "ddpg: history_points must be >= 1, got ", history_points);
 }
 
@@ -90,6 +91,7 @@ DdpgResult TrainDdpg(const Dataset& data, const DdpgOptions& o, const DdpgProgre
   const Eigen::VectorXd reward = -(x.rowwise().squaredNorm() / res.state_scale2 +
                                    o.action_weight * u.rowwise().squaredNorm() / res.action_scale2);
   res.mean_reward = reward.mean();
+  const double q_min = reward.minCoeff() / (1.0 - o.gamma);
   Eigen::VectorXd u_max = u.cwiseAbs().colwise().maxCoeff().transpose();
   for (int j = 0; j < m; ++j)
     CWP_THROW_IF(!(u_max(j) > 0), "ddpg: action column u", j + 1, " is zero in every sample");
@@ -104,6 +106,21 @@ DdpgResult TrainDdpg(const Dataset& data, const DdpgOptions& o, const DdpgProgre
   actor->u_max = u_max;
   actor->net = MakeMlp(n, o.hidden, m, o.layers, o.seed);
   actor->MakeTensors();
+  std::mt19937_64 rng(o.seed * 0x9E3779B97F4A7C15ULL + 7);
+  std::uniform_int_distribution<int64_t> pick(0, N - 1);
+  std::vector<int64_t> idx(static_cast<size_t>(o.batch_size));
+  if (o.behaviour_clone_steps > 0) {
+    torch::optim::Adam bc(actor->net->parameters(), torch::optim::AdamOptions(2e-3));
+    for (int step = 0; step < o.behaviour_clone_steps; ++step) {
+      for (auto& i : idx) i = pick(rng);
+      const auto ib = torch::from_blob(idx.data(), {o.batch_size}, torch::kInt64);
+      const auto err = (actor->Forward(X.index_select(0, ib)) - U.index_select(0, ib)) / actor->u_max_t;
+      const auto loss = (err * err).mean();
+      bc.zero_grad();
+      loss.backward();
+      bc.step();
+    }
+  }
   auto actor_target = actor->Clone();
   Mlp critic = MakeMlp(n + m, o.hidden, 1, o.layers, o.seed + 1);
   Mlp critic_target = CloneNet(critic);
@@ -114,9 +131,6 @@ DdpgResult TrainDdpg(const Dataset& data, const DdpgOptions& o, const DdpgProgre
 
   torch::optim::Adam critic_opt(critic->parameters(), torch::optim::AdamOptions(o.critic_learning_rate));
   torch::optim::Adam actor_opt(actor->net->parameters(), torch::optim::AdamOptions(o.actor_learning_rate));
-  std::mt19937_64 rng(o.seed * 0x9E3779B97F4A7C15ULL + 7);
-  std::uniform_int_distribution<int64_t> pick(0, N - 1);
-  std::vector<int64_t> idx(static_cast<size_t>(o.batch_size));
   const int every = std::max(1, o.steps / o.history_points);
   double loss_sum = 0.0, q_sum = 0.0;
   int count = 0;
@@ -129,6 +143,7 @@ DdpgResult TrainDdpg(const Dataset& data, const DdpgOptions& o, const DdpgProgre
     {
       torch::NoGradGuard no_grad;
       y = rb + o.gamma * Q(critic_target, x1b, actor_target->Forward(x1b));
+      if (o.clip_targets) y = y.clamp(q_min, 0.0);
     }
     const auto critic_loss = (Q(critic, xb, ub) - y).pow(2).mean();
     critic_opt.zero_grad();

@@ -20,6 +20,8 @@
 //
 // Updates (per step, minibatch B of transitions, uniform with replacement):
 //   y = r + gamma Q'(x', c'(x'))                     (target networks ', no grad)
+//   y clipped to [min_i r_i / (1 - gamma), 0] when clip_targets (the range a
+//   return of these rewards, all <= 0, can take)
 //   critic: minimize mean (Q(x, u) - y)^2            (Adam)
 //   actor:  minimize -mean Q(x, c(x))                (Adam, critic frozen)
 //   targets: theta' <- (1 - tau) theta' + tau theta
@@ -41,13 +43,22 @@ namespace cwp {
 struct DdpgOptions {
   int hidden = 64;                   ///< hidden width of actor and critic
   int layers = 4;                    ///< perceptron layers (as the D-learning networks)
-  int steps = 20000;                 ///< gradient steps (one critic and one actor update each)
+  int steps = 8000;                  ///< gradient steps (one critic and one actor update each)
   int batch_size = 256;
   double actor_learning_rate = 3e-4;
   double critic_learning_rate = 3e-4;
   double tau = 0.005;                ///< soft target update rate
   double gamma = 0.99;               ///< discount per transition
   double action_weight = 0.1;        ///< rho in the reward
+  /// Clip TD targets to the return range. Without it, on PBVS data (one action
+  /// per state, no exploration) the critic's extrapolation to actions the data
+  /// never took fed back through the targets: mean Q rose from -1.1 to +1389
+  /// in 20,000 steps on the 97-flight latent data (all rewards < 0).
+  bool clip_targets = true;
+  /// Actor initialization: 0 = random (plain DDPG); > 0 = this many Adam steps of
+  /// behaviour cloning of the data's actions first (the D-learning policy's c_0),
+  /// so both learned controllers start from the same place.
+  int behaviour_clone_steps = 0;
   std::uint64_t seed = 1;            ///< network initialization and minibatches
   int num_threads = 0;               ///< libtorch threads; 0: all cores
   int history_points = 100;          ///< entries of DdpgResult::history (evenly spaced steps)

@@ -68,6 +68,8 @@ json OptionsJson(const EvaluationOptions& o) {
   j["random_starts"] = o.random_starts;
   j["seed"] = o.seed;
   j["stop_on_converge"] = o.stop_on_converge;
+  j["divergence_factor"] = o.divergence_factor;
+  j["divergence_min_m"] = o.divergence_min_m;
   j["trajectory_stride"] = o.trajectory_stride;
   return j;  // threads is left out: it does not change the results
 }
@@ -76,6 +78,7 @@ json SetJson(const SetSummary& s) {
   return {{"set", s.set},
           {"runs", s.runs},
           {"converged", s.converged},
+          {"diverged", s.diverged},
           {"convergence_rate", s.convergence_rate},
           {"median_final_error_m", s.median_final_error_m},
           {"mean_final_error_m", s.mean_final_error_m},
@@ -113,6 +116,7 @@ json RunJson(const RunResult& r) {
           {"path_ratio", r.path_ratio},
           {"max_command_m_s", r.max_command_m_s},
           {"steps", r.steps},
+          {"diverged", r.diverged},
           {"trajectory", std::move(traj)}};
 }
 
@@ -142,6 +146,9 @@ void EvaluationOptions::Validate() const {
   CWP_THROW_IF(random_starts < 0, "evaluation random_starts must be >= 0, got ", random_starts);
   CWP_THROW_IF(!grid_starts && random_starts == 0,
                "evaluation: no starts (grid_starts is off and random_starts is 0)");
+  CWP_THROW_IF(!(divergence_factor >= 0) || !(divergence_min_m >= 0),
+               "evaluation divergence_factor and divergence_min_m must be >= 0, got ", divergence_factor, " and ",
+               divergence_min_m);
   CWP_THROW_IF(trajectory_stride < 0, "evaluation trajectory_stride must be >= 0, got ",
                trajectory_stride);
   CWP_THROW_IF(threads < 1, "evaluation threads must be >= 1, got ", threads);
@@ -166,6 +173,9 @@ RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& contr
   RunResult r;
   r.start = start;
   r.straight_line_m = (start - r_star).norm();
+  const double divergence_m = o.divergence_factor > 0
+                                  ? std::max(o.divergence_factor * r.straight_line_m, o.divergence_min_m)
+                                  : std::numeric_limits<double>::infinity();
 
   int entry_k = -1;  // first sample of the current streak inside the radius
   // Checks the sample at step k (state at t_k); returns true once converged.
@@ -206,6 +216,10 @@ RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& contr
     r.path_length_m += (p_next - p).norm();
     p = p_next;
     done = check(k, p) && o.stop_on_converge;
+    if ((p - r_star).norm() > divergence_m) {
+      r.diverged = true;
+      done = true;
+    }
   }
   r.steps = k;
   r.duration_s = k * dt;
@@ -223,6 +237,7 @@ SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set)
   for (const auto& r : runs) {
     err.push_back(r.final_error_m);
     ratio.push_back(r.path_ratio);
+    if (r.diverged) ++s.diverged;
     if (r.converged) {
       ++s.converged;
       ttc.push_back(r.time_to_converge_s);
@@ -343,7 +358,7 @@ std::string EvaluationCsvString(const EvaluationSummary& s) {
   out << std::setprecision(17);
   out << "name,index,start_set,start_index,start_x,start_y,start_z,final_error_m,converged,"
          "time_to_converge_s,duration_s,path_length_m,straight_line_m,path_ratio,"
-         "max_command_m_s,steps\n";
+         "max_command_m_s,steps,diverged\n";
   auto name = s.name;
   if (name.find_first_of(",\"\n") != std::string::npos) {
     std::string q = "\"";
@@ -356,7 +371,7 @@ std::string EvaluationCsvString(const EvaluationSummary& s) {
         << ',' << (r.converged ? 1 : 0) << ',';
     if (r.converged) out << r.time_to_converge_s;
     out << ',' << r.duration_s << ',' << r.path_length_m << ',' << r.straight_line_m << ','
-        << r.path_ratio << ',' << r.max_command_m_s << ',' << r.steps << '\n';
+        << r.path_ratio << ',' << r.max_command_m_s << ',' << r.steps << ',' << (r.diverged ? 1 : 0) << '\n';
   }
   return out.str();
 }

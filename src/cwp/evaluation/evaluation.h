@@ -11,7 +11,10 @@
 //   2. v_cmd = controller(observation) [m/s, W]; a non-finite command throws;
 //   3. the vehicle advances by dt holding v_cmd, reaching the state at t_{k+1}.
 // The loop ends at the time limit (t = time_limit_s, i.e. round(time_limit_s /
-// dt) steps) or, when stop_on_converge, as soon as the run has converged.
+// dt) steps), when stop_on_converge as soon as the run has converged, or when
+// the vehicle has DIVERGED: ||p - r*|| > max(divergence_factor ||start - r*||,
+// divergence_min_m) (it has left the flight area; a real flight would have hit
+// the wall or the geofence), which ends it unconverged.
 //
 // Convergence criterion. Let e_k = ||p(t_k) - r*|| be the position error at the
 // sample times (t_0 = start, up to the last state reached). The run has
@@ -71,6 +74,8 @@ struct EvaluationOptions {
   int random_starts = 20;              ///< held-out starts (in addition to the grid)
   std::uint64_t seed = 1;
   bool stop_on_converge = true;        ///< end a run once it has converged
+  double divergence_factor = 3.0;      ///< see "diverged" above; 0 disables the check
+  double divergence_min_m = 1.0;       ///< [m]
   int trajectory_stride = 3;           ///< record every n-th step (0: none); the last state always
   int threads = 1;                     ///< runs in parallel (factory and render_fn must then be thread-safe)
   /// Throws cwp::Error naming the first invalid field.
@@ -98,6 +103,7 @@ struct RunResult {
   double path_ratio = 0.0;    ///< path_length / straight_line (NaN if straight_line is 0)
   double max_command_m_s = 0.0;  ///< max ||v_cmd||
   int steps = 0;              ///< control steps executed
+  bool diverged = false;      ///< ended early: left the flight area (see the header comment)
   std::vector<TrajectorySample> trajectory;
 };
 
@@ -106,6 +112,7 @@ struct SetSummary {
   std::string set;                 ///< "grid" | "random" | "overall"
   int runs = 0;
   int converged = 0;
+  int diverged = 0;
   double convergence_rate = 0.0;   ///< converged / runs (NaN if no runs)
   double median_final_error_m = 0.0;
   double mean_final_error_m = 0.0;

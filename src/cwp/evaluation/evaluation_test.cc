@@ -104,10 +104,11 @@ TEST(Evaluation, ZeroControllerNeverConverges) {
   }
 }
 
-TEST(Evaluation, DivergingControllerRunsToTheTimeLimit) {
+TEST(Evaluation, DivergingControllerRunsToTheTimeLimitWithoutTheDivergenceCheck) {
   for (const std::string vehicle : {"kinematic", "quadrotor"}) {
     EvaluationOptions o = Small(vehicle);
     o.time_limit_s = 10.0;
+    o.divergence_factor = 0.0;
     const Eigen::Vector3d r_star = TargetPosition(o.scenario);
     const ControllerFactory diverge = [r_star] {
       return [r_star](const Observation& obs) -> Eigen::Vector3d {
@@ -124,6 +125,30 @@ TEST(Evaluation, DivergingControllerRunsToTheTimeLimit) {
       EXPECT_GT(r.path_ratio, 5.0);
     }
   }
+}
+
+// The default divergence check ends a run that left the flight area early: at
+// the first step beyond max(3 |start - r*|, 1 m), unconverged and counted.
+TEST(Evaluation, DivergingControllerEndsWhenItLeavesTheFlightArea) {
+  EvaluationOptions o = Small("kinematic");
+  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  const ControllerFactory diverge = [r_star] {
+    return [r_star](const Observation& obs) -> Eigen::Vector3d { return 0.5 * (obs.true_state.p_WB - r_star); };
+  };
+  const auto s = Evaluate(o, diverge, {}, "diverge");
+  EXPECT_EQ(s.overall.diverged, s.overall.runs);
+  for (const auto& r : s.runs) {
+    EXPECT_TRUE(r.diverged);
+    EXPECT_FALSE(r.converged);
+    const double bound = std::max(3.0 * r.straight_line_m, 1.0);
+    // Kinematic: |p - r*| = |start - r*| e^{0.5 t}, sampled every 1/30 s.
+    EXPECT_GT(r.final_error_m, bound);
+    EXPECT_LT(r.final_error_m, bound * std::exp(0.5 / 30.0) + 1e-9);
+    EXPECT_LT(r.duration_s, o.time_limit_s);
+  }
+  // A converging controller never trips it.
+  const auto ok = Evaluate(o, MakePbvsController(r_star), {}, "pbvs");
+  EXPECT_EQ(ok.overall.diverged, 0);
 }
 
 TEST(Evaluation, ConvergenceNeedsTheHoldTime) {

@@ -127,6 +127,7 @@ TEST(LatentTest, PolicyClosesTheLoopThroughTheImage) {
   eo.grid_starts = false;
   eo.random_starts = 3;
   eo.time_limit_s = 2.0;
+  eo.converge_hold_s = 0.5;
   eo.trajectory_stride = 5;
   SceneOptions so;
   so.painting_centre_W = TargetPosition(eo.scenario);
