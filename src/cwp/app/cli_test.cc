@@ -435,7 +435,7 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
     "latent": {"stride": 15, "min_state_norm": 0.1},
     "dlearning": {"iterations": 2, "d_steps": 200, "policy_steps": 200, "seed": 1},
     "ddpg": {"steps": 1500, "hidden": 32, "seed": 1},
-    "evaluate": {"vehicle": "kinematic", "random_starts": 6, "no_grid": true, "seed": 5,
+    "evaluate": {"vehicle": "kinematic", "random_starts": 6, "no_grid": true, "seed": 5, "threads": 2,
                  "controllers": ["dlearning", "ddpg", "pbvs"],
                  "perturbed": {"brightness": 10, "noise_sigma": 2}}
   })");

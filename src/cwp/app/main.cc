@@ -164,6 +164,8 @@ int main(int argc, char** argv) {
                      "JSON with camera (incl. camera.stream perturbations) and scene, as for collect")
       ->check(CLI::ExistingFile);
   c_eval->add_option("--scene", evaluate.scene, "painting image (default assets/klimt.png)");
+  c_eval->add_option("--threads", evaluate.threads, "runs flown in parallel (libtorch then uses one thread per run)")
+      ->capture_default_str();
   c_eval->add_option("--out", evaluate.out, "output directory")->required();
   c_eval->add_flag("--quiet", evaluate.quiet, "no progress on stderr");
 

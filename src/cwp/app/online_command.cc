@@ -1,5 +1,6 @@
 #include "cwp/app/online_command.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 
@@ -11,6 +12,7 @@
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/evaluation/evaluation.h"
+#include "cwp/learn/threads.h"
 #include "cwp/pipeline/latent.h"
 #include "cwp/vision/encoder.h"
 
@@ -51,9 +53,13 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   EnsureDirectory(c.out / "online");
   json flights = json::array();
   const auto t0 = std::chrono::steady_clock::now();
+  o.threads = std::max(1, c.flight_threads);
   const FlyFunction fly = [&](const Policy& p, int k) {
+    // One libtorch thread per flight while several fly; the learner's own after.
+    if (o.threads > 1) ConfigureThreads(1);
     const EvaluationSummary s = EvaluateWithCameras(
         o, MakeLatentPolicyController(encoder, p, s_star), loop.cameras, std::string("c").append(std::to_string(k)));
+    if (o.threads > 1) ConfigureThreads(c.options.num_threads);
     WriteEvaluationCsv(c.out / "online" / ("flights_" + std::to_string(k) + ".csv"), s);
     flights.push_back({{"k", k},
                        {"runs", s.overall.runs},

@@ -22,6 +22,7 @@ struct OnlineImagesCommand {
   int stride = 15;                   ///< record every n-th frame, as the latent dataset
   unsigned long long seed = 1;       ///< flights (vehicle noise, camera stream)
   std::string scene;                 ///< overrides the painting image
+  int flight_threads = 1;            ///< flights in parallel (as EvaluateCommand::threads)
   bool quiet = false;
 };
 int RunOnlineImagesCommand(const OnlineImagesCommand& c);

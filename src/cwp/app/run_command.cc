@@ -60,7 +60,7 @@ int RunPipelineCommand(const RunCommand& c) {
   CheckKeys(ddpg, {"steps", "seed", "hidden", "batch_size", "actor_learning_rate", "critic_learning_rate", "tau",
                   "gamma", "action_weight", "clip_targets", "behaviour_clone_steps", "threads"},
             "ddpg", c.config);
-  CheckKeys(evaluate, {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed"},
+  CheckKeys(evaluate, {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed", "threads"},
             "evaluate", c.config);
   // Options are read (and their types checked) before any work.
   TrainDdpgCommand dc;
@@ -219,6 +219,7 @@ int RunPipelineCommand(const RunCommand& c) {
         oc.stride = latent.value("stride", 15);
         oc.seed = dlearn.value("seed", 1ULL) * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
         oc.scene = c.scene;
+        oc.flight_threads = evaluate.value("threads", 1);
         oc.quiet = c.quiet;
         RunOnlineImagesCommand(oc);
       } else {
@@ -270,6 +271,7 @@ int RunPipelineCommand(const RunCommand& c) {
           ec.random_starts = evaluate.value("random_starts", ec.random_starts);
           ec.scenario = co.scenario;  // the collection's grid and box
           ec.seed = evaluate.value("seed", ec.seed);
+          ec.threads = evaluate.value("threads", ec.threads);
           // The perturbed condition flies the held-out starts only (the grid is
           // the training set; it would double the stage's time).
           ec.no_grid = evaluate.value("no_grid", false) || cond.images_only;

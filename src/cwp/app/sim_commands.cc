@@ -23,6 +23,7 @@
 #include "cwp/vision/mlvs.h"
 #include "cwp/pipeline/latent.h"
 #include "cwp/dlearning/d_learning.h"
+#include "cwp/learn/threads.h"
 
 #include <optional>
 
@@ -145,16 +146,17 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   o.random_starts = c.random_starts;
   o.grid_starts = !c.no_grid;
   o.seed = c.seed;
+  o.threads = c.threads;
   o.Validate();
+  if (o.threads > 1) ConfigureThreads(1);
   json config = c.config.empty() ? json::object() : ParseConfig(c.config);
   std::optional<ImageEncoder> encoder;
   std::optional<Policy> policy;
   if (learned) policy = Policy::Load(c.policy);
-  if (latent) {
-    encoder = ImageEncoder::Load(c.encoder);
-    // Without --config, the camera and scene the encoder was trained on.
-    if (c.config.empty()) config = EncoderCameraConfig(c.encoder);
-  }
+  if (latent) encoder = ImageEncoder::Load(c.encoder);
+  // Without --config, an image controller sees the camera and scene the encoder
+  // (when given) was trained on.
+  if (c.controller != "pbvs" && c.config.empty() && !c.encoder.empty()) config = EncoderCameraConfig(c.encoder);
   CheckKeys(config, {"camera", "scene"}, "", c.config);
   const CameraSetup cam = ParseCameraSetup(config, c.config, o.scenario, c.scene, o.seed);
   CWP_THROW_IF(c.controller == "pbvs" && !c.config.empty() && config.contains("camera") &&

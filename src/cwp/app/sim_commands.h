@@ -51,6 +51,10 @@ struct EvaluateCommand {
   unsigned long long seed = 1;
   std::filesystem::path config;  ///< optional JSON with "camera" and "scene" (as for collect)
   std::string scene;             ///< overrides the painting image
+  /// Runs flown in parallel; with more than one, libtorch runs each forward pass on
+  /// one thread (several intra-op pools on two cores slow inference tenfold).
+  /// The results do not depend on it.
+  int threads = 1;
   std::filesystem::path out;
   bool quiet = false;
 };
