@@ -515,12 +515,13 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   const json rep = ReadJson(dir / "policy" / "report.json");
   EXPECT_EQ(rep["mode"], "online");
   ASSERT_EQ(rep["iterations"].size(), 2u);
-  EXPECT_EQ(rep["online"]["flights"].size(), 2u);
-  EXPECT_TRUE(fs::exists(dir / "policy" / "online" / "flights_1.csv"));
-  // The D data grew by the flights of both candidates (up to 26 + 26 on top of
-  // c_0's 26; a flight with fewer than 2 recorded samples adds nothing).
-  EXPECT_GT(rep["num_trajectories"].get<int>(), 26 * 2) << rep.dump().substr(0, 400);
-  EXPECT_LE(rep["num_trajectories"].get<int>(), 26 * 3);
+  EXPECT_EQ(rep["online"]["flights"].size(), 3u);  // c_0's clone, then two candidates
+  EXPECT_TRUE(fs::exists(dir / "policy" / "online" / "flights_0.csv"));
+  EXPECT_TRUE(fs::exists(dir / "policy" / "online" / "flights_2.csv"));
+  // The D data grew by every flight (up to 3 x 26 on top of c_0's 26; a flight
+  // with fewer than 2 recorded samples adds nothing).
+  EXPECT_GT(rep["num_trajectories"].get<int>(), 26 * 3) << rep.dump().substr(0, 400);
+  EXPECT_LE(rep["num_trajectories"].get<int>(), 26 * 4);
   EXPECT_TRUE(ReadJson(dir / "metrics.json")["controllers"].contains("dlearning"));
 
   // An unknown stage or controller, or a bad section: refused before any work.

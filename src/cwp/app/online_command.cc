@@ -67,8 +67,8 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
                        {"median_final_error_m", s.overall.median_final_error_m},
                        {"median_time_to_converge_s", s.overall.median_time_to_converge_s}});
     if (!c.quiet)
-      std::fprintf(stderr, "[online] flew c_%d from %d grid starts: %d converged, median final error %.3f m (%s)\n",
-                   k, s.overall.runs, s.overall.converged, s.overall.median_final_error_m,
+      std::fprintf(stderr, "[online] flew c_%d%s from %d grid starts: %d converged, median final error %.3f m (%s)\n",
+                   k, k == 0 ? " (behaviour clone of PBVS)" : "", s.overall.runs, s.overall.converged, s.overall.median_final_error_m,
                    FormatDuration(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()).c_str());
     return FlightBatchFromEvaluation(s, encoder.options().latent_dim);
   };

@@ -544,10 +544,12 @@ DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFuncti
   DLearningResult result;
   const int n = initial.data.n, m = initial.data.m;
   Dataset d_data = initial.data;
-  FlightBatch latest = initial;
-  LyapunovSummary lyap = SolveLyapunov(latest.data, options.lyapunov);
+  // V: the SDP on c_0's flights; later on the flights of the last accepted policy
+  // whose flights are certified (D is the derivative of a V that exists).
+  LyapunovSummary lyap = SolveLyapunov(initial.data, options.lyapunov);
   CWP_THROW_IF(!lyap.certified, "no quadratic Lyapunov function decreases along the initial flights (",
                lyap.BriefReport(), "); online D-learning needs c_0 to be a stabilizing controller");
+  int lyap_trajectories = static_cast<int>(initial.data.trajectories.size());
 
   const PairData pairs = CollectPairs(d_data, std::max(StateNormFloor(d_data, options.lyapunov), 1e-300));
   CWP_THROW_IF(pairs.x.rows() < 2, "initial flights have fewer than 2 samples with |x| > 0");
@@ -557,45 +559,55 @@ DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFuncti
   const auto c0 = learner.policy->Clone();
   result.initial_policy = Wrap(c0);
 
+  auto check = [&](const FlightBatch& b, LyapunovSummary* out) {
+    CWP_THROW_IF(b.data.n != n || b.data.m != m, "online D-learning: flights have n=", b.data.n, ", m=", b.data.m,
+                 "; expected n=", n, ", m=", m);
+    out->certified = false;
+    if (b.data.trajectories.empty()) return;
+    try {
+      *out = SolveLyapunov(b.data, options.lyapunov);
+    } catch (const Error&) {
+      out->certified = false;  // e.g. too few samples above the noise floor
+    }
+  };
+  // The bar a candidate must clear: the flights of the network c_0 actually is
+  // (its behaviour clone), flown the same way as every candidate.
+  FlightBatch bar = fly(Wrap(c0->Clone()), 0);
+  LyapunovSummary bar_lyap;
+  check(bar, &bar_lyap);
+  bool bar_certified = bar_lyap.certified;
+  if (!bar.data.trajectories.empty()) d_data.Append(bar.data);
+
   double trust = options.trust_region;
   for (int k = 0; k < options.max_iterations; ++k) {
     const auto previous = learner.policy->Clone();
     const auto ref = k == 0 ? c0 : previous;
     auto u_ref = [ref](const Eigen::MatrixXd& x) { return Wrap(ref).ActBatch(x); };
-    IterationRecord rec = learner.Step(k, lyap, static_cast<int>(latest.data.trajectories.size()), d_data,
-                                       u_ref, trust);
-    const Policy candidate = Wrap(learner.policy->Clone());
-    FlightBatch flown = fly(candidate, k + 1);
-    CWP_THROW_IF(flown.data.n != n || flown.data.m != m, "online D-learning: the flights of c_", k + 1, " have n=",
-                 flown.data.n, ", m=", flown.data.m, "; expected n=", n, ", m=", m);
+    IterationRecord rec = learner.Step(k, lyap, lyap_trajectories, d_data, u_ref, trust);
+    FlightBatch flown = fly(Wrap(learner.policy->Clone()), k + 1);
+    LyapunovSummary lyap_candidate;
+    check(flown, &lyap_candidate);
     rec.candidate_converged_fraction = flown.converged_fraction;
     rec.candidate_median_settling_time = flown.median_settling_time_s;
-    LyapunovSummary lyap_candidate;
-    lyap_candidate.certified = false;
-    if (!flown.data.trajectories.empty()) {
-      try {
-        lyap_candidate = SolveLyapunov(flown.data, options.lyapunov);
-      } catch (const Error&) {
-        lyap_candidate.certified = false;  // e.g. too few samples above the noise floor
-      }
-    }
     rec.candidate_certified = lyap_candidate.certified;
     rec.candidate_eta = lyap_candidate.eta;
-    const bool slower = require_no_slower && !(flown.median_settling_time_s <= latest.median_settling_time_s);
+    const bool slower = require_no_slower && !(flown.median_settling_time_s <= bar.median_settling_time_s);
     if (!flown.data.trajectories.empty()) d_data.Append(flown.data);
-    if (flown.converged_fraction + 1e-12 < latest.converged_fraction || (lyap.certified && !lyap_candidate.certified) ||
+    if (flown.converged_fraction + 1e-12 < bar.converged_fraction || (bar_certified && !lyap_candidate.certified) ||
         slower) {
       learner.policy = previous;
       trust *= 0.5;
       rec.policy_accepted = false;
-      rec.closed_loop_converged_fraction = latest.converged_fraction;
-      rec.closed_loop_median_settling_time = latest.median_settling_time_s;
     } else {
-      latest = std::move(flown);
-      lyap = lyap_candidate;
-      rec.closed_loop_converged_fraction = latest.converged_fraction;
-      rec.closed_loop_median_settling_time = latest.median_settling_time_s;
+      bar = std::move(flown);
+      bar_certified = lyap_candidate.certified;
+      if (lyap_candidate.certified) {
+        lyap = lyap_candidate;
+        lyap_trajectories = static_cast<int>(bar.data.trajectories.size());
+      }
     }
+    rec.closed_loop_converged_fraction = bar.converged_fraction;
+    rec.closed_loop_median_settling_time = bar.median_settling_time_s;
     result.iterations.push_back(rec);
     if (progress) progress(rec);
   }

@@ -186,14 +186,16 @@ using FlyFunction = std::function<FlightBatch(const Policy& policy, int k)>;
 
 /// Online D-learning where the flights come from outside (the simulator flying
 /// from images, or a real vehicle): `initial` is the admissible controller c_0's
-/// batch (e.g. the PBVS dataset in the latent space). Each iteration evaluates c_k
-/// (SDP on c_k's own trajectories, D on the data of all policies so far), improves
-/// it, flies the candidate with `fly`, and accepts it when it converges from at
-/// least the fraction of starts c_k did and, when c_k was certified, its own
-/// trajectories are certified; with `require_no_slower` also when its median
-/// settling time is no longer. A rejected candidate's flights still join the D
-/// data (they are data of a policy); c_k is kept and the trust region halved.
-/// c_0's network is a behaviour clone of the initial data, as offline.
+/// batch (e.g. the PBVS dataset in the latent space), on which V is solved. The
+/// network c_0 (a behaviour clone of the initial data) is flown first, fly(c_0, 0):
+/// the bar. Each iteration evaluates c_k (D on the flights of every policy so far,
+/// for the last certified V), improves it, flies the candidate, fly(c_{k+1}, k+1),
+/// and accepts it when it converges from at least the fraction of starts the bar
+/// did and, when the bar's flights were certified, its own flights are certified
+/// (with `require_no_slower` also when its median settling time is no longer); an
+/// accepted candidate becomes the bar, and its flights' V the V when certified.
+/// Every flight joins the D data; a rejected candidate is dropped, c_k kept and the
+/// trust region halved.
 DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFunction& fly,
                                      const DLearningOptions& options, bool require_no_slower = false,
                                      const ProgressCallback& progress = {});

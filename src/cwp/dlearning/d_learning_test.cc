@@ -108,14 +108,14 @@ TEST(DLearningOnlineWithFlights, MulticopterCandidatesAreFlownJudgedAndKeptCerti
   DLearningOptions o = FastOptions();
   o.max_iterations = 2;
   const DLearningResult r = RunOnlineWithFlights(initial, [&](const Policy& p, int k) {
+    EXPECT_EQ(k, flights);  // c_0's clone first (k = 0), then each candidate
     ++flights;
-    EXPECT_EQ(k, flights);
     return batch(p.AsController(), 100 + k);
   }, o);
-  EXPECT_EQ(flights, 2);
+  EXPECT_EQ(flights, 3);
   ASSERT_EQ(r.iterations.size(), 2u);
-  // Every flight joined the D data: c_0's and both candidates'.
-  EXPECT_EQ(r.data.trajectories.size(), 3 * starts.size());
+  // Every flight joined the D data: c_0's, its clone's and both candidates'.
+  EXPECT_EQ(r.data.trajectories.size(), 4 * starts.size());
   EXPECT_TRUE(r.lyapunov.certified) << r.lyapunov.BriefReport();
   for (const auto& it : r.iterations) {
     EXPECT_GE(it.candidate_converged_fraction, 0.0);
