@@ -421,7 +421,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
        "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}"
        "th{background:#f3f3f3}td:first-child{text-align:left}img{max-width:100%}</style></head><body>";
   h << "<h1>Control with Patterns: visual servoing from images</h1>";
-  h << "<p>Learned controller u = c(s(I) - s(I*)) from PBVS flights (offline D-learning in the "
+  h << "<p>Learned controller u = c(s(I) - s(I*)) from PBVS flights ("
+    << Html(policy.value("mode", std::string("offline"))) << " D-learning in the "
     << encoder.at("options").at("latent_dim").get<int>() << "-dimensional latent space of the image encoder), "
     << "compared through the same closed-loop harness with the baselines. Vehicle: "
     << Html(evals.begin()->second.at("vehicle_name").get<std::string>()) << ".</p>";
