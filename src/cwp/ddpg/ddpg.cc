@@ -23,11 +23,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-Eigen::VectorXd Rms(const Eigen::MatrixXd& a) {
-  Eigen::VectorXd s = (a.array().square().colwise().mean()).sqrt().transpose();
-  return s.cwiseMax(std::max(1e-12, 1e-9 * s.maxCoeff()));
-}
-
 // theta' <- (1 - tau) theta' + tau theta.
 void SoftUpdate(const Mlp& target, const Mlp& source, double tau) {
   torch::NoGradGuard no_grad;
@@ -57,11 +52,7 @@ void DdpgOptions::Validate() const {
 void DdpgResult::Save(const fs::path& dir) const {
   CWP_THROW_IF(!critic, "ddpg: no trained critic to save");
   actor.Save(dir);
-  const fs::path tmp = dir / "critic.pt.tmp.save";
-  torch::save(critic->net, tmp.string());
-  std::error_code ec;
-  fs::rename(tmp, dir / "critic.pt", ec);
-  CWP_THROW_IF(ec, (dir / "critic.pt").string(), ": cannot rename into place: ", ec.message());
+  SaveModule(critic->net, dir / "critic.pt");
 }
 
 DdpgResult TrainDdpg(const Dataset& data, const DdpgOptions& o, const DdpgProgressCallback& progress) {
@@ -102,7 +93,7 @@ DdpgResult TrainDdpg(const Dataset& data, const DdpgOptions& o, const DdpgProgre
   auto actor = std::make_shared<Policy::Impl>();
   actor->hidden = o.hidden;
   actor->layers = o.layers;
-  actor->x_scale = Rms(x);
+  actor->x_scale = RmsPerColumn(x);
   actor->u_max = u_max;
   actor->net = MakeMlp(n, o.hidden, m, o.layers, o.seed);
   actor->MakeTensors();

@@ -54,11 +54,6 @@ PairData CollectPairs(const Dataset& data, double min_norm) {
   return p;
 }
 
-Eigen::VectorXd RmsPerColumn(const Eigen::MatrixXd& a) {
-  Eigen::VectorXd s = (a.array().square().colwise().mean()).sqrt().transpose();
-  const double floor = std::max(1e-12, 1e-9 * s.maxCoeff());
-  return s.cwiseMax(floor);
-}
 
 // Minibatches of sample indices: a seeded permutation of [0, N), cut into
 // batches of at most `batch`, reshuffled when exhausted.

@@ -1,5 +1,6 @@
 #include "cwp/dlearning/networks.h"
 
+#include <algorithm>
 #include <fstream>
 
 #include <nlohmann/json.hpp>
@@ -35,15 +36,6 @@ Eigen::VectorXd FromJson(const json& j, const std::string& key, const fs::path& 
   std::vector<double> v = j[key].get<std::vector<double>>();
   return Eigen::Map<Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
 }
-// Saves a module to `path` atomically (torch::save to a temp name, then rename).
-void SaveModule(const Mlp& net, const fs::path& path) {
-  EnsureDirectory(path.parent_path());
-  const fs::path tmp = path.string() + ".tmp.save";
-  torch::save(net, tmp.string());
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  CWP_THROW_IF(ec, path.string(), ": cannot rename into place: ", ec.message());
-}
 void LoadModule(Mlp& net, const fs::path& path) {
   CWP_THROW_IF(!fs::exists(path), path.string(), ": no such file");
   try {
@@ -55,6 +47,20 @@ void LoadModule(Mlp& net, const fs::path& path) {
   }
 }
 }  // namespace
+
+void SaveModule(const Mlp& net, const fs::path& path) {
+  EnsureDirectory(path.parent_path());
+  const fs::path tmp = path.string() + ".tmp.save";
+  torch::save(net, tmp.string());
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  CWP_THROW_IF(ec, path.string(), ": cannot rename into place: ", ec.message());
+}
+Eigen::VectorXd RmsPerColumn(const Eigen::MatrixXd& a) {
+  Eigen::VectorXd s = (a.array().square().colwise().mean()).sqrt().transpose();
+  const double floor = std::max(1e-12, 1e-9 * s.maxCoeff());
+  return s.cwiseMax(floor);
+}
 
 void Policy::Impl::MakeTensors() {
   x_scale_t = RowTensor(x_scale);

@@ -1,5 +1,7 @@
 #pragma once
 // Internal (torch) side of d_learning.h: the networks behind Policy and DFunction.
+#include <filesystem>
+
 #include <Eigen/Core>
 #include <torch/types.h>
 
@@ -36,5 +38,10 @@ struct DFunction::Impl {
 /// Row-major copy of an Eigen matrix into a (rows x cols) double tensor.
 torch::Tensor EigenToTensor(const Eigen::MatrixXd& m);
 Eigen::MatrixXd TensorToEigen(const torch::Tensor& t);
+/// Root mean square of each column, floored at max(1e-12, 1e-9 x the largest):
+/// the input scales of the networks.
+Eigen::VectorXd RmsPerColumn(const Eigen::MatrixXd& a);
+/// Saves a module to `path` atomically (torch::save to a temporary name, then rename).
+void SaveModule(const Mlp& net, const std::filesystem::path& path);
 
 }  // namespace cwp
