@@ -335,6 +335,10 @@ void FlightDataset::Validate(const std::string& what) const {
                      im.width, "x", im.height, " differs from ", iw, "x", ih);
       }
     };
+    CWP_THROW_IF(!(tr.extra.size() == 0 && extra_columns.empty()) &&
+                     (tr.extra.rows() != n || tr.extra.cols() != static_cast<long>(extra_columns.size())),
+                 where, ": extra channels are ", tr.extra.rows(), "x", tr.extra.cols(), " for ", n,
+                 " frames and ", extra_columns.size(), " columns");
     check_images(tr.images, has_img, w, h, "images");
     check_images(tr.images_full, has_full, wf, hf, "full-resolution images");
   }
@@ -347,7 +351,9 @@ struct FlightDatasetWriter::Impl {
   std::string file;  // PATH.part as a string, for messages
   H5Id h5;
   RowDataset t, p, v, q, cmd;
-  std::optional<RowDataset> image, image_full;
+  std::optional<RowDataset> image, image_full, extra;
+  std::vector<std::string> extra_columns;
+  std::string events_json;
   int iw = 0, ih = 0, fw = 0, fh = 0;
   bool images_decided = false, has_image = false, has_full = false;
 
@@ -365,6 +371,7 @@ struct FlightDatasetWriter::Impl {
 
   void CloseAll() {
     t.Close(), p.Close(), v.Close(), q.Close(), cmd.Close();
+    extra.reset();
     image.reset();
     image_full.reset();
     h5.reset();
@@ -421,6 +428,18 @@ void FlightDatasetWriter::SetMetadata(std::string config_json, std::uint64_t see
   impl_->r_star = r_star;
 }
 
+void FlightDatasetWriter::SetExtraColumns(std::vector<std::string> names) {
+  Impl& m = *impl_;
+  CWP_THROW_IF(m.frames > 0 || m.in_trajectory || m.extra, m.file, ": SetExtraColumns after the first frame");
+  if (names.empty()) return;
+  for (const auto& n : names) CWP_THROW_IF(n.empty(), m.file, ": an extra column name is empty");
+  m.extra.emplace(m.h5.get(), "/frames/extra", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, sizeof(double),
+                  std::vector<hsize_t>{static_cast<hsize_t>(names.size())}, kNumericChunkRows, m.file);
+  m.extra_columns = std::move(names);
+}
+
+void FlightDatasetWriter::SetEvents(std::string events_json) { impl_->events_json = std::move(events_json); }
+
 int FlightDatasetWriter::num_trajectories() const { return static_cast<int>(impl_->labels.size()); }
 long FlightDatasetWriter::num_frames() const { return impl_->frames; }
 
@@ -438,8 +457,11 @@ void FlightDatasetWriter::BeginTrajectory(const std::string& label, const Eigen:
 
 void FlightDatasetWriter::AddFrame(double t_s, const Eigen::Vector3d& p, const Eigen::Vector3d& v,
                                    const Eigen::Vector4d& q_wxyz, const Eigen::Vector3d& cmd,
-                                   const GrayImage& image, const GrayImage& image_full) {
+                                   const GrayImage& image, const GrayImage& image_full,
+                                   const std::vector<double>& extra) {
   Impl& m = *impl_;
+  CWP_THROW_IF(extra.size() != m.extra_columns.size(), m.file, ": frame has ", extra.size(),
+               " extra values for ", m.extra_columns.size(), " extra columns");
   CWP_THROW_IF(!m.in_trajectory, m.file, ": AddFrame outside BeginTrajectory/EndTrajectory");
   const std::string& label = m.labels.back();
   CWP_THROW_IF(!std::isfinite(t_s) || !p.allFinite() || !v.allFinite() || !q_wxyz.allFinite() ||
@@ -496,6 +518,7 @@ void FlightDatasetWriter::AddFrame(double t_s, const Eigen::Vector3d& p, const E
     m.v.Append(v.data());
     m.q.Append(q_wxyz.data());
     m.cmd.Append(cmd.data());
+    if (m.extra) m.extra->Append(extra.data());
     if (m.has_image) m.image->Append(image.pixels.data());
     if (m.has_full) m.image_full->Append(image_full.pixels.data());
   } catch (...) {
@@ -519,12 +542,19 @@ void FlightDatasetWriter::AddTrajectory(const FlightTrajectory& tr) {
   FlightDataset one;
   one.trajectories.push_back(tr);  // cheap enough relative to compression; keeps one check
   one.Validate(impl_->file);
+  CWP_THROW_IF(tr.extra.cols() != static_cast<long>(impl_->extra_columns.size()) ||
+                   (tr.extra.size() > 0 && tr.extra.rows() != tr.size()),
+               impl_->file, ": trajectory '", tr.label, "' has ", tr.extra.cols(), " extra channels, the writer ",
+               impl_->extra_columns.size());
   BeginTrajectory(tr.label, tr.start);
-  for (int i = 0; i < tr.size(); ++i)
+  std::vector<double> extra(impl_->extra_columns.size());
+  for (int i = 0; i < tr.size(); ++i) {
+    for (size_t k = 0; k < extra.size(); ++k) extra[k] = tr.extra(i, static_cast<long>(k));
     AddFrame(tr.t(i), tr.p_WB.row(i).transpose(), tr.v_WB.row(i).transpose(),
              tr.q_WB.row(i).transpose(), tr.v_cmd.row(i).transpose(),
              tr.images.empty() ? GrayImage{} : tr.images[i],
-             tr.images_full.empty() ? GrayImage{} : tr.images_full[i]);
+             tr.images_full.empty() ? GrayImage{} : tr.images_full[i], extra);
+  }
   EndTrajectory();
 }
 
@@ -536,6 +566,13 @@ void FlightDatasetWriter::Finish() {
   try {
     const hid_t f = m.h5.get();
     m.t.Flush(), m.p.Flush(), m.v.Flush(), m.q.Flush(), m.cmd.Flush();
+    if (m.extra) {
+      m.extra->Flush();
+      H5Id ds(H5Dopen2(f, "/frames/extra", H5P_DEFAULT));
+      CWP_THROW_IF(!ds.ok(), m.file, ": cannot reopen /frames/extra");
+      WriteStringAttr(ds.get(), "columns", nlohmann::json(m.extra_columns).dump(), m.file);
+    }
+    if (!m.events_json.empty()) WriteStringAttr(f, "events", m.events_json, m.file);
     if (m.image) m.image->Flush();
     if (m.image_full) m.image_full->Flush();
     {
@@ -567,6 +604,7 @@ void FlightDatasetWriter::Finish() {
     WriteInt64Attr(f, "full_image_height", m.fh, m.file);
     WriteInt64Attr(f, "complete", 1, m.file);  // last
     m.t.Close(), m.p.Close(), m.v.Close(), m.q.Close(), m.cmd.Close();
+    m.extra.reset();
     m.image.reset();
     m.image_full.reset();
     const hid_t fid = m.h5.release();
@@ -589,6 +627,8 @@ void WriteFlightDataset(const std::filesystem::path& path, const FlightDataset& 
   data.Validate(path.string());
   FlightDatasetWriter w(path);
   w.SetMetadata(data.config_json, data.seed, data.r_star);
+  w.SetExtraColumns(data.extra_columns);
+  if (!data.events_json.empty()) w.SetEvents(data.events_json);
   for (const auto& tr : data.trajectories) w.AddTrajectory(tr);
   w.Finish();
 }
@@ -666,6 +706,19 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
   const auto v = ReadDataset<double>(f, "/frames/v_WB", H5T_NATIVE_DOUBLE, {n, 3}, file);
   const auto q = ReadDataset<double>(f, "/frames/q_WB", H5T_NATIVE_DOUBLE, {n, 4}, file);
   const auto c = ReadDataset<double>(f, "/frames/v_cmd", H5T_NATIVE_DOUBLE, {n, 3}, file);
+  std::vector<double> extra;
+  if (H5Lexists(f, "/frames/extra", H5P_DEFAULT) > 0) {
+    H5Id ds(H5Dopen2(f, "/frames/extra", H5P_DEFAULT));
+    if (!ds.ok() || !HasAttr(ds.get(), "columns")) Fail(file, "/frames/extra has no columns attribute");
+    try {
+      data.extra_columns = nlohmann::json::parse(ReadStringAttr(ds.get(), "columns", file)).get<std::vector<std::string>>();
+    } catch (const nlohmann::json::exception& e) {
+      Fail(file, std::string("attribute /frames/extra columns is not a JSON string array: ") + e.what());
+    }
+    if (data.extra_columns.empty()) Fail(file, "/frames/extra has no columns");
+    extra = ReadDataset<double>(f, "/frames/extra", H5T_NATIVE_DOUBLE, {n, static_cast<hsize_t>(data.extra_columns.size())}, file);
+  }
+  if (HasAttr(f, "events")) data.events_json = ReadStringAttr(f, "events", file);
   std::vector<std::uint8_t> img, full;
   if (load_images && iw > 0)
     img = ReadDataset<std::uint8_t>(f, "/frames/image", H5T_NATIVE_UINT8,
@@ -686,6 +739,7 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
     tr.v_WB = RowsToMatrix(v, r0, len, 3);
     tr.q_WB = RowsToMatrix(q, r0, len, 4);
     tr.v_cmd = RowsToMatrix(c, r0, len, 3);
+    if (!extra.empty()) tr.extra = RowsToMatrix(extra, r0, len, static_cast<int>(data.extra_columns.size()));
     auto slice = [&](const std::vector<std::uint8_t>& all, std::int64_t w, std::int64_t h,
                      std::vector<GrayImage>& out) {
       if (all.empty()) return;

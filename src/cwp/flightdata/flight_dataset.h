@@ -27,6 +27,12 @@
 //   /frames/v_cmd           float64 (N, 3)     commanded velocity sent at t [m/s] in W
 //   /frames/image           uint8 (N, H, W)    only when images are stored
 //   /frames/image_full      uint8 (N, Hf, Wf)  only when full-resolution images are stored
+//   /frames/extra           float64 (N, K)     optional per-frame channels (real flights:
+//                                              rc sent, safety action, battery, ...), with
+//                                              attribute columns: string, JSON array of K names;
+//                                              NaN means "not known at that frame"
+//   /                       attribute events: string, JSON array (optional; real flights:
+//                                              safety decisions and link events)
 //
 // Every dataset is chunked, deflate-compressed (level 4) and carries a fletcher32
 // checksum, so a corrupted chunk fails to read instead of returning wrong data.
@@ -63,9 +69,11 @@ struct FlightTrajectory {
   Eigen::MatrixXd v_cmd;    ///< (N x 3) commanded velocity [m/s]
   std::vector<GrayImage> images;       ///< empty, or N frames at the learning resolution
   std::vector<GrayImage> images_full;  ///< empty, or N full-resolution frames
+  Eigen::MatrixXd extra;    ///< (N x K) extra channels (FlightDataset::extra_columns); 0 x 0 when none
 
   int size() const { return static_cast<int>(t.size()); }
-  /// Appends one frame (images may be empty when not stored).
+  /// Appends one frame (images may be empty when not stored; extra channels are
+  /// left empty: fill `extra` directly when the dataset has them).
   void AddFrame(double t_s, const Eigen::Vector3d& p, const Eigen::Vector3d& v,
                 const Eigen::Vector4d& q_wxyz, const Eigen::Vector3d& cmd,
                 GrayImage image = {}, GrayImage image_full = {});
@@ -76,6 +84,8 @@ struct FlightDataset {
   std::uint64_t seed = 0;
   std::optional<Eigen::Vector3d> r_star;  ///< desired position [m], when known
   std::vector<FlightTrajectory> trajectories;
+  std::vector<std::string> extra_columns;  ///< names of the extra per-frame channels (may be empty)
+  std::string events_json;                 ///< JSON array of events; empty when none
 
   int num_frames() const;
   /// Throws cwp::Error when shapes disagree, times do not increase, values are not
@@ -99,11 +109,18 @@ class FlightDatasetWriter {
   void SetMetadata(std::string config_json, std::uint64_t seed,
                    std::optional<Eigen::Vector3d> r_star = std::nullopt);
 
+  /// Declares K extra per-frame channels (before the first frame); every frame
+  /// then carries K values (NaN allowed: "unknown").
+  void SetExtraColumns(std::vector<std::string> names);
+  /// A JSON array of events, written at Finish() (may be called any time before it).
+  void SetEvents(std::string events_json);
+
   /// Frame-by-frame interface: Begin, AddFrame..., End.
   void BeginTrajectory(const std::string& label, const Eigen::Vector3d& start);
   void AddFrame(double t_s, const Eigen::Vector3d& p, const Eigen::Vector3d& v,
                 const Eigen::Vector4d& q_wxyz, const Eigen::Vector3d& cmd,
-                const GrayImage& image = {}, const GrayImage& image_full = {});
+                const GrayImage& image = {}, const GrayImage& image_full = {},
+                const std::vector<double>& extra = {});
   void EndTrajectory();
   /// Whole-trajectory interface (validated first).
   void AddTrajectory(const FlightTrajectory& trajectory);
