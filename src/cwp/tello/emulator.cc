@@ -101,7 +101,11 @@ void TelloEmulator::Stop() {
     if (t->joinable()) t->join();
 }
 
-void TelloEmulator::SetClientPorts(int state_port, int video_port) {
+void TelloEmulator::SetClientPorts(int state_port, int video_port, int mocap_port) {
+  if (mocap_port > 0) {
+    ValidateEndpoint("emulator.mocap_port", options_.mocap_ip, mocap_port);
+    options_.mocap_port = mocap_port;
+  }
   CWP_THROW_IF(command_thread_.joinable(), "SetClientPorts after Start()");
   ValidateEndpoint("emulator.state_port", options_.client_ip, state_port);
   ValidateEndpoint("emulator.video_port", options_.client_ip, video_port);

@@ -118,7 +118,8 @@ class TelloEmulator {
   /// The bound command port (options' port, or the one picked for 0).
   int command_port() const { return command_socket_->local_port(); }
   /// Where state and video go (before Start(): for clients on ports picked at run time).
-  void SetClientPorts(int state_port, int video_port);
+  /// `mocap_port` > 0 also (re)directs the motion-capture stream.
+  void SetClientPorts(int state_port, int video_port, int mocap_port = 0);
 
  private:
   void CommandLoop();

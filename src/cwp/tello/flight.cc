@@ -6,13 +6,19 @@
 #include <thread>
 
 #include "cwp/core/error.h"
-#include "cwp/core/hash.h"
 
 namespace cwp {
 namespace {
 
-std::uint64_t HashImage(const GrayImage& im) {
-  return Fnv1a64(im.pixels.data(), im.pixels.size(), static_cast<std::uint64_t>(im.width) * 131 + im.height);
+// Mean absolute difference on every 4th pixel of every 4th row [gray levels];
+// infinity for frames of different sizes.
+double SubsampledMad(const GrayImage& a, const GrayImage& b) {
+  if (a.width != b.width || a.height != b.height || a.pixels.empty()) return 1e9;
+  double s = 0;
+  long n = 0;
+  for (int v = 0; v < a.height; v += 4)
+    for (int u = 0; u < a.width; u += 4, ++n) s += std::abs(int(a.at(u, v)) - int(b.at(u, v)));
+  return s / std::max(1L, n);
 }
 
 std::string Fmt(const char* f, double a) {
@@ -39,6 +45,7 @@ void FlightOptions::Validate() const {
   CWP_THROW_IF(!(first_frame_timeout_s > 0), "flight.first_frame_timeout_s must be > 0");
   CWP_THROW_IF(!(pose_timeout_s > 0), "flight.pose_timeout_s must be > 0");
   CWP_THROW_IF(!(converge_hold_s >= 0), "flight.converge_hold_s must be >= 0");
+  CWP_THROW_IF(!(frozen_frame_mad >= 0), "flight.frozen_frame_mad must be >= 0");
   CWP_THROW_IF(connect_attempts < 1, "flight.connect_attempts must be >= 1");
   safety.Validate();
   rc.Validate();
@@ -78,19 +85,27 @@ void TelloFlight::Connect() {
 FlightObservation TelloFlight::Observe() {
   FlightObservation o;
   o.t_s = link_.Now();
+  o.state = link_.state();
   if (auto f = link_.frame()) {
     o.frame = f->image;
     o.frame_index = f->index;
     o.frame_t_s = f->t_s;
     if (f->index != last_frame_index_) {
-      const std::uint64_t h = HashImage(*f->image);
-      if (h != last_frame_hash_ || last_frame_index_ == 0) fresh_video_t_ = f->t_s;
+      const bool moving = o.state && o.t_s - o.state->t_s < options_.safety.lost_hover_s &&
+                          StateVelocityW(o.state->state, options_.rc.heading_rad).norm() >= 0.1;
+      if (!reference_frame_ || options_.frozen_frame_mad <= 0 ||
+          SubsampledMad(*f->image, *reference_frame_) >= options_.frozen_frame_mad) {
+        reference_frame_ = f->image;
+        fresh_video_t_ = f->t_s;
+        video_frozen_ = false;
+      } else if (!moving && !video_frozen_) {
+        fresh_video_t_ = f->t_s;
+      }
       o.new_frame = true;
       last_frame_index_ = f->index;
-      last_frame_hash_ = h;
     }
   }
-  o.state = link_.state();
+  if (o.t_s - fresh_video_t_ > options_.safety.lost_hover_s && reference_frame_) video_frozen_ = true;
   // Dead reckoning on every new state packet.
   if (o.state && o.state->t_s != last_state_t_) {
     const Eigen::Vector3d v = StateVelocityW(o.state->state, options_.rc.heading_rad);

@@ -7,8 +7,16 @@
 // recorded) in one flight.
 //
 // Control tick (control_rate_hz, flight clock = TelloLink::Now):
-//  1. newest decoded frame, state and pose. A frame identical to the one before
-//     does not count as fresh video (a frozen camera looks like lost video);
+//  1. newest decoded frame, state and pose. Frozen camera detection: a new
+//     frame is fresh video when it differs from the last fresh one by at least
+//     frozen_frame_mad (mean absolute difference on every 4th pixel of every 4th
+//     row, gray levels), or when the state says the drone is not moving
+//     (< 0.1 m/s: a still camera in a still scene may repeat its picture).
+//     A frame that stays the same while the drone moves is not fresh, so a
+//     frozen camera ends like lost video (hover, then land); once the video was
+//     stale for lost_hover_s it stays stale until the picture changes. (A
+//     frozen stream re-encoded by H.264 still differs frame to frame by up to
+//     ~1.7 gray levels from rate control, so consecutive frames cannot tell.);
 //  2. the controller is called when there is a new frame (image controllers)
 //     or every tick (position controllers); its output carries its time;
 //  3. SafetyMonitor::Decide; FLY/HOVER send rc, LAND ends the segment and the
@@ -75,6 +83,7 @@ struct FlightOptions {
   bool need_video = true;               ///< image controllers; false: no video checks
   double pose_timeout_s = 0.3;          ///< older motion-capture poses are not used
   double converge_hold_s = 2.0;         ///< converged outputs this long in a row end a segment
+  double frozen_frame_mad = 2.0;        ///< see "Frozen camera detection" (0 disables)
   SafetyOptions safety;
   RcMapping rc;
   MissionPad pad;
@@ -146,7 +155,8 @@ class TelloFlight {
   double t_connect_ = 0;
   // Freshness of the video (a repeated identical frame is not fresh).
   long last_frame_index_ = 0;
-  std::uint64_t last_frame_hash_ = 0;
+  std::shared_ptr<const GrayImage> reference_frame_;  // the last fresh frame
+  bool video_frozen_ = false;
   double fresh_video_t_ = -1e300;
   // Dead reckoning.
   Eigen::Vector3d estimate_W_ = Eigen::Vector3d::Zero();

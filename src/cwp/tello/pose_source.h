@@ -46,7 +46,7 @@ std::optional<PoseSample> ParsePosePacket(std::string_view text, std::string* er
 std::string FormatPosePacket(double t_s, const Eigen::Vector3d& p_W, const Eigen::Quaterniond& q_WB);
 
 struct TimedPose {
-  double t_s = 0;  ///< receiver clock (TelloLink::Now-compatible: seconds since the source started + offset)
+  double t_s = 0;  ///< receiver clock (the `clock` given to the source) at arrival
   PoseSample pose;
 };
 
@@ -59,6 +59,7 @@ class MocapPoseSource {
   MocapPoseSource(const MocapPoseSource&) = delete;
   MocapPoseSource& operator=(const MocapPoseSource&) = delete;
   std::optional<TimedPose> latest() const;
+  int port() const { return socket_->local_port(); }  ///< bound port (for port 0)
   long packets() const { return packets_; }
   long errors() const { return errors_; }
   std::string last_error() const;

@@ -1,2 +1,437 @@
+// Integration tests: the real link code, decoder, safety layer and flight runner
+// against the emulator on loopback (ports picked by the OS), in real time.
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <memory>
+#include <random>
+#include <thread>
+
 #include <gtest/gtest.h>
-TEST(Placeholder, Build) {}
+#include <nlohmann/json.hpp>
+
+#include "cwp/core/error.h"
+#include "cwp/core/image_resize.h"
+#include "cwp/flightdata/flight_dataset.h"
+#include "cwp/sim/scenario.h"
+#include "cwp/tello/emulator.h"
+#include "cwp/tello/flight.h"
+#include "cwp/tello/flight_record.h"
+
+namespace cwp {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+
+const Eigen::Vector3d kTarget(1.5, 0.0, 1.5);
+
+// A camera looking at a random texture that shifts with the position, with
+// per-frame sensor noise (a real camera never repeats a frame exactly).
+RenderFn TestCamera(int w, int h) {
+  auto texture = std::make_shared<GrayImage>(2 * w, 2 * h);
+  std::mt19937_64 rng(5);
+  for (auto& p : texture->pixels) p = static_cast<std::uint8_t>(60 + rng() % 140);
+  auto frame = std::make_shared<std::uint64_t>(0);
+  return [=](const VehicleState& s) {
+    GrayImage im(w, h);
+    const int u0 = std::clamp(static_cast<int>(w / 2 + s.p_WB.y() * 200), 0, w);
+    const int v0 = std::clamp(static_cast<int>(h / 2 - (s.p_WB.z() - 1.5) * 200), 0, h);
+    std::mt19937_64 noise(++*frame);
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u)
+        im.at(u, v) = static_cast<std::uint8_t>(
+            std::clamp<int>(texture->at(u0 + u, v0 + v) + static_cast<int>(noise() % 7) - 3, 0, 255));
+    return im;
+  };
+}
+
+struct Rig {
+  std::unique_ptr<TelloEmulator> emu;
+  std::unique_ptr<TelloLink> link;
+  std::unique_ptr<MocapPoseSource> mocap;
+  explicit Rig(TelloEmulatorOptions eo = {}, TelloLinkOptions lo = {}, bool with_mocap = true) {
+    eo.ip = eo.client_ip = eo.mocap_ip = "127.0.0.1";
+    eo.command_port = 0;
+    if (eo.video.width == 960) eo.video.width = 480, eo.video.height = 360;  // lighter for fault tests
+    emu = std::make_unique<TelloEmulator>(eo, TestCamera(eo.video.width, eo.video.height));
+    lo.drone_ip = lo.local_ip = "127.0.0.1";
+    lo.drone_command_port = emu->command_port();
+    lo.state_port = lo.video_port = 0;
+    lo.reply_timeout_s = std::min(lo.reply_timeout_s, 1.0);
+    link = std::make_unique<TelloLink>(lo);
+    int mocap_port = 0;
+    if (with_mocap) {
+      TelloLink* l = link.get();
+      mocap = std::make_unique<MocapPoseSource>("127.0.0.1", 0, [l] { return l->Now(); });
+      mocap_port = mocap->port();
+    }
+    emu->SetClientPorts(link->state_port(), link->video_port(), mocap_port);
+    emu->Start();
+  }
+  ~Rig() {
+    link.reset();
+    emu->Stop();
+  }
+  // The time at which the emulator first received `text` at or after t_emu.
+  double FirstCommand(const std::string& text, double after_emu_s) const {
+    for (const auto& c : emu->Commands())
+      if (c.t_s >= after_emu_s && c.text == text) return c.t_s;
+    return -1;
+  }
+  int MaxAbsRc() const {
+    int m = 0;
+    for (const auto& c : emu->Commands())
+      if (c.parsed.kind == TelloCommand::Kind::kRc)
+        for (int v : c.parsed.rc) m = std::max(m, std::abs(v));
+    return m;
+  }
+};
+
+FlightController Pbvs(std::atomic<bool>* broken = nullptr) {
+  return [broken](const FlightObservation& o) -> std::optional<ControllerOutput> {
+    if (!o.position_W || o.position_source != PositionSource::kMocap) return std::nullopt;
+    ControllerOutput out;
+    out.v_W = PbvsCommand(*o.position_W, kTarget, PbvsOptions{});
+    out.converged = (*o.position_W - kTarget).norm() < 0.05;
+    if (broken && *broken) out.v_W = Eigen::Vector3d(NAN, 0, 0);
+    return out;
+  };
+}
+
+FlightOptions TestFlight() {
+  FlightOptions f;
+  f.control_rate_hz = 30;
+  f.converge_hold_s = 1.0;
+  return f;
+}
+
+TEST(TelloFlight, FullFlightTakeoffServoLandRecordedAt960x720) {
+  // The drone's 960x720 video at 30 fps (the Rig of the fault tests uses 480x360).
+  TelloEmulatorOptions eo;
+  eo.ip = eo.client_ip = eo.mocap_ip = "127.0.0.1";
+  eo.command_port = 0;
+  TelloEmulator emu(eo, TestCamera(960, 720));
+  TelloLinkOptions lo;
+  lo.drone_ip = lo.local_ip = "127.0.0.1";
+  lo.drone_command_port = emu.command_port();
+  lo.state_port = lo.video_port = 0;
+  TelloLink link(lo);
+  MocapPoseSource mocap("127.0.0.1", 0, [&] { return link.Now(); });
+  emu.SetClientPorts(link.state_port(), link.video_port(), mocap.port());
+  emu.Start();
+
+  const fs::path out = fs::path(CWP_BINARY_DIR) / "test_out" / "tello_full_flight.h5";
+  fs::remove(out);
+  FlightDatasetWriter writer(out);
+  writer.SetMetadata(R"({"test":"full flight"})", 1, kTarget);
+  FlightRecorder rec(&writer, [](const GrayImage& f) { return ResizeArea(f, 64, 48); }, false,
+                     RcMapping{}.heading_rad);
+  std::atomic<int> aborts{0};
+  TelloFlight flight(link, TestFlight(), &mocap, &aborts);
+  flight.Connect();
+  const auto f0 = link.frame();
+  ASSERT_TRUE(f0);
+  EXPECT_EQ(f0->image->width, 960);
+  EXPECT_EQ(f0->image->height, 720);
+  flight.Takeoff();
+  EXPECT_EQ(emu.Snapshot().phase, EmulatorPhase::kFlying);
+  rec.Begin("pbvs_real_0", *flight.last_position());
+  const SegmentResult seg = flight.Servo("pbvs", Pbvs(), 25.0, [&](const FlightTick& t) { rec.Record(t); });
+  rec.End();
+  flight.Land();
+  const FlightSummary s = flight.summary();
+  writer.SetEvents(FlightSummaryJson(s).dump());
+  writer.Finish();
+
+  EXPECT_TRUE(seg.converged) << seg.end_reason;
+  EXPECT_LT(seg.time_to_converge_s, 12.0);
+  EXPECT_TRUE(s.landed);
+  EXPECT_FALSE(s.emergency);
+  const EmulatorSnapshot e = emu.Snapshot();
+  EXPECT_EQ(e.phase, EmulatorPhase::kLanded);
+  EXPECT_EQ(e.takeoffs, 1);
+  EXPECT_EQ(e.landings, 1);
+  EXPECT_LT((e.vehicle.p_WB.head<2>() - kTarget.head<2>()).norm(), 0.08);
+  // The link kept up with the video: most frames sent were decoded, and no
+  // command ever exceeded the speed limit's rc (0.5 m/s -> 50).
+  EXPECT_GT(s.link.video_frames, 0.8 * e.frames_sent - 10);
+  EXPECT_EQ(s.link.state_errors, 0);
+  EXPECT_LE(s.max_abs_rc, 50);
+  int max_rc = 0;
+  for (const auto& c : emu.Commands())
+    if (c.parsed.kind == TelloCommand::Kind::kRc)
+      for (int v : c.parsed.rc) max_rc = std::max(max_rc, std::abs(v));
+  EXPECT_LE(max_rc, 50);
+  EXPECT_GT(max_rc, 20) << "the flight moved";
+
+  // The recording reads back in the simulator's format.
+  const FlightDataset d = ReadFlightDataset(out);
+  ASSERT_EQ(d.trajectories.size(), 1u);
+  const FlightTrajectory& tr = d.trajectories[0];
+  EXPECT_GT(tr.size(), 100);
+  ASSERT_EQ(tr.images.size(), static_cast<size_t>(tr.size()));
+  EXPECT_EQ(tr.images[0].width, 64);
+  EXPECT_EQ(d.extra_columns, RealFlightColumns());
+  EXPECT_EQ(tr.extra.rows(), tr.size());
+  EXPECT_LT((tr.p_WB.bottomRows<1>().transpose() - kTarget).norm(), 0.06);
+  EXPECT_EQ(tr.extra(tr.size() - 1, 9), 1.0) << "position from motion capture";
+  const auto events = nlohmann::json::parse(d.events_json);
+  EXPECT_TRUE(events["landed"].get<bool>());
+  EXPECT_EQ(events["segments"][0]["end_reason"], "converged");
+}
+
+// Flies PBVS towards r* and switches `fault` on 1.5 s into the servo segment;
+// returns the segment and the injection time (emulator clock).
+struct FaultRun {
+  SegmentResult seg;
+  FlightSummary summary;
+  double inject_emu_s = 0;
+};
+FaultRun FlyWithFault(Rig& rig, const std::function<void()>& inject, FlightOptions fo = TestFlight(),
+                      const std::atomic<int>* aborts = nullptr, FlightController ctrl = Pbvs(),
+                      double limit_s = 12) {
+  TelloFlight flight(*rig.link, fo, rig.mocap.get(), aborts);
+  flight.Connect();
+  flight.Takeoff();
+  FaultRun r;
+  std::thread injector([&] {
+    std::this_thread::sleep_for(1500ms);
+    r.inject_emu_s = rig.emu->Now();
+    inject();
+  });
+  r.seg = flight.Servo("fault", ctrl, limit_s);
+  injector.join();
+  flight.Land();
+  r.summary = flight.summary();
+  return r;
+}
+
+void ExpectHoverThenLand(const Rig& rig, const FaultRun& r, double hover_within_s, double land_within_s) {
+  const double hover = rig.FirstCommand("rc 0 0 0 0", r.inject_emu_s);
+  const double land = rig.FirstCommand("land", r.inject_emu_s);
+  ASSERT_GT(hover, 0) << "no hover after the fault";
+  ASSERT_GT(land, 0) << "no land after the fault";
+  EXPECT_LE(hover - r.inject_emu_s, hover_within_s);
+  EXPECT_LE(land - r.inject_emu_s, land_within_s);
+  EXPECT_TRUE(r.seg.stopped) << r.seg.end_reason;
+  EXPECT_TRUE(r.summary.landed);
+  EXPECT_LE(rig.MaxAbsRc(), 50);
+}
+
+// Stated times (defaults): lost state or video -> hover after 0.5 s, land after
+// 2.0 s; the bounds below add 0.5 s for the 10 Hz state, the 30 Hz ticks and a
+// loaded test machine.
+TEST(TelloFlight, SilentVideoHoversThenLands) {
+  Rig rig;
+  const FaultRun r = FlyWithFault(rig, [&] {
+    TelloEmulatorFaults f;
+    f.video_silent = true;
+    rig.emu->SetFaults(f);
+  });
+  ExpectHoverThenLand(rig, r, 1.0, 2.5);
+  EXPECT_NE(r.seg.end_reason.find("video"), std::string::npos) << r.seg.end_reason;
+  EXPECT_EQ(rig.emu->Snapshot().phase, EmulatorPhase::kLanded);
+}
+
+TEST(TelloFlight, FrozenFrameCountsAsLostVideo) {
+  Rig rig;
+  const FaultRun r = FlyWithFault(rig, [&] {
+    TelloEmulatorFaults f;
+    f.frozen_frame = true;
+    rig.emu->SetFaults(f);
+  });
+  ExpectHoverThenLand(rig, r, 1.0, 2.5);
+  EXPECT_NE(r.seg.end_reason.find("video"), std::string::npos) << r.seg.end_reason;
+}
+
+TEST(TelloFlight, SilentStateHoversThenLands) {
+  Rig rig;
+  const FaultRun r = FlyWithFault(rig, [&] {
+    TelloEmulatorFaults f;
+    f.state_silent = true;
+    rig.emu->SetFaults(f);
+  });
+  ExpectHoverThenLand(rig, r, 1.0, 2.5);
+  EXPECT_NE(r.seg.end_reason.find("state"), std::string::npos) << r.seg.end_reason;
+}
+
+TEST(TelloFlight, LowBatteryLandsWithinHalfASecond) {
+  Rig rig;
+  const FaultRun r = FlyWithFault(rig, [&] {
+    TelloEmulatorFaults f;
+    f.battery_pct = 15;
+    rig.emu->SetFaults(f);
+  });
+  const double land = rig.FirstCommand("land", r.inject_emu_s);
+  ASSERT_GT(land, 0);
+  EXPECT_LE(land - r.inject_emu_s, 0.5 + 0.3);
+  EXPECT_NE(r.seg.end_reason.find("battery 15%"), std::string::npos) << r.seg.end_reason;
+  EXPECT_TRUE(r.summary.landed);
+}
+
+TEST(TelloFlight, BadControllerOutputHoversThenLandsAfterMaxHover) {
+  Rig rig;
+  std::atomic<bool> broken{false};
+  FlightOptions fo = TestFlight();
+  fo.safety.max_hover_s = 1.0;
+  const FaultRun r = FlyWithFault(rig, [&] { broken = true; }, fo, nullptr, Pbvs(&broken));
+  ExpectHoverThenLand(rig, r, 0.3, 1.0 + 0.5);
+  EXPECT_NE(r.seg.end_reason.find("bad output"), std::string::npos) << r.seg.end_reason;
+}
+
+TEST(TelloFlight, OperatorAbortLandsAndASecondAbortStopsTheMotors) {
+  Rig rig;
+  std::atomic<int> aborts{0};
+  TelloFlight flight(*rig.link, TestFlight(), rig.mocap.get(), &aborts);
+  flight.Connect();
+  flight.Takeoff();
+  std::thread op([&] {
+    std::this_thread::sleep_for(1000ms);
+    aborts = 1;  // Ctrl-C
+  });
+  const SegmentResult seg = flight.Servo("abort", Pbvs(), 10);
+  op.join();
+  EXPECT_EQ(seg.end_reason, "safety: land (operator abort)");
+  std::thread op2([&] {
+    std::this_thread::sleep_for(300ms);
+    aborts = 2;  // Ctrl-C again while landing
+  });
+  const double t_land = rig.emu->Now();
+  flight.Land();
+  op2.join();
+  const FlightSummary s = flight.summary();
+  EXPECT_TRUE(s.emergency);
+  EXPECT_FALSE(s.landed);
+  std::this_thread::sleep_for(200ms);  // the emulator's command thread receives it
+  const double em = rig.FirstCommand("emergency", t_land);
+  ASSERT_GT(em, 0) << s.end_reason;
+  EXPECT_LE(em - t_land, 0.3 + 0.2);
+  EXPECT_EQ(rig.emu->Snapshot().emergencies, 1);
+  EXPECT_EQ(rig.emu->Snapshot().phase, EmulatorPhase::kStopped);
+}
+
+TEST(TelloFlight, LossAndDelayAreToleratedWithoutStopping) {
+  Rig rig;
+  const FaultRun r = FlyWithFault(rig, [&] {
+    TelloEmulatorFaults f;
+    f.state_loss = 0.1;
+    f.video_loss = 0.01;
+    f.delay_s = 0.15;
+    rig.emu->SetFaults(f);
+  }, TestFlight(), nullptr, Pbvs(), 15);
+  EXPECT_TRUE(r.seg.converged) << r.seg.end_reason;
+  EXPECT_FALSE(r.seg.stopped);
+  EXPECT_TRUE(r.summary.landed);
+  EXPECT_LE(rig.MaxAbsRc(), 50);
+}
+
+TEST(TelloFlight, KeepaliveStopsTheAutoLandAndItsAbsenceLands) {
+  TelloEmulatorOptions eo;
+  eo.auto_land_s = 2.0;
+  TelloLinkOptions lo;
+  lo.keepalive_s = 0.5;
+  {
+    Rig rig(eo, lo, false);
+    FlightOptions fo = TestFlight();
+    TelloFlight flight(*rig.link, fo, nullptr, nullptr);
+    flight.Connect();
+    flight.Takeoff();
+    std::this_thread::sleep_for(3500ms);  // nothing sent by the flight
+    EXPECT_EQ(rig.emu->Snapshot().phase, EmulatorPhase::kFlying);
+    EXPECT_GT(rig.link->stats().keepalives, 3);
+    flight.Land();
+  }
+  lo.keepalive_s = 10;
+  Rig rig(eo, lo, false);
+  TelloFlight flight(*rig.link, TestFlight(), nullptr, nullptr);
+  flight.Connect();
+  flight.Takeoff();
+  std::this_thread::sleep_for(4000ms);
+  const EmulatorSnapshot s = rig.emu->Snapshot();
+  EXPECT_EQ(s.phase, EmulatorPhase::kLanded);
+  EXPECT_EQ(s.last_landing_reason, "auto-land: no command for 2 s");
+}
+
+TEST(TelloFlight, SilentDroneFailsToConnectWithAClearError) {
+  TelloEmulatorOptions eo;
+  eo.faults.ignore_commands = true;
+  TelloLinkOptions lo;
+  lo.reply_timeout_s = 0.3;
+  Rig rig(eo, lo, false);
+  TelloFlight flight(*rig.link, TestFlight(), nullptr, nullptr);
+  try {
+    flight.Connect();
+    FAIL() << "connected to a silent drone";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("did not accept 'command' (timeout after 0.3 s)"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(rig.link->stats().reply_timeouts, 3);
+  EXPECT_EQ(rig.emu->Snapshot().takeoffs, 0);
+}
+
+TEST(TelloFlight, CommandRepliesAndErrorsThroughTheLink) {
+  Rig rig({}, {}, false);
+  CommandResult r = rig.link->Send("takeoff");
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.kind, TelloReply::kError);  // not in SDK mode yet
+  EXPECT_TRUE(rig.link->Send("command").ok);
+  r = rig.link->Send("battery?");
+  EXPECT_TRUE(r.ok);
+  EXPECT_EQ(r.reply, "87");
+  r = rig.link->Send("flip x");
+  EXPECT_FALSE(r.ok);
+  EXPECT_NE(r.error.find("unknown command"), std::string::npos) << r.error;
+  EXPECT_EQ(rig.link->Send("land").error, "error not flying");
+}
+
+// Fuzz the link's reply handling: a fake drone answers every command with
+// random bytes; the link must never crash and must classify or time out.
+TEST(TelloLinkFuzz, RandomRepliesNeverCrashTheLink) {
+  UdpSocket fake("127.0.0.1", 0);
+  TelloLinkOptions lo;
+  lo.drone_ip = lo.local_ip = "127.0.0.1";
+  lo.drone_command_port = fake.local_port();
+  lo.state_port = lo.video_port = 0;
+  lo.reply_timeout_s = 0.05;
+  TelloLink link(lo);
+  UdpSocket noise("127.0.0.1", 0);
+  std::atomic<bool> stop{false};
+  std::thread drone([&] {
+    std::mt19937_64 rng(99);
+    std::vector<std::uint8_t> buf;
+    UdpEndpoint from;
+    while (!stop) {
+      if (!fake.Receive(&buf, 0.02, &from)) continue;
+      const int replies = static_cast<int>(rng() % 3);
+      for (int k = 0; k < replies; ++k) {
+        std::vector<std::uint8_t> r(rng() % 80);
+        for (auto& b : r) b = static_cast<std::uint8_t>(rng() % 4 == 0 ? rng() : "ok error 87\r\n"[rng() % 13]);
+        fake.SendTo(from, r.data(), r.size());
+      }
+      // Garbage to the state and video ports too.
+      std::vector<std::uint8_t> g(rng() % 1500);
+      for (auto& b : g) b = static_cast<std::uint8_t>(rng());
+      noise.SendTo({"127.0.0.1", link.state_port()}, g.data(), g.size());
+      noise.SendTo({"127.0.0.1", link.video_port()}, g.data(), g.size());
+    }
+  });
+  int ok = 0, err = 0, timeouts = 0;
+  for (int i = 0; i < 200; ++i) {
+    const CommandResult r = link.Send(i % 2 ? "command" : "battery?");
+    if (r.ok) ++ok;
+    else if (r.error.rfind("timeout", 0) == 0) ++timeouts;
+    else ++err;
+  }
+  stop = true;
+  drone.join();
+  EXPECT_EQ(ok + err + timeouts, 200);
+  EXPECT_GT(timeouts, 0);
+  const TelloLinkStats s = link.stats();
+  EXPECT_GT(s.state_packets, 50);
+  EXPECT_EQ(s.state_errors, s.state_packets) << "random bytes are never a valid state";
+}
+
+}  // namespace
+}  // namespace cwp
