@@ -11,6 +11,7 @@
 #include "cwp/app/encoder_commands.h"
 #include "cwp/app/run_command.h"
 #include "cwp/app/sim_commands.h"
+#include "cwp/app/tello_commands.h"
 #include "cwp/core/error.h"
 #include "cwp/systems/system.h"
 
@@ -202,6 +203,56 @@ int main(int argc, char** argv) {
   c_run->add_flag("--check", run.check, "validate the config and print which stages would run; run nothing");
   c_run->add_flag("--quiet", run.quiet, "no progress on stderr");
 
+  cwp::FlyCommand fly;
+  double fly_time = 0;
+  auto* c_fly = app.add_subcommand(
+      "fly", "fly a Tello EDU with the learned image controller: takeoff, servo to the target view, land");
+  c_fly->add_option("--policy", fly.policy, "latent policy directory (`cwp run` OUT/policy)")->required();
+  c_fly->add_option("--encoder", fly.encoder, "encoder directory (`cwp run` OUT/encoder)")->required();
+  c_fly->add_option("--target", fly.target, "image of the camera's view at the goal (any size; resized)")->required();
+  c_fly->add_option("--latent", fly.latent, "the policy's latent training CSV (`cwp run` OUT/latent.csv): enables the out-of-distribution check");
+  c_fly->add_option("--config", fly.config, "JSON with a \"tello\" section (configs/tello.json)")->check(CLI::ExistingFile);
+  c_fly->add_option("--out", fly.out, "flight recording FLIGHT.h5 (flight-data format)")->required();
+  auto* fly_time_opt = c_fly->add_option("--time-limit", fly_time, "servo time limit [s] (overrides the config)");
+  c_fly->add_option("--drone", fly.drone_ip, "drone IPv4 address (overrides the config; default 192.168.10.1)");
+  c_fly->add_flag("--record-full", fly.store_full, "also record the decoded 960x720 frames");
+  c_fly->add_flag("--quiet", fly.quiet, "no progress on stderr");
+
+  cwp::CollectRealCommand collect_real;
+  auto* c_creal = app.add_subcommand(
+      "collect-real", "PBVS flights of a Tello EDU from the grid starts, positions from motion capture or mission pads");
+  c_creal->add_option("--config", collect_real.config, "JSON (configs/tello_collect_real.json)")->required()->check(CLI::ExistingFile);
+  c_creal->add_option("--out", collect_real.out, "output DATA.h5")->required();
+  c_creal->add_option("--drone", collect_real.drone_ip, "drone IPv4 address (overrides the config)");
+  c_creal->add_flag("--quiet", collect_real.quiet, "no progress on stderr");
+
+  cwp::TelloEmulatorCommand emulator;
+  std::vector<double> emu_ground;
+  auto* c_emu = app.add_subcommand(
+      "tello-emulator", "a Tello EDU on loopback: SDK 2.0 protocol, simulated dynamics, 960x720 H.264 video of the scene");
+  c_emu->add_option("--config", emulator.config, "JSON with tello.rc, emulator, camera, scene sections")->check(CLI::ExistingFile);
+  c_emu->add_option("--encoder", emulator.encoder, "render the camera and scene this encoder was trained on");
+  c_emu->add_option("--scene", emulator.scene, "painting image (default assets/klimt.png)");
+  c_emu->add_option("--ip", emulator.ip, "address the emulated drone listens on")->capture_default_str();
+  c_emu->add_option("--command-port", emulator.command_port, "command port")->capture_default_str();
+  c_emu->add_option("--client-ip", emulator.client_ip, "where state, video and mocap go")->capture_default_str();
+  c_emu->add_option("--state-port", emulator.state_port, "client's state port")->capture_default_str();
+  c_emu->add_option("--video-port", emulator.video_port, "client's video port")->capture_default_str();
+  c_emu->add_option("--mocap-port", emulator.mocap_port, "client's motion-capture port (0: no mocap stream)")->capture_default_str();
+  c_emu->add_option("--ground", emu_ground, "where the drone stands before takeoff: x y z [m]")->expected(3);
+  c_emu->add_option("--duration", emulator.duration_s, "stop after this long [s] (0: at Ctrl-C)")->capture_default_str();
+  c_emu->add_flag("--quiet", emulator.quiet, "no progress on stderr");
+
+  cwp::RenderCommand render;
+  std::vector<double> render_at;
+  auto* c_render = app.add_subcommand("render", "the simulated camera's frame at a position facing the painting, as PNG");
+  c_render->add_option("--config", render.config, "JSON with camera and scene (as for collect)")->check(CLI::ExistingFile);
+  c_render->add_option("--encoder", render.encoder, "use the camera and scene this encoder was trained on");
+  c_render->add_option("--scene", render.scene, "painting image (default assets/klimt.png)");
+  c_render->add_option("--at", render_at, "camera position x y z [m] (default r* = 1.5 0 1.5)")->expected(3);
+  c_render->add_flag("--full", render.full, "the camera's full resolution (default: the learning resolution)");
+  c_render->add_option("--out", render.out, "output PNG")->required();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -224,6 +275,19 @@ int main(int argc, char** argv) {
     if (*c_eval) return cwp::RunEvaluateCommand(evaluate);
     if (*c_train_enc) return cwp::RunTrainEncoderCommand(train_enc);
     if (*c_run) return cwp::RunPipelineCommand(run);
+    if (*c_fly) {
+      if (*fly_time_opt) fly.time_limit_s = fly_time;
+      return cwp::RunFlyCommand(fly);
+    }
+    if (*c_creal) return cwp::RunCollectRealCommand(collect_real);
+    if (*c_emu) {
+      if (emu_ground.size() == 3) emulator.ground_W = Eigen::Vector3d(emu_ground[0], emu_ground[1], emu_ground[2]);
+      return cwp::RunTelloEmulatorCommand(emulator);
+    }
+    if (*c_render) {
+      if (render_at.size() == 3) render.at_W = Eigen::Vector3d(render_at[0], render_at[1], render_at[2]);
+      return cwp::RunRenderCommand(render);
+    }
     if (*c_encode) return cwp::RunEncodeDatasetCommand(enc_data, enc_encoder, enc_out, enc_stride);
   } catch (const cwp::Error& e) {
     std::fprintf(stderr, "cwp: error: %s\n", e.what());

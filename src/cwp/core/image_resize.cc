@@ -75,4 +75,18 @@ GrayImage ResizeArea(const GrayImage& in, int width, int height) {
   return out;
 }
 
+GrayImage UpscaleInteger(const GrayImage& in, int factor) {
+  CWP_THROW_IF(in.empty() || in.width < 1 || in.height < 1, "UpscaleInteger: empty input image");
+  CWP_THROW_IF(factor < 1, "UpscaleInteger: factor must be >= 1, got ", factor);
+  GrayImage out(in.width * factor, in.height * factor);
+  for (int v = 0; v < in.height; ++v) {
+    std::uint8_t* row = &out.pixels[static_cast<size_t>(v) * factor * out.width];
+    const std::uint8_t* src = &in.pixels[static_cast<size_t>(v) * in.width];
+    for (int u = 0; u < in.width; ++u)
+      for (int k = 0; k < factor; ++k) row[u * factor + k] = src[u];
+    for (int k = 1; k < factor; ++k) std::copy(row, row + out.width, row + static_cast<size_t>(k) * out.width);
+  }
+  return out;
+}
+
 }  // namespace cwp

@@ -64,5 +64,19 @@ TEST(ImageResizeTest, RefusesBadInput) {
   EXPECT_THROW(ResizeArea(GrayImage(4, 4), 0, 4), Error);
 }
 
+
+TEST(ImageResizeTest, IntegerUpscaleEqualsAreaResize) {
+  GrayImage in(48, 36);
+  for (int v = 0; v < 36; ++v)
+    for (int u = 0; u < 48; ++u) in.at(u, v) = static_cast<std::uint8_t>((u * 31 + v * 17) % 256);
+  for (int k : {1, 2, 3}) {
+    const GrayImage a = UpscaleInteger(in, k), b = ResizeArea(in, 48 * k, 36 * k);
+    ASSERT_EQ(a.width, b.width);
+    EXPECT_EQ(a.pixels, b.pixels) << "factor " << k;
+  }
+  EXPECT_THROW(UpscaleInteger(in, 0), Error);
+  EXPECT_THROW(UpscaleInteger(GrayImage(), 2), Error);
+}
+
 }  // namespace
 }  // namespace cwp

@@ -384,6 +384,7 @@ void TelloEmulator::VideoLoop() {
       loss = faults_.video_loss;
       delay = faults_.delay_s;
       state = quad_.state();
+      state.t = Now();  // the vehicle's own clock restarts at every takeoff; the camera's must not
     }
     if (!streaming) {
       was_streaming = false;

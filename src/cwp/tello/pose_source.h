@@ -76,7 +76,9 @@ class MocapPoseSource {
 };
 
 struct MissionPad {
-  Eigen::Vector3d origin_W = Eigen::Vector3d::Zero();  ///< [m]
+  /// [m]; the default puts the pad on the floor below r* of the scenario's
+  /// presets (1.5 m in front of the painting), as the emulator does.
+  Eigen::Vector3d origin_W{1.5, 0.0, 0.0};
   double yaw_rad = 0;  ///< rotation of the pad's axes about z_W
 };
 /// The drone's position in W from a state with a detected pad (mid >= 1);

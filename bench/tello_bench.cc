@@ -1,0 +1,161 @@
+// The real-flight video path (issue 6, part 5): H.264 decoding of the Tello's
+// 960x720 stream per frame, the emulator's cost per frame (render, enlarge,
+// libx264), and the whole frame-to-command path of `cwp fly` (decode, area
+// resize to 64x48, the default encoder, the latent policy).
+#include <benchmark/benchmark.h>
+
+#include <random>
+
+#include "cwp/core/image_resize.h"
+#include "cwp/dlearning/d_learning.h"
+#include "cwp/learn/threads.h"
+#include "cwp/render/camera.h"
+#include "cwp/render/scene_renderer.h"
+#include "cwp/sim/scenario.h"
+#include "cwp/tello/h264.h"
+#include "cwp/vision/encoder.h"
+
+namespace {
+
+cwp::VehicleState At(double dy) {
+  cwp::VehicleState s;
+  s.p_WB = Eigen::Vector3d(1.6, 0.1 + dy, 1.55);
+  s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(cwp::kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
+  return s;
+}
+
+// 60 frames of the painting seen by the Tello camera while moving sideways
+// (rendered once), with sensor noise, encoded as the drone would send them.
+struct Stream {
+  std::vector<cwp::GrayImage> frames;
+  std::vector<std::vector<std::vector<std::uint8_t>>> datagrams;  // per frame
+};
+const Stream& TelloStream() {
+  static const Stream s = [] {
+    Stream st;
+    const cwp::CameraIntrinsics cam = cwp::CameraIntrinsics::TelloEdu();
+    const cwp::SceneRenderer r(cwp::SceneOptions{}, cam.Scaled(480, 360));
+    const cwp::RenderFn f = r.MakeRenderFn(cwp::CameraMount());
+    cwp::H264Encoder enc(cwp::H264EncoderOptions{});
+    std::mt19937_64 rng(1);
+    for (int k = 0; k < 60; ++k) {
+      cwp::GrayImage g = cwp::ResizeArea(f(At(0.005 * k)), 960, 720);
+      for (auto& p : g.pixels) p = static_cast<std::uint8_t>(std::clamp<int>(p + static_cast<int>(rng() % 5) - 2, 0, 255));
+      st.datagrams.push_back(cwp::PacketizeH264(enc.Encode(g)));
+      st.frames.push_back(std::move(g));
+    }
+    return st;
+  }();
+  return s;
+}
+
+void BM_DecodeTello960x720(benchmark::State& state) {
+  const Stream& s = TelloStream();
+  cwp::H264Decoder dec;
+  std::vector<cwp::GrayImage> out;
+  size_t k = 0;
+  long bytes = 0;
+  for (auto _ : state) {
+    if (k == s.datagrams.size()) {  // restart the stream at its keyframe with a fresh decoder
+      state.PauseTiming();
+      dec.~H264Decoder();
+      new (&dec) cwp::H264Decoder();
+      k = 0;
+      state.ResumeTiming();
+    }
+    out.clear();
+    for (const auto& d : s.datagrams[k]) {
+      dec.FeedDatagram(d.data(), d.size(), &out);
+      bytes += static_cast<long>(d.size());
+    }
+    benchmark::DoNotOptimize(out.data());
+    ++k;
+  }
+  state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["kB/frame"] = static_cast<double>(bytes) / 1000.0 / static_cast<double>(state.iterations());
+}
+
+void BM_EmulatorFrame960x720(benchmark::State& state) {
+  // render_scale = range(0) / 100
+  const double scale = state.range(0) / 100.0;
+  const cwp::CameraIntrinsics cam = cwp::CameraIntrinsics::TelloEdu();
+  const cwp::SceneRenderer r(cwp::SceneOptions{},
+                             cam.Scaled(static_cast<int>(960 * scale), static_cast<int>(720 * scale)));
+  const cwp::RenderFn f = r.MakeRenderFn(cwp::CameraMount());
+  cwp::H264Encoder enc(cwp::H264EncoderOptions{});
+  int k = 0;
+  for (auto _ : state) {
+    cwp::GrayImage g = f(At(0.005 * (k++ % 60)));
+    if (g.width != 960) g = cwp::UpscaleInteger(g, 960 / g.width);
+    const auto d = cwp::PacketizeH264(enc.Encode(g));
+    benchmark::DoNotOptimize(d.data());
+  }
+  state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+const cwp::Policy& LatentPolicy() {
+  static const cwp::Policy policy = [] {
+    cwp::Dataset d;
+    d.n = 32;
+    d.m = 3;
+    std::mt19937_64 rng(5);
+    std::normal_distribution<double> g(0.0, 1.0);
+    for (int k = 0; k < 8; ++k) {
+      cwp::Trajectory t;
+      t.label = "lin" + std::to_string(k);
+      Eigen::VectorXd x(32);
+      for (int i = 0; i < 32; ++i) x(i) = g(rng);
+      t.t.resize(20);
+      t.x.resize(20, 32);
+      t.u.resize(20, 3);
+      for (int j = 0; j < 20; ++j) {
+        t.t(j) = 0.1 * j;
+        t.x.row(j) = x.transpose();
+        t.u.row(j) = -x.head<3>().transpose();
+        x *= 0.95;
+      }
+      d.trajectories.push_back(t);
+    }
+    cwp::DLearningOptions o;
+    o.bc_steps = 20;
+    o.d_steps = 10;
+    o.policy_steps = 10;
+    o.max_iterations = 1;
+    return cwp::RunOffline(d, o).policy;
+  }();
+  return policy;
+}
+
+// Datagrams of one frame in -> velocity command out, as in `cwp fly`.
+void BM_FrameToCommand960x720(benchmark::State& state) {
+  cwp::ConfigureThreads(1);
+  const Stream& s = TelloStream();
+  const cwp::ImageEncoder encoder(cwp::EncoderOptions{}, 1);
+  const cwp::Policy& policy = LatentPolicy();
+  const Eigen::VectorXd s_star = encoder.Encode(cwp::ResizeArea(s.frames[0], 64, 48));
+  cwp::H264Decoder dec;
+  std::vector<cwp::GrayImage> out;
+  size_t k = 0;
+  for (auto _ : state) {
+    if (k == s.datagrams.size()) {
+      state.PauseTiming();
+      dec.~H264Decoder();
+      new (&dec) cwp::H264Decoder();
+      k = 0;
+      state.ResumeTiming();
+    }
+    out.clear();
+    for (const auto& d : s.datagrams[k]) dec.FeedDatagram(d.data(), d.size(), &out);
+    ++k;
+    if (out.empty()) continue;
+    const Eigen::VectorXd u = policy.Act(encoder.Encode(cwp::ResizeArea(out.back(), 64, 48)) - s_star);
+    benchmark::DoNotOptimize(u.data());
+  }
+  state.counters["Hz"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+}  // namespace
+
+BENCHMARK(BM_DecodeTello960x720)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_EmulatorFrame960x720)->Arg(50)->Arg(100)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FrameToCommand960x720)->Unit(benchmark::kMillisecond)->UseRealTime();

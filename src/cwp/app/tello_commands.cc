@@ -1,0 +1,668 @@
+#include "cwp/app/tello_commands.h"
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <limits>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "cwp/app/camera_setup.h"
+#include "cwp/core/dataset.h"
+#include "cwp/core/error.h"
+#include "cwp/core/image_resize.h"
+#include "cwp/dlearning/d_learning.h"
+#include "cwp/flightdata/collect.h"
+#include "cwp/flightdata/flight_dataset.h"
+#include "cwp/render/camera_stream.h"
+#include "cwp/render/image_io.h"
+#include "cwp/render/scene_renderer.h"
+#include "cwp/sim/scenario.h"
+#include "cwp/tello/emulator.h"
+#include "cwp/tello/flight.h"
+#include "cwp/tello/flight_record.h"
+#include "cwp/vision/encoder.h"
+
+namespace cwp {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// ------------------------------------------------------------ operator aborts
+// SIGINT / SIGTERM count aborts; the flight lands on the first and stops the
+// motors on the second. A lock-free atomic is safe to touch in a handler.
+std::atomic<int> g_aborts{0};
+extern "C" void OnAbortSignal(int) { g_aborts.fetch_add(1); }
+
+class AbortSignals {
+ public:
+  AbortSignals() {
+    g_aborts = 0;
+    struct sigaction sa {};
+    sa.sa_handler = OnAbortSignal;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = 0;  // no SA_RESTART: blocking calls wake up
+    sigaction(SIGINT, &sa, &old_int_);
+    sigaction(SIGTERM, &sa, &old_term_);
+  }
+  ~AbortSignals() {
+    sigaction(SIGINT, &old_int_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
+  }
+
+ private:
+  struct sigaction old_int_ {}, old_term_ {};
+};
+
+// ------------------------------------------------------------ config reading
+
+class Section {
+ public:
+  Section(const json& parent, const char* key, std::string where, fs::path file)
+      : where_(std::move(where)), file_(std::move(file)) {
+    if (parent.is_object() && parent.contains(key)) {
+      CWP_THROW_IF(!parent[key].is_object(), file_.string(), ": ", where_, " must be an object");
+      j_ = parent[key];
+    } else {
+      j_ = json::object();
+    }
+  }
+  void Keys(const std::vector<std::string>& allowed) const { CheckKeys(j_, allowed, where_, file_); }
+  double Num(const char* k, double d) const {
+    if (!j_.contains(k)) return d;
+    CWP_THROW_IF(!j_[k].is_number(), file_.string(), ": ", where_, ".", k, " must be a number");
+    return j_[k].get<double>();
+  }
+  int Int(const char* k, int d) const {
+    if (!j_.contains(k)) return d;
+    CWP_THROW_IF(!j_[k].is_number_integer(), file_.string(), ": ", where_, ".", k, " must be an integer");
+    return j_[k].get<int>();
+  }
+  bool Bool(const char* k, bool d) const {
+    if (!j_.contains(k)) return d;
+    CWP_THROW_IF(!j_[k].is_boolean(), file_.string(), ": ", where_, ".", k, " must be true or false");
+    return j_[k].get<bool>();
+  }
+  std::string Str(const char* k, const std::string& d) const {
+    if (!j_.contains(k)) return d;
+    CWP_THROW_IF(!j_[k].is_string(), file_.string(), ": ", where_, ".", k, " must be a string");
+    return j_[k].get<std::string>();
+  }
+  Eigen::Vector3d Vec(const char* k, const Eigen::Vector3d& d) const {
+    if (!j_.contains(k)) return d;
+    const json& a = j_[k];
+    CWP_THROW_IF(!a.is_array() || a.size() != 3 || !a[0].is_number() || !a[1].is_number() || !a[2].is_number(),
+                 file_.string(), ": ", where_, ".", k, " must be an array of three numbers");
+    return {a[0].get<double>(), a[1].get<double>(), a[2].get<double>()};
+  }
+  const json& raw() const { return j_; }
+
+ private:
+  json j_;
+  std::string where_;
+  fs::path file_;
+};
+
+struct TelloSettings {
+  TelloLinkOptions link;
+  FlightOptions flight;     // with safety and rc
+  double time_limit_s = 30.0;
+  double converge_radius_m = 0.05;
+  std::string pose_source = "none";
+  std::string mocap_ip = "0.0.0.0";
+  int mocap_port = 9091;
+  json ToJson() const;
+};
+
+json TelloSettings::ToJson() const {
+  const SafetyOptions& s = flight.safety;
+  const RcMapping& r = flight.rc;
+  return {{"link", {{"drone_ip", link.drone_ip}, {"drone_command_port", link.drone_command_port},
+                    {"local_ip", link.local_ip}, {"local_command_port", link.local_command_port},
+                    {"state_port", link.state_port}, {"video_port", link.video_port},
+                    {"reply_timeout_s", link.reply_timeout_s}, {"motion_timeout_s", link.motion_timeout_s},
+                    {"keepalive_s", link.keepalive_s}}},
+          {"rc", {{"rc_per_m_s_xy", r.rc_per_m_s_xy}, {"rc_per_m_s_z", r.rc_per_m_s_z}, {"heading_rad", r.heading_rad}}},
+          {"safety", {{"geofence_half_size_m", {s.geofence_half_size_m.x(), s.geofence_half_size_m.y(), s.geofence_half_size_m.z()}},
+                      {"geofence_margin_m", s.geofence_margin_m}, {"max_speed_m_s", s.max_speed_m_s},
+                      {"max_output_m_s", s.max_output_m_s}, {"stale_output_s", s.stale_output_s},
+                      {"lost_hover_s", s.lost_hover_s}, {"lost_land_s", s.lost_land_s},
+                      {"min_battery_pct", s.min_battery_pct}, {"ood_threshold", s.ood_threshold},
+                      {"max_hover_s", s.max_hover_s}}},
+          {"flight", {{"control_rate_hz", flight.control_rate_hz}, {"time_limit_s", time_limit_s},
+                      {"converge_hold_s", flight.converge_hold_s}, {"converge_radius_m", converge_radius_m},
+                      {"first_frame_timeout_s", flight.first_frame_timeout_s},
+                      {"frozen_frame_mad", flight.frozen_frame_mad}}},
+          {"pose", {{"source", pose_source}, {"mocap_ip", mocap_ip}, {"mocap_port", mocap_port},
+                    {"pad_origin_W", {flight.pad.origin_W.x(), flight.pad.origin_W.y(), flight.pad.origin_W.z()}},
+                    {"pad_yaw_rad", flight.pad.yaw_rad}}}};
+}
+
+TelloSettings ParseTelloSettings(const json& config, const fs::path& path) {
+  TelloSettings t;
+  const Section tello(config, "tello", "tello", path);
+  tello.Keys({"link", "rc", "safety", "flight", "pose"});
+  {
+    const Section l(tello.raw(), "link", "tello.link", path);
+    l.Keys({"drone_ip", "drone_command_port", "local_ip", "local_command_port", "state_port", "video_port",
+            "reply_timeout_s", "motion_timeout_s", "keepalive_s"});
+    t.link.drone_ip = l.Str("drone_ip", t.link.drone_ip);
+    t.link.drone_command_port = l.Int("drone_command_port", t.link.drone_command_port);
+    t.link.local_ip = l.Str("local_ip", t.link.local_ip);
+    t.link.local_command_port = l.Int("local_command_port", t.link.local_command_port);
+    t.link.state_port = l.Int("state_port", t.link.state_port);
+    t.link.video_port = l.Int("video_port", t.link.video_port);
+    t.link.reply_timeout_s = l.Num("reply_timeout_s", t.link.reply_timeout_s);
+    t.link.motion_timeout_s = l.Num("motion_timeout_s", t.link.motion_timeout_s);
+    t.link.keepalive_s = l.Num("keepalive_s", t.link.keepalive_s);
+  }
+  {
+    const Section r(tello.raw(), "rc", "tello.rc", path);
+    r.Keys({"rc_per_m_s_xy", "rc_per_m_s_z", "heading_rad"});
+    RcMapping& m = t.flight.rc;
+    m.rc_per_m_s_xy = r.Num("rc_per_m_s_xy", m.rc_per_m_s_xy);
+    m.rc_per_m_s_z = r.Num("rc_per_m_s_z", m.rc_per_m_s_z);
+    m.heading_rad = r.Num("heading_rad", m.heading_rad);
+  }
+  {
+    const Section s(tello.raw(), "safety", "tello.safety", path);
+    s.Keys({"geofence_half_size_m", "geofence_margin_m", "max_speed_m_s", "max_output_m_s", "stale_output_s",
+            "lost_hover_s", "lost_land_s", "min_battery_pct", "ood_threshold", "max_hover_s"});
+    SafetyOptions& o = t.flight.safety;
+    o.geofence_half_size_m = s.Vec("geofence_half_size_m", o.geofence_half_size_m);
+    o.geofence_margin_m = s.Num("geofence_margin_m", o.geofence_margin_m);
+    o.max_speed_m_s = s.Num("max_speed_m_s", o.max_speed_m_s);
+    o.max_output_m_s = s.Num("max_output_m_s", o.max_output_m_s);
+    o.stale_output_s = s.Num("stale_output_s", o.stale_output_s);
+    o.lost_hover_s = s.Num("lost_hover_s", o.lost_hover_s);
+    o.lost_land_s = s.Num("lost_land_s", o.lost_land_s);
+    o.min_battery_pct = s.Num("min_battery_pct", o.min_battery_pct);
+    o.ood_threshold = s.Num("ood_threshold", o.ood_threshold);
+    o.max_hover_s = s.Num("max_hover_s", o.max_hover_s);
+  }
+  {
+    const Section f(tello.raw(), "flight", "tello.flight", path);
+    f.Keys({"control_rate_hz", "time_limit_s", "converge_hold_s", "converge_radius_m", "first_frame_timeout_s",
+            "frozen_frame_mad"});
+    t.flight.control_rate_hz = f.Num("control_rate_hz", t.flight.control_rate_hz);
+    t.time_limit_s = f.Num("time_limit_s", t.time_limit_s);
+    t.flight.converge_hold_s = f.Num("converge_hold_s", t.flight.converge_hold_s);
+    t.converge_radius_m = f.Num("converge_radius_m", t.converge_radius_m);
+    t.flight.first_frame_timeout_s = f.Num("first_frame_timeout_s", t.flight.first_frame_timeout_s);
+    t.flight.frozen_frame_mad = f.Num("frozen_frame_mad", t.flight.frozen_frame_mad);
+  }
+  {
+    const Section p(tello.raw(), "pose", "tello.pose", path);
+    p.Keys({"source", "mocap_ip", "mocap_port", "pad_origin_W", "pad_yaw_rad"});
+    t.pose_source = p.Str("source", t.pose_source);
+    CWP_THROW_IF(t.pose_source != "mocap" && t.pose_source != "mission_pad" && t.pose_source != "none",
+                 path.string(), ": tello.pose.source must be mocap, mission_pad or none, got '", t.pose_source, "'");
+    t.mocap_ip = p.Str("mocap_ip", t.mocap_ip);
+    t.mocap_port = p.Int("mocap_port", t.mocap_port);
+    t.flight.pad.origin_W = p.Vec("pad_origin_W", t.flight.pad.origin_W);
+    t.flight.pad.yaw_rad = p.Num("pad_yaw_rad", t.flight.pad.yaw_rad);
+  }
+  try {
+    t.link.Validate();
+    t.flight.Validate();
+    CWP_THROW_IF(!(t.time_limit_s > 0), "tello.flight.time_limit_s must be > 0, got ", t.time_limit_s);
+    CWP_THROW_IF(!(t.converge_radius_m > 0), "tello.flight.converge_radius_m must be > 0");
+    if (t.pose_source == "mocap") ValidateEndpoint("tello.pose.mocap", t.mocap_ip, t.mocap_port);
+  } catch (const Error& e) {
+    throw Error((path.empty() ? std::string("config") : path.string()) + ": " + e.what());
+  }
+  return t;
+}
+
+json LoadConfigOrEmpty(const fs::path& path) { return path.empty() ? json::object() : ParseConfig(path); }
+
+std::string V3(const Eigen::Vector3d& v) {
+  char b[96];
+  std::snprintf(b, sizeof b, "(%+.2f, %+.2f, %+.2f)", v.x(), v.y(), v.z());
+  return b;
+}
+
+// Prints safety events as they happen and a status line every second.
+class FlightLog {
+ public:
+  FlightLog(bool quiet, const SafetyMonitor* safety) : quiet_(quiet), safety_(safety) {}
+  void Tick(const FlightTick& k, const std::string& extra) {
+    if (quiet_) return;
+    const auto& ev = safety_->events();
+    for (; printed_ < ev.size(); ++printed_)
+      std::fprintf(stderr, "[safety] t %6.2f s  %-9s %s\n", ev[printed_].t_s, SafetyActionName(ev[printed_].action),
+                   ev[printed_].reason.c_str());
+    if (k.obs.t_s - last_status_ < 1.0) return;
+    last_status_ = k.obs.t_s;
+    const double bat = k.obs.state ? k.obs.state->state.battery_pct : kNaN;
+    std::fprintf(stderr, "[%s] t %6.2f s  %s  sent %s m/s  battery %.0f%%  position %s (%s)\n", k.segment.c_str(),
+                 k.obs.t_s, extra.c_str(), V3(k.decision.v_W).c_str(), bat,
+                 k.obs.position_W ? V3(*k.obs.position_W).c_str() : "unknown",
+                 PositionSourceName(k.obs.position_source));
+  }
+
+ private:
+  bool quiet_;
+  const SafetyMonitor* safety_;
+  size_t printed_ = 0;
+  double last_status_ = -1e300;
+};
+
+void PrintSummary(const FlightSummary& s, const fs::path& out, bool quiet) {
+  if (quiet) return;
+  std::fprintf(stderr, "[flight] %s; %s; %.1f s; %zu segments; %zu safety events; max |rc| %d; video %ld frames "
+               "(%ld decode errors), state %ld packets (%ld rejected), %ld reply timeouts -> %s\n",
+               s.end_reason.c_str(), s.emergency ? "EMERGENCY STOP" : (s.landed ? "landed" : "NOT confirmed landed"),
+               s.duration_s, s.segments.size(), s.events.size(), s.max_abs_rc, s.link.video_frames, s.link.video_errors,
+               s.link.state_packets, s.link.state_errors, s.link.reply_timeouts, out.string().c_str());
+}
+
+// Runs `fly` with the flight; lands on any exception after takeoff, keeps the
+// recording, rethrows.
+template <typename Fn>
+void FlyGuarded(TelloFlight& flight, FlightDatasetWriter& writer, FlightRecorder& rec, Fn fly) {
+  try {
+    fly();
+  } catch (...) {
+    rec.End();
+    flight.Land();
+    if (writer.num_frames() > 0) {
+      json events = FlightSummaryJson(flight.summary());
+      events["error"] = "the flight was ended by an error";
+      writer.SetEvents(events.dump());
+      writer.Finish();
+    }
+    throw;
+  }
+}
+
+}  // namespace
+
+// ================================================================== fly
+
+int RunFlyCommand(const FlyCommand& c) {
+  // Everything is read and checked before the drone is contacted.
+  CWP_THROW_IF(c.policy.empty(), "--policy DIR is required (from `cwp learn` or `cwp run`)");
+  CWP_THROW_IF(c.encoder.empty(), "--encoder DIR is required (from `cwp train-encoder` or `cwp run`)");
+  CWP_THROW_IF(c.target.empty(), "--target IMAGE is required (the camera's view at the goal)");
+  CWP_THROW_IF(c.out.empty(), "--out FLIGHT.h5 is required");
+  CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected FLIGHT.h5");
+  const json config = LoadConfigOrEmpty(c.config);
+  CheckKeys(config, {"tello", "collect"}, "", c.config);
+  TelloSettings t = ParseTelloSettings(config, c.config);
+  if (!c.drone_ip.empty()) {
+    ValidateEndpoint("--drone", c.drone_ip, t.link.drone_command_port);
+    t.link.drone_ip = c.drone_ip;
+  }
+  if (c.time_limit_s) {
+    CWP_THROW_IF(!(*c.time_limit_s > 0), "--time-limit must be > 0, got ", *c.time_limit_s);
+    t.time_limit_s = *c.time_limit_s;
+  }
+  CollectOptions scenario_options;
+  if (config.contains("collect")) {
+    try {
+      scenario_options = CollectOptionsFromJson(config["collect"]);
+    } catch (const Error& e) {
+      throw Error(c.config.string() + ": " + e.what());
+    }
+  }
+  const Eigen::Vector3d r_star = TargetPosition(scenario_options.scenario);
+  const Policy policy = Policy::Load(c.policy);
+  const ImageEncoder encoder = ImageEncoder::Load(c.encoder);
+  const int W = encoder.options().input_width, H = encoder.options().input_height;
+  const int n = encoder.options().latent_dim;
+  CWP_THROW_IF(policy.state_dim() != n, "--policy ", c.policy.string(), " takes ", policy.state_dim(),
+               "-dimensional states but --encoder ", c.encoder.string(), " gives ", n);
+  CWP_THROW_IF(policy.action_dim() != 3, "--policy ", c.policy.string(), " gives ", policy.action_dim(),
+               " actions, a velocity command has 3");
+  const GrayImage target = ReadGrayImage(c.target);
+  const GrayImage target_small = target.width == W && target.height == H ? target : ResizeArea(target, W, H);
+  const Eigen::VectorXd s_star = encoder.Encode(target_small);
+  // Out-of-distribution score: max_j |e_j| / R_j, R_j = max |x_j| of the latent
+  // training data (1 = the edge of the data); off without --latent.
+  Eigen::VectorXd range = Eigen::VectorXd::Constant(n, kNaN);
+  if (!c.latent.empty()) {
+    const Dataset d = ReadCsv(c.latent);
+    CWP_THROW_IF(d.n != n, "--latent ", c.latent.string(), " has ", d.n, "-dimensional states, the encoder ", n);
+    range.setZero();
+    for (const auto& tr : d.trajectories) range = range.cwiseMax(tr.x.cwiseAbs().colwise().maxCoeff().transpose());
+    CWP_THROW_IF(!(range.minCoeff() > 0), "--latent ", c.latent.string(), ": a latent coordinate is always 0");
+  }
+  // Image-only convergence: |e| within the latent image of a ball of
+  // converge_radius_m around r* (phi, the encoder's position branch).
+  double latent_radius = 0;
+  {
+    const Eigen::VectorXd phi0 = encoder.EmbedPosition(r_star);
+    std::vector<double> d;
+    for (int k = 0; k < 3; ++k)
+      for (double sgn : {-1.0, 1.0}) {
+        Eigen::Vector3d p = r_star;
+        p[k] += sgn * t.converge_radius_m;
+        d.push_back((encoder.EmbedPosition(p) - phi0).norm());
+      }
+    std::sort(d.begin(), d.end());
+    latent_radius = 0.5 * (d[2] + d[3]);
+  }
+  const bool use_mocap = t.pose_source == "mocap";
+  if (!c.quiet)
+    std::fprintf(stderr, "[fly] policy %s, encoder %s (%dx%d -> %d), target %s; converge at |e| < %.3g (%.0f cm at r*)%s; "
+                 "out-of-distribution check %s; drone %s:%d\n",
+                 c.policy.string().c_str(), c.encoder.string().c_str(), W, H, n, c.target.string().c_str(),
+                 latent_radius, 100 * t.converge_radius_m, use_mocap ? " or by motion capture" : "",
+                 c.latent.empty() ? "OFF (no --latent)" : "on", t.link.drone_ip.c_str(), t.link.drone_command_port);
+
+  json meta = {{"format", "cwp-flightdata"},
+               {"source", "tello"},
+               {"command", "fly"},
+               {"policy", c.policy.string()},
+               {"encoder", c.encoder.string()},
+               {"target", c.target.string()},
+               {"latent", c.latent.string()},
+               {"latent_radius", latent_radius},
+               {"tello", t.ToJson()},
+               {"render", {{"camera_preset", "tello"}, {"width", W}, {"height", H}, {"store_full_resolution", c.store_full}}}};
+  AbortSignals signals;
+  TelloLink link(t.link);
+  std::unique_ptr<MocapPoseSource> mocap;
+  if (use_mocap) mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, [&link] { return link.Now(); });
+  FlightDatasetWriter writer(c.out);
+  writer.SetMetadata(meta.dump(), 0, r_star);
+  FlightRecorder rec(&writer, [W, H](const GrayImage& f) { return ResizeArea(f, W, H); }, c.store_full,
+                     t.flight.rc.heading_rad);
+  TelloFlight flight(link, t.flight, mocap.get(), &g_aborts);
+  FlightLog log(c.quiet, &flight.safety());
+  double last_e = kNaN;
+  const FlightController controller = [&](const FlightObservation& o) -> std::optional<ControllerOutput> {
+    if (!o.frame) return std::nullopt;
+    ControllerOutput out;
+    out.image = ResizeArea(*o.frame, W, H);
+    const Eigen::VectorXd e = encoder.Encode(out.image) - s_star;
+    out.v_W = policy.Act(e);
+    out.ood_score = (e.cwiseAbs().array() / range.array()).maxCoeff();
+    last_e = e.norm();
+    out.converged = o.position_source == PositionSource::kMocap ? (*o.position_W - r_star).norm() < t.converge_radius_m
+                                                                : e.norm() < latent_radius;
+    return out;
+  };
+  flight.Connect();  // throws before anything flies
+  if (!c.quiet) std::fprintf(stderr, "[fly] connected; taking off (Ctrl-C: land; twice: stop the motors)\n");
+  SegmentResult seg;
+  FlyGuarded(flight, writer, rec, [&] {
+    flight.Takeoff();
+    rec.Begin("fly_0", flight.last_position().value_or(Eigen::Vector3d::Zero()));
+    seg = flight.Servo("fly", controller, t.time_limit_s, [&](const FlightTick& k) {
+      rec.Record(k);
+      char b[64];
+      std::snprintf(b, sizeof b, "|e| %.3f", last_e);
+      log.Tick(k, b);
+    });
+    rec.End();
+    flight.Land();
+  });
+  const FlightSummary s = flight.summary();
+  json events = FlightSummaryJson(s);
+  writer.SetEvents(events.dump());
+  if (writer.num_frames() > 0) writer.Finish();
+  PrintSummary(s, writer.num_frames() > 0 ? c.out : fs::path("(nothing recorded)"), c.quiet);
+  if (!c.quiet)
+    std::fprintf(stderr, "[fly] %s after %.1f s%s\n", seg.converged ? "converged" : "NOT converged", seg.duration_s,
+                 seg.converged ? "" : (" (" + seg.end_reason + ")").c_str());
+  return s.emergency || !s.landed ? 3 : 0;
+}
+
+// ================================================================== collect-real
+
+int RunCollectRealCommand(const CollectRealCommand& c) {
+  CWP_THROW_IF(c.config.empty(), "--config FILE is required (see configs/tello_collect_real.json)");
+  CWP_THROW_IF(c.out.empty(), "--out DATA.h5 is required");
+  CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected DATA.h5");
+  const json config = ParseConfig(c.config);
+  CheckKeys(config, {"tello", "collect", "collect_real", "camera", "scene"}, "", c.config);
+  TelloSettings t = ParseTelloSettings(config, c.config);
+  if (!c.drone_ip.empty()) {
+    ValidateEndpoint("--drone", c.drone_ip, t.link.drone_command_port);
+    t.link.drone_ip = c.drone_ip;
+  }
+  CWP_THROW_IF(t.pose_source == "none", c.config.string(),
+               ": tello.pose.source must be mocap or mission_pad: PBVS needs positions");
+  CollectOptions o;
+  try {
+    o = CollectOptionsFromJson(config.value("collect", json::object()));
+  } catch (const Error& e) {
+    throw Error(c.config.string() + ": " + e.what());
+  }
+  const Section cr(config, "collect_real", "collect_real", c.config);
+  cr.Keys({"max_starts", "reposition_radius_m", "reposition_time_s", "store_full_resolution", "images"});
+  const int max_starts = cr.Int("max_starts", 0);
+  const double repos_radius = cr.Num("reposition_radius_m", 0.1);
+  const double repos_time = cr.Num("reposition_time_s", 15.0);
+  const bool images = cr.Bool("images", true);
+  const bool store_full = cr.Bool("store_full_resolution", false);
+  CWP_THROW_IF(max_starts < 0 || !(repos_radius > 0) || !(repos_time > 0), c.config.string(),
+               ": collect_real.max_starts must be >= 0, reposition_radius_m and reposition_time_s > 0");
+  const CameraSetup cam = ParseCameraSetup(config, c.config, o.scenario, "", o.seed);
+  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  std::vector<Eigen::Vector3d> starts = GridStarts(o.scenario);
+  if (max_starts > 0 && static_cast<int>(starts.size()) > max_starts) starts.resize(max_starts);
+  t.flight.need_video = images || store_full;
+  t.flight.converge_hold_s = o.converge_hold_s;
+
+  json render = cam.ToJson();
+  render["store_full_resolution"] = store_full;
+  const json meta = {{"format", "cwp-flightdata"}, {"source", "tello"}, {"command", "collect-real"},
+                     {"collect", CollectOptionsToJson(o)}, {"render", images ? render : json(nullptr)},
+                     {"tello", t.ToJson()},
+                     {"collect_real", {{"max_starts", max_starts}, {"reposition_radius_m", repos_radius},
+                                       {"reposition_time_s", repos_time}, {"images", images}}}};
+  AbortSignals signals;
+  TelloLink link(t.link);
+  std::unique_ptr<MocapPoseSource> mocap;
+  if (t.pose_source == "mocap")
+    mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, [&link] { return link.Now(); });
+  FlightDatasetWriter writer(c.out);
+  writer.SetMetadata(meta.dump(), o.seed, r_star);
+  std::function<GrayImage(const GrayImage&)> learn;
+  if (images) learn = [w = cam.learn.width, h = cam.learn.height](const GrayImage& f) { return ResizeArea(f, w, h); };
+  FlightRecorder rec(&writer, learn, store_full, t.flight.rc.heading_rad);
+  TelloFlight flight(link, t.flight, mocap.get(), &g_aborts);
+  FlightLog log(c.quiet, &flight.safety());
+  auto pbvs_to = [&](const Eigen::Vector3d& goal, double radius) -> FlightController {
+    return [&, goal, radius](const FlightObservation& ob) -> std::optional<ControllerOutput> {
+      if (!ob.position_W || ob.position_source == PositionSource::kEstimate) return std::nullopt;
+      ControllerOutput out;
+      out.v_W = PbvsCommand(*ob.position_W, goal, o.pbvs);
+      out.converged = (*ob.position_W - goal).norm() < radius;
+      return out;
+    };
+  };
+  flight.Connect();
+  if (!c.quiet)
+    std::fprintf(stderr, "[collect-real] connected; %zu starts, r* %s, positions from %s (Ctrl-C: land; twice: stop "
+                 "the motors)\n", starts.size(), V3(r_star).c_str(), t.pose_source.c_str());
+  int recorded = 0, converged = 0;
+  FlyGuarded(flight, writer, rec, [&] {
+    flight.Takeoff();
+    for (size_t k = 0; k < starts.size() && flight.can_continue(); ++k) {
+      const std::string label = "real" + std::to_string(k);
+      const SegmentResult go = flight.Servo("reposition " + std::to_string(k), pbvs_to(starts[k], repos_radius),
+                                            repos_time, [&](const FlightTick& tk) { log.Tick(tk, "to start"); });
+      if (!flight.can_continue()) break;
+      if (!go.converged && !c.quiet)
+        std::fprintf(stderr, "[collect-real] start %zu not reached within %.0f s; recording from where it is\n", k,
+                     repos_time);
+      rec.Begin(label, flight.last_position().value_or(starts[k]));
+      const SegmentResult seg = flight.Servo(label, pbvs_to(r_star, o.converge_radius_m), o.max_duration_s,
+                                             [&](const FlightTick& tk) {
+                                               rec.Record(tk);
+                                               log.Tick(tk, "to r*");
+                                             });
+      if (rec.End() > 0) ++recorded;
+      converged += seg.converged ? 1 : 0;
+      if (!c.quiet)
+        std::fprintf(stderr, "[collect-real] trajectory %zu/%zu: %s after %.1f s\n", k + 1, starts.size(),
+                     seg.converged ? "converged" : seg.end_reason.c_str(), seg.duration_s);
+    }
+    flight.Land();
+  });
+  const FlightSummary s = flight.summary();
+  writer.SetEvents(FlightSummaryJson(s).dump());
+  CWP_THROW_IF(writer.num_frames() == 0, "no trajectory was recorded (", s.end_reason, "); no ", c.out.string(),
+               " written");
+  writer.Finish();
+  PrintSummary(s, c.out, c.quiet);
+  if (!c.quiet)
+    std::fprintf(stderr, "[collect-real] %d trajectories recorded (%d converged), %ld frames -> %s\n", recorded,
+                 converged, writer.num_frames(), c.out.string().c_str());
+  return s.emergency || !s.landed ? 3 : 0;
+}
+
+// ================================================================== emulator
+
+int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
+  json config = LoadConfigOrEmpty(c.config);
+  CheckKeys(config, {"tello", "emulator", "camera", "scene", "collect", "collect_real"}, "", c.config);
+  if (!config.contains("camera") && !c.encoder.empty()) {
+    const json ec = EncoderCameraConfig(c.encoder);
+    for (const char* k : {"camera", "scene"})
+      if (ec.contains(k) && !config.contains(k)) config[k] = ec[k];
+  }
+  const TelloSettings t = ParseTelloSettings(config, c.config);
+  CollectOptions scen;
+  if (config.contains("collect")) scen = CollectOptionsFromJson(config["collect"]);
+  const CameraSetup cam = ParseCameraSetup(config, c.config, scen.scenario, c.scene, 1);
+  const Section e(config, "emulator", "emulator", c.config);
+  e.Keys({"ground_W", "takeoff_height_m", "video_fps", "video_bitrate_kbps", "gop", "noise_sigma", "render_scale",
+          "auto_land_s", "battery_pct", "mission_pad", "pad_W", "seed", "faults"});
+  const double render_scale = e.Num("render_scale", 0.5);
+  CWP_THROW_IF(!(render_scale > 0.05 && render_scale <= 1), c.config.string(),
+               ": emulator.render_scale must be in (0.05, 1], got ", render_scale);
+  TelloEmulatorOptions o;
+  o.ip = c.ip;
+  o.client_ip = o.mocap_ip = c.client_ip;
+  o.command_port = c.command_port;
+  o.state_port = c.state_port;
+  o.video_port = c.video_port;
+  o.mocap_port = c.mocap_port;
+  o.rc = t.flight.rc;
+  o.ground_W = c.ground_W.value_or(e.Vec("ground_W", o.ground_W));
+  o.takeoff_height_m = e.Num("takeoff_height_m", o.takeoff_height_m);
+  o.video.width = cam.full.width;
+  o.video.height = cam.full.height;
+  o.video.fps = e.Num("video_fps", o.video.fps);
+  o.video.bitrate_kbps = e.Int("video_bitrate_kbps", o.video.bitrate_kbps);
+  o.video.gop = e.Int("gop", o.video.gop);
+  const double noise = e.Num("noise_sigma", 2.0);
+  o.auto_land_s = e.Num("auto_land_s", o.auto_land_s);
+  o.battery_pct = e.Num("battery_pct", o.battery_pct);
+  o.mission_pad = e.Bool("mission_pad", o.mission_pad);
+  o.pad_W = e.Vec("pad_W", o.pad_W);
+  o.seed = static_cast<std::uint64_t>(e.Int("seed", 1));
+  {
+    const Section f(e.raw(), "faults", "emulator.faults", c.config);
+    f.Keys({"state_loss", "video_loss", "delay_s", "state_silent", "video_silent", "frozen_frame", "battery_pct",
+            "ignore_commands"});
+    o.faults.state_loss = f.Num("state_loss", 0);
+    o.faults.video_loss = f.Num("video_loss", 0);
+    o.faults.delay_s = f.Num("delay_s", 0);
+    o.faults.state_silent = f.Bool("state_silent", false);
+    o.faults.video_silent = f.Bool("video_silent", false);
+    o.faults.frozen_frame = f.Bool("frozen_frame", false);
+    o.faults.battery_pct = f.Num("battery_pct", kNaN);
+    o.faults.ignore_commands = f.Bool("ignore_commands", false);
+  }
+  CWP_THROW_IF(!(noise >= 0 && noise < 50), c.config.string(), ": emulator.noise_sigma must be in [0, 50)");
+  CWP_THROW_IF(!(c.duration_s >= 0), "--duration must be >= 0");
+  try {
+    o.Validate();
+  } catch (const Error& err) {
+    throw Error((c.config.empty() ? std::string("emulator") : c.config.string()) + ": " + err.what());
+  }
+  // ViSP renders 960x720 in ~93 ms here (10 fps); by default the scene is
+  // rendered at half resolution and enlarged (area weights) to the video size,
+  // which keeps the 30 fps stream on two cores and gives the controller, which
+  // area-averages down to 64x48, the same picture.
+  const CameraIntrinsics render_cam = cam.full.Scaled(std::max(16, static_cast<int>(std::lround(cam.full.width * render_scale))),
+                                                      std::max(16, static_cast<int>(std::lround(cam.full.height * render_scale))));
+  const SceneRenderer renderer(cam.scene, render_cam);
+  RenderFn camera = renderer.MakeRenderFn(CameraMount());
+  if (noise > 0) {
+    CameraStreamOptions so;
+    so.perturbation.noise_sigma = noise;  // sensor noise: a live camera never repeats a frame
+    camera = MakeCameraStream(camera, render_cam, CameraMount(), so, o.seed);
+  }
+  if (render_cam.width != o.video.width || render_cam.height != o.video.height) {
+    const int k = o.video.width / render_cam.width;
+    if (k * render_cam.width == o.video.width && k * render_cam.height == o.video.height)
+      camera = [camera, k](const VehicleState& s) { return UpscaleInteger(camera(s), k); };
+    else
+      camera = [camera, w = o.video.width, h = o.video.height](const VehicleState& s) { return ResizeArea(camera(s), w, h); };
+  }
+  TelloEmulator emu(o, camera);
+  AbortSignals signals;
+  emu.Start();
+  if (!c.quiet)
+    std::fprintf(stderr, "[tello-emulator] listening on %s:%d; state -> %s:%d, video %dx%d H.264 -> %s:%d%s; drone "
+                 "on the ground at %s, takeoff to +%.2f m; scene %s\n",
+                 o.ip.c_str(), emu.command_port(), o.client_ip.c_str(), o.state_port, o.video.width, o.video.height,
+                 o.client_ip.c_str(), o.video_port,
+                 o.mocap_port > 0 ? (", mocap -> port " + std::to_string(o.mocap_port)).c_str() : "",
+                 V3(o.ground_W).c_str(), o.takeoff_height_m, cam.scene.texture_path.c_str());
+  const auto t0 = std::chrono::steady_clock::now();
+  EmulatorPhase last = EmulatorPhase::kLanded;
+  double last_print = 0;
+  while (g_aborts.load() == 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (c.duration_s > 0 && t >= c.duration_s) break;
+    const EmulatorSnapshot s = emu.Snapshot();
+    if (!c.quiet && (s.phase != last || t - last_print > 5)) {
+      std::fprintf(stderr, "[tello-emulator] t %6.1f s  %-14s p %s  battery %.0f%%  frames %ld  state %ld%s%s\n", t,
+                   EmulatorPhaseName(s.phase), V3(s.vehicle.p_WB).c_str(), s.battery_pct, s.frames_sent, s.state_sent,
+                   s.phase == EmulatorPhase::kLanded && !s.last_landing_reason.empty() ? "  last landing: " : "",
+                   s.phase == EmulatorPhase::kLanded ? s.last_landing_reason.c_str() : "");
+      last = s.phase;
+      last_print = t;
+    }
+  }
+  emu.Stop();
+  const EmulatorSnapshot s = emu.Snapshot();
+  if (!c.quiet)
+    std::fprintf(stderr, "[tello-emulator] stopped: %d takeoffs, %d landings, %d emergencies, %ld frames, %ld state "
+                 "packets, %zu commands\n", s.takeoffs, s.landings, s.emergencies, s.frames_sent, s.state_sent,
+                 emu.Commands().size());
+  return 0;
+}
+
+// ================================================================== render
+
+int RunRenderCommand(const RenderCommand& c) {
+  CWP_THROW_IF(c.out.empty(), "--out IMAGE.png is required");
+  json config = LoadConfigOrEmpty(c.config);
+  if (c.config.empty() && !c.encoder.empty()) config = EncoderCameraConfig(c.encoder);
+  CheckKeys(config, {"camera", "scene", "collect", "tello", "emulator", "collect_real"}, "", c.config);
+  CollectOptions scen;
+  if (config.contains("collect")) scen = CollectOptionsFromJson(config["collect"]);
+  const CameraSetup cam = ParseCameraSetup(config, c.config, scen.scenario, c.scene, 1);
+  CWP_THROW_IF(!c.at_W.allFinite(), "--at must be three finite numbers");
+  // The learning-resolution frame is made as in collection (area-resized from
+  // the full frame when the camera stores full frames).
+  const SceneRenderer renderer(cam.scene, c.full ? cam.full : cam.render_camera());
+  const RenderFn clean = renderer.MakeRenderFn(CameraMount());
+  if (c.full) {
+    VehicleState s;
+    s.p_WB = c.at_W;
+    s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
+    WritePngAtomic(c.out, clean(s));
+  } else {
+    WritePngAtomic(c.out, DesiredImage(cam, clean, c.at_W));
+  }
+  return 0;
+}
+
+}  // namespace cwp
