@@ -36,12 +36,23 @@ function(cwp_add_test name)
   if(NOT CWP_BUILD_TESTS)
     return()
   endif()
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  # SERIAL: a gtest filter (e.g. "*EndToEnd*"; "*" for all) of tests that must run
+  # alone: real-time flights against the emulator and the long end-to-end run,
+  # whose timing a concurrent libtorch test would distort.
+  cmake_parse_arguments(ARG "" "SERIAL" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gmock GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     CWP_BINARY_DIR="${CMAKE_BINARY_DIR}" CWP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
+  if(ARG_SERIAL)
+    if(NOT ARG_SERIAL STREQUAL "*")
+      gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 TEST_FILTER "-${ARG_SERIAL}" PROPERTIES TIMEOUT 900)
+    endif()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 TEST_FILTER "${ARG_SERIAL}"
+                         PROPERTIES TIMEOUT 1800 RUN_SERIAL TRUE)
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
+  endif()
 endfunction()
 
 add_subdirectory(src/cwp/core)

@@ -4,7 +4,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <csignal>
 
 #include <cstdio>
 #include <filesystem>
@@ -12,6 +14,7 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <thread>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -20,8 +23,8 @@
 #include "cwp/core/dataset.h"
 #include "cwp/core/image_resize.h"
 #include "cwp/render/image_io.h"
-#include "cwp/flightdata/flight_dataset.h"
 #include "cwp/core/file_util.h"
+#include "cwp/flightdata/flight_dataset.h"
 #include "cwp/systems/system.h"
 
 namespace cwp {
@@ -501,6 +504,53 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   ASSERT_EQ(from.exit_code, 0) << from.err;
   EXPECT_THAT(from.err, HasSubstr("evaluate  up to date"));
   EXPECT_THAT(from.err, HasSubstr("report    done"));
+  // The learned image controller flies the emulated Tello (SDK 2.0 over
+  // loopback, 960x720 H.264 video of the same scene): takeoff, servo, land.
+  {
+    const int base = 20000 + static_cast<int>(::getpid() % 9000) * 4;
+    const fs::path target = dir / "target.png", flight = Fresh("tiny_flight.h5"), pid = Fresh("emulator.pid"),
+                   tello_cfg = Fresh("tello_test.json"), emu_log = Fresh("emulator.log");
+    fs::remove(fs::path(flight).replace_extension(".png"));
+    ASSERT_EQ(RunCwp("render --encoder " + (dir / "encoder").string() + " --out " + target.string()).exit_code, 0);
+    WriteFileAtomic(tello_cfg, "{\"tello\": {\"link\": {\"drone_ip\": \"127.0.0.1\", \"drone_command_port\": " +
+                                   std::to_string(base) + ", \"local_ip\": \"127.0.0.1\", \"state_port\": " +
+                                   std::to_string(base + 1) + ", \"video_port\": " + std::to_string(base + 2) + "}}}");
+    const std::string emu = kCwp + " tello-emulator --encoder " + (dir / "encoder").string() + " --command-port " +
+                            std::to_string(base) + " --state-port " + std::to_string(base + 1) + " --video-port " +
+                            std::to_string(base + 2) + " --ground 1.7 0.2 0.85 --duration 120";
+    ASSERT_EQ(std::system(("sh -c '" + emu + " >" + emu_log.string() + " 2>&1 & echo $! >" + pid.string() + "'").c_str()), 0);
+    std::this_thread::sleep_for(std::chrono::seconds(2));
+    const RunResult fly = RunCwp("fly --policy " + (dir / "policy").string() + " --encoder " + (dir / "encoder").string() +
+                                 " --target " + target.string() + " --latent " + (dir / "latent.csv").string() +
+                                 " --config " + tello_cfg.string() + " --time-limit 30 --out " + flight.string());
+    const pid_t emu_pid = static_cast<pid_t>(std::stol(ReadFile(pid)));
+    ::kill(emu_pid, SIGTERM);
+    EXPECT_EQ(fly.exit_code, 0) << fly.err << "\nemulator: " << ReadFile(emu_log);
+    EXPECT_THAT(fly.err, HasSubstr("[flight] "));
+    const FlightDataset d = ReadFlightDataset(flight);
+    ASSERT_EQ(d.trajectories.size(), 1u);
+    const FlightTrajectory& tr = d.trajectories[0];
+    EXPECT_GT(tr.size(), 60);
+    EXPECT_EQ(tr.images[0].width, 64);
+    const json events = json::parse(d.events_json);
+    EXPECT_TRUE(events["landed"].get<bool>()) << events.dump();
+    EXPECT_FALSE(events["emergency"].get<bool>());
+    EXPECT_LE(events["max_abs_rc"].get<int>(), 50);
+    // The emulated drone ended near r* (positions of the EDU's mission pad).
+    const Eigen::Vector3d end = tr.p_WB.bottomRows<1>().transpose();
+    EXPECT_LT((end - Eigen::Vector3d(1.5, 0, 1.5)).norm(), 0.15) << end.transpose() << "\n" << fly.err;
+    EXPECT_TRUE(fs::exists(fs::path(flight).replace_extension(".png")));
+    // Replayed offline, the recorded frames give the commands the controller gave in flight.
+    const RunResult replay = RunCwp("replay --data " + flight.string() + " --policy " + (dir / "policy").string() +
+                                    " --encoder " + (dir / "encoder").string() + " --target " + target.string() +
+                                    " --out " + Fresh("tiny_replay.csv").string());
+    ASSERT_EQ(replay.exit_code, 0) << replay.err;
+    const size_t at = replay.err.find("largest difference ");
+    ASSERT_NE(at, std::string::npos) << replay.err;
+    EXPECT_LT(std::stod(replay.err.substr(at + 19)), 1e-4) << replay.err;
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    EXPECT_THAT(ReadFile(emu_log), HasSubstr("1 takeoffs, 1 landings, 0 emergencies"));
+  }
   // Online mode on the same data: collect, encoder and latent stay cached; every
   // iteration flies its candidate from the 26 training starts, from images.
   std::string online_cfg = ReadFile(config);
@@ -532,6 +582,41 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_EQ(refused.exit_code, 1);
   EXPECT_THAT(refused.err, HasSubstr("gamma"));
   EXPECT_FALSE(fs::exists(Fresh("run_bad_out") / "stages"));
+}
+
+// The flight commands check everything before contacting a drone: bad input
+// gets one line naming what is wrong, exit 1, and no output file.
+TEST(Cli, FlightCommandsRefuseBadInputBeforeContactingTheDrone) {
+  const fs::path out = Fresh("never.h5");
+  RunResult r = RunCwp("fly --policy /nonexistent/policy --encoder /nonexistent/enc --target /nonexistent.png --out " +
+                       out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("cwp: error: "));
+  EXPECT_THAT(r.err, HasSubstr("/nonexistent/policy"));
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  const fs::path cfg = Fresh("tello_bad.json");
+  WriteFileAtomic(cfg, R"({"tello": {"safety": {"max_speed_m_s": 9}}})");
+  r = RunCwp("collect-real --config " + cfg.string() + " --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("safety.max_speed_m_s must be in (0, 5], got 9"));
+  WriteFileAtomic(cfg, R"({"tello": {"pose": {"source": "none"}}})");
+  r = RunCwp("collect-real --config " + cfg.string() + " --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("PBVS needs positions"));
+  WriteFileAtomic(cfg, R"({"tello": {"link": {"drone_ip": "tello.local"}}})");
+  r = RunCwp("collect-real --config " + cfg.string() + " --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("'tello.local' is not an IPv4 address"));
+  WriteFileAtomic(cfg, R"({"tello": {"lnk": {}}})");
+  r = RunCwp("collect-real --config " + cfg.string() + " --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("lnk"));
+  WriteFileAtomic(cfg, R"({"emulator": {"faults": {"video_loss": 2}}})");
+  r = RunCwp("tello-emulator --config " + cfg.string() + " --duration 1");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("faults.video_loss must be in [0, 1], got 2"));
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out.string() + ".part"));
 }
 
 // The committed configs parse and plan (the paper-scale one is too big to run here).

@@ -243,6 +243,16 @@ int main(int argc, char** argv) {
   c_emu->add_option("--duration", emulator.duration_s, "stop after this long [s] (0: at Ctrl-C)")->capture_default_str();
   c_emu->add_flag("--quiet", emulator.quiet, "no progress on stderr");
 
+  cwp::ReplayCommand replay;
+  auto* c_replay = app.add_subcommand(
+      "replay", "run an image controller on a recorded flight's frames offline; CSV of its commands beside the recorded ones");
+  c_replay->add_option("--data", replay.data, "FLIGHT.h5 from cwp fly / collect-real (or any dataset with images)")->required();
+  c_replay->add_option("--policy", replay.policy, "latent policy directory")->required();
+  c_replay->add_option("--encoder", replay.encoder, "encoder directory")->required();
+  c_replay->add_option("--target", replay.target, "target image")->required();
+  c_replay->add_option("--out", replay.out, "output CSV")->required();
+  c_replay->add_flag("--quiet", replay.quiet, "no progress on stderr");
+
   cwp::RenderCommand render;
   std::vector<double> render_at;
   auto* c_render = app.add_subcommand("render", "the simulated camera's frame at a position facing the painting, as PNG");
@@ -284,6 +294,7 @@ int main(int argc, char** argv) {
       if (emu_ground.size() == 3) emulator.ground_W = Eigen::Vector3d(emu_ground[0], emu_ground[1], emu_ground[2]);
       return cwp::RunTelloEmulatorCommand(emulator);
     }
+    if (*c_replay) return cwp::RunReplayCommand(replay);
     if (*c_render) {
       if (render_at.size() == 3) render.at_W = Eigen::Vector3d(render_at[0], render_at[1], render_at[2]);
       return cwp::RunRenderCommand(render);

@@ -11,8 +11,10 @@
 #include <nlohmann/json.hpp>
 
 #include "cwp/app/camera_setup.h"
+#include "cwp/app/flight_figure.h"
 #include "cwp/core/dataset.h"
 #include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
 #include "cwp/core/image_resize.h"
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/flightdata/collect.h"
@@ -254,6 +256,19 @@ class FlightLog {
   double last_status_ = -1e300;
 };
 
+// FLIGHT.png beside FLIGHT.h5 (a failure to draw is reported, not fatal: the
+// recording is what matters).
+void WriteFigureOf(const fs::path& h5, const std::string& title, bool quiet) {
+  fs::path png = h5;
+  png.replace_extension(".png");
+  try {
+    WriteFlightFigure(png, ReadFlightDataset(h5, /*load_images=*/false), title);
+    if (!quiet) std::fprintf(stderr, "[flight] figure -> %s\n", png.string().c_str());
+  } catch (const Error& e) {
+    std::fprintf(stderr, "[flight] warning: no figure: %s\n", e.what());
+  }
+}
+
 void PrintSummary(const FlightSummary& s, const fs::path& out, bool quiet) {
   if (quiet) return;
   std::fprintf(stderr, "[flight] %s; %s; %.1f s; %zu segments; %zu safety events; max |rc| %d; video %ld frames "
@@ -386,6 +401,7 @@ int RunFlyCommand(const FlyCommand& c) {
     out.v_W = policy.Act(e);
     out.ood_score = (e.cwiseAbs().array() / range.array()).maxCoeff();
     last_e = e.norm();
+    out.metric = last_e;
     out.converged = o.position_source == PositionSource::kMocap ? (*o.position_W - r_star).norm() < t.converge_radius_m
                                                                 : e.norm() < latent_radius;
     return out;
@@ -408,8 +424,10 @@ int RunFlyCommand(const FlyCommand& c) {
   const FlightSummary s = flight.summary();
   json events = FlightSummaryJson(s);
   writer.SetEvents(events.dump());
-  if (writer.num_frames() > 0) writer.Finish();
-  PrintSummary(s, writer.num_frames() > 0 ? c.out : fs::path("(nothing recorded)"), c.quiet);
+  const bool recorded = writer.num_frames() > 0;
+  if (recorded) writer.Finish();
+  PrintSummary(s, recorded ? c.out : fs::path("(nothing recorded)"), c.quiet);
+  if (recorded) WriteFigureOf(c.out, "cwp fly: " + s.end_reason, c.quiet);
   if (!c.quiet)
     std::fprintf(stderr, "[fly] %s after %.1f s%s\n", seg.converged ? "converged" : "NOT converged", seg.duration_s,
                  seg.converged ? "" : (" (" + seg.end_reason + ")").c_str());
@@ -477,7 +495,8 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
       if (!ob.position_W || ob.position_source == PositionSource::kEstimate) return std::nullopt;
       ControllerOutput out;
       out.v_W = PbvsCommand(*ob.position_W, goal, o.pbvs);
-      out.converged = (*ob.position_W - goal).norm() < radius;
+      out.metric = (*ob.position_W - goal).norm();
+      out.converged = out.metric < radius;
       return out;
     };
   };
@@ -516,6 +535,7 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
                " written");
   writer.Finish();
   PrintSummary(s, c.out, c.quiet);
+  WriteFigureOf(c.out, "cwp collect-real: " + s.end_reason, c.quiet);
   if (!c.quiet)
     std::fprintf(stderr, "[collect-real] %d trajectories recorded (%d converged), %ld frames -> %s\n", recorded,
                  converged, writer.num_frames(), c.out.string().c_str());
@@ -636,6 +656,52 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
     std::fprintf(stderr, "[tello-emulator] stopped: %d takeoffs, %d landings, %d emergencies, %ld frames, %ld state "
                  "packets, %zu commands\n", s.takeoffs, s.landings, s.emergencies, s.frames_sent, s.state_sent,
                  emu.Commands().size());
+  return 0;
+}
+
+// ================================================================== replay
+
+int RunReplayCommand(const ReplayCommand& c) {
+  CWP_THROW_IF(c.out.empty(), "--out REPLAY.csv is required");
+  const FlightDataset d = ReadFlightDataset(c.data, /*load_images=*/true);
+  const Policy policy = Policy::Load(c.policy);
+  const ImageEncoder encoder = ImageEncoder::Load(c.encoder);
+  const int W = encoder.options().input_width, H = encoder.options().input_height;
+  CWP_THROW_IF(policy.state_dim() != encoder.options().latent_dim || policy.action_dim() != 3, "--policy ",
+               c.policy.string(), " does not fit --encoder ", c.encoder.string(), " (state ", policy.state_dim(),
+               ", action ", policy.action_dim(), ", latent ", encoder.options().latent_dim, ")");
+  CWP_THROW_IF(d.trajectories.empty() || d.trajectories[0].images.empty(), c.data.string(), " has no images");
+  const GrayImage target = ReadGrayImage(c.target);
+  const Eigen::VectorXd s_star =
+      encoder.Encode(target.width == W && target.height == H ? target : ResizeArea(target, W, H));
+  const auto it = std::find(d.extra_columns.begin(), d.extra_columns.end(), "v_ctrl_x");
+  const int c_ctrl = it == d.extra_columns.end() ? -1 : static_cast<int>(it - d.extra_columns.begin());
+  std::string csv = "traj,t,e_norm,u1,u2,u3,recorded_u1,recorded_u2,recorded_u3,sent_u1,sent_u2,sent_u3\n";
+  double max_diff = 0;
+  long frames = 0, compared = 0;
+  char row[512];
+  for (const FlightTrajectory& tr : d.trajectories) {
+    for (int i = 0; i < tr.size(); ++i, ++frames) {
+      const GrayImage& im = tr.images[i];
+      const Eigen::VectorXd e = encoder.Encode(im.width == W && im.height == H ? im : ResizeArea(im, W, H)) - s_star;
+      const Eigen::VectorXd u = policy.Act(e);
+      Eigen::Vector3d rec = Eigen::Vector3d::Constant(kNaN);
+      if (c_ctrl >= 0) rec = tr.extra.row(i).segment<3>(c_ctrl).transpose();
+      if (rec.allFinite()) {
+        max_diff = std::max(max_diff, (u - rec).cwiseAbs().maxCoeff());
+        ++compared;
+      }
+      std::snprintf(row, sizeof row, "%s,%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g\n", tr.label.c_str(),
+                    tr.t(i), e.norm(), u(0), u(1), u(2), rec(0), rec(1), rec(2), tr.v_cmd(i, 0), tr.v_cmd(i, 1),
+                    tr.v_cmd(i, 2));
+      csv += row;
+    }
+  }
+  WriteFileAtomic(c.out, csv);
+  if (!c.quiet)
+    std::fprintf(stderr, "[replay] %ld frames of %zu trajectories; %ld with a recorded controller output, largest "
+                 "difference %.3g m/s -> %s\n", frames, d.trajectories.size(), compared, max_diff,
+                 c.out.string().c_str());
   return 0;
 }
 

@@ -66,6 +66,15 @@ struct TelloEmulatorCommand {
 /// The Tello emulator on loopback, rendering the configured scene at 960x720.
 int RunTelloEmulatorCommand(const TelloEmulatorCommand& c);
 
+struct ReplayCommand {
+  std::filesystem::path data, policy, encoder, target, out;
+  bool quiet = false;
+};
+/// Replays a recorded flight's frames through an image controller (the one that
+/// flew, or another) offline: per frame the command it gives, beside what was
+/// recorded, as CSV, and the largest difference to the recorded controller output.
+int RunReplayCommand(const ReplayCommand& c);
+
 struct RenderCommand {
   std::filesystem::path config, encoder, out;
   std::string scene;

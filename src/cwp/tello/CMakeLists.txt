@@ -8,4 +8,4 @@ target_link_libraries(cwp_tello PUBLIC cwp_sim cwp_flightdata Threads::Threads P
 cwp_add_test(tello_protocol_test SOURCES tello_protocol_test.cc LIBS cwp_tello)
 cwp_add_test(h264_test SOURCES h264_test.cc LIBS cwp_tello)
 cwp_add_test(safety_test SOURCES safety_test.cc LIBS cwp_tello)
-cwp_add_test(tello_flight_test SOURCES tello_flight_test.cc LIBS cwp_tello)
+cwp_add_test(tello_flight_test SOURCES tello_flight_test.cc LIBS cwp_tello SERIAL "*")

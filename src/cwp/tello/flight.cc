@@ -187,7 +187,7 @@ SegmentResult TelloFlight::Servo(const std::string& label, const FlightControlle
     std::this_thread::sleep_until(next);
     FlightObservation o = Observe();
     const double t = o.t_s - t0;
-    if (!options_.need_video || o.new_frame) {
+    if (!options_.need_video || o.new_frame || !out) {
       if (auto y = controller(o)) {
         out = std::move(y);
         out_t = o.t_s;

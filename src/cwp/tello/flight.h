@@ -17,8 +17,9 @@
 //     stale for lost_hover_s it stays stale until the picture changes. (A
 //     frozen stream re-encoded by H.264 still differs frame to frame by up to
 //     ~1.7 gray levels from rate control, so consecutive frames cannot tell.);
-//  2. the controller is called when there is a new frame (image controllers)
-//     or every tick (position controllers); its output carries its time;
+//  2. the controller is called when there is a new frame (image controllers),
+//     at the first tick of a segment, or every tick when need_video is false;
+//     its output carries its time;
 //  3. SafetyMonitor::Decide; FLY/HOVER send rc, LAND ends the segment and the
 //     flight lands, EMERGENCY sends `emergency` at once;
 //  4. the recorder gets the tick.
@@ -61,6 +62,7 @@ struct ControllerOutput {
   Eigen::Vector3d v_W = Eigen::Vector3d::Zero();  ///< wanted velocity [m/s], W
   double ood_score = std::numeric_limits<double>::quiet_NaN();
   bool converged = false;   ///< the controller's own criterion holds at this tick
+  double metric = std::numeric_limits<double>::quiet_NaN();  ///< its distance to the goal (|e|, or |p - r*| [m])
   GrayImage image;          ///< what it looked at (learning resolution), for the record
 };
 

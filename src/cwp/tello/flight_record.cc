@@ -16,7 +16,7 @@ constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
 std::vector<std::string> RealFlightColumns() {
   return {"rc_a", "rc_b", "rc_c", "rc_d", "safety_action", "v_ctrl_x", "v_ctrl_y", "v_ctrl_z", "ood_score",
           "position_source", "battery_pct", "h_cm", "tof_cm", "state_age_s", "video_age_s", "frame_index",
-          "mid", "pad_x_cm", "pad_y_cm", "pad_z_cm", "pitch_deg", "roll_deg", "yaw_deg"};
+          "mid", "pad_x_cm", "pad_y_cm", "pad_z_cm", "pitch_deg", "roll_deg", "yaw_deg", "flight_time_s", "controller_metric"};
 }
 
 FlightRecorder::FlightRecorder(FlightDatasetWriter* writer, std::function<GrayImage(const GrayImage&)> learn_image,
@@ -81,7 +81,10 @@ void FlightRecorder::Record(const FlightTick& k) {
     x[20] = s.pitch_deg, x[21] = s.roll_deg, x[22] = s.yaw_deg;
   }
   if (o.frame) x[14] = o.t_s - o.frame_t_s, x[15] = static_cast<double>(o.frame_index);
-  writer_->AddFrame(o.t_s, last_p_, v, Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()), k.decision.v_W, learn, full, x);
+  x[23] = o.t_s;
+  if (k.output) x[24] = k.output->metric;
+  if (frames_ == 0) t0_ = o.t_s;
+  writer_->AddFrame(o.t_s - t0_, last_p_, v, Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()), k.decision.v_W, learn, full, x);
   last_t_ = o.t_s;
   ++frames_;
   ++total_frames_;

@@ -23,7 +23,9 @@ namespace cwp {
 /// v_ctrl_x/y/z (the controller's output before the safety layer, NaN when none),
 /// ood_score, position_source (0 none, 1 mocap, 2 mission pad, 3 estimate),
 /// battery_pct, h_cm, tof_cm, state_age_s, video_age_s, frame_index, mid,
-/// pad_x_cm, pad_y_cm, pad_z_cm, pitch_deg, roll_deg, yaw_deg.
+/// pad_x_cm, pad_y_cm, pad_z_cm, pitch_deg, roll_deg, yaw_deg, flight_time_s
+/// (the flight clock; the frames' t is the time since the trajectory's start,
+/// as in simulated data), controller_metric (ControllerOutput::metric).
 std::vector<std::string> RealFlightColumns();
 
 class FlightRecorder {
@@ -54,6 +56,7 @@ class FlightRecorder {
   bool begun_in_writer_ = false;
   Eigen::Vector3d last_p_ = Eigen::Vector3d::Zero();
   double last_t_ = -1e300;
+  double t0_ = 0;  // flight clock at the trajectory's first frame
   long cached_index_ = -1;
   GrayImage cached_learn_;
 };

@@ -43,7 +43,7 @@ struct SafetyOptions {
   double lost_hover_s = 0.5;        ///< state or video older: hover
   double lost_land_s = 2.0;         ///< state or video older: land
   double min_battery_pct = 20.0;
-  double ood_threshold = 1.0;       ///< ood score above: hover (NaN scores are ignored)
+  double ood_threshold = 1.5;       ///< ood score above: hover (NaN scores are ignored; 1 = edge of the data)
   double max_hover_s = 5.0;         ///< a hover longer than this: land
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;

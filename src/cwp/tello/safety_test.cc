@@ -64,7 +64,9 @@ TEST(Safety, BadOutputAndOutOfDistributionImagesHover) {
   EXPECT_EQ(m.Decide(Fresh(1.0, Eigen::Vector3d(NAN, 0, 0))).action, SafetyAction::kHover);
   EXPECT_EQ(m.Decide(Fresh(1.1, Eigen::Vector3d(0, 4.0, 0))).action, SafetyAction::kHover);
   SafetyInputs in = Fresh(1.2);
-  in.ood_score = 1.5;
+  in.ood_score = 1.4;  // within the default threshold 1.5
+  EXPECT_EQ(m.Decide(in).action, SafetyAction::kFly);
+  in.ood_score = 2.0;
   const SafetyDecision d = m.Decide(in);
   EXPECT_EQ(d.action, SafetyAction::kHover);
   EXPECT_NE(d.reason.find("out of distribution"), std::string::npos);

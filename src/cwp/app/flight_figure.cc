@@ -1,0 +1,76 @@
+#include "cwp/app/flight_figure.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "cwp/core/error.h"
+#include "cwp/plot/figure.h"
+
+namespace cwp {
+
+void WriteFlightFigure(const std::filesystem::path& png, const FlightDataset& data, const std::string& title) {
+  auto col = [&](const char* name) {
+    const auto it = std::find(data.extra_columns.begin(), data.extra_columns.end(), name);
+    CWP_THROW_IF(it == data.extra_columns.end(), "flight figure: the data has no column '", name, "'");
+    return static_cast<int>(it - data.extra_columns.begin());
+  };
+  const int c_time = col("flight_time_s"), c_action = col("safety_action"), c_metric = col("controller_metric"),
+            c_battery = col("battery_pct"), c_vx = col("v_ctrl_x");
+  PlotPanel pos{"position (" + std::string("from the pose source") + ")", "flight time [s]", "[m]"};
+  PlotPanel cmd{"velocity sent (solid) and controller output (dotted)", "flight time [s]", "[m/s]"};
+  PlotPanel metric{"controller's distance to the goal", "flight time [s]", "|e| (fly) or |p - goal| [m]"};
+  metric.log_y = true;
+  PlotPanel safety{"safety action (0 fly, 1 hover, 2 land, 3 emergency) and battery / 100", "flight time [s]", ""};
+  const char* axis[3] = {"x", "y", "z"};
+  for (size_t k = 0; k < data.trajectories.size(); ++k) {
+    const FlightTrajectory& tr = data.trajectories[k];
+    std::vector<double> t(tr.size());
+    for (int i = 0; i < tr.size(); ++i) t[i] = tr.extra(i, c_time);
+    for (int a = 0; a < 3; ++a) {
+      PlotLine p{t, {}, PaletteColor(a)};
+      PlotLine s{t, {}, PaletteColor(a)};
+      PlotLine o{t, {}, PaletteColor(a)};
+      o.dashed = true;
+      o.width_px = 1.0;
+      for (int i = 0; i < tr.size(); ++i) {
+        p.y.push_back(tr.p_WB(i, a));
+        s.y.push_back(tr.v_cmd(i, a));
+        o.y.push_back(tr.extra(i, c_vx + a));
+      }
+      if (k == 0) p.label = s.label = axis[a];
+      pos.lines.push_back(std::move(p));
+      cmd.lines.push_back(std::move(s));
+      cmd.lines.push_back(std::move(o));
+    }
+    if (data.r_star && k == 0)
+      for (int a = 0; a < 3; ++a) {
+        PlotLine r{{t.front(), t.back()}, {(*data.r_star)[a], (*data.r_star)[a]}, PaletteColor(a)};
+        r.dashed = true;
+        r.width_px = 1.0;
+        if (a == 0) r.label = "r*";
+        pos.lines.push_back(std::move(r));
+      }
+    PlotLine m{t, {}, PaletteColor(3)};
+    PlotLine act{t, {}, PaletteColor(3)};
+    PlotLine bat{t, {}, PaletteColor(4)};
+    for (int i = 0; i < tr.size(); ++i) {
+      m.y.push_back(tr.extra(i, c_metric));
+      act.y.push_back(tr.extra(i, c_action));
+      bat.y.push_back(tr.extra(i, c_battery) / 100.0);
+    }
+    if (k == 0) act.label = "action", bat.label = "battery / 100";
+    metric.lines.push_back(std::move(m));
+    safety.lines.push_back(std::move(act));
+    safety.lines.push_back(std::move(bat));
+  }
+  safety.ylim = std::make_pair(-0.2, 3.2);
+  FigureOptions fo;
+  fo.title = title;
+  fo.columns = 2;
+  fo.panel_width_px = 560;
+  fo.panel_height_px = 340;
+  WriteFigurePng(png, {pos, cmd, metric, safety}, fo);
+}
+
+}  // namespace cwp
