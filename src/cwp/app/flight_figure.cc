@@ -17,11 +17,11 @@ void WriteFlightFigure(const std::filesystem::path& png, const FlightDataset& da
   };
   const int c_time = col("flight_time_s"), c_action = col("safety_action"), c_metric = col("controller_metric"),
             c_battery = col("battery_pct"), c_vx = col("v_ctrl_x");
-  PlotPanel pos{"position (" + std::string("from the pose source") + ")", "flight time [s]", "[m]"};
+  PlotPanel pos{"position (pose source)", "flight time [s]", "[m]"};
   PlotPanel cmd{"velocity sent (solid) and controller output (dotted)", "flight time [s]", "[m/s]"};
-  PlotPanel metric{"controller's distance to the goal", "flight time [s]", "|e| (fly) or |p - goal| [m]"};
+  PlotPanel metric{"controller's distance to the goal: |e| (fly), |p - goal| [m] (PBVS)", "flight time [s]", ""};
   metric.log_y = true;
-  PlotPanel safety{"safety action (0 fly, 1 hover, 2 land, 3 emergency) and battery / 100", "flight time [s]", ""};
+  PlotPanel safety{"safety: 0 fly, 1 hover, 2 land, 3 stop; battery / 100", "flight time [s]", ""};
   const char* axis[3] = {"x", "y", "z"};
   for (size_t k = 0; k < data.trajectories.size(); ++k) {
     const FlightTrajectory& tr = data.trajectories[k];

@@ -427,7 +427,7 @@ int RunFlyCommand(const FlyCommand& c) {
   const bool recorded = writer.num_frames() > 0;
   if (recorded) writer.Finish();
   PrintSummary(s, recorded ? c.out : fs::path("(nothing recorded)"), c.quiet);
-  if (recorded) WriteFigureOf(c.out, "cwp fly: " + s.end_reason, c.quiet);
+  if (recorded) WriteFigureOf(c.out, "cwp fly: " + seg.end_reason + ", " + s.end_reason, c.quiet);
   if (!c.quiet)
     std::fprintf(stderr, "[fly] %s after %.1f s%s\n", seg.converged ? "converged" : "NOT converged", seg.duration_s,
                  seg.converged ? "" : (" (" + seg.end_reason + ")").c_str());
