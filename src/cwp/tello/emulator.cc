@@ -175,7 +175,8 @@ void TelloEmulator::CommandLoop() {
             } else {
               phase_ = EmulatorPhase::kTakingOff;
               phase_start_s_ = now;
-              quad_.Reset(options_.ground_W);
+              takeoff_from_W_ = quad_.state().p_WB;  // where it landed last (ground_W at first)
+              quad_.Reset(takeoff_from_W_);
               rc_velocity_W_.setZero();
               pending_reply_ = from;
               ++counters_.takeoffs;
@@ -185,7 +186,8 @@ void TelloEmulator::CommandLoop() {
             if (!airborne || phase_ == EmulatorPhase::kLanding) {
               reply = phase_ == EmulatorPhase::kLanding ? "error already landing" : "error not flying";
             } else {
-              if (pending_reply_) Reply(*pending_reply_, "error interrupted by land");
+              // A takeoff still climbing is abandoned without a reply (its
+              // sender has stopped waiting: it sent land).
               phase_ = EmulatorPhase::kLanding;
               phase_start_s_ = now;
               counters_.last_landing_reason = "land command";
@@ -277,7 +279,7 @@ void TelloEmulator::PhysicsLoop() {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       const double now = Now();
-      const Eigen::Vector3d hover = options_.ground_W + Eigen::Vector3d(0, 0, options_.takeoff_height_m);
+      const Eigen::Vector3d hover = takeoff_from_W_ + Eigen::Vector3d(0, 0, options_.takeoff_height_m);
       const Eigen::Vector3d p = quad_.state().p_WB;
       Eigen::Vector3d v = Eigen::Vector3d::Zero();
       auto land = [&](const std::string& why) {

@@ -15,8 +15,9 @@
 // The drone's body: rc (a, b, c) is read as a velocity through the same
 // RcMapping the link uses (a stick-to-velocity model; the real Tello's stick
 // law is not published), tracked by the quadrotor's velocity loop. Takeoff
-// climbs from ground_W to ground_W + takeoff_height_m and replies "ok" there;
-// land descends at 0.5 m/s and replies "ok" on the ground.
+// climbs from where the drone stands (ground_W before the first flight) by
+// takeoff_height_m and replies "ok" there; land descends at 0.5 m/s to the
+// floor height ground_W.z and replies "ok" on the ground.
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -136,6 +137,7 @@ class TelloEmulator {
   Quadrotor quad_;
   EmulatorPhase phase_ = EmulatorPhase::kLanded;
   Eigen::Vector3d rc_velocity_W_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d takeoff_from_W_ = Eigen::Vector3d::Zero();
   bool sdk_ = false, stream_ = false;
   double last_command_s_ = 0, flight_time_s_ = 0, battery_pct_ = 0;
   std::optional<UdpEndpoint> pending_reply_;  // takeoff/land reply when done

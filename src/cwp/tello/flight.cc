@@ -157,6 +157,9 @@ void TelloFlight::Takeoff() {
     if (r.error.rfind("timeout", 0) == 0 || r.error == "cancelled") {
       flying_ = true;  // it may be in the air: land it
       Land();
+      const std::string after = summary_.emergency ? "motors stopped" : (summary_.landed ? "landed" : "landing not confirmed");
+      if (r.error == "cancelled") throw Error("aborted by the operator during takeoff; " + after);
+      throw Error("takeoff failed: " + r.error + "; " + after);
     }
     throw Error("takeoff failed: " + r.error);
   }
@@ -264,12 +267,22 @@ void TelloFlight::Land() {
       Emergency("second operator abort while landing");
       return;
     }
-    // "error ..." while already landing, or a lost reply: try again, then trust the state.
-    if (auto s = link_.state(); s && link_.Now() - s->t_s < 1.0 && s->state.h_cm <= 5) {
-      flying_ = false;
-      summary_.landed = true;
-      summary_.end_reason = summary_.end_reason.empty() ? "landed (reply lost; state says on the ground)" : summary_.end_reason;
-      return;
+    // "error ..." (e.g. already landing) or a lost reply: watch the state for
+    // the ground (h <= 5 cm) up to the motion timeout, then send land again.
+    const double t0 = link_.Now();
+    while (link_.Now() - t0 < link_.options().motion_timeout_s) {
+      if (aborts() >= 2) {
+        Emergency("second operator abort while landing");
+        return;
+      }
+      if (auto s = link_.state(); s && link_.Now() - s->t_s < 1.0 && s->state.h_cm <= 5) {
+        flying_ = false;
+        summary_.landed = true;
+        if (summary_.end_reason.empty()) summary_.end_reason = "landed (no ok reply; the state says on the ground)";
+        return;
+      }
+      if (!link_.state() || link_.Now() - link_.state()->t_s > 1.0) break;  // no state to watch
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
   }
   summary_.end_reason = "land was not confirmed after 3 attempts";

@@ -311,6 +311,42 @@ TEST(TelloFlight, OperatorAbortLandsAndASecondAbortStopsTheMotors) {
   EXPECT_EQ(rig.emu->Snapshot().phase, EmulatorPhase::kStopped);
 }
 
+TEST(TelloFlight, AbortDuringTakeoffLandsAndTakeoffStartsWhereItLanded) {
+  Rig rig;
+  std::atomic<int> aborts{0};
+  {
+    TelloFlight flight(*rig.link, TestFlight(), rig.mocap.get(), &aborts);
+    flight.Connect();
+    std::thread op([&] {
+      std::this_thread::sleep_for(300ms);
+      aborts = 1;
+    });
+    try {
+      flight.Takeoff();
+      ADD_FAILURE() << "takeoff ignored the abort";
+    } catch (const Error& e) {
+      EXPECT_EQ(std::string(e.what()), "aborted by the operator during takeoff; landed");
+    }
+    op.join();
+    EXPECT_EQ(rig.emu->Snapshot().phase, EmulatorPhase::kLanded);
+  }
+  // A full flight after it: servo sideways, land, take off again from there.
+  aborts = 0;
+  TelloFlight flight(*rig.link, TestFlight(), rig.mocap.get(), &aborts);
+  flight.Connect();
+  flight.Takeoff();
+  EXPECT_TRUE(flight.Servo("pbvs", Pbvs(), 15).converged);
+  flight.Land();
+  const Eigen::Vector3d landed = rig.emu->Snapshot().vehicle.p_WB;
+  EXPECT_LT((landed.head<2>() - kTarget.head<2>()).norm(), 0.08);
+  TelloFlight again(*rig.link, TestFlight(), rig.mocap.get(), &aborts);
+  again.Connect();
+  again.Takeoff();
+  const Eigen::Vector3d up = rig.emu->Snapshot().vehicle.p_WB;
+  EXPECT_LT((up.head<2>() - landed.head<2>()).norm(), 0.05) << "took off where it stood";
+  again.Land();
+}
+
 TEST(TelloFlight, LossAndDelayAreToleratedWithoutStopping) {
   Rig rig;
   const FaultRun r = FlyWithFault(rig, [&] {
