@@ -4,6 +4,7 @@
 // resize to 64x48, the default encoder, the latent policy).
 #include <benchmark/benchmark.h>
 
+#include <memory>
 #include <random>
 
 #include "cwp/core/image_resize.h"
@@ -14,6 +15,7 @@
 #include "cwp/sim/scenario.h"
 #include "cwp/tello/h264.h"
 #include "cwp/vision/encoder.h"
+#include "latent_policy.h"
 
 namespace {
 
@@ -49,27 +51,44 @@ const Stream& TelloStream() {
   return s;
 }
 
-void BM_DecodeTello960x720(benchmark::State& state) {
-  const Stream& s = TelloStream();
-  cwp::H264Decoder dec;
-  std::vector<cwp::GrayImage> out;
-  size_t k = 0;
-  long bytes = 0;
-  for (auto _ : state) {
-    if (k == s.datagrams.size()) {  // restart the stream at its keyframe with a fresh decoder
-      state.PauseTiming();
-      dec.~H264Decoder();
-      new (&dec) cwp::H264Decoder();
-      k = 0;
-      state.ResumeTiming();
-    }
-    out.clear();
-    for (const auto& d : s.datagrams[k]) {
-      dec.FeedDatagram(d.data(), d.size(), &out);
+// Feeds the stream frame by frame; at its end starts again at its keyframe
+// with a fresh decoder (outside the timing).
+class StreamPlayer {
+ public:
+  explicit StreamPlayer(const Stream& s) : s_(s), dec_(std::make_unique<cwp::H264Decoder>()) {}
+  void Restart(benchmark::State& state) {
+    if (k_ < s_.datagrams.size()) return;
+    state.PauseTiming();
+    dec_ = std::make_unique<cwp::H264Decoder>();
+    k_ = 0;
+    state.ResumeTiming();
+  }
+  long DecodeNext(std::vector<cwp::GrayImage>* out) {
+    long bytes = 0;
+    for (const auto& d : s_.datagrams[k_]) {
+      dec_->FeedDatagram(d.data(), d.size(), out);
       bytes += static_cast<long>(d.size());
     }
+    ++k_;
+    return bytes;
+  }
+
+ private:
+  const Stream& s_;
+  std::unique_ptr<cwp::H264Decoder> dec_;
+  size_t k_ = 0;
+};
+
+void BM_DecodeTello960x720(benchmark::State& state) {
+  const Stream& s = TelloStream();
+  StreamPlayer player(s);
+  std::vector<cwp::GrayImage> out;
+  long bytes = 0;
+  for (auto _ : state) {
+    player.Restart(state);
+    out.clear();
+    bytes += player.DecodeNext(&out);
     benchmark::DoNotOptimize(out.data());
-    ++k;
   }
   state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["kB/frame"] = static_cast<double>(bytes) / 1000.0 / static_cast<double>(state.iterations());
@@ -93,60 +112,19 @@ void BM_EmulatorFrame960x720(benchmark::State& state) {
   state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 
-const cwp::Policy& LatentPolicy() {
-  static const cwp::Policy policy = [] {
-    cwp::Dataset d;
-    d.n = 32;
-    d.m = 3;
-    std::mt19937_64 rng(5);
-    std::normal_distribution<double> g(0.0, 1.0);
-    for (int k = 0; k < 8; ++k) {
-      cwp::Trajectory t;
-      t.label = "lin" + std::to_string(k);
-      Eigen::VectorXd x(32);
-      for (int i = 0; i < 32; ++i) x(i) = g(rng);
-      t.t.resize(20);
-      t.x.resize(20, 32);
-      t.u.resize(20, 3);
-      for (int j = 0; j < 20; ++j) {
-        t.t(j) = 0.1 * j;
-        t.x.row(j) = x.transpose();
-        t.u.row(j) = -x.head<3>().transpose();
-        x *= 0.95;
-      }
-      d.trajectories.push_back(t);
-    }
-    cwp::DLearningOptions o;
-    o.bc_steps = 20;
-    o.d_steps = 10;
-    o.policy_steps = 10;
-    o.max_iterations = 1;
-    return cwp::RunOffline(d, o).policy;
-  }();
-  return policy;
-}
-
 // Datagrams of one frame in -> velocity command out, as in `cwp fly`.
 void BM_FrameToCommand960x720(benchmark::State& state) {
   cwp::ConfigureThreads(1);
   const Stream& s = TelloStream();
   const cwp::ImageEncoder encoder(cwp::EncoderOptions{}, 1);
-  const cwp::Policy& policy = LatentPolicy();
+  const cwp::Policy& policy = cwp::bench::LatentPolicy();
   const Eigen::VectorXd s_star = encoder.Encode(cwp::ResizeArea(s.frames[0], 64, 48));
-  cwp::H264Decoder dec;
+  StreamPlayer player(s);
   std::vector<cwp::GrayImage> out;
-  size_t k = 0;
   for (auto _ : state) {
-    if (k == s.datagrams.size()) {
-      state.PauseTiming();
-      dec.~H264Decoder();
-      new (&dec) cwp::H264Decoder();
-      k = 0;
-      state.ResumeTiming();
-    }
+    player.Restart(state);
     out.clear();
-    for (const auto& d : s.datagrams[k]) dec.FeedDatagram(d.data(), d.size(), &out);
-    ++k;
+    player.DecodeNext(&out);
     if (out.empty()) continue;
     const Eigen::VectorXd u = policy.Act(encoder.Encode(cwp::ResizeArea(out.back(), 64, 48)) - s_star);
     benchmark::DoNotOptimize(u.data());

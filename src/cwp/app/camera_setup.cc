@@ -40,13 +40,7 @@ void CheckKeys(const json& j, const std::vector<std::string>& allowed, const std
 namespace {
 template <typename T>
 T Get(const json& j, const char* key, T fallback, const std::string& where, const fs::path& config) {
-  if (!j.contains(key)) return fallback;
-  try {
-    return j.at(key).get<T>();
-  } catch (const json::exception&) {
-    throw Error(config.string() + ": " + where + "." + key + " has the wrong type (" +
-                j.at(key).dump() + ")");
-  }
+  return ConfigValue(j, key, std::move(fallback), where, config);
 }
 
 CameraStreamOptions ParseStream(const json& j, const fs::path& config) {

@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cwp/core/error.h"
 #include "cwp/core/hash.h"
 #include "cwp/evaluation/evaluation.h"
 #include "cwp/render/camera.h"
@@ -23,6 +24,18 @@ nlohmann::json ParseConfig(const std::filesystem::path& path);
 /// Rejects keys of object `j` not in `allowed` (cwp::Error naming config and key).
 void CheckKeys(const nlohmann::json& j, const std::vector<std::string>& allowed,
                const std::string& where, const std::filesystem::path& config);
+/// j[key] as a T, `fallback` when absent; cwp::Error "CONFIG: where.key has the
+/// wrong type (value)" when it is not a T.
+template <typename T>
+T ConfigValue(const nlohmann::json& j, const char* key, T fallback, const std::string& where,
+              const std::filesystem::path& config) {
+  if (!j.contains(key)) return fallback;
+  try {
+    return j.at(key).get<T>();
+  } catch (const nlohmann::json::exception&) {
+    throw Error(config.string() + ": " + where + "." + key + " has the wrong type (" + j.at(key).dump() + ")");
+  }
+}
 CameraIntrinsics CameraPreset(const std::string& name, const std::filesystem::path& config);
 
 struct CameraSetup {

@@ -76,25 +76,13 @@ class Section {
     }
   }
   void Keys(const std::vector<std::string>& allowed) const { CheckKeys(j_, allowed, where_, file_); }
-  double Num(const char* k, double d) const {
-    if (!j_.contains(k)) return d;
-    CWP_THROW_IF(!j_[k].is_number(), file_.string(), ": ", where_, ".", k, " must be a number");
-    return j_[k].get<double>();
-  }
+  double Num(const char* k, double d) const { return ConfigValue(j_, k, d, where_, file_); }
+  bool Bool(const char* k, bool d) const { return ConfigValue(j_, k, d, where_, file_); }
+  std::string Str(const char* k, const std::string& d) const { return ConfigValue(j_, k, d, where_, file_); }
   int Int(const char* k, int d) const {
-    if (!j_.contains(k)) return d;
-    CWP_THROW_IF(!j_[k].is_number_integer(), file_.string(), ": ", where_, ".", k, " must be an integer");
-    return j_[k].get<int>();
-  }
-  bool Bool(const char* k, bool d) const {
-    if (!j_.contains(k)) return d;
-    CWP_THROW_IF(!j_[k].is_boolean(), file_.string(), ": ", where_, ".", k, " must be true or false");
-    return j_[k].get<bool>();
-  }
-  std::string Str(const char* k, const std::string& d) const {
-    if (!j_.contains(k)) return d;
-    CWP_THROW_IF(!j_[k].is_string(), file_.string(), ": ", where_, ".", k, " must be a string");
-    return j_[k].get<std::string>();
+    CWP_THROW_IF(j_.contains(k) && !j_[k].is_number_integer(), file_.string(), ": ", where_, ".", k,
+                 " must be an integer");
+    return ConfigValue(j_, k, d, where_, file_);
   }
   Eigen::Vector3d Vec(const char* k, const Eigen::Vector3d& d) const {
     if (!j_.contains(k)) return d;
@@ -146,7 +134,8 @@ json TelloSettings::ToJson() const {
                     {"pad_yaw_rad", flight.pad.yaw_rad}}}};
 }
 
-TelloSettings ParseTelloSettings(const json& config, const fs::path& path) {
+// `drone_ip` (--drone), when not empty, replaces tello.link.drone_ip.
+TelloSettings ParseTelloSettings(const json& config, const fs::path& path, const std::string& drone_ip = "") {
   TelloSettings t;
   const Section tello(config, "tello", "tello", path);
   tello.Keys({"link", "rc", "safety", "flight", "pose"});
@@ -155,6 +144,10 @@ TelloSettings ParseTelloSettings(const json& config, const fs::path& path) {
     l.Keys({"drone_ip", "drone_command_port", "local_ip", "local_command_port", "state_port", "video_port",
             "reply_timeout_s", "motion_timeout_s", "keepalive_s"});
     t.link.drone_ip = l.Str("drone_ip", t.link.drone_ip);
+    if (!drone_ip.empty()) {
+      ValidateEndpoint("--drone", drone_ip, 0);
+      t.link.drone_ip = drone_ip;
+    }
     t.link.drone_command_port = l.Int("drone_command_port", t.link.drone_command_port);
     t.link.local_ip = l.Str("local_ip", t.link.local_ip);
     t.link.local_command_port = l.Int("local_command_port", t.link.local_command_port);
@@ -223,6 +216,48 @@ TelloSettings ParseTelloSettings(const json& config, const fs::path& path) {
 }
 
 json LoadConfigOrEmpty(const fs::path& path) { return path.empty() ? json::object() : ParseConfig(path); }
+
+// The "collect" section (scenario, PBVS) of a flight config; defaults when absent.
+CollectOptions CollectOptionsOf(const json& config, const fs::path& path) {
+  if (!config.contains("collect")) return {};
+  try {
+    return CollectOptionsFromJson(config["collect"]);
+  } catch (const Error& e) {
+    throw Error((path.empty() ? std::string("config") : path.string()) + ": " + e.what());
+  }
+}
+
+// The learned image controller of `cwp fly` and `cwp replay`: u = c(psi(I) - s*),
+// I area-resized to the encoder's input.
+class LatentImageController {
+ public:
+  LatentImageController(const fs::path& policy_dir, const fs::path& encoder_dir, const fs::path& target_file)
+      : policy_(Policy::Load(policy_dir)), encoder_(ImageEncoder::Load(encoder_dir)) {
+    const int n = encoder_.options().latent_dim;
+    CWP_THROW_IF(policy_.state_dim() != n, "--policy ", policy_dir.string(), " takes ", policy_.state_dim(),
+                 "-dimensional states but --encoder ", encoder_dir.string(), " gives ", n);
+    CWP_THROW_IF(policy_.action_dim() != 3, "--policy ", policy_dir.string(), " gives ", policy_.action_dim(),
+                 " actions, a velocity command has 3");
+    s_star_ = encoder_.Encode(Learning(ReadGrayImage(target_file)));
+  }
+  int width() const { return encoder_.options().input_width; }
+  int height() const { return encoder_.options().input_height; }
+  const ImageEncoder& encoder() const { return encoder_; }
+  /// `frame` at the encoder's input size.
+  GrayImage Learning(const GrayImage& frame) const {
+    return frame.width == width() && frame.height == height() ? frame : ResizeArea(frame, width(), height());
+  }
+  /// e = psi(I) - s* of a learning-size image, and the command c(e) [m/s].
+  std::pair<Eigen::VectorXd, Eigen::Vector3d> Act(const GrayImage& learning_image) const {
+    const Eigen::VectorXd e = encoder_.Encode(learning_image) - s_star_;
+    return {e, policy_.Act(e)};
+  }
+
+ private:
+  Policy policy_;
+  ImageEncoder encoder_;
+  Eigen::VectorXd s_star_;
+};
 
 std::string V3(const Eigen::Vector3d& v) {
   char b[96];
@@ -310,35 +345,16 @@ int RunFlyCommand(const FlyCommand& c) {
   CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected FLIGHT.h5");
   const json config = LoadConfigOrEmpty(c.config);
   CheckKeys(config, {"tello", "collect"}, "", c.config);
-  TelloSettings t = ParseTelloSettings(config, c.config);
-  if (!c.drone_ip.empty()) {
-    ValidateEndpoint("--drone", c.drone_ip, t.link.drone_command_port);
-    t.link.drone_ip = c.drone_ip;
-  }
+  TelloSettings t = ParseTelloSettings(config, c.config, c.drone_ip);
   if (c.time_limit_s) {
     CWP_THROW_IF(!(*c.time_limit_s > 0), "--time-limit must be > 0, got ", *c.time_limit_s);
     t.time_limit_s = *c.time_limit_s;
   }
-  CollectOptions scenario_options;
-  if (config.contains("collect")) {
-    try {
-      scenario_options = CollectOptionsFromJson(config["collect"]);
-    } catch (const Error& e) {
-      throw Error(c.config.string() + ": " + e.what());
-    }
-  }
-  const Eigen::Vector3d r_star = TargetPosition(scenario_options.scenario);
-  const Policy policy = Policy::Load(c.policy);
-  const ImageEncoder encoder = ImageEncoder::Load(c.encoder);
-  const int W = encoder.options().input_width, H = encoder.options().input_height;
+  const Eigen::Vector3d r_star = TargetPosition(CollectOptionsOf(config, c.config).scenario);
+  LatentImageController latent(c.policy, c.encoder, c.target);
+  const ImageEncoder& encoder = latent.encoder();
+  const int W = latent.width(), H = latent.height();
   const int n = encoder.options().latent_dim;
-  CWP_THROW_IF(policy.state_dim() != n, "--policy ", c.policy.string(), " takes ", policy.state_dim(),
-               "-dimensional states but --encoder ", c.encoder.string(), " gives ", n);
-  CWP_THROW_IF(policy.action_dim() != 3, "--policy ", c.policy.string(), " gives ", policy.action_dim(),
-               " actions, a velocity command has 3");
-  const GrayImage target = ReadGrayImage(c.target);
-  const GrayImage target_small = target.width == W && target.height == H ? target : ResizeArea(target, W, H);
-  const Eigen::VectorXd s_star = encoder.Encode(target_small);
   // Out-of-distribution score: max_j |e_j| / R_j, R_j = max |x_j| of the latent
   // training data (1 = the edge of the data); off without --latent.
   Eigen::VectorXd range = Eigen::VectorXd::Constant(n, kNaN);
@@ -388,7 +404,9 @@ int RunFlyCommand(const FlyCommand& c) {
   if (use_mocap) mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, [&link] { return link.Now(); });
   FlightDatasetWriter writer(c.out);
   writer.SetMetadata(meta.dump(), 0, r_star);
-  FlightRecorder rec(&writer, [W, H](const GrayImage& f) { return ResizeArea(f, W, H); }, c.store_full,
+  // The recorder stores the image the controller looked at (ControllerOutput::image),
+  // resizing only frames the controller did not see.
+  FlightRecorder rec(&writer, [&latent](const GrayImage& f) { return latent.Learning(f); }, c.store_full,
                      t.flight.rc.heading_rad);
   TelloFlight flight(link, t.flight, mocap.get(), &g_aborts);
   FlightLog log(c.quiet, &flight.safety());
@@ -396,9 +414,9 @@ int RunFlyCommand(const FlyCommand& c) {
   const FlightController controller = [&](const FlightObservation& o) -> std::optional<ControllerOutput> {
     if (!o.frame) return std::nullopt;
     ControllerOutput out;
-    out.image = ResizeArea(*o.frame, W, H);
-    const Eigen::VectorXd e = encoder.Encode(out.image) - s_star;
-    out.v_W = policy.Act(e);
+    out.image = latent.Learning(*o.frame);
+    const auto [e, u] = latent.Act(out.image);
+    out.v_W = u;
     out.ood_score = (e.cwiseAbs().array() / range.array()).maxCoeff();
     last_e = e.norm();
     out.metric = last_e;
@@ -442,19 +460,10 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected DATA.h5");
   const json config = ParseConfig(c.config);
   CheckKeys(config, {"tello", "collect", "collect_real", "camera", "scene"}, "", c.config);
-  TelloSettings t = ParseTelloSettings(config, c.config);
-  if (!c.drone_ip.empty()) {
-    ValidateEndpoint("--drone", c.drone_ip, t.link.drone_command_port);
-    t.link.drone_ip = c.drone_ip;
-  }
+  TelloSettings t = ParseTelloSettings(config, c.config, c.drone_ip);
   CWP_THROW_IF(t.pose_source == "none", c.config.string(),
                ": tello.pose.source must be mocap or mission_pad: PBVS needs positions");
-  CollectOptions o;
-  try {
-    o = CollectOptionsFromJson(config.value("collect", json::object()));
-  } catch (const Error& e) {
-    throw Error(c.config.string() + ": " + e.what());
-  }
+  const CollectOptions o = CollectOptionsOf(config, c.config);
   const Section cr(config, "collect_real", "collect_real", c.config);
   cr.Keys({"max_starts", "reposition_radius_m", "reposition_time_s", "store_full_resolution", "images"});
   const int max_starts = cr.Int("max_starts", 0);
@@ -553,9 +562,7 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
       if (ec.contains(k) && !config.contains(k)) config[k] = ec[k];
   }
   const TelloSettings t = ParseTelloSettings(config, c.config);
-  CollectOptions scen;
-  if (config.contains("collect")) scen = CollectOptionsFromJson(config["collect"]);
-  const CameraSetup cam = ParseCameraSetup(config, c.config, scen.scenario, c.scene, 1);
+  const CameraSetup cam = ParseCameraSetup(config, c.config, CollectOptionsOf(config, c.config).scenario, c.scene, 1);
   const Section e(config, "emulator", "emulator", c.config);
   e.Keys({"ground_W", "takeoff_height_m", "video_fps", "video_bitrate_kbps", "gop", "noise_sigma", "render_scale",
           "auto_land_s", "battery_pct", "mission_pad", "pad_W", "seed", "faults"});
@@ -664,16 +671,8 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
 int RunReplayCommand(const ReplayCommand& c) {
   CWP_THROW_IF(c.out.empty(), "--out REPLAY.csv is required");
   const FlightDataset d = ReadFlightDataset(c.data, /*load_images=*/true);
-  const Policy policy = Policy::Load(c.policy);
-  const ImageEncoder encoder = ImageEncoder::Load(c.encoder);
-  const int W = encoder.options().input_width, H = encoder.options().input_height;
-  CWP_THROW_IF(policy.state_dim() != encoder.options().latent_dim || policy.action_dim() != 3, "--policy ",
-               c.policy.string(), " does not fit --encoder ", c.encoder.string(), " (state ", policy.state_dim(),
-               ", action ", policy.action_dim(), ", latent ", encoder.options().latent_dim, ")");
   CWP_THROW_IF(d.trajectories.empty() || d.trajectories[0].images.empty(), c.data.string(), " has no images");
-  const GrayImage target = ReadGrayImage(c.target);
-  const Eigen::VectorXd s_star =
-      encoder.Encode(target.width == W && target.height == H ? target : ResizeArea(target, W, H));
+  LatentImageController latent(c.policy, c.encoder, c.target);
   const auto it = std::find(d.extra_columns.begin(), d.extra_columns.end(), "v_ctrl_x");
   const int c_ctrl = it == d.extra_columns.end() ? -1 : static_cast<int>(it - d.extra_columns.begin());
   std::string csv = "traj,t,e_norm,u1,u2,u3,recorded_u1,recorded_u2,recorded_u3,sent_u1,sent_u2,sent_u3\n";
@@ -682,9 +681,7 @@ int RunReplayCommand(const ReplayCommand& c) {
   char row[512];
   for (const FlightTrajectory& tr : d.trajectories) {
     for (int i = 0; i < tr.size(); ++i, ++frames) {
-      const GrayImage& im = tr.images[i];
-      const Eigen::VectorXd e = encoder.Encode(im.width == W && im.height == H ? im : ResizeArea(im, W, H)) - s_star;
-      const Eigen::VectorXd u = policy.Act(e);
+      const auto [e, u] = latent.Act(latent.Learning(tr.images[i]));
       Eigen::Vector3d rec = Eigen::Vector3d::Constant(kNaN);
       if (c_ctrl >= 0) rec = tr.extra.row(i).segment<3>(c_ctrl).transpose();
       if (rec.allFinite()) {
@@ -712,9 +709,7 @@ int RunRenderCommand(const RenderCommand& c) {
   json config = LoadConfigOrEmpty(c.config);
   if (c.config.empty() && !c.encoder.empty()) config = EncoderCameraConfig(c.encoder);
   CheckKeys(config, {"camera", "scene", "collect", "tello", "emulator", "collect_real"}, "", c.config);
-  CollectOptions scen;
-  if (config.contains("collect")) scen = CollectOptionsFromJson(config["collect"]);
-  const CameraSetup cam = ParseCameraSetup(config, c.config, scen.scenario, c.scene, 1);
+  const CameraSetup cam = ParseCameraSetup(config, c.config, CollectOptionsOf(config, c.config).scenario, c.scene, 1);
   CWP_THROW_IF(!c.at_W.allFinite(), "--at must be three finite numbers");
   // The learning-resolution frame is made as in collection (area-resized from
   // the full frame when the camera stores full frames).

@@ -21,6 +21,14 @@ struct Delayed {
   std::vector<std::uint8_t> bytes;
 };
 
+// Sends every queued datagram that is due at `now_s` (queues are in due order).
+void SendDue(const UdpSocket& socket, std::deque<Delayed>* queue, double now_s) {
+  while (!queue->empty() && queue->front().due_s <= now_s) {
+    socket.SendTo(queue->front().to, queue->front().bytes.data(), queue->front().bytes.size());
+    queue->pop_front();
+  }
+}
+
 }  // namespace
 
 const char* EmulatorPhaseName(EmulatorPhase p) {
@@ -346,10 +354,7 @@ void TelloEmulator::PhysicsLoop() {
     const double now = Now();
     if (send_state) queue.push_back({now + delay, state_to, {state_packet.begin(), state_packet.end()}});
     if (!mocap_packet.empty()) out_socket_->SendTo(mocap_to, mocap_packet);
-    while (!queue.empty() && queue.front().due_s <= now) {
-      out_socket_->SendTo(queue.front().to, queue.front().bytes.data(), queue.front().bytes.size());
-      queue.pop_front();
-    }
+    SendDue(*out_socket_, &queue, now);
   }
 }
 
@@ -366,11 +371,7 @@ void TelloEmulator::VideoLoop() {
   while (!stop_) {
     // Serve delayed datagrams while waiting for the next frame time.
     while (std::chrono::steady_clock::now() < next && !stop_) {
-      const double now = Now();
-      while (!queue.empty() && queue.front().due_s <= now) {
-        out_socket_->SendTo(queue.front().to, queue.front().bytes.data(), queue.front().bytes.size());
-        queue.pop_front();
-      }
+      SendDue(*out_socket_, &queue, Now());
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
     next += period;

@@ -44,7 +44,9 @@ void FlightRecorder::Record(const FlightTick& k) {
   GrayImage learn, full;
   if (learn_image_) {
     if (o.frame_index != cached_index_) {
-      cached_learn_ = learn_image_(*o.frame);
+      // The controller's own image of this frame when it made one at this tick.
+      const bool seen = k.output && !k.output->image.empty() && k.output_t_s == o.t_s;
+      cached_learn_ = seen ? k.output->image : learn_image_(*o.frame);
       cached_index_ = o.frame_index;
     }
     learn = cached_learn_;

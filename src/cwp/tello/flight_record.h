@@ -31,7 +31,8 @@ std::vector<std::string> RealFlightColumns();
 class FlightRecorder {
  public:
   /// `learn_image` maps a decoded frame to the learning-resolution image (empty
-  /// function: no images stored); `store_full` also stores the decoded frame.
+  /// function: no images stored; a tick whose controller output carries the
+  /// image it computed from this frame stores that one instead); `store_full` also stores the decoded frame.
   /// Declares the extra columns on `writer` (before its first frame).
   /// `heading_rad`: the drone's heading in W (RcMapping::heading_rad), for the
   /// state's velocity and angles.

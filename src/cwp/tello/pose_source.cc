@@ -2,8 +2,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
-#include <cstring>
 #include <vector>
 
 namespace cwp {
@@ -33,17 +31,8 @@ std::optional<PoseSample> ParsePosePacket(std::string_view text, std::string* er
     return fail("pose datagram has " + std::to_string(f.size()) + " fields (6 or 10 expected)");
   double v[8] = {};
   for (std::size_t i = 2; i < f.size(); ++i) {
-    const std::string_view s = f[i];
-    bool good = !s.empty() && s.size() < 32;
-    for (char c : s)
-      good = good && ((c >= '0' && c <= '9') || c == '-' || c == '+' || c == '.' || c == 'e' || c == 'E');
-    char buf[40] = {};
-    if (good) std::memcpy(buf, s.data(), s.size());
-    char* end = nullptr;
-    const double x = good ? std::strtod(buf, &end) : 0;
-    if (!good || end != buf + s.size() || !std::isfinite(x))
-      return fail("pose field " + std::to_string(i) + " '" + std::string(s.substr(0, 20)) + "' is not a finite number");
-    v[i - 2] = x;
+    if (f[i].empty() || !ParseFiniteNumber(f[i], &v[i - 2]))
+      return fail("pose field " + std::to_string(i) + " '" + std::string(f[i].substr(0, 20)) + "' is not a finite number");
   }
   PoseSample p;
   p.sender_t_s = v[0];

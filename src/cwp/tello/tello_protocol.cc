@@ -19,9 +19,9 @@ std::string_view Trim(std::string_view s) {
   return s;
 }
 
-// A finite decimal number spanning all of `s` (no locale surprises: the
-// characters are checked before strtod sees them).
-bool ParseNumber(std::string_view s, double* out) {
+}  // namespace
+
+bool ParseFiniteNumber(std::string_view s, double* out) {
   s = Trim(s);
   if (s.empty() || s.size() > 32) return false;
   for (char c : s)
@@ -37,9 +37,11 @@ bool ParseNumber(std::string_view s, double* out) {
   return true;
 }
 
+namespace {
+
 bool ParseInt(std::string_view s, int* out) {
   double v = 0;
-  if (!ParseNumber(s, &v) || v != std::floor(v) || std::abs(v) > 1e6) return false;
+  if (!ParseFiniteNumber(s, &v) || v != std::floor(v) || std::abs(v) > 1e6) return false;
   *out = static_cast<int>(v);
   return true;
 }
@@ -100,7 +102,7 @@ TelloStateParse ParseTelloState(std::string_view packet) {
       for (int k = 0; k < 3; ++k) {
         const std::size_t comma = rest.find(',');
         const std::string_view item = k < 2 ? rest.substr(0, comma) : rest;
-        if ((k < 2 && comma == std::string_view::npos) || !ParseNumber(item, &a[k]))
+        if ((k < 2 && comma == std::string_view::npos) || !ParseFiniteNumber(item, &a[k]))
           return fail("mpry '" + std::string(value.substr(0, 40)) + "' is not three numbers");
         if (k < 2) rest = rest.substr(comma + 1);
       }
@@ -108,7 +110,7 @@ TelloStateParse ParseTelloState(std::string_view packet) {
       continue;
     }
     double v = 0;
-    if (!ParseNumber(value, &v))
+    if (!ParseFiniteNumber(value, &v))
       return fail("value of '" + std::string(key) + "' is not a finite number: '" +
                   std::string(Trim(value).substr(0, 40)) + "'");
     switch (f) {

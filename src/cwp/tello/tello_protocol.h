@@ -50,6 +50,11 @@ struct TelloStateParse {
   int unknown_keys = 0;  ///< keys this parser does not know (ignored)
 };
 
+/// A finite decimal number spanning all of `s` (spaces and tabs around it
+/// allowed; at most 32 characters; digits, sign, '.', 'e' only, so no locale,
+/// "nan" or "inf" surprises). Total; false when it is not one.
+bool ParseFiniteNumber(std::string_view s, double* out);
+
 /// Parses one state packet. Total: never throws, never reads past `packet`.
 /// Rejected (ok = false, `error` says why): longer than 2048 bytes, a byte that
 /// is not printable ASCII (besides \r \n), a pair without ':', an empty key, a
