@@ -59,10 +59,9 @@
 // Exponential-attraction constants (Theorem 1 / Assumptions C.4, C.5):
 //   k1 = lambda_min(P), k2 = lambda_max(P), dV/dt <= -eta |x|^2 <= -(eta/k2) V, so
 //   |x(t)| <= alpha |x0| exp(-lambda t) with alpha = sqrt(k2/k1), lambda = eta/(2 k2).
+#include <Eigen/Core>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "cwp/core/dataset.h"
 
@@ -83,24 +82,24 @@ enum class LyapunovSolver {
 struct LyapunovOptions {
   LyapunovForm form = LyapunovForm::kDifference;
   LyapunovSolver solver = LyapunovSolver::kDenseIpm;
-  double w = 0.1;                 ///< weight of sigma against eta/rho (dimensionless, >= 0)
-  double eta_tolerance = 1e-6;     ///< certification margin on eta/rho (dimensionless, > 0)
+  double w = 0.1;               ///< weight of sigma against eta/rho (dimensionless, >= 0)
+  double eta_tolerance = 1e-6;  ///< certification margin on eta/rho (dimensionless, > 0)
   /// Margin on lambda_min(P) for P positive definite (lambda_max(P) <= 1, so this
   /// bounds the condition number by 1/sigma_tolerance; values near the SDPA accuracy
   /// are numerical noise, hence not below ~10 * sdpa_epsilon). In [0, 1).
   double sigma_tolerance = 1e-6;
-  double sdpa_epsilon = 1e-7;      ///< SDPA epsilonStar and epsilonDash; dense IPM gap/feasibility
-  int sdpa_max_iterations = 200;   ///< solver iteration cap per working-set solve
-  int initial_working_set = 0;     ///< constraints in the first solve; 0: automatic
-  int max_rounds = 30;             ///< constraint-generation rounds cap
+  double sdpa_epsilon = 1e-7;     ///< SDPA epsilonStar and epsilonDash; dense IPM gap/feasibility
+  int sdpa_max_iterations = 200;  ///< solver iteration cap per working-set solve
+  int initial_working_set = 0;    ///< constraints in the first solve; 0: automatic
+  int max_rounds = 30;            ///< constraint-generation rounds cap
   double generation_tolerance = 1e-6;  ///< max violation of rate_i/rho left by generation (> 0)
-  double min_state_norm = 0.0;     ///< samples with |x_i| below this are excluded (noise floor)
+  double min_state_norm = 0.0;         ///< samples with |x_i| below this are excluded (noise floor)
   /// Also excluded: |x_i| below this fraction of the largest |x| in the data.
   /// Below ~1e-6 of the start, floating-point rounding of a learned policy
   /// (c(x) = N(x) - N(0) cancels) and any sensor noise dominate the decrease; the
   /// certificate then holds down to that radius. 0 disables it.
   double min_state_norm_relative = 1e-6;
-  int num_threads = 0;             ///< SDPA threads (kSdpa only); 0: hardware concurrency
+  int num_threads = 0;  ///< SDPA threads (kSdpa only); 0: hardware concurrency
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
 };

@@ -1,10 +1,10 @@
 #include "cwp/lyapunov/lyapunov_program.h"
 
-#include <cmath>
-#include <random>
+#include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
+#include <cmath>
+#include <random>
 
 #include "cwp/core/error.h"
 #include "cwp/systems/linear_trajectories.h"

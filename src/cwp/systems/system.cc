@@ -69,7 +69,6 @@ std::vector<Eigen::VectorXd> RandomInBox(const Eigen::VectorXd& half, int count,
   return starts;
 }
 
-
 double Median(std::vector<double> v) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
   std::sort(v.begin(), v.end());
@@ -96,6 +95,28 @@ std::unique_ptr<System> MakeSystem(const std::string& name) {
 // ---------------------------------------------------------------------------
 // Simulation.
 
+ExplorationKind ParseExplorationKind(const std::string& name) {
+  if (name == "proportional") return ExplorationKind::kProportional;
+  if (name == "white") return ExplorationKind::kWhite;
+  if (name == "held") return ExplorationKind::kHeld;
+  if (name == "ou") return ExplorationKind::kOrnsteinUhlenbeck;
+  throw Error("exploration must be one of proportional, white, held, ou; got '" + name + "'");
+}
+
+const char* ExplorationKindName(ExplorationKind kind) {
+  switch (kind) {
+    case ExplorationKind::kWhite:
+      return "white";
+    case ExplorationKind::kHeld:
+      return "held";
+    case ExplorationKind::kOrnsteinUhlenbeck:
+      return "ou";
+    case ExplorationKind::kProportional:
+      break;
+  }
+  return "proportional";
+}
+
 void RolloutOptions::Validate() const {
   CWP_THROW_IF(!(sample_period > 0.0) || !std::isfinite(sample_period),
                "RolloutOptions.sample_period must be finite and > 0, got ", sample_period);
@@ -107,6 +128,11 @@ void RolloutOptions::Validate() const {
                "RolloutOptions.exploration_noise must be finite and >= 0, got ", exploration_noise);
   CWP_THROW_IF(!(divergence_norm > 0.0), "RolloutOptions.divergence_norm must be > 0, got ",
                divergence_norm);
+  CWP_THROW_IF(!(exploration_hold_s > 0.0) || !std::isfinite(exploration_hold_s),
+               "RolloutOptions.exploration_hold_s must be finite and > 0, got ",
+               exploration_hold_s);
+  CWP_THROW_IF(!(exploration_tau_s > 0.0) || !std::isfinite(exploration_tau_s),
+               "RolloutOptions.exploration_tau_s must be finite and > 0, got ", exploration_tau_s);
 }
 
 Trajectory Rollout(const System& system, const Controller& controller, const Eigen::VectorXd& x0,
@@ -132,14 +158,35 @@ Trajectory Rollout(const System& system, const Controller& controller, const Eig
   std::vector<double> ts;
   std::vector<Eigen::VectorXd> xs, us, xdots;
   Eigen::VectorXd x = x0;
+  // Exploration state: the current xi and, for held noise, when it was drawn.
+  Eigen::VectorXd xi = Eigen::VectorXd::Zero(m);
+  double held_since = -std::numeric_limits<double>::infinity();
+  const double ou_decay = std::exp(-options.sample_period / options.exploration_tau_s);
   for (int i = 0; i < max_samples; ++i) {
     Eigen::VectorXd u = controller(x);
     CWP_THROW_IF(u.size() != m, "Rollout: controller returned ", u.size(), " actions, system '",
                  system.name(), "' has m = ", m);
     if (options.exploration_noise > 0.0) {
-      Eigen::VectorXd xi(m);
-      for (int j = 0; j < m; ++j) xi(j) = normal(*rng);
-      u += options.exploration_noise * x.norm() * xi.cwiseProduct(noise_scale);
+      const double t = i * options.sample_period;
+      switch (options.exploration) {
+        case ExplorationKind::kProportional:
+        case ExplorationKind::kWhite:
+          for (int j = 0; j < m; ++j) xi(j) = normal(*rng);
+          break;
+        case ExplorationKind::kHeld:
+          if (t - held_since >= options.exploration_hold_s - 1e-9) {
+            for (int j = 0; j < m; ++j) xi(j) = normal(*rng);
+            held_since = t;
+          }
+          break;
+        case ExplorationKind::kOrnsteinUhlenbeck:
+          for (int j = 0; j < m; ++j)
+            xi(j) = i == 0 ? normal(*rng)
+                           : ou_decay * xi(j) + std::sqrt(1.0 - ou_decay * ou_decay) * normal(*rng);
+          break;
+      }
+      const double level = options.exploration == ExplorationKind::kProportional ? x.norm() : 1.0;
+      u += options.exploration_noise * level * xi.cwiseProduct(noise_scale);
     }
     u = Saturate(u, bound);
     ts.push_back(i * options.sample_period);

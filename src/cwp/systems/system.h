@@ -5,14 +5,13 @@
 // Every system is xdot = f(x, u) with equilibrium x = 0, u = 0; the plant
 // saturates actions to |u_j| <= action_bound()_j. States and actions are in SI
 // units stated per system.
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "cwp/core/dataset.h"
 
@@ -50,16 +49,36 @@ std::vector<std::string> SystemNames();
 /// Throws cwp::Error listing the valid names when `name` is unknown.
 std::unique_ptr<System> MakeSystem(const std::string& name);
 
+/// How exploration noise xi(t) (m, unit variance per action) is drawn.
+enum class ExplorationKind {
+  /// u = c(x) + sigma |x| xi bound, a new xi every sample: proportional to |x|
+  /// so the origin stays an equilibrium (online D-learning's rollouts).
+  kProportional,
+  /// u = c(x) + sigma xi bound, a new xi ~ N(0, I) every sample period.
+  kWhite,
+  /// u = c(x) + sigma xi bound, a new xi every exploration_hold_s seconds (held
+  /// Gaussian noise, the usual way to log data for identification).
+  kHeld,
+  /// u = c(x) + sigma xi bound, xi an Ornstein-Uhlenbeck process of correlation
+  /// time exploration_tau_s, stationary unit variance.
+  kOrnsteinUhlenbeck,
+};
+/// "proportional", "white", "held", "ou"; throws cwp::Error listing them otherwise.
+ExplorationKind ParseExplorationKind(const std::string& name);
+const char* ExplorationKindName(ExplorationKind kind);
+
 struct RolloutOptions {
   double sample_period = 0.02;  ///< time between recorded samples [s], > 0
   int substeps = 10;            ///< RK4 steps per sample period, >= 1
   double horizon = 10.0;        ///< trajectory duration [s], > sample_period
-  /// Exploration: u = c(x) + exploration_noise * |x| * xi * bound, xi ~ N(0, I),
-  /// held over each sample period. Proportional to |x| so the origin stays an
-  /// equilibrium. 0 disables it.
+  /// Exploration noise level sigma (relative to the action bound; see
+  /// ExplorationKind), held over each sample period. 0 disables it.
   double exploration_noise = 0.0;
-  double divergence_norm = 1e6;  ///< stop early when |x| exceeds this
-  bool record_xdot = true;       ///< also store f(x_i, u_i) in Trajectory::xdot
+  ExplorationKind exploration = ExplorationKind::kProportional;
+  double exploration_hold_s = 0.5;  ///< kHeld: time a noise value is held [s], > 0
+  double exploration_tau_s = 0.5;   ///< kOrnsteinUhlenbeck: correlation time [s], > 0
+  double divergence_norm = 1e6;     ///< stop early when |x| exceeds this
+  bool record_xdot = true;          ///< also store f(x_i, u_i) in Trajectory::xdot
   void Validate() const;
 };
 
