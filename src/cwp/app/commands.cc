@@ -71,10 +71,9 @@ void WriteLearnOutputs(const fs::path& out, const std::string& mode, const std::
   r.policy.Save(out);
   r.initial_policy.Save(out / "initial_policy");
   r.d_function.Save(out);
-  json lyap = ToJson(r.lyapunov);
+  json lyap = ToJson(r.evaluation);
   lyap["data"] = data_label;
-  // Offline the certificate is on `data`; online on the final policy's own flights.
-  if (mode == "offline") WriteMarginsCsv(out / "margins.csv", data, r.lyapunov);
+  lyap["policy"] = "the final policy (policy.pt)";
   WriteJson(out / "lyapunov.json", lyap);
   const auto& last = r.iterations.back();
   json report = {{"mode", mode},
@@ -85,35 +84,80 @@ void WriteLearnOutputs(const fs::path& out, const std::string& mode, const std::
                  {"m", data.m},
                  {"options", ToJson(options)},
                  {"seed", options.seed},
+                 {"trust_region", r.trust_region},
+                 {"support", r.support},
+                 {"trust_region_source", options.trust_region < 0 ? "derived: the logged actions' spread around c_0"
+                                                                  : "given"},
+                 {"clone", {{"validation_loss", r.clone.validation_loss},
+                            {"steps", r.clone.steps},
+                            {"method", r.clone.method},
+                            {"residual_autocorrelation", r.clone.residual_autocorrelation},
+                            {"instrument_lag", r.clone.instrument_lag}}},
                  {"iterations", IterationsJson(r)},
                  {"stop_reason", r.stop_reason},
-                 {"lyapunov", ToJson(r.lyapunov)},
+                 {"initial_evaluation", ToJson(r.initial_evaluation)},
+                 {"evaluation", ToJson(r.evaluation)},
                  {"eta_policy", last.eta_policy},
-                 {"policy_satisfied_fraction", last.policy_satisfied_fraction},
+                 {"policy_satisfied_fraction", r.evaluation.satisfied_fraction},
+                 {"heldout_satisfied_fraction", r.evaluation.heldout_satisfied_fraction},
                  {"seconds", r.seconds},
                  {"provenance", Provenance(mode == "offline" ? "learn" : "run (online)")}};
+  if (r.has_data_certificate) {
+    report["data_certificate"] = ToJson(r.data_certificate);
+    report["data_certificate"]["what"] =
+        "the strict program on the logged pairs: V decreasing along every pair of the log itself";
+  }
   for (const auto& [k, v] : extra.items()) report[k] = v;
   WriteJson(out / "report.json", report);
+}
+
+Dataset ReadLearningData(const std::vector<fs::path>& files) {
+  CWP_THROW_IF(files.empty(), "--data: at least one trajectory CSV is required");
+  Dataset all;
+  for (size_t k = 0; k < files.size(); ++k) {
+    Dataset d = ReadCsv(files[k]);
+    if (files.size() > 1)
+      for (auto& tr : d.trajectories) tr.label = "f" + std::to_string(k) + ":" + tr.label;
+    if (k == 0) {
+      all = std::move(d);
+      continue;
+    }
+    CWP_THROW_IF(d.n != all.n || d.m != all.m, files[k].string(), ": has n=", d.n, ", m=", d.m, " but ",
+                 files[0].string(), " has n=", all.n, ", m=", all.m);
+    all.has_xdot = all.has_xdot && d.has_xdot;
+    all.Append(d);
+  }
+  return all;
 }
 
 int RunLearnCommand(const LearnCommand& c) {
   c.options.Validate();
   CheckOutputDirectory(c.out);
-  const Dataset data = ReadCsv(c.data);
+  const Dataset data = ReadLearningData(c.data);
+  std::string label;
+  for (const auto& f : c.data) label += (label.empty() ? "" : ",") + f.string();
   if (!c.quiet)
-    std::fprintf(stderr, "[learn] %s: %zu trajectories, %d samples, n=%d, m=%d, seed %llu\n",
-                 c.data.string().c_str(), data.trajectories.size(), data.num_samples(), data.n,
-                 data.m, static_cast<unsigned long long>(c.options.seed));
+    std::fprintf(stderr, "[learn] %s: %zu trajectories, %d samples, n=%d, m=%d, seed %llu\n", label.c_str(),
+                 data.trajectories.size(), data.num_samples(), data.n, data.m,
+                 static_cast<unsigned long long>(c.options.seed));
   DLearningResult r;
   try {
     r = RunOffline(data, c.options, MakeProgress(c.quiet, c.options.max_iterations, "learn"));
   } catch (const Error& e) {
-    throw Error(c.data.string() + ": " + e.what());
+    throw Error(label + ": " + e.what());
   }
-  WriteLearnOutputs(c.out, "offline", c.data.string(), data, c.options, r, json::object());
-  if (!c.quiet)
-    std::fprintf(stderr, "[learn] %s; wrote %s (%.1f s)\n", r.stop_reason.c_str(),
-                 c.out.string().c_str(), r.seconds);
+  WriteLearnOutputs(c.out, "offline", label, data, c.options, r, json::object());
+  if (!c.quiet) {
+    if (r.has_data_certificate)
+      std::fprintf(stderr, "[learn] the log itself (strict program): %s\n", r.data_certificate.BriefReport().c_str());
+    std::fprintf(stderr, "[learn] c_0 = behaviour clone by %s (residual autocorrelation %.2f%s): %s\n",
+                 r.clone.method.c_str(), r.clone.residual_autocorrelation,
+                 r.clone.instrument_lag > 0 ? (", instrument lag " + std::to_string(r.clone.instrument_lag)).c_str() : "",
+                 r.initial_evaluation.BriefReport().c_str());
+    std::fprintf(stderr, "[learn] learned: %s\n", r.evaluation.BriefReport().c_str());
+    std::fprintf(stderr, "[learn] %s; wrote %s (%.1f s)\n", r.stop_reason.c_str(), c.out.string().c_str(),
+                 r.seconds);
+  }
   return 0;
 }
 
@@ -189,8 +233,9 @@ int RunExampleCommand(const ExampleCommand& c) {
   for (const auto& tr : base.trajectories) mb.push_back(EvaluateTrajectory(tr));
   for (const auto& tr : learned.trajectories) ml.push_back(EvaluateTrajectory(tr));
   const ClosedLoopSummary sb = Summarize(mb), sl = Summarize(ml);
-  // Certificate of the learned closed loop on the held-out starts.
-  const LyapunovSummary held_out = SolveLyapunov(learned, cfg.options.lyapunov);
+  // Certificate of the learned closed loop on the held-out starts: the strict
+  // program on its own clean trajectories (V decreasing along every pair).
+  const LyapunovSummary held_out = SolveLyapunov(learned, cfg.options.evaluation.lyapunov);
 
   r.policy.Save(c.out);
   r.initial_policy.Save(c.out / "initial_policy");
@@ -199,7 +244,7 @@ int RunExampleCommand(const ExampleCommand& c) {
   Dataset both = base;
   both.Append(learned);
   WriteCsv(c.out / "closed_loop.csv", both);
-  WriteJson(c.out / "lyapunov.json", ToJson(r.lyapunov));
+  WriteJson(c.out / "lyapunov.json", ToJson(r.evaluation));
   WriteFileAtomic(c.out / "closed_loop.svg",
                   NormPlotSvg(base, learned, "|x(t)| from " + std::to_string(starts.size()) +
                                                  " held-out starts: c0 (grey) vs D-learning (blue)"));
@@ -217,7 +262,8 @@ int RunExampleCommand(const ExampleCommand& c) {
                   {"eval_seed", eval_seed}}},
       {"iterations", IterationsJson(r)},
       {"stop_reason", r.stop_reason},
-      {"lyapunov", ToJson(r.lyapunov)},
+      {"initial_evaluation", ToJson(r.initial_evaluation)},
+      {"evaluation", ToJson(r.evaluation)},
       {"held_out_lyapunov", ToJson(held_out)},
       {"closed_loop", {{"c0", ToJson(sb)}, {"learned", ToJson(sl)},
                        {"settling_time_ratio", sl.median_settling_time / sb.median_settling_time}}},

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <iosfwd>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -23,7 +24,8 @@ struct LyapunovCommand {
 int RunLyapunovCommand(const LyapunovCommand& c);
 
 struct LearnCommand {
-  std::filesystem::path data, out;
+  std::vector<std::filesystem::path> data;  ///< one CSV per policy (or one CSV of several)
+  std::filesystem::path out;
   DLearningOptions options;
   bool quiet = false;
 };
@@ -34,8 +36,12 @@ void WriteLearnOutputs(const std::filesystem::path& out, const std::string& mode
                        const Dataset& data, const DLearningOptions& options, const DLearningResult& r,
                        const nlohmann::json& extra);
 
-/// `cwp learn`: offline D-learning. DIR/{lyapunov.json, report.json, policy.pt,
-/// policy.json, dfunction.pt, dfunction.json, initial_policy/}.
+/// Reads and concatenates trajectory CSVs of the same n, m (labels prefixed by
+/// "f<k>:" when there are several files).
+Dataset ReadLearningData(const std::vector<std::filesystem::path>& files);
+
+/// `cwp learn`: offline D-learning. DIR/{lyapunov.json (the final policy's
+/// evaluation), report.json, policy.pt, policy.json, dfunction.json, initial_policy/}.
 int RunLearnCommand(const LearnCommand& c);
 
 struct TrainDdpgCommand {

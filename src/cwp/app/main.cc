@@ -11,6 +11,7 @@
 #include "cwp/app/encoder_commands.h"
 #include "cwp/app/run_command.h"
 #include "cwp/app/sim_commands.h"
+#include "cwp/app/system_commands.h"
 #include "cwp/app/tello_commands.h"
 #include "cwp/core/error.h"
 #include "cwp/systems/system.h"
@@ -37,18 +38,28 @@ void AddLearningFlags(CLI::App* cmd, cwp::DLearningOptions* o) {
   cmd->add_option("--iterations", o->max_iterations, "iteration cap of Algorithm 1")
       ->capture_default_str();
   cmd->add_option("--seed", o->seed, "seed of every random generator")->capture_default_str();
-  cmd->add_option("--hidden", o->hidden, "hidden width of the D and policy perceptrons")
-      ->capture_default_str();
-  cmd->add_option("--d-steps", o->d_steps, "D-function Adam steps per iteration")
-      ->capture_default_str();
+  cmd->add_option("--hidden", o->hidden, "hidden width of the policy perceptron")->capture_default_str();
   cmd->add_option("--policy-steps", o->policy_steps, "policy-improvement Adam steps per iteration")
       ->capture_default_str();
+  cmd->add_option("--bc-steps", o->bc_steps, "Adam steps of the behaviour clone c_0")->capture_default_str();
   cmd->add_option("--trust-region", o->trust_region,
-                  "allowed policy change per iteration, fraction of the action bound")
+                  "allowed policy change per iteration, fraction of the action bound (< 0: derived from "
+                  "the data's spread of actions around c_0)")
+      ->capture_default_str();
+  cmd->add_option("--trust-weight", o->trust_weight, "weight of the trust-region penalty (0: no trust region)")
+      ->capture_default_str();
+  cmd->add_option("--form", o->evaluation.form, "decrease certified and maximized: norm (D <= -eta|x|^2) or rate (D <= -eta V)")
+      ->transform(CLI::CheckedTransformer(
+          std::map<std::string, cwp::DecreaseForm>{{"norm", cwp::DecreaseForm::kNorm}, {"rate", cwp::DecreaseForm::kRate}},
+          CLI::ignore_case));
+  cmd->add_option("--ridge", o->evaluation.ridge, "Tikhonov weight of the D fit (< 0: cross-validated)")
+      ->capture_default_str();
+  cmd->add_option("--holdout-every", o->evaluation.holdout_every,
+                  "hold every k-th trajectory out of the fit, as evidence (0: none)")
       ->capture_default_str();
   cmd->add_option("--threads", o->num_threads, "libtorch threads (0: all cores)")
       ->capture_default_str();
-  AddLyapunovFlags(cmd, &o->lyapunov);
+  AddLyapunovFlags(cmd, &o->evaluation.lyapunov);
 }
 
 }  // namespace
@@ -75,7 +86,7 @@ int main(int argc, char** argv) {
 
   cwp::LearnCommand learn;
   auto* c_learn = app.add_subcommand("learn", "offline D-learning on a trajectory CSV");
-  c_learn->add_option("--data", learn.data, "trajectory CSV with actions")->required();
+  c_learn->add_option("--data", learn.data, "trajectory CSV with actions; repeat for one file per policy")->required();
   c_learn->add_option("--out", learn.out, "output directory")->required();
   c_learn->add_flag("--quiet", learn.quiet, "no progress on stderr");
   AddLearningFlags(c_learn, &learn.options);
@@ -126,6 +137,34 @@ int main(int argc, char** argv) {
                         "rollout duration [s] (0: system default)");
   c_example->add_flag("--quiet", example.quiet, "no progress on stderr");
   AddLearningFlags(c_example, &example.options);
+
+  cwp::LogCommand log;
+  auto* c_log = app.add_subcommand("log", "an exploratory log of a built-in system: c_0 (or --policy) plus exploration noise, as CSV");
+  c_log->add_option("name", log.system, "linear | pendulum | multicopter")->required()->check(CLI::IsMember(cwp::SystemNames()));
+  c_log->add_option("--out", log.out, "output CSV (and OUT.json with the configuration)")->required();
+  c_log->add_option("--policy", log.policy, "log this learned policy instead of c_0");
+  c_log->add_option("--exploration", log.exploration, "proportional | white | held | ou")
+      ->check(CLI::IsMember({"proportional", "white", "held", "ou"}))
+      ->capture_default_str();
+  c_log->add_option("--noise", log.noise, "exploration level, relative to the action bound")->capture_default_str();
+  c_log->add_option("--hold", log.hold_s, "held noise: seconds a value is held")->capture_default_str();
+  c_log->add_option("--tau", log.tau_s, "ou noise: correlation time [s]")->capture_default_str();
+  c_log->add_option("--grid", log.grid, "start states (the system's training grid)")->capture_default_str();
+  c_log->add_option("--horizon", log.horizon_s, "trajectory duration [s] (0: system default)");
+  c_log->add_option("--seed", log.seed, "seed of the noise")->capture_default_str();
+  c_log->add_flag("--quiet", log.quiet, "no progress on stderr");
+
+  cwp::CompareCommand compare;
+  auto* c_compare = app.add_subcommand(
+      "compare", "fly a learned policy beside c_0, its behaviour clone and the LQR optimum on a built-in system");
+  c_compare->add_option("name", compare.system, "linear | pendulum | multicopter")->required()->check(CLI::IsMember(cwp::SystemNames()));
+  c_compare->add_option("--policy", compare.policy, "a `cwp learn` output directory")->required();
+  c_compare->add_option("--out", compare.out, "output directory (compare.json)")->required();
+  c_compare->add_option("--starts", compare.starts, "held-out starts inside the box, and as many outside")->capture_default_str();
+  c_compare->add_option("--seed", compare.seed, "seed of the held-out starts")->capture_default_str();
+  c_compare->add_option("--extrapolation", compare.extrapolation, "outside starts on the box scaled by this")->capture_default_str();
+  c_compare->add_option("--horizon", compare.horizon_s, "rollout duration [s] (0: system default)");
+  c_compare->add_flag("--quiet", compare.quiet, "no progress on stderr");
 
   cwp::CollectCommand collect;
   auto* c_collect = app.add_subcommand(
@@ -279,6 +318,8 @@ int main(int argc, char** argv) {
     if (*c_ddpg) return cwp::RunTrainDdpgCommand(ddpg);
     if (*c_act) return cwp::RunActCommand(policy_dir, std::cin, std::cout);
     if (*c_example) return cwp::RunExampleCommand(example);
+    if (*c_log) return cwp::RunLogCommand(log);
+    if (*c_compare) return cwp::RunCompareCommand(compare);
     if (*c_collect) return cwp::RunCollectCommand(collect);
     if (*c_export) return cwp::RunExportCsvCommand(export_data, export_out);
     if (*c_sheet) return cwp::RunContactSheetCommand(sheet_data, sheet_out, sheet_traj, sheet_frames);

@@ -99,8 +99,8 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
                                  {"flight_seed", c.seed},
                                  {"stride", c.stride}}}});
   if (!c.quiet)
-    std::fprintf(stderr, "[online] %d of %zu candidates accepted; final V %s; wrote %s (%.1f s)\n", accepted,
-                 r.iterations.size(), r.lyapunov.certified ? "certified" : "NOT certified", c.out.string().c_str(),
+    std::fprintf(stderr, "[online] %d of %zu candidates accepted; final policy %s by its D-function; wrote %s (%.1f s)\n", accepted,
+                 r.iterations.size(), r.evaluation.certified ? "certified" : "NOT certified", c.out.string().c_str(),
                  r.seconds);
   return 0;
 }

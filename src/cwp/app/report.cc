@@ -73,7 +73,79 @@ json ToJson(const LyapunovSummary& s) {
           {"rounds", s.rounds},
           {"sdpa_iterations", s.sdpa_iterations},
           {"solve_seconds", s.solve_seconds},
+          {"num_violations", s.num_violations},
+          {"worst", [&] {
+             json w = json::array();
+             for (const auto& m : s.worst)
+               w.push_back({{"trajectory", m.trajectory}, {"sample", m.sample}, {"rate", Num(m.rate)}});
+             return w;
+           }()},
           {"bound", "|x(t)| <= alpha |x(0)| exp(-lambda t) on the data (Theorem 1)"}};
+}
+
+json ToJson(const PolicyEvaluationOptions& o) {
+  return {{"lyapunov", ToJson(o.lyapunov)},
+          {"form", DecreaseFormName(o.form)},
+          {"ridge", o.ridge < 0 ? json("cross-validated") : json(o.ridge)},
+          {"cv_folds", o.cv_folds},
+          {"holdout_every", o.holdout_every},
+          {"bisection_steps", o.bisection_steps}};
+}
+
+json ToJson(const PolicyEvaluation& e) {
+  json worst = json::array();
+  for (const auto& w : e.worst)
+    worst.push_back({{"trajectory", w.trajectory}, {"sample", w.sample}, {"t", w.t}, {"rate", Num(w.rate)}});
+  return {{"certificate", "D-function: D(x,u) = x'Qx + 2x'Ru fitted to the measured dV/dt of every pair, "
+                          "decreasing at the policy's actions on every state (docs/policy-evaluation.md)"},
+          {"form", DecreaseFormName(e.form)},
+          {"P", MatrixToJson(e.P)},
+          {"Q", MatrixToJson(e.d.Q)},
+          {"R", MatrixToJson(e.d.R)},
+          {"eta", Num(e.eta)},
+          {"eta_norm", Num(e.eta_norm)},
+          {"eta_rate", Num(e.eta_rate)},
+          {"median_rate", Num(e.median_rate)},
+          {"a", Num(-e.sigma)},
+          {"sigma", Num(e.sigma)},
+          {"rho", Num(e.rho)},
+          {"k1", Num(e.k1)},
+          {"k2", Num(e.k2)},
+          {"alpha", Num(e.alpha)},
+          {"lambda", Num(e.lambda)},
+          {"settling_bound_s", Num(e.settling_bound_s)},
+          {"certified", e.certified},
+          {"region", {{"fraction", Num(e.region_fraction)},
+                      {"level", Num(e.region_level)},
+                      {"eta", Num(e.region_eta)},
+                      {"settling_bound_s", Num(e.region_settling_bound_s)},
+                      {"P", MatrixToJson(e.region_P)},
+                      {"what", "the largest sublevel set {V_r < level * max V_r} of the data's states on "
+                               "which D certifies the decrease"}}},
+          {"satisfied_fraction", Num(e.satisfied_fraction)},
+          {"num_violations", e.num_violations},
+          {"worst", worst},
+          {"b", Num(e.b)},
+          {"b_rms", Num(e.b_rms)},
+          {"vdot_rms", Num(e.vdot_rms)},
+          {"b_heldout", Num(e.b_heldout)},
+          {"b_rms_heldout", Num(e.b_rms_heldout)},
+          {"heldout_satisfied_fraction", Num(e.heldout_satisfied_fraction)},
+          {"num_pairs", e.num_pairs},
+          {"num_heldout_pairs", e.num_heldout_pairs},
+          {"num_states", e.num_states},
+          {"num_heldout_states", e.num_heldout_states},
+          {"num_excluded", e.num_excluded},
+          {"state_norm_floor", e.state_norm_floor},
+          {"ridge", e.ridge},
+          {"cv_rms", Num(e.cv_rms)},
+          {"action_excitation", Num(e.action_excitation)},
+          {"solver_status", e.solver_status},
+          {"rounds", e.rounds},
+          {"iterations", e.iterations},
+          {"solves", e.solves},
+          {"seconds", e.seconds},
+          {"bound", "|x(t)| <= alpha |x(0)| exp(-lambda t) where D is right (Theorem 1)"}};
 }
 
 json ToJson(const IterationRecord& r) {
@@ -81,25 +153,34 @@ json ToJson(const IterationRecord& r) {
             {"num_trajectories", r.num_trajectories},
             {"num_d_samples", r.num_d_samples},
             {"eta", Num(r.eta)},
+            {"eta_norm", Num(r.eta_norm)},
+            {"eta_rate", Num(r.eta_rate)},
+            {"median_rate", Num(r.median_rate)},
             {"a", Num(r.a)},
             {"certified", r.certified},
+            {"satisfied_fraction", Num(r.satisfied_fraction)},
+            {"region_fraction", Num(r.region_fraction)},
+            {"settling_bound_s", Num(r.settling_bound_s)},
             {"solver_status", r.solver_status},
             {"b", Num(r.b)},
-            {"b_relative", Num(r.b_relative)},
-            {"d_loss", Num(r.d_loss)},
+            {"b_rms", Num(r.b_rms)},
+            {"b_rms_heldout", Num(r.b_rms_heldout)},
+            {"heldout_satisfied_fraction", Num(r.heldout_satisfied_fraction)},
+            {"trust_region", Num(r.trust_region)},
             {"eta_policy_before", Num(r.eta_policy_before)},
             {"eta_policy", Num(r.eta_policy)},
             {"policy_satisfied_fraction", Num(r.policy_satisfied_fraction)},
             {"policy_loss", Num(r.policy_loss)},
+            {"drift", Num(r.drift)},
+            {"candidate_eta", Num(r.candidate_eta)},
+            {"candidate_certified", r.candidate_certified},
+            {"policy_accepted", r.policy_accepted},
             {"seconds", r.seconds}};
   if (r.closed_loop_converged_fraction >= 0) {
     j["closed_loop_converged_fraction"] = r.closed_loop_converged_fraction;
     j["closed_loop_median_settling_time"] = Num(r.closed_loop_median_settling_time);
-    j["policy_accepted"] = r.policy_accepted;
     j["candidate_converged_fraction"] = r.candidate_converged_fraction;
     j["candidate_median_settling_time"] = Num(r.candidate_median_settling_time);
-    j["candidate_certified"] = r.candidate_certified;
-    j["candidate_eta"] = Num(r.candidate_eta);
   }
   return j;
 }
@@ -107,16 +188,13 @@ json ToJson(const IterationRecord& r) {
 json ToJson(const DLearningOptions& o) {
   return {{"hidden", o.hidden},
           {"layers", o.layers},
-          {"lyapunov", ToJson(o.lyapunov)},
-          {"d_steps", o.d_steps},
-          {"d_learning_rate", o.d_learning_rate},
-          {"w_b", o.w_b},
-          {"w_c", o.w_c},
+          {"evaluation", ToJson(o.evaluation)},
           {"policy_steps", o.policy_steps},
           {"policy_learning_rate", o.policy_learning_rate},
-          {"trust_region", o.trust_region},
+          {"trust_region", o.trust_region < 0 ? json("derived from the data") : json(o.trust_region)},
           {"trust_weight", o.trust_weight},
           {"mean_weight", o.mean_weight},
+          {"target_quantile", o.target_quantile},
           {"softmin_temperature", o.softmin_temperature},
           {"bc_steps", o.bc_steps},
           {"batch_size", o.batch_size},
@@ -153,19 +231,20 @@ void WriteJson(const std::filesystem::path& path, const json& j) {
 }
 
 std::string ProgressLine(const IterationRecord& r, int max_iterations, double elapsed_s) {
-  char buf[400];
+  char buf[512];
   const double per_iter = elapsed_s / (r.k + 1);
   std::snprintf(buf, sizeof(buf),
-                "iteration %d/%d  V: eta=%.4g 1/s %s  D: b=%.3g loss=%.3g  policy: eta %.4g -> "
-                "%.4g 1/s (%.0f%% satisfied)  %.1f s, ETA <= %.0f s",
-                r.k + 1, max_iterations, r.eta, r.certified ? "certified" : "not certified", r.b,
-                r.d_loss, r.eta_policy_before, r.eta_policy, 100 * r.policy_satisfied_fraction,
+                "iteration %d/%d  c_k: eta=%.4g 1/s %s (%.1f%% of states, region %.1f%%, T2%% <= %.3g s), D fit rms %.3g (held-out %.3g)  "
+                "candidate: eta %.4g 1/s%s (trust %.3g, drift %.3g)  %.1f s, ETA <= %.0f s",
+                r.k + 1, max_iterations, r.eta, r.certified ? "certified" : "not certified",
+                100 * r.satisfied_fraction, 100 * r.region_fraction, r.settling_bound_s, r.b_rms, r.b_rms_heldout,
+                r.candidate_eta,
+                r.policy_accepted ? " kept" : " rejected, trust region halved", r.trust_region, r.drift,
                 elapsed_s, per_iter * (max_iterations - r.k - 1));
   std::string line = buf;
   if (r.closed_loop_converged_fraction >= 0) {
-    std::snprintf(buf, sizeof(buf), "  closed loop: %.0f%% converged, settling %.2f s%s",
-                  100 * r.candidate_converged_fraction, r.candidate_median_settling_time,
-                  r.policy_accepted ? "" : " -> rejected, kept c_k, trust region halved");
+    std::snprintf(buf, sizeof(buf), "  closed loop: %.0f%% converged, settling %.2f s",
+                  100 * r.candidate_converged_fraction, r.candidate_median_settling_time);
     line += buf;
   }
   return line;

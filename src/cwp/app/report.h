@@ -18,6 +18,9 @@ std::string FormatDuration(double seconds);
 nlohmann::json ToJson(const LyapunovOptions& o);
 /// Every field of the summary except the per-sample margins (see WriteMarginsCsv).
 nlohmann::json ToJson(const LyapunovSummary& s);
+nlohmann::json ToJson(const PolicyEvaluationOptions& o);
+/// The joint policy evaluation: P, Q, R, eta, the fit, held-out evidence, violations.
+nlohmann::json ToJson(const PolicyEvaluation& e);
 nlohmann::json ToJson(const IterationRecord& r);
 nlohmann::json ToJson(const DLearningOptions& o);
 nlohmann::json ToJson(const ClosedLoopSummary& s);

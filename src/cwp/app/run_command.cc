@@ -52,7 +52,7 @@ int RunPipelineCommand(const RunCommand& c) {
   const json ddpg = config.value("ddpg", json::object());
   const json evaluate = config.value("evaluate", json::object());
   CheckKeys(latent, {"stride", "min_state_norm"}, "latent", c.config);
-  CheckKeys(dlearn, {"mode", "iterations", "seed", "hidden", "d_steps", "policy_steps", "trust_region", "threads"},
+  CheckKeys(dlearn, {"mode", "iterations", "seed", "hidden", "policy_steps", "trust_region", "threads"},
             "dlearning", c.config);
   const std::string mode = dlearn.value("mode", "offline");
   CWP_THROW_IF(mode != "offline" && mode != "online", c.config.string(), ": dlearning.mode '", mode,
@@ -202,11 +202,10 @@ int RunPipelineCommand(const RunCommand& c) {
       lo.max_iterations = dlearn.value("iterations", lo.max_iterations);
       lo.seed = dlearn.value("seed", lo.seed);
       lo.hidden = dlearn.value("hidden", lo.hidden);
-      lo.d_steps = dlearn.value("d_steps", lo.d_steps);
       lo.policy_steps = dlearn.value("policy_steps", lo.policy_steps);
       lo.trust_region = dlearn.value("trust_region", lo.trust_region);
       lo.num_threads = dlearn.value("threads", lo.num_threads);
-      lo.lyapunov.min_state_norm = latent.value("min_state_norm", 0.05);
+      lo.evaluation.lyapunov.min_state_norm = latent.value("min_state_norm", 0.05);
       fs::remove_all(policy_dir);  // no mix of an earlier mode's files
       if (mode == "online") {
         OnlineImagesCommand oc;
@@ -224,7 +223,7 @@ int RunPipelineCommand(const RunCommand& c) {
         RunOnlineImagesCommand(oc);
       } else {
         LearnCommand lc;
-        lc.data = latent_csv;
+        lc.data = {latent_csv};
         lc.out = policy_dir;
         lc.quiet = c.quiet;
         lc.options = lo;

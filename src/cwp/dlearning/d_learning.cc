@@ -7,6 +7,7 @@
 #include <numeric>
 #include <random>
 
+#include <Eigen/QR>
 #include <torch/autograd.h>
 #include <torch/optim/adam.h>
 
@@ -21,39 +22,6 @@ using Clock = std::chrono::steady_clock;
 double SecondsSince(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
-
-// The samples of the D fit and of policy improvement: pairs (x_i, u_i, Vdot_i).
-struct PairData {
-  Eigen::MatrixXd x;      // (N x n)
-  Eigen::MatrixXd u;      // (N x m)
-  Eigen::MatrixXd x_next; // (N x n)
-  Eigen::VectorXd dt;     // (N)
-};
-
-PairData CollectPairs(const Dataset& data, double min_norm) {
-  int count = 0;
-  for (const auto& tr : data.trajectories)
-    for (int i = 0; i + 1 < tr.size(); ++i)
-      if (tr.x.row(i).norm() > min_norm) ++count;
-  PairData p;
-  p.x.resize(count, data.n);
-  p.x_next.resize(count, data.n);
-  p.u.resize(count, data.m);
-  p.dt.resize(count);
-  int r = 0;
-  for (const auto& tr : data.trajectories) {
-    for (int i = 0; i + 1 < tr.size(); ++i) {
-      if (tr.x.row(i).norm() <= min_norm) continue;
-      p.x.row(r) = tr.x.row(i);
-      p.x_next.row(r) = tr.x.row(i + 1);
-      p.u.row(r) = tr.u.row(i);
-      p.dt(r) = tr.t(i + 1) - tr.t(i);
-      ++r;
-    }
-  }
-  return p;
-}
-
 
 // Minibatches of sample indices: a seeded permutation of [0, N), cut into
 // batches of at most `batch`, reshuffled when exhausted.
@@ -118,89 +86,144 @@ std::shared_ptr<Policy::Impl> NewPolicy(int n, int m, const Eigen::VectorXd& x_s
   return impl;
 }
 
-// Behaviour cloning: fit c(x_i) ~ u_i (MSE in units of u_max).
-double CloneBehaviour(Policy::Impl& policy, const torch::Tensor& x, const torch::Tensor& u,
-                      const DLearningOptions& o, std::mt19937_64& rng) {
-  return Train(policy.net->parameters(), o.bc_learning_rate, o.bc_steps,
-               static_cast<int>(x.size(0)), o.batch_size, rng, [&](const torch::Tensor& idx) {
-                 const auto err =
-                     (policy.Forward(x.index_select(0, idx)) - u.index_select(0, idx)) /
-                     policy.u_max_t;
-                 return (err * err).mean();
-               });
+// Behaviour cloning: c(x_i) ~ u_i. First the linear feedback L by least squares
+// on the unsaturated samples (for a linear c_0 plus zero-mean exploration this is
+// c_0's gain itself), then the perceptron, from a zero output, on the residual
+// (MSE in units of u_max), keeping the network of least loss on a held-out 20% of
+// the samples (checked every 50 steps, step 0 included): noise in the logged
+// actions is averaged, not memorized. Returns that validation loss.
+BehaviourCloneSummary CloneBehaviour(Policy::Impl& policy, const Eigen::MatrixXd& x, const Eigen::MatrixXd& u,
+                           const DLearningOptions& o, std::mt19937_64& rng) {
+  const int N = static_cast<int>(x.rows()), n = static_cast<int>(x.cols()), m = static_cast<int>(u.cols());
+  std::vector<int> rows;
+  for (int i = 0; i < N; ++i)
+    if ((u.row(i).cwiseAbs().transpose().array() < 0.98 * policy.u_max.array()).all()) rows.push_back(i);
+  if (static_cast<int>(rows.size()) < 2 * n + 1) {
+    rows.resize(N);
+    std::iota(rows.begin(), rows.end(), 0);
+  }
+  Eigen::MatrixXd Xl(rows.size(), n), Ul(rows.size(), m);
+  for (size_t k = 0; k < rows.size(); ++k) {
+    Xl.row(k) = x.row(rows[k]);
+    Ul.row(k) = u.row(rows[k]);
+  }
+  policy.linear = Xl.colPivHouseholderQr().solve(Ul).transpose();
+  if (!policy.linear.allFinite()) policy.linear.setZero(m, n);
+  policy.MakeTensors();
+  policy.net->ZeroOutput();
+
+  std::vector<int> order(N);
+  std::iota(order.begin(), order.end(), 0);
+  std::shuffle(order.begin(), order.end(), rng);
+  const int num_val = N >= 50 ? N / 5 : 0;
+  std::vector<int64_t> val_idx(order.begin(), order.begin() + num_val);
+  std::vector<int64_t> train_idx(order.begin() + num_val, order.end());
+  const auto xt = EigenToTensor(x), ut = EigenToTensor(u);
+  const auto x_train = xt.index_select(0, torch::tensor(train_idx, torch::kInt64));
+  const auto u_train = ut.index_select(0, torch::tensor(train_idx, torch::kInt64));
+  torch::Tensor x_val, u_val;
+  if (num_val > 0) {
+    x_val = xt.index_select(0, torch::tensor(val_idx, torch::kInt64));
+    u_val = ut.index_select(0, torch::tensor(val_idx, torch::kInt64));
+  }
+  auto loss_on = [&](const torch::Tensor& xs, const torch::Tensor& us) {
+    const auto err = (policy.Forward(xs) - us) / policy.u_max_t;
+    return (err * err).mean();
+  };
+  auto validation = [&] {
+    torch::NoGradGuard no_grad;
+    return num_val > 0 ? loss_on(x_val, u_val).item<double>() : 0.0;
+  };
+  BehaviourCloneSummary best{validation(), 0};
+  auto best_net = Mlp(std::dynamic_pointer_cast<MlpImpl>(policy.net->clone()));
+  torch::optim::Adam opt(policy.net->parameters(), torch::optim::AdamOptions(o.bc_learning_rate));
+  BatchSampler sampler(static_cast<int>(train_idx.size()), o.batch_size, rng);
+  for (int step = 1; step <= o.bc_steps; ++step) {
+    const auto idx = sampler.Next();
+    const auto loss = loss_on(x_train.index_select(0, idx), u_train.index_select(0, idx));
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+    if (num_val > 0 && (step % 50 == 0 || step == o.bc_steps)) {
+      const double v = validation();
+      if (v < best.validation_loss) {
+        best = {v, step};
+        best_net = Mlp(std::dynamic_pointer_cast<MlpImpl>(policy.net->clone()));
+      }
+    }
+  }
+  if (num_val > 0) policy.net = best_net;
+  else best.steps = o.bc_steps;
+  return best;
 }
 
-struct Tensors {
-  torch::Tensor x, u, y, norm2;  // y: Vdot / (|x|^2 y_scale), dimensionless
-};
-
-// Policy evaluation: fits N_D to y under the constraint term at u_ref = c_k(x).
-double FitD(DFunction::Impl& d, const Tensors& t, const torch::Tensor& u_policy, double eta_k,
-            const DLearningOptions& o, std::mt19937_64& rng) {
-  const double eta_scaled = eta_k / d.y_scale;
-  return Train(d.net->parameters(), o.d_learning_rate, o.d_steps, static_cast<int>(t.x.size(0)),
-               o.batch_size, rng, [&](const torch::Tensor& idx) {
-                 const auto xb = t.x.index_select(0, idx);
-                 const auto r =
-                     d.Normalized(xb, t.u.index_select(0, idx)) - t.y.index_select(0, idx);
-                 auto loss = (r * r).mean() + o.w_b * SoftMax(r.abs(), 0.1);
-                 if (o.w_c > 0) {
-                   const auto c =
-                       torch::relu(d.Normalized(xb, u_policy.index_select(0, idx)) + eta_scaled);
-                   loss = loss + o.w_c * (c * c).mean();
-                 }
-                 return loss;
-               });
+// Pooled autocorrelation at `lag` of the residuals e_i (rows of one trajectory
+// contiguous, `traj` its id per row), over every action component.
+double ResidualAutocorrelation(const Eigen::MatrixXd& e, const std::vector<int>& traj, int lag) {
+  double num = 0.0, den = 0.0;
+  for (int i = 0; i < e.rows(); ++i) {
+    den += e.row(i).squaredNorm();
+    if (i + lag < e.rows() && traj[i + lag] == traj[i]) num += e.row(i).dot(e.row(i + lag));
+  }
+  return den > 0.0 ? num / den : 0.0;
 }
 
-// Policy improvement: maximizes the decrease q = -N_D(x, c(x)) in a trust region.
-double ImprovePolicy(Policy::Impl& policy, DFunction::Impl& d, const torch::Tensor& x,
-                     const torch::Tensor& u_ref, double trust_region, const DLearningOptions& o,
-                     std::mt19937_64& rng) {
-  for (auto& p : d.net->parameters()) p.set_requires_grad(false);
-  // Homogeneous trust region: the allowed change grows linearly with |x| up to
-  // the median radius, so that near the origin the policy changes its gain, not
-  // its offset (an offset there would chatter).
-  torch::Tensor radius;
+// Colored exploration (held or Ornstein-Uhlenbeck noise): the residual of the
+// least-squares clone stays correlated along a trajectory, and then E[u | x] is
+// not the logging controller (the noise acting now also moved x). The linear
+// feedback is re-estimated by instrumental variables, L' = (Z'X)^-1 Z'U with the
+// instrument z_i = x_{i-k}, k the first lag at which the residual's
+// autocorrelation is down to its noise level (x_{i-k} is driven only by noise that no
+// longer correlates with the noise in u_i); the perceptron is left at zero,
+// since fitting it to E[u | x] would bring the bias back.
+void DebiasForColoredExploration(const Dataset& data, double floor, Policy::Impl& policy,
+                                 BehaviourCloneSummary* summary) {
+  std::vector<int> traj;
+  std::vector<std::pair<int, int>> where;
+  for (int k = 0; k < static_cast<int>(data.trajectories.size()); ++k)
+    for (int i = 0; i < data.trajectories[k].size(); ++i) {
+      traj.push_back(k);
+      where.emplace_back(k, i);
+    }
+  const int N = static_cast<int>(where.size()), n = data.n, m = data.m;
+  Eigen::MatrixXd X(N, n), U(N, m);
+  for (int r = 0; r < N; ++r) {
+    X.row(r) = data.trajectories[where[r].first].x.row(where[r].second);
+    U.row(r) = data.trajectories[where[r].first].u.row(where[r].second);
+  }
+  Eigen::MatrixXd e;
   {
     torch::NoGradGuard no_grad;
-    const auto r = (x / policy.x_scale_t).norm(2, 1, /*keepdim=*/true);
-    radius = (r / r.median().clamp_min(1e-12)).clamp_max(1.0);
+    e = U - TensorToEigen(policy.Forward(EigenToTensor(X)));
   }
-  // Target decrease: every sample is pushed up to the upper quartile of the
-  // decrease c_ref achieves, which lifts the slowest states first (the paper's
-  // max eta s.t. q_i >= eta, with a moving target instead of a hard min).
-  double q_target = 0.0;
-  {
-    torch::NoGradGuard no_grad;
-    const auto q_ref = -d.Normalized(x, u_ref);
-    q_target = torch::quantile(q_ref, o.target_quantile).item<double>();
+  summary->residual_autocorrelation = ResidualAutocorrelation(e, traj, 1);
+  if (summary->residual_autocorrelation <= 0.5) return;
+  int max_len = 0;
+  for (const auto& tr : data.trajectories) max_len = std::max(max_len, tr.size());
+  int lag = 1;
+  // The correlation time: the first lag where the autocorrelation is at the
+  // level of its sampling noise (3 / sqrt(N)), or below 0.05.
+  const double zero = std::max(0.05, 3.0 / std::sqrt(static_cast<double>(N)));
+  while (lag < max_len / 2 && ResidualAutocorrelation(e, traj, lag) > zero) ++lag;
+  std::vector<int> rows;
+  for (int r = lag; r < N; ++r)
+    if (traj[r - lag] == traj[r] && X.row(r).norm() > floor &&
+        (U.row(r).cwiseAbs().transpose().array() < 0.98 * policy.u_max.array()).all())
+      rows.push_back(r);
+  if (static_cast<int>(rows.size()) < 2 * n + 1) return;
+  Eigen::MatrixXd Z(rows.size(), n), Xr(rows.size(), n), Ur(rows.size(), m);
+  for (size_t k = 0; k < rows.size(); ++k) {
+    Z.row(k) = X.row(rows[k] - lag);
+    Xr.row(k) = X.row(rows[k]);
+    Ur.row(k) = U.row(rows[k]);
   }
-  const double last = Train(
-      policy.net->parameters(), o.policy_learning_rate, o.policy_steps,
-      static_cast<int>(x.size(0)), o.batch_size, rng, [&](const torch::Tensor& idx) {
-        const auto xb = x.index_select(0, idx);
-        const auto u = policy.Forward(xb);
-        const auto q = -d.Normalized(xb, u);
-        const auto dev = ((u - u_ref.index_select(0, idx)).abs() / policy.u_max_t) -
-                         trust_region * radius.index_select(0, idx);
-        const auto tr = torch::relu(dev);
-        const auto shortfall = torch::relu(q_target - q);
-        return (shortfall * shortfall).mean() + SoftMax(-q, o.softmin_temperature) -
-               o.mean_weight * q.mean() + o.trust_weight * (tr * tr).mean();
-      });
-  for (auto& p : d.net->parameters()) p.set_requires_grad(true);
-  return last;
-}
-
-// min_i q_i [1/s] and the fraction of samples with D(x_i, c(x_i)) <= -eta |x_i|^2.
-std::pair<double, double> PolicyDecrease(const Policy::Impl& policy, const DFunction::Impl& d,
-                                         const torch::Tensor& x, double eta) {
-  torch::NoGradGuard no_grad;
-  const auto q = -d.Normalized(x, policy.Forward(x)) * d.y_scale;
-  const double threshold = std::max(eta, 0.0);
-  const double frac = (q > threshold).to(torch::kFloat64).mean().item<double>();
-  return {q.min().item<double>(), frac};
+  const Eigen::MatrixXd L = (Z.transpose() * Xr).colPivHouseholderQr().solve(Z.transpose() * Ur).transpose();
+  if (!L.allFinite()) return;
+  policy.linear = L;
+  policy.MakeTensors();
+  policy.net->ZeroOutput();
+  summary->method = "instrumental variables (linear)";
+  summary->instrument_lag = lag;
 }
 
 Eigen::VectorXd ActionBoundFromData(const Dataset& data) {
@@ -213,86 +236,211 @@ Eigen::VectorXd ActionBoundFromData(const Dataset& data) {
   return bound;
 }
 
-// The learning state shared by the offline and online drivers.
+Policy Wrap(std::shared_ptr<Policy::Impl> impl) {
+  Policy p;
+  p.impl_ = std::move(impl);
+  return p;
+}
+
+PolicyFunction AsPolicyFunction(const std::shared_ptr<Policy::Impl>& impl) {
+  return [impl](const Eigen::MatrixXd& x) { return Wrap(impl).ActBatch(x); };
+}
+
+// D and V of an evaluation; `region`: those of its certified sublevel set.
+std::shared_ptr<DFunction::Impl> MakeD(const PolicyEvaluation& ev, bool region = false) {
+  auto d = std::make_shared<DFunction::Impl>();
+  d->d = region ? ev.region_d : ev.d;
+  d->P = region ? ev.region_P : ev.P;
+  d->form = ev.form;
+  d->MakeTensors();
+  return d;
+}
+
+// r_i = min(1, |xs_i| / median |xs|), xs = x ./ x_scale: the trust region's radius profile.
+Eigen::VectorXd RadiusProfile(const Eigen::MatrixXd& x, const Eigen::VectorXd& x_scale) {
+  const Eigen::VectorXd r = (x * x_scale.cwiseInverse().asDiagonal()).rowwise().norm();
+  std::vector<double> v(r.data(), r.data() + r.size());
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  const double med = std::max(v[v.size() / 2], 1e-12);
+  return (r / med).cwiseMin(1.0);
+}
+
+// The spread of the logged actions around c_0: the `quantile` over samples and
+// actions of |u_ij - c0_j(x_i)| / (u_max_j r_i). The median is the step of one
+// improvement; the 90th percentile, the band that holds 90% of the logged
+// actions, is the support of D. 0 exploration gives the clone's own error (c
+// barely moves).
+double DerivedTrustRegion(const Eigen::MatrixXd& x, const Eigen::MatrixXd& u, const Eigen::MatrixXd& u0,
+                          const Eigen::VectorXd& u_max, const Eigen::VectorXd& x_scale, double quantile) {
+  const Eigen::VectorXd r = RadiusProfile(x, x_scale);
+  std::vector<double> v;
+  v.reserve(static_cast<size_t>(x.rows() * u.cols()));
+  for (int i = 0; i < x.rows(); ++i)
+    for (int j = 0; j < u.cols(); ++j)
+      if (r(i) > 0.0) v.push_back(std::abs(u(i, j) - u0(i, j)) / (u_max(j) * r(i)));
+  if (v.empty()) return 1e-3;
+  const size_t k = static_cast<size_t>(quantile * static_cast<double>(v.size() - 1));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return std::clamp(v[k], 1e-4, 1.0);
+}
+
+struct Improvement {
+  double loss = 0.0, eta_predicted = 0.0, satisfied_predicted = 0.0, drift = 0.0;
+};
+
+// Policy improvement: maximizes the decrease q = -D_k(x, c(x)) / den(x) within
+// `trust_region` of u_ref (c_k) and, when support > 0, within `support` of c_0
+// (see d_learning.h).
+Improvement ImprovePolicy(Policy::Impl& policy, const DFunction::Impl& d, const Eigen::MatrixXd& states,
+                          const Eigen::MatrixXd& u_ref_e, const Eigen::MatrixXd& u_c0_e, double eta_k,
+                          double trust_region, double support, const DLearningOptions& o, std::mt19937_64& rng) {
+  const auto x = EigenToTensor(states);
+  const auto u_ref = EigenToTensor(u_ref_e);
+  const auto u_c0 = EigenToTensor(u_c0_e);
+  const auto den = d.Denominator(x).clamp_min(1e-300);
+  const auto radius = EigenToTensor(RadiusProfile(states, policy.x_scale)).squeeze(1).unsqueeze(1);
+  double q_scale = 1.0, q_target = 0.0;
+  {
+    torch::NoGradGuard no_grad;
+    const auto q_ref = -d.Forward(x, u_ref) / den;
+    q_scale = std::max(q_ref.abs().median().item<double>(), 1e-12);
+    q_target = torch::quantile(q_ref, o.target_quantile).item<double>() / q_scale;
+  }
+  Improvement out;
+  // The linear feedback is trained with the perceptron: a gain change is one step.
+  policy.linear_t = policy.linear_t.detach().clone().set_requires_grad(true);
+  auto params = policy.net->parameters();
+  params.push_back(policy.linear_t);
+  out.loss = Train(params, o.policy_learning_rate, o.policy_steps,
+                   static_cast<int>(states.rows()), o.batch_size, rng, [&](const torch::Tensor& idx) {
+                     const auto xb = x.index_select(0, idx);
+                     const auto u = policy.Forward(xb);
+                     const auto q = -d.Forward(xb, u) / den.index_select(0, idx) / q_scale;
+                     const auto shortfall = torch::relu(q_target - q);
+                     auto loss = (shortfall * shortfall).mean() + SoftMax(-q, o.softmin_temperature) -
+                                 o.mean_weight * q.mean();
+                     if (o.trust_weight > 0) {
+                       const auto rb = radius.index_select(0, idx);
+                       const auto tr = torch::relu((u - u_ref.index_select(0, idx)).abs() / policy.u_max_t -
+                                                   trust_region * rb);
+                       loss = loss + o.trust_weight * (tr * tr).mean();
+                       if (support > 0) {
+                         const auto sp = torch::relu((u - u_c0.index_select(0, idx)).abs() / policy.u_max_t -
+                                                     support * rb);
+                         loss = loss + o.trust_weight * (sp * sp).mean();
+                       }
+                     }
+                     return loss;
+                   });
+  policy.linear_t = policy.linear_t.detach();
+  policy.SyncLinear();
+  torch::NoGradGuard no_grad;
+  const auto u = policy.Forward(x);
+  const auto q = -d.Forward(x, u) / den;
+  out.eta_predicted = q.min().item<double>();
+  out.satisfied_predicted = (q > std::max(eta_k, 0.0)).to(torch::kFloat64).mean().item<double>();
+  const auto dev = ((u - u_c0).abs() / policy.u_max_t).amax(1);
+  out.drift = dev.median().item<double>();
+  return out;
+}
+
+void FillEvaluation(const PolicyEvaluation& ev, int num_trajectories, IterationRecord* rec) {
+  rec->num_trajectories = num_trajectories;
+  rec->num_d_samples = ev.num_pairs;
+  rec->eta = ev.eta;
+  rec->eta_norm = ev.eta_norm;
+  rec->eta_rate = ev.eta_rate;
+  rec->median_rate = ev.median_rate;
+  rec->a = -ev.sigma;
+  rec->certified = ev.certified;
+  rec->satisfied_fraction = ev.satisfied_fraction;
+  rec->solver_status = ev.solver_status;
+  rec->b = ev.b;
+  rec->b_rms = ev.b_rms;
+  rec->b_rms_heldout = ev.b_rms_heldout;
+  rec->heldout_satisfied_fraction = ev.heldout_satisfied_fraction;
+  rec->eta_policy_before = ev.eta;
+  rec->region_fraction = ev.region_fraction;
+  rec->settling_bound_s = ev.certified ? ev.settling_bound_s : ev.region_settling_bound_s;
+}
+
+// A candidate evaluated on the same data is kept when its certificate
+// guarantees convergence sooner (the bound's 2% time: rate and conditioning of
+// P together); while neither is certified, when its eta is larger.
+bool Better(const PolicyEvaluation& candidate, const PolicyEvaluation& current) {
+  if (candidate.certified && current.certified) return candidate.settling_bound_s < current.settling_bound_s;
+  if (candidate.certified != current.certified) return candidate.certified;
+  // Neither certified everywhere: the larger certified sublevel set, then the
+  // faster guaranteed convergence on it, then the larger eta.
+  if (candidate.region_fraction != current.region_fraction)
+    return candidate.region_fraction > current.region_fraction;
+  if (candidate.region_settling_bound_s != current.region_settling_bound_s)
+    return candidate.region_settling_bound_s < current.region_settling_bound_s;
+  return candidate.eta > current.eta;
+}
+
+// The samples (x_i, u_i) of the data above the noise floor, for behaviour cloning.
+void SamplesAboveFloor(const Dataset& data, double floor, Eigen::MatrixXd* x, Eigen::MatrixXd* u) {
+  int count = 0;
+  for (const auto& tr : data.trajectories)
+    for (int i = 0; i < tr.size(); ++i) count += tr.x.row(i).norm() > floor;
+  x->resize(count, data.n);
+  u->resize(count, data.m);
+  int r = 0;
+  for (const auto& tr : data.trajectories)
+    for (int i = 0; i < tr.size(); ++i)
+      if (tr.x.row(i).norm() > floor) {
+        x->row(r) = tr.x.row(i);
+        u->row(r) = tr.u.row(i);
+        ++r;
+      }
+}
+
+// The learning state shared by the offline and online drivers: the current
+// policy c_k and one improvement step from it.
 class Learner {
  public:
   Learner(int n, int m, const DLearningOptions& o) : n_(n), m_(m), o_(o), rng_(o.seed) {}
 
   std::shared_ptr<Policy::Impl> policy;  // current c_k
-  std::shared_ptr<DFunction::Impl> d;
+  std::shared_ptr<Policy::Impl> c0;
 
-  // One policy-evaluation + policy-improvement step. `lyap`: the SDP solved on
-  // the current policy's trajectories (V of c_k); `d_data`: trajectories of all
-  // policies so far, for D; `u_ref_fn`: c_ref at the states of d_data.
-  IterationRecord Step(int k, const LyapunovSummary& lyap_k, int num_sdp_trajectories,
-                       const Dataset& d_data,
-                       const std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)>& u_ref_fn,
-                       double trust_region) {
+  // Improves c_k under the evaluation `ev` (D_k, P_k) on `states`; returns the
+  // candidate c_{k+1} and fills the improvement fields of `rec`.
+  // The step is bounded by trust_region around c_k; offline (fixed data) the
+  // policy also stays within `support` of c_0, the band of the logged actions
+  // where D is known (support 0: no such bound, online, where every policy's
+  // flights join the data).
+  std::shared_ptr<Policy::Impl> Improve(const PolicyEvaluation& ev, const Eigen::MatrixXd& states,
+                                        double trust_region, double support, IterationRecord* rec) {
     const auto t0 = Clock::now();
-    IterationRecord rec;
-    rec.k = k;
-    rec.num_trajectories = num_sdp_trajectories;
-    const LyapunovSummary* lyap = &lyap_k;
-    rec.eta = lyap->eta;
-    rec.a = lyap->a;
-    rec.certified = lyap->certified;
-    rec.solver_status = lyap->solver_status;
-
-    const PairData pairs = CollectPairs(d_data, std::max(StateNormFloor(d_data, o_.lyapunov), 1e-300));
-    CWP_THROW_IF(pairs.x.rows() < 2, "too few samples with |x| > 0 to fit the D-function");
-    rec.num_d_samples = static_cast<int>(pairs.x.rows());
-    const Eigen::VectorXd V0 = EvaluateV(lyap->P, pairs.x);
-    const Eigen::VectorXd V1 = EvaluateV(lyap->P, pairs.x_next);
-    const Eigen::VectorXd norm2 = pairs.x.rowwise().squaredNorm();
-    const Eigen::VectorXd vdot = (V1 - V0).cwiseQuotient(pairs.dt);
-    const Eigen::VectorXd y = vdot.cwiseQuotient(norm2);
-
-    // D approximates dV/dt of this V: a new V (new P) needs a new fit from scratch.
-    if (d && (d_P_.rows() != lyap->P.rows() || !d_P_.isApprox(lyap->P, 1e-12))) d.reset();
-    d_P_ = lyap->P;
-    if (!d) {
-      d = std::make_shared<DFunction::Impl>();
-      d->hidden = o_.hidden;
-      d->layers = o_.layers;
-      d->x_scale = RmsPerColumn(pairs.x);
-      d->u_scale = RmsPerColumn(pairs.u);
-      d->net = MakeMlp(n_ + m_ + 1, o_.hidden, 1, o_.layers, o_.seed + 1000 + k);
-      d->MakeTensors();
+    auto candidate = policy->Clone();
+    // Where D does not certify c_k everywhere, improve on its certified sublevel
+    // set, with that set's V: the states beyond it (a pendulum at the edge of
+    // what its torque can recover) would pull the policy away from the rest.
+    const bool region = !ev.certified && ev.region_fraction > 0.0;
+    const auto d = MakeD(ev, region);
+    Eigen::MatrixXd x = states;
+    if (region) {
+      x.resize(ev.region_states.size(), states.cols());
+      for (size_t k = 0; k < ev.region_states.size(); ++k) x.row(k) = states.row(ev.region_states[k]);
     }
-    // y_scale follows the current V so that N_D stays O(1).
-    const double y_rms = std::sqrt(y.squaredNorm() / y.size());
-    d->y_scale = std::max(y_rms, 1e-12);
-
-    Tensors t;
-    t.x = EigenToTensor(pairs.x);
-    t.u = EigenToTensor(pairs.u);
-    t.y = EigenToTensor(y / d->y_scale).squeeze(1);
-    torch::Tensor u_policy;
-    {
-      torch::NoGradGuard no_grad;
-      u_policy = policy->Forward(t.x).detach();
-    }
-    rec.d_loss = FitD(*d, t, u_policy, lyap->eta, o_, rng_);
-    {
-      torch::NoGradGuard no_grad;
-      const auto r = (d->Normalized(t.x, t.u) - t.y).abs() * d->y_scale;
-      rec.b_relative = r.max().item<double>();
-      rec.b = (r * EigenToTensor(norm2).squeeze(1)).max().item<double>();
-    }
-    rec.eta_policy_before = PolicyDecrease(*policy, *d, t.x, lyap->eta).first;
-    const auto u_ref = EigenToTensor(u_ref_fn(pairs.x));
-    rec.policy_loss = ImprovePolicy(*policy, *d, t.x, u_ref, trust_region, o_, rng_);
-    const auto [eta_pi, frac] = PolicyDecrease(*policy, *d, t.x, lyap->eta);
-    rec.eta_policy = eta_pi;
-    rec.policy_satisfied_fraction = frac;
-    rec.seconds = SecondsSince(t0);
-    return rec;
+    const Eigen::MatrixXd u_ref = Wrap(policy).ActBatch(x);
+    const Eigen::MatrixXd u_c0 = Wrap(c0).ActBatch(x);
+    const Improvement imp = ImprovePolicy(*candidate, *d, x, u_ref, u_c0, region ? ev.region_eta : ev.eta,
+                                          trust_region, support, o_, rng_);
+    rec->trust_region = trust_region;
+    rec->policy_loss = imp.loss;
+    rec->eta_policy = imp.eta_predicted;
+    rec->policy_satisfied_fraction = imp.satisfied_predicted;
+    rec->drift = imp.drift;
+    rec->seconds += SecondsSince(t0);
+    return candidate;
   }
 
   std::mt19937_64& rng() { return rng_; }
 
  private:
-  Eigen::MatrixXd d_P_;  // the P that d was fitted for
   int n_, m_;
   DLearningOptions o_;
   std::mt19937_64 rng_;
@@ -302,30 +450,24 @@ bool Converged(const std::vector<IterationRecord>& its, double tol) {
   if (its.size() < 2) return false;
   const auto& a = its[its.size() - 2];
   const auto& b = its.back();
-  return b.certified && b.eta_policy > 0 &&
-         std::abs(b.eta_policy - a.eta_policy) <= tol * std::max(std::abs(a.eta_policy), 1e-12);
-}
-
-Policy Wrap(std::shared_ptr<Policy::Impl> impl) {
-  Policy p;
-  p.impl_ = std::move(impl);
-  return p;
+  return b.policy_accepted && b.candidate_certified &&
+         std::abs(b.candidate_eta - a.eta) <= tol * std::max(std::abs(a.eta), 1e-12);
 }
 
 }  // namespace
 
 void DLearningOptions::Validate() const {
-  lyapunov.Validate();
+  evaluation.Validate();
   CWP_THROW_IF(hidden < 1, "hidden must be >= 1, got ", hidden);
   CWP_THROW_IF(layers < 2, "layers must be >= 2, got ", layers);
-  CWP_THROW_IF(d_steps < 1 || policy_steps < 0 || bc_steps < 1,
-               "training steps must be >= 1 (d_steps=", d_steps, ", policy_steps=", policy_steps,
-               ", bc_steps=", bc_steps, ")");
-  CWP_THROW_IF(!(d_learning_rate > 0) || !(policy_learning_rate > 0) || !(bc_learning_rate > 0),
-               "learning rates must be > 0");
-  CWP_THROW_IF(!(w_b >= 0) || !(w_c >= 0), "w_b and w_c must be >= 0, got w_b=", w_b, ", w_c=", w_c);
-  CWP_THROW_IF(!(trust_region > 0), "trust_region must be > 0, got ", trust_region);
+  CWP_THROW_IF(policy_steps < 0 || bc_steps < 1,
+               "training steps must be >= 0 (policy_steps=", policy_steps, ") and >= 1 (bc_steps=", bc_steps, ")");
+  CWP_THROW_IF(!(policy_learning_rate > 0) || !(bc_learning_rate > 0), "learning rates must be > 0");
+  CWP_THROW_IF(!std::isfinite(trust_region) || trust_region == 0.0 || trust_region > 1.0,
+               "trust_region must be in (0, 1], or < 0 to derive it from the data, got ", trust_region);
   CWP_THROW_IF(!(trust_weight >= 0) || !(mean_weight >= 0), "trust_weight and mean_weight must be >= 0");
+  CWP_THROW_IF(!(target_quantile >= 0 && target_quantile <= 1), "target_quantile must be in [0, 1], got ",
+               target_quantile);
   CWP_THROW_IF(!(softmin_temperature > 0), "softmin_temperature must be > 0, got ", softmin_temperature);
   CWP_THROW_IF(batch_size < 1, "batch_size must be >= 1, got ", batch_size);
   CWP_THROW_IF(max_iterations < 1, "max_iterations must be >= 1, got ", max_iterations);
@@ -349,42 +491,73 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
   const auto t0 = Clock::now();
   DLearningResult result;
   result.data = data;
+  const int num_traj = static_cast<int>(data.trajectories.size());
 
-  const PairData pairs = CollectPairs(data, std::max(StateNormFloor(data, options.lyapunov), 1e-300));
-  CWP_THROW_IF(pairs.x.rows() < 2, "training data has fewer than 2 samples with |x| > 0");
+  // The fit of D does not depend on the policy: built once for the fixed data.
+  const PolicyEvaluator evaluator(data, options.evaluation);
+  const Eigen::MatrixXd& states = evaluator.states();
   const Eigen::VectorXd u_max = ActionBoundFromData(data);
   Learner learner(data.n, data.m, options);
-  learner.policy = NewPolicy(data.n, data.m, RmsPerColumn(pairs.x), u_max, options, options.seed);
-  // c_0: behaviour clone of the data's own controller.
-  CloneBehaviour(*learner.policy, EigenToTensor(pairs.x), EigenToTensor(pairs.u), options,
-                 learner.rng());
-  const auto c0 = learner.policy->Clone();
-  result.initial_policy = Wrap(c0);
-  auto u_ref = [&](const Eigen::MatrixXd& x) { return Wrap(c0).ActBatch(x); };
+  // c_0: behaviour clone of the logged actions (with exploration, their mean law).
+  learner.policy = NewPolicy(data.n, data.m, RmsPerColumn(evaluator.pair_states()), u_max, options, options.seed);
+  result.clone = CloneBehaviour(*learner.policy, evaluator.pair_states(), evaluator.pair_actions(), options,
+                                learner.rng());
+  DebiasForColoredExploration(data, evaluator.state_norm_floor(), *learner.policy, &result.clone);
+  learner.c0 = learner.policy->Clone();
+  result.initial_policy = Wrap(learner.c0);
+  const Eigen::MatrixXd u_clone = Wrap(learner.c0).ActBatch(evaluator.pair_states());
+  double trust = options.trust_region;
+  if (trust < 0)
+    trust = DerivedTrustRegion(evaluator.pair_states(), evaluator.pair_actions(), u_clone, u_max,
+                               learner.c0->x_scale, 0.5);
+  const double support = DerivedTrustRegion(evaluator.pair_states(), evaluator.pair_actions(), u_clone, u_max,
+                                            learner.c0->x_scale, 0.9);
+  result.trust_region = trust;
+  result.support = support;
 
-  // The data are fixed, so V (the SDP) is solved once; D and c iterate.
-  result.lyapunov = SolveLyapunov(data, options.lyapunov);
-  // D is the derivative of V: without a V that decreases on the data there is
-  // nothing to learn (D would fit dV/dt of a collapsed P ~ 0), so stop here.
-  CWP_THROW_IF(!result.lyapunov.certified,
-               "no quadratic Lyapunov function decreases along every consecutive sample pair (",
-               result.lyapunov.BriefReport(),
-               "); D-learning needs trajectories of a stabilizing controller: check that x = 0 is "
-               "the equilibrium, drop exploratory or noisy segments, or set --min-state-norm "
-               "above the sensor noise floor");
+  PolicyEvaluation ev = evaluator.Evaluate(AsPolicyFunction(learner.c0));
+  result.initial_evaluation = ev;
+  try {
+    result.data_certificate = SolveLyapunov(data, options.evaluation.lyapunov);
+    result.has_data_certificate = true;
+  } catch (const Error&) {
+    result.has_data_certificate = false;  // e.g. every pair below the noise floor
+  }
+  int rejected_in_a_row = 0;
   for (int k = 0; k < options.max_iterations; ++k) {
-    result.iterations.push_back(learner.Step(k, result.lyapunov,
-                                             static_cast<int>(data.trajectories.size()), data,
-                                             u_ref, options.trust_region));
-    if (progress) progress(result.iterations.back());
+    const auto t_it = Clock::now();
+    IterationRecord rec;
+    rec.k = k;
+    FillEvaluation(ev, num_traj, &rec);
+    const auto candidate = learner.Improve(ev, states, trust, support, &rec);
+    const PolicyEvaluation ev_c = evaluator.Evaluate(AsPolicyFunction(candidate));
+    rec.candidate_eta = ev_c.eta;
+    rec.candidate_certified = ev_c.certified;
+    rec.policy_accepted = Better(ev_c, ev);
+    if (rec.policy_accepted) {
+      learner.policy = candidate;
+      ev = ev_c;
+      rejected_in_a_row = 0;
+    } else {
+      trust *= 0.5;
+      ++rejected_in_a_row;
+    }
+    rec.seconds = SecondsSince(t_it);
+    result.iterations.push_back(rec);
+    if (progress) progress(rec);
     if (Converged(result.iterations, options.stop_tolerance)) {
-      result.stop_reason = "converged: eta_policy > 0 and changed less than stop_tolerance";
+      result.stop_reason = "converged: the certified eta changed less than stop_tolerance";
+      break;
+    }
+    if (rejected_in_a_row >= 2) {
+      result.stop_reason = "no candidate improved the certified eta in two halvings of the trust region";
       break;
     }
   }
   if (result.stop_reason.empty()) result.stop_reason = "iteration cap reached";
   result.policy = Wrap(learner.policy);
-  result.d_function.impl_ = learner.d;
+  result.evaluation = ev;
+  result.d_function.impl_ = MakeD(ev);
   result.seconds = SecondsSince(t0);
   return result;
 }
@@ -405,8 +578,8 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
 
   double start_radius = 0.0;
   for (const auto& x0 : starts) start_radius = std::max(start_radius, x0.norm());
-  // Flies c from every grid start: returns the clean rollouts (V of this policy)
-  // and appends clean and exploratory ones to *d_out (D, all policies so far).
+  // Flies c from every grid start: returns the clean rollouts and appends clean
+  // and exploratory ones to *d_out (the data of all policies so far).
   std::uint64_t stream = options.seed * 7919 + 17;
   auto fly = [&](const Controller& c, int k, Dataset* d_out) {
     Dataset cl = RolloutMany(system, c, starts, clean, stream++, "c" + std::to_string(k) + "_");
@@ -435,13 +608,9 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
     }
     return cl;
   };
-  const Controller nominal = [&system](const Eigen::VectorXd& x) {
-    return system.NominalControl(x);
-  };
+  const Controller nominal = [&system](const Eigen::VectorXd& x) { return system.NominalControl(x); };
   Dataset d_data;
   Dataset latest_clean = fly(nominal, 0, &d_data);
-  // Policy evaluation of c_k: V from c_k's own clean closed-loop trajectories.
-  LyapunovSummary lyap = SolveLyapunov(latest_clean, options.lyapunov);
 
   // Action bound: the actuator limit, or where that is unbounded, the data's own
   // range with a 25% margin (the D-function has seen nothing beyond it).
@@ -450,78 +619,76 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
   for (int j = 0; j < m; ++j)
     if (!std::isfinite(u_max(j)) || u_max(j) > 1.25 * data_bound(j)) u_max(j) = 1.25 * data_bound(j);
 
-  const PairData pairs = CollectPairs(d_data, std::max(StateNormFloor(d_data, options.lyapunov), 1e-300));
+  Eigen::MatrixXd xs, us;
+  SamplesAboveFloor(d_data, std::max(StateNormFloor(d_data, options.evaluation.lyapunov), 1e-300), &xs, &us);
+  CWP_THROW_IF(xs.rows() < 2, "online D-learning: fewer than 2 samples above the noise floor");
   Learner learner(n, m, options);
-  learner.policy = NewPolicy(n, m, RmsPerColumn(pairs.x), u_max, options, options.seed);
+  learner.policy = NewPolicy(n, m, RmsPerColumn(xs), u_max, options, options.seed);
   // The network starts as a clone of the nominal law on the visited states.
-  {
-    Eigen::MatrixXd u0(pairs.x.rows(), m);
-    for (int i = 0; i < pairs.x.rows(); ++i) u0.row(i) = nominal(pairs.x.row(i).transpose()).transpose();
-    CloneBehaviour(*learner.policy, EigenToTensor(pairs.x), EigenToTensor(u0), options,
-                   learner.rng());
-  }
-  result.initial_policy = Wrap(learner.policy->Clone());
-
+  Eigen::MatrixXd u_nominal(xs.rows(), m);
+  for (int i = 0; i < xs.rows(); ++i) u_nominal.row(i) = nominal(xs.row(i).transpose()).transpose();
+  result.clone = CloneBehaviour(*learner.policy, xs, u_nominal, options, learner.rng());
+  learner.c0 = learner.policy->Clone();
+  result.initial_policy = Wrap(learner.c0);
   double trust = options.trust_region;
-  for (int k = 0; k < options.max_iterations; ++k) {
-    const auto previous = learner.policy->Clone();
-    std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)> u_ref;
-    if (k == 0) {
-      u_ref = [&](const Eigen::MatrixXd& x) {
-        Eigen::MatrixXd u(x.rows(), m);
-        for (int i = 0; i < x.rows(); ++i) u.row(i) = nominal(x.row(i).transpose()).transpose();
-        return u;
-      };
-    } else {
-      u_ref = [previous](const Eigen::MatrixXd& x) { return Wrap(previous).ActBatch(x); };
-    }
-    IterationRecord rec = learner.Step(k, lyap, static_cast<int>(latest_clean.trajectories.size()),
-                                       d_data, u_ref, trust);
+  if (trust < 0) trust = DerivedTrustRegion(xs, us, Wrap(learner.c0).ActBatch(xs), u_max, learner.c0->x_scale, 0.5);
+  result.trust_region = trust;
 
-    // Fly the improved policy. A policy that fails to converge from a grid start
-    // where c_k converged is rejected: c_k is kept and the trust region halved.
-    const Policy candidate = Wrap(learner.policy);
+  PolicyEvaluation ev = PolicyEvaluator(d_data, options.evaluation).Evaluate(AsPolicyFunction(learner.c0));
+  result.initial_evaluation = ev;
+  for (int k = 0; k < options.max_iterations; ++k) {
+    const auto t_it = Clock::now();
+    IterationRecord rec;
+    rec.k = k;
+    FillEvaluation(ev, static_cast<int>(d_data.trajectories.size()), &rec);
+    const PolicyEvaluator current_data(d_data, options.evaluation);
+    const auto candidate = learner.Improve(ev, current_data.states(), trust, /*support=*/0.0, &rec);
+
+    // Fly the candidate; its flights join the data of all policies either way.
+    const Policy cand = Wrap(candidate);
     Dataset cand_d;
-    const Dataset flown = fly(candidate.AsController(), k + 1, &cand_d);
+    const Dataset flown = fly(cand.AsController(), k + 1, &cand_d);
+    d_data.Append(cand_d);
+    const PolicyEvaluator evaluator(d_data, options.evaluation);
+    const PolicyEvaluation ev_c = evaluator.Evaluate(AsPolicyFunction(candidate));
     std::vector<ClosedLoopMetrics> metrics, before;
     for (const auto& tr : flown.trajectories) metrics.push_back(EvaluateTrajectory(tr));
     for (const auto& tr : latest_clean.trajectories) before.push_back(EvaluateTrajectory(tr));
     const ClosedLoopSummary s = Summarize(metrics), s_before = Summarize(before);
-    rec.closed_loop_converged_fraction = s.converged_fraction;
-    rec.closed_loop_median_settling_time = s.median_settling_time;
     rec.candidate_converged_fraction = s.converged_fraction;
     rec.candidate_median_settling_time = s.median_settling_time;
+    rec.candidate_certified = ev_c.certified;
+    rec.candidate_eta = ev_c.eta;
     // Accept c_{k+1} only if it converges from every start c_k converged from,
-    // settles no slower (median over the grid), and, when c_k was certified, its
-    // own trajectories are certified too.
-    const LyapunovSummary lyap_candidate = SolveLyapunov(flown, options.lyapunov);
-    rec.candidate_certified = lyap_candidate.certified;
-    rec.candidate_eta = lyap_candidate.eta;
-    if (s.converged_fraction + 1e-12 < s_before.converged_fraction ||
-        (lyap.certified && !lyap_candidate.certified) ||
-        !(s.median_settling_time <= s_before.median_settling_time)) {
-      learner.policy = previous;
+    // settles no slower (median over the grid), and, when c_k was certified, is
+    // certified too.
+    rec.policy_accepted = !(s.converged_fraction + 1e-12 < s_before.converged_fraction ||
+                            (ev.certified && !ev_c.certified) ||
+                            !(s.median_settling_time <= s_before.median_settling_time));
+    if (rec.policy_accepted) {
+      learner.policy = candidate;
+      latest_clean = flown;
+      ev = ev_c;
+      rec.closed_loop_converged_fraction = s.converged_fraction;
+      rec.closed_loop_median_settling_time = s.median_settling_time;
+    } else {
       trust *= 0.5;
-      rec.policy_accepted = false;
+      ev = evaluator.Evaluate(AsPolicyFunction(learner.policy));  // c_k on the grown data
       rec.closed_loop_converged_fraction = s_before.converged_fraction;
       rec.closed_loop_median_settling_time = s_before.median_settling_time;
-    } else {
-      d_data.Append(cand_d);
-      latest_clean = flown;
-      lyap = lyap_candidate;
     }
+    rec.seconds = SecondsSince(t_it);
     result.iterations.push_back(rec);
     if (progress) progress(rec);
     if (Converged(result.iterations, options.stop_tolerance)) {
-      result.stop_reason = "converged: eta_policy > 0 and changed less than stop_tolerance";
+      result.stop_reason = "converged: the certified eta changed less than stop_tolerance";
       break;
     }
   }
   if (result.stop_reason.empty()) result.stop_reason = "iteration cap reached";
-  // The final certificate: V for the final policy's own closed-loop data.
-  result.lyapunov = lyap;
+  result.evaluation = ev;
   result.policy = Wrap(learner.policy);
-  result.d_function.impl_ = learner.d;
+  result.d_function.impl_ = MakeD(ev);
   result.data = d_data;
   result.seconds = SecondsSince(t0);
   return result;
@@ -539,80 +706,116 @@ DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFuncti
   DLearningResult result;
   const int n = initial.data.n, m = initial.data.m;
   Dataset d_data = initial.data;
-  // V: the SDP on c_0's flights; later on the flights of the last accepted policy
-  // whose flights are certified (D is the derivative of a V that exists).
-  LyapunovSummary lyap = SolveLyapunov(initial.data, options.lyapunov);
-  CWP_THROW_IF(!lyap.certified, "no quadratic Lyapunov function decreases along the initial flights (",
-               lyap.BriefReport(), "); online D-learning needs c_0 to be a stabilizing controller");
-  int lyap_trajectories = static_cast<int>(initial.data.trajectories.size());
 
-  const PairData pairs = CollectPairs(d_data, std::max(StateNormFloor(d_data, options.lyapunov), 1e-300));
-  CWP_THROW_IF(pairs.x.rows() < 2, "initial flights have fewer than 2 samples with |x| > 0");
+  const PolicyEvaluator initial_evaluator(d_data, options.evaluation);
+  const Eigen::VectorXd u_max = ActionBoundFromData(d_data);
   Learner learner(n, m, options);
-  learner.policy = NewPolicy(n, m, RmsPerColumn(pairs.x), ActionBoundFromData(d_data), options, options.seed);
-  CloneBehaviour(*learner.policy, EigenToTensor(pairs.x), EigenToTensor(pairs.u), options, learner.rng());
-  const auto c0 = learner.policy->Clone();
-  result.initial_policy = Wrap(c0);
+  learner.policy = NewPolicy(n, m, RmsPerColumn(initial_evaluator.pair_states()), u_max, options, options.seed);
+  result.clone = CloneBehaviour(*learner.policy, initial_evaluator.pair_states(), initial_evaluator.pair_actions(),
+                                options, learner.rng());
+  learner.c0 = learner.policy->Clone();
+  result.initial_policy = Wrap(learner.c0);
+  double trust = options.trust_region;
+  if (trust < 0)
+    trust = DerivedTrustRegion(initial_evaluator.pair_states(), initial_evaluator.pair_actions(),
+                               Wrap(learner.c0).ActBatch(initial_evaluator.pair_states()), u_max,
+                               learner.c0->x_scale, 0.5);
+  result.trust_region = trust;
+  result.initial_evaluation = initial_evaluator.Evaluate(AsPolicyFunction(learner.c0));
 
-  auto check = [&](const FlightBatch& b, LyapunovSummary* out) {
+  auto check = [&](const FlightBatch& b) {
     CWP_THROW_IF(b.data.n != n || b.data.m != m, "online D-learning: flights have n=", b.data.n, ", m=", b.data.m,
                  "; expected n=", n, ", m=", m);
-    out->certified = false;
-    if (b.data.trajectories.empty()) return;
-    try {
-      *out = SolveLyapunov(b.data, options.lyapunov);
-    } catch (const Error&) {
-      out->certified = false;  // e.g. too few samples above the noise floor
-    }
   };
   // The bar a candidate must clear: the flights of the network c_0 actually is
   // (its behaviour clone), flown the same way as every candidate.
-  FlightBatch bar = fly(Wrap(c0->Clone()), 0);
-  LyapunovSummary bar_lyap;
-  check(bar, &bar_lyap);
-  bool bar_certified = bar_lyap.certified;
+  FlightBatch bar = fly(Wrap(learner.c0->Clone()), 0);
+  check(bar);
   if (!bar.data.trajectories.empty()) d_data.Append(bar.data);
+  PolicyEvaluation ev = PolicyEvaluator(d_data, options.evaluation).Evaluate(AsPolicyFunction(learner.c0));
 
-  double trust = options.trust_region;
   for (int k = 0; k < options.max_iterations; ++k) {
-    const auto previous = learner.policy->Clone();
-    const auto ref = k == 0 ? c0 : previous;
-    auto u_ref = [ref](const Eigen::MatrixXd& x) { return Wrap(ref).ActBatch(x); };
-    IterationRecord rec = learner.Step(k, lyap, lyap_trajectories, d_data, u_ref, trust);
-    FlightBatch flown = fly(Wrap(learner.policy->Clone()), k + 1);
-    LyapunovSummary lyap_candidate;
-    check(flown, &lyap_candidate);
+    const auto t_it = Clock::now();
+    IterationRecord rec;
+    rec.k = k;
+    FillEvaluation(ev, static_cast<int>(d_data.trajectories.size()), &rec);
+    const PolicyEvaluator current_data(d_data, options.evaluation);
+    const auto candidate = learner.Improve(ev, current_data.states(), trust, /*support=*/0.0, &rec);
+    FlightBatch flown = fly(Wrap(candidate->Clone()), k + 1);
+    check(flown);
+    if (!flown.data.trajectories.empty()) d_data.Append(flown.data);
+    const PolicyEvaluator evaluator(d_data, options.evaluation);
+    const PolicyEvaluation ev_c = evaluator.Evaluate(AsPolicyFunction(candidate));
     rec.candidate_converged_fraction = flown.converged_fraction;
     rec.candidate_median_settling_time = flown.median_settling_time_s;
-    rec.candidate_certified = lyap_candidate.certified;
-    rec.candidate_eta = lyap_candidate.eta;
+    rec.candidate_certified = ev_c.certified;
+    rec.candidate_eta = ev_c.eta;
     const bool slower = require_no_slower && !(flown.median_settling_time_s <= bar.median_settling_time_s);
-    if (!flown.data.trajectories.empty()) d_data.Append(flown.data);
-    if (flown.converged_fraction + 1e-12 < bar.converged_fraction || (bar_certified && !lyap_candidate.certified) ||
-        slower) {
-      learner.policy = previous;
-      trust *= 0.5;
-      rec.policy_accepted = false;
-    } else {
+    rec.policy_accepted = !(flown.converged_fraction + 1e-12 < bar.converged_fraction ||
+                            (ev.certified && !ev_c.certified) || slower);
+    if (rec.policy_accepted) {
+      learner.policy = candidate;
       bar = std::move(flown);
-      bar_certified = lyap_candidate.certified;
-      if (lyap_candidate.certified) {
-        lyap = lyap_candidate;
-        lyap_trajectories = static_cast<int>(bar.data.trajectories.size());
-      }
+      ev = ev_c;
+    } else {
+      trust *= 0.5;
+      ev = evaluator.Evaluate(AsPolicyFunction(learner.policy));
     }
     rec.closed_loop_converged_fraction = bar.converged_fraction;
     rec.closed_loop_median_settling_time = bar.median_settling_time_s;
+    rec.seconds = SecondsSince(t_it);
     result.iterations.push_back(rec);
     if (progress) progress(rec);
   }
   result.stop_reason = "iteration cap reached";
-  result.lyapunov = lyap;
+  result.evaluation = ev;
   result.policy = Wrap(learner.policy);
-  result.d_function.impl_ = learner.d;
+  result.d_function.impl_ = MakeD(ev);
   result.data = d_data;
   result.seconds = SecondsSince(t0);
   return result;
+}
+
+DTruthCheck CheckDAgainstTruth(const System& system, const DFunction& d, const Eigen::VectorXd& action_bound,
+                               int count, std::uint64_t seed) {
+  const int n = system.state_dim(), m = system.action_dim();
+  CWP_THROW_IF(d.P().rows() != n || d.basis().R.cols() != m, "D-function has n=", d.P().rows(), ", m=",
+               d.basis().R.cols(), " but system '", system.name(), "' has n=", n, ", m=", m);
+  CWP_THROW_IF(action_bound.size() != m, "action bound has ", action_bound.size(), " entries, expected ", m);
+  const auto states = system.RandomStarts(count, seed);
+  std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ULL);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  Eigen::MatrixXd X(states.size(), n), U(states.size(), m);
+  for (size_t i = 0; i < states.size(); ++i) {
+    X.row(i) = states[i].transpose();
+    for (int j = 0; j < m; ++j) U(i, j) = uniform(rng) * action_bound(j);
+  }
+  const Eigen::VectorXd D = d.Evaluate(X, U);
+  const Eigen::MatrixXd grad = d.basis().GradientU(X);
+  const Eigen::MatrixXd& P = d.P();
+  double se = 0, st = 0, ge = 0, gt = 0, scale = 0;
+  const double h = 1e-6;
+  for (int i = 0; i < X.rows(); ++i) {
+    const Eigen::VectorXd x = X.row(i).transpose(), u = U.row(i).transpose();
+    const double d_true = 2.0 * x.dot(P * system.Dynamics(x, u));
+    Eigen::VectorXd g_true(m);
+    for (int j = 0; j < m; ++j) {
+      Eigen::VectorXd e = Eigen::VectorXd::Zero(m);
+      e(j) = h;
+      g_true(j) = 2.0 * x.dot(P * (system.Dynamics(x, u + e) - system.Dynamics(x, u - e))) / (2 * h);
+    }
+    se += (D(i) - d_true) * (D(i) - d_true);
+    st += d_true * d_true;
+    ge += (grad.row(i).transpose() - g_true).squaredNorm();
+    gt += g_true.squaredNorm();
+    scale += std::pow(d_true / x.squaredNorm(), 2);
+  }
+  DTruthCheck out;
+  out.samples = static_cast<int>(X.rows());
+  out.d_relative_rms = std::sqrt(se / std::max(st, 1e-300));
+  out.grad_relative_rms = std::sqrt(ge / std::max(gt, 1e-300));
+  out.d_true_rms = std::sqrt(scale / std::max(1, out.samples));
+  return out;
 }
 
 }  // namespace cwp

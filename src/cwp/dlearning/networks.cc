@@ -1,6 +1,7 @@
 #include "cwp/dlearning/networks.h"
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 
 #include <nlohmann/json.hpp>
@@ -65,33 +66,47 @@ Eigen::VectorXd RmsPerColumn(const Eigen::MatrixXd& a) {
 void Policy::Impl::MakeTensors() {
   x_scale_t = RowTensor(x_scale);
   u_max_t = RowTensor(u_max);
+  if (linear.rows() != u_max.size() || linear.cols() != x_scale.size())
+    linear = Eigen::MatrixXd::Zero(u_max.size(), x_scale.size());
+  linear_t = EigenToTensor(linear.transpose() * u_max.cwiseInverse().asDiagonal());
+}
+
+void Policy::Impl::SyncLinear() {
+  linear = (TensorToEigen(linear_t) * u_max.asDiagonal()).transpose();
 }
 
 torch::Tensor Policy::Impl::Forward(const torch::Tensor& x) const {
-  const auto raw = net->forward(x / x_scale_t);
-  const auto at_zero = net->forward(torch::zeros({1, x.size(1)}, torch::kFloat64));
-  return u_max_t * torch::tanh(raw - at_zero);
+  const auto xs = x / x_scale_t;
+  torch::Tensor residual;
+  if (homogeneous) {
+    const auto r = xs.norm(2, 1, /*keepdim=*/true);
+    residual = r * net->forward(xs / r.clamp_min(1e-12));
+  } else {
+    residual = net->forward(xs) - net->forward(torch::zeros({1, x.size(1)}, torch::kFloat64));
+  }
+  return u_max_t * torch::tanh(torch::matmul(x, linear_t) + residual);
 }
 
 std::shared_ptr<Policy::Impl> Policy::Impl::Clone() const {
   auto c = std::make_shared<Impl>(*this);
   c->net = Mlp(std::dynamic_pointer_cast<MlpImpl>(net->clone()));
+  c->MakeTensors();  // own tensors (linear_t may be trained)
   return c;
 }
 
 void DFunction::Impl::MakeTensors() {
-  x_scale_t = RowTensor(x_scale);
-  u_scale_t = RowTensor(u_scale);
+  Q_t = EigenToTensor(d.Q);
+  R_t = EigenToTensor(d.R);
+  P_t = EigenToTensor(P);
 }
 
-torch::Tensor DFunction::Impl::Normalized(const torch::Tensor& x, const torch::Tensor& u) const {
-  // Homogeneous features: direction of x, action per unit |x|, and |x|. Near the
-  // origin dV/dt / |x|^2 depends on the direction of x and on u/|x| (for a linear
-  // system it is a function of those alone), which a continuous function of (x, u)
-  // could not represent at x -> 0.
-  const auto xs = x / x_scale_t;
-  const auto r = xs.norm(2, 1, /*keepdim=*/true).clamp_min(1e-12);
-  return net->forward(torch::cat({xs / r, (u / u_scale_t) / r, r}, 1)).squeeze(1);
+torch::Tensor DFunction::Impl::Forward(const torch::Tensor& x, const torch::Tensor& u) const {
+  return (torch::matmul(x, Q_t) * x).sum(1) + 2.0 * (torch::matmul(x, R_t) * u).sum(1);
+}
+
+torch::Tensor DFunction::Impl::Denominator(const torch::Tensor& x) const {
+  if (form == DecreaseForm::kRate) return (torch::matmul(x, P_t) * x).sum(1);
+  return (x * x).sum(1);
 }
 
 // ---- Policy ----
@@ -124,14 +139,19 @@ Controller Policy::AsController() const {
 void Policy::Save(const fs::path& dir) const {
   SaveModule(impl_->net, dir / "policy.pt");
   json j;
-  j["format"] = "cwp-policy-1";
+  j["format"] = impl_->homogeneous ? "cwp-policy-2" : "cwp-policy-1";
   j["state_dim"] = state_dim();
   j["action_dim"] = action_dim();
   j["hidden"] = impl_->hidden;
   j["layers"] = impl_->layers;
   j["x_scale"] = ToVector(impl_->x_scale);
   j["u_max"] = ToVector(impl_->u_max);
-  j["parametrization"] = "u = u_max * tanh(N(x / x_scale) - N(0))";
+  json lin = json::array();
+  for (int i = 0; i < impl_->linear.rows(); ++i) lin.push_back(ToVector(impl_->linear.row(i).transpose()));
+  j["linear"] = lin;
+  j["parametrization"] = impl_->homogeneous
+                             ? "u = u_max * tanh((L x) / u_max + |xs| N(xs / |xs|)), xs = x / x_scale, L = linear (m x n)"
+                             : "u = u_max * tanh((L x) / u_max + N(x / x_scale) - N(0)), L = linear (m x n)";
   WriteFileAtomic(dir / "policy.json", j.dump(2) + "\n");
 }
 
@@ -145,9 +165,11 @@ Policy Policy::Load(const fs::path& dir) {
   } catch (const json::exception& e) {
     throw Error(internal::Concat(meta.string(), ": invalid JSON: ", e.what()));
   }
-  CWP_THROW_IF(j.value("format", "") != "cwp-policy-1", meta.string(),
-               ": unknown format, expected \"cwp-policy-1\"");
+  const std::string format = j.value("format", "");
+  CWP_THROW_IF(format != "cwp-policy-1" && format != "cwp-policy-2", meta.string(),
+               ": unknown format, expected \"cwp-policy-2\" (or -1)");
   auto impl = std::make_shared<Impl>();
+  impl->homogeneous = format == "cwp-policy-2";
   impl->hidden = j.value("hidden", 0);
   impl->layers = j.value("layers", 0);
   impl->x_scale = FromJson(j, "x_scale", meta);
@@ -157,6 +179,20 @@ Policy Policy::Load(const fs::path& dir) {
                    impl->hidden < 1 || impl->layers < 2,
                meta.string(), ": inconsistent shapes (state_dim=", n, ", action_dim=", m,
                ", x_scale has ", impl->x_scale.size(), ", u_max has ", impl->u_max.size(), ")");
+  impl->linear = Eigen::MatrixXd::Zero(m, n);
+  if (j.contains("linear")) {
+    const json& L = j["linear"];
+    CWP_THROW_IF(!L.is_array() || static_cast<int>(L.size()) != m, meta.string(), ": 'linear' must have ", m, " rows");
+    for (int i = 0; i < m; ++i) {
+      CWP_THROW_IF(!L[i].is_array() || static_cast<int>(L[i].size()) != n, meta.string(), ": 'linear' row ", i + 1,
+                   " must have ", n, " numbers");
+      for (int k = 0; k < n; ++k) {
+        CWP_THROW_IF(!L[i][k].is_number(), meta.string(), ": 'linear' has a non-number");
+        impl->linear(i, k) = L[i][k].get<double>();
+        CWP_THROW_IF(!std::isfinite(impl->linear(i, k)), meta.string(), ": 'linear' has a non-finite entry");
+      }
+    }
+  }
   impl->net = Mlp(n, impl->hidden, m, impl->layers);
   LoadModule(impl->net, dir / "policy.pt");
   impl->net->eval();
@@ -172,24 +208,79 @@ DFunction::~DFunction() = default;
 
 Eigen::VectorXd DFunction::Evaluate(const Eigen::MatrixXd& x, const Eigen::MatrixXd& u) const {
   CWP_CHECK(impl_ != nullptr);
-  torch::NoGradGuard no_grad;
-  const auto xt = EigenToTensor(x);
-  const auto d = impl_->Normalized(xt, EigenToTensor(u)) * (xt * xt).sum(1) * impl_->y_scale;
-  return TensorToEigen(d).col(0);
+  return impl_->d.Evaluate(x, u);
+}
+const QuadraticDFunction& DFunction::basis() const {
+  CWP_CHECK(impl_ != nullptr);
+  return impl_->d;
+}
+const Eigen::MatrixXd& DFunction::P() const {
+  CWP_CHECK(impl_ != nullptr);
+  return impl_->P;
 }
 
+namespace {
+json MatrixJson(const Eigen::MatrixXd& M) {
+  json rows = json::array();
+  for (int i = 0; i < M.rows(); ++i) rows.push_back(ToVector(M.row(i).transpose()));
+  return rows;
+}
+Eigen::MatrixXd MatrixFromJson(const json& j, const std::string& key, int rows, int cols, const fs::path& file) {
+  CWP_THROW_IF(!j.contains(key) || !j[key].is_array() || static_cast<int>(j[key].size()) != rows, file.string(),
+               ": '", key, "' must be a list of ", rows, " rows");
+  Eigen::MatrixXd M(rows, cols);
+  for (int i = 0; i < rows; ++i) {
+    const json& r = j[key][i];
+    CWP_THROW_IF(!r.is_array() || static_cast<int>(r.size()) != cols, file.string(), ": '", key, "' row ", i + 1,
+                 " must have ", cols, " numbers");
+    for (int k = 0; k < cols; ++k) {
+      CWP_THROW_IF(!r[k].is_number(), file.string(), ": '", key, "' row ", i + 1, " entry ", k + 1,
+                   " is not a number");
+      M(i, k) = r[k].get<double>();
+      CWP_THROW_IF(!std::isfinite(M(i, k)), file.string(), ": '", key, "' has a non-finite entry");
+    }
+  }
+  return M;
+}
+}  // namespace
+
 void DFunction::Save(const fs::path& dir) const {
-  SaveModule(impl_->net, dir / "dfunction.pt");
+  CWP_CHECK(impl_ != nullptr);
   json j;
-  j["format"] = "cwp-dfunction-1";
-  j["hidden"] = impl_->hidden;
-  j["layers"] = impl_->layers;
-  j["x_scale"] = ToVector(impl_->x_scale);
-  j["u_scale"] = ToVector(impl_->u_scale);
-  j["y_scale"] = impl_->y_scale;
-  j["parametrization"] =
-      "D(x,u) = |x|^2 * y_scale * N([xs/|xs|, (u/u_scale)/|xs|, |xs|]), xs = x/x_scale";
+  j["format"] = "cwp-dfunction-2";
+  j["state_dim"] = impl_->d.Q.rows();
+  j["action_dim"] = impl_->d.R.cols();
+  j["form"] = DecreaseFormName(impl_->form);
+  j["parametrization"] = "D(x,u) = x'Qx + 2x'Ru, the derivative of V(x) = x'Px along the data";
+  j["Q"] = MatrixJson(impl_->d.Q);
+  j["R"] = MatrixJson(impl_->d.R);
+  j["P"] = MatrixJson(impl_->P);
   WriteFileAtomic(dir / "dfunction.json", j.dump(2) + "\n");
+}
+
+DFunction DFunction::Load(const fs::path& dir) {
+  const fs::path meta = dir / "dfunction.json";
+  CWP_THROW_IF(!fs::exists(meta), meta.string(), ": no such file (is ", dir.string(),
+               " a directory written by cwp learn?)");
+  json j;
+  try {
+    j = json::parse(ReadFile(meta));
+  } catch (const json::exception& e) {
+    throw Error(internal::Concat(meta.string(), ": invalid JSON: ", e.what()));
+  }
+  CWP_THROW_IF(j.value("format", "") != "cwp-dfunction-2", meta.string(),
+               ": unknown format, expected \"cwp-dfunction-2\"");
+  const int n = j.value("state_dim", 0), m = j.value("action_dim", 0);
+  CWP_THROW_IF(n < 1 || m < 1, meta.string(), ": state_dim and action_dim must be >= 1");
+  auto impl = std::make_shared<Impl>();
+  impl->form = ParseDecreaseForm(j.value("form", "norm"));
+  impl->d.Q = MatrixFromJson(j, "Q", n, n, meta);
+  impl->d.R = MatrixFromJson(j, "R", n, m, meta);
+  impl->P = MatrixFromJson(j, "P", n, n, meta);
+  impl->MakeTensors();
+  DFunction d;
+  d.impl_ = impl;
+  return d;
 }
 
 }  // namespace cwp

@@ -10,29 +10,39 @@
 
 namespace cwp {
 
-/// c(x) = u_max .* tanh(N_c(x / s_x) - N_c(0)).
+/// c(x) = u_max .* tanh((L x) ./ u_max + |xs| N_c(xs / |xs|)), xs = x ./ s_x: a
+/// linear feedback L plus a perceptron of the direction of x scaled by |xs|, so
+/// that below saturation c is homogeneous of degree 1, c(a x) = a c(x): a
+/// decrease certified on the data's directions holds at every radius (for a
+/// linear system exactly), and the policy has no offset or limit cycle near 0.
+/// (Format cwp-policy-1, homogeneous = false: tanh(N_c(x ./ s_x) - N_c(0)).)
 struct Policy::Impl {
   mutable Mlp net{nullptr};  // forward() of libtorch modules is not const
   int hidden = 0, layers = 0;
   Eigen::VectorXd x_scale;  ///< s_x (n)
   Eigen::VectorXd u_max;    ///< (m)
-  torch::Tensor x_scale_t, u_max_t;
+  Eigen::MatrixXd linear;   ///< L (m x n); zero for a plain network
+  bool homogeneous = true;
+  torch::Tensor x_scale_t, u_max_t, linear_t;  ///< linear_t = L' ./ u_max (n x m)
   void MakeTensors();
+  /// Copies the (trained) linear_t back into `linear`.
+  void SyncLinear();
   /// x: (N x n) -> u: (N x m), differentiable.
   torch::Tensor Forward(const torch::Tensor& x) const;
   std::shared_ptr<Impl> Clone() const;
 };
 
-/// D(x, u) = |x|^2 * y_scale * N_D(xs/|xs|, (u/s_u)/|xs|, |xs|), xs = x / s_x.
+/// D(x, u) = x'Qx + 2x'Ru for V(x) = x'Px (policy_evaluation.h), as tensors.
 struct DFunction::Impl {
-  mutable Mlp net{nullptr};  // forward() of libtorch modules is not const
-  int hidden = 0, layers = 0;
-  Eigen::VectorXd x_scale, u_scale;
-  double y_scale = 1.0;     ///< [1/s]: N_D is D / (|x|^2 y_scale)
-  torch::Tensor x_scale_t, u_scale_t;
+  QuadraticDFunction d;
+  Eigen::MatrixXd P;
+  DecreaseForm form = DecreaseForm::kNorm;
+  torch::Tensor Q_t, R_t, P_t;  ///< (n x n), (n x m), (n x n)
   void MakeTensors();
-  /// Dimensionless N_D(x, u): (N) for x (N x n), u (N x m), differentiable.
-  torch::Tensor Normalized(const torch::Tensor& x, const torch::Tensor& u) const;
+  /// D(x, u): (N) for x (N x n), u (N x m), differentiable in u.
+  torch::Tensor Forward(const torch::Tensor& x, const torch::Tensor& u) const;
+  /// The decrease's denominator: |x|^2 (norm form) or V(x) (rate form), (N).
+  torch::Tensor Denominator(const torch::Tensor& x) const;
 };
 
 /// Row-major copy of an Eigen matrix into a (rows x cols) double tensor.

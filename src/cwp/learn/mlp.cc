@@ -30,6 +30,13 @@ void MlpImpl::reset() {
 
 torch::Tensor MlpImpl::forward(const torch::Tensor& x) { return net_->forward(x); }
 
+void MlpImpl::ZeroOutput() {
+  torch::NoGradGuard no_grad;
+  auto params = net_->parameters();
+  params[params.size() - 2].zero_();
+  params.back().zero_();
+}
+
 Mlp MakeMlp(int in_features, int hidden, int out_features, int layers, std::uint64_t seed) {
   torch::manual_seed(seed);
   return Mlp(in_features, hidden, out_features, layers);

@@ -22,6 +22,9 @@ class MlpImpl : public torch::nn::Cloneable<MlpImpl> {
   torch::Tensor forward(const torch::Tensor& x);
   /// (Re)creates the layers with fresh weights (required by Cloneable).
   void reset() override;
+  /// Sets the output layer's weights and bias to zero (the network then outputs
+  /// 0; the hidden layers keep their random weights, so training moves it).
+  void ZeroOutput();
   int in_features() const { return in_; }
   int out_features() const { return out_; }
 

@@ -59,6 +59,12 @@ std::string LyapunovSummary::BriefReport() const {
   if (!certified && k2 < 1e-3)
     out += " (P collapsed to ~0: no quadratic V decreases between every pair of samples)";
   if (num_excluded > 0) out += " excluded=" + std::to_string(num_excluded);
+  if (num_violations > 0 && !worst.empty()) {
+    char v[200];
+    std::snprintf(v, sizeof(v), " violations=%d (worst rate %.3g/s at trajectory %d, sample %d)", num_violations,
+                  worst.front().rate, worst.front().trajectory, worst.front().sample);
+    out += v;
+  }
   return out;
 }
 
@@ -285,6 +291,15 @@ LyapunovSummary SolveLyapunov(const Dataset& data, const LyapunovOptions& option
     if (rates(r) > rate_floor) ++satisfied;
   }
   out.satisfied_fraction = static_cast<double>(satisfied) / N;
+  out.num_violations = N - satisfied;
+  {
+    std::vector<int> order(N);
+    std::iota(order.begin(), order.end(), 0);
+    const int k = std::min(N, 10);
+    std::partial_sort(order.begin(), order.begin() + k, order.end(),
+                      [&](int a, int b) { return rates(a) < rates(b); });
+    for (int i = 0; i < k; ++i) out.worst.push_back(out.margins[order[i]]);
+  }
   out.certified =
       sol.usable && out.eta > rate_floor && k1 > options.sigma_tolerance && satisfied == N;
   if (out.certified) {

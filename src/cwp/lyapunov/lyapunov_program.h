@@ -135,6 +135,10 @@ struct LyapunovSummary {
   int solver_fallbacks = 0;         ///< working sets the dense IPM left to SDPA
   double solve_seconds = 0.0;       ///< wall time of the whole solve
   std::vector<LyapunovSampleMargin> margins;
+  /// Where the decrease fails: constraints with rate <= eta_tolerance * rho, and
+  /// up to 10 of least rate (ascending), so a refusal says how many, how much and where.
+  int num_violations = 0;
+  std::vector<LyapunovSampleMargin> worst;
 
   /// One-line summary for progress output.
   std::string BriefReport() const;

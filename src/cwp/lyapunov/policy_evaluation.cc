@@ -84,7 +84,7 @@ std::string PolicyEvaluation::BriefReport() const {
   std::snprintf(
       buf, sizeof(buf),
       "policy evaluation (%s form): %s eta=%.4g/s (eta_norm=%.4g, eta_rate=%.4g) k1=%.3g "
-      "satisfied=%.4f violations=%d | D fit b=%.3g rms=%.3g (Vdot rms %.3g) held-out rms=%.3g "
+      "T2%%<=%.3gs satisfied=%.4f violations=%d | D fit b=%.3g rms=%.3g (Vdot rms %.3g) held-out rms=%.3g "
       "| pairs=%d states=%d excluded=%d ridge=%.1e excitation=%.3f status=%s solves=%d %.2fs",
       DecreaseFormName(form), certified ? "certified" : "NOT certified", eta, eta_norm, eta_rate,
       k1, satisfied_fraction, num_violations, b, b_rms, vdot_rms, b_rms_heldout, num_pairs,
@@ -112,7 +112,18 @@ PolicyEvaluator::PairSet PolicyEvaluator::CollectPairs(const Dataset& data, bool
     const bool is_heldout = holdout_every_ > 0 && k % holdout_every_ == holdout_every_ - 1;
     if (is_heldout != heldout) continue;
     const Trajectory& tr = data.trajectories[k];
-    for (int i = 0; i + 1 < tr.size(); ++i) {
+    // A trajectory that ends farther from 0 than it started did not come back:
+    // its tail after the last sample within its start radius is where the
+    // logged loop was lost (the pendulum falling over), which no policy may be
+    // able to recover and no quadratic D describes. Left out, and counted.
+    int end = tr.size();
+    const double r0 = tr.x.row(0).norm();
+    if (tr.x.row(tr.size() - 1).norm() > r0) {
+      end = 1;
+      for (int i = 0; i < tr.size(); ++i)
+        if (tr.x.row(i).norm() <= r0) end = i + 1;
+    }
+    for (int i = 0; i + 1 < end; ++i) {
       const Eigen::VectorXd x0 = tr.x.row(i).transpose(), x1 = tr.x.row(i + 1).transpose();
       const Eigen::VectorXd mid = 0.5 * (x0 + x1);
       if (!(x0.norm() > floor_) || !(mid.norm() > floor_)) continue;
@@ -344,40 +355,60 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
   PolicyEvaluation out;
   out.form = o_.form;
   out.rho = rho_;
-  internal::ProgramSolution sol;
-  if (o_.form == DecreaseForm::kNorm) {
-    sol = internal::SolveProgram(internal::DenseRows(n_, A), o_.lyapunov);
-    out.solves = 1;
-  } else {
+  // Solves the program on the decrease rows `rows` (all states, or a sublevel set).
+  auto solve_rows = [&](const std::vector<int>& rows) {
+    Eigen::MatrixXd As(rows.size(), np), Gs(rows.size(), np);
+    for (size_t k = 0; k < rows.size(); ++k) {
+      As.row(k) = A.row(rows[k]);
+      Gs.row(k) = G.row(rows[k]);
+    }
+    internal::ProgramSolution sol;
+    if (o_.form == DecreaseForm::kNorm) {
+      sol = internal::SolveProgram(internal::DenseRows(n_, As), o_.lyapunov);
+      ++out.solves;
+      return sol;
+    }
     // Largest eta' with  a_j'p - eta' g_j'p >= 0  feasible for some sigma I <= P <= I,
     // sigma > sigma_tolerance: bisection, each step one program with margin t.
     auto feasible = [&](double eta_s, internal::ProgramSolution* s) {
-      *s = internal::SolveProgram(internal::DenseRows(n_, A - eta_s * G), o_.lyapunov);
+      *s = internal::SolveProgram(internal::DenseRows(n_, As - eta_s * Gs), o_.lyapunov);
       ++out.solves;
       return s->usable && s->eta_scaled > -o_.lyapunov.generation_tolerance &&
              MinEigenvalue(s->P) > o_.lyapunov.sigma_tolerance;
     };
+    // Bracket the largest feasible eta' (negative for a policy D says does not
+    // decrease V everywhere: then P is the V it grows slowest in), then bisect.
     internal::ProgramSolution trial;
-    if (!feasible(0.0, &sol)) {
-      // Not even D <= 0 everywhere: report this solution (eta < 0, not certified).
-    } else {
-      double lo = 0.0, hi = 1.0;
+    double lo = 0.0, hi = 0.0;
+    if (feasible(0.0, &sol)) {
+      hi = 1.0;
       while (hi < 1e6 && feasible(hi, &trial)) {
         lo = hi;
         sol = trial;
         hi *= 4.0;
       }
-      for (int step = 0; step < o_.bisection_steps && hi - lo > 1e-4 * hi; ++step) {
-        const double mid = 0.5 * (lo + hi);
-        if (feasible(mid, &trial)) {
-          lo = mid;
-          sol = trial;
-        } else {
-          hi = mid;
-        }
+    } else {
+      lo = -1.0;
+      while (lo > -1e6 && !feasible(lo, &trial)) {
+        hi = lo;
+        lo *= 4.0;
+      }
+      if (lo > -1e6) sol = trial;
+    }
+    for (int step = 0; step < o_.bisection_steps && hi - lo > 1e-4 * std::max(std::abs(hi), std::abs(lo)); ++step) {
+      const double mid = 0.5 * (lo + hi);
+      if (feasible(mid, &trial)) {
+        lo = mid;
+        sol = trial;
+      } else {
+        hi = mid;
       }
     }
-  }
+    return sol;
+  };
+  std::vector<int> all(J);
+  std::iota(all.begin(), all.end(), 0);
+  internal::ProgramSolution sol = solve_rows(all);
   out.solver_status = sol.status;
   out.rounds = sol.rounds;
   out.iterations = sol.iterations;
@@ -432,6 +463,78 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
   if (out.certified) {
     out.alpha = std::sqrt(out.k2 / out.k1);
     out.lambda = o_.form == DecreaseForm::kNorm ? out.eta / (2.0 * out.k2) : 0.5 * out.eta;
+    out.settling_bound_s = std::log(out.alpha / 0.02) / out.lambda;
+  } else {
+    out.settling_bound_s = std::numeric_limits<double>::infinity();
+  }
+
+  // The certified sublevel set, when some states fail.
+  auto normalize = [&](const Eigen::MatrixXd& Pin) {
+    Eigen::MatrixXd Pn = 0.5 * (Pin + Pin.transpose());
+    if (!Pn.allFinite()) Pn.setZero(n_, n_);
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(Pn, Eigen::EigenvaluesOnly);
+    const double top = e.eigenvalues().maxCoeff();
+    if (top > 1.0) Pn /= top;
+    return Pn;
+  };
+  auto rates_of = [&](const Eigen::MatrixXd& Pr, const QuadraticDFunction& dr) {
+    const Eigen::VectorXd Dr = dr.Evaluate(states_x_, U);
+    const Eigen::VectorXd Vr = EvaluateV(Pr, states_x_);
+    Eigen::VectorXd r(J);
+    for (int j = 0; j < J; ++j) {
+      const double den = o_.form == DecreaseForm::kNorm ? n2(j) : Vr(j);
+      r(j) = den > 0.0 ? -Dr(j) / den : -std::numeric_limits<double>::infinity();
+    }
+    return std::make_pair(r, Vr);
+  };
+  auto bound_of = [&](const Eigen::MatrixXd& Pr, double eta_r) {
+    const double k1r = MinEigenvalue(Pr);
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(Pr, Eigen::EigenvaluesOnly);
+    const double k2r = e.eigenvalues().maxCoeff();
+    if (!(eta_r > rate_floor) || !(k1r > o_.lyapunov.sigma_tolerance)) return std::numeric_limits<double>::infinity();
+    const double lam = o_.form == DecreaseForm::kNorm ? eta_r / (2.0 * k2r) : 0.5 * eta_r;
+    return std::log(std::sqrt(k2r / k1r) / 0.02) / lam;
+  };
+  if (out.certified) {
+    out.region_fraction = 1.0;
+    out.region_level = 1.0;
+    out.region_eta = out.eta;
+    out.region_settling_bound_s = out.settling_bound_s;
+    out.region_P = P;
+    out.region_d = out.d;
+    out.region_states = all;
+  } else {
+    out.region_settling_bound_s = std::numeric_limits<double>::infinity();
+    Eigen::MatrixXd Pr = P;
+    QuadraticDFunction dr = out.d;
+    for (int round = 0; round < 3; ++round) {
+      const auto [r, Vr] = rates_of(Pr, dr);
+      double c = std::numeric_limits<double>::infinity();
+      for (int j = 0; j < J; ++j)
+        if (!(r(j) > rate_floor)) c = std::min(c, Vr(j));
+      std::vector<int> inside;
+      double eta_in = std::numeric_limits<double>::infinity();
+      for (int j = 0; j < J; ++j)
+        if (Vr(j) < c) {
+          inside.push_back(j);
+          eta_in = std::min(eta_in, r(j));
+        }
+      if (static_cast<int>(inside.size()) < n_ + 1) break;
+      const double fraction = static_cast<double>(inside.size()) / J;
+      if (fraction > out.region_fraction) {
+        out.region_fraction = fraction;
+        out.region_level = c / std::max(Vr.maxCoeff(), 1e-300);
+        out.region_eta = eta_in;
+        out.region_settling_bound_s = bound_of(Pr, eta_in);
+        out.region_P = Pr;
+        out.region_d = dr;
+        out.region_states = inside;
+      }
+      const internal::ProgramSolution sr = solve_rows(inside);
+      if (!sr.usable) break;
+      Pr = normalize(sr.P);
+      dr = DFor(Pr);
+    }
   }
 
   Residuals(fit_, P, &out.b, &out.b_rms, &out.vdot_rms);

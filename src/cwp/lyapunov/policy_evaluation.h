@@ -30,7 +30,9 @@
 //                                           sigma I <= P <= I,
 //     one convex SDP (the paper's F_g(P) <= a with a = -sigma, as in the strict
 //     program). The rate form (DecreaseForm::kRate) asks D <= -eta V instead;
-//     it is quasi-convex and solved by bisection on eta.
+//     it is quasi-convex and solved by bisection on eta, which may be negative
+//     (then P is the V that grows slowest under the policy: a useful V to improve
+//     an unstable policy against, where the norm form collapses to P ~ 0).
 // After the solve eta is recomputed exactly from P and the fitted D; it is the
 // certified rate of the learned D-function on the data's states, never the
 // solver's value. b is the fit's worst residual |D - Vdot| / |m|^2 [1/s].
@@ -95,10 +97,25 @@ struct PolicyEvaluation {
   double median_rate = 0.0;  ///< median_j rate_j in `form` [1/s]: the typical decrease
   double sigma = 0.0, rho = 0.0, k1 = 0.0, k2 = 0.0;
   double alpha = 0.0, lambda = 0.0;  ///< |x(t)| <= alpha |x0| exp(-lambda t) (0 if not certified)
+  /// The time by which that bound guarantees |x(t)| <= 2% |x0|: ln(alpha / 0.02) /
+  /// lambda [s] (inf if not certified). Unlike eta alone it charges a V that buys
+  /// its rate with an ill-conditioned P.
+  double settling_bound_s = 0.0;
   bool certified = false;
   double satisfied_fraction = 0.0;    ///< states with rate_j > eta_tolerance * rho
   int num_violations = 0;             ///< states with rate_j <= eta_tolerance * rho
   std::vector<DecreaseSample> worst;  ///< up to 10 states of least rate, ascending
+  /// Where not every state decreases: the largest sublevel set {x : V_r(x) < c}
+  /// of the data's states on which D certifies the decrease (for a V_r re-solved
+  /// on that set, up to 3 rounds). region_fraction is the share of the states in
+  /// it (1 when certified everywhere, 0 when no such set holds n + 1 states).
+  double region_fraction = 0.0;
+  double region_level = 0.0;     ///< c / max_j V_r(x_j) (1 when certified everywhere)
+  double region_eta = 0.0;       ///< min rate inside [1/s]
+  double region_settling_bound_s = 0.0;  ///< settling_bound_s of the region's certificate
+  Eigen::MatrixXd region_P;      ///< V_r
+  QuadraticDFunction region_d;   ///< D for V_r
+  std::vector<int> region_states;  ///< rows of PolicyEvaluator::states() inside
   double b = 0.0;                     ///< max_i |D(m_i,u_i) - Vdot_i| / |m_i|^2, fitted pairs [1/s]
   double b_rms = 0.0;                 ///< rms of the same [1/s]
   double vdot_rms = 0.0;              ///< rms of Vdot_i / |m_i|^2, for scale [1/s]
