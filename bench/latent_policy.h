@@ -40,7 +40,6 @@ inline const cwp::Policy& LatentPolicy() {
     }
     cwp::DLearningOptions o;
     o.bc_steps = 50;
-    o.d_steps = 20;
     o.policy_steps = 20;
     o.max_iterations = 1;
     return cwp::RunOffline(d, o).policy;

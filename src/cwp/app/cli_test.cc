@@ -127,21 +127,74 @@ TEST(Cli, LyapunovDoesNotCertifyUnstableDataButExitsZero) {
   EXPECT_LE(j["eta"].get<double>(), 0.0);
 }
 
-TEST(Cli, LearnRefusesDataWithoutLyapunovFunction) {
-  // Growing trajectories: no V decreases, so there is no D to learn.
+// Growing trajectories on which the action has no effect (xdot = 0.3 x): no
+// policy can be certified. learn still runs, exits 0, and says where V grows.
+TEST(Cli, LearnOnUncontrollableGrowingDataSaysNotCertifiedAndWhere) {
   std::string csv = "traj,t,x1,u1\n";
-  for (int k = 0; k < 3; ++k)
-    for (int i = 0; i < 10; ++i)
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  for (int k = 0; k < 6; ++k)
+    for (int i = 0; i < 20; ++i)
       csv += "r" + std::to_string(k) + "," + std::to_string(0.1 * i) + "," +
-             std::to_string((k + 1) * std::exp(0.3 * i)) + "," + std::to_string(0.1 * (k + 1)) + "\n";
+             std::to_string((k + 1) * std::exp(0.3 * 0.1 * i) * (k % 2 ? -1 : 1)) + "," +
+             std::to_string(0.1 * (k + 1) + noise(rng)) + "\n";
   const fs::path data = Fresh("growing.csv");
   WriteFileAtomic(data, csv);
   const fs::path out = Fresh("growing_out");
-  const RunResult r = RunCwp("learn --quiet --data " + data.string() + " --out " + out.string());
-  EXPECT_EQ(r.exit_code, 1);
-  EXPECT_THAT(r.err, HasSubstr(data.string() + ": no quadratic Lyapunov function"));
-  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
-  EXPECT_FALSE(fs::exists(out));
+  const RunResult r = RunCwp("learn --data " + data.string() + " --out " + out.string() +
+                             " --iterations 2 --policy-steps 50 --hidden 16");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("NOT certified"));
+  const json j = ReadJson(out / "lyapunov.json");
+  EXPECT_FALSE(j["certified"].get<bool>());
+  EXPECT_LE(j["eta"].get<double>(), 0.0);
+  EXPECT_GT(j["num_violations"].get<int>(), 0);
+  ASSERT_FALSE(j["worst"].empty());
+  EXPECT_LE(j["worst"][0]["rate"].get<double>(), 0.0);
+  const json rep = ReadJson(out / "report.json");
+  EXPECT_FALSE(rep["data_certificate"]["certified"].get<bool>());
+}
+
+// The cases through the command line: a log of c_0 plus held Gaussian
+// exploration (`cwp log`), `cwp learn` on it, and `cwp compare` flying the learned
+// policy beside c_0, its clone and the LQR optimum from held-out starts inside
+// and outside the training box.
+TEST(Cli, LogLearnCompareBeatsC0OnThePendulumAndTheNonNormalLinearSystem) {
+  struct Case {
+    std::string system, log_flags;
+  };
+  for (const Case& c : {Case{"pendulum", "--exploration held --noise 0.1 --hold 0.25"},
+                        Case{"linear", "--exploration held --noise 0.05 --hold 0.2 --grid 27 --horizon 6"}}) {
+    SCOPED_TRACE(c.system);
+    const fs::path log = Fresh(c.system + "_log.csv"), dir = Fresh(c.system + "_learned"),
+                   cmp = Fresh(c.system + "_compare");
+    const RunResult l = RunCwp("log " + c.system + " --quiet " + c.log_flags + " --out " + log.string());
+    ASSERT_EQ(l.exit_code, 0) << l.err;
+    EXPECT_EQ(ReadJson(log.string() + ".json")["exploration"], "held");
+    const RunResult r = RunCwp("learn --quiet --data " + log.string() + " --out " + dir.string() +
+                               " --iterations 8 --threads 2");
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const RunResult k = RunCwp("compare " + c.system + " --quiet --policy " + dir.string() + " --out " + cmp.string());
+    ASSERT_EQ(k.exit_code, 0) << k.err;
+    const json j = ReadJson(cmp / "compare.json");
+    const json& rows = j["controllers"];
+    for (const char* name : {"c0", "clone", "learned", "lqr"}) EXPECT_TRUE(rows.contains(name)) << name;
+    const double c0 = rows["c0"]["held_out"]["median_settling_time"].get<double>();
+    const double learned = rows["learned"]["held_out"]["median_settling_time"].get<double>();
+    EXPECT_EQ(rows["learned"]["held_out"]["converged_fraction"].get<double>(), 1.0);
+    EXPECT_LT(learned, 0.8 * c0) << "c0 " << c0 << " s, learned " << learned << " s";
+    EXPECT_GE(rows["learned"]["extrapolation"]["converged_fraction"].get<double>(),
+              rows["c0"]["extrapolation"]["converged_fraction"].get<double>() - 0.05);
+    // The LQR optimum of |x|^2 + |u|^2 has the least cost (D-learning optimizes the decrease, not this cost).
+    EXPECT_LE(rows["lqr"]["held_out"]["median_cost"].get<double>(),
+              rows["c0"]["held_out"]["median_cost"].get<double>());
+    EXPECT_LT(j["d_check"]["d_relative_rms"].get<double>(), 0.02);
+    EXPECT_LT(j["d_check"]["grad_u_relative_rms"].get<double>(), 0.02);
+    const json rep = ReadJson(dir / "report.json");
+    EXPECT_TRUE(rep["evaluation"]["certified"].get<bool>());
+    EXPECT_GT(rep["trust_region"].get<double>(), 0.0);
+    EXPECT_EQ(rep["clone"]["method"], "instrumental variables (linear)");
+  }
 }
 
 TEST(Cli, BadInputGivesOneLineErrorNonZeroExitAndNoOutput) {
@@ -167,16 +220,16 @@ TEST(Cli, LearnThenActClosesTheLoopThroughAPipe) {
   const fs::path data = WriteCopterCsv("learn", 0.3);
   const fs::path out = Fresh("learn_out");
   const RunResult r = RunCwp("learn --data " + data.string() + " --out " + out.string() +
-                          " --iterations 2 --hidden 32 --d-steps 150 --policy-steps 150 --seed 2");
+                          " --iterations 2 --hidden 32 --policy-steps 150 --seed 2");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_THAT(r.err, HasSubstr("iteration 1/2"));  // progress on stderr
   for (const char* f : {"lyapunov.json", "report.json", "policy.pt", "policy.json",
-                        "dfunction.pt", "dfunction.json", "initial_policy/policy.pt"})
+                        "dfunction.json", "initial_policy/policy.pt"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
   const json rep = ReadJson(out / "report.json");
   EXPECT_EQ(rep["seed"].get<int>(), 2);
   ASSERT_GE(rep["iterations"].size(), 1u);
-  for (const char* key : {"eta", "a", "b", "d_loss", "policy_loss", "eta_policy"})
+  for (const char* key : {"eta", "a", "b", "b_rms", "policy_loss", "eta_policy", "trust_region", "policy_accepted"})
     EXPECT_TRUE(rep["iterations"][0].contains(key)) << key;
 
   // act: header then one action row per state row.
@@ -213,7 +266,7 @@ TEST(Cli, LearnThenActClosesTheLoopThroughAPipe) {
 TEST(Cli, ExampleLinearWritesReport) {
   const fs::path out = Fresh("example_linear");
   const RunResult r = RunCwp("example linear --out " + out.string() +
-                          " --iterations 2 --grid 8 --eval-starts 10 --hidden 32 --d-steps 150 "
+                          " --iterations 2 --grid 8 --eval-starts 10 --hidden 32 "
                           "--policy-steps 150 --seed 4");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json rep = ReadJson(out / "report.json");

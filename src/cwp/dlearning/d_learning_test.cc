@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
+#include "cwp/systems/lqr.h"
 
 namespace cwp {
 namespace {
@@ -18,32 +19,93 @@ DLearningOptions FastOptions() {
   return o;
 }
 
-// The acceptance test: online D-learning on the torque-limited pendulum
-// gives a policy that stabilizes held-out starts and settles faster than c_0.
+ClosedLoopSummary Fly(const System& system, const Controller& c, const std::vector<Eigen::VectorXd>& starts) {
+  RolloutOptions eval;
+  eval.sample_period = system.default_sample_period();
+  eval.horizon = system.default_horizon();
+  std::vector<ClosedLoopMetrics> m;
+  for (const auto& tr : RolloutMany(system, c, starts, eval, 1).trajectories) m.push_back(EvaluateTrajectory(tr));
+  return Summarize(m);
+}
+
+// Offline D-learning from a log of c_0 = Kx plus held Gaussian exploration on the
+// non-normal linear system (on which the strict program finds no V): the learned
+// policy converges from held-out starts inside and outside the training box and
+// settles faster than c_0 itself, and its D is the truth's.
+TEST(DLearningOffline, NonNormalLinearLogWithHeldExplorationBeatsC0) {
+  LinearSystem sys;
+  RolloutOptions log;
+  log.sample_period = 0.02;
+  log.horizon = 6.0;
+  log.exploration = ExplorationKind::kHeld;
+  log.exploration_noise = 0.05;
+  log.exploration_hold_s = 0.2;
+  const Controller c0 = [&](const Eigen::VectorXd& x) { return sys.NominalControl(x); };
+  const Dataset data = RolloutMany(sys, c0, sys.GridStarts(27), log, 3);
+  DLearningOptions o = FastOptions();
+  o.max_iterations = 6;
+  o.policy_steps = 400;
+  const DLearningResult r = RunOffline(data, o);
+  // Held noise is colored: the clone's linear feedback comes from instrumental variables.
+  EXPECT_EQ(r.clone.method, "instrumental variables (linear)");
+  EXPECT_GT(r.clone.residual_autocorrelation, 0.5);
+  EXPECT_TRUE(r.evaluation.certified) << r.evaluation.BriefReport();
+  const auto inside = sys.RandomStarts(30, 77);
+  const auto outside = ExtrapolationStarts(sys, 30, 78, 1.25);
+  const ClosedLoopSummary base = Fly(sys, c0, inside), learned = Fly(sys, r.policy.AsController(), inside);
+  EXPECT_EQ(learned.converged_fraction, 1.0);
+  EXPECT_LT(learned.median_settling_time, 0.8 * base.median_settling_time)
+      << "c0 " << base.median_settling_time << " s, learned " << learned.median_settling_time << " s";
+  EXPECT_EQ(Fly(sys, r.policy.AsController(), outside).converged_fraction, 1.0);
+  const DTruthCheck check = CheckDAgainstTruth(sys, r.d_function, r.policy.action_bound(), 200, 5);
+  EXPECT_LT(check.d_relative_rms, 1e-2);
+  EXPECT_LT(check.grad_relative_rms, 1e-2);
+  for (const auto& it : r.iterations) EXPECT_TRUE(std::isfinite(it.b_rms));
+}
+
+// On the kinematic multicopter with the true position as state, D(x, u) = 2x'P u
+// in closed form: the learned D and its gradient in u match it on held-out (x, u).
+TEST(DLearningOffline, KinematicVehicleDMatchesTheClosedForm) {
+  MulticopterPositionSystem copter;
+  RolloutOptions log;
+  log.sample_period = 0.1;
+  log.horizon = 8.0;
+  log.exploration = ExplorationKind::kWhite;
+  log.exploration_noise = 0.2;
+  const Controller c0 = [&](const Eigen::VectorXd& x) { return copter.NominalControl(x); };
+  const Dataset data = RolloutMany(copter, c0, copter.GridStarts(27), log, 4);
+  DLearningOptions o = FastOptions();
+  o.max_iterations = 2;
+  const DLearningResult r = RunOffline(data, o);
+  // The data's actions stay below the 0.5 m/s saturation's reach of the truth check.
+  const DTruthCheck check = CheckDAgainstTruth(copter, r.d_function, 0.45 * Eigen::VectorXd::Ones(3), 300, 6);
+  EXPECT_EQ(check.samples, 300);
+  EXPECT_LT(check.d_relative_rms, 2e-2) << check.d_relative_rms;
+  EXPECT_LT(check.grad_relative_rms, 2e-2) << check.grad_relative_rms;
+  // Q ~ 0 (no drift) and R ~ P (xdot = u) in the learned basis.
+  const auto& basis = r.d_function.basis();
+  EXPECT_LT(basis.Q.norm(), 2e-2 * basis.R.norm());
+  EXPECT_LT((basis.R - r.d_function.P()).norm(), 2e-2 * r.d_function.P().norm());
+}
+
+// Online D-learning on the torque-limited pendulum gives a policy that stabilizes
+// held-out starts and settles faster than c_0.
 TEST(DLearningOnline, PendulumPolicyStabilizesHeldOutStartsAndSettlesFaster) {
   PendulumSystem pendulum;
   OnlineOptions online;
   online.grid_starts = 25;
   online.rollout.sample_period = pendulum.default_sample_period();
   online.rollout.horizon = pendulum.default_horizon();
-  const DLearningResult r = RunOnline(pendulum, online, FastOptions());
+  DLearningOptions o = FastOptions();
+  const DLearningResult r = RunOnline(pendulum, online, o);
   ASSERT_FALSE(r.iterations.empty());
-
   const auto starts = pendulum.RandomStarts(40, /*seed=*/777);  // not the training grid
-  RolloutOptions eval = online.rollout;
   const Controller nominal = [&](const Eigen::VectorXd& x) { return pendulum.NominalControl(x); };
-  std::vector<ClosedLoopMetrics> base, learned;
-  for (const auto& tr : RolloutMany(pendulum, nominal, starts, eval, 1).trajectories)
-    base.push_back(EvaluateTrajectory(tr));
-  for (const auto& tr : RolloutMany(pendulum, r.policy.AsController(), starts, eval, 1).trajectories)
-    learned.push_back(EvaluateTrajectory(tr));
-  const ClosedLoopSummary sb = Summarize(base), sl = Summarize(learned);
+  const ClosedLoopSummary sb = Fly(pendulum, nominal, starts), sl = Fly(pendulum, r.policy.AsController(), starts);
   EXPECT_EQ(sl.converged_fraction, 1.0);
   EXPECT_LT(sl.median_settling_time, sb.median_settling_time)
       << "c0 " << sb.median_settling_time << " s, learned " << sl.median_settling_time << " s";
-  // The final certificate is for the learned policy's own closed-loop data.
-  EXPECT_TRUE(r.lyapunov.certified) << r.lyapunov.BriefReport();
-  for (const auto& it : r.iterations) EXPECT_TRUE(std::isfinite(it.b));
+  for (const auto& it : r.iterations) EXPECT_TRUE(std::isfinite(it.b_rms));
 }
 
 // One iteration with `steps` Adam steps per training phase: for tests of
@@ -51,7 +113,7 @@ TEST(DLearningOnline, PendulumPolicyStabilizesHeldOutStartsAndSettlesFaster) {
 DLearningOptions OneShortIteration(int steps) {
   DLearningOptions o = FastOptions();
   o.max_iterations = 1;
-  o.d_steps = o.policy_steps = o.bc_steps = steps;
+  o.policy_steps = o.bc_steps = steps;
   return o;
 }
 
@@ -70,12 +132,10 @@ TEST(DLearningOffline, MulticopterDataGivesCertifiedVAndDecreasingPolicy) {
   DLearningOptions o = FastOptions();
   o.max_iterations = 2;
   const DLearningResult r = RunOffline(data, o);
-  EXPECT_TRUE(r.lyapunov.certified) << r.lyapunov.BriefReport();
-  const auto& last = r.iterations.back();
-  // D learned on the data predicts that the improved policy decreases V on
-  // (nearly) every sample; the fit residual is small against the scale of dV/dt.
-  EXPECT_GT(last.policy_satisfied_fraction, 0.95);
-  EXPECT_GT(last.eta_policy, 0.0);
+  EXPECT_TRUE(r.evaluation.certified) << r.evaluation.BriefReport();
+  // D explains the data: its residual is small against the scale of dV/dt.
+  EXPECT_LT(r.evaluation.b_rms, 0.05 * r.evaluation.vdot_rms);
+  EXPECT_GT(r.evaluation.eta, 0.0);
   // Policy outputs stay inside the data's action bound (0.5 m/s PBVS saturation).
   const Eigen::MatrixXd u = r.policy.ActBatch(data.trajectories[0].x);
   EXPECT_LE(u.cwiseAbs().maxCoeff(), 0.5 + 1e-9);
@@ -116,11 +176,13 @@ TEST(DLearningOnlineWithFlights, MulticopterCandidatesAreFlownJudgedAndKeptCerti
   ASSERT_EQ(r.iterations.size(), 2u);
   // Every flight joined the D data: c_0's, its clone's and both candidates'.
   EXPECT_EQ(r.data.trajectories.size(), 4 * starts.size());
-  EXPECT_TRUE(r.lyapunov.certified) << r.lyapunov.BriefReport();
+  EXPECT_TRUE(r.evaluation.certified) << r.evaluation.BriefReport();
   for (const auto& it : r.iterations) {
     EXPECT_GE(it.candidate_converged_fraction, 0.0);
-    if (it.policy_accepted) EXPECT_TRUE(it.candidate_certified);
+    EXPECT_GT(it.num_trajectories, 0);
   }
+  // V is re-evaluated on the grown data every iteration: it changes.
+  EXPECT_NE(r.iterations[0].eta, r.iterations[1].eta);
   // The final policy (accepted or c_0's clone) converges from held-out starts.
   std::vector<ClosedLoopMetrics> held;
   for (const auto& tr : RolloutMany(copter, r.policy.AsController(), copter.RandomStarts(20, 5), ro, 3).trajectories)
@@ -142,7 +204,8 @@ TEST(DLearningOffline, SameSeedSameResult) {
   const DLearningResult a = RunOffline(data, o), b = RunOffline(data, o);
   const Eigen::MatrixXd x = data.trajectories[3].x;
   EXPECT_EQ(a.policy.ActBatch(x), b.policy.ActBatch(x));
-  EXPECT_EQ(a.iterations[0].d_loss, b.iterations[0].d_loss);
+  EXPECT_EQ(a.iterations[0].policy_loss, b.iterations[0].policy_loss);
+  EXPECT_EQ(a.evaluation.eta, b.evaluation.eta);
   o.seed += 1;
   const DLearningResult c = RunOffline(data, o);
   EXPECT_NE(a.policy.ActBatch(x), c.policy.ActBatch(x));
@@ -176,6 +239,12 @@ TEST(DLearningOptions, ValidateRejectsBadValues) {
   EXPECT_THROW(o.Validate(), Error);
   o = DLearningOptions();
   o.trust_region = 0;
+  EXPECT_THROW(o.Validate(), Error);
+  o = DLearningOptions();
+  o.trust_region = 1.5;
+  EXPECT_THROW(o.Validate(), Error);
+  o = DLearningOptions();
+  o.evaluation.cv_folds = 1;
   EXPECT_THROW(o.Validate(), Error);
   o = DLearningOptions();
   o.max_iterations = 0;

@@ -87,7 +87,7 @@ std::string PolicyEvaluation::BriefReport() const {
       "T2%%<=%.3gs satisfied=%.4f violations=%d | D fit b=%.3g rms=%.3g (Vdot rms %.3g) held-out rms=%.3g "
       "| pairs=%d states=%d excluded=%d ridge=%.1e excitation=%.3f status=%s solves=%d %.2fs",
       DecreaseFormName(form), certified ? "certified" : "NOT certified", eta, eta_norm, eta_rate,
-      k1, satisfied_fraction, num_violations, b, b_rms, vdot_rms, b_rms_heldout, num_pairs,
+      k1, settling_bound_s, satisfied_fraction, num_violations, b, b_rms, vdot_rms, b_rms_heldout, num_pairs,
       num_states, num_excluded, ridge, action_excitation, solver_status.c_str(), solves, seconds);
   std::string out = buf;
   if (action_excitation < 0.01)
@@ -115,10 +115,12 @@ PolicyEvaluator::PairSet PolicyEvaluator::CollectPairs(const Dataset& data, bool
     // A trajectory that ends farther from 0 than it started did not come back:
     // its tail after the last sample within its start radius is where the
     // logged loop was lost (the pendulum falling over), which no policy may be
-    // able to recover and no quadratic D describes. Left out, and counted.
+    // able to recover and no quadratic D describes. Left out, and counted, when
+    // most trajectories of the log do come back (otherwise the log is of an
+    // unstable loop, and all of it is evidence of that).
     int end = tr.size();
     const double r0 = tr.x.row(0).norm();
-    if (tr.x.row(tr.size() - 1).norm() > r0) {
+    if (cut_lost_tails_ && tr.x.row(tr.size() - 1).norm() > r0) {
       end = 1;
       for (int i = 0; i < tr.size(); ++i)
         if (tr.x.row(i).norm() <= r0) end = i + 1;
@@ -182,6 +184,9 @@ PolicyEvaluator::PolicyEvaluator(const Dataset& data, const PolicyEvaluationOpti
   holdout_every_ =
       options.holdout_every > 0 && num_traj >= options.holdout_every ? options.holdout_every : 0;
   floor_ = StateNormFloor(data, options.lyapunov);
+  int returning = 0;
+  for (const auto& tr : data.trajectories) returning += tr.x.row(tr.size() - 1).norm() <= tr.x.row(0).norm();
+  cut_lost_tails_ = 2 * returning >= num_traj;
   fit_ = CollectPairs(data, false);
   if (holdout_every_ > 0) held_ = CollectPairs(data, true);
   num_excluded_ = data.num_pairs() - static_cast<int>(fit_.mid.rows() + held_.mid.rows());

@@ -182,6 +182,7 @@ class PolicyEvaluator {
   Eigen::VectorXd u_scale_;
   PairSet fit_, held_;
   int num_excluded_ = 0;
+  bool cut_lost_tails_ = false;
   Eigen::MatrixXd T_;  // (L x np): theta_scaled = T p
   Eigen::MatrixXd mid_, act_, pair_x_;
   Eigen::MatrixXd states_x_, heldout_x_;
