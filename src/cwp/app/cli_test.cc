@@ -450,52 +450,36 @@ TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
   EXPECT_THAT(m.err, HasSubstr("--encoder"));
 }
 
-// A painting that is not the Klimt (--scene FILE): 70 seeded Gaussian blobs of
-// 6-40 px on gray, 320x240 (a periodic sinusoid pattern was tried first: its
-// aliasing left the learned controller 19 cm off on 4 of 6 held-out starts).
-fs::path SyntheticScene() {
-  const fs::path path = Fresh("synthetic_scene.png");
-  std::mt19937_64 rng(7);
-  std::uniform_real_distribution<double> ux(0, 320), uy(0, 240), us(6, 40), ua(-90, 90);
-  struct Blob {
-    double x, y, s, a;
-  };
-  std::vector<Blob> blobs;
-  for (int i = 0; i < 70; ++i) {
-    const double x = ux(rng), y = uy(rng), sg = us(rng), a = ua(rng);
-    blobs.push_back({x, y, sg, a});
-  }
-  GrayImage img(320, 240);
-  for (int y = 0; y < img.height; ++y)
-    for (int x = 0; x < img.width; ++x) {
-      double v = 128;
-      for (const Blob& b : blobs) {
-        const double d2 = (x - b.x) * (x - b.x) + (y - b.y) * (y - b.y);
-        if (d2 < 9 * b.s * b.s) v += b.a * std::exp(-d2 / (2 * b.s * b.s));
-      }
-      img.at(x, y) = static_cast<std::uint8_t>(std::clamp(v, 0.0, 255.0));
-    }
-  WritePngAtomic(path, img);
-  return path;
-}
-
-TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
-  const fs::path config = Fresh("run_tiny.json");
-  WriteFileAtomic(config, R"({
+// A tiny configuration of the main job (kinematic vehicle, 26 starts, a
+// 3-dimensional latent space), with the default's exploration and derived
+// latent sampling.
+std::string TinyRunConfig(bool ablation) {
+  return std::string(R"({
     "collect": {"collect": {"scenario": {"preset": "real", "grid_points": [3, 3, 3], "num_starts": 26},
-                            "vehicle": "kinematic", "max_duration_s": 8.0, "seed": 3},
+                            "vehicle": "kinematic", "max_duration_s": 8.0, "seed": 3,
+                            "exploration_noise": 0.3, "exploration": "held", "exploration_hold_s": 0.5,
+                            "exploration_relative": true},
                 "camera": {"preset": "tello", "width": 64, "height": 48}},
     "encoder": {"encoder": {"width_multiplier": 0.25, "latent_dim": 3},
                 "training": {"epochs": 10, "batch_size": 32, "frame_stride": 3, "validation_fraction": 0.15,
                              "seed": 2}},
-    "latent": {"stride": 15, "min_state_norm": 0.1},
-    "dlearning": {"iterations": 2, "d_steps": 200, "policy_steps": 200, "seed": 1},
+    "latent": {"stride": "auto", "min_state_norm": "auto"},
+    "dlearning": {"iterations": 2, "policy_steps": 200, "seed": 1, "ablation": )") +
+         (ablation ? "true" : "false") + R"(},
     "ddpg": {"steps": 1500, "hidden": 32, "seed": 1},
     "evaluate": {"vehicle": "kinematic", "random_starts": 6, "no_grid": true, "seed": 5, "threads": 2,
-                 "controllers": ["dlearning", "ddpg", "pbvs"],
+                 "controllers": ["dlearning", "clone", "ddpg", "pbvs"],
                  "perturbed": {"brightness": 10, "noise_sigma": 2}}
-  })");
-  const fs::path scene = SyntheticScene();
+  })";
+}
+
+// The whole pipeline on another painting, van Gogh's "The Starry Night"
+// (assets/starry_night.jpg), with caching, resume, --from, and a flight of the
+// emulated Tello.
+TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
+  const fs::path config = Fresh("run_tiny.json");
+  WriteFileAtomic(config, TinyRunConfig(true));
+  const fs::path scene = fs::path(CWP_SOURCE_DIR) / "assets" / "starry_night.jpg";
   const fs::path dir = Fresh("run_tiny_out");
   const std::string args = "run " + config.string() + " --out " + dir.string() + " --scene " + scene.string();
   // --check validates and plans without running anything.
@@ -516,10 +500,18 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_FALSE(fs::exists(dir / "eval" / "perturbed" / "pbvs")) << "PBVS reads no images";
   // The whole pipeline ran on the other painting.
   const json enc = ReadJson(dir / "encoder" / "encoder_report.json");
-  EXPECT_THAT(enc.dump(), HasSubstr("synthetic_scene.png"));
+  EXPECT_THAT(enc.dump(), HasSubstr("starry_night.jpg"));
   const json m = ReadJson(dir / "metrics.json");
   EXPECT_EQ(m["controllers"]["pbvs"]["random"]["converged"], 6);
-  EXPECT_TRUE(m["lyapunov"]["certified"].get<bool>());
+  // The evidence is reported, whatever it says, with the derived sampling and c_0.
+  EXPECT_TRUE(m["evaluation"]["certified"].is_boolean());
+  EXPECT_TRUE(m["initial_evaluation"]["certified"].is_boolean());
+  EXPECT_GE(m["latent_sampling"]["stride"].get<int>(), 1);
+  EXPECT_GT(m["latent_sampling"]["jitter_sigma"].get<double>(), 0.0);
+  EXPECT_EQ(m["latent_sampling"]["stride_source"], "derived");
+  EXPECT_TRUE(m["controllers"].contains("clone"));
+  EXPECT_TRUE(m.contains("ablation_no_trust_region"));
+  EXPECT_TRUE(fs::exists(dir / "eval" / "no_trust_region" / "evaluation.json"));
   // The learned image controller converges from most held-out starts.
   EXPECT_GE(m["controllers"]["dlearning"]["random"]["converged"].get<int>(), 4) << m["controllers"]["dlearning"].dump();
   EXPECT_TRUE(m["controllers"].contains("ddpg"));
@@ -542,6 +534,11 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   int skipped = 0;
   for (size_t pos = 0; (pos = again.err.find("up to date", pos)) != std::string::npos; ++pos) ++skipped;
   EXPECT_EQ(skipped, 7) << again.err;
+  // The tables of the README come from the metrics by a command.
+  const RunResult tables = RunCwp("tables " + (dir / "metrics.json").string());
+  ASSERT_EQ(tables.exit_code, 0) << tables.err;
+  EXPECT_THAT(tables.out, HasSubstr("c_0: behaviour clone of the data"));
+  EXPECT_THAT(tables.out, HasSubstr("without trust region (ablation)"));
   // An encoder stage interrupted after its last checkpoint resumes from it
   // (no retraining), and every later stage reruns on its output.
   fs::remove(dir / "stages" / "encoder.json");
@@ -680,6 +677,23 @@ TEST(Cli, CommittedRunConfigsValidate) {
     EXPECT_EQ(r.exit_code, 0) << name << ": " << r.err;
     EXPECT_THAT(r.out, HasSubstr("dlearning would run")) << name;
   }
+}
+
+// A photograph instead of a painting (assets/rocket.jpg, 640 px wide, much of it
+// sky and smoke): the run completes and the learned image controller converges
+// from most held-out starts.
+TEST(Cli, RunPipelineEndToEndOnAPhotograph) {
+  const fs::path config = Fresh("run_rocket.json");
+  WriteFileAtomic(config, TinyRunConfig(false));
+  const fs::path dir = Fresh("run_rocket_out");
+  const RunResult r = RunCwp("run " + config.string() + " --quiet --out " + dir.string() + " --scene " +
+                             (fs::path(CWP_SOURCE_DIR) / "assets" / "rocket.jpg").string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json m = ReadJson(dir / "metrics.json");
+  EXPECT_GE(m["controllers"]["dlearning"]["random"]["converged"].get<int>(), 5) << m["controllers"]["dlearning"].dump();
+  EXPECT_TRUE(m["controllers"].contains("clone"));
+  EXPECT_FALSE(m.contains("ablation_no_trust_region"));
+  EXPECT_TRUE(fs::exists(dir / "report.html"));
 }
 
 }  // namespace

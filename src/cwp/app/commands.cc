@@ -70,6 +70,8 @@ void WriteLearnOutputs(const fs::path& out, const std::string& mode, const std::
                        const json& extra) {
   r.policy.Save(out);
   r.initial_policy.Save(out / "initial_policy");
+  for (size_t k = 0; k < r.iteration_policies.size(); ++k)
+    r.iteration_policies[k].Save(out / "iterations" / std::to_string(k + 1));
   r.d_function.Save(out);
   json lyap = ToJson(r.evaluation);
   lyap["data"] = data_label;

@@ -12,6 +12,7 @@
 #include "cwp/app/run_command.h"
 #include "cwp/app/sim_commands.h"
 #include "cwp/app/system_commands.h"
+#include "cwp/app/tables.h"
 #include "cwp/app/tello_commands.h"
 #include "cwp/core/error.h"
 #include "cwp/systems/system.h"
@@ -166,6 +167,11 @@ int main(int argc, char** argv) {
   c_compare->add_option("--horizon", compare.horizon_s, "rollout duration [s] (0: system default)");
   c_compare->add_flag("--quiet", compare.quiet, "no progress on stderr");
 
+  std::vector<std::string> table_files;
+  auto* c_tables = app.add_subcommand(
+      "tables", "print the results tables (markdown) of a run's metrics.json or of compare.json files");
+  c_tables->add_option("files", table_files, "metrics.json (cwp run) or compare.json (cwp compare)")->required();
+
   cwp::CollectCommand collect;
   auto* c_collect = app.add_subcommand(
       "collect", "fly PBVS from every grid start in the simulator and record an HDF5 dataset");
@@ -319,6 +325,7 @@ int main(int argc, char** argv) {
     if (*c_act) return cwp::RunActCommand(policy_dir, std::cin, std::cout);
     if (*c_example) return cwp::RunExampleCommand(example);
     if (*c_log) return cwp::RunLogCommand(log);
+    if (*c_tables) return cwp::RunTablesCommand({table_files.begin(), table_files.end()}, std::cout);
     if (*c_compare) return cwp::RunCompareCommand(compare);
     if (*c_collect) return cwp::RunCollectCommand(collect);
     if (*c_export) return cwp::RunExportCsvCommand(export_data, export_out);

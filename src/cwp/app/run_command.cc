@@ -17,6 +17,8 @@
 #include "cwp/flightdata/collect.h"
 #include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
+#include "cwp/pipeline/latent.h"
+#include "cwp/app/report.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -25,8 +27,8 @@ using json = nlohmann::json;
 namespace {
 
 constexpr const char* kStages[] = {"collect", "encoder", "latent", "dlearning", "ddpg", "evaluate", "report", nullptr};
-constexpr int kVersion = 2;  // bump when a stage's meaning changes
-const std::vector<std::string> kControllers = {"dlearning", "ddpg", "mlvs", "pbvs", "photometric"};
+constexpr int kVersion = 3;  // bump when a stage's meaning changes
+const std::vector<std::string> kControllers = {"dlearning", "clone", "ddpg", "mlvs", "pbvs", "photometric"};
 
 std::string Hash(const std::string& s) { return Hex64(Fnv1a64(s.data(), s.size())); }
 
@@ -51,8 +53,11 @@ int RunPipelineCommand(const RunCommand& c) {
   const json dlearn = config.value("dlearning", json::object());
   const json ddpg = config.value("ddpg", json::object());
   const json evaluate = config.value("evaluate", json::object());
-  CheckKeys(latent, {"stride", "min_state_norm"}, "latent", c.config);
-  CheckKeys(dlearn, {"mode", "iterations", "seed", "hidden", "policy_steps", "trust_region", "threads"},
+  CheckKeys(latent, {"stride", "min_state_norm", "snr"}, "latent", c.config);
+  for (const char* k : {"stride", "min_state_norm"})
+    CWP_THROW_IF(latent.contains(k) && !latent[k].is_number() && latent[k] != "auto", c.config.string(), ": latent.",
+                 k, " must be a number or \"auto\" (derived from the data)");
+  CheckKeys(dlearn, {"mode", "iterations", "seed", "hidden", "policy_steps", "trust_region", "threads", "ablation"},
             "dlearning", c.config);
   const std::string mode = dlearn.value("mode", "offline");
   CWP_THROW_IF(mode != "offline" && mode != "online", c.config.string(), ": dlearning.mode '", mode,
@@ -115,7 +120,7 @@ int RunPipelineCommand(const RunCommand& c) {
     controllers = evaluate["controllers"].get<std::vector<std::string>>();
     for (const auto& k : controllers)
       CWP_THROW_IF(std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(), c.config.string(),
-                   ": evaluate.controllers: '", k, "' is not one of dlearning, ddpg, mlvs, pbvs, photometric");
+                   ": evaluate.controllers: '", k, "' is not one of dlearning, clone, ddpg, mlvs, pbvs, photometric");
   }
 
   const fs::path dir = c.out;
@@ -129,7 +134,7 @@ int RunPipelineCommand(const RunCommand& c) {
                  policy_dir = dir / "policy", ddpg_dir = dir / "ddpg", eval_dir = dir / "eval";
   const std::vector<fs::path> outputs[] = {{data},
                                            {enc_dir / "encoder.json", enc_dir / "encoder_report.json"},
-                                           {latent_csv},
+                                           {latent_csv, dir / "latent_sampling.json"},
                                            {policy_dir / "policy.json", policy_dir / "report.json"},
                                            {ddpg_dir / "policy.json", ddpg_dir / "ddpg_report.json"},
                                            {eval_dir},
@@ -196,7 +201,38 @@ int RunPipelineCommand(const RunCommand& c) {
         RunTrainEncoderCommand(tc);
       }
     } else if (name == "latent") {
-      RunEncodeDatasetCommand(data, enc_dir, latent_csv, latent.value("stride", 15));
+      // Every frame encoded once; the stride and the noise floor derived from
+      // the encoder's jitter on this data (docs/pipeline.md), unless given.
+      const fs::path frames_csv = dir / "latent_frames.csv";
+      RunEncodeDatasetCommand(data, enc_dir, frames_csv, 1);
+      const Dataset frames = ReadCsv(frames_csv);
+      const double snr = latent.value("snr", 3.0);
+      const LatentSampling derived = DeriveLatentSampling(frames, snr);
+      const int stride = latent.contains("stride") && latent["stride"].is_number() ? latent["stride"].get<int>()
+                                                                                   : derived.stride;
+      const double floor = latent.contains("min_state_norm") && latent["min_state_norm"].is_number()
+                               ? latent["min_state_norm"].get<double>()
+                               : derived.floor;
+      WriteCsv(latent_csv, SubsampleLatent(frames, stride));
+      WriteJson(dir / "latent_sampling.json",
+                {{"stride", stride},
+                 {"floor", floor},
+                 {"stride_source", stride == derived.stride && !(latent.contains("stride") && latent["stride"].is_number())
+                                       ? "derived" : "config"},
+                 {"floor_source", latent.contains("min_state_norm") && latent["min_state_norm"].is_number() ? "config"
+                                                                                                             : "derived"},
+                 {"derived_stride", derived.stride},
+                 {"derived_floor", derived.floor},
+                 {"jitter_sigma", derived.jitter_sigma},
+                 {"chord_median", derived.chord_median},
+                 {"frame_period_s", derived.frame_period_s},
+                 {"snr", snr},
+                 {"frames", derived.frames},
+                 {"rule", "floor = snr * sigma * sqrt(n); stride = smallest s with median |e(i+s) - e(i)| >= snr * "
+                          "sigma * sqrt(2n) above the floor; sigma from second differences at the frame rate"}});
+      if (!c.quiet)
+        std::fprintf(stderr, "[run] latent: jitter %.3g per component -> noise floor %.3g, stride %d (%.2f s)\n",
+                     derived.jitter_sigma, floor, stride, stride * derived.frame_period_s);
     } else if (name == "dlearning") {
       DLearningOptions lo;
       lo.max_iterations = dlearn.value("iterations", lo.max_iterations);
@@ -205,7 +241,8 @@ int RunPipelineCommand(const RunCommand& c) {
       lo.policy_steps = dlearn.value("policy_steps", lo.policy_steps);
       lo.trust_region = dlearn.value("trust_region", lo.trust_region);
       lo.num_threads = dlearn.value("threads", lo.num_threads);
-      lo.evaluation.lyapunov.min_state_norm = latent.value("min_state_norm", 0.05);
+      const json sampling = ParseConfig(dir / "latent_sampling.json");
+      lo.evaluation.lyapunov.min_state_norm = sampling.at("floor").get<double>();
       fs::remove_all(policy_dir);  // no mix of an earlier mode's files
       if (mode == "online") {
         OnlineImagesCommand oc;
@@ -215,7 +252,7 @@ int RunPipelineCommand(const RunCommand& c) {
         oc.options = lo;
         oc.vehicle = evaluate.value("vehicle", oc.vehicle);
         oc.scenario = co.scenario;
-        oc.stride = latent.value("stride", 15);
+        oc.stride = sampling.at("stride").get<int>();
         oc.seed = dlearn.value("seed", 1ULL) * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
         oc.scene = c.scene;
         oc.flight_threads = evaluate.value("threads", 1);
@@ -228,6 +265,15 @@ int RunPipelineCommand(const RunCommand& c) {
         lc.quiet = c.quiet;
         lc.options = lo;
         RunLearnCommand(lc);
+        // Ablation: the same learning without the trust region and support band.
+        if (dlearn.value("ablation", true)) {
+          LearnCommand ab = lc;
+          ab.out = dir / "policy_no_trust_region";
+          ab.options.trust_weight = 0.0;
+          fs::remove_all(ab.out);
+          if (!c.quiet) std::fprintf(stderr, "[run] dlearning ablation: no trust region\n");
+          RunLearnCommand(ab);
+        }
       }
     } else if (name == "ddpg") {
       dc.data = latent_csv;
@@ -261,11 +307,41 @@ int RunPipelineCommand(const RunCommand& c) {
         WriteFileAtomic(p, cfg.dump(1) + "\n");
         conditions.push_back({tmp / "perturbed", p, true});
       }
+      // D-learning after each iteration, and the ablation, on the held-out starts.
+      std::vector<std::pair<std::string, fs::path>> extra;
+      if (std::find(controllers.begin(), controllers.end(), "dlearning") != controllers.end()) {
+        // Iterations whose candidate was rejected keep the previous policy, and the
+        // last one is the final policy: those are not flown twice.
+        const json rep = ParseConfig(policy_dir / "report.json");
+        const auto& its = rep.at("iterations");
+        for (size_t k = 0; k + 1 < its.size(); ++k)
+          if (its[k].at("policy_accepted").get<bool>())
+            extra.emplace_back("iterations/" + std::to_string(k + 1), policy_dir / "iterations" / std::to_string(k + 1));
+        if (fs::exists(dir / "policy_no_trust_region" / "policy.json"))
+          extra.emplace_back("no_trust_region", dir / "policy_no_trust_region");
+      }
+      for (const auto& [sub, pdir] : extra) {
+        EvaluateCommand ec;
+        ec.controller = "dlearning";
+        ec.vehicle = evaluate.value("vehicle", ec.vehicle);
+        ec.random_starts = evaluate.value("random_starts", ec.random_starts);
+        ec.scenario = co.scenario;
+        ec.seed = evaluate.value("seed", ec.seed);
+        ec.threads = evaluate.value("threads", ec.threads);
+        ec.no_grid = true;
+        ec.encoder = enc_dir;
+        ec.policy = pdir;
+        ec.scene = c.scene;
+        ec.config = conditions.front().cam_cfg;
+        ec.out = tmp / sub;
+        ec.quiet = c.quiet;
+        RunEvaluateCommand(ec);
+      }
       for (const auto& cond : conditions) {
         for (const auto& k : controllers) {
           if (cond.images_only && k == "pbvs") continue;  // reads no images
           EvaluateCommand ec;
-          ec.controller = k;
+          ec.controller = k == "clone" ? "dlearning" : k;
           ec.vehicle = evaluate.value("vehicle", ec.vehicle);
           ec.random_starts = evaluate.value("random_starts", ec.random_starts);
           ec.scenario = co.scenario;  // the collection's grid and box
@@ -275,7 +351,7 @@ int RunPipelineCommand(const RunCommand& c) {
           // the training set; it would double the stage's time).
           ec.no_grid = evaluate.value("no_grid", false) || cond.images_only;
           ec.encoder = enc_dir;
-          ec.policy = k == "ddpg" ? ddpg_dir : policy_dir;
+          ec.policy = k == "ddpg" ? ddpg_dir : k == "clone" ? policy_dir / "initial_policy" : policy_dir;
           ec.scene = c.scene;
           if (k != "pbvs") ec.config = cond.cam_cfg;
           ec.out = cond.out / k;

@@ -66,6 +66,7 @@ std::string Num(const json& v, const char* fmt = "%.3f") {
 }
 
 const std::map<std::string, std::string> kLabels = {{"dlearning", "D-learning (images)"},
+                                                    {"clone", "c_0: behaviour clone of the data (images)"},
                                                     {"ddpg", "DDPG (images)"},
                                                     {"mlvs", "MLVS (images)"},
                                                     {"pbvs", "PBVS (true position)"},
@@ -156,16 +157,62 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     metrics["controllers"][k] = {{"grid", s.at("grid")}, {"random", s.at("random")}, {"overall", s.at("overall")},
                                  {"seed", evals[k].at("seed")}, {"vehicle", evals[k].at("vehicle_name")}};
   }
-  const json& ly = policy.at("lyapunov");
-  metrics["lyapunov"] = {{"certified", ly.at("certified")},
-                         {"eta_per_s", ly.at("eta")},
-                         {"alpha", ly.at("alpha")},
-                         {"lambda_per_s", ly.at("lambda")},
-                         {"training_samples_decreasing_fraction", ly.at("satisfied_fraction")},
-                         {"samples_below_noise_floor", ly.at("num_excluded")},
-                         {"noise_floor", ly.at("state_norm_floor")},
-                         {"policy_eta_per_s", policy.at("eta_policy")},
-                         {"policy_satisfied_fraction", policy.at("policy_satisfied_fraction")}};
+  const json& ly = policy.at("evaluation");
+  auto evaluation_metrics = [](const json& e) {
+    return json{{"certified", e.at("certified")},
+                {"form", e.at("form")},
+                {"eta_per_s", e.at("eta")},
+                {"eta_norm_per_s", e.at("eta_norm")},
+                {"eta_rate_per_s", e.at("eta_rate")},
+                {"alpha", e.at("alpha")},
+                {"lambda_per_s", e.at("lambda")},
+                {"settling_bound_s", e.at("settling_bound_s")},
+                {"k1", e.at("k1")},
+                {"states_decreasing_fraction", e.at("satisfied_fraction")},
+                {"violations", e.at("num_violations")},
+                {"region_fraction", e.at("region").at("fraction")},
+                {"heldout_states_decreasing_fraction", e.at("heldout_satisfied_fraction")},
+                {"d_fit_rms_per_s", e.at("b_rms")},
+                {"d_fit_rms_heldout_per_s", e.at("b_rms_heldout")},
+                {"vdot_rms_per_s", e.at("vdot_rms")},
+                {"d_fit_max_per_s", e.at("b")},
+                {"pairs", e.at("num_pairs")},
+                {"heldout_pairs", e.at("num_heldout_pairs")},
+                {"pairs_excluded", e.at("num_excluded")},
+                {"noise_floor", e.at("state_norm_floor")},
+                {"ridge", e.at("ridge")},
+                {"action_excitation", e.at("action_excitation")}};
+  };
+  metrics["evaluation"] = evaluation_metrics(ly);
+  metrics["evaluation"]["what"] = "the final policy: D fitted to every pair, decrease at its own actions";
+  metrics["initial_evaluation"] = evaluation_metrics(policy.at("initial_evaluation"));
+  metrics["initial_evaluation"]["what"] = "c_0, the behaviour clone, on the same data";
+  if (policy.contains("data_certificate")) {
+    const json& dc = policy["data_certificate"];
+    metrics["data_certificate"] = {{"certified", dc.at("certified")},
+                                   {"eta_per_s", dc.at("eta")},
+                                   {"pairs_decreasing_fraction", dc.at("satisfied_fraction")},
+                                   {"violations", dc.at("num_violations")},
+                                   {"pairs_excluded", dc.at("num_excluded")},
+                                   {"what", "the strict program: V decreasing along every logged pair"}};
+  }
+  metrics["dlearning"] = {{"mode", policy.value("mode", std::string("offline"))},
+                          {"trust_region", policy.value("trust_region", 0.0)},
+                          {"support", policy.value("support", 0.0)},
+                          {"clone", policy.value("clone", json::object())},
+                          {"stop_reason", policy.value("stop_reason", std::string())},
+                          {"iterations", json::array()}};
+  for (const auto& it : policy.at("iterations"))
+    metrics["dlearning"]["iterations"].push_back({{"k", it.at("k")},
+                                                  {"eta_per_s", it.at("eta")},
+                                                  {"certified", it.at("certified")},
+                                                  {"b_rms_per_s", it.at("b_rms")},
+                                                  {"states_decreasing_fraction", it.at("satisfied_fraction")},
+                                                  {"candidate_eta_per_s", it.at("candidate_eta")},
+                                                  {"accepted", it.at("policy_accepted")}});
+  const fs::path sampling_path = dir / "latent_sampling.json";
+  const json sampling = fs::exists(sampling_path) ? json::parse(ReadFile(sampling_path)) : json::object();
+  if (!sampling.empty()) metrics["latent_sampling"] = sampling;
   for (const auto& [k, e] : perturbed) {
     const json& s = e.at("summary");
     metrics["perturbed"][k] = {{"grid", s.at("grid")}, {"random", s.at("random")}, {"overall", s.at("overall")},
@@ -173,8 +220,12 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   }
   // V(e(t)) along the closed-loop runs of the latent controllers.
   const Eigen::MatrixXd P = MatrixFromJson(ly.at("P"));
-  const double eta = ly.at("eta").get<double>(), floor = ly.at("state_norm_floor").get<double>();
-  const double spacing_s = config.value("latent", json::object()).value("stride", 15) / 30.0;
+  // The along-the-flight check is D's condition in the norm form, (V(e_{k+1}) -
+  // V(e_k)) / dt <= -eta |e_k|^2, at the norm-form rate of the certified V.
+  const double eta = ly.at("eta_norm").is_number() ? ly.at("eta_norm").get<double>() : 0.0;
+  const double floor = ly.at("state_norm_floor").get<double>();
+  const double spacing_s = sampling.contains("stride") ? sampling["stride"].get<int>() * sampling["frame_period_s"].get<double>()
+                                                       : config.value("latent", json::object()).value("stride", 15) / 30.0;
   std::map<std::string, std::vector<LatentRun>> latent_runs;
   for (const auto& k : controllers) {
     std::vector<LatentRun> runs = LatentRuns(evals[k]);
@@ -187,6 +238,25 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     }
     metrics["closed_loop_lyapunov"][k] = j;
     latent_runs[k] = std::move(runs);
+  }
+  // D-learning after each iteration and without the trust region, held-out starts.
+  std::vector<std::pair<std::string, json>> extra_rows;
+  for (const auto& it : policy.at("iterations")) {
+    const int k = it.at("k").get<int>();
+    const fs::path p = dir / "eval" / "iterations" / std::to_string(k + 1) / "evaluation.json";
+    if (!fs::exists(p)) continue;
+    const json e = json::parse(ReadFile(p));
+    extra_rows.emplace_back("D-learning after iteration " + std::to_string(k + 1) +
+                                (it.at("policy_accepted").get<bool>() ? "" : " (candidate rejected: c_k kept)"),
+                            e);
+    metrics["iterations_closed_loop"][std::to_string(k + 1)] = e.at("summary");
+  }
+  if (fs::exists(dir / "eval" / "no_trust_region" / "evaluation.json")) {
+    const json e = json::parse(ReadFile(dir / "eval" / "no_trust_region" / "evaluation.json"));
+    extra_rows.emplace_back("D-learning without trust region or support (ablation)", e);
+    metrics["ablation_no_trust_region"] = e.at("summary");
+    const fs::path rp = dir / "policy_no_trust_region" / "report.json";
+    if (fs::exists(rp)) metrics["ablation_no_trust_region"]["evaluation"] = evaluation_metrics(json::parse(ReadFile(rp)).at("evaluation"));
   }
   metrics["encoder"] = encoder.at("quality_held_out");
   metrics["encoder"]["encode_latency_ms_median"] = encoder.at("encode_latency_ms_median");
@@ -439,6 +509,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       << Num(s["overall"]["median_path_ratio"], "%.2f") << "</td></tr>";
   };
   for (const auto& k : controllers) row(kLabels.at(k), evals[k].at("summary"));
+  for (const auto& [label, e] : extra_rows) row(label, e.at("summary"));
   for (const auto& k : controllers)
     if (perturbed.count(k)) row(kLabels.at(k) + ", perturbed images", perturbed[k].at("summary"));
   h << "</table>";
@@ -448,13 +519,33 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   h << "<p>Converged: within " << Num(evals.begin()->second["options"]["converge_radius_m"], "%.2f")
     << " m of r* for " << Num(evals.begin()->second["options"]["converge_hold_s"], "%.1f") << " s.</p>";
   h << "<h2>Lyapunov evidence</h2><ul>";
-  h << "<li>V(e) = e'Pe on the latent training data: " << (ly.at("certified").get<bool>() ? "certified" : "NOT certified")
-    << ", eta = " << Num(ly["eta"], "%.4f") << " 1/s, |e(t)| &le; " << Num(ly["alpha"], "%.2f") << " |e(0)| exp(-"
-    << Num(ly["lambda"], "%.4f") << " t); decreasing on " << Num(ly["satisfied_fraction"], "%.4f")
-    << " of the sample pairs above the noise floor |e| &ge; " << Num(ly["state_norm_floor"], "%.3f") << " ("
-    << ly["num_excluded"] << " samples below it).</li>";
-  h << "<li>Learned policy: D(e, c(e)) &le; -eta |e|^2 with eta = " << Num(policy["eta_policy"], "%.4f")
-    << " 1/s on " << Num(policy["policy_satisfied_fraction"], "%.4f") << " of the training samples.</li>";
+  auto cert = [&](const json& e) {
+    std::ostringstream o;
+    o << (e.at("certified").get<bool>() ? "certified" : "NOT certified") << ", eta = " << Num(e["eta"], "%.4f")
+      << " 1/s (" << Html(e.at("form").get<std::string>()) << " form), decreasing on "
+      << Num(e["satisfied_fraction"], "%.4f") << " of " << e["num_states"] << " states (held-out trajectories: "
+      << Num(e["heldout_satisfied_fraction"], "%.4f") << "), certified sublevel set "
+      << Num(e["region"]["fraction"], "%.3f") << " of the states; D fit rms " << Num(e["b_rms"], "%.3g")
+      << " 1/s on fitted pairs, " << Num(e["b_rms_heldout"], "%.3g") << " on held-out ones (dV/dt rms "
+      << Num(e["vdot_rms"], "%.3g") << ")";
+    return o.str();
+  };
+  h << "<li>Final policy, by its D-function on the latent data: " << cert(ly) << "; |e(t)| &le; "
+    << Num(ly["alpha"], "%.3g") << " |e(0)| exp(-" << Num(ly["lambda"], "%.4f") << " t).</li>";
+  h << "<li>c_0 (the behaviour clone) on the same data: " << cert(policy["initial_evaluation"]) << ".</li>";
+  if (policy.contains("data_certificate"))
+    h << "<li>The logged PBVS flights themselves (strict program, V decreasing along every pair): "
+      << (policy["data_certificate"]["certified"].get<bool>() ? "certified" : "NOT certified") << ", "
+      << policy["data_certificate"]["num_violations"] << " violating pairs.</li>";
+  h << "<li>Pairs left out of the fit: " << ly["num_excluded"] << " (|e| below the noise floor "
+    << Num(ly["state_norm_floor"], "%.3g") << ", or the tail of a flight that was lost).</li>";
+  if (!sampling.empty())
+    h << "<li>Latent sampling derived from the data: jitter " << Num(sampling["jitter_sigma"], "%.3g")
+      << " per component, noise floor " << Num(sampling["floor"], "%.3g") << ", stride " << sampling["stride"]
+      << " frames (" << Num(json(sampling["stride"].get<int>() * sampling["frame_period_s"].get<double>()), "%.2f")
+      << " s) at signal-to-jitter " << Num(sampling["snr"], "%.1f") << ".</li>";
+  h << "<li>Trust region (step per iteration, fraction of the action bound) " << Num(policy["trust_region"], "%.3g")
+    << ", support band around c_0 " << Num(policy["support"], "%.3g") << ", both from the data's spread of actions.</li>";
   const json closed_loop = metrics.value("closed_loop_lyapunov", json::object());
   for (const auto& [k, j] : closed_loop.items()) {
     h << "<li>" << kLabels.at(k) << " in closed loop (held-out starts, pairs " << Num(j["pair_spacing_s"], "%.2f")

@@ -266,10 +266,9 @@ Eigen::VectorXd RadiusProfile(const Eigen::MatrixXd& x, const Eigen::VectorXd& x
 }
 
 // The spread of the logged actions around c_0: the `quantile` over samples and
-// actions of |u_ij - c0_j(x_i)| / (u_max_j r_i). The median is the step of one
-// improvement; the 90th percentile, the band that holds 90% of the logged
-// actions, is the support of D. 0 exploration gives the clone's own error (c
-// barely moves).
+// actions of |u_ij - c0_j(x_i)| / (u_max_j r_i). The median, the typical spread,
+// is both the step of one improvement and the support band around c_0 where D
+// has seen actions. 0 exploration gives the clone's own error (c barely moves).
 double DerivedTrustRegion(const Eigen::MatrixXd& x, const Eigen::MatrixXd& u, const Eigen::MatrixXd& u0,
                           const Eigen::VectorXd& u_max, const Eigen::VectorXd& x_scale, double quantile) {
   const Eigen::VectorXd r = RadiusProfile(x, x_scale);
@@ -511,7 +510,7 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
     trust = DerivedTrustRegion(evaluator.pair_states(), evaluator.pair_actions(), u_clone, u_max,
                                learner.c0->x_scale, 0.5);
   const double support = DerivedTrustRegion(evaluator.pair_states(), evaluator.pair_actions(), u_clone, u_max,
-                                            learner.c0->x_scale, 0.9);
+                                            learner.c0->x_scale, 0.5);
   result.trust_region = trust;
   result.support = support;
 
@@ -544,6 +543,7 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
     }
     rec.seconds = SecondsSince(t_it);
     result.iterations.push_back(rec);
+    result.iteration_policies.push_back(Wrap(learner.policy->Clone()));
     if (progress) progress(rec);
     if (Converged(result.iterations, options.stop_tolerance)) {
       result.stop_reason = "converged: the certified eta changed less than stop_tolerance";
@@ -679,6 +679,7 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
     }
     rec.seconds = SecondsSince(t_it);
     result.iterations.push_back(rec);
+    result.iteration_policies.push_back(Wrap(learner.policy->Clone()));
     if (progress) progress(rec);
     if (Converged(result.iterations, options.stop_tolerance)) {
       result.stop_reason = "converged: the certified eta changed less than stop_tolerance";
@@ -765,6 +766,7 @@ DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFuncti
     rec.closed_loop_median_settling_time = bar.median_settling_time_s;
     rec.seconds = SecondsSince(t_it);
     result.iterations.push_back(rec);
+    result.iteration_policies.push_back(Wrap(learner.policy->Clone()));
     if (progress) progress(rec);
   }
   result.stop_reason = "iteration cap reached";

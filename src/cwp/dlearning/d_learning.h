@@ -201,6 +201,7 @@ struct DLearningResult {
   double support = 0.0;           ///< offline: the band around c_0 the policy stays in (0: none)
   BehaviourCloneSummary clone;    ///< how c_0 was cloned
   std::vector<IterationRecord> iterations;
+  std::vector<Policy> iteration_policies;  ///< c_{k+1} as kept after iteration k (c_k when rejected)
   std::string stop_reason;
   Dataset data;                   ///< all data used (online: every rollout)
   double seconds = 0.0;

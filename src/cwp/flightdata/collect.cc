@@ -94,6 +94,10 @@ void CollectOptions::Validate() const {
                converge_hold_s);
   CWP_THROW_IF(!(exploration_noise >= 0 && exploration_noise <= 10),
                "collect exploration_noise must be in [0, 10], got ", exploration_noise);
+  CWP_THROW_IF(exploration != "white" && exploration != "held", "collect exploration must be 'white' or 'held', got '",
+               exploration, "'");
+  CWP_THROW_IF(!(exploration_hold_s > 0 && exploration_hold_s <= 60),
+               "collect exploration_hold_s must be in (0, 60], got ", exploration_hold_s);
 }
 
 json CollectOptionsToJson(const CollectOptions& o) {
@@ -108,6 +112,9 @@ json CollectOptionsToJson(const CollectOptions& o) {
       {"converge_radius_m", o.converge_radius_m},
       {"converge_hold_s", o.converge_hold_s},
       {"exploration_noise", o.exploration_noise},
+      {"exploration", o.exploration},
+      {"exploration_hold_s", o.exploration_hold_s},
+      {"exploration_relative", o.exploration_relative},
       {"seed", o.seed},
   };
 }
@@ -180,6 +187,9 @@ CollectOptions CollectOptionsFromJson(const json& j) {
   r.Get("converge_radius_m", o.converge_radius_m);
   r.Get("converge_hold_s", o.converge_hold_s);
   r.Get("exploration_noise", o.exploration_noise);
+  r.Get("exploration", o.exploration);
+  r.Get("exploration_hold_s", o.exploration_hold_s);
+  r.Get("exploration_relative", o.exploration_relative);
   r.Get("seed", o.seed);
   r.Finish();
   o.Validate();
@@ -239,6 +249,11 @@ CollectSummary CollectWithCameras(const CollectOptions& options,
     const CollectCameraFn frames = camera ? camera(k) : CollectCameraFn();
     out.BeginTrajectory(label, starts[k]);
     long inside = 0;  // consecutive frames within the radius
+    Eigen::Vector3d xi = Eigen::Vector3d::Zero();
+    const long hold_noise_frames =
+        options.exploration == "held"
+            ? std::max(1L, static_cast<long>(std::llround(options.exploration_hold_s * options.camera_rate_hz)))
+            : 1L;
     bool converged = false;
     double err = 0.0, t_last = 0.0;
     for (long i = 0; i < max_frames; ++i) {
@@ -247,7 +262,10 @@ CollectSummary CollectWithCameras(const CollectOptions& options,
       err = (s.p_WB - r_star).norm();
       Eigen::Vector3d cmd = PbvsCommand(s.p_WB, r_star, options.pbvs);
       if (sigma > 0) {
-        for (int a = 0; a < 3; ++a) cmd(a) += sigma * normal(rng);
+        if (i % hold_noise_frames == 0)
+          for (int a = 0; a < 3; ++a) xi(a) = normal(rng);
+        const double scale = options.exploration_relative ? cmd.norm() / options.pbvs.v_max : 1.0;
+        cmd += sigma * scale * xi;
         cmd = cmd.cwiseMax(-options.pbvs.v_max).cwiseMin(options.pbvs.v_max);
       }
       const Eigen::Vector4d q(s.q_WB.w(), s.q_WB.x(), s.q_WB.y(), s.q_WB.z());

@@ -6,8 +6,11 @@
 //
 // Per trajectory k (label "grid_KKK"), at camera frame i (t_i = i / camera_rate_hz):
 //   state s_i = vehicle state at t_i; image_i = render(s_i) (when render is set);
-//   v_cmd_i = sat_{v_max}(PbvsCommand(p_i, r*) + noise_i), noise ~ N(0, (sigma v_max)^2) per
-//   axis, sigma = exploration_noise, drawn from a generator seeded by (seed, k);
+//   v_cmd_i = sat_{v_max}(PbvsCommand(p_i, r*) + noise_i), noise_i = sigma * scale_i * xi_i,
+//   xi ~ N(0, I) per axis (a new xi every frame, "white", or every
+//   exploration_hold_s, "held"), sigma = exploration_noise, scale_i = v_max, or
+//   |PbvsCommand(p_i, r*)| when exploration_relative (the noise then vanishes at
+//   r* and every flight still converges), drawn from a generator seeded by (seed, k);
 //   the frame (t_i, p_i, v_i, q_i, v_cmd_i, image_i) is recorded, then the vehicle
 //   holds v_cmd_i for 1 / camera_rate_hz.
 // The trajectory stops after the first frame at which |p - r*| < converge_radius_m
@@ -37,7 +40,10 @@ struct CollectOptions {
   double max_duration_s = 20.0;        ///< per trajectory
   double converge_radius_m = 0.02;
   double converge_hold_s = 1.0;        ///< stay within the radius this long, then stop
-  double exploration_noise = 0.0;      ///< command noise std relative to pbvs.v_max
+  double exploration_noise = 0.0;      ///< command noise std relative to pbvs.v_max (or |PBVS command|)
+  std::string exploration = "white";   ///< "white" (per frame) or "held" (per exploration_hold_s)
+  double exploration_hold_s = 0.5;     ///< held noise: time a value is held [s]
+  bool exploration_relative = false;   ///< noise relative to |PBVS command| instead of v_max
   std::uint64_t seed = 1;
 
   /// Throws cwp::Error naming the first invalid field.

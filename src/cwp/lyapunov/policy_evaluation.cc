@@ -383,16 +383,34 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
     };
     // Bracket the largest feasible eta' (negative for a policy D says does not
     // decrease V everywhere: then P is the V it grows slowest in), then bisect.
-    internal::ProgramSolution trial;
+    // Of the feasible solutions with eta' > 0 the one kept is the one whose bound
+    // guarantees 2% soonest, ln(sqrt(k2/k1) / 0.02) / (eta / 2): the largest eta
+    // often comes with a nearly singular P.
+    internal::ProgramSolution trial, best;
+    double best_time = std::numeric_limits<double>::infinity();
+    auto consider = [&](double eta_s, const internal::ProgramSolution& cand) {
+      sol = cand;  // the largest feasible eta' so far
+      if (!(eta_s > 0.0)) return;
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(0.5 * (cand.P + cand.P.transpose()), Eigen::EigenvaluesOnly);
+      const double k1 = e.eigenvalues().minCoeff(), k2 = e.eigenvalues().maxCoeff();
+      if (!(k1 > 0.0)) return;
+      const double time = std::log(std::sqrt(k2 / k1) / 0.02) / (0.5 * eta_s * rho_);
+      if (time < best_time) {
+        best_time = time;
+        best = cand;
+      }
+    };
     double lo = 0.0, hi = 0.0;
-    if (feasible(0.0, &sol)) {
+    if (feasible(0.0, &trial)) {
+      sol = trial;
       hi = 1.0;
       while (hi < 1e6 && feasible(hi, &trial)) {
         lo = hi;
-        sol = trial;
+        consider(hi, trial);
         hi *= 4.0;
       }
     } else {
+      sol = trial;
       lo = -1.0;
       while (lo > -1e6 && !feasible(lo, &trial)) {
         hi = lo;
@@ -404,11 +422,12 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
       const double mid = 0.5 * (lo + hi);
       if (feasible(mid, &trial)) {
         lo = mid;
-        sol = trial;
+        consider(mid, trial);
       } else {
         hi = mid;
       }
     }
+    if (std::isfinite(best_time)) sol = best;
     return sol;
   };
   std::vector<int> all(J);

@@ -32,7 +32,9 @@
 //     program). The rate form (DecreaseForm::kRate) asks D <= -eta V instead;
 //     it is quasi-convex and solved by bisection on eta, which may be negative
 //     (then P is the V that grows slowest under the policy: a useful V to improve
-//     an unstable policy against, where the norm form collapses to P ~ 0).
+//     an unstable policy against, where the norm form collapses to P ~ 0). Of the
+//     feasible V with eta > 0 found on the way, the one kept is the one whose bound
+//     |x(t)| <= sqrt(k2/k1) |x0| exp(-eta t / 2) reaches 2% soonest.
 // After the solve eta is recomputed exactly from P and the fitted D; it is the
 // certified rate of the learned D-function on the data's states, never the
 // solver's value. b is the fit's worst residual |D - Vdot| / |m|^2 [1/s].

@@ -1,5 +1,9 @@
 #include "cwp/pipeline/latent.h"
 
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
 #include "cwp/core/error.h"
 
 namespace cwp {
@@ -32,6 +36,72 @@ Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& dat
     for (size_t j = 0; j < rows.size(); ++j) {
       t.t(static_cast<Eigen::Index>(j)) = tr.t(rows[j]);
       t.u.row(static_cast<Eigen::Index>(j)) = tr.v_cmd.row(rows[j]);
+    }
+    out.trajectories.push_back(std::move(t));
+  }
+  out.Validate("latent dataset");
+  return out;
+}
+
+LatentSampling DeriveLatentSampling(const Dataset& frame_rate, double snr, int max_stride) {
+  CWP_THROW_IF(!(snr > 0.0), "latent sampling: snr must be > 0, got ", snr);
+  CWP_THROW_IF(max_stride < 1, "latent sampling: max_stride must be >= 1, got ", max_stride);
+  LatentSampling out;
+  out.snr = snr;
+  const int n = frame_rate.n;
+  double ss = 0.0;
+  long count = 0;
+  std::vector<double> dts;
+  for (const auto& tr : frame_rate.trajectories) {
+    for (int i = 1; i + 1 < tr.size(); ++i) {
+      ss += (tr.x.row(i + 1) - 2.0 * tr.x.row(i) + tr.x.row(i - 1)).squaredNorm();
+      ++count;
+    }
+    for (int i = 0; i + 1 < tr.size(); ++i) dts.push_back(tr.t(i + 1) - tr.t(i));
+  }
+  CWP_THROW_IF(count == 0 || n < 1, "latent sampling: no trajectory has 3 frames to estimate the jitter from");
+  std::nth_element(dts.begin(), dts.begin() + dts.size() / 2, dts.end());
+  out.frame_period_s = dts[dts.size() / 2];
+  out.frames = static_cast<int>(count);
+  out.jitter_sigma = std::sqrt(ss / (6.0 * n * static_cast<double>(count)));
+  out.floor = snr * out.jitter_sigma * std::sqrt(static_cast<double>(n));
+  const double chord_noise = out.jitter_sigma * std::sqrt(2.0 * n);
+  for (int s = 1; s <= max_stride; ++s) {
+    std::vector<double> chords;
+    for (const auto& tr : frame_rate.trajectories)
+      for (int i = 0; i + s < tr.size(); ++i)
+        if (tr.x.row(i).norm() > out.floor) chords.push_back((tr.x.row(i + s) - tr.x.row(i)).norm());
+    if (chords.empty()) break;
+    std::nth_element(chords.begin(), chords.begin() + chords.size() / 2, chords.end());
+    out.stride = s;
+    out.chord_median = chords[chords.size() / 2];
+    if (out.chord_median >= snr * chord_noise) break;
+  }
+  return out;
+}
+
+Dataset SubsampleLatent(const Dataset& frame_rate, int stride) {
+  CWP_THROW_IF(stride < 1, "latent dataset: stride must be >= 1, got ", stride);
+  Dataset out;
+  out.n = frame_rate.n;
+  out.m = frame_rate.m;
+  for (const auto& tr : frame_rate.trajectories) {
+    std::vector<int> rows;
+    for (int i = 0; i < tr.size(); i += stride) rows.push_back(i);
+    if (rows.size() < 2) continue;
+    Trajectory t;
+    t.label = tr.label;
+    const auto N = static_cast<Eigen::Index>(rows.size());
+    t.t.resize(N);
+    t.x.resize(N, out.n);
+    t.u.resize(N, out.m);
+    for (Eigen::Index j = 0; j < N; ++j) {
+      const int i = rows[static_cast<size_t>(j)];
+      t.t(j) = tr.t(i);
+      t.x.row(j) = tr.x.row(i);
+      const int end = std::min(i + stride, tr.size());
+      t.u.row(j) = j + 1 < N ? Eigen::RowVectorXd(tr.u.middleRows(i, end - i).colwise().mean())
+                             : Eigen::RowVectorXd(tr.u.row(i));
     }
     out.trajectories.push_back(std::move(t));
   }

@@ -20,6 +20,33 @@ namespace cwp {
 Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
                            const Eigen::VectorXd& s_star, int stride = 1);
 
+/// How the latent dataset is sampled, derived from the data instead of set:
+/// the encoder's frame-to-frame jitter sigma (per latent component, from second
+/// differences at the frame rate: for white jitter var(e_{i+1} - 2e_i + e_{i-1}) =
+/// 6 sigma^2, smooth motion adds little at 30 Hz), the noise floor on |e| and the
+/// stride whose chord the jitter no longer dominates:
+///   floor  = snr * sigma * sqrt(n)                       (|jitter| ~ sigma sqrt(n))
+///   stride = the smallest s with median_i |e_{i+s} - e_i| >= snr * sigma * sqrt(2 n)
+///            over the samples with |e_i| > floor (the chord's jitter is sigma sqrt(2n)).
+struct LatentSampling {
+  double snr = 3.0;              ///< signal-to-jitter ratio asked of |e| and of a chord
+  double frame_period_s = 0.0;   ///< median time between frames [s]
+  double jitter_sigma = 0.0;     ///< per-component jitter (latent units)
+  double floor = 0.0;            ///< noise floor on |e|
+  int stride = 1;                ///< frames per latent sample
+  double chord_median = 0.0;     ///< median |e_{i+stride} - e_i| above the floor
+  int frames = 0;                ///< frames the estimate used
+};
+/// Derives the sampling from a frame-rate latent dataset (stride 1). Throws
+/// cwp::Error for fewer than 3 frames per trajectory everywhere. `max_stride`
+/// caps the search (the stride that reaches the SNR or, if none, the cap).
+LatentSampling DeriveLatentSampling(const Dataset& frame_rate, double snr = 3.0, int max_stride = 60);
+
+/// Every `stride`-th frame of a frame-rate latent dataset, with u_i the mean of
+/// the commands held over [i, i + stride) (the action that moved the chord; the
+/// last sample of a trajectory keeps its own command).
+Dataset SubsampleLatent(const Dataset& frame_rate, int stride);
+
 /// The latent trajectories a latent controller recorded in an evaluation
 /// (Observation::feature, stored every trajectory_stride steps): t, x = e,
 /// u = v_cmd per recorded step, one trajectory per run ("<set><index>"); runs with

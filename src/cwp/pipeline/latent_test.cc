@@ -103,7 +103,6 @@ TEST(LatentTest, PolicyClosesTheLoopThroughTheImage) {
   }
   DLearningOptions o;
   o.bc_steps = 50;
-  o.d_steps = 20;
   o.policy_steps = 20;
   o.max_iterations = 1;
   o.hidden = 16;
@@ -152,6 +151,59 @@ TEST(LatentTest, PolicyClosesTheLoopThroughTheImage) {
   EXPECT_TRUE((u.cwiseAbs().array() <= r.policy.action_bound().array() + 1e-9).all());
   obs.image = GrayImage();
   EXPECT_THROW(c(obs), Error);
+}
+
+}  // namespace
+}  // namespace cwp
+
+namespace cwp {
+namespace {
+
+// A frame-rate latent dataset with known jitter: e(t) = e0 exp(-t) + sigma xi_t
+// (n = 8, 30 Hz). The derived jitter is sigma, the floor 3 sigma sqrt(n), and the
+// stride the first whose median chord clears 3 sigma sqrt(2n).
+TEST(LatentSampling, DerivesTheJitterFloorAndStrideFromTheData) {
+  const int n = 8;
+  const double sigma = 0.01, dt = 1.0 / 30;
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> noise(0.0, sigma);
+  Dataset d;
+  d.n = n;
+  d.m = 1;
+  for (int k = 0; k < 20; ++k) {
+    Trajectory t;
+    const int N = 150;
+    t.t.resize(N);
+    t.x.resize(N, n);
+    t.u.resize(N, 1);
+    Eigen::VectorXd e0 = Eigen::VectorXd::Constant(n, 0.2 + 0.01 * k);
+    for (int i = 0; i < N; ++i) {
+      t.t(i) = i * dt;
+      for (int j = 0; j < n; ++j) t.x(i, j) = e0(j) * std::exp(-t.t(i)) + noise(rng);
+      t.u(i, 0) = i % 2;  // alternating commands: the subsample's mean is 0.5
+    }
+    d.trajectories.push_back(t);
+  }
+  const LatentSampling s = DeriveLatentSampling(d);
+  EXPECT_NEAR(s.jitter_sigma, sigma, 0.1 * sigma);
+  EXPECT_NEAR(s.floor, 3 * s.jitter_sigma * std::sqrt(n), 1e-12);
+  EXPECT_NEAR(s.frame_period_s, dt, 1e-9);
+  ASSERT_GT(s.stride, 1);
+  EXPECT_GE(s.chord_median, 3 * s.jitter_sigma * std::sqrt(2.0 * n));
+  // The stride is the first that clears the bar: one less does not.
+  std::vector<double> chords;
+  for (const auto& tr : d.trajectories)
+    for (int i = 0; i + s.stride - 1 < tr.size(); ++i)
+      if (tr.x.row(i).norm() > s.floor) chords.push_back((tr.x.row(i + s.stride - 1) - tr.x.row(i)).norm());
+  std::nth_element(chords.begin(), chords.begin() + chords.size() / 2, chords.end());
+  EXPECT_LT(chords[chords.size() / 2], 3 * s.jitter_sigma * std::sqrt(2.0 * n));
+  // Subsampling keeps every stride-th frame and the mean command over its chord.
+  const Dataset sub = SubsampleLatent(d, 2);
+  ASSERT_EQ(sub.trajectories.size(), d.trajectories.size());
+  EXPECT_EQ(sub.trajectories[0].size(), 75);
+  EXPECT_DOUBLE_EQ(sub.trajectories[0].u(0, 0), 0.5);
+  EXPECT_DOUBLE_EQ(sub.trajectories[0].x(3, 2), d.trajectories[0].x(6, 2));
+  EXPECT_THROW(SubsampleLatent(d, 0), Error);
 }
 
 }  // namespace

@@ -1,0 +1,152 @@
+#include "cwp/app/tables.h"
+
+#include <cmath>
+#include <cstdio>
+#include <ostream>
+#include <vector>
+
+#include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+
+namespace cwp {
+using json = nlohmann::json;
+
+namespace {
+
+std::string Fmt(const json& v, const char* fmt) {
+  if (!v.is_number()) return "—";
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), fmt, v.get<double>());
+  return buf;
+}
+std::string Frac(const json& s) {
+  if (!s.is_object() || !s.contains("runs") || s["runs"].get<int>() == 0) return "—";
+  return std::to_string(s["converged"].get<int>()) + "/" + std::to_string(s["runs"].get<int>());
+}
+std::string Cm(const json& v) { return v.is_number() ? Fmt(json(100 * v.get<double>()), "%.1f cm") : "—"; }
+
+const std::vector<std::pair<std::string, std::string>> kRunLabels = {
+    {"dlearning", "**D-learning, images only**"},
+    {"clone", "c_0: behaviour clone of the data, images only"},
+    {"ddpg", "DDPG (offline, same latent data)"},
+    {"mlvs", "MLVS on the same encoder"},
+    {"pbvs", "PBVS, true position (the logging controller)"},
+    {"photometric", "photometric VS"}};
+
+std::string RunTables(const json& m) {
+  std::string o;
+  o += "| controller | grid converged | held-out converged | median final error | median time to converge | "
+       "median path ratio |\n|---|---|---|---|---|---|\n";
+  auto row = [&](const std::string& label, const json& s) {
+    o += "| " + label + " | " + Frac(s.value("grid", json())) + " | " + Frac(s.value("random", json())) + " | " +
+         Cm(s["overall"]["median_final_error_m"]) + " | " +
+         Fmt(s["overall"]["median_time_to_converge_s"], "%.2f s") + " | " +
+         Fmt(s["overall"]["median_path_ratio"], "%.2f") + " |\n";
+  };
+  const json& c = m.at("controllers");
+  for (const auto& [k, label] : kRunLabels)
+    if (c.contains(k)) row(label, c[k]);
+  if (m.contains("iterations_closed_loop"))
+    for (const auto& [k, s] : m["iterations_closed_loop"].items()) row("D-learning after iteration " + k, s);
+  if (m.contains("dlearning") && m["dlearning"].contains("iterations"))
+    o += "| *(the last iteration's policy is the D-learning row; rejected candidates keep the previous policy)* "
+         "| | | | | |\n";
+  if (m.contains("ablation_no_trust_region"))
+    row("D-learning without trust region (ablation)", m["ablation_no_trust_region"]);
+  if (m.contains("perturbed")) {
+    o += "| *perturbed images, held-out starts:* | | | | | |\n";
+    for (const auto& [k, label] : kRunLabels)
+      if (m["perturbed"].contains(k)) row(label, m["perturbed"][k]);
+  }
+  o += "\n| evidence | certified | eta [1/s] | states decreasing | held-out states | D fit rms / dV/dt rms | "
+       "guaranteed 2% time |\n|---|---|---|---|---|---|---|\n";
+  auto ev = [&](const std::string& label, const json& e) {
+    o += "| " + label + " | " + (e.at("certified").get<bool>() ? "yes" : "no") + " | " + Fmt(e["eta_per_s"], "%.3g") +
+         " | " + Fmt(e["states_decreasing_fraction"], "%.3f") + " | " +
+         Fmt(e["heldout_states_decreasing_fraction"], "%.3f") + " | " + Fmt(e["d_fit_rms_per_s"], "%.3g") + " / " +
+         Fmt(e["vdot_rms_per_s"], "%.3g") + " | " + Fmt(e["settling_bound_s"], "%.1f s") + " |\n";
+  };
+  if (m.contains("evaluation")) ev("D-learning policy, its D on the latent data", m["evaluation"]);
+  if (m.contains("initial_evaluation")) ev("c_0 (clone), the same D", m["initial_evaluation"]);
+  if (m.contains("ablation_no_trust_region") && m["ablation_no_trust_region"].contains("evaluation"))
+    ev("without trust region (ablation)", m["ablation_no_trust_region"]["evaluation"]);
+  if (m.contains("data_certificate")) {
+    const json& d = m["data_certificate"];
+    o += "| the logged flights (strict program, V decreasing on every pair) | " +
+         std::string(d.at("certified").get<bool>() ? "yes" : "no") + " | " + Fmt(d["eta_per_s"], "%.3g") + " | " +
+         Fmt(d["pairs_decreasing_fraction"], "%.3f") + " (pairs) | — | — | — |\n";
+  }
+  if (m.contains("latent_sampling")) {
+    const json& s = m["latent_sampling"];
+    o += "\nLatent sampling (derived from the data): jitter " + Fmt(s["jitter_sigma"], "%.3g") +
+         " per component, noise floor " + Fmt(s["floor"], "%.3g") + ", stride " + std::to_string(s["stride"].get<int>()) +
+         " frames (" + Fmt(json(s["stride"].get<int>() * s["frame_period_s"].get<double>()), "%.2f s") +
+         "), signal-to-jitter " + Fmt(s["snr"], "%.0f") + "; " + std::to_string(m["evaluation"]["pairs_excluded"].get<int>()) +
+         " pairs below the floor left out.\n";
+  }
+  if (m.contains("closed_loop_lyapunov")) {
+    o += "\n| V(e(t)) along the held-out flights | pairs with V decreasing | ... at the certified rate | runs "
+         "with V decreasing at every pair | median V(end) / V(start) |\n|---|---|---|---|---|\n";
+    for (const auto& [k, label] : kRunLabels) {
+      if (!m["closed_loop_lyapunov"].contains(k)) continue;
+      const json& r = m["closed_loop_lyapunov"][k]["random"];
+      o += "| " + label + " | " + Fmt(r["decreasing_fraction"], "%.3f") + " (" + std::to_string(r["pairs"].get<int>()) +
+           ") | " + Fmt(r["decreasing_at_certified_rate_fraction"], "%.3f") + " | " +
+           Fmt(r["monotone_runs_fraction"], "%.2f") + " | " + Fmt(r["median_final_over_initial_V"], "%.3g") + " |\n";
+    }
+  }
+  return o;
+}
+
+std::string CompareTables(const json& j) {
+  std::string o = "| " + j.at("system").get<std::string>() +
+                  " | held-out converged | median 2% settling | median cost | outside the box: converged | "
+                  "settling |\n|---|---|---|---|---|---|\n";
+  const std::vector<std::pair<std::string, std::string>> labels = {
+      {"c0", "c_0 (the logging controller)"},
+      {"clone", "behaviour clone of the log"},
+      {"learned", "**D-learning**"},
+      {"lqr", "LQR optimum of |x|^2 + |u|^2"}};
+  for (const auto& [k, label] : labels) {
+    if (!j["controllers"].contains(k)) continue;
+    const json& in = j["controllers"][k]["held_out"];
+    const json& out = j["controllers"][k]["extrapolation"];
+    o += "| " + label + " | " + Fmt(in["converged_fraction"], "%.2f") + " | " +
+         Fmt(in["median_settling_time"], "%.2f s") + " | " + Fmt(in["median_cost"], "%.3g s") + " | " +
+         Fmt(out["converged_fraction"], "%.2f") + " | " + Fmt(out["median_settling_time"], "%.2f s") + " |\n";
+  }
+  if (j.contains("d_check"))
+    o += "\nLearned D against the truth 2x'P f(x, u) on " + std::to_string(j["d_check"]["samples"].get<int>()) +
+         " held-out (x, u): relative rms " + Fmt(j["d_check"]["d_relative_rms"], "%.2g") + ", of dD/du " +
+         Fmt(j["d_check"]["grad_u_relative_rms"], "%.2g") + ".\n";
+  return o;
+}
+
+}  // namespace
+
+std::string ResultTables(const json& j, const std::string& name) {
+  try {
+    if (j.contains("controllers") && j.contains("system")) return CompareTables(j);
+    if (j.value("format", "") == "cwp-run-metrics") return RunTables(j);
+  } catch (const json::exception& e) {
+    throw Error(name + ": not a complete metrics or compare file (" + e.what() + ")");
+  }
+  throw Error(name + ": neither a run's metrics.json nor a compare.json");
+}
+
+int RunTablesCommand(const std::vector<std::filesystem::path>& files, std::ostream& out) {
+  std::vector<std::string> parts;
+  for (const auto& f : files) {
+    json j;
+    try {
+      j = json::parse(ReadFile(f));
+    } catch (const json::exception& e) {
+      throw Error(f.string() + ": invalid JSON: " + e.what());
+    }
+    parts.push_back(ResultTables(j, f.string()));
+  }
+  for (size_t k = 0; k < parts.size(); ++k) out << (k ? "\n" : "") << parts[k];
+  return 0;
+}
+
+}  // namespace cwp
