@@ -1,6 +1,7 @@
 #include "cwp/app/tables.h"
 
 #include <cmath>
+#include <algorithm>
 #include <cstdio>
 #include <ostream>
 #include <vector>
@@ -122,6 +123,60 @@ std::string CompareTables(const json& j) {
   return o;
 }
 
+std::string Spread(std::vector<double> v, const char* fmt) {
+  std::vector<double> finite;
+  for (double x : v)
+    if (std::isfinite(x)) finite.push_back(x);
+  if (finite.empty()) return "—";
+  std::sort(finite.begin(), finite.end());
+  const double med = finite.size() % 2 ? finite[finite.size() / 2]
+                                       : 0.5 * (finite[finite.size() / 2 - 1] + finite[finite.size() / 2]);
+  std::string o = Fmt(json(med), fmt) + " [" + Fmt(json(finite.front()), fmt) + ", " + Fmt(json(finite.back()), fmt) + "]";
+  if (finite.size() < v.size()) o += " (" + std::to_string(v.size() - finite.size()) + " inf)";
+  return o;
+}
+
+// Several compare.json of one system (seeds of the learning): each controller's
+// figures as median [min, max] over the files.
+std::string CompareSeedsTable(const std::vector<json>& all) {
+  const json& first = all.front();
+  std::string o = "| " + first.at("system").get<std::string>() + ", " + std::to_string(all.size()) +
+                  " seeds: median [min, max] | held-out converged | median 2% settling [s] | median cost [s] | "
+                  "outside the box: converged | settling [s] |\n|---|---|---|---|---|---|\n";
+  const std::vector<std::pair<std::string, std::string>> labels = {
+      {"c0", "c_0 (the logging controller)"},
+      {"clone", "behaviour clone of the log"},
+      {"learned", "**D-learning**"},
+      {"lqr", "LQR optimum of |x|^2 + |u|^2"}};
+  for (const auto& [k, label] : labels) {
+    std::vector<double> conv, settle, cost, conv_out, settle_out;
+    for (const json& j : all) {
+      if (!j["controllers"].contains(k)) continue;
+      const json& in = j["controllers"][k]["held_out"];
+      const json& out = j["controllers"][k]["extrapolation"];
+      auto num = [](const json& v) { return v.is_number() ? v.get<double>() : INFINITY; };
+      conv.push_back(num(in["converged_fraction"]));
+      settle.push_back(num(in["median_settling_time"]));
+      cost.push_back(num(in["median_cost"]));
+      conv_out.push_back(num(out["converged_fraction"]));
+      settle_out.push_back(num(out["median_settling_time"]));
+    }
+    if (conv.empty()) continue;
+    o += "| " + label + " | " + Spread(conv, "%.2f") + " | " + Spread(settle, "%.2f") + " | " + Spread(cost, "%.3g") +
+         " | " + Spread(conv_out, "%.2f") + " | " + Spread(settle_out, "%.2f") + " |\n";
+  }
+  std::vector<double> d, g;
+  for (const json& j : all)
+    if (j.contains("d_check")) {
+      d.push_back(j["d_check"]["d_relative_rms"].get<double>());
+      g.push_back(j["d_check"]["grad_u_relative_rms"].get<double>());
+    }
+  if (!d.empty())
+    o += "\nLearned D against the truth 2x'P f(x, u) on held-out (x, u): relative rms " + Spread(d, "%.2g") +
+         ", of dD/du " + Spread(g, "%.2g") + ".\n";
+  return o;
+}
+
 }  // namespace
 
 std::string ResultTables(const json& j, const std::string& name) {
@@ -136,6 +191,7 @@ std::string ResultTables(const json& j, const std::string& name) {
 
 int RunTablesCommand(const std::vector<std::filesystem::path>& files, std::ostream& out) {
   std::vector<std::string> parts;
+  std::vector<json> docs;
   for (const auto& f : files) {
     json j;
     try {
@@ -144,6 +200,15 @@ int RunTablesCommand(const std::vector<std::filesystem::path>& files, std::ostre
       throw Error(f.string() + ": invalid JSON: " + e.what());
     }
     parts.push_back(ResultTables(j, f.string()));
+    docs.push_back(std::move(j));
+  }
+  // Several compare files of one system: one table over the seeds.
+  bool seeds = docs.size() > 1;
+  for (const json& j : docs)
+    seeds = seeds && j.contains("system") && j.contains("controllers") && j["system"] == docs.front()["system"];
+  if (seeds) {
+    out << CompareSeedsTable(docs);
+    return 0;
   }
   for (size_t k = 0; k < parts.size(); ++k) out << (k ? "\n" : "") << parts[k];
   return 0;

@@ -375,8 +375,12 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
     }
     // Largest eta' with  a_j'p - eta' g_j'p >= 0  feasible for some sigma I <= P <= I,
     // sigma > sigma_tolerance: bisection, each step one program with margin t.
+    // Feasibility needs no more accuracy than 1e-6 (the kept P's rates are
+    // recomputed exactly afterwards).
+    LyapunovOptions bisect = o_.lyapunov;
+    bisect.sdpa_epsilon = std::max(bisect.sdpa_epsilon, 1e-6);
     auto feasible = [&](double eta_s, internal::ProgramSolution* s) {
-      *s = internal::SolveProgram(internal::DenseRows(n_, As - eta_s * Gs), o_.lyapunov);
+      *s = internal::SolveProgram(internal::DenseRows(n_, As - eta_s * Gs), bisect);
       ++out.solves;
       return s->usable && s->eta_scaled > -o_.lyapunov.generation_tolerance &&
              MinEigenvalue(s->P) > o_.lyapunov.sigma_tolerance;
@@ -531,7 +535,7 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
     out.region_settling_bound_s = std::numeric_limits<double>::infinity();
     Eigen::MatrixXd Pr = P;
     QuadraticDFunction dr = out.d;
-    for (int round = 0; round < 3; ++round) {
+    for (int round = 0; round < 2; ++round) {
       const auto [r, Vr] = rates_of(Pr, dr);
       double c = std::numeric_limits<double>::infinity();
       for (int j = 0; j < J; ++j)

@@ -67,7 +67,7 @@ struct PolicyEvaluationOptions {
   /// ...) is left out of the fit and of the decrease rows, and reported as
   /// held-out evidence; 0: none. Needs at least holdout_every trajectories.
   int holdout_every = 5;
-  int bisection_steps = 14;  ///< rate form: bisection steps on eta
+  int bisection_steps = 8;   ///< rate form: bisection steps on eta (bracket / 256)
   void Validate() const;     ///< throws cwp::Error naming the field
 };
 
@@ -109,7 +109,7 @@ struct PolicyEvaluation {
   std::vector<DecreaseSample> worst;  ///< up to 10 states of least rate, ascending
   /// Where not every state decreases: the largest sublevel set {x : V_r(x) < c}
   /// of the data's states on which D certifies the decrease (for a V_r re-solved
-  /// on that set, up to 3 rounds). region_fraction is the share of the states in
+  /// on that set, up to 2 rounds). region_fraction is the share of the states in
   /// it (1 when certified everywhere, 0 when no such set holds n + 1 states).
   double region_fraction = 0.0;
   double region_level = 0.0;     ///< c / max_j V_r(x_j) (1 when certified everywhere)
