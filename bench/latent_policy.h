@@ -42,6 +42,10 @@ inline const cwp::Policy& LatentPolicy() {
     o.bc_steps = 50;
     o.policy_steps = 20;
     o.max_iterations = 1;
+    // One SDP per evaluation instead of the rate form's bisection: the policy's
+    // weights do not matter here, only its shape.
+    o.evaluation.form = cwp::DecreaseForm::kNorm;
+    o.evaluation.holdout_every = 0;
     return cwp::RunOffline(d, o).policy;
   }();
   return policy;

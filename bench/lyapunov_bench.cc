@@ -16,6 +16,7 @@
 #include <benchmark/benchmark.h>
 
 #include "cwp/lyapunov/lyapunov_program.h"
+#include "cwp/lyapunov/policy_evaluation.h"
 #include "cwp/systems/linear_trajectories.h"
 
 namespace {
@@ -83,6 +84,63 @@ BENCHMARK(BM_Lyapunov_n32)
 
 BENCHMARK(BM_LyapunovSdpa_n4)->Arg(1000)->Arg(100000)->Unit(benchmark::kSecond)->Iterations(1);
 BENCHMARK(BM_LyapunovSdpa_n32)->Arg(1000)->Unit(benchmark::kSecond)->Iterations(1);
+
+// The joint policy evaluation (policy_evaluation.h) at the latent space's size:
+// xdot = A x + B u (A as above, B (n x 3) standard normal / sqrt(n)) under
+// u = -B'x plus held exploration (0.3, held 5 samples), trajectories of 20
+// samples; the argument is the number of pairs. Rate form (bisection) and norm
+// form (one SDP).
+void BM_PolicyEvaluation(benchmark::State& state, int n, cwp::DecreaseForm form) {
+  const int pairs = static_cast<int>(state.range(0));
+  std::mt19937_64 rng(77 + n);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd G(n, n), B(n, 3);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) G(i, j) = normal(rng) / std::sqrt(static_cast<double>(n));
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < 3; ++j) B(i, j) = normal(rng) / std::sqrt(static_cast<double>(n));
+  const double re = Eigen::EigenSolver<Eigen::MatrixXd>(G).eigenvalues().real().maxCoeff();
+  const Eigen::MatrixXd A = G - (re + 0.5) * Eigen::MatrixXd::Identity(n, n);
+  const Eigen::MatrixXd K = -B.transpose();
+  cwp::Dataset d;
+  d.n = n;
+  d.m = 3;
+  const int len = 20, dt_sub = 10;
+  const double dt = 0.05;
+  for (int k = 0; k * (len - 1) < pairs; ++k) {
+    cwp::Trajectory t;
+    t.label = "t" + std::to_string(k);
+    t.t.resize(len);
+    t.x.resize(len, n);
+    t.u.resize(len, 3);
+    Eigen::VectorXd x(n);
+    for (int i = 0; i < n; ++i) x(i) = normal(rng);
+    x /= x.norm();
+    Eigen::Vector3d xi = Eigen::Vector3d::Zero();
+    for (int j = 0; j < len; ++j) {
+      if (j % 5 == 0)
+        for (int a = 0; a < 3; ++a) xi(a) = 0.3 * normal(rng);
+      const Eigen::VectorXd u = K * x + xi;
+      t.t(j) = dt * j;
+      t.x.row(j) = x.transpose();
+      t.u.row(j) = u.transpose();
+      for (int s = 0; s < dt_sub; ++s) x += (dt / dt_sub) * (A * x + B * u);
+    }
+    d.trajectories.push_back(std::move(t));
+  }
+  cwp::PolicyEvaluationOptions o;
+  o.form = form;
+  const cwp::PolicyFunction policy = [K](const Eigen::MatrixXd& X) { return Eigen::MatrixXd(X * K.transpose()); };
+  cwp::PolicyEvaluation e;
+  for (auto _ : state) e = cwp::EvaluatePolicy(d, policy, o);
+  state.counters["certified"] = e.certified ? 1 : 0;
+  state.counters["solves"] = e.solves;
+  state.counters["fit_rms_over_vdot_rms"] = e.b_rms / e.vdot_rms;
+}
+void BM_PolicyEvaluationRate_n32(benchmark::State& s) { BM_PolicyEvaluation(s, 32, cwp::DecreaseForm::kRate); }
+void BM_PolicyEvaluationNorm_n32(benchmark::State& s) { BM_PolicyEvaluation(s, 32, cwp::DecreaseForm::kNorm); }
+BENCHMARK(BM_PolicyEvaluationRate_n32)->Arg(2000)->Arg(6000)->Unit(benchmark::kSecond)->Iterations(1);
+BENCHMARK(BM_PolicyEvaluationNorm_n32)->Arg(2000)->Arg(6000)->Unit(benchmark::kSecond)->Iterations(1);
 
 }  // namespace
 

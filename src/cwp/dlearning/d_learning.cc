@@ -501,7 +501,30 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
   learner.policy = NewPolicy(data.n, data.m, RmsPerColumn(evaluator.pair_states()), u_max, options, options.seed);
   result.clone = CloneBehaviour(*learner.policy, evaluator.pair_states(), evaluator.pair_actions(), options,
                                 learner.rng());
-  DebiasForColoredExploration(data, evaluator.state_norm_floor(), *learner.policy, &result.clone);
+  // Under colored exploration the instrumental-variables clone is a second
+  // candidate for c_0; D, the data's own model, picks the one it rates better
+  // (it cannot be the logging controller exactly: least squares is biased, and
+  // the instrumental-variables clone is linear).
+  PolicyEvaluation ev = evaluator.Evaluate(AsPolicyFunction(learner.policy));
+  {
+    auto iv = learner.policy->Clone();
+    BehaviourCloneSummary iv_summary = result.clone;
+    DebiasForColoredExploration(data, evaluator.state_norm_floor(), *iv, &iv_summary);
+    result.clone.residual_autocorrelation = iv_summary.residual_autocorrelation;
+    if (iv_summary.method != result.clone.method) {
+      const PolicyEvaluation ev_iv = evaluator.Evaluate(AsPolicyFunction(iv));
+      result.clone.alternative_eta = ev_iv.eta;
+      result.clone.alternative = iv_summary.method;
+      if (Better(ev_iv, ev)) {
+        result.clone.alternative = result.clone.method;
+        result.clone.alternative_eta = ev.eta;
+        result.clone.method = iv_summary.method;
+        result.clone.instrument_lag = iv_summary.instrument_lag;
+        learner.policy = iv;
+        ev = ev_iv;
+      }
+    }
+  }
   learner.c0 = learner.policy->Clone();
   result.initial_policy = Wrap(learner.c0);
   const Eigen::MatrixXd u_clone = Wrap(learner.c0).ActBatch(evaluator.pair_states());
@@ -514,7 +537,6 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
   result.trust_region = trust;
   result.support = support;
 
-  PolicyEvaluation ev = evaluator.Evaluate(AsPolicyFunction(learner.c0));
   result.initial_evaluation = ev;
   try {
     result.data_certificate = SolveLyapunov(data, options.evaluation.lyapunov);

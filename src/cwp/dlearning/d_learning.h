@@ -178,13 +178,18 @@ using ProgressCallback = std::function<void(const IterationRecord&)>;
 struct BehaviourCloneSummary {
   double validation_loss = 0.0;
   int steps = 0;
-  /// "least squares + perceptron", or "instrumental variables (linear)" when the
-  /// exploration is colored: then E[u | x] is not c_0 (the noise that drives x
-  /// is still acting), and the linear feedback is estimated with x lagged past
-  /// the noise's correlation time as the instrument.
+  /// "least squares + perceptron", or "instrumental variables (linear)": when
+  /// the exploration is colored, E[u | x] is not c_0 (the noise that drives x is
+  /// still acting), and a linear feedback estimated with x lagged past the
+  /// noise's correlation time as the instrument is the other candidate; the one
+  /// the joint evaluation rates better is c_0.
   std::string method = "least squares + perceptron";
   double residual_autocorrelation = 0.0;  ///< lag-1 autocorrelation of u - c_0(x) along trajectories
   int instrument_lag = 0;                 ///< samples (instrumental variables only)
+  /// Under colored exploration both clones are candidates and D's evaluation
+  /// picks c_0: the other one's method and eta (empty when there was no other).
+  std::string alternative;
+  double alternative_eta = 0.0;
 };
 
 struct DLearningResult {
