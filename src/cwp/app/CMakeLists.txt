@@ -5,4 +5,9 @@ add_executable(cwp main.cc)
 target_link_libraries(cwp PRIVATE cwp_app CLI11::CLI11)
 set_target_properties(cwp PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 cwp_add_test(cli_test SOURCES cli_test.cc LIBS cwp_app SERIAL "*EndToEnd*")
-add_dependencies(cli_test cwp)
+if(CWP_BUILD_TESTS)
+  add_dependencies(cli_test cwp)
+  # The README's results tables against `cwp tables` on the committed result files.
+  add_test(NAME ReadmeTablesAreCurrent
+           COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/readme_tables.sh --check --cwp $<TARGET_FILE:cwp>)
+endif()
