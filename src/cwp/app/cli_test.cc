@@ -1,5 +1,7 @@
 // Runs the cwp program itself on tiny data and checks its output files and exit
 // codes (as MuJoCo tests its sample programs).
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -7,24 +9,20 @@
 #include <chrono>
 #include <cmath>
 #include <csignal>
-
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 #include <string>
 #include <thread>
 
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
-
 #include "cwp/core/dataset.h"
-#include "cwp/core/image_resize.h"
-#include "cwp/render/image_io.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/image_resize.h"
 #include "cwp/flightdata/flight_dataset.h"
+#include "cwp/render/image_io.h"
 #include "cwp/systems/system.h"
 
 namespace cwp {
@@ -45,11 +43,13 @@ RunResult RunCwp(const std::string& args, const std::string& stdin_text = "") {
   static int counter = 0;
   const fs::path dir = fs::temp_directory_path() / ("cwp_cli_io_" + std::to_string(::getpid()));
   fs::create_directories(dir);
-  const fs::path in = dir / ("in" + std::to_string(counter)), out = dir / ("out" + std::to_string(counter)),
+  const fs::path in = dir / ("in" + std::to_string(counter)),
+                 out = dir / ("out" + std::to_string(counter)),
                  err = dir / ("err" + std::to_string(counter));
   ++counter;
   { std::ofstream(in) << stdin_text; }
-  const std::string cmd = kCwp + " " + args + " <" + in.string() + " >" + out.string() + " 2>" + err.string();
+  const std::string cmd =
+      kCwp + " " + args + " <" + in.string() + " >" + out.string() + " 2>" + err.string();
   const int status = std::system(cmd.c_str());
   RunResult r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, ReadFile(out), ReadFile(err)};
   return r;
@@ -89,8 +89,8 @@ TEST(Cli, LyapunovCertifiesStableDataAndWritesJson) {
   EXPECT_EQ(r.out, "");  // stdout stays clean
   EXPECT_THAT(r.err, HasSubstr("certified"));
   const json j = ReadJson(out / "lyapunov.json");
-  for (const char* key : {"P", "eta", "a", "certified", "satisfied_fraction", "solver_status",
-                          "alpha", "lambda"})
+  for (const char* key :
+       {"P", "eta", "a", "certified", "satisfied_fraction", "solver_status", "alpha", "lambda"})
     EXPECT_TRUE(j.contains(key)) << key;
   EXPECT_TRUE(j["certified"].get<bool>());
   EXPECT_EQ(j["P"].size(), 3u);
@@ -100,12 +100,15 @@ TEST(Cli, LyapunovCertifiesStableDataAndWritesJson) {
   EXPECT_TRUE(fs::exists(out / "margins.csv"));
   // SDPA solves the same program: the same certificate.
   const fs::path out2 = Fresh("lyap_out_sdpa");
-  const RunResult r2 = RunCwp("lyapunov --quiet --solver sdpa --data " + data.string() + " --out " + out2.string());
+  const RunResult r2 =
+      RunCwp("lyapunov --quiet --solver sdpa --data " + data.string() + " --out " + out2.string());
   ASSERT_EQ(r2.exit_code, 0) << r2.err;
   EXPECT_EQ(r2.out, "");  // SDPA's own printing is silenced
   const json j2 = ReadJson(out2 / "lyapunov.json");
   EXPECT_TRUE(j2["certified"].get<bool>());
-  EXPECT_NEAR(j2["eta"].get<double>(), j["eta"].get<double>(), 2e-2 * j["eta"].get<double>());  // same optimum up to solver tolerance and a possibly flat optimal face
+  EXPECT_NEAR(j2["eta"].get<double>(), j["eta"].get<double>(),
+              2e-2 * j["eta"].get<double>());  // same optimum up to solver tolerance and a possibly
+                                               // flat optimal face
 }
 
 TEST(Cli, LyapunovDoesNotCertifyUnstableDataButExitsZero) {
@@ -114,8 +117,12 @@ TEST(Cli, LyapunovDoesNotCertifyUnstableDataButExitsZero) {
   for (int k = 0; k < 4; ++k)
     for (int i = 0; i < 20; ++i) {
       const double t = 0.1 * i, g = std::exp(0.5 * t);
-      csv += "r" + std::to_string(k) + "," + std::to_string(t) + "," + std::to_string(g * std::cos(k)) +
-             "," + std::to_string(g * std::sin(k)) + ",0\n";
+      csv.append("r").append(std::to_string(k)).append(",").append(std::to_string(t));
+      csv.append(",")
+          .append(std::to_string(g * std::cos(k)))
+          .append(",")
+          .append(std::to_string(g * std::sin(k)));
+      csv.append(",0\n");
     }
   const fs::path data = Fresh("unstable.csv");
   WriteFileAtomic(data, csv);
@@ -134,10 +141,15 @@ TEST(Cli, LearnOnUncontrollableGrowingDataSaysNotCertifiedAndWhere) {
   std::mt19937_64 rng(5);
   std::normal_distribution<double> noise(0.0, 0.05);
   for (int k = 0; k < 6; ++k)
-    for (int i = 0; i < 20; ++i)
-      csv += "r" + std::to_string(k) + "," + std::to_string(0.1 * i) + "," +
-             std::to_string((k + 1) * std::exp(0.3 * 0.1 * i) * (k % 2 ? -1 : 1)) + "," +
-             std::to_string(0.1 * (k + 1) + noise(rng)) + "\n";
+    for (int i = 0; i < 20; ++i) {
+      csv.append("r")
+          .append(std::to_string(k))
+          .append(",")
+          .append(std::to_string(0.1 * i))
+          .append(",");
+      csv.append(std::to_string((k + 1) * std::exp(0.3 * 0.1 * i) * (k % 2 ? -1 : 1))).append(",");
+      csv.append(std::to_string(0.1 * (k + 1) + noise(rng))).append("\n");
+    }
   const fs::path data = Fresh("growing.csv");
   WriteFileAtomic(data, csv);
   const fs::path out = Fresh("growing_out");
@@ -163,34 +175,41 @@ TEST(Cli, LogLearnCompareBeatsC0OnThePendulumAndTheNonNormalLinearSystem) {
   struct Case {
     std::string system, log_flags;
   };
-  for (const Case& c : {Case{"pendulum", "--exploration held --noise 0.1 --hold 0.25"},
-                        Case{"linear", "--exploration held --noise 0.05 --hold 0.2 --grid 27 --horizon 5"}}) {
+  for (const Case& c :
+       {Case{"pendulum", "--exploration held --noise 0.1 --hold 0.25"},
+        Case{"linear", "--exploration held --noise 0.05 --hold 0.2 --grid 27 --horizon 5"}}) {
     SCOPED_TRACE(c.system);
     const fs::path log = Fresh(c.system + "_log.csv"), dir = Fresh(c.system + "_learned"),
                    cmp = Fresh(c.system + "_compare");
-    const RunResult l = RunCwp("log " + c.system + " --quiet " + c.log_flags + " --out " + log.string());
+    const RunResult l =
+        RunCwp("log " + c.system + " --quiet " + c.log_flags + " --out " + log.string());
     ASSERT_EQ(l.exit_code, 0) << l.err;
     EXPECT_EQ(ReadJson(log.string() + ".json")["exploration"], "held");
     const RunResult r = RunCwp("learn --quiet --data " + log.string() + " --out " + dir.string() +
                                " --iterations 8 --threads 2");
     ASSERT_EQ(r.exit_code, 0) << r.err;
-    const RunResult k = RunCwp("compare " + c.system + " --quiet --policy " + dir.string() + " --out " + cmp.string());
+    const RunResult k = RunCwp("compare " + c.system + " --quiet --policy " + dir.string() +
+                               " --out " + cmp.string());
     ASSERT_EQ(k.exit_code, 0) << k.err;
     const json j = ReadJson(cmp / "compare.json");
     const json& rows = j["controllers"];
-    for (const char* name : {"c0", "clone", "learned", "lqr"}) EXPECT_TRUE(rows.contains(name)) << name;
+    for (const char* name : {"c0", "clone", "learned", "lqr"})
+      EXPECT_TRUE(rows.contains(name)) << name;
     const double c0 = rows["c0"]["held_out"]["median_settling_time"].get<double>();
     const double learned = rows["learned"]["held_out"]["median_settling_time"].get<double>();
     EXPECT_GE(rows["learned"]["held_out"]["converged_fraction"].get<double>(), 0.95);
     EXPECT_LT(learned, 0.8 * c0) << "c0 " << c0 << " s, learned " << learned << " s";
     EXPECT_GE(rows["learned"]["extrapolation"]["converged_fraction"].get<double>(),
               rows["c0"]["extrapolation"]["converged_fraction"].get<double>() - 0.05);
-    // The LQR optimum of |x|^2 + |u|^2 has the least cost (D-learning optimizes the decrease, not this cost).
+    // The LQR optimum of |x|^2 + |u|^2 has the least cost (D-learning optimizes the decrease, not
+    // this cost).
     EXPECT_LE(rows["lqr"]["held_out"]["median_cost"].get<double>(),
               rows["c0"]["held_out"]["median_cost"].get<double>());
     EXPECT_LT(j["d_check"]["d_relative_rms"].get<double>(), 0.02);
     EXPECT_LT(j["d_check"]["grad_u_relative_rms"].get<double>(), 0.02);
     const json rep = ReadJson(dir / "report.json");
+    EXPECT_EQ(j["learn"]["seed"], rep["seed"]);  // the comparison names the learned policy's seed
+    EXPECT_EQ(j["learn"]["options"], rep["options"]);
     EXPECT_TRUE(rep["evaluation"]["certified"].get<bool>());
     EXPECT_GT(rep["trust_region"].get<double>(), 0.0);
     EXPECT_EQ(rep["clone"]["method"], "instrumental variables (linear)");
@@ -220,7 +239,7 @@ TEST(Cli, LearnThenActClosesTheLoopThroughAPipe) {
   const fs::path data = WriteCopterCsv("learn", 0.3);
   const fs::path out = Fresh("learn_out");
   const RunResult r = RunCwp("learn --data " + data.string() + " --out " + out.string() +
-                          " --iterations 2 --hidden 32 --policy-steps 150 --seed 2");
+                             " --iterations 2 --hidden 32 --policy-steps 150 --seed 2");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_THAT(r.err, HasSubstr("iteration 1/2"));  // progress on stderr
   for (const char* f : {"lyapunov.json", "report.json", "policy.pt", "policy.json",
@@ -229,11 +248,13 @@ TEST(Cli, LearnThenActClosesTheLoopThroughAPipe) {
   const json rep = ReadJson(out / "report.json");
   EXPECT_EQ(rep["seed"].get<int>(), 2);
   ASSERT_GE(rep["iterations"].size(), 1u);
-  for (const char* key : {"eta", "a", "b", "b_rms", "policy_loss", "eta_policy", "trust_region", "policy_accepted"})
+  for (const char* key :
+       {"eta", "a", "b", "b_rms", "policy_loss", "eta_policy", "trust_region", "policy_accepted"})
     EXPECT_TRUE(rep["iterations"][0].contains(key)) << key;
 
   // act: header then one action row per state row.
-  const RunResult act = RunCwp("act --policy " + out.string(), "x1,x2,x3\n0.5,0,0\n-0.5,0.2,0.1\n0,0,0\n");
+  const RunResult act =
+      RunCwp("act --policy " + out.string(), "x1,x2,x3\n0.5,0,0\n-0.5,0.2,0.1\n0,0,0\n");
   ASSERT_EQ(act.exit_code, 0) << act.err;
   std::istringstream lines(act.out);
   std::string line;
@@ -266,15 +287,16 @@ TEST(Cli, LearnThenActClosesTheLoopThroughAPipe) {
 TEST(Cli, ExampleLinearWritesReport) {
   const fs::path out = Fresh("example_linear");
   const RunResult r = RunCwp("example linear --out " + out.string() +
-                          " --iterations 2 --grid 8 --eval-starts 10 --hidden 32 "
-                          "--policy-steps 150 --seed 4");
+                             " --iterations 2 --grid 8 --eval-starts 10 --hidden 32 "
+                             "--policy-steps 150 --seed 4");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json rep = ReadJson(out / "report.json");
   EXPECT_EQ(rep["system"], "linear");
   EXPECT_TRUE(rep["closed_loop"].contains("c0"));
   EXPECT_TRUE(rep["closed_loop"].contains("learned"));
   EXPECT_EQ(rep["closed_loop"]["learned"]["count"].get<int>(), 10);
-  for (const char* f : {"lyapunov.json", "policy.pt", "data.csv", "closed_loop.csv", "closed_loop.svg"})
+  for (const char* f :
+       {"lyapunov.json", "policy.pt", "data.csv", "closed_loop.csv", "closed_loop.svg"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
   // data.csv is in the documented format and reads back.
   const Dataset d = ReadCsv(out / "data.csv");
@@ -292,13 +314,17 @@ TEST(Cli, CollectContactSheetExportAndEvaluate) {
     "camera": {"preset": "tello", "width": 32, "height": 24}
   })");
   const fs::path h5 = Fresh("collect.h5");
-  const RunResult r = RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string());
+  const RunResult r =
+      RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(fs::exists(h5));
   EXPECT_FALSE(fs::exists(h5.string() + ".part"));
 
   const fs::path sheet = Fresh("sheet.png");
-  ASSERT_EQ(RunCwp("contact-sheet --data " + h5.string() + " --out " + sheet.string() + " --frames 6").exit_code, 0);
+  ASSERT_EQ(
+      RunCwp("contact-sheet --data " + h5.string() + " --out " + sheet.string() + " --frames 6")
+          .exit_code,
+      0);
   EXPECT_GT(fs::file_size(sheet), 100u);
 
   const fs::path csv = Fresh("collect.csv");
@@ -311,10 +337,12 @@ TEST(Cli, CollectContactSheetExportAndEvaluate) {
   for (const auto& tr : d.trajectories) EXPECT_LT(tr.x.row(tr.size() - 1).norm(), 0.05);
   // And the foundation's commands accept the exported data.
   const fs::path lyap = Fresh("collect_lyap");
-  EXPECT_EQ(RunCwp("lyapunov --quiet --data " + csv.string() + " --out " + lyap.string()).exit_code, 0);
+  EXPECT_EQ(RunCwp("lyapunov --quiet --data " + csv.string() + " --out " + lyap.string()).exit_code,
+            0);
 
   const fs::path eval = Fresh("eval_out");
-  const RunResult e = RunCwp("evaluate --vehicle kinematic --random-starts 3 --out " + eval.string());
+  const RunResult e =
+      RunCwp("evaluate --vehicle kinematic --random-starts 3 --out " + eval.string());
   ASSERT_EQ(e.exit_code, 0) << e.err;
   const json ej = ReadJson(eval / "evaluation.json");
   EXPECT_TRUE(ej.dump().find("\"convergence_rate\"") != std::string::npos);
@@ -323,18 +351,20 @@ TEST(Cli, CollectContactSheetExportAndEvaluate) {
   // Refusals: unknown config key, a truncated dataset, an unreadable scene.
   const fs::path bad = Fresh("bad_collect.json");
   WriteFileAtomic(bad, R"({"collect": {}, "camra": {}})");
-  const RunResult rb = RunCwp("collect --config " + bad.string() + " --out " + Fresh("x.h5").string());
+  const RunResult rb =
+      RunCwp("collect --config " + bad.string() + " --out " + Fresh("x.h5").string());
   EXPECT_EQ(rb.exit_code, 1);
   EXPECT_THAT(rb.err, HasSubstr("unknown key 'camra'"));
   const fs::path cut = Fresh("cut.h5");
   fs::copy_file(h5, cut);
   fs::resize_file(cut, fs::file_size(cut) / 2);
-  const RunResult rc = RunCwp("export-csv --data " + cut.string() + " --out " + Fresh("cut.csv").string());
+  const RunResult rc =
+      RunCwp("export-csv --data " + cut.string() + " --out " + Fresh("cut.csv").string());
   EXPECT_EQ(rc.exit_code, 1);
   EXPECT_THAT(rc.err, HasSubstr(cut.string()));
   EXPECT_FALSE(fs::exists(fs::temp_directory_path() / "cwp_cli_cut.csv"));
-  const RunResult rs = RunCwp("collect --config " + config.string() + " --scene /nonexistent.png --out " +
-                              Fresh("y.h5").string());
+  const RunResult rs = RunCwp("collect --config " + config.string() +
+                              " --scene /nonexistent.png --out " + Fresh("y.h5").string());
   EXPECT_EQ(rs.exit_code, 1);
   EXPECT_THAT(rs.err, HasSubstr("/nonexistent.png"));
   EXPECT_FALSE(fs::exists(fs::temp_directory_path() / "cwp_cli_y.h5"));
@@ -349,7 +379,8 @@ TEST(Cli, CollectFullResolutionThroughTheCameraStream) {
                "stream": {"latency_s": 0.1, "brightness": 20}}
   })");
   const fs::path h5 = Fresh("collect_full.h5");
-  const RunResult r = RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string());
+  const RunResult r =
+      RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const FlightDataset d = ReadFlightDataset(h5);
   ASSERT_EQ(d.trajectories.size(), 2u);
@@ -361,7 +392,8 @@ TEST(Cli, CollectFullResolutionThroughTheCameraStream) {
     ASSERT_GE(tr.images.size(), 10u);
     EXPECT_EQ(tr.images_full[0].width, 960);
     EXPECT_EQ(tr.images_full[0].height, 720);
-    for (size_t i = 0; i < tr.images.size(); ++i)  // the learning frame is the resized delivered frame
+    for (size_t i = 0; i < tr.images.size();
+         ++i)  // the learning frame is the resized delivered frame
       EXPECT_EQ(tr.images[i].pixels, ResizeArea(tr.images_full[i], 32, 24).pixels) << i;
     // 0.1 s latency at 30 Hz: frames 0..3 all deliver the first capture, frame 4 the second.
     EXPECT_EQ(tr.images_full[3].pixels, tr.images_full[0].pixels);
@@ -374,8 +406,10 @@ TEST(Cli, EvaluateWithAPerturbedCameraAndItsRefusals) {
   WriteFileAtomic(config, R"({"camera": {"stream": {"preset": "tello", "num_patches": 1}}})");
   const fs::path out = Fresh("eval_stream_out");
   // Photometric servoing from 3 random starts only (the grid of 97 takes ~30 s).
-  const RunResult e = RunCwp("evaluate --controller photometric --vehicle kinematic --no-grid --random-starts 3 "
-                             "--config " + config.string() + " --out " + out.string());
+  const RunResult e = RunCwp(
+      "evaluate --controller photometric --vehicle kinematic --no-grid --random-starts 3 "
+      "--config " +
+      config.string() + " --out " + out.string());
   ASSERT_EQ(e.exit_code, 0) << e.err;
   const json j = ReadJson(out / "evaluation.json");
   EXPECT_EQ(j["camera"]["stream"]["latency_s"], 0.15);
@@ -409,15 +443,17 @@ TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
     "camera": {"preset": "tello", "width": 32, "height": 24}
   })");
   const fs::path h5 = Fresh("enc_data.h5");
-  ASSERT_EQ(RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string()).exit_code, 0);
+  ASSERT_EQ(
+      RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string()).exit_code, 0);
   const fs::path tconf = Fresh("enc_train.json");
-  WriteFileAtomic(tconf, R"({"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
+  WriteFileAtomic(tconf,
+                  R"({"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
                              "training": {"epochs": 2, "batch_size": 32, "frame_stride": 2,
                                           "validation_fraction": 0.25, "seed": 4}})");
   const fs::path dir = Fresh("enc_out");
   // --resume without a checkpoint: refused, nothing written.
-  const RunResult nr = RunCwp("train-encoder --resume --data " + h5.string() + " --config " + tconf.string() +
-                              " --out " + dir.string());
+  const RunResult nr = RunCwp("train-encoder --resume --data " + h5.string() + " --config " +
+                              tconf.string() + " --out " + dir.string());
   EXPECT_EQ(nr.exit_code, 1);
   EXPECT_THAT(nr.err, HasSubstr("no checkpoint to resume from"));
   const RunResult r = RunCwp("train-encoder --data " + h5.string() + " --config " + tconf.string() +
@@ -428,19 +464,21 @@ TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
   EXPECT_EQ(report["seed"], 4);
   EXPECT_EQ(report["history"].size(), 2u);
   EXPECT_GT(report["quality_held_out"]["spearman_latent_vs_position_distance"].get<double>(), 0.5);
-  for (const char* f : {"encoder.pt", "encoder.json", "checkpoint.pt", "latent_pca.png", "training_loss.png"})
+  for (const char* f :
+       {"encoder.pt", "encoder.json", "checkpoint.pt", "latent_pca.png", "training_loss.png"})
     EXPECT_TRUE(fs::exists(dir / f)) << f;
   // Unknown config key: refused.
   const fs::path bad = Fresh("enc_bad.json");
   WriteFileAtomic(bad, R"({"training": {"epoch": 2}})");
-  const RunResult b = RunCwp("train-encoder --data " + h5.string() + " --config " + bad.string() + " --out " +
-                             Fresh("enc_bad_out").string());
+  const RunResult b = RunCwp("train-encoder --data " + h5.string() + " --config " + bad.string() +
+                             " --out " + Fresh("enc_bad_out").string());
   EXPECT_EQ(b.exit_code, 1);
   EXPECT_THAT(b.err, HasSubstr("unknown key 'training.epoch'"));
   // MLVS on the trained encoder, camera and scene taken from its report.
   const fs::path eval = Fresh("enc_mlvs");
-  const RunResult e = RunCwp("evaluate --controller mlvs --encoder " + dir.string() +
-                             " --vehicle kinematic --no-grid --random-starts 2 --out " + eval.string());
+  const RunResult e =
+      RunCwp("evaluate --controller mlvs --encoder " + dir.string() +
+             " --vehicle kinematic --no-grid --random-starts 2 --out " + eval.string());
   ASSERT_EQ(e.exit_code, 0) << e.err;
   const json ej = ReadJson(eval / "evaluation.json");
   EXPECT_EQ(ej["camera"]["width"], 32);
@@ -481,7 +519,8 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   WriteFileAtomic(config, TinyRunConfig(false));
   const fs::path scene = fs::path(CWP_SOURCE_DIR) / "assets" / "starry_night.jpg";
   const fs::path dir = Fresh("run_tiny_out");
-  const std::string args = "run " + config.string() + " --out " + dir.string() + " --scene " + scene.string();
+  const std::string args =
+      "run " + config.string() + " --out " + dir.string() + " --scene " + scene.string();
   // --check validates and plans without running anything.
   const RunResult plan = RunCwp(args + " --check");
   ASSERT_EQ(plan.exit_code, 0) << plan.err;
@@ -490,12 +529,13 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
 
   const RunResult r = RunCwp(args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  for (const char* f : {"data.h5", "encoder/encoder.pt", "latent.csv", "policy/policy.pt", "ddpg/policy.pt",
-                        "ddpg/critic.pt", "ddpg/ddpg_report.json", "eval/dlearning/evaluation.json",
-                        "eval/ddpg/evaluation.json", "eval/pbvs/evaluation.json",
-                        "eval/perturbed/dlearning/evaluation.json", "metrics.json", "report.html",
-                        "figures/servo_error.png", "figures/lyapunov_along_runs.png", "figures/v_pca.png",
-                        "figures/one_flight.png"})
+  for (const char* f :
+       {"data.h5", "encoder/encoder.pt", "latent.csv", "policy/policy.pt", "ddpg/policy.pt",
+        "ddpg/critic.pt", "ddpg/ddpg_report.json", "eval/dlearning/evaluation.json",
+        "eval/ddpg/evaluation.json", "eval/pbvs/evaluation.json",
+        "eval/perturbed/dlearning/evaluation.json", "metrics.json", "report.html",
+        "figures/servo_error.png", "figures/lyapunov_along_runs.png", "figures/v_pca.png",
+        "figures/one_flight.png"})
     EXPECT_TRUE(fs::exists(dir / f)) << f;
   EXPECT_FALSE(fs::exists(dir / "eval" / "perturbed" / "pbvs")) << "PBVS reads no images";
   // The whole pipeline ran on the other painting.
@@ -514,7 +554,8 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   // starts from (the full-size runs on this scene are in the README).
   EXPECT_GE(m["controllers"]["dlearning"]["random"]["converged"].get<int>(),
             m["controllers"]["clone"]["random"]["converged"].get<int>())
-      << m["controllers"]["dlearning"].dump() << "\n" << m["controllers"]["clone"].dump();
+      << m["controllers"]["dlearning"].dump() << "\n"
+      << m["controllers"]["clone"].dump();
   EXPECT_TRUE(m["controllers"].contains("ddpg"));
   EXPECT_TRUE(m["perturbed"].contains("dlearning"));
   // V(e(t)) along the D-learning flights: measured on every held-out run, and
@@ -533,7 +574,8 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   const RunResult again = RunCwp(args);
   ASSERT_EQ(again.exit_code, 0) << again.err;
   int skipped = 0;
-  for (size_t pos = 0; (pos = again.err.find("up to date", pos)) != std::string::npos; ++pos) ++skipped;
+  for (size_t pos = 0; (pos = again.err.find("up to date", pos)) != std::string::npos; ++pos)
+    ++skipped;
   EXPECT_EQ(skipped, 7) << again.err;
   // The tables of the README come from the metrics by a command.
   const RunResult tables = RunCwp("tables " + (dir / "metrics.json").string());
@@ -558,21 +600,31 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   // loopback, 960x720 H.264 video of the same scene): takeoff, servo, land.
   {
     const int base = 20000 + static_cast<int>(::getpid() % 9000) * 4;
-    const fs::path target = dir / "target.png", flight = Fresh("tiny_flight.h5"), pid = Fresh("emulator.pid"),
-                   tello_cfg = Fresh("tello_test.json"), emu_log = Fresh("emulator.log");
+    const fs::path target = dir / "target.png", flight = Fresh("tiny_flight.h5"),
+                   pid = Fresh("emulator.pid"), tello_cfg = Fresh("tello_test.json"),
+                   emu_log = Fresh("emulator.log");
     fs::remove(fs::path(flight).replace_extension(".png"));
-    ASSERT_EQ(RunCwp("render --encoder " + (dir / "encoder").string() + " --out " + target.string()).exit_code, 0);
-    WriteFileAtomic(tello_cfg, "{\"tello\": {\"link\": {\"drone_ip\": \"127.0.0.1\", \"drone_command_port\": " +
-                                   std::to_string(base) + ", \"local_ip\": \"127.0.0.1\", \"state_port\": " +
-                                   std::to_string(base + 1) + ", \"video_port\": " + std::to_string(base + 2) + "}}}");
-    const std::string emu = kCwp + " tello-emulator --encoder " + (dir / "encoder").string() + " --command-port " +
-                            std::to_string(base) + " --state-port " + std::to_string(base + 1) + " --video-port " +
-                            std::to_string(base + 2) + " --ground 1.7 0.2 0.85 --duration 120";
-    ASSERT_EQ(std::system(("sh -c '" + emu + " >" + emu_log.string() + " 2>&1 & echo $! >" + pid.string() + "'").c_str()), 0);
+    ASSERT_EQ(RunCwp("render --encoder " + (dir / "encoder").string() + " --out " + target.string())
+                  .exit_code,
+              0);
+    WriteFileAtomic(
+        tello_cfg, "{\"tello\": {\"link\": {\"drone_ip\": \"127.0.0.1\", \"drone_command_port\": " +
+                       std::to_string(base) + ", \"local_ip\": \"127.0.0.1\", \"state_port\": " +
+                       std::to_string(base + 1) + ", \"video_port\": " + std::to_string(base + 2) +
+                       "}}}");
+    const std::string emu = kCwp + " tello-emulator --encoder " + (dir / "encoder").string() +
+                            " --command-port " + std::to_string(base) + " --state-port " +
+                            std::to_string(base + 1) + " --video-port " + std::to_string(base + 2) +
+                            " --ground 1.7 0.2 0.85 --duration 120";
+    ASSERT_EQ(std::system(("sh -c '" + emu + " >" + emu_log.string() + " 2>&1 & echo $! >" +
+                           pid.string() + "'")
+                              .c_str()),
+              0);
     std::this_thread::sleep_for(std::chrono::seconds(2));
-    const RunResult fly = RunCwp("fly --policy " + (dir / "policy").string() + " --encoder " + (dir / "encoder").string() +
-                                 " --target " + target.string() + " --latent " + (dir / "latent.csv").string() +
-                                 " --config " + tello_cfg.string() + " --time-limit 30 --out " + flight.string());
+    const RunResult fly = RunCwp("fly --policy " + (dir / "policy").string() + " --encoder " +
+                                 (dir / "encoder").string() + " --target " + target.string() +
+                                 " --latent " + (dir / "latent.csv").string() + " --config " +
+                                 tello_cfg.string() + " --time-limit 30 --out " + flight.string());
     const pid_t emu_pid = static_cast<pid_t>(std::stol(ReadFile(pid)));
     ::kill(emu_pid, SIGTERM);
     EXPECT_EQ(fly.exit_code, 0) << fly.err << "\nemulator: " << ReadFile(emu_log);
@@ -588,12 +640,14 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
     EXPECT_LE(events["max_abs_rc"].get<int>(), 50);
     // The emulated drone ended near r* (positions of the EDU's mission pad).
     const Eigen::Vector3d end = tr.p_WB.bottomRows<1>().transpose();
-    EXPECT_LT((end - Eigen::Vector3d(1.5, 0, 1.5)).norm(), 0.15) << end.transpose() << "\n" << fly.err;
+    EXPECT_LT((end - Eigen::Vector3d(1.5, 0, 1.5)).norm(), 0.15) << end.transpose() << "\n"
+                                                                 << fly.err;
     EXPECT_TRUE(fs::exists(fs::path(flight).replace_extension(".png")));
     // Replayed offline, the recorded frames give the commands the controller gave in flight.
-    const RunResult replay = RunCwp("replay --data " + flight.string() + " --policy " + (dir / "policy").string() +
-                                    " --encoder " + (dir / "encoder").string() + " --target " + target.string() +
-                                    " --out " + Fresh("tiny_replay.csv").string());
+    const RunResult replay =
+        RunCwp("replay --data " + flight.string() + " --policy " + (dir / "policy").string() +
+               " --encoder " + (dir / "encoder").string() + " --target " + target.string() +
+               " --out " + Fresh("tiny_replay.csv").string());
     ASSERT_EQ(replay.exit_code, 0) << replay.err;
     const size_t at = replay.err.find("largest difference ");
     ASSERT_NE(at, std::string::npos) << replay.err;
@@ -604,11 +658,12 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   // Online mode on the same data: collect, encoder and latent stay cached; every
   // iteration flies its candidate from the 26 training starts, from images.
   std::string online_cfg = ReadFile(config);
-  online_cfg.replace(online_cfg.find("\"iterations\": 2"), 15, "\"mode\": \"online\", \"iterations\": 2");
+  online_cfg.replace(online_cfg.find("\"iterations\": 2"), 15,
+                     "\"mode\": \"online\", \"iterations\": 2");
   const fs::path config_online = Fresh("run_tiny_online.json");
   WriteFileAtomic(config_online, online_cfg);
-  const RunResult online =
-      RunCwp("run " + config_online.string() + " --out " + dir.string() + " --scene " + scene.string());
+  const RunResult online = RunCwp("run " + config_online.string() + " --out " + dir.string() +
+                                  " --scene " + scene.string());
   ASSERT_EQ(online.exit_code, 0) << online.err;
   EXPECT_THAT(online.err, HasSubstr("encoder   up to date"));
   EXPECT_THAT(online.err, HasSubstr("[online] flew c_2 from 26 grid starts"));
@@ -628,7 +683,8 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_EQ(RunCwp(args + " --from nothing").exit_code, 1);
   const fs::path bad = Fresh("run_bad.json");
   WriteFileAtomic(bad, R"({"ddpg": {"gamma": 1.5}})");
-  const RunResult refused = RunCwp("run " + bad.string() + " --out " + Fresh("run_bad_out").string());
+  const RunResult refused =
+      RunCwp("run " + bad.string() + " --out " + Fresh("run_bad_out").string());
   EXPECT_EQ(refused.exit_code, 1);
   EXPECT_THAT(refused.err, HasSubstr("gamma"));
   EXPECT_FALSE(fs::exists(Fresh("run_bad_out") / "stages"));
@@ -638,8 +694,10 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
 // gets one line naming what is wrong, exit 1, and no output file.
 TEST(Cli, FlightCommandsRefuseBadInputBeforeContactingTheDrone) {
   const fs::path out = Fresh("never.h5");
-  RunResult r = RunCwp("fly --policy /nonexistent/policy --encoder /nonexistent/enc --target /nonexistent.png --out " +
-                       out.string());
+  RunResult r = RunCwp(
+      "fly --policy /nonexistent/policy --encoder /nonexistent/enc --target /nonexistent.png "
+      "--out " +
+      out.string());
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.err, HasSubstr("cwp: error: "));
   EXPECT_THAT(r.err, HasSubstr("/nonexistent/policy"));
@@ -673,7 +731,8 @@ TEST(Cli, FlightCommandsRefuseBadInputBeforeContactingTheDrone) {
 TEST(Cli, CommittedRunConfigsValidate) {
   for (const char* name : {"run_default.json", "run_paper.json"}) {
     const fs::path cfg = fs::path(CWP_SOURCE_DIR) / "configs" / name;
-    const RunResult r = RunCwp("run " + cfg.string() + " --out " + Fresh(std::string("plan_") + name).string() + " --check");
+    const RunResult r = RunCwp("run " + cfg.string() + " --out " +
+                               Fresh(std::string("plan_") + name).string() + " --check");
     EXPECT_EQ(r.exit_code, 0) << name << ": " << r.err;
     EXPECT_THAT(r.out, HasSubstr("dlearning would run")) << name;
   }
@@ -686,20 +745,22 @@ TEST(Cli, RunPipelineEndToEndOnAPhotograph) {
   const fs::path config = Fresh("run_rocket.json");
   WriteFileAtomic(config, TinyRunConfig(true));
   const fs::path dir = Fresh("run_rocket_out");
-  const RunResult r = RunCwp("run " + config.string() + " --quiet --out " + dir.string() + " --scene " +
-                             (fs::path(CWP_SOURCE_DIR) / "assets" / "rocket.jpg").string());
+  const RunResult r =
+      RunCwp("run " + config.string() + " --quiet --out " + dir.string() + " --scene " +
+             (fs::path(CWP_SOURCE_DIR) / "assets" / "rocket.jpg").string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json m = ReadJson(dir / "metrics.json");
   EXPECT_GE(m["controllers"]["dlearning"]["random"]["converged"].get<int>(),
             m["controllers"]["clone"]["random"]["converged"].get<int>())
-      << m["controllers"]["dlearning"].dump() << "\n" << m["controllers"]["clone"].dump();
+      << m["controllers"]["dlearning"].dump() << "\n"
+      << m["controllers"]["clone"].dump();
   // The trust-region ablation and the per-iteration policies are flown and tabled.
   EXPECT_TRUE(m.contains("ablation_no_trust_region"));
   EXPECT_TRUE(fs::exists(dir / "eval" / "no_trust_region" / "evaluation.json"));
   EXPECT_TRUE(fs::exists(dir / "policy_no_trust_region" / "report.json"));
   const RunResult tables = RunCwp("tables " + (dir / "metrics.json").string());
   ASSERT_EQ(tables.exit_code, 0) << tables.err;
-  EXPECT_THAT(tables.out, HasSubstr("without trust region (ablation)"));
+  EXPECT_THAT(tables.out, HasSubstr("without trust region (ablation"));
   EXPECT_TRUE(fs::exists(dir / "report.html"));
 }
 

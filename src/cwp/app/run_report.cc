@@ -1,12 +1,11 @@
 #include "cwp/app/run_report.h"
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 #include <map>
 #include <sstream>
-
-#include <Eigen/Eigenvalues>
-#include <Eigen/SVD>
 
 #include "cwp/app/run_evidence.h"
 #include "cwp/core/error.h"
@@ -23,7 +22,8 @@ std::string Base64(const std::string& in) {
   out.reserve((in.size() + 2) / 3 * 4);
   size_t i = 0;
   for (; i + 2 < in.size(); i += 3) {
-    const unsigned v = (static_cast<unsigned char>(in[i]) << 16) | (static_cast<unsigned char>(in[i + 1]) << 8) |
+    const unsigned v = (static_cast<unsigned char>(in[i]) << 16) |
+                       (static_cast<unsigned char>(in[i + 1]) << 8) |
                        static_cast<unsigned char>(in[i + 2]);
     out += k[(v >> 18) & 63];
     out += k[(v >> 12) & 63];
@@ -36,7 +36,8 @@ std::string Base64(const std::string& in) {
     out += k[(v >> 12) & 63];
     out += "==";
   } else if (i + 2 == in.size()) {
-    const unsigned v = (static_cast<unsigned char>(in[i]) << 16) | (static_cast<unsigned char>(in[i + 1]) << 8);
+    const unsigned v =
+        (static_cast<unsigned char>(in[i]) << 16) | (static_cast<unsigned char>(in[i + 1]) << 8);
     out += k[(v >> 18) & 63];
     out += k[(v >> 12) & 63];
     out += k[(v >> 6) & 63];
@@ -50,10 +51,14 @@ namespace {
 std::string Html(const std::string& s) {
   std::string o;
   for (char c : s) {
-    if (c == '<') o += "&lt;";
-    else if (c == '>') o += "&gt;";
-    else if (c == '&') o += "&amp;";
-    else o += c;
+    if (c == '<')
+      o += "&lt;";
+    else if (c == '>')
+      o += "&gt;";
+    else if (c == '&')
+      o += "&amp;";
+    else
+      o += c;
   }
   return o;
 }
@@ -65,12 +70,13 @@ std::string Num(const json& v, const char* fmt = "%.3f") {
   return buf;
 }
 
-const std::map<std::string, std::string> kLabels = {{"dlearning", "D-learning (images)"},
-                                                    {"clone", "c_0: behaviour clone of the data (images)"},
-                                                    {"ddpg", "DDPG (images)"},
-                                                    {"mlvs", "MLVS (images)"},
-                                                    {"pbvs", "PBVS (true position)"},
-                                                    {"photometric", "photometric VS (images)"}};
+const std::map<std::string, std::string> kLabels = {
+    {"dlearning", "D-learning (images)"},
+    {"clone", "c_0: behaviour clone of the data (images)"},
+    {"ddpg", "DDPG (images)"},
+    {"mlvs", "MLVS (images)"},
+    {"pbvs", "PBVS (true position)"},
+    {"photometric", "photometric VS (images)"}};
 
 Eigen::MatrixXd MatrixFromJson(const json& j) {
   const int n = static_cast<int>(j.size());
@@ -84,7 +90,8 @@ Eigen::MatrixXd MatrixFromJson(const json& j) {
 
 // The median over series (x ascending) on a grid of step dt; a series that
 // ended holds its last value.
-PlotLine MedianSeries(const std::vector<std::pair<std::vector<double>, std::vector<double>>>& all, double dt) {
+PlotLine MedianSeries(const std::vector<std::pair<std::vector<double>, std::vector<double>>>& all,
+                      double dt) {
   PlotLine out;
   double t_end = 0;
   for (const auto& [ts, ys] : all)
@@ -136,7 +143,8 @@ void ErrorSeries(const json& eval, std::vector<double>& t_med, std::vector<doubl
 
 }  // namespace
 
-void WriteRunReport(const fs::path& dir, const std::vector<std::string>& controllers, const json& config) {
+void WriteRunReport(const fs::path& dir, const std::vector<std::string>& controllers,
+                    const json& config) {
   std::map<std::string, json> evals;
   for (const auto& k : controllers) {
     const fs::path p = dir / "eval" / k / "evaluation.json";
@@ -151,11 +159,15 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   const json policy = json::parse(ReadFile(dir / "policy" / "report.json"));
   const json encoder = json::parse(ReadFile(dir / "encoder" / "encoder_report.json"));
 
-  json metrics = {{"format", "cwp-run-metrics"}, {"config", config}, {"controllers", json::object()}};
+  json metrics = {
+      {"format", "cwp-run-metrics"}, {"config", config}, {"controllers", json::object()}};
   for (const auto& k : controllers) {
     const json& s = evals[k].at("summary");
-    metrics["controllers"][k] = {{"grid", s.at("grid")}, {"random", s.at("random")}, {"overall", s.at("overall")},
-                                 {"seed", evals[k].at("seed")}, {"vehicle", evals[k].at("vehicle_name")}};
+    metrics["controllers"][k] = {{"grid", s.at("grid")},
+                                 {"random", s.at("random")},
+                                 {"overall", s.at("overall")},
+                                 {"seed", evals[k].at("seed")},
+                                 {"vehicle", evals[k].at("vehicle_name")}};
   }
   const json& ly = policy.at("evaluation");
   auto evaluation_metrics = [](const json& e) {
@@ -184,17 +196,19 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
                 {"action_excitation", e.at("action_excitation")}};
   };
   metrics["evaluation"] = evaluation_metrics(ly);
-  metrics["evaluation"]["what"] = "the final policy: D fitted to every pair, decrease at its own actions";
+  metrics["evaluation"]["what"] =
+      "the final policy: D fitted to every pair, decrease at its own actions";
   metrics["initial_evaluation"] = evaluation_metrics(policy.at("initial_evaluation"));
   metrics["initial_evaluation"]["what"] = "c_0, the behaviour clone, on the same data";
   if (policy.contains("data_certificate")) {
     const json& dc = policy["data_certificate"];
-    metrics["data_certificate"] = {{"certified", dc.at("certified")},
-                                   {"eta_per_s", dc.at("eta")},
-                                   {"pairs_decreasing_fraction", dc.at("satisfied_fraction")},
-                                   {"violations", dc.at("num_violations")},
-                                   {"pairs_excluded", dc.at("num_excluded")},
-                                   {"what", "the strict program: V decreasing along every logged pair"}};
+    metrics["data_certificate"] = {
+        {"certified", dc.at("certified")},
+        {"eta_per_s", dc.at("eta")},
+        {"pairs_decreasing_fraction", dc.at("satisfied_fraction")},
+        {"violations", dc.at("num_violations")},
+        {"pairs_excluded", dc.at("num_excluded")},
+        {"what", "the strict program: V decreasing along every logged pair"}};
   }
   metrics["dlearning"] = {{"mode", policy.value("mode", std::string("offline"))},
                           {"trust_region", policy.value("trust_region", 0.0)},
@@ -203,19 +217,23 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
                           {"stop_reason", policy.value("stop_reason", std::string())},
                           {"iterations", json::array()}};
   for (const auto& it : policy.at("iterations"))
-    metrics["dlearning"]["iterations"].push_back({{"k", it.at("k")},
-                                                  {"eta_per_s", it.at("eta")},
-                                                  {"certified", it.at("certified")},
-                                                  {"b_rms_per_s", it.at("b_rms")},
-                                                  {"states_decreasing_fraction", it.at("satisfied_fraction")},
-                                                  {"candidate_eta_per_s", it.at("candidate_eta")},
-                                                  {"accepted", it.at("policy_accepted")}});
+    metrics["dlearning"]["iterations"].push_back(
+        {{"k", it.at("k")},
+         {"eta_per_s", it.at("eta")},
+         {"certified", it.at("certified")},
+         {"b_rms_per_s", it.at("b_rms")},
+         {"states_decreasing_fraction", it.at("satisfied_fraction")},
+         {"candidate_eta_per_s", it.at("candidate_eta")},
+         {"accepted", it.at("policy_accepted")}});
   const fs::path sampling_path = dir / "latent_sampling.json";
-  const json sampling = fs::exists(sampling_path) ? json::parse(ReadFile(sampling_path)) : json::object();
+  const json sampling =
+      fs::exists(sampling_path) ? json::parse(ReadFile(sampling_path)) : json::object();
   if (!sampling.empty()) metrics["latent_sampling"] = sampling;
   for (const auto& [k, e] : perturbed) {
     const json& s = e.at("summary");
-    metrics["perturbed"][k] = {{"grid", s.at("grid")}, {"random", s.at("random")}, {"overall", s.at("overall")},
+    metrics["perturbed"][k] = {{"grid", s.at("grid")},
+                               {"random", s.at("random")},
+                               {"overall", s.at("overall")},
                                {"camera", e.at("camera")}};
   }
   // V(e(t)) along the closed-loop runs of the latent controllers.
@@ -224,14 +242,17 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   // V(e_k)) / dt <= -eta |e_k|^2, at the norm-form rate of the certified V.
   const double eta = ly.at("eta_norm").is_number() ? ly.at("eta_norm").get<double>() : 0.0;
   const double floor = ly.at("state_norm_floor").get<double>();
-  const double spacing_s = sampling.contains("stride") ? sampling["stride"].get<int>() * sampling["frame_period_s"].get<double>()
-                                                       : config.value("latent", json::object()).value("stride", 15) / 30.0;
+  const double spacing_s =
+      sampling.contains("stride")
+          ? sampling["stride"].get<int>() * sampling["frame_period_s"].get<double>()
+          : config.value("latent", json::object()).value("stride", 15) / 30.0;
   std::map<std::string, std::vector<LatentRun>> latent_runs;
   for (const auto& k : controllers) {
     std::vector<LatentRun> runs = LatentRuns(evals[k]);
     if (runs.empty()) continue;
     json j = {{"pair_spacing_s", spacing_s}, {"noise_floor", floor}, {"eta_per_s", eta}};
-    for (const char* set : {"grid", "random"}) j[set] = MeasureDecrease(runs, P, eta, floor, spacing_s, set).ToJson();
+    for (const char* set : {"grid", "random"})
+      j[set] = MeasureDecrease(runs, P, eta, floor, spacing_s, set).ToJson();
     if (perturbed.count(k)) {
       const auto pr = LatentRuns(perturbed[k]);
       j["perturbed_random"] = MeasureDecrease(pr, P, eta, floor, spacing_s, "random").ToJson();
@@ -246,9 +267,10 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     const fs::path p = dir / "eval" / "iterations" / std::to_string(k + 1) / "evaluation.json";
     if (!fs::exists(p)) continue;
     const json e = json::parse(ReadFile(p));
-    extra_rows.emplace_back("D-learning after iteration " + std::to_string(k + 1) +
-                                (it.at("policy_accepted").get<bool>() ? "" : " (candidate rejected: c_k kept)"),
-                            e);
+    extra_rows.emplace_back(
+        "D-learning after iteration " + std::to_string(k + 1) +
+            (it.at("policy_accepted").get<bool>() ? "" : " (candidate rejected: c_k kept)"),
+        e);
     metrics["iterations_closed_loop"][std::to_string(k + 1)] = e.at("summary");
   }
   if (fs::exists(dir / "eval" / "no_trust_region" / "evaluation.json")) {
@@ -256,7 +278,16 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     extra_rows.emplace_back("D-learning without trust region or support (ablation)", e);
     metrics["ablation_no_trust_region"] = e.at("summary");
     const fs::path rp = dir / "policy_no_trust_region" / "report.json";
-    if (fs::exists(rp)) metrics["ablation_no_trust_region"]["evaluation"] = evaluation_metrics(json::parse(ReadFile(rp)).at("evaluation"));
+    if (fs::exists(rp)) {
+      const json ablation = json::parse(ReadFile(rp));
+      json& a = metrics["ablation_no_trust_region"];
+      a["evaluation"] = evaluation_metrics(ablation.at("evaluation"));
+      int accepted = 0;
+      for (const json& it : ablation.at("iterations"))
+        accepted += it.at("policy_accepted").get<bool>() ? 1 : 0;
+      a["accepted_candidates"] = accepted;  // 0: the ablation's policy is c_0
+      a["stop_reason"] = ablation.value("stop_reason", "");
+    }
   }
   metrics["encoder"] = encoder.at("quality_held_out");
   metrics["encoder"]["encode_latency_ms_median"] = encoder.at("encode_latency_ms_median");
@@ -282,7 +313,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     med.label = kLabels.at(k);
     err.lines.push_back(med);
   }
-  WriteFigurePng(dir / "figures" / "servo_error.png", {err}, {.title = "", .columns = 1, .panel_width_px = 900, .panel_height_px = 500});
+  WriteFigurePng(dir / "figures" / "servo_error.png", {err},
+                 {.title = "", .columns = 1, .panel_width_px = 900, .panel_height_px = 500});
 
   // Trajectories of the held-out random starts: y-z (facing the painting) and x-y (from above).
   std::vector<PlotPanel> views(2);
@@ -316,7 +348,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     }
   }
   if (!views[0].lines.empty())
-    WriteFigurePng(dir / "figures" / "trajectories.png", views, {.title = "", .columns = 2, .panel_width_px = 560, .panel_height_px = 480});
+    WriteFigurePng(dir / "figures" / "trajectories.png", views,
+                   {.title = "", .columns = 2, .panel_width_px = 560, .panel_height_px = 480});
 
   // V(e(t)) / V(e(0)) along the held-out runs: D-learning against DDPG (and MLVS).
   {
@@ -364,7 +397,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       if (r.set == "random") pts.insert(pts.end(), r.e.begin(), r.e.end());
     if (pts.size() >= 3) {
       Eigen::MatrixXd A(static_cast<Eigen::Index>(pts.size()), P.rows());
-      for (size_t i = 0; i < pts.size(); ++i) A.row(static_cast<Eigen::Index>(i)) = pts[i].transpose();
+      for (size_t i = 0; i < pts.size(); ++i)
+        A.row(static_cast<Eigen::Index>(i)) = pts[i].transpose();
       // Axes through e = 0 (the equilibrium), so no centring.
       Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeThinV);
       const Eigen::MatrixXd W = svd.matrixV().leftCols(2);
@@ -475,7 +509,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       panels[1].lines = {en, vn};
       for (auto& pn : panels) pn.xlabel = "t [s]";
       char title[160];
-      std::snprintf(title, sizeof(title), "one held-out flight of the D-learning controller from (%.2f, %.2f, %.2f) m",
+      std::snprintf(title, sizeof(title),
+                    "one held-out flight of the D-learning controller from (%.2f, %.2f, %.2f) m",
                     run->p.front()(0), run->p.front()(1), run->p.front()(2));
       WriteFigurePng(dir / "figures" / "one_flight.png", panels,
                      {.title = title, .columns = 3, .panel_width_px = 420, .panel_height_px = 340});
@@ -488,24 +523,32 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   std::ostringstream h;
   h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>cwp run report</title><style>"
        "body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
-       "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}"
-       "th{background:#f3f3f3}td:first-child{text-align:left}img{max-width:100%}</style></head><body>";
+       "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px "
+       "8px;text-align:right}"
+       "th{background:#f3f3f3}td:first-child{text-align:left}img{max-width:100%}</style></"
+       "head><body>";
   h << "<h1>Control with Patterns: visual servoing from images</h1>";
   h << "<p>Learned controller u = c(s(I) - s(I*)) from PBVS flights ("
     << Html(policy.value("mode", std::string("offline"))) << " D-learning in the "
-    << encoder.at("options").at("latent_dim").get<int>() << "-dimensional latent space of the image encoder), "
+    << encoder.at("options").at("latent_dim").get<int>()
+    << "-dimensional latent space of the image encoder), "
     << "compared through the same closed-loop harness with the baselines. Vehicle: "
     << Html(evals.begin()->second.at("vehicle_name").get<std::string>()) << ".</p>";
-  h << "<h2>Closed loop</h2><table><tr><th>controller</th><th>grid converged</th><th>held-out converged</th>"
-       "<th>median final error [m]</th><th>mean final error [m]</th><th>median time to converge [s]</th>"
+  h << "<h2>Closed loop</h2><table><tr><th>controller</th><th>grid converged</th><th>held-out "
+       "converged</th>"
+       "<th>median final error [m]</th><th>mean final error [m]</th><th>median time to converge "
+       "[s]</th>"
        "<th>median path ratio</th></tr>";
   auto row = [&](const std::string& label, const json& s) {
     h << "<tr><td>" << label << "</td><td>";
-    if (s["grid"]["runs"].get<int>() > 0) h << s["grid"]["converged"] << "/" << s["grid"]["runs"];
-    else h << "&ndash;";
+    if (s["grid"]["runs"].get<int>() > 0)
+      h << s["grid"]["converged"] << "/" << s["grid"]["runs"];
+    else
+      h << "&ndash;";
     h << "</td><td>" << s["random"]["converged"] << "/" << s["random"]["runs"] << "</td><td>"
-      << Num(s["overall"]["median_final_error_m"]) << "</td><td>" << Num(s["overall"]["mean_final_error_m"])
-      << "</td><td>" << Num(s["overall"]["median_time_to_converge_s"], "%.2f") << "</td><td>"
+      << Num(s["overall"]["median_final_error_m"]) << "</td><td>"
+      << Num(s["overall"]["mean_final_error_m"]) << "</td><td>"
+      << Num(s["overall"]["median_time_to_converge_s"], "%.2f") << "</td><td>"
       << Num(s["overall"]["median_path_ratio"], "%.2f") << "</td></tr>";
   };
   for (const auto& k : controllers) row(kLabels.at(k), evals[k].at("summary"));
@@ -514,67 +557,85 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     if (perturbed.count(k)) row(kLabels.at(k) + ", perturbed images", perturbed[k].at("summary"));
   h << "</table>";
   if (!perturbed.empty())
-    h << "<p>Perturbed images: the camera stream " << Html(perturbed.begin()->second.at("camera").dump())
-      << " (seeded per run).</p>";
+    h << "<p>Perturbed images: the camera stream "
+      << Html(perturbed.begin()->second.at("camera").dump()) << " (seeded per run).</p>";
   h << "<p>Converged: within " << Num(evals.begin()->second["options"]["converge_radius_m"], "%.2f")
-    << " m of r* for " << Num(evals.begin()->second["options"]["converge_hold_s"], "%.1f") << " s.</p>";
+    << " m of r* for " << Num(evals.begin()->second["options"]["converge_hold_s"], "%.1f")
+    << " s.</p>";
   h << "<h2>Lyapunov evidence</h2><ul>";
   auto cert = [&](const json& e) {
     std::ostringstream o;
-    o << (e.at("certified").get<bool>() ? "certified" : "NOT certified") << ", eta = " << Num(e["eta"], "%.4f")
-      << " 1/s (" << Html(e.at("form").get<std::string>()) << " form), decreasing on "
-      << Num(e["satisfied_fraction"], "%.4f") << " of " << e["num_states"] << " states (held-out trajectories: "
-      << Num(e["heldout_satisfied_fraction"], "%.4f") << "), certified sublevel set "
-      << Num(e["region"]["fraction"], "%.3f") << " of the states; D fit rms " << Num(e["b_rms"], "%.3g")
-      << " 1/s on fitted pairs, " << Num(e["b_rms_heldout"], "%.3g") << " on held-out ones (dV/dt rms "
+    o << (e.at("certified").get<bool>() ? "certified" : "NOT certified")
+      << ", eta = " << Num(e["eta"], "%.4f") << " 1/s (" << Html(e.at("form").get<std::string>())
+      << " form), decreasing on " << Num(e["satisfied_fraction"], "%.4f") << " of "
+      << e["num_states"]
+      << " states (held-out trajectories: " << Num(e["heldout_satisfied_fraction"], "%.4f")
+      << "), certified sublevel set " << Num(e["region"]["fraction"], "%.3f")
+      << " of the states; D fit rms " << Num(e["b_rms"], "%.3g") << " 1/s on fitted pairs, "
+      << Num(e["b_rms_heldout"], "%.3g") << " on held-out ones (dV/dt rms "
       << Num(e["vdot_rms"], "%.3g") << ")";
     return o.str();
   };
   h << "<li>Final policy, by its D-function on the latent data: " << cert(ly) << "; |e(t)| &le; "
     << Num(ly["alpha"], "%.3g") << " |e(0)| exp(-" << Num(ly["lambda"], "%.4f") << " t).</li>";
-  h << "<li>c_0 (the behaviour clone) on the same data: " << cert(policy["initial_evaluation"]) << ".</li>";
+  h << "<li>c_0 (the behaviour clone) on the same data: " << cert(policy["initial_evaluation"])
+    << ".</li>";
   if (policy.contains("data_certificate"))
     h << "<li>The logged PBVS flights themselves (strict program, V decreasing along every pair): "
-      << (policy["data_certificate"]["certified"].get<bool>() ? "certified" : "NOT certified") << ", "
-      << policy["data_certificate"]["num_violations"] << " violating pairs.</li>";
+      << (policy["data_certificate"]["certified"].get<bool>() ? "certified" : "NOT certified")
+      << ", " << policy["data_certificate"]["num_violations"] << " violating pairs.</li>";
   h << "<li>Pairs left out of the fit: " << ly["num_excluded"] << " (|e| below the noise floor "
     << Num(ly["state_norm_floor"], "%.3g") << ", or the tail of a flight that was lost).</li>";
   if (!sampling.empty())
-    h << "<li>Latent sampling derived from the data: jitter " << Num(sampling["jitter_sigma"], "%.3g")
-      << " per component, noise floor " << Num(sampling["floor"], "%.3g") << ", stride " << sampling["stride"]
-      << " frames (" << Num(json(sampling["stride"].get<int>() * sampling["frame_period_s"].get<double>()), "%.2f")
+    h << "<li>Latent sampling derived from the data: jitter "
+      << Num(sampling["jitter_sigma"], "%.3g") << " per component, noise floor "
+      << Num(sampling["floor"], "%.3g") << ", stride " << sampling["stride"] << " frames ("
+      << Num(json(sampling["stride"].get<int>() * sampling["frame_period_s"].get<double>()), "%.2f")
       << " s) at signal-to-jitter " << Num(sampling["snr"], "%.1f") << ".</li>";
-  h << "<li>Trust region (step per iteration, fraction of the action bound) " << Num(policy["trust_region"], "%.3g")
-    << ", support band around c_0 " << Num(policy["support"], "%.3g") << ", both from the data's spread of actions.</li>";
+  h << "<li>Trust region (step per iteration, fraction of the action bound) "
+    << Num(policy["trust_region"], "%.3g") << ", support band around c_0 "
+    << Num(policy["support"], "%.3g") << ", both from the data's spread of actions.</li>";
   const json closed_loop = metrics.value("closed_loop_lyapunov", json::object());
   for (const auto& [k, j] : closed_loop.items()) {
-    h << "<li>" << kLabels.at(k) << " in closed loop (held-out starts, pairs " << Num(j["pair_spacing_s"], "%.2f")
-      << " s apart): V decreasing on " << Num(j["random"]["decreasing_fraction"], "%.3f") << " of "
-      << j["random"]["pairs"] << " pairs, at the certified rate on " << Num(j["random"]["decreasing_at_certified_rate_fraction"], "%.3f")
+    h << "<li>" << kLabels.at(k) << " in closed loop (held-out starts, pairs "
+      << Num(j["pair_spacing_s"], "%.2f") << " s apart): V decreasing on "
+      << Num(j["random"]["decreasing_fraction"], "%.3f") << " of " << j["random"]["pairs"]
+      << " pairs, at the certified rate on "
+      << Num(j["random"]["decreasing_at_certified_rate_fraction"], "%.3f")
       << "; V decreasing at every pair in " << Num(j["random"]["monotone_runs_fraction"], "%.2f")
-      << " of the runs; median V(end)/V(start) " << Num(j["random"]["median_final_over_initial_V"], "%.3g");
+      << " of the runs; median V(end)/V(start) "
+      << Num(j["random"]["median_final_over_initial_V"], "%.3g");
     if (j.contains("perturbed_random"))
-      h << "; with perturbed images: decreasing on " << Num(j["perturbed_random"]["decreasing_fraction"], "%.3f");
+      h << "; with perturbed images: decreasing on "
+        << Num(j["perturbed_random"]["decreasing_fraction"], "%.3f");
     h << ".</li>";
   }
   h << "</ul>";
-  h << "<h2>Encoder</h2><p>Held-out flights: Pearson " << Num(metrics["encoder"]["pearson_latent_vs_position_distance"])
-    << ", Spearman " << Num(metrics["encoder"]["spearman_latent_vs_position_distance"])
+  h << "<h2>Encoder</h2><p>Held-out flights: Pearson "
+    << Num(metrics["encoder"]["pearson_latent_vs_position_distance"]) << ", Spearman "
+    << Num(metrics["encoder"]["spearman_latent_vs_position_distance"])
     << " (latent vs position distance); nearest-neighbour retrieval "
     << Num(metrics["encoder"]["nn_retrieval_error_median_cm"], "%.1f") << " cm median; encode "
     << Num(metrics["encoder"]["encode_latency_ms_median"], "%.2f") << " ms per frame.</p>";
   auto img = [&](const fs::path& p, const std::string& caption) {
     if (!fs::exists(p)) return;
-    h << "<figure><img alt=\"" << Html(caption) << "\" src=\"data:image/png;base64," << Base64(ReadFile(p))
-      << "\"><figcaption>" << Html(caption) << "</figcaption></figure>";
+    h << "<figure><img alt=\"" << Html(caption) << "\" src=\"data:image/png;base64,"
+      << Base64(ReadFile(p)) << "\"><figcaption>" << Html(caption) << "</figcaption></figure>";
   };
-  img(dir / "figures" / "servo_error.png", "Servo error |r - r*| against time (cf. the paper's figure cwpvsrl b).");
-  img(dir / "figures" / "lyapunov_along_runs.png", "V(e(t)) / V(e(0)) along the held-out flights, D-learning against DDPG.");
-  img(dir / "figures" / "v_pca.png", "The learned V on the PCA plane of the latent errors, with the held-out flights of both learned controllers (cf. cwpvsrl c).");
-  img(dir / "figures" / "one_flight.png", "One held-out flight: position error, latent error, commanded velocity (cf. RealResult a).");
-  img(dir / "figures" / "trajectories.png", "Held-out flights of PBVS and of the D-learning controller (cf. RealResult b).");
+  img(dir / "figures" / "servo_error.png",
+      "Servo error |r - r*| against time (cf. the paper's figure cwpvsrl b).");
+  img(dir / "figures" / "lyapunov_along_runs.png",
+      "V(e(t)) / V(e(0)) along the held-out flights, D-learning against DDPG.");
+  img(dir / "figures" / "v_pca.png",
+      "The learned V on the PCA plane of the latent errors, with the held-out flights of both "
+      "learned controllers (cf. cwpvsrl c).");
+  img(dir / "figures" / "one_flight.png",
+      "One held-out flight: position error, latent error, commanded velocity (cf. RealResult a).");
+  img(dir / "figures" / "trajectories.png",
+      "Held-out flights of PBVS and of the D-learning controller (cf. RealResult b).");
   img(dir / "ddpg" / "training.png", "DDPG training (offline, on the same latent data).");
-  img(dir / "encoder" / "latent_pca.png", "Latent trajectories of planar motions (cf. MetricLearning b).");
+  img(dir / "encoder" / "latent_pca.png",
+      "Latent trajectories of planar motions (cf. MetricLearning b).");
   img(dir / "encoder" / "training_loss.png", "Encoder training loss.");
   h << "<h2>Configuration</h2><pre>" << Html(config.dump(2)) << "</pre></body></html>\n";
   WriteFileAtomic(dir / "report.html", h.str());

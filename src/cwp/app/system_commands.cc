@@ -2,9 +2,9 @@
 
 #include <cmath>
 #include <cstdio>
-
 #include <nlohmann/json.hpp>
 
+#include "cwp/app/camera_setup.h"
 #include "cwp/app/commands.h"
 #include "cwp/app/report.h"
 #include "cwp/core/error.h"
@@ -41,13 +41,15 @@ int RunLogCommand(const LogCommand& c) {
   std::string source = "c_0 (the system's nominal law)";
   if (!c.policy.empty()) {
     const Policy p = Policy::Load(c.policy);
-    CWP_THROW_IF(p.state_dim() != system->state_dim() || p.action_dim() != system->action_dim(), c.policy.string(),
-                 ": policy has n=", p.state_dim(), ", m=", p.action_dim(), " but system '", c.system, "' has n=",
-                 system->state_dim(), ", m=", system->action_dim());
+    CWP_THROW_IF(p.state_dim() != system->state_dim() || p.action_dim() != system->action_dim(),
+                 c.policy.string(), ": policy has n=", p.state_dim(), ", m=", p.action_dim(),
+                 " but system '", c.system, "' has n=", system->state_dim(),
+                 ", m=", system->action_dim());
     controller = p.AsController();
     source = c.policy.string();
   }
-  const Dataset data = RolloutMany(*system, controller, system->GridStarts(c.grid), o, c.seed, "traj");
+  const Dataset data =
+      RolloutMany(*system, controller, system->GridStarts(c.grid), o, c.seed, "traj");
   const json config = {{"system", c.system},
                        {"controller", source},
                        {"exploration", ExplorationKindName(o.exploration)},
@@ -64,9 +66,9 @@ int RunLogCommand(const LogCommand& c) {
   WriteCsv(c.out, data);
   WriteJson(c.out.string() + ".json", config);
   if (!c.quiet)
-    std::fprintf(stderr, "[log %s] %zu trajectories, %d samples, %s exploration %.3g; wrote %s\n", c.system.c_str(),
-                 data.trajectories.size(), data.num_samples(), ExplorationKindName(o.exploration), c.noise,
-                 c.out.string().c_str());
+    std::fprintf(stderr, "[log %s] %zu trajectories, %d samples, %s exploration %.3g; wrote %s\n",
+                 c.system.c_str(), data.trajectories.size(), data.num_samples(),
+                 ExplorationKindName(o.exploration), c.noise, c.out.string().c_str());
   return 0;
 }
 
@@ -76,9 +78,9 @@ int RunCompareCommand(const CompareCommand& c) {
   CWP_THROW_IF(c.starts < 1, "--starts must be >= 1, got ", c.starts);
   const int n = system->state_dim(), m = system->action_dim();
   const Policy learned = Policy::Load(c.policy);
-  CWP_THROW_IF(learned.state_dim() != n || learned.action_dim() != m, c.policy.string(), ": policy has n=",
-               learned.state_dim(), ", m=", learned.action_dim(), " but system '", c.system, "' has n=", n,
-               ", m=", m);
+  CWP_THROW_IF(learned.state_dim() != n || learned.action_dim() != m, c.policy.string(),
+               ": policy has n=", learned.state_dim(), ", m=", learned.action_dim(),
+               " but system '", c.system, "' has n=", n, ", m=", m);
   std::vector<std::pair<std::string, Controller>> controllers;
   const Controller nominal = [&](const Eigen::VectorXd& x) { return system->NominalControl(x); };
   controllers.emplace_back("c0", nominal);
@@ -89,7 +91,8 @@ int RunCompareCommand(const CompareCommand& c) {
   Eigen::MatrixXd A, B;
   Linearize(*system, &A, &B);
   const Eigen::MatrixXd K0 = -LinearizeController(nominal, n);
-  const Eigen::MatrixXd K = SolveLqr(A, B, Eigen::MatrixXd::Identity(n, n), Eigen::MatrixXd::Identity(m, m), K0);
+  const Eigen::MatrixXd K =
+      SolveLqr(A, B, Eigen::MatrixXd::Identity(n, n), Eigen::MatrixXd::Identity(m, m), K0);
   const Eigen::VectorXd bound = system->action_bound();
   controllers.emplace_back("lqr", [K, bound](const Eigen::VectorXd& x) {
     Eigen::VectorXd u = -K * x;
@@ -106,7 +109,8 @@ int RunCompareCommand(const CompareCommand& c) {
   const auto out_rows = CompareControllers(*system, controllers, outside, rollout);
   json rows = json::object();
   for (size_t k = 0; k < in_rows.size(); ++k)
-    rows[in_rows[k].name] = {{"held_out", ComparisonJson(in_rows[k])}, {"extrapolation", ComparisonJson(out_rows[k])}};
+    rows[in_rows[k].name] = {{"held_out", ComparisonJson(in_rows[k])},
+                             {"extrapolation", ComparisonJson(out_rows[k])}};
   json report = {{"system", c.system},
                  {"policy", c.policy.string()},
                  {"starts", c.starts},
@@ -116,27 +120,44 @@ int RunCompareCommand(const CompareCommand& c) {
                  {"sample_period_s", rollout.sample_period},
                  {"settling", "2% of |x0|"},
                  {"cost", "median over starts of sum (|x|^2 + |u|^2) dt / |x0|^2 [s]"},
-                 {"lqr", {{"Q", "I"}, {"R", "I"}, {"K", MatrixToJson(K)}, {"A", MatrixToJson(A)}, {"B", MatrixToJson(B)}}},
+                 {"lqr",
+                  {{"Q", "I"},
+                   {"R", "I"},
+                   {"K", MatrixToJson(K)},
+                   {"A", MatrixToJson(A)},
+                   {"B", MatrixToJson(B)}}},
                  {"controllers", rows},
                  {"program", "cwp 0.1.0"}};
   if (fs::exists(c.policy / "dfunction.json")) {
     const DFunction d = DFunction::Load(c.policy);
-    const DTruthCheck check = CheckDAgainstTruth(*system, d, learned.action_bound(), c.starts, c.seed + 2);
-    report["d_check"] = {{"samples", check.samples},
-                         {"d_relative_rms", check.d_relative_rms},
-                         {"grad_u_relative_rms", check.grad_relative_rms},
-                         {"d_true_rms_over_norm2", check.d_true_rms},
-                         {"truth", "D_true(x,u) = 2x'P f(x,u) with the learned P; held-out states and actions"}};
+    const DTruthCheck check =
+        CheckDAgainstTruth(*system, d, learned.action_bound(), c.starts, c.seed + 2);
+    report["d_check"] = {
+        {"samples", check.samples},
+        {"d_relative_rms", check.d_relative_rms},
+        {"grad_u_relative_rms", check.grad_relative_rms},
+        {"d_true_rms_over_norm2", check.d_true_rms},
+        {"truth", "D_true(x,u) = 2x'P f(x,u) with the learned P; held-out states and actions"}};
+  }
+  // The learned policy's seed and options, so that the comparison names what it compared.
+  if (fs::exists(c.policy / "report.json")) {
+    const json learn = ParseConfig(c.policy / "report.json");
+    report["learn"] = {{"seed", learn.value("seed", json())},
+                       {"options", learn.value("options", json())},
+                       {"provenance", learn.value("provenance", json())}};
   }
   WriteJson(c.out / "compare.json", report);
   if (!c.quiet) {
-    std::fprintf(stderr, "[compare %s] %d held-out starts inside the box | %d outside (x%.2f)\n", c.system.c_str(),
-                 c.starts, c.starts, c.extrapolation);
+    std::fprintf(stderr, "[compare %s] %d held-out starts inside the box | %d outside (x%.2f)\n",
+                 c.system.c_str(), c.starts, c.starts, c.extrapolation);
     for (size_t k = 0; k < in_rows.size(); ++k)
-      std::fprintf(stderr, "  %-8s converged %5.1f%% settling %.2f s cost %.3g s | converged %5.1f%% settling %.2f s\n",
+      std::fprintf(stderr,
+                   "  %-8s converged %5.1f%% settling %.2f s cost %.3g s | converged %5.1f%% "
+                   "settling %.2f s\n",
                    in_rows[k].name.c_str(), 100 * in_rows[k].summary.converged_fraction,
                    in_rows[k].summary.median_settling_time, in_rows[k].median_cost,
-                   100 * out_rows[k].summary.converged_fraction, out_rows[k].summary.median_settling_time);
+                   100 * out_rows[k].summary.converged_fraction,
+                   out_rows[k].summary.median_settling_time);
     if (report.contains("d_check"))
       std::fprintf(stderr, "  D against the truth: relative rms %.3g, dD/du %.3g\n",
                    report["d_check"]["d_relative_rms"].get<double>(),

@@ -1,7 +1,7 @@
 #include "cwp/app/tables.h"
 
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <ostream>
 #include <vector>
@@ -24,7 +24,9 @@ std::string Frac(const json& s) {
   if (!s.is_object() || !s.contains("runs") || s["runs"].get<int>() == 0) return "—";
   return std::to_string(s["converged"].get<int>()) + "/" + std::to_string(s["runs"].get<int>());
 }
-std::string Cm(const json& v) { return v.is_number() ? Fmt(json(100 * v.get<double>()), "%.1f cm") : "—"; }
+std::string Cm(const json& v) {
+  return v.is_number() ? Fmt(json(100 * v.get<double>()), "%.1f cm") : "—";
+}
 
 const std::vector<std::pair<std::string, std::string>> kRunLabels = {
     {"dlearning", "**D-learning, images only**"},
@@ -36,73 +38,94 @@ const std::vector<std::pair<std::string, std::string>> kRunLabels = {
 
 std::string RunTables(const json& m) {
   std::string o;
-  o += "| controller | grid converged | held-out converged | median final error | median time to converge | "
+  // The medians are over the held-out starts, which every row has (the grid is flown
+  // only by the final controllers), so that the rows compare.
+  o += "| controller | grid converged | held-out converged | held-out: median final error | median "
+       "time to converge | "
        "median path ratio |\n|---|---|---|---|---|---|\n";
   auto row = [&](const std::string& label, const json& s) {
-    o += "| " + label + " | " + Frac(s.value("grid", json())) + " | " + Frac(s.value("random", json())) + " | " +
-         Cm(s["overall"]["median_final_error_m"]) + " | " +
-         Fmt(s["overall"]["median_time_to_converge_s"], "%.2f s") + " | " +
-         Fmt(s["overall"]["median_path_ratio"], "%.2f") + " |\n";
+    const json& h = s.contains("random") ? s["random"] : s.at("overall");
+    o += "| " + label + " | " + Frac(s.value("grid", json())) + " | " +
+         Frac(s.value("random", json())) + " | " + Cm(h["median_final_error_m"]) + " | " +
+         Fmt(h["median_time_to_converge_s"], "%.2f s") + " | " +
+         Fmt(h["median_path_ratio"], "%.2f") + " |\n";
   };
   const json& c = m.at("controllers");
   for (const auto& [k, label] : kRunLabels)
     if (c.contains(k)) row(label, c[k]);
   if (m.contains("iterations_closed_loop"))
-    for (const auto& [k, s] : m["iterations_closed_loop"].items()) row("D-learning after iteration " + k, s);
+    for (const auto& [k, s] : m["iterations_closed_loop"].items())
+      row("D-learning after iteration " + k, s);
   if (m.contains("dlearning") && m["dlearning"].contains("iterations"))
-    o += "| *(the last iteration's policy is the D-learning row; rejected candidates keep the previous policy)* "
+    o += "| *(the last iteration's policy is the D-learning row; rejected candidates keep the "
+         "previous policy)* "
          "| | | | | |\n";
-  if (m.contains("ablation_no_trust_region"))
-    row("D-learning without trust region (ablation)", m["ablation_no_trust_region"]);
+  // Without the trust region every candidate may be rejected: the ablation is then c_0.
+  const bool ablation_is_c0 = m.contains("ablation_no_trust_region") &&
+                              m["ablation_no_trust_region"].value("accepted_candidates", -1) == 0;
+  const std::string ablation_label = std::string("D-learning without trust region (ablation") +
+                                     (ablation_is_c0 ? "; no candidate accepted: c_0)" : ")");
+  if (m.contains("ablation_no_trust_region")) row(ablation_label, m["ablation_no_trust_region"]);
   if (m.contains("perturbed")) {
     o += "| *perturbed images, held-out starts:* | | | | | |\n";
     for (const auto& [k, label] : kRunLabels)
       if (m["perturbed"].contains(k)) row(label, m["perturbed"][k]);
   }
-  o += "\n| evidence | certified | eta [1/s] | states decreasing | held-out states | D fit rms / dV/dt rms | "
+  o += "\n| evidence | certified | eta [1/s] | states decreasing | held-out states | D fit rms / "
+       "dV/dt rms | "
        "guaranteed 2% time |\n|---|---|---|---|---|---|---|\n";
   auto ev = [&](const std::string& label, const json& e) {
-    o += "| " + label + " | " + (e.at("certified").get<bool>() ? "yes" : "no") + " | " + Fmt(e["eta_per_s"], "%.3g") +
-         " | " + Fmt(e["states_decreasing_fraction"], "%.3f") + " | " +
-         Fmt(e["heldout_states_decreasing_fraction"], "%.3f") + " | " + Fmt(e["d_fit_rms_per_s"], "%.3g") + " / " +
-         Fmt(e["vdot_rms_per_s"], "%.3g") + " | " + Fmt(e["settling_bound_s"], "%.1f s") + " |\n";
+    o += "| " + label + " | " + (e.at("certified").get<bool>() ? "yes" : "no") + " | " +
+         Fmt(e["eta_per_s"], "%.3g") + " | " + Fmt(e["states_decreasing_fraction"], "%.3f") +
+         " | " + Fmt(e["heldout_states_decreasing_fraction"], "%.3f") + " | " +
+         Fmt(e["d_fit_rms_per_s"], "%.3g") + " / " + Fmt(e["vdot_rms_per_s"], "%.3g") + " | " +
+         Fmt(e["settling_bound_s"], "%.1f s") + " |\n";
   };
   if (m.contains("evaluation")) ev("D-learning policy, its D on the latent data", m["evaluation"]);
-  if (m.contains("initial_evaluation")) ev("c_0 (clone), the same D", m["initial_evaluation"]);
-  if (m.contains("ablation_no_trust_region") && m["ablation_no_trust_region"].contains("evaluation"))
-    ev("without trust region (ablation)", m["ablation_no_trust_region"]["evaluation"]);
+  if (m.contains("initial_evaluation")) ev("c_0 (clone), evaluated on the same data", m["initial_evaluation"]);
+  if (m.contains("ablation_no_trust_region") &&
+      m["ablation_no_trust_region"].contains("evaluation"))
+    ev(ablation_is_c0 ? "without trust region (ablation; c_0)" : "without trust region (ablation)",
+       m["ablation_no_trust_region"]["evaluation"]);
   if (m.contains("data_certificate")) {
     const json& d = m["data_certificate"];
     o += "| the logged flights (strict program, V decreasing on every pair) | " +
-         std::string(d.at("certified").get<bool>() ? "yes" : "no") + " | " + Fmt(d["eta_per_s"], "%.3g") + " | " +
-         Fmt(d["pairs_decreasing_fraction"], "%.3f") + " (pairs) | — | — | — |\n";
+         std::string(d.at("certified").get<bool>() ? "yes" : "no") + " | " +
+         Fmt(d["eta_per_s"], "%.3g") + " | " + Fmt(d["pairs_decreasing_fraction"], "%.3f") +
+         " (pairs) | — | — | — |\n";
   }
   if (m.contains("latent_sampling")) {
     const json& s = m["latent_sampling"];
     o += "\nLatent sampling (derived from the data): jitter " + Fmt(s["jitter_sigma"], "%.3g") +
-         " per component, noise floor " + Fmt(s["floor"], "%.3g") + ", stride " + std::to_string(s["stride"].get<int>()) +
-         " frames (" + Fmt(json(s["stride"].get<int>() * s["frame_period_s"].get<double>()), "%.2f s") +
-         "), signal-to-jitter " + Fmt(s["snr"], "%.0f") + "; " + std::to_string(m["evaluation"]["pairs_excluded"].get<int>()) +
+         " per component, noise floor " + Fmt(s["floor"], "%.3g") + ", stride " +
+         std::to_string(s["stride"].get<int>()) + " frames (" +
+         Fmt(json(s["stride"].get<int>() * s["frame_period_s"].get<double>()), "%.2f s") +
+         "), signal-to-jitter " + Fmt(s["snr"], "%.0f") + "; " +
+         std::to_string(m["evaluation"]["pairs_excluded"].get<int>()) +
          " pairs below the floor left out.\n";
   }
   if (m.contains("closed_loop_lyapunov")) {
-    o += "\n| V(e(t)) along the held-out flights | pairs with V decreasing | ... at the certified rate | runs "
+    o += "\n| V(e(t)) along the held-out flights | pairs with V decreasing | ... at the certified "
+         "rate | runs "
          "with V decreasing at every pair | median V(end) / V(start) |\n|---|---|---|---|---|\n";
     for (const auto& [k, label] : kRunLabels) {
       if (!m["closed_loop_lyapunov"].contains(k)) continue;
       const json& r = m["closed_loop_lyapunov"][k]["random"];
-      o += "| " + label + " | " + Fmt(r["decreasing_fraction"], "%.3f") + " (" + std::to_string(r["pairs"].get<int>()) +
-           ") | " + Fmt(r["decreasing_at_certified_rate_fraction"], "%.3f") + " | " +
-           Fmt(r["monotone_runs_fraction"], "%.2f") + " | " + Fmt(r["median_final_over_initial_V"], "%.3g") + " |\n";
+      o += "| " + label + " | " + Fmt(r["decreasing_fraction"], "%.3f") + " (" +
+           std::to_string(r["pairs"].get<int>()) + ") | " +
+           Fmt(r["decreasing_at_certified_rate_fraction"], "%.3f") + " | " +
+           Fmt(r["monotone_runs_fraction"], "%.2f") + " | " +
+           Fmt(r["median_final_over_initial_V"], "%.3g") + " |\n";
     }
   }
   return o;
 }
 
 std::string CompareTables(const json& j) {
-  std::string o = "| " + j.at("system").get<std::string>() +
-                  " | held-out converged | median 2% settling | median cost | outside the box: converged | "
-                  "settling |\n|---|---|---|---|---|---|\n";
+  std::string o =
+      "| " + j.at("system").get<std::string>() +
+      " | held-out converged | median 2% settling | median cost | outside the box: converged | "
+      "settling |\n|---|---|---|---|---|---|\n";
   const std::vector<std::pair<std::string, std::string>> labels = {
       {"c0", "c_0 (the logging controller)"},
       {"clone", "behaviour clone of the log"},
@@ -113,12 +136,14 @@ std::string CompareTables(const json& j) {
     const json& in = j["controllers"][k]["held_out"];
     const json& out = j["controllers"][k]["extrapolation"];
     o += "| " + label + " | " + Fmt(in["converged_fraction"], "%.2f") + " | " +
-         Fmt(in["median_settling_time"], "%.2f s") + " | " + Fmt(in["median_cost"], "%.3g s") + " | " +
-         Fmt(out["converged_fraction"], "%.2f") + " | " + Fmt(out["median_settling_time"], "%.2f s") + " |\n";
+         Fmt(in["median_settling_time"], "%.2f s") + " | " + Fmt(in["median_cost"], "%.3g s") +
+         " | " + Fmt(out["converged_fraction"], "%.2f") + " | " +
+         Fmt(out["median_settling_time"], "%.2f s") + " |\n";
   }
   if (j.contains("d_check"))
-    o += "\nLearned D against the truth 2x'P f(x, u) on " + std::to_string(j["d_check"]["samples"].get<int>()) +
-         " held-out (x, u): relative rms " + Fmt(j["d_check"]["d_relative_rms"], "%.2g") + ", of dD/du " +
+    o += "\nLearned D against the truth 2x'P f(x, u) on " +
+         std::to_string(j["d_check"]["samples"].get<int>()) + " held-out (x, u): relative rms " +
+         Fmt(j["d_check"]["d_relative_rms"], "%.2g") + ", of dD/du " +
          Fmt(j["d_check"]["grad_u_relative_rms"], "%.2g") + ".\n";
   return o;
 }
@@ -129,9 +154,11 @@ std::string Spread(std::vector<double> v, const char* fmt) {
     if (std::isfinite(x)) finite.push_back(x);
   if (finite.empty()) return "—";
   std::sort(finite.begin(), finite.end());
-  const double med = finite.size() % 2 ? finite[finite.size() / 2]
-                                       : 0.5 * (finite[finite.size() / 2 - 1] + finite[finite.size() / 2]);
-  std::string o = Fmt(json(med), fmt) + " [" + Fmt(json(finite.front()), fmt) + ", " + Fmt(json(finite.back()), fmt) + "]";
+  const double med = finite.size() % 2
+                         ? finite[finite.size() / 2]
+                         : 0.5 * (finite[finite.size() / 2 - 1] + finite[finite.size() / 2]);
+  std::string o = Fmt(json(med), fmt) + " [" + Fmt(json(finite.front()), fmt) + ", " +
+                  Fmt(json(finite.back()), fmt) + "]";
   if (finite.size() < v.size()) o += " (" + std::to_string(v.size() - finite.size()) + " inf)";
   return o;
 }
@@ -140,9 +167,10 @@ std::string Spread(std::vector<double> v, const char* fmt) {
 // figures as median [min, max] over the files.
 std::string CompareSeedsTable(const std::vector<json>& all) {
   const json& first = all.front();
-  std::string o = "| " + first.at("system").get<std::string>() + ", " + std::to_string(all.size()) +
-                  " seeds: median [min, max] | held-out converged | median 2% settling [s] | median cost [s] | "
-                  "outside the box: converged | settling [s] |\n|---|---|---|---|---|---|\n";
+  std::string o =
+      "| " + first.at("system").get<std::string>() + ", " + std::to_string(all.size()) +
+      " seeds: median [min, max] | held-out converged | median 2% settling [s] | median cost [s] | "
+      "outside the box: converged | settling [s] |\n|---|---|---|---|---|---|\n";
   const std::vector<std::pair<std::string, std::string>> labels = {
       {"c0", "c_0 (the logging controller)"},
       {"clone", "behaviour clone of the log"},
@@ -162,8 +190,9 @@ std::string CompareSeedsTable(const std::vector<json>& all) {
       settle_out.push_back(num(out["median_settling_time"]));
     }
     if (conv.empty()) continue;
-    o += "| " + label + " | " + Spread(conv, "%.2f") + " | " + Spread(settle, "%.2f") + " | " + Spread(cost, "%.3g") +
-         " | " + Spread(conv_out, "%.2f") + " | " + Spread(settle_out, "%.2f") + " |\n";
+    o += "| " + label + " | " + Spread(conv, "%.2f") + " | " + Spread(settle, "%.2f") + " | " +
+         Spread(cost, "%.3g") + " | " + Spread(conv_out, "%.2f") + " | " +
+         Spread(settle_out, "%.2f") + " |\n";
   }
   std::vector<double> d, g;
   for (const json& j : all)
@@ -172,8 +201,8 @@ std::string CompareSeedsTable(const std::vector<json>& all) {
       g.push_back(j["d_check"]["grad_u_relative_rms"].get<double>());
     }
   if (!d.empty())
-    o += "\nLearned D against the truth 2x'P f(x, u) on held-out (x, u): relative rms " + Spread(d, "%.2g") +
-         ", of dD/du " + Spread(g, "%.2g") + ".\n";
+    o += "\nLearned D against the truth 2x'P f(x, u) on held-out (x, u): relative rms " +
+         Spread(d, "%.2g") + ", of dD/du " + Spread(g, "%.2g") + ".\n";
   return o;
 }
 
@@ -205,12 +234,18 @@ int RunTablesCommand(const std::vector<std::filesystem::path>& files, std::ostre
   // Several compare files of one system: one table over the seeds.
   bool seeds = docs.size() > 1;
   for (const json& j : docs)
-    seeds = seeds && j.contains("system") && j.contains("controllers") && j["system"] == docs.front()["system"];
+    seeds = seeds && j.contains("system") && j.contains("controllers") &&
+            j["system"] == docs.front()["system"];
   if (seeds) {
     out << CompareSeedsTable(docs);
     return 0;
   }
-  for (size_t k = 0; k < parts.size(); ++k) out << (k ? "\n" : "") << parts[k];
+  // Several files: each block under its file's name, so that the tables say whose they are.
+  for (size_t k = 0; k < parts.size(); ++k) {
+    if (k) out << "\n";
+    if (parts.size() > 1) out << "`" << files[k].generic_string() << "`:\n\n";
+    out << parts[k];
+  }
   return 0;
 }
 

@@ -67,8 +67,8 @@ double ParseNumber(std::string_view cell, const Location& loc, int column,
   char* end = nullptr;
   errno = 0;
   const double value = std::strtod(copy.c_str(), &end);
-  CWP_THROW_IF(end != copy.c_str() + copy.size(), loc.Where(column), "column ", column_name,
-               ": '", copy, "' is not a number");
+  CWP_THROW_IF(end != copy.c_str() + copy.size(), loc.Where(column), "column ", column_name, ": '",
+               copy, "' is not a number");
   CWP_THROW_IF(!std::isfinite(value), loc.Where(column), "column ", column_name, ": '", copy,
                "' is not finite");
   return value;
@@ -101,15 +101,15 @@ void Dataset::Validate(const std::string& what) const {
     CWP_THROW_IF(tr.u.rows() != N || tr.u.cols() != m, where, ": u is ", tr.u.rows(), "x",
                  tr.u.cols(), ", expected ", N, "x", m);
     if (has_xdot) {
-      CWP_THROW_IF(tr.xdot.rows() != N || tr.xdot.cols() != n, where, ": xdot is ",
-                   tr.xdot.rows(), "x", tr.xdot.cols(), ", expected ", N, "x", n);
+      CWP_THROW_IF(tr.xdot.rows() != N || tr.xdot.cols() != n, where, ": xdot is ", tr.xdot.rows(),
+                   "x", tr.xdot.cols(), ", expected ", N, "x", n);
     }
     CWP_THROW_IF(!tr.t.allFinite() || !tr.x.allFinite() || !tr.u.allFinite() ||
                      (has_xdot && !tr.xdot.allFinite()),
                  where, ": contains a non-finite value");
     for (int i = 1; i < N; ++i) {
-      CWP_THROW_IF(!(tr.t(i) > tr.t(i - 1)), where, ": time not strictly increasing at sample ",
-                   i, " (t=", tr.t(i), " after t=", tr.t(i - 1), ")");
+      CWP_THROW_IF(!(tr.t(i) > tr.t(i - 1)), where, ": time not strictly increasing at sample ", i,
+                   " (t=", tr.t(i), " after t=", tr.t(i - 1), ")");
     }
   }
 }
@@ -150,8 +150,9 @@ Dataset ParseCsv(const std::string& text, const std::string& name) {
     int k = 0;
     const int column = static_cast<int>(c) + 1;
     if (ParseIndexedName(cell, "x", &k)) {
-      CWP_THROW_IF(nd > 0 || m > 0 || k != n + 1, header_loc.Where(column), "header column '",
-                   cell, "' out of order, expected ", (nd > 0 || m > 0) ? "no more x columns" : "x" + std::to_string(n + 1));
+      CWP_THROW_IF(nd > 0 || m > 0 || k != n + 1, header_loc.Where(column), "header column '", cell,
+                   "' out of order, expected ",
+                   (nd > 0 || m > 0) ? "no more x columns" : "x" + std::to_string(n + 1));
       n = k;
     } else if (ParseIndexedName(cell, "dx", &k)) {
       CWP_THROW_IF(n == 0 || m > 0 || k != nd + 1, header_loc.Where(column), "header column '",
@@ -186,17 +187,18 @@ Dataset ParseCsv(const std::string& text, const std::string& name) {
   std::vector<std::string> column_names;
   column_names.push_back("traj");
   column_names.push_back("t");
-  for (int k = 1; k <= n; ++k) column_names.push_back("x" + std::to_string(k));
-  for (int k = 1; k <= nd; ++k) column_names.push_back("dx" + std::to_string(k));
-  for (int k = 1; k <= m; ++k) column_names.push_back("u" + std::to_string(k));
+  for (int k = 1; k <= n; ++k) column_names.push_back(std::string("x").append(std::to_string(k)));
+  for (int k = 1; k <= nd; ++k) column_names.push_back(std::string("dx").append(std::to_string(k)));
+  for (int k = 1; k <= m; ++k) column_names.push_back(std::string("u").append(std::to_string(k)));
 
   while (std::getline(in, line)) {
     ++line_no;
     const Location loc{name, line_no};
     if (Trim(line).empty() || Trim(line) == "\r") continue;  // blank lines are ignored
     const auto cells = SplitCells(line);
-    CWP_THROW_IF(cells.size() != width, loc.Where(static_cast<int>(std::min(cells.size(), width)) + 1),
-                 "row has ", cells.size(), " cells, header has ", width);
+    CWP_THROW_IF(cells.size() != width,
+                 loc.Where(static_cast<int>(std::min(cells.size(), width)) + 1), "row has ",
+                 cells.size(), " cells, header has ", width);
     const std::string label(Trim(cells[0]));
     CWP_THROW_IF(label.empty(), loc.Where(1), "empty trajectory label in column traj");
     if (labels.empty() || labels.back() != label) {

@@ -1,10 +1,10 @@
 #include "cwp/ddpg/ddpg.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <filesystem>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
 
@@ -25,7 +25,7 @@ Dataset IntegratorData(int trajectories, int steps, std::uint64_t seed) {
   d.m = 1;
   for (int j = 0; j < trajectories; ++j) {
     Trajectory tr;
-    tr.label = "t" + std::to_string(j);
+    tr.label = std::string("t").append(std::to_string(j));
     tr.t.resize(steps);
     tr.x.resize(steps, 1);
     tr.u.resize(steps, 1);
@@ -45,7 +45,8 @@ Dataset IntegratorData(int trajectories, int steps, std::uint64_t seed) {
 // The discounted LQR gain for sum gamma^k (q x^2 + r u^2), x' = x + u dt.
 double LqrGain(double q, double r, double gamma) {
   double P = q;
-  for (int i = 0; i < 10000; ++i) P = q + gamma * P - std::pow(gamma * kDt * P, 2) / (r + gamma * kDt * kDt * P);
+  for (int i = 0; i < 10000; ++i)
+    P = q + gamma * P - std::pow(gamma * kDt * P, 2) / (r + gamma * kDt * kDt * P);
   return gamma * kDt * P / (r + gamma * kDt * kDt * P);
 }
 

@@ -1,15 +1,15 @@
 #include "cwp/dlearning/d_learning.h"
 
+#include <torch/autograd.h>
+#include <torch/optim/adam.h>
+
+#include <Eigen/QR>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <numeric>
 #include <random>
-
-#include <Eigen/QR>
-#include <torch/autograd.h>
-#include <torch/optim/adam.h>
 
 #include "cwp/core/error.h"
 #include "cwp/dlearning/networks.h"
@@ -52,8 +52,8 @@ class BatchSampler {
 // Runs `steps` Adam steps of `loss_fn(batch indices)`; returns the mean loss
 // over the last 10% of the steps.
 template <typename LossFn>
-double Train(std::vector<torch::Tensor> params, double learning_rate, int steps, int N,
-             int batch, std::mt19937_64& rng, LossFn loss_fn) {
+double Train(std::vector<torch::Tensor> params, double learning_rate, int steps, int N, int batch,
+             std::mt19937_64& rng, LossFn loss_fn) {
   torch::optim::Adam opt(std::move(params), torch::optim::AdamOptions(learning_rate));
   BatchSampler sampler(N, batch, rng);
   const int tail = std::max(1, steps / 10);
@@ -74,8 +74,8 @@ torch::Tensor SoftMax(const torch::Tensor& v, double tau) {
 }
 
 std::shared_ptr<Policy::Impl> NewPolicy(int n, int m, const Eigen::VectorXd& x_scale,
-                                        const Eigen::VectorXd& u_max,
-                                        const DLearningOptions& o, std::uint64_t seed) {
+                                        const Eigen::VectorXd& u_max, const DLearningOptions& o,
+                                        std::uint64_t seed) {
   auto impl = std::make_shared<Policy::Impl>();
   impl->hidden = o.hidden;
   impl->layers = o.layers;
@@ -92,12 +92,15 @@ std::shared_ptr<Policy::Impl> NewPolicy(int n, int m, const Eigen::VectorXd& x_s
 // (MSE in units of u_max), keeping the network of least loss on a held-out 20% of
 // the samples (checked every 50 steps, step 0 included): noise in the logged
 // actions is averaged, not memorized. Returns that validation loss.
-BehaviourCloneSummary CloneBehaviour(Policy::Impl& policy, const Eigen::MatrixXd& x, const Eigen::MatrixXd& u,
-                           const DLearningOptions& o, std::mt19937_64& rng) {
-  const int N = static_cast<int>(x.rows()), n = static_cast<int>(x.cols()), m = static_cast<int>(u.cols());
+BehaviourCloneSummary CloneBehaviour(Policy::Impl& policy, const Eigen::MatrixXd& x,
+                                     const Eigen::MatrixXd& u, const DLearningOptions& o,
+                                     std::mt19937_64& rng) {
+  const int N = static_cast<int>(x.rows()), n = static_cast<int>(x.cols()),
+            m = static_cast<int>(u.cols());
   std::vector<int> rows;
   for (int i = 0; i < N; ++i)
-    if ((u.row(i).cwiseAbs().transpose().array() < 0.98 * policy.u_max.array()).all()) rows.push_back(i);
+    if ((u.row(i).cwiseAbs().transpose().array() < 0.98 * policy.u_max.array()).all())
+      rows.push_back(i);
   if (static_cast<int>(rows.size()) < 2 * n + 1) {
     rows.resize(N);
     std::iota(rows.begin(), rows.end(), 0);
@@ -134,7 +137,8 @@ BehaviourCloneSummary CloneBehaviour(Policy::Impl& policy, const Eigen::MatrixXd
     torch::NoGradGuard no_grad;
     return num_val > 0 ? loss_on(x_val, u_val).item<double>() : 0.0;
   };
-  BehaviourCloneSummary best{validation(), 0};
+  BehaviourCloneSummary best;
+  best.validation_loss = validation();
   auto best_net = Mlp(std::dynamic_pointer_cast<MlpImpl>(policy.net->clone()));
   torch::optim::Adam opt(policy.net->parameters(), torch::optim::AdamOptions(o.bc_learning_rate));
   BatchSampler sampler(static_cast<int>(train_idx.size()), o.batch_size, rng);
@@ -147,13 +151,16 @@ BehaviourCloneSummary CloneBehaviour(Policy::Impl& policy, const Eigen::MatrixXd
     if (num_val > 0 && (step % 50 == 0 || step == o.bc_steps)) {
       const double v = validation();
       if (v < best.validation_loss) {
-        best = {v, step};
+        best.validation_loss = v;
+        best.steps = step;
         best_net = Mlp(std::dynamic_pointer_cast<MlpImpl>(policy.net->clone()));
       }
     }
   }
-  if (num_val > 0) policy.net = best_net;
-  else best.steps = o.bc_steps;
+  if (num_val > 0)
+    policy.net = best_net;
+  else
+    best.steps = o.bc_steps;
   return best;
 }
 
@@ -217,7 +224,8 @@ void DebiasForColoredExploration(const Dataset& data, double floor, Policy::Impl
     Xr.row(k) = X.row(rows[k]);
     Ur.row(k) = U.row(rows[k]);
   }
-  const Eigen::MatrixXd L = (Z.transpose() * Xr).colPivHouseholderQr().solve(Z.transpose() * Ur).transpose();
+  const Eigen::MatrixXd L =
+      (Z.transpose() * Xr).colPivHouseholderQr().solve(Z.transpose() * Ur).transpose();
   if (!L.allFinite()) return;
   policy.linear = L;
   policy.MakeTensors();
@@ -269,8 +277,9 @@ Eigen::VectorXd RadiusProfile(const Eigen::MatrixXd& x, const Eigen::VectorXd& x
 // actions of |u_ij - c0_j(x_i)| / (u_max_j r_i). The median, the typical spread,
 // is both the step of one improvement and the support band around c_0 where D
 // has seen actions. 0 exploration gives the clone's own error (c barely moves).
-double DerivedTrustRegion(const Eigen::MatrixXd& x, const Eigen::MatrixXd& u, const Eigen::MatrixXd& u0,
-                          const Eigen::VectorXd& u_max, const Eigen::VectorXd& x_scale, double quantile) {
+double DerivedTrustRegion(const Eigen::MatrixXd& x, const Eigen::MatrixXd& u,
+                          const Eigen::MatrixXd& u0, const Eigen::VectorXd& u_max,
+                          const Eigen::VectorXd& x_scale, double quantile) {
   const Eigen::VectorXd r = RadiusProfile(x, x_scale);
   std::vector<double> v;
   v.reserve(static_cast<size_t>(x.rows() * u.cols()));
@@ -290,9 +299,10 @@ struct Improvement {
 // Policy improvement: maximizes the decrease q = -D_k(x, c(x)) / den(x) within
 // `trust_region` of u_ref (c_k) and, when support > 0, within `support` of c_0
 // (see d_learning.h).
-Improvement ImprovePolicy(Policy::Impl& policy, const DFunction::Impl& d, const Eigen::MatrixXd& states,
-                          const Eigen::MatrixXd& u_ref_e, const Eigen::MatrixXd& u_c0_e, double eta_k,
-                          double trust_region, double support, const DLearningOptions& o, std::mt19937_64& rng) {
+Improvement ImprovePolicy(Policy::Impl& policy, const DFunction::Impl& d,
+                          const Eigen::MatrixXd& states, const Eigen::MatrixXd& u_ref_e,
+                          const Eigen::MatrixXd& u_c0_e, double eta_k, double trust_region,
+                          double support, const DLearningOptions& o, std::mt19937_64& rng) {
   const auto x = EigenToTensor(states);
   const auto u_ref = EigenToTensor(u_ref_e);
   const auto u_c0 = EigenToTensor(u_c0_e);
@@ -310,27 +320,28 @@ Improvement ImprovePolicy(Policy::Impl& policy, const DFunction::Impl& d, const 
   policy.linear_t = policy.linear_t.detach().clone().set_requires_grad(true);
   auto params = policy.net->parameters();
   params.push_back(policy.linear_t);
-  out.loss = Train(params, o.policy_learning_rate, o.policy_steps,
-                   static_cast<int>(states.rows()), o.batch_size, rng, [&](const torch::Tensor& idx) {
-                     const auto xb = x.index_select(0, idx);
-                     const auto u = policy.Forward(xb);
-                     const auto q = -d.Forward(xb, u) / den.index_select(0, idx) / q_scale;
-                     const auto shortfall = torch::relu(q_target - q);
-                     auto loss = (shortfall * shortfall).mean() + SoftMax(-q, o.softmin_temperature) -
-                                 o.mean_weight * q.mean();
-                     if (o.trust_weight > 0) {
-                       const auto rb = radius.index_select(0, idx);
-                       const auto tr = torch::relu((u - u_ref.index_select(0, idx)).abs() / policy.u_max_t -
-                                                   trust_region * rb);
-                       loss = loss + o.trust_weight * (tr * tr).mean();
-                       if (support > 0) {
-                         const auto sp = torch::relu((u - u_c0.index_select(0, idx)).abs() / policy.u_max_t -
-                                                     support * rb);
-                         loss = loss + o.trust_weight * (sp * sp).mean();
-                       }
-                     }
-                     return loss;
-                   });
+  out.loss = Train(
+      params, o.policy_learning_rate, o.policy_steps, static_cast<int>(states.rows()), o.batch_size,
+      rng, [&](const torch::Tensor& idx) {
+        const auto xb = x.index_select(0, idx);
+        const auto u = policy.Forward(xb);
+        const auto q = -d.Forward(xb, u) / den.index_select(0, idx) / q_scale;
+        const auto shortfall = torch::relu(q_target - q);
+        auto loss = (shortfall * shortfall).mean() + SoftMax(-q, o.softmin_temperature) -
+                    o.mean_weight * q.mean();
+        if (o.trust_weight > 0) {
+          const auto rb = radius.index_select(0, idx);
+          const auto tr = torch::relu((u - u_ref.index_select(0, idx)).abs() / policy.u_max_t -
+                                      trust_region * rb);
+          loss = loss + o.trust_weight * (tr * tr).mean();
+          if (support > 0) {
+            const auto sp =
+                torch::relu((u - u_c0.index_select(0, idx)).abs() / policy.u_max_t - support * rb);
+            loss = loss + o.trust_weight * (sp * sp).mean();
+          }
+        }
+        return loss;
+      });
   policy.linear_t = policy.linear_t.detach();
   policy.SyncLinear();
   torch::NoGradGuard no_grad;
@@ -367,7 +378,8 @@ void FillEvaluation(const PolicyEvaluation& ev, int num_trajectories, IterationR
 // guarantees convergence sooner (the bound's 2% time: rate and conditioning of
 // P together); while neither is certified, when its eta is larger.
 bool Better(const PolicyEvaluation& candidate, const PolicyEvaluation& current) {
-  if (candidate.certified && current.certified) return candidate.settling_bound_s < current.settling_bound_s;
+  if (candidate.certified && current.certified)
+    return candidate.settling_bound_s < current.settling_bound_s;
   if (candidate.certified != current.certified) return candidate.certified;
   // Neither certified everywhere: the larger certified sublevel set, then the
   // faster guaranteed convergence on it, then the larger eta.
@@ -422,12 +434,14 @@ class Learner {
     Eigen::MatrixXd x = states;
     if (region) {
       x.resize(ev.region_states.size(), states.cols());
-      for (size_t k = 0; k < ev.region_states.size(); ++k) x.row(k) = states.row(ev.region_states[k]);
+      for (size_t k = 0; k < ev.region_states.size(); ++k)
+        x.row(k) = states.row(ev.region_states[k]);
     }
     const Eigen::MatrixXd u_ref = Wrap(policy).ActBatch(x);
     const Eigen::MatrixXd u_c0 = Wrap(c0).ActBatch(x);
-    const Improvement imp = ImprovePolicy(*candidate, *d, x, u_ref, u_c0, region ? ev.region_eta : ev.eta,
-                                          trust_region, support, o_, rng_);
+    const Improvement imp =
+        ImprovePolicy(*candidate, *d, x, u_ref, u_c0, region ? ev.region_eta : ev.eta, trust_region,
+                      support, o_, rng_);
     rec->trust_region = trust_region;
     rec->policy_loss = imp.loss;
     rec->eta_policy = imp.eta_predicted;
@@ -460,14 +474,19 @@ void DLearningOptions::Validate() const {
   CWP_THROW_IF(hidden < 1, "hidden must be >= 1, got ", hidden);
   CWP_THROW_IF(layers < 2, "layers must be >= 2, got ", layers);
   CWP_THROW_IF(policy_steps < 0 || bc_steps < 1,
-               "training steps must be >= 0 (policy_steps=", policy_steps, ") and >= 1 (bc_steps=", bc_steps, ")");
-  CWP_THROW_IF(!(policy_learning_rate > 0) || !(bc_learning_rate > 0), "learning rates must be > 0");
+               "training steps must be >= 0 (policy_steps=", policy_steps,
+               ") and >= 1 (bc_steps=", bc_steps, ")");
+  CWP_THROW_IF(!(policy_learning_rate > 0) || !(bc_learning_rate > 0),
+               "learning rates must be > 0");
   CWP_THROW_IF(!std::isfinite(trust_region) || trust_region == 0.0 || trust_region > 1.0,
-               "trust_region must be in (0, 1], or < 0 to derive it from the data, got ", trust_region);
-  CWP_THROW_IF(!(trust_weight >= 0) || !(mean_weight >= 0), "trust_weight and mean_weight must be >= 0");
-  CWP_THROW_IF(!(target_quantile >= 0 && target_quantile <= 1), "target_quantile must be in [0, 1], got ",
-               target_quantile);
-  CWP_THROW_IF(!(softmin_temperature > 0), "softmin_temperature must be > 0, got ", softmin_temperature);
+               "trust_region must be in (0, 1], or < 0 to derive it from the data, got ",
+               trust_region);
+  CWP_THROW_IF(!(trust_weight >= 0) || !(mean_weight >= 0),
+               "trust_weight and mean_weight must be >= 0");
+  CWP_THROW_IF(!(target_quantile >= 0 && target_quantile <= 1),
+               "target_quantile must be in [0, 1], got ", target_quantile);
+  CWP_THROW_IF(!(softmin_temperature > 0), "softmin_temperature must be > 0, got ",
+               softmin_temperature);
   CWP_THROW_IF(batch_size < 1, "batch_size must be >= 1, got ", batch_size);
   CWP_THROW_IF(max_iterations < 1, "max_iterations must be >= 1, got ", max_iterations);
   CWP_THROW_IF(!(stop_tolerance >= 0), "stop_tolerance must be >= 0, got ", stop_tolerance);
@@ -476,7 +495,8 @@ void DLearningOptions::Validate() const {
 void OnlineOptions::Validate() const {
   CWP_THROW_IF(grid_starts < 1, "grid_starts must be >= 1, got ", grid_starts);
   CWP_THROW_IF(eval_starts < 0, "eval_starts must be >= 0, got ", eval_starts);
-  CWP_THROW_IF(!(exploration_noise >= 0), "exploration_noise must be >= 0, got ", exploration_noise);
+  CWP_THROW_IF(!(exploration_noise >= 0), "exploration_noise must be >= 0, got ",
+               exploration_noise);
   CWP_THROW_IF(exploratory_per_start < 0, "exploratory_per_start must be >= 0");
   rollout.Validate();
 }
@@ -498,9 +518,10 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
   const Eigen::VectorXd u_max = ActionBoundFromData(data);
   Learner learner(data.n, data.m, options);
   // c_0: behaviour clone of the logged actions (with exploration, their mean law).
-  learner.policy = NewPolicy(data.n, data.m, RmsPerColumn(evaluator.pair_states()), u_max, options, options.seed);
-  result.clone = CloneBehaviour(*learner.policy, evaluator.pair_states(), evaluator.pair_actions(), options,
-                                learner.rng());
+  learner.policy = NewPolicy(data.n, data.m, RmsPerColumn(evaluator.pair_states()), u_max, options,
+                             options.seed);
+  result.clone = CloneBehaviour(*learner.policy, evaluator.pair_states(), evaluator.pair_actions(),
+                                options, learner.rng());
   // Under colored exploration the instrumental-variables clone is a second
   // candidate for c_0; D, the data's own model, picks the one it rates better
   // (it cannot be the logging controller exactly: least squares is biased, and
@@ -532,8 +553,8 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
   if (trust < 0)
     trust = DerivedTrustRegion(evaluator.pair_states(), evaluator.pair_actions(), u_clone, u_max,
                                learner.c0->x_scale, 0.5);
-  const double support = DerivedTrustRegion(evaluator.pair_states(), evaluator.pair_actions(), u_clone, u_max,
-                                            learner.c0->x_scale, 0.5);
+  const double support = DerivedTrustRegion(evaluator.pair_states(), evaluator.pair_actions(),
+                                            u_clone, u_max, learner.c0->x_scale, 0.5);
   result.trust_region = trust;
   result.support = support;
 
@@ -572,7 +593,8 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
       break;
     }
     if (rejected_in_a_row >= 2) {
-      result.stop_reason = "no candidate improved the certified eta in two halvings of the trust region";
+      result.stop_reason =
+          "no candidate improved the certified eta in two halvings of the trust region";
       break;
     }
   }
@@ -630,7 +652,9 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
     }
     return cl;
   };
-  const Controller nominal = [&system](const Eigen::VectorXd& x) { return system.NominalControl(x); };
+  const Controller nominal = [&system](const Eigen::VectorXd& x) {
+    return system.NominalControl(x);
+  };
   Dataset d_data;
   Dataset latest_clean = fly(nominal, 0, &d_data);
 
@@ -639,10 +663,12 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
   Eigen::VectorXd u_max = system.action_bound();
   const Eigen::VectorXd data_bound = ActionBoundFromData(d_data);
   for (int j = 0; j < m; ++j)
-    if (!std::isfinite(u_max(j)) || u_max(j) > 1.25 * data_bound(j)) u_max(j) = 1.25 * data_bound(j);
+    if (!std::isfinite(u_max(j)) || u_max(j) > 1.25 * data_bound(j))
+      u_max(j) = 1.25 * data_bound(j);
 
   Eigen::MatrixXd xs, us;
-  SamplesAboveFloor(d_data, std::max(StateNormFloor(d_data, options.evaluation.lyapunov), 1e-300), &xs, &us);
+  SamplesAboveFloor(d_data, std::max(StateNormFloor(d_data, options.evaluation.lyapunov), 1e-300),
+                    &xs, &us);
   CWP_THROW_IF(xs.rows() < 2, "online D-learning: fewer than 2 samples above the noise floor");
   Learner learner(n, m, options);
   learner.policy = NewPolicy(n, m, RmsPerColumn(xs), u_max, options, options.seed);
@@ -653,10 +679,13 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
   learner.c0 = learner.policy->Clone();
   result.initial_policy = Wrap(learner.c0);
   double trust = options.trust_region;
-  if (trust < 0) trust = DerivedTrustRegion(xs, us, Wrap(learner.c0).ActBatch(xs), u_max, learner.c0->x_scale, 0.5);
+  if (trust < 0)
+    trust =
+        DerivedTrustRegion(xs, us, Wrap(learner.c0).ActBatch(xs), u_max, learner.c0->x_scale, 0.5);
   result.trust_region = trust;
 
-  PolicyEvaluation ev = PolicyEvaluator(d_data, options.evaluation).Evaluate(AsPolicyFunction(learner.c0));
+  PolicyEvaluation ev =
+      PolicyEvaluator(d_data, options.evaluation).Evaluate(AsPolicyFunction(learner.c0));
   result.initial_evaluation = ev;
   for (int k = 0; k < options.max_iterations; ++k) {
     const auto t_it = Clock::now();
@@ -722,7 +751,8 @@ DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFuncti
                                      const ProgressCallback& progress) {
   options.Validate();
   initial.data.Validate("initial flights");
-  CWP_THROW_IF(initial.data.m < 1, "initial flights have no action columns: D-learning needs actions");
+  CWP_THROW_IF(initial.data.m < 1,
+               "initial flights have no action columns: D-learning needs actions");
   CWP_THROW_IF(!fly, "online D-learning needs a flight function");
   ConfigureThreads(options.num_threads);
   const auto t0 = Clock::now();
@@ -733,9 +763,10 @@ DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFuncti
   const PolicyEvaluator initial_evaluator(d_data, options.evaluation);
   const Eigen::VectorXd u_max = ActionBoundFromData(d_data);
   Learner learner(n, m, options);
-  learner.policy = NewPolicy(n, m, RmsPerColumn(initial_evaluator.pair_states()), u_max, options, options.seed);
-  result.clone = CloneBehaviour(*learner.policy, initial_evaluator.pair_states(), initial_evaluator.pair_actions(),
-                                options, learner.rng());
+  learner.policy =
+      NewPolicy(n, m, RmsPerColumn(initial_evaluator.pair_states()), u_max, options, options.seed);
+  result.clone = CloneBehaviour(*learner.policy, initial_evaluator.pair_states(),
+                                initial_evaluator.pair_actions(), options, learner.rng());
   learner.c0 = learner.policy->Clone();
   result.initial_policy = Wrap(learner.c0);
   double trust = options.trust_region;
@@ -747,15 +778,16 @@ DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFuncti
   result.initial_evaluation = initial_evaluator.Evaluate(AsPolicyFunction(learner.c0));
 
   auto check = [&](const FlightBatch& b) {
-    CWP_THROW_IF(b.data.n != n || b.data.m != m, "online D-learning: flights have n=", b.data.n, ", m=", b.data.m,
-                 "; expected n=", n, ", m=", m);
+    CWP_THROW_IF(b.data.n != n || b.data.m != m, "online D-learning: flights have n=", b.data.n,
+                 ", m=", b.data.m, "; expected n=", n, ", m=", m);
   };
   // The bar a candidate must clear: the flights of the network c_0 actually is
   // (its behaviour clone), flown the same way as every candidate.
   FlightBatch bar = fly(Wrap(learner.c0->Clone()), 0);
   check(bar);
   if (!bar.data.trajectories.empty()) d_data.Append(bar.data);
-  PolicyEvaluation ev = PolicyEvaluator(d_data, options.evaluation).Evaluate(AsPolicyFunction(learner.c0));
+  PolicyEvaluation ev =
+      PolicyEvaluator(d_data, options.evaluation).Evaluate(AsPolicyFunction(learner.c0));
 
   for (int k = 0; k < options.max_iterations; ++k) {
     const auto t_it = Clock::now();
@@ -773,7 +805,8 @@ DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFuncti
     rec.candidate_median_settling_time = flown.median_settling_time_s;
     rec.candidate_certified = ev_c.certified;
     rec.candidate_eta = ev_c.eta;
-    const bool slower = require_no_slower && !(flown.median_settling_time_s <= bar.median_settling_time_s);
+    const bool slower =
+        require_no_slower && !(flown.median_settling_time_s <= bar.median_settling_time_s);
     rec.policy_accepted = !(flown.converged_fraction + 1e-12 < bar.converged_fraction ||
                             (ev.certified && !ev_c.certified) || slower);
     if (rec.policy_accepted) {
@@ -800,12 +833,14 @@ DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFuncti
   return result;
 }
 
-DTruthCheck CheckDAgainstTruth(const System& system, const DFunction& d, const Eigen::VectorXd& action_bound,
-                               int count, std::uint64_t seed) {
+DTruthCheck CheckDAgainstTruth(const System& system, const DFunction& d,
+                               const Eigen::VectorXd& action_bound, int count, std::uint64_t seed) {
   const int n = system.state_dim(), m = system.action_dim();
-  CWP_THROW_IF(d.P().rows() != n || d.basis().R.cols() != m, "D-function has n=", d.P().rows(), ", m=",
-               d.basis().R.cols(), " but system '", system.name(), "' has n=", n, ", m=", m);
-  CWP_THROW_IF(action_bound.size() != m, "action bound has ", action_bound.size(), " entries, expected ", m);
+  CWP_THROW_IF(d.P().rows() != n || d.basis().R.cols() != m, "D-function has n=", d.P().rows(),
+               ", m=", d.basis().R.cols(), " but system '", system.name(), "' has n=", n,
+               ", m=", m);
+  CWP_THROW_IF(action_bound.size() != m, "action bound has ", action_bound.size(),
+               " entries, expected ", m);
   const auto states = system.RandomStarts(count, seed);
   std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ULL);
   std::uniform_real_distribution<double> uniform(-1.0, 1.0);
@@ -826,7 +861,8 @@ DTruthCheck CheckDAgainstTruth(const System& system, const DFunction& d, const E
     for (int j = 0; j < m; ++j) {
       Eigen::VectorXd e = Eigen::VectorXd::Zero(m);
       e(j) = h;
-      g_true(j) = 2.0 * x.dot(P * (system.Dynamics(x, u + e) - system.Dynamics(x, u - e))) / (2 * h);
+      g_true(j) =
+          2.0 * x.dot(P * (system.Dynamics(x, u + e) - system.Dynamics(x, u - e))) / (2 * h);
     }
     se += (D(i) - d_true) * (D(i) - d_true);
     st += d_true * d_true;
