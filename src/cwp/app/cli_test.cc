@@ -581,6 +581,7 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   const RunResult tables = RunCwp("tables " + (dir / "metrics.json").string());
   ASSERT_EQ(tables.exit_code, 0) << tables.err;
   EXPECT_THAT(tables.out, HasSubstr("c_0: behaviour clone of the data"));
+  EXPECT_THAT(tables.out, HasSubstr("| evaluation of c_k |"));  // eta, b, decrease per iteration
   // An encoder stage interrupted after its last checkpoint resumes from it
   // (no retraining), and every later stage reruns on its output.
   fs::remove(dir / "stages" / "encoder.json");

@@ -221,8 +221,12 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
         {{"k", it.at("k")},
          {"eta_per_s", it.at("eta")},
          {"certified", it.at("certified")},
+         {"b_max_per_s", it.at("b")},
          {"b_rms_per_s", it.at("b_rms")},
+         {"b_rms_heldout_per_s", it.at("b_rms_heldout")},
          {"states_decreasing_fraction", it.at("satisfied_fraction")},
+         {"heldout_states_decreasing_fraction", it.at("heldout_satisfied_fraction")},
+         {"num_trajectories", it.at("num_trajectories")},
          {"candidate_eta_per_s", it.at("candidate_eta")},
          {"accepted", it.at("policy_accepted")}});
   const fs::path sampling_path = dir / "latent_sampling.json";

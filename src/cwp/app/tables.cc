@@ -82,7 +82,8 @@ std::string RunTables(const json& m) {
          Fmt(e["settling_bound_s"], "%.1f s") + " |\n";
   };
   if (m.contains("evaluation")) ev("D-learning policy, its D on the latent data", m["evaluation"]);
-  if (m.contains("initial_evaluation")) ev("c_0 (clone), evaluated on the same data", m["initial_evaluation"]);
+  if (m.contains("initial_evaluation"))
+    ev("c_0 (clone), evaluated on the same data", m["initial_evaluation"]);
   if (m.contains("ablation_no_trust_region") &&
       m["ablation_no_trust_region"].contains("evaluation"))
     ev(ablation_is_c0 ? "without trust region (ablation; c_0)" : "without trust region (ablation)",
@@ -93,6 +94,27 @@ std::string RunTables(const json& m) {
          std::string(d.at("certified").get<bool>() ? "yes" : "no") + " | " +
          Fmt(d["eta_per_s"], "%.3g") + " | " + Fmt(d["pairs_decreasing_fraction"], "%.3f") +
          " (pairs) | — | — | — |\n";
+  }
+  // Policy evaluation of each c_k (the joint program on the data so far): eta, the
+  // fit's residual b and the decrease on training and held-out states.
+  if (m.contains("dlearning") && m["dlearning"].contains("iterations") &&
+      !m["dlearning"]["iterations"].empty() &&
+      m["dlearning"]["iterations"][0].contains("b_max_per_s")) {
+    o += "\n| evaluation of c_k | eta [1/s] | certified | b max / rms / held-out rms [1/s] | "
+         "states decreasing / held-out | candidate c_k+1: eta [1/s] | accepted |\n"
+         "|---|---|---|---|---|---|---|\n";
+    for (const json& it : m["dlearning"]["iterations"]) {
+      const json& h = it["b_rms_heldout_per_s"];
+      const json& hs = it["heldout_states_decreasing_fraction"];
+      o += "| c_" + std::to_string(it.at("k").get<int>()) + " | " + Fmt(it["eta_per_s"], "%.3g") +
+           " | " + (it.at("certified").get<bool>() ? "yes" : "no") + " | " +
+           Fmt(it["b_max_per_s"], "%.3g") + " / " + Fmt(it["b_rms_per_s"], "%.3g") + " / " +
+           (h.is_number() && h.get<double>() >= 0 ? Fmt(h, "%.3g") : "—") + " | " +
+           Fmt(it["states_decreasing_fraction"], "%.3f") + " / " +
+           (hs.is_number() && hs.get<double>() >= 0 ? Fmt(hs, "%.3f") : "—") + " | " +
+           Fmt(it["candidate_eta_per_s"], "%.3g") + " | " +
+           (it.at("accepted").get<bool>() ? "yes" : "no") + " |\n";
+    }
   }
   if (m.contains("latent_sampling")) {
     const json& s = m["latent_sampling"];
