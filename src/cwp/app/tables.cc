@@ -152,7 +152,7 @@ std::string CompareTables(const json& j) {
       {"c0", "c_0 (the logging controller)"},
       {"clone", "behaviour clone of the log"},
       {"learned", "**D-learning**"},
-      {"lqr", "LQR optimum of |x|^2 + |u|^2"}};
+      {"lqr", "LQR optimum of \\|x\\|^2 + \\|u\\|^2"}};  // pipes escaped: inside a markdown table
   for (const auto& [k, label] : labels) {
     if (!j["controllers"].contains(k)) continue;
     const json& in = j["controllers"][k]["held_out"];
@@ -197,7 +197,7 @@ std::string CompareSeedsTable(const std::vector<json>& all) {
       {"c0", "c_0 (the logging controller)"},
       {"clone", "behaviour clone of the log"},
       {"learned", "**D-learning**"},
-      {"lqr", "LQR optimum of |x|^2 + |u|^2"}};
+      {"lqr", "LQR optimum of \\|x\\|^2 + \\|u\\|^2"}};  // pipes escaped: inside a markdown table
   for (const auto& [k, label] : labels) {
     std::vector<double> conv, settle, cost, conv_out, settle_out;
     for (const json& j : all) {
