@@ -8,12 +8,12 @@
 //
 //   ./lyapunov_bench                       # all sizes, a few minutes
 //   ./lyapunov_bench --benchmark_filter=n32
+#include <benchmark/benchmark.h>
+
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <cstdio>
 #include <random>
-
-#include <Eigen/Eigenvalues>
-#include <benchmark/benchmark.h>
 
 #include "cwp/lyapunov/lyapunov_program.h"
 #include "cwp/lyapunov/policy_evaluation.h"
@@ -72,7 +72,12 @@ void BM_LyapunovSdpa_n32(benchmark::State& state) {
   BM_Lyapunov(state, 32, cwp::LyapunovSolver::kSdpa);
 }
 
-BENCHMARK(BM_Lyapunov_n4)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kSecond)->Iterations(1);
+BENCHMARK(BM_Lyapunov_n4)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
 // 30000 is the target point (< 30 s on 2 cores).
 BENCHMARK(BM_Lyapunov_n32)
     ->Arg(1000)
@@ -109,7 +114,7 @@ void BM_PolicyEvaluation(benchmark::State& state, int n, cwp::DecreaseForm form)
   const double dt = 0.05;
   for (int k = 0; k * (len - 1) < pairs; ++k) {
     cwp::Trajectory t;
-    t.label = "t" + std::to_string(k);
+    t.label = std::string("t").append(std::to_string(k));
     t.t.resize(len);
     t.x.resize(len, n);
     t.u.resize(len, 3);
@@ -130,17 +135,31 @@ void BM_PolicyEvaluation(benchmark::State& state, int n, cwp::DecreaseForm form)
   }
   cwp::PolicyEvaluationOptions o;
   o.form = form;
-  const cwp::PolicyFunction policy = [K](const Eigen::MatrixXd& X) { return Eigen::MatrixXd(X * K.transpose()); };
+  const cwp::PolicyFunction policy = [K](const Eigen::MatrixXd& X) {
+    return Eigen::MatrixXd(X * K.transpose());
+  };
   cwp::PolicyEvaluation e;
   for (auto _ : state) e = cwp::EvaluatePolicy(d, policy, o);
   state.counters["certified"] = e.certified ? 1 : 0;
   state.counters["solves"] = e.solves;
   state.counters["fit_rms_over_vdot_rms"] = e.b_rms / e.vdot_rms;
 }
-void BM_PolicyEvaluationRate_n32(benchmark::State& s) { BM_PolicyEvaluation(s, 32, cwp::DecreaseForm::kRate); }
-void BM_PolicyEvaluationNorm_n32(benchmark::State& s) { BM_PolicyEvaluation(s, 32, cwp::DecreaseForm::kNorm); }
-BENCHMARK(BM_PolicyEvaluationRate_n32)->Arg(2000)->Arg(6000)->Unit(benchmark::kSecond)->Iterations(1);
-BENCHMARK(BM_PolicyEvaluationNorm_n32)->Arg(2000)->Arg(6000)->Unit(benchmark::kSecond)->Iterations(1);
+void BM_PolicyEvaluationRate_n32(benchmark::State& s) {
+  BM_PolicyEvaluation(s, 32, cwp::DecreaseForm::kRate);
+}
+void BM_PolicyEvaluationNorm_n32(benchmark::State& s) {
+  BM_PolicyEvaluation(s, 32, cwp::DecreaseForm::kNorm);
+}
+BENCHMARK(BM_PolicyEvaluationRate_n32)
+    ->Arg(2000)
+    ->Arg(6000)
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
+BENCHMARK(BM_PolicyEvaluationNorm_n32)
+    ->Arg(2000)
+    ->Arg(6000)
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
 
 }  // namespace
 

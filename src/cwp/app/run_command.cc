@@ -4,21 +4,20 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
-
 #include <nlohmann/json.hpp>
 
 #include "cwp/app/camera_setup.h"
 #include "cwp/app/commands.h"
 #include "cwp/app/encoder_commands.h"
 #include "cwp/app/online_command.h"
+#include "cwp/app/report.h"
 #include "cwp/app/run_report.h"
 #include "cwp/app/sim_commands.h"
 #include "cwp/core/error.h"
-#include "cwp/flightdata/collect.h"
-#include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/hash.h"
+#include "cwp/flightdata/collect.h"
 #include "cwp/pipeline/latent.h"
-#include "cwp/app/report.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -26,9 +25,11 @@ using json = nlohmann::json;
 
 namespace {
 
-constexpr const char* kStages[] = {"collect", "encoder", "latent", "dlearning", "ddpg", "evaluate", "report", nullptr};
+constexpr const char* kStages[] = {"collect", "encoder",  "latent", "dlearning",
+                                   "ddpg",    "evaluate", "report", nullptr};
 constexpr int kVersion = 3;  // bump when a stage's meaning changes
-const std::vector<std::string> kControllers = {"dlearning", "clone", "ddpg", "mlvs", "pbvs", "photometric"};
+const std::vector<std::string> kControllers = {"dlearning", "clone", "ddpg",
+                                               "mlvs",      "pbvs",  "photometric"};
 
 std::string Hash(const std::string& s) { return Hex64(Fnv1a64(s.data(), s.size())); }
 
@@ -46,7 +47,8 @@ const char* const* RunStageNames() { return kStages; }
 
 int RunPipelineCommand(const RunCommand& c) {
   const json config = ParseConfig(c.config);
-  CheckKeys(config, {"collect", "encoder", "latent", "dlearning", "ddpg", "evaluate"}, "", c.config);
+  CheckKeys(config, {"collect", "encoder", "latent", "dlearning", "ddpg", "evaluate"}, "",
+            c.config);
   const json collect = config.value("collect", json::object());
   const json encoder = config.value("encoder", json::object());
   const json latent = config.value("latent", json::object());
@@ -55,17 +57,23 @@ int RunPipelineCommand(const RunCommand& c) {
   const json evaluate = config.value("evaluate", json::object());
   CheckKeys(latent, {"stride", "min_state_norm", "snr"}, "latent", c.config);
   for (const char* k : {"stride", "min_state_norm"})
-    CWP_THROW_IF(latent.contains(k) && !latent[k].is_number() && latent[k] != "auto", c.config.string(), ": latent.",
-                 k, " must be a number or \"auto\" (derived from the data)");
-  CheckKeys(dlearn, {"mode", "iterations", "seed", "hidden", "policy_steps", "trust_region", "threads", "ablation"},
+    CWP_THROW_IF(latent.contains(k) && !latent[k].is_number() && latent[k] != "auto",
+                 c.config.string(), ": latent.", k,
+                 " must be a number or \"auto\" (derived from the data)");
+  CheckKeys(dlearn,
+            {"mode", "iterations", "seed", "hidden", "policy_steps", "trust_region", "threads",
+             "ablation"},
             "dlearning", c.config);
   const std::string mode = dlearn.value("mode", "offline");
   CWP_THROW_IF(mode != "offline" && mode != "online", c.config.string(), ": dlearning.mode '", mode,
                "' is not one of offline, online");
-  CheckKeys(ddpg, {"steps", "seed", "hidden", "batch_size", "actor_learning_rate", "critic_learning_rate", "tau",
-                  "gamma", "action_weight", "clip_targets", "behaviour_clone_steps", "threads"},
+  CheckKeys(ddpg,
+            {"steps", "seed", "hidden", "batch_size", "actor_learning_rate", "critic_learning_rate",
+             "tau", "gamma", "action_weight", "clip_targets", "behaviour_clone_steps", "threads"},
             "ddpg", c.config);
-  CheckKeys(evaluate, {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed", "threads"},
+  CheckKeys(evaluate,
+            {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed",
+             "threads"},
             "evaluate", c.config);
   // Options are read (and their types checked) before any work.
   TrainDdpgCommand dc;
@@ -74,14 +82,17 @@ int RunPipelineCommand(const RunCommand& c) {
     dc.options.seed = ddpg.value("seed", dc.options.seed);
     dc.options.hidden = ddpg.value("hidden", dc.options.hidden);
     dc.options.batch_size = ddpg.value("batch_size", dc.options.batch_size);
-    dc.options.actor_learning_rate = ddpg.value("actor_learning_rate", dc.options.actor_learning_rate);
-    dc.options.critic_learning_rate = ddpg.value("critic_learning_rate", dc.options.critic_learning_rate);
+    dc.options.actor_learning_rate =
+        ddpg.value("actor_learning_rate", dc.options.actor_learning_rate);
+    dc.options.critic_learning_rate =
+        ddpg.value("critic_learning_rate", dc.options.critic_learning_rate);
     dc.options.tau = ddpg.value("tau", dc.options.tau);
     dc.options.gamma = ddpg.value("gamma", dc.options.gamma);
     dc.options.action_weight = ddpg.value("action_weight", dc.options.action_weight);
     dc.options.num_threads = ddpg.value("threads", dc.options.num_threads);
     dc.options.clip_targets = ddpg.value("clip_targets", dc.options.clip_targets);
-    dc.options.behaviour_clone_steps = ddpg.value("behaviour_clone_steps", dc.options.behaviour_clone_steps);
+    dc.options.behaviour_clone_steps =
+        ddpg.value("behaviour_clone_steps", dc.options.behaviour_clone_steps);
     dc.options.Validate();
   } catch (const json::exception& e) {
     throw Error(c.config.string() + ": ddpg: a value has the wrong type (" + e.what() + ")");
@@ -96,15 +107,18 @@ int RunPipelineCommand(const RunCommand& c) {
     const CameraSetup cam = ParseCameraSetup(collect, c.config, co.scenario, c.scene, co.seed);
     const EncoderTrainOptions eo = EncoderOptionsFromJson(encoder, c.config);
     eo.Validate();
-    CWP_THROW_IF(eo.encoder.input_width != cam.learn.width || eo.encoder.input_height != cam.learn.height,
-                 "encoder.encoder.input_width/height ", eo.encoder.input_width, "x", eo.encoder.input_height,
-                 " differ from the collected frames ", cam.learn.width, "x", cam.learn.height,
-                 " (collect.camera.width/height)");
+    CWP_THROW_IF(
+        eo.encoder.input_width != cam.learn.width || eo.encoder.input_height != cam.learn.height,
+        "encoder.encoder.input_width/height ", eo.encoder.input_width, "x", eo.encoder.input_height,
+        " differ from the collected frames ", cam.learn.width, "x", cam.learn.height,
+        " (collect.camera.width/height)");
     if (evaluate.contains("perturbed")) {
-      CWP_THROW_IF(!evaluate["perturbed"].is_object(), "evaluate.perturbed must be an object of camera.stream keys");
+      CWP_THROW_IF(!evaluate["perturbed"].is_object(),
+                   "evaluate.perturbed must be an object of camera.stream keys");
       json with_stream = collect;
       with_stream["camera"]["stream"] = evaluate["perturbed"];
-      ParseCameraSetup(with_stream, c.config.string() + " (evaluate.perturbed)", co.scenario, c.scene, co.seed);
+      ParseCameraSetup(with_stream, c.config.string() + " (evaluate.perturbed)", co.scenario,
+                       c.scene, co.seed);
     }
   } catch (const Error& e) {
     const std::string what = e.what();
@@ -116,11 +130,13 @@ int RunPipelineCommand(const RunCommand& c) {
   // Validate the evaluation's controller list up front (no partial pipeline on a typo).
   std::vector<std::string> controllers = kControllers;
   if (evaluate.contains("controllers")) {
-    CWP_THROW_IF(!evaluate["controllers"].is_array(), c.config.string(), ": evaluate.controllers must be an array");
+    CWP_THROW_IF(!evaluate["controllers"].is_array(), c.config.string(),
+                 ": evaluate.controllers must be an array");
     controllers = evaluate["controllers"].get<std::vector<std::string>>();
     for (const auto& k : controllers)
-      CWP_THROW_IF(std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(), c.config.string(),
-                   ": evaluate.controllers: '", k, "' is not one of dlearning, clone, ddpg, mlvs, pbvs, photometric");
+      CWP_THROW_IF(std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(),
+                   c.config.string(), ": evaluate.controllers: '", k,
+                   "' is not one of dlearning, clone, ddpg, mlvs, pbvs, photometric");
   }
 
   const fs::path dir = c.out;
@@ -128,17 +144,19 @@ int RunPipelineCommand(const RunCommand& c) {
     EnsureDirectory(dir / "stages");
     EnsureDirectory(dir / "config");
   }
-  const json sections[] = {json{{"collect", collect}, {"scene", c.scene}}, encoder, latent, dlearn, ddpg,
-                           json{{"evaluate", evaluate}, {"scene", c.scene}}, json::object()};
+  const json sections[] = {
+      json{{"collect", collect}, {"scene", c.scene}},   encoder,       latent, dlearn, ddpg,
+      json{{"evaluate", evaluate}, {"scene", c.scene}}, json::object()};
   const fs::path data = dir / "data.h5", enc_dir = dir / "encoder", latent_csv = dir / "latent.csv",
                  policy_dir = dir / "policy", ddpg_dir = dir / "ddpg", eval_dir = dir / "eval";
-  const std::vector<fs::path> outputs[] = {{data},
-                                           {enc_dir / "encoder.json", enc_dir / "encoder_report.json"},
-                                           {latent_csv, dir / "latent_sampling.json"},
-                                           {policy_dir / "policy.json", policy_dir / "report.json"},
-                                           {ddpg_dir / "policy.json", ddpg_dir / "ddpg_report.json"},
-                                           {eval_dir},
-                                           {dir / "report.html", dir / "metrics.json"}};
+  const std::vector<fs::path> outputs[] = {
+      {data},
+      {enc_dir / "encoder.json", enc_dir / "encoder_report.json"},
+      {latent_csv, dir / "latent_sampling.json"},
+      {policy_dir / "policy.json", policy_dir / "report.json"},
+      {ddpg_dir / "policy.json", ddpg_dir / "ddpg_report.json"},
+      {eval_dir},
+      {dir / "report.html", dir / "metrics.json"}};
   std::string key = Hash("cwp-run v" + std::to_string(kVersion));
   const auto t_all = std::chrono::steady_clock::now();
   json timings = json::object();
@@ -195,7 +213,9 @@ int RunPipelineCommand(const RunCommand& c) {
       } catch (const Error& e) {
         if (!tc.resume) throw;
         // A checkpoint of other options or data: start over.
-        if (!c.quiet) std::fprintf(stderr, "[run] encoder: cannot resume (%s); training from scratch\n", e.what());
+        if (!c.quiet)
+          std::fprintf(stderr, "[run] encoder: cannot resume (%s); training from scratch\n",
+                       e.what());
         fs::remove_all(enc_dir);
         tc.resume = false;
         RunTrainEncoderCommand(tc);
@@ -208,31 +228,40 @@ int RunPipelineCommand(const RunCommand& c) {
       const Dataset frames = ReadCsv(frames_csv);
       const double snr = latent.value("snr", 3.0);
       const LatentSampling derived = DeriveLatentSampling(frames, snr);
-      const int stride = latent.contains("stride") && latent["stride"].is_number() ? latent["stride"].get<int>()
-                                                                                   : derived.stride;
+      const int stride = latent.contains("stride") && latent["stride"].is_number()
+                             ? latent["stride"].get<int>()
+                             : derived.stride;
       const double floor = latent.contains("min_state_norm") && latent["min_state_norm"].is_number()
                                ? latent["min_state_norm"].get<double>()
                                : derived.floor;
       WriteCsv(latent_csv, SubsampleLatent(frames, stride));
-      WriteJson(dir / "latent_sampling.json",
-                {{"stride", stride},
-                 {"floor", floor},
-                 {"stride_source", stride == derived.stride && !(latent.contains("stride") && latent["stride"].is_number())
-                                       ? "derived" : "config"},
-                 {"floor_source", latent.contains("min_state_norm") && latent["min_state_norm"].is_number() ? "config"
-                                                                                                             : "derived"},
-                 {"derived_stride", derived.stride},
-                 {"derived_floor", derived.floor},
-                 {"jitter_sigma", derived.jitter_sigma},
-                 {"chord_median", derived.chord_median},
-                 {"frame_period_s", derived.frame_period_s},
-                 {"snr", snr},
-                 {"frames", derived.frames},
-                 {"rule", "floor = snr * sigma * sqrt(n); stride = smallest s with median |e(i+s) - e(i)| >= snr * "
-                          "sigma * sqrt(2n) above the floor; sigma from second differences at the frame rate"}});
+      WriteJson(
+          dir / "latent_sampling.json",
+          {{"stride", stride},
+           {"floor", floor},
+           {"stride_source",
+            stride == derived.stride && !(latent.contains("stride") && latent["stride"].is_number())
+                ? "derived"
+                : "config"},
+           {"floor_source",
+            latent.contains("min_state_norm") && latent["min_state_norm"].is_number() ? "config"
+                                                                                      : "derived"},
+           {"derived_stride", derived.stride},
+           {"derived_floor", derived.floor},
+           {"jitter_sigma", derived.jitter_sigma},
+           {"chord_median", derived.chord_median},
+           {"frame_period_s", derived.frame_period_s},
+           {"snr", snr},
+           {"frames", derived.frames},
+           {"rule",
+            "floor = snr * sigma * sqrt(n); stride = smallest s with median |e(i+s) - e(i)| >= snr "
+            "* "
+            "sigma * sqrt(2n) above the floor; sigma from second differences at the frame rate"}});
       if (!c.quiet)
-        std::fprintf(stderr, "[run] latent: jitter %.3g per component -> noise floor %.3g, stride %d (%.2f s)\n",
-                     derived.jitter_sigma, floor, stride, stride * derived.frame_period_s);
+        std::fprintf(
+            stderr,
+            "[run] latent: jitter %.3g per component -> noise floor %.3g, stride %d (%.2f s)\n",
+            derived.jitter_sigma, floor, stride, stride * derived.frame_period_s);
     } else if (name == "dlearning") {
       DLearningOptions lo;
       lo.max_iterations = dlearn.value("iterations", lo.max_iterations);
@@ -253,7 +282,8 @@ int RunPipelineCommand(const RunCommand& c) {
         oc.vehicle = evaluate.value("vehicle", oc.vehicle);
         oc.scenario = co.scenario;
         oc.stride = sampling.at("stride").get<int>();
-        oc.seed = dlearn.value("seed", 1ULL) * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
+        oc.seed = dlearn.value("seed", 1ULL) * 1000003ULL +
+                  11;  // flights: a stream apart from the evaluation's
         oc.scene = c.scene;
         oc.flight_threads = evaluate.value("threads", 1);
         oc.quiet = c.quiet;
@@ -288,7 +318,9 @@ int RunPipelineCommand(const RunCommand& c) {
       // perturbed condition adds evaluate.perturbed to that stream.
       const json rep = ParseConfig(enc_dir / "encoder_report.json");
       json clean_cfg = ConfigFromRenderJson(rep.at("render"));
-      for (const auto& [k, v] : evaluate.value("camera", json::object()).items()) clean_cfg["camera"][k] = v;
+      const json camera_override = evaluate.value("camera", json::object());
+      for (auto it = camera_override.begin(); it != camera_override.end(); ++it)
+        clean_cfg["camera"][it.key()] = *it;
       struct Condition {
         fs::path out, cam_cfg;
         bool images_only;
@@ -316,7 +348,8 @@ int RunPipelineCommand(const RunCommand& c) {
         const auto& its = rep.at("iterations");
         for (size_t k = 0; k + 1 < its.size(); ++k)
           if (its[k].at("policy_accepted").get<bool>())
-            extra.emplace_back("iterations/" + std::to_string(k + 1), policy_dir / "iterations" / std::to_string(k + 1));
+            extra.emplace_back("iterations/" + std::to_string(k + 1),
+                               policy_dir / "iterations" / std::to_string(k + 1));
         if (fs::exists(dir / "policy_no_trust_region" / "policy.json"))
           extra.emplace_back("no_trust_region", dir / "policy_no_trust_region");
       }
@@ -351,7 +384,9 @@ int RunPipelineCommand(const RunCommand& c) {
           // the training set; it would double the stage's time).
           ec.no_grid = evaluate.value("no_grid", false) || cond.images_only;
           ec.encoder = enc_dir;
-          ec.policy = k == "ddpg" ? ddpg_dir : k == "clone" ? policy_dir / "initial_policy" : policy_dir;
+          ec.policy = k == "ddpg"    ? ddpg_dir
+                      : k == "clone" ? policy_dir / "initial_policy"
+                                     : policy_dir;
           ec.scene = c.scene;
           if (k != "pbvs") ec.config = cond.cam_cfg;
           ec.out = cond.out / k;
@@ -363,7 +398,8 @@ int RunPipelineCommand(const RunCommand& c) {
     } else if (name == "report") {
       WriteRunReport(dir, controllers, config);
     }
-    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     timings[name] = secs;
     WriteFileAtomic(stamp, json{{"stage", name}, {"key", key}, {"seconds", secs}}.dump(1) + "\n");
     if (!c.quiet) std::fprintf(stderr, "[run] %-9s done in %.1f s\n", name.c_str(), secs);

@@ -1,11 +1,11 @@
 #include "cwp/render/photometric_vs.h"
 
+#include <gtest/gtest.h>
+
+#include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <algorithm>
 #include <cstdio>
-
-#include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
 #include "cwp/evaluation/evaluation.h"
@@ -76,7 +76,8 @@ TEST(PhotometricVs, CommandPointsTowardsTargetForSmallOffsets) {
       s.p_WB = f.r_star + sign * 0.02 * Eigen::Vector3d::Unit(axis);
       s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
       const Eigen::Vector3d v = f.factory()(Observation{0.0, f.render(s), s});
-      EXPECT_LT(sign * v[axis], 0.0) << "axis " << axis << " sign " << sign << " v " << v.transpose();
+      EXPECT_LT(sign * v[axis], 0.0)
+          << "axis " << axis << " sign " << sign << " v " << v.transpose();
     }
 }
 
@@ -87,11 +88,13 @@ TEST(PhotometricVs, ConvergesFrom2cmOffsetInEachAxis) {
   o.stop_on_converge = false;  // fly the whole time limit: it must stay
   o.time_limit_s = 10.0;
   o.trajectory_stride = 1;
-  const RunResult r = RunEpisode(o, f.factory(), f.render, f.r_star + Eigen::Vector3d(0.02, 0.02, 0.02), 1);
+  const RunResult r =
+      RunEpisode(o, f.factory(), f.render, f.r_star + Eigen::Vector3d(0.02, 0.02, 0.02), 1);
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("[ info ] 2 cm start: converged %d, t_c %.2f s, final error %.5f m, %d steps, "
-              "%.3f ms per step (render + control)\n",
-              r.converged, r.time_to_converge_s, r.final_error_m, r.steps, 1e3 * wall / r.steps);
+  std::printf(
+      "[ info ] 2 cm start: converged %d, t_c %.2f s, final error %.5f m, %d steps, "
+      "%.3f ms per step (render + control)\n",
+      r.converged, r.time_to_converge_s, r.final_error_m, r.steps, 1e3 * wall / r.steps);
   double max_err_after_2s = 0;
   for (const auto& p : r.trajectory)
     if (p.t >= 2.0) max_err_after_2s = std::max(max_err_after_2s, (p.p - f.r_star).norm());
@@ -110,7 +113,7 @@ TEST(PhotometricVs, ConvergesFrom2cmOffsetInEachAxis) {
 // and a 64x48 image is a strongly low-passed one. These tests pin it down.
 TEST(PhotometricVs, ConvergesWithinMeasuredBasin) {
   const Fixture& f = F();
-  for (const Eigen::Vector3d d :
+  for (const Eigen::Vector3d& d :
        {Eigen::Vector3d(0.8, 0, 0), Eigen::Vector3d(-0.8, 0, 0), Eigen::Vector3d(0, 0.4, 0),
         Eigen::Vector3d(0, -0.4, 0), Eigen::Vector3d(0, 0, 0.6), Eigen::Vector3d(0, 0, -0.6),
         Eigen::Vector3d(0.25, 0.25, 0.25)}) {
@@ -122,9 +125,9 @@ TEST(PhotometricVs, ConvergesWithinMeasuredBasin) {
 
 TEST(PhotometricVs, DoesNotConvergeFromLargeOffsets) {
   const Fixture& f = F();
-  for (const Eigen::Vector3d d : {Eigen::Vector3d(0, 0.5, 0.3), Eigen::Vector3d(0, 0.6, 0),
-                                  Eigen::Vector3d(0, -0.6, 0), Eigen::Vector3d(0, 0, 0.8),
-                                  Eigen::Vector3d(0.4, 0.4, 0.4)}) {
+  for (const Eigen::Vector3d& d :
+       {Eigen::Vector3d(0, 0.5, 0.3), Eigen::Vector3d(0, 0.6, 0), Eigen::Vector3d(0, -0.6, 0),
+        Eigen::Vector3d(0, 0, 0.8), Eigen::Vector3d(0.4, 0.4, 0.4)}) {
     const RunResult r = f.Run(d);
     std::printf("[ info ] start offset (%.2f, %.2f, %.2f) m: converged %d, final error %.4f m\n",
                 d.x(), d.y(), d.z(), r.converged, r.final_error_m);
@@ -155,7 +158,7 @@ TEST(PhotometricVs, DISABLED_MeasureBasin) {
                   largest);
     }
   // Along the directions of the large offset (0, 0.5, 0.3) and of (1, 1, 1).
-  for (const Eigen::Vector3d dir : {Eigen::Vector3d(0, 0.5, 0.3), Eigen::Vector3d(1, 1, 1)}) {
+  for (const Eigen::Vector3d& dir : {Eigen::Vector3d(0, 0.5, 0.3), Eigen::Vector3d(1, 1, 1)}) {
     double largest = 0;
     for (double k = 0.05; k <= 2.0; k += 0.05) {
       if (!f.Run(k * dir).converged) break;
