@@ -143,6 +143,8 @@ void BM_PolicyEvaluation(benchmark::State& state, int n, cwp::DecreaseForm form)
   state.counters["certified"] = e.certified ? 1 : 0;
   state.counters["solves"] = e.solves;
   state.counters["fit_rms_over_vdot_rms"] = e.b_rms / e.vdot_rms;
+  state.counters["eta"] = e.eta;  // in the form's own units [1/s]
+  state.counters["k1"] = e.k1;    // lambda_min(P): certified needs it above sigma_tolerance
 }
 void BM_PolicyEvaluationRate_n32(benchmark::State& s) {
   BM_PolicyEvaluation(s, 32, cwp::DecreaseForm::kRate);
