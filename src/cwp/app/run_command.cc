@@ -228,24 +228,18 @@ int RunPipelineCommand(const RunCommand& c) {
       const Dataset frames = ReadCsv(frames_csv);
       const double snr = latent.value("snr", 3.0);
       const LatentSampling derived = DeriveLatentSampling(frames, snr);
-      const int stride = latent.contains("stride") && latent["stride"].is_number()
-                             ? latent["stride"].get<int>()
-                             : derived.stride;
-      const double floor = latent.contains("min_state_norm") && latent["min_state_norm"].is_number()
-                               ? latent["min_state_norm"].get<double>()
-                               : derived.floor;
+      const bool stride_given = latent.contains("stride") && latent["stride"].is_number();
+      const bool floor_given =
+          latent.contains("min_state_norm") && latent["min_state_norm"].is_number();
+      const int stride = stride_given ? latent["stride"].get<int>() : derived.stride;
+      const double floor = floor_given ? latent["min_state_norm"].get<double>() : derived.floor;
       WriteCsv(latent_csv, SubsampleLatent(frames, stride));
       WriteJson(
           dir / "latent_sampling.json",
           {{"stride", stride},
            {"floor", floor},
-           {"stride_source",
-            stride == derived.stride && !(latent.contains("stride") && latent["stride"].is_number())
-                ? "derived"
-                : "config"},
-           {"floor_source",
-            latent.contains("min_state_norm") && latent["min_state_norm"].is_number() ? "config"
-                                                                                      : "derived"},
+           {"stride_source", stride_given ? "config" : "derived"},
+           {"floor_source", floor_given ? "config" : "derived"},
            {"derived_stride", derived.stride},
            {"derived_floor", derived.floor},
            {"jitter_sigma", derived.jitter_sigma},

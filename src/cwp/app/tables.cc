@@ -143,33 +143,6 @@ std::string RunTables(const json& m) {
   return o;
 }
 
-std::string CompareTables(const json& j) {
-  std::string o =
-      "| " + j.at("system").get<std::string>() +
-      " | held-out converged | median 2% settling | median cost | outside the box: converged | "
-      "settling |\n|---|---|---|---|---|---|\n";
-  const std::vector<std::pair<std::string, std::string>> labels = {
-      {"c0", "c_0 (the logging controller)"},
-      {"clone", "behaviour clone of the log"},
-      {"learned", "**D-learning**"},
-      {"lqr", "LQR optimum of \\|x\\|^2 + \\|u\\|^2"}};  // pipes escaped: inside a markdown table
-  for (const auto& [k, label] : labels) {
-    if (!j["controllers"].contains(k)) continue;
-    const json& in = j["controllers"][k]["held_out"];
-    const json& out = j["controllers"][k]["extrapolation"];
-    o += "| " + label + " | " + Fmt(in["converged_fraction"], "%.2f") + " | " +
-         Fmt(in["median_settling_time"], "%.2f s") + " | " + Fmt(in["median_cost"], "%.3g s") +
-         " | " + Fmt(out["converged_fraction"], "%.2f") + " | " +
-         Fmt(out["median_settling_time"], "%.2f s") + " |\n";
-  }
-  if (j.contains("d_check"))
-    o += "\nLearned D against the truth 2x'P f(x, u) on " +
-         std::to_string(j["d_check"]["samples"].get<int>()) + " held-out (x, u): relative rms " +
-         Fmt(j["d_check"]["d_relative_rms"], "%.2g") + ", of dD/du " +
-         Fmt(j["d_check"]["grad_u_relative_rms"], "%.2g") + ".\n";
-  return o;
-}
-
 std::string Spread(std::vector<double> v, const char* fmt) {
   std::vector<double> finite;
   for (double x : v)
@@ -179,19 +152,21 @@ std::string Spread(std::vector<double> v, const char* fmt) {
   const double med = finite.size() % 2
                          ? finite[finite.size() / 2]
                          : 0.5 * (finite[finite.size() / 2 - 1] + finite[finite.size() / 2]);
-  std::string o = Fmt(json(med), fmt) + " [" + Fmt(json(finite.front()), fmt) + ", " +
-                  Fmt(json(finite.back()), fmt) + "]";
+  std::string o = Fmt(json(med), fmt);
+  if (v.size() > 1)
+    o += " [" + Fmt(json(finite.front()), fmt) + ", " + Fmt(json(finite.back()), fmt) + "]";
   if (finite.size() < v.size()) o += " (" + std::to_string(v.size() - finite.size()) + " inf)";
   return o;
 }
 
-// Several compare.json of one system (seeds of the learning): each controller's
-// figures as median [min, max] over the files.
+// One compare.json, or several of one system (seeds of the learning): each
+// controller's figures, as median [min, max] over the files when there are several.
 std::string CompareSeedsTable(const std::vector<json>& all) {
   const json& first = all.front();
   std::string o =
-      "| " + first.at("system").get<std::string>() + ", " + std::to_string(all.size()) +
-      " seeds: median [min, max] | held-out converged | median 2% settling [s] | median cost [s] | "
+      "| " + first.at("system").get<std::string>() +
+      (all.size() > 1 ? ", " + std::to_string(all.size()) + " seeds: median [min, max]" : "") +
+      " | held-out converged | median 2% settling [s] | median cost [s] | "
       "outside the box: converged | settling [s] |\n|---|---|---|---|---|---|\n";
   const std::vector<std::pair<std::string, std::string>> labels = {
       {"c0", "c_0 (the logging controller)"},
@@ -232,7 +207,7 @@ std::string CompareSeedsTable(const std::vector<json>& all) {
 
 std::string ResultTables(const json& j, const std::string& name) {
   try {
-    if (j.contains("controllers") && j.contains("system")) return CompareTables(j);
+    if (j.contains("controllers") && j.contains("system")) return CompareSeedsTable({j});
     if (j.value("format", "") == "cwp-run-metrics") return RunTables(j);
   } catch (const json::exception& e) {
     throw Error(name + ": not a complete metrics or compare file (" + e.what() + ")");
@@ -250,7 +225,8 @@ int RunTablesCommand(const std::vector<std::filesystem::path>& files, std::ostre
     } catch (const json::exception& e) {
       throw Error(f.string() + ": invalid JSON: " + e.what());
     }
-    parts.push_back(ResultTables(j, f.string()));
+    parts.push_back(
+        ResultTables(j, f.string()));  // also checks the file, naming it, before any output
     docs.push_back(std::move(j));
   }
   // Several compare files of one system: one table over the seeds.
