@@ -1,6 +1,6 @@
 # cwp_app: the command-line program and its reports.
-add_library(cwp_app tables.cc system_commands.cc tello_commands.cc flight_figure.cc commands.cc ddpg_command.cc online_command.cc run_evidence.cc sim_commands.cc camera_setup.cc encoder_commands.cc run_command.cc run_report.cc report.cc svg_plot.cc)
-target_link_libraries(cwp_app PUBLIC cwp_tello cwp_pipeline cwp_ddpg cwp_dlearning cwp_vision cwp_plot cwp_flightdata cwp_evaluation cwp_render cwp_learn nlohmann_json::nlohmann_json)
+add_library(cwp_app tables.cc system_commands.cc tello_commands.cc flight_figure.cc commands.cc rl_command.cc online_command.cc run_evidence.cc sim_commands.cc camera_setup.cc encoder_commands.cc run_command.cc run_report.cc report.cc svg_plot.cc)
+target_link_libraries(cwp_app PUBLIC cwp_tello cwp_pipeline cwp_rl cwp_dlearning cwp_vision cwp_plot cwp_flightdata cwp_evaluation cwp_render cwp_learn nlohmann_json::nlohmann_json)
 add_executable(cwp main.cc)
 target_link_libraries(cwp PRIVATE cwp_app CLI11::CLI11)
 set_target_properties(cwp PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

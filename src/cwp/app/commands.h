@@ -9,7 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "cwp/ddpg/ddpg.h"
+#include "cwp/rl/offline_rl.h"
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/lyapunov/lyapunov_program.h"
 
@@ -44,15 +44,23 @@ Dataset ReadLearningData(const std::vector<std::filesystem::path>& files);
 /// evaluation), report.json, policy.pt, policy.json, dfunction.json, initial_policy/}.
 int RunLearnCommand(const LearnCommand& c);
 
-struct TrainDdpgCommand {
+struct TrainRlCommand {
   std::filesystem::path data, out;
-  DdpgOptions options;
+  RlOptions options;
   bool quiet = false;
+  std::string label;  ///< progress prefix (default "train-rl <algorithm>")
 };
-/// `cwp train-ddpg`: the offline DDPG baseline on a trajectory CSV (the same data
-/// as `cwp learn`). DIR/{policy.pt, policy.json (the actor, usable wherever a
-/// learned policy is), critic.pt, ddpg_report.json, training.png}.
-int RunTrainDdpgCommand(const TrainDdpgCommand& c);
+/// `cwp train-rl`: a reinforcement-learning baseline (bc, ddpg, td3bc, iql, cql;
+/// rl/offline_rl.h) on a trajectory CSV (the same data as `cwp learn`).
+/// DIR/{policy.pt, policy.json (the actor, usable wherever a learned policy is),
+/// critic*.pt, report.json, training.png, q_slices.png (critics only)}.
+int RunTrainRlCommand(const TrainRlCommand& c);
+/// The RL report's JSON of the options (every hyper-parameter and the help given).
+nlohmann::json RlOptionsJson(const RlOptions& o);
+/// Writes c.out from a trained learner (report, figures, networks); `extra` is
+/// merged into report.json.
+void WriteRlOutputs(const TrainRlCommand& c, const RlTrainer& t, const Dataset& data,
+                    const nlohmann::json& extra);
 
 /// `cwp act`: states (CSV, header x1..xn) on `in` -> actions (header u1..um) on
 /// `out`, one flushed line per row. Bad rows throw cwp::Error naming line and column.

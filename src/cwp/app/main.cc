@@ -92,22 +92,25 @@ int main(int argc, char** argv) {
   c_learn->add_flag("--quiet", learn.quiet, "no progress on stderr");
   AddLearningFlags(c_learn, &learn.options);
 
-  cwp::TrainDdpgCommand ddpg;
+  cwp::TrainRlCommand ddpg;
+  std::string rl_algorithm = "ddpg";
   auto* c_ddpg = app.add_subcommand(
-      "train-ddpg", "the offline DDPG baseline on a trajectory CSV (reward -(|x|^2/X2 + rho |u|^2/U2))");
+      "train-rl", "a reinforcement-learning baseline (bc, ddpg, td3bc, iql, cql) on a trajectory CSV (reward -(|x|^2/X2 + rho |u|^2/U2))");
+  c_ddpg->alias("train-ddpg");
+  c_ddpg->add_option("--algorithm", rl_algorithm, "bc | ddpg | td3bc | iql | cql (published defaults: docs/baselines.md)")->capture_default_str();
   c_ddpg->add_option("--data", ddpg.data, "trajectory CSV with actions")->required();
   c_ddpg->add_option("--out", ddpg.out, "output directory")->required();
   c_ddpg->add_option("--steps", ddpg.options.steps, "gradient steps")->capture_default_str();
   c_ddpg->add_option("--batch", ddpg.options.batch_size, "minibatch size")->capture_default_str();
-  c_ddpg->add_option("--actor-lr", ddpg.options.actor_learning_rate, "actor Adam learning rate")->capture_default_str();
+  c_ddpg->add_option("--actor-lr", ddpg.options.actor_learning_rate, "actor Adam learning rate (default 3e-4; cql 1e-4)");
   c_ddpg->add_option("--critic-lr", ddpg.options.critic_learning_rate, "critic Adam learning rate")->capture_default_str();
   c_ddpg->add_option("--tau", ddpg.options.tau, "soft target update rate")->capture_default_str();
   c_ddpg->add_option("--gamma", ddpg.options.gamma, "discount per transition")->capture_default_str();
   c_ddpg->add_option("--action-weight", ddpg.options.action_weight, "rho: weight of |u|^2 in the reward")->capture_default_str();
   c_ddpg->add_option("--bc-steps", ddpg.options.behaviour_clone_steps,
-                     "behaviour-clone the data's actions before DDPG (0: random actor, plain DDPG)")->capture_default_str();
-  c_ddpg->add_flag("!--no-clip-targets", ddpg.options.clip_targets, "do not clip TD targets to the return range");
-  c_ddpg->add_option("--hidden", ddpg.options.hidden, "hidden width of actor and critic")->capture_default_str();
+                     "behaviour-cloning warm start of the actor (help, named in the report)")->capture_default_str();
+  c_ddpg->add_flag("--clip-targets", ddpg.options.clip_targets, "clip TD targets to the return range (help, named in the report)");
+  c_ddpg->add_option("--hidden", ddpg.options.hidden, "hidden width of actor and critics")->capture_default_str();
   c_ddpg->add_option("--seed", ddpg.options.seed, "seed")->capture_default_str();
   c_ddpg->add_option("--threads", ddpg.options.num_threads, "libtorch threads (0: all cores)")->capture_default_str();
   c_ddpg->add_flag("--quiet", ddpg.quiet, "no progress on stderr");
@@ -321,7 +324,23 @@ int main(int argc, char** argv) {
       return cwp::RunLyapunovCommand(lyap);
     }
     if (*c_learn) return cwp::RunLearnCommand(learn);
-    if (*c_ddpg) return cwp::RunTrainDdpgCommand(ddpg);
+    if (*c_ddpg) {
+      const cwp::RlOptions given = ddpg.options;
+      ddpg.options = cwp::RlOptions::Defaults(cwp::ParseRlAlgorithm(rl_algorithm));
+      ddpg.options.steps = given.steps;
+      ddpg.options.batch_size = given.batch_size;
+      if (c_ddpg->count("--actor-lr") > 0) ddpg.options.actor_learning_rate = given.actor_learning_rate;
+      ddpg.options.critic_learning_rate = given.critic_learning_rate;
+      ddpg.options.tau = given.tau;
+      ddpg.options.gamma = given.gamma;
+      ddpg.options.action_weight = given.action_weight;
+      ddpg.options.behaviour_clone_steps = given.behaviour_clone_steps;
+      ddpg.options.clip_targets = given.clip_targets;
+      ddpg.options.hidden = given.hidden;
+      ddpg.options.seed = given.seed;
+      ddpg.options.num_threads = given.num_threads;
+      return cwp::RunTrainRlCommand(ddpg);
+    }
     if (*c_act) return cwp::RunActCommand(policy_dir, std::cin, std::cout);
     if (*c_example) return cwp::RunExampleCommand(example);
     if (*c_log) return cwp::RunLogCommand(log);

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include <unistd.h>
+
 #include "cwp/core/file_util.h"
 
 namespace cwp {
@@ -25,6 +27,8 @@ json MatrixToJson(const Eigen::MatrixXd& m) {
   }
   return rows;
 }
+
+bool StderrIsTerminal() { return isatty(fileno(stderr)) != 0; }
 
 std::string FormatDuration(double s) {
   char buf[32];
@@ -228,6 +232,12 @@ void WriteMarginsCsv(const std::filesystem::path& path, const Dataset& data,
 
 void WriteJson(const std::filesystem::path& path, const json& j) {
   WriteFileAtomic(path, j.dump(2) + "\n");
+}
+
+json WithFormat(json j, const std::string& format, int schema_version) {
+  j["format"] = format;
+  j["schema_version"] = schema_version;
+  return j;
 }
 
 std::string ProgressLine(const IterationRecord& r, int max_iterations, double elapsed_s) {

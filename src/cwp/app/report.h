@@ -15,6 +15,8 @@ namespace cwp {
 nlohmann::json MatrixToJson(const Eigen::MatrixXd& m);   ///< nested list, rows first
 /// A duration for progress lines: "42s", "3m07s", "1h05m"; "?" when unknown.
 std::string FormatDuration(double seconds);
+/// True when stderr is a terminal (progress bars may then redraw with \r).
+bool StderrIsTerminal();
 nlohmann::json ToJson(const LyapunovOptions& o);
 /// Every field of the summary except the per-sample margins (see WriteMarginsCsv).
 nlohmann::json ToJson(const LyapunovSummary& s);
@@ -29,6 +31,9 @@ void WriteMarginsCsv(const std::filesystem::path& path, const Dataset& data,
                      const LyapunovSummary& s);
 /// Writes `j` (pretty, newline-terminated) atomically.
 void WriteJson(const std::filesystem::path& path, const nlohmann::json& j);
+/// `j` with the top-level "format" and "schema_version" every JSON output carries,
+/// so that a consumer can tell what it reads (docs/schemas/FORMAT.schema.json).
+nlohmann::json WithFormat(nlohmann::json j, const std::string& format, int schema_version);
 /// One progress line for an iteration of Algorithm 1.
 std::string ProgressLine(const IterationRecord& r, int max_iterations, double elapsed_s);
 

@@ -76,7 +76,7 @@ int RunPipelineCommand(const RunCommand& c) {
              "threads"},
             "evaluate", c.config);
   // Options are read (and their types checked) before any work.
-  TrainDdpgCommand dc;
+  TrainRlCommand dc;
   try {
     dc.options.steps = ddpg.value("steps", dc.options.steps);
     dc.options.seed = ddpg.value("seed", dc.options.seed);
@@ -303,7 +303,7 @@ int RunPipelineCommand(const RunCommand& c) {
       dc.data = latent_csv;
       dc.out = ddpg_dir;
       dc.quiet = c.quiet;
-      RunTrainDdpgCommand(dc);
+      RunTrainRlCommand(dc);
     } else if (name == "evaluate") {
       fs::remove_all(eval_dir);
       const fs::path tmp = dir / "eval.part";

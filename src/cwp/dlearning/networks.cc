@@ -76,6 +76,10 @@ void Policy::Impl::SyncLinear() {
 }
 
 torch::Tensor Policy::Impl::Forward(const torch::Tensor& x) const {
+  return u_max_t * torch::tanh(PreActivation(x));
+}
+
+torch::Tensor Policy::Impl::PreActivation(const torch::Tensor& x) const {
   const auto xs = x / x_scale_t;
   torch::Tensor residual;
   if (homogeneous) {
@@ -84,7 +88,7 @@ torch::Tensor Policy::Impl::Forward(const torch::Tensor& x) const {
   } else {
     residual = net->forward(xs) - net->forward(torch::zeros({1, x.size(1)}, torch::kFloat64));
   }
-  return u_max_t * torch::tanh(torch::matmul(x, linear_t) + residual);
+  return torch::matmul(x, linear_t) + residual;
 }
 
 std::shared_ptr<Policy::Impl> Policy::Impl::Clone() const {
@@ -140,6 +144,7 @@ void Policy::Save(const fs::path& dir) const {
   SaveModule(impl_->net, dir / "policy.pt");
   json j;
   j["format"] = impl_->homogeneous ? "cwp-policy-2" : "cwp-policy-1";
+  j["schema_version"] = impl_->homogeneous ? 2 : 1;  // the format name's number (docs/schemas)
   j["state_dim"] = state_dim();
   j["action_dim"] = action_dim();
   j["hidden"] = impl_->hidden;
@@ -248,6 +253,7 @@ void DFunction::Save(const fs::path& dir) const {
   CWP_CHECK(impl_ != nullptr);
   json j;
   j["format"] = "cwp-dfunction-2";
+  j["schema_version"] = 2;  // the format name's number (docs/schemas)
   j["state_dim"] = impl_->d.Q.rows();
   j["action_dim"] = impl_->d.R.cols();
   j["form"] = DecreaseFormName(impl_->form);

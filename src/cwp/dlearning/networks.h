@@ -27,8 +27,11 @@ struct Policy::Impl {
   void MakeTensors();
   /// Copies the (trained) linear_t back into `linear`.
   void SyncLinear();
-  /// x: (N x n) -> u: (N x m), differentiable.
+  /// x: (N x n) -> u: (N x m), differentiable: u_max .* tanh(PreActivation(x)).
   torch::Tensor Forward(const torch::Tensor& x) const;
+  /// The argument of the tanh, (L x) ./ u_max + |xs| N_c(xs / |xs|): the mean of
+  /// a tanh-Gaussian policy built on this network (rl/offline_rl.h, CQL).
+  torch::Tensor PreActivation(const torch::Tensor& x) const;
   std::shared_ptr<Impl> Clone() const;
 };
 

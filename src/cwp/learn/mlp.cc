@@ -1,5 +1,7 @@
 #include "cwp/learn/mlp.h"
 
+#include <mutex>
+
 #include <torch/nn/init.h>
 #include <torch/utils.h>
 
@@ -38,6 +40,10 @@ void MlpImpl::ZeroOutput() {
 }
 
 Mlp MakeMlp(int in_features, int hidden, int out_features, int layers, std::uint64_t seed) {
+  // libtorch's default generator is process-wide: seeding and drawing the
+  // weights must not interleave with another thread's.
+  static std::mutex mutex;
+  std::lock_guard<std::mutex> lock(mutex);
   torch::manual_seed(seed);
   return Mlp(in_features, hidden, out_features, layers);
 }
