@@ -7,6 +7,7 @@ packages=(
   build-essential cmake pkg-config
   libtorch-dev          # PyTorch C++ API (CPU, 1.13): networks and autograd
   libeigen3-dev         # linear algebra
+  libboost-math-dev     # Student's t distribution (Welch's test across seeds)
   libsdpa-dev           # SDPA semidefinite-program solver (static lib + MUMPS)
   libcli11-dev          # command-line parsing
   nlohmann-json3-dev    # JSON reports
@@ -18,6 +19,7 @@ packages=(
   libcairo2-dev         # PNG figures (2D drawing, text)
   libavcodec-dev libavutil-dev  # H.264 video of the Tello link (decoder; libx264 encoder for the emulator)
   fonts-dejavu-core     # the font the figures use
+  python3-jsonschema    # the test JsonOutputsMatchSchemas: JSON outputs against docs/schemas/
 )
 
 missing=()

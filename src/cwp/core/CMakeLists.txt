@@ -1,5 +1,6 @@
-add_library(cwp_core dataset.cc file_util.cc image_resize.cc)
+add_library(cwp_core dataset.cc file_util.cc image_resize.cc statistics.cc)
 target_include_directories(cwp_core PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(cwp_core PUBLIC Eigen3::Eigen)
 cwp_add_test(dataset_test SOURCES dataset_test.cc LIBS cwp_core)
 cwp_add_test(image_resize_test SOURCES image_resize_test.cc LIBS cwp_core)
+cwp_add_test(statistics_test SOURCES statistics_test.cc LIBS cwp_core)
