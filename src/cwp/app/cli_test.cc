@@ -502,11 +502,12 @@ std::string TinyRunConfig(bool ablation) {
                 "training": {"epochs": 10, "batch_size": 32, "frame_stride": 3, "validation_fraction": 0.15,
                              "seed": 2}},
     "latent": {"stride": "auto", "min_state_norm": "auto"},
-    "dlearning": {"iterations": 2, "policy_steps": 200, "seed": 1, "ablation": )") +
+    "seeds": [1, 2],
+    "dlearning": {"iterations": 2, "policy_steps": 200, "ablation": )") +
          (ablation ? "true" : "false") + R"(},
-    "ddpg": {"steps": 800, "hidden": 32, "seed": 1},
+    "baselines": {"algorithms": ["bc", "ddpg", "td3bc"], "steps": 300, "hidden": 32},
     "evaluate": {"vehicle": "kinematic", "random_starts": 6, "no_grid": true, "seed": 5, "threads": 2,
-                 "controllers": ["dlearning", "clone", "ddpg", "pbvs"],
+                 "controllers": ["dlearning", "clone", "bc", "ddpg", "td3bc", "pbvs"],
                  "perturbed": {"brightness": 10, "noise_sigma": 2}}
   })";
 }
@@ -529,13 +530,30 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
 
   const RunResult r = RunCwp(args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  for (const char* f :
-       {"data.h5", "encoder/encoder.pt", "latent.csv", "policy/policy.pt", "ddpg/policy.pt",
-        "ddpg/critic.pt", "ddpg/ddpg_report.json", "eval/dlearning/evaluation.json",
-        "eval/ddpg/evaluation.json", "eval/pbvs/evaluation.json",
-        "eval/perturbed/dlearning/evaluation.json", "metrics.json", "report.html",
-        "figures/servo_error.png", "figures/lyapunov_along_runs.png", "figures/v_pca.png",
-        "figures/one_flight.png"})
+  for (const char* f : {"data.h5",
+                        "encoder/encoder.pt",
+                        "latent.csv",
+                        "policy/policy.pt",
+                        "baselines/ddpg/seed1/policy.pt",
+                        "baselines/ddpg/seed1/critic.pt",
+                        "baselines/ddpg/seed1/report.json",
+                        "baselines/td3bc/seed2/critic2.pt",
+                        "baselines/ddpg/seed1/q_slices.png",
+                        "baselines/summary.json",
+                        "seeds/dlearning/seed2/policy.json",
+                        "eval/seeds/2/dlearning/evaluation.json",
+                        "eval/seeds/2/clone/evaluation.json",
+                        "eval/perturbed/seeds/2/td3bc/evaluation.json",
+                        "eval/dlearning/evaluation.json",
+                        "eval/ddpg/evaluation.json",
+                        "eval/pbvs/evaluation.json",
+                        "eval/perturbed/dlearning/evaluation.json",
+                        "metrics.json",
+                        "report.html",
+                        "figures/servo_error.png",
+                        "figures/lyapunov_along_runs.png",
+                        "figures/v_pca.png",
+                        "figures/one_flight.png"})
     EXPECT_TRUE(fs::exists(dir / f)) << f;
   EXPECT_FALSE(fs::exists(dir / "eval" / "perturbed" / "pbvs")) << "PBVS reads no images";
   // The whole pipeline ran on the other painting.
@@ -565,6 +583,20 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_GT(v["pairs"].get<int>(), 6) << v.dump();
   EXPECT_GT(v["decreasing_fraction"].get<double>(), 0.5) << v.dump();
   EXPECT_TRUE(m["closed_loop_lyapunov"]["ddpg"]["random"]["pairs"].is_number());
+  // Every learned controller over both seeds, with its spread and Welch's test
+  // against D-learning; the paper's claims measured.
+  for (const char* k : {"dlearning", "clone", "bc", "ddpg", "td3bc"}) {
+    const json& b = m["seeds"]["controllers"][k];
+    ASSERT_EQ(b["per_seed"].size(), 2u) << k;
+    EXPECT_EQ(b["per_seed"][1]["seed"], 2) << k;
+    EXPECT_EQ(b["per_seed"][1]["random"]["runs"], 6) << k;
+    EXPECT_EQ(b["statistics"]["convergence_rate"]["n"], 2) << k;
+    if (std::string(k) != "dlearning") {
+      EXPECT_TRUE(b["statistics"]["median_final_error_m"].contains("welch_vs_dlearning")) << k;
+    }
+  }
+  ASSERT_EQ(m["paper_claims"].size(), 2u);
+  EXPECT_TRUE(m["paper_claims"][0]["holds"].is_boolean());
   const std::string html = ReadFile(dir / "report.html");
   EXPECT_THAT(html, HasSubstr("data:image/png;base64,"));
   EXPECT_THAT(html, HasSubstr("D-learning (images)"));
@@ -661,6 +693,8 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   std::string online_cfg = ReadFile(config);
   online_cfg.replace(online_cfg.find("\"iterations\": 2"), 15,
                      "\"mode\": \"online\", \"iterations\": 2");
+  // Online flights are budgeted for one seed.
+  online_cfg.replace(online_cfg.find("\"seeds\": [1, 2]"), 16, "\"seeds\": [1]");
   const fs::path config_online = Fresh("run_tiny_online.json");
   WriteFileAtomic(config_online, online_cfg);
   const RunResult online = RunCwp("run " + config_online.string() + " --out " + dir.string() +
@@ -683,7 +717,7 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   // An unknown stage or controller, or a bad section: refused before any work.
   EXPECT_EQ(RunCwp(args + " --from nothing").exit_code, 1);
   const fs::path bad = Fresh("run_bad.json");
-  WriteFileAtomic(bad, R"({"ddpg": {"gamma": 1.5}})");
+  WriteFileAtomic(bad, R"({"baselines": {"gamma": 1.5}})");
   const RunResult refused =
       RunCwp("run " + bad.string() + " --out " + Fresh("run_bad_out").string());
   EXPECT_EQ(refused.exit_code, 1);

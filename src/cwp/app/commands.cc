@@ -61,7 +61,7 @@ int RunLyapunovCommand(const LyapunovCommand& c) {
   j["options"] = ToJson(c.options);
   j["provenance"] = Provenance("lyapunov");
   WriteMarginsCsv(c.out / "margins.csv", data, s);
-  WriteJson(c.out / "lyapunov.json", j);
+  WriteJson(c.out / "lyapunov.json", WithFormat(j, "cwp-lyapunov", 1));
   if (!c.quiet) std::fprintf(stderr, "[lyapunov] %s\n", s.BriefReport().c_str());
   return 0;
 }
@@ -77,7 +77,7 @@ void WriteLearnOutputs(const fs::path& out, const std::string& mode, const std::
   json lyap = ToJson(r.evaluation);
   lyap["data"] = data_label;
   lyap["policy"] = "the final policy (policy.pt)";
-  WriteJson(out / "lyapunov.json", lyap);
+  WriteJson(out / "lyapunov.json", WithFormat(lyap, "cwp-policy-evaluation", 1));
   const auto& last = r.iterations.back();
   json report = {
       {"mode", mode},
@@ -115,7 +115,7 @@ void WriteLearnOutputs(const fs::path& out, const std::string& mode, const std::
         "the strict program on the logged pairs: V decreasing along every pair of the log itself";
   }
   for (const auto& [k, v] : extra.items()) report[k] = v;
-  WriteJson(out / "report.json", report);
+  WriteJson(out / "report.json", WithFormat(report, "cwp-learn-report", 1));
 }
 
 Dataset ReadLearningData(const std::vector<fs::path>& files) {
@@ -262,7 +262,7 @@ int RunExampleCommand(const ExampleCommand& c) {
   Dataset both = base;
   both.Append(learned);
   WriteCsv(c.out / "closed_loop.csv", both);
-  WriteJson(c.out / "lyapunov.json", ToJson(r.evaluation));
+  WriteJson(c.out / "lyapunov.json", WithFormat(ToJson(r.evaluation), "cwp-policy-evaluation", 1));
   WriteFileAtomic(c.out / "closed_loop.svg",
                   NormPlotSvg(base, learned,
                               "|x(t)| from " + std::to_string(starts.size()) +
@@ -290,7 +290,7 @@ int RunExampleCommand(const ExampleCommand& c) {
                    {"settling_time_ratio", sl.median_settling_time / sb.median_settling_time}}},
                  {"seconds", r.seconds},
                  {"provenance", Provenance("example " + c.system)}};
-  WriteJson(c.out / "report.json", report);
+  WriteJson(c.out / "report.json", WithFormat(report, "cwp-example-report", 1));
   if (!c.quiet) {
     std::fprintf(stderr,
                  "[example %s] held-out closed loop (%d starts): c0 converged %.0f%%, median "

@@ -1,16 +1,15 @@
 #include "cwp/app/encoder_commands.h"
-#include "cwp/app/report.h"
 
+#include <Eigen/SVD>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
-
-#include <Eigen/SVD>
 #include <nlohmann/json.hpp>
 
 #include "cwp/app/camera_setup.h"
+#include "cwp/app/report.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/flightdata/flight_dataset.h"
@@ -34,7 +33,8 @@ void Read(const json& j, const char* key, T& out, const std::string& where, cons
   try {
     out = j.at(key).get<T>();
   } catch (const json::exception&) {
-    throw Error(file.string() + ": " + where + "." + key + " has the wrong type (" + j.at(key).dump() + ")");
+    throw Error(file.string() + ": " + where + "." + key + " has the wrong type (" +
+                j.at(key).dump() + ")");
   }
 }
 
@@ -44,7 +44,9 @@ EncoderTrainOptions EncoderOptionsFromJson(const json& j, const fs::path& path) 
   EncoderTrainOptions o;
   CheckKeys(j, {"encoder", "training"}, "", path);
   const json e = j.value("encoder", json::object());
-  CheckKeys(e, {"input_width", "input_height", "width_multiplier", "latent_dim", "position_hidden", "position_layers"},
+  CheckKeys(e,
+            {"input_width", "input_height", "width_multiplier", "latent_dim", "position_hidden",
+             "position_layers"},
             "encoder", path);
   Read(e, "input_width", o.encoder.input_width, "encoder", path);
   Read(e, "input_height", o.encoder.input_height, "encoder", path);
@@ -53,9 +55,11 @@ EncoderTrainOptions EncoderOptionsFromJson(const json& j, const fs::path& path) 
   Read(e, "position_hidden", o.encoder.position_hidden, "encoder", path);
   Read(e, "position_layers", o.encoder.position_layers, "encoder", path);
   const json t = j.value("training", json::object());
-  CheckKeys(t, {"epochs", "batch_size", "near_fraction", "near_window_frames", "learning_rate", "weight_decay",
-                "final_learning_rate_fraction", "validation_fraction", "frame_stride", "augment_brightness",
-                "augment_contrast", "augment_noise", "augment_erase_probability", "seed"},
+  CheckKeys(t,
+            {"epochs", "batch_size", "near_fraction", "near_window_frames", "learning_rate",
+             "weight_decay", "final_learning_rate_fraction", "validation_fraction", "frame_stride",
+             "augment_brightness", "augment_contrast", "augment_noise", "augment_erase_probability",
+             "seed"},
             "training", path);
   Read(t, "epochs", o.epochs, "training", path);
   Read(t, "batch_size", o.batch_size, "training", path);
@@ -110,7 +114,8 @@ json WriteLatentPca(const fs::path& png, const ImageEncoder& encoder, const Flig
   so.painting_centre_W.x() = 0.0;
   const SceneRenderer renderer(so, cam.render_camera());
   const RenderFn frame = LearningFrames(cam, renderer.MakeRenderFn(CameraMount()), 1);
-  const Eigen::VectorXd s_star = encoder.Encode(DesiredImage(cam, renderer.MakeRenderFn(CameraMount()), r_star));
+  const Eigen::VectorXd s_star =
+      encoder.Encode(DesiredImage(cam, renderer.MakeRenderFn(CameraMount()), r_star));
   VehicleState s;
   s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
   const Eigen::VectorXd phi_star = encoder.EmbedPosition(r_star);
@@ -175,7 +180,8 @@ json WriteLatentPca(const fs::path& png, const ImageEncoder& encoder, const Flig
     std::snprintf(label, sizeof(label), "|r - r*| = %.2f m", dist);
     p.circles.push_back({0, 0, dist, {0.35, 0.35, 0.35}, 1.0, true, c == 3 ? label : ""});
   }
-  WriteFigurePng(png, {p}, {.title = "", .columns = 1, .panel_width_px = 720, .panel_height_px = 620});
+  WriteFigurePng(png, {p},
+                 {.title = "", .columns = 1, .panel_width_px = 720, .panel_height_px = 620});
   // The latent distance per metre along the rings (ideal 1).
   double ratio = 0;
   int n = 0;
@@ -223,7 +229,8 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
   o.Validate();
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
   const FlightDataset data = ReadFlightDataset(c.data, /*load_images=*/true);
-  CWP_THROW_IF(!data.r_star, c.data.string(), ": the dataset has no r* (not made by `cwp collect`?)");
+  CWP_THROW_IF(!data.r_star, c.data.string(),
+               ": the dataset has no r* (not made by `cwp collect`?)");
   CWP_THROW_IF(data.trajectories.empty() || data.trajectories[0].images.empty(), c.data.string(),
                ": no images (collected with --no-images?)");
   const int threads = ConfigureThreads(c.threads);
@@ -240,7 +247,8 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
       if (!c.quiet && (now - last_print > std::chrono::milliseconds(250) || p.step == p.steps)) {
         last_print = now;
         const int width = 24, filled = static_cast<int>(width * p.step / std::max(1, p.steps));
-        std::fprintf(stderr, "\r[train-encoder] epoch %d/%d [%s%s] %d/%d  loss %.4f  elapsed %s  ETA %s   ",
+        std::fprintf(stderr,
+                     "\r[train-encoder] epoch %d/%d [%s%s] %d/%d  loss %.4f  elapsed %s  ETA %s   ",
                      p.epoch, p.epochs, std::string(filled, '#').c_str(),
                      std::string(width - filled, '.').c_str(), p.step, p.steps, p.loss,
                      FormatDuration(p.elapsed_s).c_str(), FormatDuration(p.eta_s).c_str());
@@ -267,7 +275,8 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
   for (int i = 0; i < 30; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
     (void)encoder.Encode(probe);
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    ms.push_back(
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
   std::sort(ms.begin(), ms.end());
   const json pca = WriteLatentPca(c.out / "latent_pca.png", encoder, data);
@@ -275,57 +284,68 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
 
   json history = json::array();
   for (const auto& e : s.history)
-    history.push_back({{"epoch", e.epoch}, {"train_loss", e.train_loss}, {"train_phi", e.train_phi},
-                       {"train_psi", e.train_psi}, {"train_cross", e.train_cross}, {"val_loss", e.val_loss},
-                       {"val_phi", e.val_phi}, {"val_psi", e.val_psi}, {"val_cross", e.val_cross},
-                       {"learning_rate", e.learning_rate}, {"wall_s", e.wall_s}});
-  const json report = {
-      {"format", "cwp-encoder-report"},
-      {"data", c.data.string()},
-      {"data_seed", data.seed},
-      {"r_star", {(*data.r_star)(0), (*data.r_star)(1), (*data.r_star)(2)}},
-      {"render", json::parse(data.config_json).value("render", json())},
-      {"seed", o.seed},
-      {"options", json::parse(EncoderOptionsToJson(o.encoder))},
-      {"epochs", o.epochs},
-      {"threads", threads},
-      {"train_images", s.train_images},
-      {"val_images", s.val_images},
-      {"val_trajectories", s.val_trajectories},
-      {"resumed_from_epoch", s.resumed_from_epoch},
-      {"wall_time_s", s.wall_time_s},
-      {"image_parameters", encoder.num_image_parameters()},
-      {"position_parameters", encoder.num_position_parameters()},
-      {"encode_latency_ms_median", ms[ms.size() / 2]},
-      {"history", history},
-      {"quality_held_out", QualityJson(s.quality)},
-      {"latent_pca", pca},
-      {"figures", {"latent_pca.png", "training_loss.png"}}};
+    history.push_back({{"epoch", e.epoch},
+                       {"train_loss", e.train_loss},
+                       {"train_phi", e.train_phi},
+                       {"train_psi", e.train_psi},
+                       {"train_cross", e.train_cross},
+                       {"val_loss", e.val_loss},
+                       {"val_phi", e.val_phi},
+                       {"val_psi", e.val_psi},
+                       {"val_cross", e.val_cross},
+                       {"learning_rate", e.learning_rate},
+                       {"wall_s", e.wall_s}});
+  const json report = {{"format", "cwp-encoder-report"},
+                       {"schema_version", 1},
+                       {"data", c.data.string()},
+                       {"data_seed", data.seed},
+                       {"r_star", {(*data.r_star)(0), (*data.r_star)(1), (*data.r_star)(2)}},
+                       {"render", json::parse(data.config_json).value("render", json())},
+                       {"seed", o.seed},
+                       {"options", json::parse(EncoderOptionsToJson(o.encoder))},
+                       {"epochs", o.epochs},
+                       {"threads", threads},
+                       {"train_images", s.train_images},
+                       {"val_images", s.val_images},
+                       {"val_trajectories", s.val_trajectories},
+                       {"resumed_from_epoch", s.resumed_from_epoch},
+                       {"wall_time_s", s.wall_time_s},
+                       {"image_parameters", encoder.num_image_parameters()},
+                       {"position_parameters", encoder.num_position_parameters()},
+                       {"encode_latency_ms_median", ms[ms.size() / 2]},
+                       {"history", history},
+                       {"quality_held_out", QualityJson(s.quality)},
+                       {"latent_pca", pca},
+                       {"figures", {"latent_pca.png", "training_loss.png"}}};
   WriteFileAtomic(c.out / "encoder_report.json", report.dump(1) + "\n");
   if (!c.quiet)
-    std::fprintf(stderr,
-                 "[train-encoder] %zu epochs, %.0f s; held-out: Pearson %.3f, Spearman %.3f, NN retrieval "
-                 "%.1f cm median (data spacing %.1f cm), |psi - phi| %.3f; encode %.2f ms -> %s\n",
-                 s.history.size(), s.wall_time_s, s.quality.pearson, s.quality.spearman,
-                 s.quality.nn_median_cm, s.quality.nn_floor_median_cm, s.quality.match_median,
-                 ms[ms.size() / 2], c.out.string().c_str());
+    std::fprintf(
+        stderr,
+        "[train-encoder] %zu epochs, %.0f s; held-out: Pearson %.3f, Spearman %.3f, NN retrieval "
+        "%.1f cm median (data spacing %.1f cm), |psi - phi| %.3f; encode %.2f ms -> %s\n",
+        s.history.size(), s.wall_time_s, s.quality.pearson, s.quality.spearman,
+        s.quality.nn_median_cm, s.quality.nn_floor_median_cm, s.quality.match_median,
+        ms[ms.size() / 2], c.out.string().c_str());
   return 0;
 }
 
-int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_dir, const fs::path& out,
-                            int stride) {
+int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_dir,
+                            const fs::path& out, int stride) {
   CWP_THROW_IF(stride < 1, "--stride must be >= 1, got ", stride);
   const ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
   const FlightDataset data = ReadFlightDataset(data_path, /*load_images=*/true);
   CWP_THROW_IF(!data.r_star, data_path.string(), ": the dataset has no r*");
   const json render = json::parse(data.config_json).value("render", json());
-  CameraSetup cam = ParseCameraSetup(ConfigFromRenderJson(render), data_path.string() + " (render config)",
-                                     ScenarioOptions(), "", 1);
+  CameraSetup cam =
+      ParseCameraSetup(ConfigFromRenderJson(render), data_path.string() + " (render config)",
+                       ScenarioOptions(), "", 1);
   cam.scene.painting_centre_W = *data.r_star;  // the dataset's scenario, whatever its preset
   cam.scene.painting_centre_W.x() = 0.0;
-  CWP_THROW_IF(cam.learn.width != encoder.options().input_width || cam.learn.height != encoder.options().input_height,
-               data_path.string(), ": frames are ", cam.learn.width, "x", cam.learn.height, ", the encoder takes ",
-               encoder.options().input_width, "x", encoder.options().input_height);
+  CWP_THROW_IF(cam.learn.width != encoder.options().input_width ||
+                   cam.learn.height != encoder.options().input_height,
+               data_path.string(), ": frames are ", cam.learn.width, "x", cam.learn.height,
+               ", the encoder takes ", encoder.options().input_width, "x",
+               encoder.options().input_height);
   const SceneRenderer renderer(cam.scene, cam.render_camera());
   const Eigen::VectorXd s_star =
       encoder.Encode(DesiredImage(cam, renderer.MakeRenderFn(CameraMount()), *data.r_star));

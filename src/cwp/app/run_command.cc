@@ -1,10 +1,14 @@
 #include "cwp/app/run_command.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <functional>
+#include <mutex>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "cwp/app/camera_setup.h"
 #include "cwp/app/commands.h"
@@ -17,6 +21,7 @@
 #include "cwp/core/file_util.h"
 #include "cwp/core/hash.h"
 #include "cwp/flightdata/collect.h"
+#include "cwp/learn/threads.h"
 #include "cwp/pipeline/latent.h"
 
 namespace cwp {
@@ -25,11 +30,148 @@ using json = nlohmann::json;
 
 namespace {
 
-constexpr const char* kStages[] = {"collect", "encoder",  "latent", "dlearning",
-                                   "ddpg",    "evaluate", "report", nullptr};
+constexpr const char* kStages[] = {"collect",   "encoder",  "latent", "dlearning",
+                                   "baselines", "evaluate", "report", nullptr};
 constexpr int kVersion = 3;  // bump when a stage's meaning changes
-const std::vector<std::string> kControllers = {"dlearning", "clone", "ddpg",
-                                               "mlvs",      "pbvs",  "photometric"};
+const std::vector<std::string> kControllers = {"dlearning", "clone", "bc",   "ddpg", "td3bc",
+                                               "iql",       "cql",   "mlvs", "pbvs", "photometric"};
+const std::vector<std::string> kRl = {"bc", "ddpg", "td3bc", "iql", "cql"};
+bool IsRl(const std::string& k) { return std::find(kRl.begin(), kRl.end(), k) != kRl.end(); }
+
+// The options of one baseline: the published defaults of its algorithm, then the
+// section's common keys, then its own object (e.g. "cql": {"cql_samples": 4}).
+RlOptions RlOptionsFromJson(const json& section, const std::string& algo, const fs::path& file) {
+  const std::vector<std::string> keys = {"steps",
+                                         "seed",
+                                         "hidden",
+                                         "batch_size",
+                                         "actor_learning_rate",
+                                         "critic_learning_rate",
+                                         "tau",
+                                         "gamma",
+                                         "action_weight",
+                                         "clip_targets",
+                                         "behaviour_clone_steps",
+                                         "td3_alpha",
+                                         "policy_noise",
+                                         "noise_clip",
+                                         "policy_delay",
+                                         "iql_expectile",
+                                         "iql_beta",
+                                         "iql_max_weight",
+                                         "cql_alpha",
+                                         "cql_samples",
+                                         "cql_temperature",
+                                         "threads"};
+  RlOptions o = RlOptions::Defaults(ParseRlAlgorithm(algo));
+  auto apply = [&](const json& j, const std::string& where) {
+    for (auto it = j.begin(); it != j.end(); ++it) {
+      const std::string& k = it.key();
+      if (k == "algorithms" || k == "workers" || IsRl(k)) continue;
+      CWP_THROW_IF(std::find(keys.begin(), keys.end(), k) == keys.end(), file.string(), ": ", where,
+                   ".", k, " is not a baseline option");
+      const json& v = *it;
+      const bool integer = k == "steps" || k == "seed" || k == "hidden" || k == "batch_size" ||
+                           k == "behaviour_clone_steps" || k == "policy_delay" ||
+                           k == "cql_samples" || k == "threads";
+      CWP_THROW_IF(k == "clip_targets" ? !v.is_boolean()
+                   : integer           ? !v.is_number_integer()
+                                       : !v.is_number(),
+                   file.string(), ": ", where, ".", k, " must be ",
+                   k == "clip_targets" ? "true or false"
+                   : integer           ? "an integer"
+                                       : "a number");
+      if (k == "steps") o.steps = v;
+      if (k == "seed") o.seed = v;
+      if (k == "hidden") o.hidden = v;
+      if (k == "batch_size") o.batch_size = v;
+      if (k == "actor_learning_rate") o.actor_learning_rate = v;
+      if (k == "critic_learning_rate") o.critic_learning_rate = v;
+      if (k == "tau") o.tau = v;
+      if (k == "gamma") o.gamma = v;
+      if (k == "action_weight") o.action_weight = v;
+      if (k == "clip_targets") o.clip_targets = v;
+      if (k == "behaviour_clone_steps") o.behaviour_clone_steps = v;
+      if (k == "td3_alpha") o.td3_alpha = v;
+      if (k == "policy_noise") o.policy_noise = v;
+      if (k == "noise_clip") o.noise_clip = v;
+      if (k == "policy_delay") o.policy_delay = v;
+      if (k == "iql_expectile") o.iql_expectile = v;
+      if (k == "iql_beta") o.iql_beta = v;
+      if (k == "iql_max_weight") o.iql_max_weight = v;
+      if (k == "cql_alpha") o.cql_alpha = v;
+      if (k == "cql_samples") o.cql_samples = v;
+      if (k == "cql_temperature") o.cql_temperature = v;
+      if (k == "threads") o.num_threads = v;
+    }
+  };
+  apply(section, "baselines");
+  if (section.contains(algo)) {
+    CWP_THROW_IF(!section[algo].is_object(), file.string(), ": baselines.", algo,
+                 " must be an object");
+    apply(section[algo], "baselines." + algo);
+  }
+  try {
+    o.Validate();
+  } catch (const Error& e) {
+    throw Error(file.string() + ": " + e.what());
+  }
+  return o;
+}
+
+// Runs `jobs` on `workers` threads, each with one libtorch thread; the jobs
+// flagged `first` run on worker 0 only and before its other jobs (D-learning:
+// its semidefinite programs are solved one at a time). Rethrows the first error
+// after every worker has stopped, naming the job.
+struct Job {
+  std::string name;
+  bool first = false;
+  std::function<void()> run;
+};
+void RunJobs(const std::vector<Job>& jobs, int workers, bool quiet) {
+  std::vector<const Job*> pinned, shared;
+  for (const auto& j : jobs) (j.first ? pinned : shared).push_back(&j);
+  std::atomic<size_t> next{0};
+  std::atomic<int> done{0};
+  std::mutex mutex;
+  std::string error;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto finish = [&](const Job& j) {
+    const int d = ++done;
+    if (!quiet) {
+      std::lock_guard<std::mutex> lock(mutex);
+      std::fprintf(stderr, "[run] baselines: %d/%zu done (%s) after %s\n", d, jobs.size(),
+                   j.name.c_str(),
+                   FormatDuration(
+                       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count())
+                       .c_str());
+    }
+  };
+  auto work = [&](int w) {
+    ConfigureThreads(1);  // per thread: OpenMP's thread count is per calling thread
+    auto guarded = [&](const Job& j) {
+      {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (!error.empty()) return;
+      }
+      try {
+        j.run();
+        finish(j);
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (error.empty()) error = j.name + ": " + e.what();
+      }
+    };
+    if (w == 0)
+      for (const Job* j : pinned) guarded(*j);
+    for (size_t i = next++; i < shared.size(); i = next++) guarded(*shared[i]);
+  };
+  std::vector<std::thread> threads;
+  for (int w = 1; w < std::max(1, workers); ++w) threads.emplace_back(work, w);
+  work(0);
+  for (auto& t : threads) t.join();
+  if (!error.empty()) throw Error(error);
+}
 
 std::string Hash(const std::string& s) { return Hex64(Fnv1a64(s.data(), s.size())); }
 
@@ -41,19 +183,33 @@ int StageIndex(const std::string& name) {
   throw Error("--from '" + name + "' is not a stage (stages: " + all + ")");
 }
 
+// Where the policy of a learned controller for one seed lives.
+fs::path DLearningSeedDir(const fs::path& dir, const std::vector<std::uint64_t>& seeds,
+                          std::uint64_t seed) {
+  return seed == seeds.front() ? dir / "policy"
+                               : dir / "seeds" / "dlearning" / ("seed" + std::to_string(seed));
+}
+fs::path PolicyDir(const fs::path& dir, const std::vector<std::uint64_t>& seeds,
+                   const std::string& k, std::uint64_t seed) {
+  if (k == "dlearning") return DLearningSeedDir(dir, seeds, seed);
+  if (k == "clone") return DLearningSeedDir(dir, seeds, seed) / "initial_policy";
+  return dir / "baselines" / k / ("seed" + std::to_string(seed));
+}
+bool IsLearned(const std::string& k) { return k == "dlearning" || k == "clone" || IsRl(k); }
+
 }  // namespace
 
 const char* const* RunStageNames() { return kStages; }
 
 int RunPipelineCommand(const RunCommand& c) {
   const json config = ParseConfig(c.config);
-  CheckKeys(config, {"collect", "encoder", "latent", "dlearning", "ddpg", "evaluate"}, "",
-            c.config);
+  CheckKeys(config, {"seeds", "collect", "encoder", "latent", "dlearning", "baselines", "evaluate"},
+            "", c.config);
   const json collect = config.value("collect", json::object());
   const json encoder = config.value("encoder", json::object());
   const json latent = config.value("latent", json::object());
   const json dlearn = config.value("dlearning", json::object());
-  const json ddpg = config.value("ddpg", json::object());
+  const json baselines = config.value("baselines", json::object());
   const json evaluate = config.value("evaluate", json::object());
   CheckKeys(latent, {"stride", "min_state_norm", "snr"}, "latent", c.config);
   for (const char* k : {"stride", "min_state_norm"})
@@ -67,38 +223,41 @@ int RunPipelineCommand(const RunCommand& c) {
   const std::string mode = dlearn.value("mode", "offline");
   CWP_THROW_IF(mode != "offline" && mode != "online", c.config.string(), ": dlearning.mode '", mode,
                "' is not one of offline, online");
-  CheckKeys(ddpg,
-            {"steps", "seed", "hidden", "batch_size", "actor_learning_rate", "critic_learning_rate",
-             "tau", "gamma", "action_weight", "clip_targets", "behaviour_clone_steps", "threads"},
-            "ddpg", c.config);
-  CheckKeys(evaluate,
-            {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed",
-             "threads"},
-            "evaluate", c.config);
-  // Options are read (and their types checked) before any work.
-  TrainRlCommand dc;
-  try {
-    dc.options.steps = ddpg.value("steps", dc.options.steps);
-    dc.options.seed = ddpg.value("seed", dc.options.seed);
-    dc.options.hidden = ddpg.value("hidden", dc.options.hidden);
-    dc.options.batch_size = ddpg.value("batch_size", dc.options.batch_size);
-    dc.options.actor_learning_rate =
-        ddpg.value("actor_learning_rate", dc.options.actor_learning_rate);
-    dc.options.critic_learning_rate =
-        ddpg.value("critic_learning_rate", dc.options.critic_learning_rate);
-    dc.options.tau = ddpg.value("tau", dc.options.tau);
-    dc.options.gamma = ddpg.value("gamma", dc.options.gamma);
-    dc.options.action_weight = ddpg.value("action_weight", dc.options.action_weight);
-    dc.options.num_threads = ddpg.value("threads", dc.options.num_threads);
-    dc.options.clip_targets = ddpg.value("clip_targets", dc.options.clip_targets);
-    dc.options.behaviour_clone_steps =
-        ddpg.value("behaviour_clone_steps", dc.options.behaviour_clone_steps);
-    dc.options.Validate();
-  } catch (const json::exception& e) {
-    throw Error(c.config.string() + ": ddpg: a value has the wrong type (" + e.what() + ")");
-  } catch (const Error& e) {
-    throw Error(c.config.string() + ": " + e.what());
+  // Seeds of every learned controller (D-learning, its clone and each baseline).
+  std::vector<std::uint64_t> seeds;
+  if (config.contains("seeds")) {
+    CWP_THROW_IF(!config["seeds"].is_array() || config["seeds"].empty(), c.config.string(),
+                 ": seeds must be a non-empty array of positive integers");
+    for (const auto& v : config["seeds"]) {
+      CWP_THROW_IF(!v.is_number_unsigned() || v.get<std::uint64_t>() < 1, c.config.string(),
+                   ": seeds must be a non-empty array of positive integers, got ", v.dump());
+      CWP_THROW_IF(std::find(seeds.begin(), seeds.end(), v.get<std::uint64_t>()) != seeds.end(),
+                   c.config.string(), ": seeds: ", v.dump(), " appears twice");
+      seeds.push_back(v.get<std::uint64_t>());
+    }
+    CWP_THROW_IF(
+        dlearn.contains("seed"), c.config.string(),
+        ": dlearning.seed and seeds are both given; the first of seeds is D-learning's seed");
+  } else {
+    seeds.push_back(dlearn.value("seed", 1ULL));
   }
+  CWP_THROW_IF(!baselines.is_object(), c.config.string(), ": baselines must be an object");
+  std::vector<std::string> algorithms = kRl;
+  if (baselines.contains("algorithms")) {
+    CWP_THROW_IF(!baselines["algorithms"].is_array(), c.config.string(),
+                 ": baselines.algorithms must be an array");
+    algorithms.clear();
+    for (const auto& a : baselines["algorithms"]) {
+      CWP_THROW_IF(!a.is_string() || !IsRl(a.get<std::string>()), c.config.string(),
+                   ": baselines.algorithms: ", a.dump(),
+                   " is not one of bc, ddpg, td3bc, iql, cql");
+      algorithms.push_back(a.get<std::string>());
+    }
+  }
+  std::map<std::string, RlOptions> rl_options;
+  for (const auto& a : algorithms) rl_options[a] = RlOptionsFromJson(baselines, a, c.config);
+  const int workers = baselines.value("workers", 2);
+  CWP_THROW_IF(workers < 1, c.config.string(), ": baselines.workers must be >= 1");
   // The collection and encoder sections too: a typo fails here, not an hour in.
   CheckKeys(collect, {"collect", "camera", "scene"}, "collect", c.config);
   CollectOptions co;
@@ -134,9 +293,13 @@ int RunPipelineCommand(const RunCommand& c) {
                  ": evaluate.controllers must be an array");
     controllers = evaluate["controllers"].get<std::vector<std::string>>();
     for (const auto& k : controllers)
-      CWP_THROW_IF(std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(),
-                   c.config.string(), ": evaluate.controllers: '", k,
-                   "' is not one of dlearning, clone, ddpg, mlvs, pbvs, photometric");
+      CWP_THROW_IF(
+          std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(),
+          c.config.string(), ": evaluate.controllers: '", k,
+          "' is not one of dlearning, clone, bc, ddpg, td3bc, iql, cql, mlvs, pbvs, photometric");
+    for (const auto& k : controllers)
+      CWP_THROW_IF(IsRl(k) && !rl_options.count(k), c.config.string(), ": evaluate.controllers: '",
+                   k, "' is not trained (add it to baselines.algorithms)");
   }
 
   const fs::path dir = c.out;
@@ -144,17 +307,22 @@ int RunPipelineCommand(const RunCommand& c) {
     EnsureDirectory(dir / "stages");
     EnsureDirectory(dir / "config");
   }
-  const json sections[] = {
-      json{{"collect", collect}, {"scene", c.scene}},   encoder,       latent, dlearn, ddpg,
-      json{{"evaluate", evaluate}, {"scene", c.scene}}, json::object()};
+  const json sections[] = {json{{"collect", collect}, {"scene", c.scene}},
+                           encoder,
+                           latent,
+                           json{{"dlearning", dlearn}, {"seed", seeds.front()}},
+                           json{{"baselines", baselines}, {"seeds", seeds}, {"dlearning", dlearn}},
+                           json{{"evaluate", evaluate}, {"scene", c.scene}},
+                           json::object()};
   const fs::path data = dir / "data.h5", enc_dir = dir / "encoder", latent_csv = dir / "latent.csv",
-                 policy_dir = dir / "policy", ddpg_dir = dir / "ddpg", eval_dir = dir / "eval";
+                 policy_dir = dir / "policy", baselines_dir = dir / "baselines",
+                 eval_dir = dir / "eval";
   const std::vector<fs::path> outputs[] = {
       {data},
       {enc_dir / "encoder.json", enc_dir / "encoder_report.json"},
       {latent_csv, dir / "latent_sampling.json"},
       {policy_dir / "policy.json", policy_dir / "report.json"},
-      {ddpg_dir / "policy.json", ddpg_dir / "ddpg_report.json"},
+      {baselines_dir / "summary.json"},
       {eval_dir},
       {dir / "report.html", dir / "metrics.json"}};
   std::string key = Hash("cwp-run v" + std::to_string(kVersion));
@@ -236,7 +404,9 @@ int RunPipelineCommand(const RunCommand& c) {
       WriteCsv(latent_csv, SubsampleLatent(frames, stride));
       WriteJson(
           dir / "latent_sampling.json",
-          {{"stride", stride},
+          {{"format", "cwp-latent-sampling"},
+           {"schema_version", 1},
+           {"stride", stride},
            {"floor", floor},
            {"stride_source", stride_given ? "config" : "derived"},
            {"floor_source", floor_given ? "config" : "derived"},
@@ -259,7 +429,7 @@ int RunPipelineCommand(const RunCommand& c) {
     } else if (name == "dlearning") {
       DLearningOptions lo;
       lo.max_iterations = dlearn.value("iterations", lo.max_iterations);
-      lo.seed = dlearn.value("seed", lo.seed);
+      lo.seed = seeds.front();
       lo.hidden = dlearn.value("hidden", lo.hidden);
       lo.policy_steps = dlearn.value("policy_steps", lo.policy_steps);
       lo.trust_region = dlearn.value("trust_region", lo.trust_region);
@@ -299,11 +469,55 @@ int RunPipelineCommand(const RunCommand& c) {
           RunLearnCommand(ab);
         }
       }
-    } else if (name == "ddpg") {
-      dc.data = latent_csv;
-      dc.out = ddpg_dir;
-      dc.quiet = c.quiet;
-      RunTrainRlCommand(dc);
+    } else if (name == "baselines") {
+      // D-learning for the other seeds (worker 0, in order) and every baseline
+      // for every seed, two at a time on the two cores.
+      fs::remove_all(baselines_dir);
+      fs::remove_all(dir / "seeds");
+      const json sampling = ParseConfig(dir / "latent_sampling.json");
+      std::vector<Job> jobs;
+      for (size_t k = 1; k < seeds.size(); ++k) {
+        LearnCommand lc;
+        lc.data = {latent_csv};
+        lc.out = DLearningSeedDir(dir, seeds, seeds[k]);
+        lc.quiet = true;
+        lc.options.max_iterations = dlearn.value("iterations", lc.options.max_iterations);
+        lc.options.hidden = dlearn.value("hidden", lc.options.hidden);
+        lc.options.policy_steps = dlearn.value("policy_steps", lc.options.policy_steps);
+        lc.options.trust_region = dlearn.value("trust_region", lc.options.trust_region);
+        lc.options.evaluation.lyapunov.min_state_norm = sampling.at("floor").get<double>();
+        lc.options.seed = seeds[k];
+        lc.options.num_threads = 1;
+        CWP_THROW_IF(mode == "online", c.config.string(),
+                     ": several seeds need dlearning.mode offline (online flights per seed are not "
+                     "budgeted)");
+        jobs.push_back(
+            {"dlearning seed " + std::to_string(seeds[k]), true, [lc] { RunLearnCommand(lc); }});
+      }
+      for (const auto s : seeds)
+        for (const auto& a : algorithms) {
+          TrainRlCommand rc;
+          rc.data = latent_csv;
+          rc.out = baselines_dir / a / ("seed" + std::to_string(s));
+          rc.options = rl_options.at(a);
+          rc.options.seed = s;
+          rc.options.num_threads = 1;
+          rc.quiet = true;
+          jobs.push_back(
+              {a + " seed " + std::to_string(s), false, [rc] { RunTrainRlCommand(rc); }});
+        }
+      if (!c.quiet)
+        std::fprintf(stderr,
+                     "[run] baselines: %zu jobs (%zu algorithms x %zu seeds, D-learning for %zu "
+                     "more seeds) on %d workers\n",
+                     jobs.size(), algorithms.size(), seeds.size(), seeds.size() - 1, workers);
+      RunJobs(jobs, workers, c.quiet);
+      json summary = {{"format", "cwp-run-baselines"},
+                      {"schema_version", 1},
+                      {"seeds", seeds},
+                      {"algorithms", json::object()}};
+      for (const auto& a : algorithms) summary["algorithms"][a] = RlOptionsJson(rl_options.at(a));
+      WriteJson(baselines_dir / "summary.json", summary);
     } else if (name == "evaluate") {
       fs::remove_all(eval_dir);
       const fs::path tmp = dir / "eval.part";
@@ -368,7 +582,7 @@ int RunPipelineCommand(const RunCommand& c) {
         for (const auto& k : controllers) {
           if (cond.images_only && k == "pbvs") continue;  // reads no images
           EvaluateCommand ec;
-          ec.controller = k == "clone" ? "dlearning" : k;
+          ec.controller = k == "clone" ? "dlearning" : IsRl(k) ? "ddpg" : k;
           ec.vehicle = evaluate.value("vehicle", ec.vehicle);
           ec.random_starts = evaluate.value("random_starts", ec.random_starts);
           ec.scenario = co.scenario;  // the collection's grid and box
@@ -378,15 +592,33 @@ int RunPipelineCommand(const RunCommand& c) {
           // the training set; it would double the stage's time).
           ec.no_grid = evaluate.value("no_grid", false) || cond.images_only;
           ec.encoder = enc_dir;
-          ec.policy = k == "ddpg"    ? ddpg_dir
-                      : k == "clone" ? policy_dir / "initial_policy"
-                                     : policy_dir;
+          if (IsLearned(k)) ec.policy = PolicyDir(dir, seeds, k, seeds.front());
           ec.scene = c.scene;
           if (k != "pbvs") ec.config = cond.cam_cfg;
           ec.out = cond.out / k;
           ec.quiet = c.quiet;
           RunEvaluateCommand(ec);
         }
+        // The other seeds of every learned controller, on the held-out starts.
+        for (size_t si = 1; si < seeds.size(); ++si)
+          for (const auto& k : controllers) {
+            if (!IsLearned(k)) continue;
+            EvaluateCommand ec;
+            ec.controller = IsRl(k) || k == "clone" ? (k == "clone" ? "dlearning" : "ddpg") : k;
+            ec.vehicle = evaluate.value("vehicle", ec.vehicle);
+            ec.random_starts = evaluate.value("random_starts", ec.random_starts);
+            ec.scenario = co.scenario;
+            ec.seed = evaluate.value("seed", ec.seed);
+            ec.threads = evaluate.value("threads", ec.threads);
+            ec.no_grid = true;
+            ec.encoder = enc_dir;
+            ec.policy = PolicyDir(dir, seeds, k, seeds[si]);
+            ec.scene = c.scene;
+            ec.config = cond.cam_cfg;
+            ec.out = cond.out / "seeds" / std::to_string(seeds[si]) / k;
+            ec.quiet = c.quiet;
+            RunEvaluateCommand(ec);
+          }
       }
       fs::rename(tmp, eval_dir);
     } else if (name == "report") {
@@ -395,7 +627,13 @@ int RunPipelineCommand(const RunCommand& c) {
     const double secs =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     timings[name] = secs;
-    WriteFileAtomic(stamp, json{{"stage", name}, {"key", key}, {"seconds", secs}}.dump(1) + "\n");
+    WriteFileAtomic(stamp, json{{"format", "cwp-run-stage"},
+                                {"schema_version", 1},
+                                {"stage", name},
+                                {"key", key},
+                                {"seconds", secs}}
+                                   .dump(1) +
+                               "\n");
     if (!c.quiet) std::fprintf(stderr, "[run] %-9s done in %.1f s\n", name.c_str(), secs);
   }
   if (c.check) return 0;

@@ -10,6 +10,7 @@
 #include "cwp/app/run_evidence.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/statistics.h"
 #include "cwp/plot/figure.h"
 
 namespace cwp {
@@ -73,7 +74,11 @@ std::string Num(const json& v, const char* fmt = "%.3f") {
 const std::map<std::string, std::string> kLabels = {
     {"dlearning", "D-learning (images)"},
     {"clone", "c_0: behaviour clone of the data (images)"},
+    {"bc", "behaviour cloning (images)"},
     {"ddpg", "DDPG (images)"},
+    {"td3bc", "TD3+BC (images)"},
+    {"iql", "IQL (images)"},
+    {"cql", "CQL (images)"},
     {"mlvs", "MLVS (images)"},
     {"pbvs", "PBVS (true position)"},
     {"photometric", "photometric VS (images)"}};
@@ -141,6 +146,126 @@ void ErrorSeries(const json& eval, std::vector<double>& t_med, std::vector<doubl
   e_med = med.y;
 }
 
+std::uint64_t SeedOf(const json& config) {
+  return config.value("dlearning", json::object()).value("seed", 1ULL);
+}
+
+// Per seed, for every learned controller: its held-out results (clean and
+// perturbed), their mean and standard deviation across seeds, Welch's test of
+// D-learning against each other controller, and the paper's claims.
+std::vector<std::uint64_t> SeedsBlock(const fs::path& dir,
+                                      const std::vector<std::string>& controllers,
+                                      const json& config, const std::map<std::string, json>& evals,
+                                      const std::map<std::string, json>& perturbed, json& metrics) {
+  std::vector<std::uint64_t> seeds;
+  if (config.contains("seeds"))
+    seeds = config["seeds"].get<std::vector<std::uint64_t>>();
+  else
+    seeds.push_back(SeedOf(config));
+  const auto learned = [](const std::string& k) {
+    return k == "dlearning" || k == "clone" || k == "bc" || k == "ddpg" || k == "td3bc" ||
+           k == "iql" || k == "cql";
+  };
+  json block = {
+      {"seeds", seeds}, {"set", "random (held-out starts)"}, {"controllers", json::object()}};
+  std::map<std::string, std::map<std::string, std::vector<double>>>
+      values;  // k -> metric -> per seed
+  for (const auto& k : controllers) {
+    if (!learned(k)) continue;
+    json per_seed = json::array();
+    for (size_t i = 0; i < seeds.size(); ++i) {
+      json clean, pert;
+      if (i == 0) {
+        clean = evals.at(k).at("summary").at("random");
+        if (perturbed.count(k)) pert = perturbed.at(k).at("summary").at("random");
+      } else {
+        const fs::path sd = fs::path("seeds") / std::to_string(seeds[i]) / k / "evaluation.json";
+        const fs::path pc = dir / "eval" / sd, pp = dir / "eval" / "perturbed" / sd;
+        CWP_THROW_IF(!fs::exists(pc), pc.string(), ": missing (run the evaluate stage)");
+        clean = json::parse(ReadFile(pc)).at("summary").at("random");
+        if (fs::exists(pp)) pert = json::parse(ReadFile(pp)).at("summary").at("random");
+      }
+      json row = {{"seed", seeds[i]}, {"random", clean}};
+      if (!pert.is_null()) row["perturbed_random"] = pert;
+      per_seed.push_back(row);
+      auto num = [](const json& j, const char* key) {
+        return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
+      };
+      values[k]["convergence_rate"].push_back(num(clean, "convergence_rate"));
+      values[k]["median_final_error_m"].push_back(num(clean, "median_final_error_m"));
+      values[k]["median_time_to_converge_s"].push_back(num(clean, "median_time_to_converge_s"));
+      values[k]["perturbed_convergence_rate"].push_back(num(pert, "convergence_rate"));
+      values[k]["perturbed_median_final_error_m"].push_back(num(pert, "median_final_error_m"));
+    }
+    json stats = json::object();
+    for (const auto& [metric, v] : values[k]) {
+      const MeanSd ms = ComputeMeanSd(v);
+      stats[metric] = {{"mean", ms.mean}, {"sd", ms.sd}, {"n", ms.n}, {"values", v}};
+      if (k != "dlearning" && values.count("dlearning")) {
+        const WelchTest w = ComputeWelchTest(values["dlearning"][metric], v);
+        stats[metric]["welch_vs_dlearning"] = {{"t", w.t}, {"dof", w.dof}, {"p", w.p}};
+      }
+    }
+    block["controllers"][k] = {{"per_seed", per_seed}, {"statistics", stats}};
+  }
+  block["test"] =
+      "Welch's two-sided t-test across seeds, D-learning against the controller (p < 0.05: "
+      "differs)";
+  metrics["seeds"] = block;
+
+  // The paper's claims (section 4), measured.
+  json claims = json::array();
+  if (values.count("dlearning") && values.count("ddpg")) {
+    const MeanSd d = ComputeMeanSd(values["dlearning"]["median_final_error_m"]);
+    const MeanSd r = ComputeMeanSd(values["ddpg"]["median_final_error_m"]);
+    const MeanSd dc = ComputeMeanSd(values["dlearning"]["convergence_rate"]);
+    const MeanSd rc = ComputeMeanSd(values["ddpg"]["convergence_rate"]);
+    const WelchTest w = ComputeWelchTest(values["dlearning"]["median_final_error_m"],
+                                         values["ddpg"]["median_final_error_m"]);
+    char buf[320];
+    std::snprintf(buf, sizeof(buf),
+                  "held-out median final error %.1f +- %.1f cm (D-learning) vs %.1f +- %.1f cm "
+                  "(DDPG); converged "
+                  "%.0f%% vs %.0f%%; Welch p = %.2g",
+                  100 * d.mean, 100 * d.sd, 100 * r.mean, 100 * r.sd, 100 * dc.mean, 100 * rc.mean,
+                  w.p);
+    const bool holds = d.mean < r.mean && dc.mean >= rc.mean && !(w.p >= 0.05);
+    claims.push_back(
+        {{"claim", "D-learning converges, with a smaller error than DDPG"},
+         {"paper", "DDPG converged with a larger error (section 4, figure cwpvsrl)"},
+         {"measured", buf},
+         {"holds", holds},
+         {"note", rc.mean > 0 ? "" : "our DDPG does not converge at all, unlike the paper's"},
+         {"seeds", seeds}});
+  }
+  if (metrics.contains("closed_loop_lyapunov") &&
+      metrics["closed_loop_lyapunov"].contains("dlearning") &&
+      metrics["closed_loop_lyapunov"].contains("ddpg")) {
+    const json& a = metrics["closed_loop_lyapunov"]["dlearning"]["random"];
+    const json& b = metrics["closed_loop_lyapunov"]["ddpg"]["random"];
+    auto num = [](const json& j, const char* key) {
+      return j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
+    };
+    const double fa = num(a, "decreasing_fraction"), fb = num(b, "decreasing_fraction");
+    const double ra = num(a, "median_final_over_initial_V"),
+                 rb = num(b, "median_final_over_initial_V");
+    char buf[320];
+    std::snprintf(buf, sizeof(buf),
+                  "pairs with V decreasing along the held-out flights %.3f (D-learning) vs %.3f "
+                  "(DDPG); median "
+                  "V(end)/V(start) %.3g vs %.3g",
+                  fa, fb, ra, rb);
+    claims.push_back(
+        {{"claim", "V keeps decreasing under D-learning and not under DDPG"},
+         {"paper", "figure cwpvsrl c: V decreases along the D-learning flights, not along DDPG's"},
+         {"measured", buf},
+         {"holds", ra < 1.0 && !(rb < 1.0) && fa > fb},
+         {"seeds", json::array({seeds.front()})}});
+  }
+  metrics["paper_claims"] = claims;
+  return seeds;
+}
+
 }  // namespace
 
 void WriteRunReport(const fs::path& dir, const std::vector<std::string>& controllers,
@@ -159,8 +284,10 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   const json policy = json::parse(ReadFile(dir / "policy" / "report.json"));
   const json encoder = json::parse(ReadFile(dir / "encoder" / "encoder_report.json"));
 
-  json metrics = {
-      {"format", "cwp-run-metrics"}, {"config", config}, {"controllers", json::object()}};
+  json metrics = {{"format", "cwp-run-metrics"},
+                  {"schema_version", 1},
+                  {"config", config},
+                  {"controllers", json::object()}};
   for (const auto& k : controllers) {
     const json& s = evals[k].at("summary");
     metrics["controllers"][k] = {{"grid", s.at("grid")},
@@ -295,6 +422,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   }
   metrics["encoder"] = encoder.at("quality_held_out");
   metrics["encoder"]["encode_latency_ms_median"] = encoder.at("encode_latency_ms_median");
+  const std::vector<std::uint64_t> seed_list =
+      SeedsBlock(dir, controllers, config, evals, perturbed, metrics);
 
   // Figures.
   EnsureDirectory(dir / "figures");
@@ -637,7 +766,17 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       "One held-out flight: position error, latent error, commanded velocity (cf. RealResult a).");
   img(dir / "figures" / "trajectories.png",
       "Held-out flights of PBVS and of the D-learning controller (cf. RealResult b).");
-  img(dir / "ddpg" / "training.png", "DDPG training (offline, on the same latent data).");
+  for (const auto& k : controllers) {
+    const fs::path b = dir / "baselines" / k / ("seed" + std::to_string(seed_list.front()));
+    if (!fs::exists(b / "report.json")) continue;
+    img(b / "training.png",
+        k + " training (seed " + std::to_string(seed_list.front()) + ", on the same latent data).");
+    if (fs::exists(b / "q_slices.png"))
+      img(b / "q_slices.png",
+          k + ": the critic along each action component at four states of the data; the "
+              "data's action (dot) and the actor's (black). A critic that rises away from "
+              "the data's actions is what an actor trained on it follows.");
+  }
   img(dir / "encoder" / "latent_pca.png",
       "Latent trajectories of planar motions (cf. MetricLearning b).");
   img(dir / "encoder" / "training_loss.png", "Encoder training loss.");

@@ -64,7 +64,7 @@ int RunLogCommand(const LogCommand& c) {
                        {"num_samples", data.num_samples()},
                        {"program", "cwp 0.1.0"}};
   WriteCsv(c.out, data);
-  WriteJson(c.out.string() + ".json", config);
+  WriteJson(c.out.string() + ".json", WithFormat(config, "cwp-log", 1));
   if (!c.quiet)
     std::fprintf(stderr, "[log %s] %zu trajectories, %d samples, %s exploration %.3g; wrote %s\n",
                  c.system.c_str(), data.trajectories.size(), data.num_samples(),
@@ -146,7 +146,7 @@ int RunCompareCommand(const CompareCommand& c) {
                        {"options", learn.value("options", json())},
                        {"provenance", learn.value("provenance", json())}};
   }
-  WriteJson(c.out / "compare.json", report);
+  WriteJson(c.out / "compare.json", WithFormat(report, "cwp-compare", 1));
   if (!c.quiet) {
     std::fprintf(stderr, "[compare %s] %d held-out starts inside the box | %d outside (x%.2f)\n",
                  c.system.c_str(), c.starts, c.starts, c.extrapolation);

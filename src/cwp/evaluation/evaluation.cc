@@ -1,7 +1,5 @@
 #include "cwp/evaluation/evaluation.h"
 
-#include "cwp/sim/sim_json.h"
-
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -10,15 +8,15 @@
 #include <limits>
 #include <memory>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <numeric>
 #include <sstream>
 #include <thread>
 
-#include <nlohmann/json.hpp>
-
 #include "cwp/core/error.h"
-#include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/hash.h"
+#include "cwp/sim/sim_json.h"
 
 namespace cwp {
 
@@ -57,7 +55,7 @@ json OptionsJson(const EvaluationOptions& o) {
   if (o.vehicle == "quadrotor") {
     j["quadrotor_params"] = ToJson(o.quadrotor_params);
     j["quadrotor_options"] = ToJson(o.quadrotor_options);
-    j["quadrotor_options"].erase("seed");  // replaced per run (RunSeed)
+    j["quadrotor_options"].erase("seed");     // replaced per run (RunSeed)
     j["quadrotor_options"].erase("yaw_rad");  // the vehicle faces the painting
   }
   j["control_rate_hz"] = o.control_rate_hz;
@@ -134,9 +132,8 @@ void EvaluationOptions::Validate() const {
                "evaluation control_rate_hz must be > 0, got ", control_rate_hz);
   CWP_THROW_IF(!(time_limit_s > 0) || !std::isfinite(time_limit_s),
                "evaluation time_limit_s must be > 0, got ", time_limit_s);
-  CWP_THROW_IF(!(time_limit_s * control_rate_hz >= 1),
-               "evaluation time_limit_s=", time_limit_s, " s is shorter than one control period (",
-               1.0 / control_rate_hz, " s)");
+  CWP_THROW_IF(!(time_limit_s * control_rate_hz >= 1), "evaluation time_limit_s=", time_limit_s,
+               " s is shorter than one control period (", 1.0 / control_rate_hz, " s)");
   CWP_THROW_IF(!(converge_radius_m > 0), "evaluation converge_radius_m must be > 0, got ",
                converge_radius_m);
   CWP_THROW_IF(!(converge_hold_s >= 0), "evaluation converge_hold_s must be >= 0, got ",
@@ -147,8 +144,8 @@ void EvaluationOptions::Validate() const {
   CWP_THROW_IF(!grid_starts && random_starts == 0,
                "evaluation: no starts (grid_starts is off and random_starts is 0)");
   CWP_THROW_IF(!(divergence_factor >= 0) || !(divergence_min_m >= 0),
-               "evaluation divergence_factor and divergence_min_m must be >= 0, got ", divergence_factor, " and ",
-               divergence_min_m);
+               "evaluation divergence_factor and divergence_min_m must be >= 0, got ",
+               divergence_factor, " and ", divergence_min_m);
   CWP_THROW_IF(trajectory_stride < 0, "evaluation trajectory_stride must be >= 0, got ",
                trajectory_stride);
   CWP_THROW_IF(threads < 1, "evaluation threads must be >= 1, got ", threads);
@@ -173,9 +170,10 @@ RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& contr
   RunResult r;
   r.start = start;
   r.straight_line_m = (start - r_star).norm();
-  const double divergence_m = o.divergence_factor > 0
-                                  ? std::max(o.divergence_factor * r.straight_line_m, o.divergence_min_m)
-                                  : std::numeric_limits<double>::infinity();
+  const double divergence_m =
+      o.divergence_factor > 0
+          ? std::max(o.divergence_factor * r.straight_line_m, o.divergence_min_m)
+          : std::numeric_limits<double>::infinity();
 
   int entry_k = -1;  // first sample of the current streak inside the radius
   // Checks the sample at step k (state at t_k); returns true once converged.
@@ -205,9 +203,9 @@ RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& contr
     Eigen::VectorXd feature;
     if (record) obs.feature = &feature;
     const Eigen::Vector3d v = controller(obs);
-    CWP_THROW_IF(!v.allFinite(), "evaluation: controller returned a non-finite command (",
-                 v.x(), ", ", v.y(), ", ", v.z(), ") at t=", obs.t, " s from start (", start.x(),
-                 ", ", start.y(), ", ", start.z(), ")");
+    CWP_THROW_IF(!v.allFinite(), "evaluation: controller returned a non-finite command (", v.x(),
+                 ", ", v.y(), ", ", v.z(), ") at t=", obs.t, " s from start (", start.x(), ", ",
+                 start.y(), ", ", start.z(), ")");
     r.max_command_m_s = std::max(r.max_command_m_s, v.norm());
     if (record) r.trajectory.push_back({obs.t, p, v, std::move(feature)});
     vehicle->Advance(v, dt);
@@ -225,7 +223,8 @@ RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& contr
   r.duration_s = k * dt;
   r.final_error_m = (p - r_star).norm();
   r.path_ratio = r.straight_line_m > 0 ? r.path_length_m / r.straight_line_m : kNaN;
-  if (o.trajectory_stride > 0) r.trajectory.push_back({r.duration_s, p, Eigen::Vector3d::Zero(), {}});
+  if (o.trajectory_stride > 0)
+    r.trajectory.push_back({r.duration_s, p, Eigen::Vector3d::Zero(), {}});
   return r;
 }
 
@@ -255,8 +254,8 @@ SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set)
 }
 
 EvaluationSummary Evaluate(const EvaluationOptions& options,
-                           const ControllerFactory& controller_factory,
-                           const RenderFn& render_fn, const std::string& name) {
+                           const ControllerFactory& controller_factory, const RenderFn& render_fn,
+                           const std::string& name) {
   CameraFactory camera;
   if (render_fn) camera = [render_fn](int, std::uint64_t) { return render_fn; };
   return EvaluateWithCameras(options, controller_factory, camera, name);
@@ -334,6 +333,7 @@ std::string EvaluationJsonString(const EvaluationSummary& s) {
   json j;
   j["format"] = "cwp-evaluation";
   j["version"] = 1;
+  j["schema_version"] = 1;
   j["name"] = s.name;
   j["vehicle_name"] = s.vehicle_name;
   j["r_star"] = Vec(s.r_star);
@@ -344,9 +344,8 @@ std::string EvaluationJsonString(const EvaluationSummary& s) {
       "converged iff ||p - r*|| <= converge_radius_m at every control sample during "
       "[t_c, t_c + converge_hold_s] with t_c + converge_hold_s <= time_limit_s; "
       "time_to_converge_s is the smallest such t_c";
-  j["summary"] = {{"grid", SetJson(s.grid)},
-                  {"random", SetJson(s.random)},
-                  {"overall", SetJson(s.overall)}};
+  j["summary"] = {
+      {"grid", SetJson(s.grid)}, {"random", SetJson(s.random)}, {"overall", SetJson(s.overall)}};
   json runs = json::array();
   for (const auto& r : s.runs) runs.push_back(RunJson(r));
   j["runs"] = std::move(runs);
@@ -367,11 +366,12 @@ std::string EvaluationCsvString(const EvaluationSummary& s) {
   }
   for (const auto& r : s.runs) {
     out << name << ',' << r.index << ',' << r.start_set << ',' << r.start_index << ','
-        << r.start.x() << ',' << r.start.y() << ',' << r.start.z() << ',' << r.final_error_m
-        << ',' << (r.converged ? 1 : 0) << ',';
+        << r.start.x() << ',' << r.start.y() << ',' << r.start.z() << ',' << r.final_error_m << ','
+        << (r.converged ? 1 : 0) << ',';
     if (r.converged) out << r.time_to_converge_s;
     out << ',' << r.duration_s << ',' << r.path_length_m << ',' << r.straight_line_m << ','
-        << r.path_ratio << ',' << r.max_command_m_s << ',' << r.steps << ',' << (r.diverged ? 1 : 0) << '\n';
+        << r.path_ratio << ',' << r.max_command_m_s << ',' << r.steps << ',' << (r.diverged ? 1 : 0)
+        << '\n';
   }
   return out.str();
 }

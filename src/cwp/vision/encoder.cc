@@ -1,16 +1,16 @@
 #include "cwp/vision/encoder.h"
 
-#include <cmath>
-#include <fstream>
-
-#include <nlohmann/json.hpp>
 #include <c10/core/InferenceMode.h>
 #include <torch/autograd.h>
 #include <torch/utils.h>
 
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
 #include "cwp/core/error.h"
-#include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/hash.h"
 #include "cwp/core/image_resize.h"
 #include "cwp/vision/encoder_impl.h"
 
@@ -24,8 +24,8 @@ void EncoderOptions::Validate() const {
                input_height);
   CWP_THROW_IF(!(width_multiplier > 0 && width_multiplier <= 4),
                "encoder: width_multiplier must be in (0, 4], got ", width_multiplier);
-  CWP_THROW_IF(latent_dim < 1 || latent_dim > 1024, "encoder: latent_dim must be in [1, 1024], got ",
-               latent_dim);
+  CWP_THROW_IF(latent_dim < 1 || latent_dim > 1024,
+               "encoder: latent_dim must be in [1, 1024], got ", latent_dim);
   CWP_THROW_IF(position_hidden < 1 || position_layers < 2,
                "encoder: position_hidden must be >= 1 and position_layers >= 2, got ",
                position_hidden, " and ", position_layers);
@@ -71,7 +71,8 @@ void ImageEncoder::Impl::Read(torch::serialize::InputArchive& archive) {
 }
 
 torch::Tensor ImagesToUnitTensor(const std::vector<GrayImage>& images, int width, int height) {
-  torch::Tensor t = torch::empty({static_cast<long>(images.size()), 1, height, width}, torch::kFloat32);
+  torch::Tensor t =
+      torch::empty({static_cast<long>(images.size()), 1, height, width}, torch::kFloat32);
   float* out = t.data_ptr<float>();
   const size_t plane = static_cast<size_t>(width) * height;
   for (size_t i = 0; i < images.size(); ++i) {
@@ -120,9 +121,9 @@ void SaveArchive(torch::serialize::OutputArchive& archive, const fs::path& path)
 
 namespace {
 json OptionsJson(const EncoderOptions& o) {
-  return {{"input_width", o.input_width},         {"input_height", o.input_height},
+  return {{"input_width", o.input_width},           {"input_height", o.input_height},
           {"width_multiplier", o.width_multiplier}, {"latent_dim", o.latent_dim},
-          {"position_hidden", o.position_hidden}, {"position_layers", o.position_layers}};
+          {"position_hidden", o.position_hidden},   {"position_layers", o.position_layers}};
 }
 EncoderOptions OptionsFromJson(const json& j, const fs::path& file) {
   EncoderOptions o;
@@ -171,8 +172,8 @@ ImageEncoder ImageEncoder::Load(const fs::path& dir) {
   } catch (const json::parse_error& e) {
     throw Error(meta.string() + ": invalid JSON");
   }
-  CWP_THROW_IF(j.value("format", "") != "cwp-encoder", meta.string(), ": not a cwp encoder (format '",
-               j.value("format", ""), "')");
+  CWP_THROW_IF(j.value("format", "") != "cwp-encoder", meta.string(),
+               ": not a cwp encoder (format '", j.value("format", ""), "')");
   const EncoderOptions o = OptionsFromJson(j.value("options", json::object()), meta);
   CWP_THROW_IF(!fs::exists(weights), weights.string(), ": no such file");
   const std::string sum = FileChecksum(weights);
@@ -203,7 +204,8 @@ void ImageEncoder::Save(const fs::path& dir, const std::string& extra_json) cons
   impl_->Write(ar);
   SaveArchive(ar, dir / "encoder.pt");
   json j = {{"format", "cwp-encoder"},
-            {"version", 1},
+            {"schema_version", 1},
+            {"version", 1},  // schema_version's older name, for readers of earlier files
             {"options", OptionsJson(impl_->options)},
             {"position_offset_m", {impl_->offset(0), impl_->offset(1), impl_->offset(2)}},
             {"position_scale_m", {impl_->scale(0), impl_->scale(1), impl_->scale(2)}},
@@ -265,7 +267,8 @@ Eigen::MatrixXd ImageEncoder::PositionJacobian(const Eigen::Vector3d& r_W) const
 const EncoderOptions& ImageEncoder::options() const { return impl_->options; }
 Eigen::Vector3d ImageEncoder::position_offset() const { return impl_->offset; }
 Eigen::Vector3d ImageEncoder::position_scale() const { return impl_->scale; }
-void ImageEncoder::SetPositionNormalization(const Eigen::Vector3d& offset, const Eigen::Vector3d& scale) {
+void ImageEncoder::SetPositionNormalization(const Eigen::Vector3d& offset,
+                                            const Eigen::Vector3d& scale) {
   CWP_THROW_IF(!offset.allFinite() || !(scale.minCoeff() > 0) || !scale.allFinite(),
                "encoder: position normalization needs finite offset and positive scale");
   impl_->offset = offset;

@@ -1,17 +1,17 @@
 // Training of the metric-learning encoders (see encoder.h).
-#include <algorithm>
-#include <chrono>
-#include <cmath>
-#include <numeric>
-#include <random>
-
-#include <nlohmann/json.hpp>
 #include <torch/optim/adam.h>
 #include <torch/utils.h>
 
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <random>
+
 #include "cwp/core/error.h"
-#include "cwp/core/hash.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/hash.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/encoder_impl.h"
 
@@ -20,7 +20,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace {
-
 
 json TrainOptionsJson(const EncoderTrainOptions& o) {
   return {{"encoder", json::parse(EncoderOptionsToJson(o.encoder))},
@@ -41,10 +40,17 @@ json TrainOptionsJson(const EncoderTrainOptions& o) {
 }
 
 json EpochJson(const EncoderEpochStats& e) {
-  return {{"epoch", e.epoch},         {"train_loss", e.train_loss}, {"train_phi", e.train_phi},
-          {"train_psi", e.train_psi}, {"train_cross", e.train_cross}, {"val_loss", e.val_loss},
-          {"val_phi", e.val_phi},     {"val_psi", e.val_psi},     {"val_cross", e.val_cross},
-          {"learning_rate", e.learning_rate}, {"wall_s", e.wall_s}};
+  return {{"epoch", e.epoch},
+          {"train_loss", e.train_loss},
+          {"train_phi", e.train_phi},
+          {"train_psi", e.train_psi},
+          {"train_cross", e.train_cross},
+          {"val_loss", e.val_loss},
+          {"val_phi", e.val_phi},
+          {"val_psi", e.val_psi},
+          {"val_cross", e.val_cross},
+          {"learning_rate", e.learning_rate},
+          {"wall_s", e.wall_s}};
 }
 EncoderEpochStats EpochFromJson(const json& j) {
   EncoderEpochStats e;
@@ -68,7 +74,7 @@ struct FrameSet {
   std::vector<std::vector<int>> by_traj;  // sample indices per trajectory, in time order
   std::vector<GrayImage> images;
   std::vector<Eigen::Vector3d> r;
-  torch::Tensor x_unit, r_m;              // (N,1,H,W) in [0,1]; (N,3) [m]
+  torch::Tensor x_unit, r_m;  // (N,1,H,W) in [0,1]; (N,3) [m]
 };
 
 FrameSet Gather(const FlightDataset& data, const std::vector<int>& trajectories, int stride,
@@ -111,7 +117,8 @@ torch::Tensor Augment(torch::Tensor x, const EncoderTrainOptions& o, std::mt1993
     if (u(rng) >= o.augment_erase_probability) continue;
     const long h = std::max<long>(1, std::lround(H * (0.1 + 0.3 * u(rng))));
     const long w = std::max<long>(1, std::lround(W * (0.1 + 0.3 * u(rng))));
-    const long v0 = static_cast<long>(u(rng) * (H - h + 1)), u0 = static_cast<long>(u(rng) * (W - w + 1));
+    const long v0 = static_cast<long>(u(rng) * (H - h + 1)),
+               u0 = static_cast<long>(u(rng) * (W - w + 1));
     x[i].narrow(1, v0, h).narrow(2, u0, w).fill_(u(rng));
   }
   return x.clamp(0.0, 1.0);
@@ -127,7 +134,8 @@ std::vector<long> StepBatch(const FrameSet& s, const std::vector<int>& perm, siz
   for (int k = 0; n_anchor > 0 && static_cast<int>(idx.size()) < batch; ++k) {
     const long anchor = idx[k % n_anchor];
     const std::vector<int>& list = s.by_traj[s.traj[anchor]];
-    const int pos = static_cast<int>(std::lower_bound(list.begin(), list.end(), anchor) - list.begin());
+    const int pos =
+        static_cast<int>(std::lower_bound(list.begin(), list.end(), anchor) - list.begin());
     int o = off(rng);
     if (o == 0) o = 1;
     idx.push_back(list[std::clamp(pos + o, 0, static_cast<int>(list.size()) - 1)]);
@@ -151,12 +159,14 @@ Terms ValidationLoss(ImageEncoder::Impl& m, const FrameSet& val, int batch, std:
   int n = 0;
   for (size_t b = 0; b + 1 < perm.size(); b += batch) {
     const size_t e = std::min(perm.size(), b + batch);
-    torch::Tensor idx = torch::from_blob(perm.data() + b, {static_cast<long>(e - b)}, torch::kInt32).to(torch::kLong);
+    torch::Tensor idx = torch::from_blob(perm.data() + b, {static_cast<long>(e - b)}, torch::kInt32)
+                            .to(torch::kLong);
     const torch::Tensor x = NormalizeImages(val.x_unit.index_select(0, idx));
     const torch::Tensor r = val.r_m.index_select(0, idx);
     std::vector<Eigen::Vector3d> rr;
     for (size_t i = b; i < e; ++i) rr.push_back(val.r[perm[i]]);
-    const MetricLossTerms l = MetricLoss(m.psi->forward(x), m.phi->forward(m.NormalizePositions(rr)), r);
+    const MetricLossTerms l =
+        MetricLoss(m.psi->forward(x), m.phi->forward(m.NormalizePositions(rr)), r);
     t.phi += l.phi.item<double>();
     t.psi += l.psi.item<double>();
     t.cross += l.cross.item<double>();
@@ -194,18 +204,21 @@ void EncoderTrainOptions::Validate() const {
                "encoder training: near_fraction must be in [0, 1), got ", near_fraction);
   CWP_THROW_IF(near_window_frames < 1, "encoder training: near_window_frames must be >= 1, got ",
                near_window_frames);
-  CWP_THROW_IF(!(learning_rate > 0), "encoder training: learning_rate must be > 0, got ", learning_rate);
-  CWP_THROW_IF(!(weight_decay >= 0), "encoder training: weight_decay must be >= 0, got ", weight_decay);
+  CWP_THROW_IF(!(learning_rate > 0), "encoder training: learning_rate must be > 0, got ",
+               learning_rate);
+  CWP_THROW_IF(!(weight_decay >= 0), "encoder training: weight_decay must be >= 0, got ",
+               weight_decay);
   CWP_THROW_IF(!(final_learning_rate_fraction > 0 && final_learning_rate_fraction <= 1),
                "encoder training: final_learning_rate_fraction must be in (0, 1], got ",
                final_learning_rate_fraction);
   CWP_THROW_IF(!(validation_fraction > 0 && validation_fraction < 1),
-               "encoder training: validation_fraction must be in (0, 1), got ", validation_fraction);
+               "encoder training: validation_fraction must be in (0, 1), got ",
+               validation_fraction);
   CWP_THROW_IF(frame_stride < 1, "encoder training: frame_stride must be >= 1, got ", frame_stride);
-  CWP_THROW_IF(!(augment_brightness >= 0 && augment_contrast >= 0 && augment_contrast < 1 &&
-                 augment_noise >= 0 && augment_erase_probability >= 0 &&
-                 augment_erase_probability <= 1),
-               "encoder training: augmentations must be >= 0 (contrast < 1, erase probability <= 1)");
+  CWP_THROW_IF(
+      !(augment_brightness >= 0 && augment_contrast >= 0 && augment_contrast < 1 &&
+        augment_noise >= 0 && augment_erase_probability >= 0 && augment_erase_probability <= 1),
+      "encoder training: augmentations must be >= 0 (contrast < 1, erase probability <= 1)");
 }
 
 std::vector<int> ValidationTrajectories(int n, double fraction, std::uint64_t seed) {
@@ -227,10 +240,11 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   const auto wall0 = std::chrono::steady_clock::now();
   for (size_t t = 0; t < data.trajectories.size(); ++t)
     CWP_THROW_IF(data.trajectories[t].images.empty() && data.trajectories[t].size() > 0,
-                 "encoder training: trajectory ", t, " has no images (collected with --no-images?)");
+                 "encoder training: trajectory ", t,
+                 " has no images (collected with --no-images?)");
   EncoderTrainSummary summary;
-  summary.val_trajectories =
-      ValidationTrajectories(static_cast<int>(data.trajectories.size()), o.validation_fraction, o.seed);
+  summary.val_trajectories = ValidationTrajectories(static_cast<int>(data.trajectories.size()),
+                                                    o.validation_fraction, o.seed);
   std::vector<int> train_traj;
   for (int t = 0; t < static_cast<int>(data.trajectories.size()); ++t)
     if (!std::binary_search(summary.val_trajectories.begin(), summary.val_trajectories.end(), t))
@@ -256,7 +270,8 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   }
   std::vector<torch::Tensor> params = m.psi->parameters();
   for (const auto& p : m.phi->parameters()) params.push_back(p);
-  torch::optim::Adam adam(params, torch::optim::AdamOptions(o.learning_rate).weight_decay(o.weight_decay));
+  torch::optim::Adam adam(params,
+                          torch::optim::AdamOptions(o.learning_rate).weight_decay(o.weight_decay));
 
   const json options_json = TrainOptionsJson(o);
   const std::string fingerprint = DataFingerprint(data);
@@ -272,10 +287,11 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
     }
     CWP_THROW_IF(j.value("format", "") != "cwp-encoder-checkpoint", ckpt_meta.string(),
                  ": not an encoder checkpoint");
-    CWP_THROW_IF(j.value("options", json()) != options_json, ckpt_meta.string(),
-                 ": made with other training options; rerun without --resume or with the same options");
-    CWP_THROW_IF(j.value("data", "") != fingerprint, ckpt_meta.string(),
-                 ": made from other data (", j.value("data", ""), "; now ", fingerprint, ")");
+    CWP_THROW_IF(
+        j.value("options", json()) != options_json, ckpt_meta.string(),
+        ": made with other training options; rerun without --resume or with the same options");
+    CWP_THROW_IF(j.value("data", "") != fingerprint, ckpt_meta.string(), ": made from other data (",
+                 j.value("data", ""), "; now ", fingerprint, ")");
     CWP_THROW_IF(!fs::exists(ckpt), ckpt.string(), ": no such file");
     const std::string sum = FileChecksum(ckpt);
     CWP_THROW_IF(sum != j.value("checksum", ""), ckpt.string(), ": checksum ", sum,
@@ -291,14 +307,16 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
       throw;
     } catch (const std::exception& e) {
       std::string what = e.what();
-      throw Error(ckpt.string() + ": cannot restore the checkpoint (" + what.substr(0, what.find('\n')) + ")");
+      throw Error(ckpt.string() + ": cannot restore the checkpoint (" +
+                  what.substr(0, what.find('\n')) + ")");
     }
     start_epoch = j.at("epoch").get<int>();
     for (const auto& e : j.at("history")) summary.history.push_back(EpochFromJson(e));
     summary.resumed_from_epoch = start_epoch;
   }
 
-  const int anchors = std::max(1, static_cast<int>(std::lround(o.batch_size * (1 - o.near_fraction))));
+  const int anchors =
+      std::max(1, static_cast<int>(std::lround(o.batch_size * (1 - o.near_fraction))));
   const int steps = static_cast<int>((train.images.size() + anchors - 1) / anchors);
   const int window = std::max(1, o.near_window_frames / o.frame_stride);
   const int total_steps = (o.epochs - start_epoch) * steps;
@@ -306,9 +324,9 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   for (int epoch = start_epoch + 1; epoch <= o.epochs && !summary.interrupted; ++epoch) {
     const auto e0 = std::chrono::steady_clock::now();
     const double progress_frac = o.epochs > 1 ? (epoch - 1.0) / (o.epochs - 1.0) : 1.0;
-    const double lr = o.learning_rate * (o.final_learning_rate_fraction +
-                                         (1 - o.final_learning_rate_fraction) * 0.5 *
-                                             (1 + std::cos(M_PI * progress_frac)));
+    const double lr = o.learning_rate *
+                      (o.final_learning_rate_fraction + (1 - o.final_learning_rate_fraction) * 0.5 *
+                                                            (1 + std::cos(M_PI * progress_frac)));
     for (auto& group : adam.param_groups())
       static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
     std::mt19937_64 rng(MixSeed(o.seed, static_cast<std::uint64_t>(epoch)));
@@ -323,13 +341,15 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
     int step = 0;
     for (; step < steps; ++step) {
       std::vector<long> idx = StepBatch(train, perm, cursor, anchors, o.batch_size, window, rng);
-      const torch::Tensor it = torch::from_blob(idx.data(), {static_cast<long>(idx.size())}, torch::kLong);
+      const torch::Tensor it =
+          torch::from_blob(idx.data(), {static_cast<long>(idx.size())}, torch::kLong);
       const torch::Tensor x = NormalizeImages(Augment(train.x_unit.index_select(0, it), o, rng));
       std::vector<Eigen::Vector3d> rr;
       for (long i : idx) rr.push_back(train.r[i]);
       const torch::Tensor r = train.r_m.index_select(0, it);
       adam.zero_grad();
-      const MetricLossTerms l = MetricLoss(m.psi->forward(x), m.phi->forward(m.NormalizePositions(rr)), r);
+      const MetricLossTerms l =
+          MetricLoss(m.psi->forward(x), m.phi->forward(m.NormalizePositions(rr)), r);
       const torch::Tensor loss = l.total();
       loss.backward();
       adam.step();
@@ -341,7 +361,12 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
       if (progress) {
         const double elapsed =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-        EncoderTrainProgress p{epoch, o.epochs, step + 1, steps, sum.loss / (step + 1), elapsed,
+        EncoderTrainProgress p{epoch,
+                               o.epochs,
+                               step + 1,
+                               steps,
+                               sum.loss / (step + 1),
+                               elapsed,
                                elapsed / done_steps * (total_steps - done_steps)};
         if (!progress(p)) {
           summary.interrupted = true;
@@ -373,12 +398,14 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
     json history = json::array();
     for (const auto& e : summary.history) history.push_back(EpochJson(e));
     WriteFileAtomic(ckpt_meta, json{{"format", "cwp-encoder-checkpoint"},
+                                    {"schema_version", 1},
                                     {"epoch", epoch},
                                     {"options", options_json},
                                     {"data", fingerprint},
                                     {"checksum", FileChecksum(ckpt)},
                                     {"history", history}}
-                                   .dump(1) + "\n");
+                                       .dump(1) +
+                                   "\n");
   }
   m.psi->eval();
   m.phi->eval();
@@ -405,7 +432,8 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
 }
 
 double PearsonCorrelation(const std::vector<double>& a, const std::vector<double>& b) {
-  CWP_THROW_IF(a.size() != b.size() || a.size() < 2, "correlation needs two samples of equal size >= 2");
+  CWP_THROW_IF(a.size() != b.size() || a.size() < 2,
+               "correlation needs two samples of equal size >= 2");
   const double n = static_cast<double>(a.size());
   const double ma = std::accumulate(a.begin(), a.end(), 0.0) / n;
   const double mb = std::accumulate(b.begin(), b.end(), 0.0) / n;
@@ -447,14 +475,16 @@ double SpearmanCorrelation(const std::vector<double>& a, const std::vector<doubl
   return PearsonCorrelation(Ranks(a), Ranks(b));
 }
 
-EncoderQuality MeasureEncoderQuality(const ImageEncoder& encoder, const std::vector<GrayImage>& query,
+EncoderQuality MeasureEncoderQuality(const ImageEncoder& encoder,
+                                     const std::vector<GrayImage>& query,
                                      const std::vector<Eigen::Vector3d>& query_r,
                                      const std::vector<GrayImage>& reference,
                                      const std::vector<Eigen::Vector3d>& reference_r,
                                      std::uint64_t seed, long max_pairs) {
   CWP_THROW_IF(query.size() != query_r.size() || reference.size() != reference_r.size(),
                "encoder quality: images and positions differ in number");
-  CWP_THROW_IF(query.size() < 2 || reference.empty(), "encoder quality: needs >= 2 query and >= 1 reference images");
+  CWP_THROW_IF(query.size() < 2 || reference.empty(),
+               "encoder quality: needs >= 2 query and >= 1 reference images");
   EncoderQuality q;
   q.images = static_cast<int>(query.size());
   q.reference_images = static_cast<int>(reference.size());
