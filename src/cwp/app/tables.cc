@@ -31,10 +31,76 @@ std::string Cm(const json& v) {
 const std::vector<std::pair<std::string, std::string>> kRunLabels = {
     {"dlearning", "**D-learning, images only**"},
     {"clone", "c_0: behaviour clone of the data, images only"},
+    {"bc", "behaviour cloning (BC)"},
     {"ddpg", "DDPG (offline, same latent data)"},
+    {"td3bc", "TD3+BC (alpha 2.5)"},
+    {"iql", "IQL (expectile 0.7, beta 3)"},
+    {"cql", "CQL (alpha 10)"},
     {"mlvs", "MLVS on the same encoder"},
     {"pbvs", "PBVS, true position (the logging controller)"},
     {"photometric", "photometric VS"}};
+
+// A baseline's help beyond the published method (clipped targets, a warm start),
+// from the run's baselines configuration, for its label.
+std::string Help(const json& m, const std::string& k) {
+  const json b = m.at("config").value("baselines", json::object());
+  const json own = b.value(k, json::object());
+  auto get = [&](const char* key) { return own.contains(key) ? own[key] : b.value(key, json()); };
+  std::string h;
+  if (get("clip_targets").is_boolean() && get("clip_targets").get<bool>())
+    h += "; clipped TD targets";
+  if (get("behaviour_clone_steps").is_number_integer() &&
+      get("behaviour_clone_steps").get<int>() > 0)
+    h += "; BC warm start " + std::to_string(get("behaviour_clone_steps").get<int>()) + " steps";
+  if (get("cql_samples").is_number_integer())
+    h += "; " + std::to_string(get("cql_samples").get<int>()) + " sampled actions";
+  return h;
+}
+
+std::string MeanSdCell(const json& st, const char* key, double scale, const char* fmt) {
+  if (!st.contains(key) || !st[key]["mean"].is_number()) return "—";
+  char buf[96];
+  std::snprintf(buf, sizeof(buf), fmt, scale * st[key]["mean"].get<double>(),
+                scale * st[key]["sd"].get<double>());
+  return buf;
+}
+
+// Across seeds: mean +- sd of the held-out results and Welch's p against D-learning;
+// then the paper's claims as measured.
+std::string SeedTables(const json& m) {
+  const json& sb = m["seeds"];
+  std::string seeds;
+  for (const auto& s : sb["seeds"]) seeds += (seeds.empty() ? "" : ", ") + s.dump();
+  std::string o =
+      "\n| across seeds " + seeds +
+      " (held-out starts) | converged | median final error | p vs D-learning (error) | "
+      "perturbed: converged | perturbed: median final error |\n|---|---|---|---|---|---|\n";
+  for (const auto& [k, label] : kRunLabels) {
+    if (!sb["controllers"].contains(k)) continue;
+    const json& st = sb["controllers"][k]["statistics"];
+    const json w = st.contains("median_final_error_m")
+                       ? st["median_final_error_m"].value("welch_vs_dlearning", json())
+                       : json();
+    o += "| " + label + Help(m, k) + " | " +
+         MeanSdCell(st, "convergence_rate", 100, "%.0f ± %.0f%%") + " | " +
+         MeanSdCell(st, "median_final_error_m", 100, "%.1f ± %.1f cm") + " | " +
+         (w.is_object() ? Fmt(w["p"], "%.2g") : "—") + " | " +
+         MeanSdCell(st, "perturbed_convergence_rate", 100, "%.0f ± %.0f%%") + " | " +
+         MeanSdCell(st, "perturbed_median_final_error_m", 100, "%.1f ± %.1f cm") + " |\n";
+  }
+  if (m.contains("paper_claims") && !m["paper_claims"].empty()) {
+    o += "\n| the paper's claim | measured | holds | seeds |\n|---|---|---|---|\n";
+    for (const json& c : m["paper_claims"]) {
+      std::string s;
+      for (const auto& v : c["seeds"]) s += (s.empty() ? "" : ", ") + v.dump();
+      std::string measured = c.value("measured", "");
+      if (!c.value("note", "").empty()) measured += " (" + c.value("note", "") + ")";
+      o += "| " + c.value("claim", "") + " | " + measured + " | " +
+           (c.value("holds", false) ? "yes" : "no") + " | " + s + " |\n";
+    }
+  }
+  return o;
+}
 
 std::string RunTables(const json& m) {
   std::string o;
@@ -140,6 +206,7 @@ std::string RunTables(const json& m) {
            Fmt(r["median_final_over_initial_V"], "%.3g") + " |\n";
     }
   }
+  if (m.contains("seeds")) o += SeedTables(m);
   return o;
 }
 
