@@ -505,10 +505,13 @@ std::string TinyRunConfig(bool ablation) {
     "seeds": [1, 2],
     "dlearning": {"iterations": 2, "policy_steps": 200, "ablation": )") +
          (ablation ? "true" : "false") + R"(},
-    "baselines": {"algorithms": ["bc", "ddpg", "td3bc"], "steps": 300, "hidden": 32},
+    "baselines": {"algorithms": ["bc", "ddpg", "ddpg_online", "td3bc"], "steps": 300, "hidden": 32,
+                  "ddpg_online": {"rounds": 2, "flights_per_round": 2}},
     "evaluate": {"vehicle": "kinematic", "random_starts": 6, "no_grid": true, "seed": 5, "threads": 2,
-                 "controllers": ["dlearning", "clone", "bc", "ddpg", "td3bc", "pbvs"],
-                 "perturbed": {"brightness": 10, "noise_sigma": 2}}
+                 "horizon_s": 10, "extrapolation_starts": 2, "perturbed_starts": 3,
+                 "controllers": ["dlearning", "clone", "bc", "ddpg", "ddpg_online", "td3bc", "pbvs"],
+                 "perturbed": {"brightness": 10, "noise_sigma": 2},
+                 "perturbed_outside": {"brightness": 40, "contrast": 0.6, "blur_sigma": 1.0}}
   })";
 }
 
@@ -585,11 +588,14 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_TRUE(m["closed_loop_lyapunov"]["ddpg"]["random"]["pairs"].is_number());
   // Every learned controller over both seeds, with its spread and Welch's test
   // against D-learning; the paper's claims measured.
-  for (const char* k : {"dlearning", "clone", "bc", "ddpg", "td3bc"}) {
+  for (const char* k : {"dlearning", "clone", "bc", "ddpg", "ddpg_online", "td3bc"}) {
     const json& b = m["seeds"]["controllers"][k];
     ASSERT_EQ(b["per_seed"].size(), 2u) << k;
     EXPECT_EQ(b["per_seed"][1]["seed"], 2) << k;
     EXPECT_EQ(b["per_seed"][1]["random"]["runs"], 6) << k;
+    EXPECT_EQ(b["per_seed"][1]["extrapolation"]["runs"], 2) << k;
+    EXPECT_EQ(b["per_seed"][1]["perturbed_random"]["runs"], 3) << k;
+    EXPECT_EQ(b["per_seed"][1]["perturbed_outside_random"]["runs"], 3) << k;
     EXPECT_EQ(b["statistics"]["convergence_rate"]["n"], 2) << k;
     if (std::string(k) != "dlearning") {
       EXPECT_TRUE(b["statistics"]["median_final_error_m"].contains("welch_vs_dlearning")) << k;
@@ -597,6 +603,23 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   }
   ASSERT_EQ(m["paper_claims"].size(), 2u);
   EXPECT_TRUE(m["paper_claims"][0]["holds"].is_boolean());
+  // Online DDPG flew its rounds and grew its buffer beyond the logged data.
+  const json online_rl = ReadJson(dir / "baselines" / "ddpg_online" / "seed1" / "report.json");
+  ASSERT_EQ(online_rl["online"]["rounds"].size(), 1u);
+  EXPECT_EQ(online_rl["online"]["rounds"][0]["flights"], 2);
+  EXPECT_GT(
+      online_rl["num_transitions"].get<int>(),
+      ReadJson(dir / "baselines" / "ddpg" / "seed1" / "report.json")["num_transitions"].get<int>());
+  // Every run was judged at the same horizon.
+  EXPECT_EQ(m["evaluation_rules"]["horizon_s"], 10.0);
+  EXPECT_EQ(ReadJson(dir / "eval" / "ddpg" / "evaluation.json")["options"]["stop_on_converge"],
+            false);
+  // The tables print the seeds, the generalization rows and the claims.
+  const RunResult seed_tables = RunCwp("tables " + (dir / "metrics.json").string());
+  ASSERT_EQ(seed_tables.exit_code, 0) << seed_tables.err;
+  EXPECT_THAT(seed_tables.out, HasSubstr("across seeds 1, 2, held-out starts"));
+  EXPECT_THAT(seed_tables.out, HasSubstr("perturbed outside them"));
+  EXPECT_THAT(seed_tables.out, HasSubstr("the paper's claim"));
   const std::string html = ReadFile(dir / "report.html");
   EXPECT_THAT(html, HasSubstr("data:image/png;base64,"));
   EXPECT_THAT(html, HasSubstr("D-learning (images)"));

@@ -1,11 +1,10 @@
 // cwp: Control with Patterns. Learns controllers with Lyapunov evidence from data
 // (Quan, Cai, Wang: "Control with Patterns: A D-learning Method", CoRL 2024).
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <iostream>
 #include <map>
 #include <string>
-
-#include <CLI/CLI.hpp>
 
 #include "cwp/app/commands.h"
 #include "cwp/app/encoder_commands.h"
@@ -39,21 +38,28 @@ void AddLearningFlags(CLI::App* cmd, cwp::DLearningOptions* o) {
   cmd->add_option("--iterations", o->max_iterations, "iteration cap of Algorithm 1")
       ->capture_default_str();
   cmd->add_option("--seed", o->seed, "seed of every random generator")->capture_default_str();
-  cmd->add_option("--hidden", o->hidden, "hidden width of the policy perceptron")->capture_default_str();
+  cmd->add_option("--hidden", o->hidden, "hidden width of the policy perceptron")
+      ->capture_default_str();
   cmd->add_option("--policy-steps", o->policy_steps, "policy-improvement Adam steps per iteration")
       ->capture_default_str();
-  cmd->add_option("--bc-steps", o->bc_steps, "Adam steps of the behaviour clone c_0")->capture_default_str();
-  cmd->add_option("--trust-region", o->trust_region,
-                  "allowed policy change per iteration, fraction of the action bound (< 0: derived from "
-                  "the data's spread of actions around c_0)")
+  cmd->add_option("--bc-steps", o->bc_steps, "Adam steps of the behaviour clone c_0")
       ->capture_default_str();
-  cmd->add_option("--trust-weight", o->trust_weight, "weight of the trust-region penalty (0: no trust region)")
+  cmd->add_option(
+         "--trust-region", o->trust_region,
+         "allowed policy change per iteration, fraction of the action bound (< 0: derived from "
+         "the data's spread of actions around c_0)")
       ->capture_default_str();
-  cmd->add_option("--form", o->evaluation.form, "decrease certified and maximized: norm (D <= -eta|x|^2) or rate (D <= -eta V)")
+  cmd->add_option("--trust-weight", o->trust_weight,
+                  "weight of the trust-region penalty (0: no trust region)")
+      ->capture_default_str();
+  cmd->add_option("--form", o->evaluation.form,
+                  "decrease certified and maximized: norm (D <= -eta|x|^2) or rate (D <= -eta V)")
       ->transform(CLI::CheckedTransformer(
-          std::map<std::string, cwp::DecreaseForm>{{"norm", cwp::DecreaseForm::kNorm}, {"rate", cwp::DecreaseForm::kRate}},
+          std::map<std::string, cwp::DecreaseForm>{{"norm", cwp::DecreaseForm::kNorm},
+                                                   {"rate", cwp::DecreaseForm::kRate}},
           CLI::ignore_case));
-  cmd->add_option("--ridge", o->evaluation.ridge, "Tikhonov weight of the D fit (< 0: cross-validated)")
+  cmd->add_option("--ridge", o->evaluation.ridge,
+                  "Tikhonov weight of the D fit (< 0: cross-validated)")
       ->capture_default_str();
   cmd->add_option("--holdout-every", o->evaluation.holdout_every,
                   "hold every k-th trajectory out of the fit, as evidence (0: none)")
@@ -87,32 +93,50 @@ int main(int argc, char** argv) {
 
   cwp::LearnCommand learn;
   auto* c_learn = app.add_subcommand("learn", "offline D-learning on a trajectory CSV");
-  c_learn->add_option("--data", learn.data, "trajectory CSV with actions; repeat for one file per policy")->required();
+  c_learn
+      ->add_option("--data", learn.data,
+                   "trajectory CSV with actions; repeat for one file per policy")
+      ->required();
   c_learn->add_option("--out", learn.out, "output directory")->required();
   c_learn->add_flag("--quiet", learn.quiet, "no progress on stderr");
   AddLearningFlags(c_learn, &learn.options);
 
   cwp::TrainRlCommand ddpg;
   std::string rl_algorithm = "ddpg";
-  auto* c_ddpg = app.add_subcommand(
-      "train-rl", "a reinforcement-learning baseline (bc, ddpg, td3bc, iql, cql) on a trajectory CSV (reward -(|x|^2/X2 + rho |u|^2/U2))");
+  auto* c_ddpg = app.add_subcommand("train-rl",
+                                    "a reinforcement-learning baseline (bc, ddpg, td3bc, iql, cql) "
+                                    "on a trajectory CSV (reward -(|x|^2/X2 + rho |u|^2/U2))");
   c_ddpg->alias("train-ddpg");
-  c_ddpg->add_option("--algorithm", rl_algorithm, "bc | ddpg | td3bc | iql | cql (published defaults: docs/baselines.md)")->capture_default_str();
+  c_ddpg
+      ->add_option("--algorithm", rl_algorithm,
+                   "bc | ddpg | td3bc | iql | cql (published defaults: docs/baselines.md)")
+      ->capture_default_str();
   c_ddpg->add_option("--data", ddpg.data, "trajectory CSV with actions")->required();
   c_ddpg->add_option("--out", ddpg.out, "output directory")->required();
   c_ddpg->add_option("--steps", ddpg.options.steps, "gradient steps")->capture_default_str();
   c_ddpg->add_option("--batch", ddpg.options.batch_size, "minibatch size")->capture_default_str();
-  c_ddpg->add_option("--actor-lr", ddpg.options.actor_learning_rate, "actor Adam learning rate (default 3e-4; cql 1e-4)");
-  c_ddpg->add_option("--critic-lr", ddpg.options.critic_learning_rate, "critic Adam learning rate")->capture_default_str();
+  c_ddpg->add_option("--actor-lr", ddpg.options.actor_learning_rate,
+                     "actor Adam learning rate (default 3e-4; cql 1e-4)");
+  c_ddpg->add_option("--critic-lr", ddpg.options.critic_learning_rate, "critic Adam learning rate")
+      ->capture_default_str();
   c_ddpg->add_option("--tau", ddpg.options.tau, "soft target update rate")->capture_default_str();
-  c_ddpg->add_option("--gamma", ddpg.options.gamma, "discount per transition")->capture_default_str();
-  c_ddpg->add_option("--action-weight", ddpg.options.action_weight, "rho: weight of |u|^2 in the reward")->capture_default_str();
-  c_ddpg->add_option("--bc-steps", ddpg.options.behaviour_clone_steps,
-                     "behaviour-cloning warm start of the actor (help, named in the report)")->capture_default_str();
-  c_ddpg->add_flag("--clip-targets", ddpg.options.clip_targets, "clip TD targets to the return range (help, named in the report)");
-  c_ddpg->add_option("--hidden", ddpg.options.hidden, "hidden width of actor and critics")->capture_default_str();
+  c_ddpg->add_option("--gamma", ddpg.options.gamma, "discount per transition")
+      ->capture_default_str();
+  c_ddpg
+      ->add_option("--action-weight", ddpg.options.action_weight,
+                   "rho: weight of |u|^2 in the reward")
+      ->capture_default_str();
+  c_ddpg
+      ->add_option("--bc-steps", ddpg.options.behaviour_clone_steps,
+                   "behaviour-cloning warm start of the actor (help, named in the report)")
+      ->capture_default_str();
+  c_ddpg->add_flag("--clip-targets", ddpg.options.clip_targets,
+                   "clip TD targets to the return range (help, named in the report)");
+  c_ddpg->add_option("--hidden", ddpg.options.hidden, "hidden width of actor and critics")
+      ->capture_default_str();
   c_ddpg->add_option("--seed", ddpg.options.seed, "seed")->capture_default_str();
-  c_ddpg->add_option("--threads", ddpg.options.num_threads, "libtorch threads (0: all cores)")->capture_default_str();
+  c_ddpg->add_option("--threads", ddpg.options.num_threads, "libtorch threads (0: all cores)")
+      ->capture_default_str();
   c_ddpg->add_flag("--quiet", ddpg.quiet, "no progress on stderr");
 
   std::string policy_dir;
@@ -134,8 +158,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   c_example->add_option("--eval-starts", example.online.eval_starts, "held-out start states")
       ->capture_default_str();
-  c_example->add_option("--noise", example.online.exploration_noise,
-                        "exploration noise (relative, proportional to |x|)")
+  c_example
+      ->add_option("--noise", example.online.exploration_noise,
+                   "exploration noise (relative, proportional to |x|)")
       ->capture_default_str();
   c_example->add_option("--horizon", example.online.rollout.horizon,
                         "rollout duration [s] (0: system default)");
@@ -143,37 +168,57 @@ int main(int argc, char** argv) {
   AddLearningFlags(c_example, &example.options);
 
   cwp::LogCommand log;
-  auto* c_log = app.add_subcommand("log", "an exploratory log of a built-in system: c_0 (or --policy) plus exploration noise, as CSV");
-  c_log->add_option("name", log.system, "linear | pendulum | multicopter")->required()->check(CLI::IsMember(cwp::SystemNames()));
-  c_log->add_option("--out", log.out, "output CSV (and OUT.json with the configuration)")->required();
+  auto* c_log = app.add_subcommand(
+      "log",
+      "an exploratory log of a built-in system: c_0 (or --policy) plus exploration noise, as CSV");
+  c_log->add_option("name", log.system, "linear | pendulum | multicopter")
+      ->required()
+      ->check(CLI::IsMember(cwp::SystemNames()));
+  c_log->add_option("--out", log.out, "output CSV (and OUT.json with the configuration)")
+      ->required();
   c_log->add_option("--policy", log.policy, "log this learned policy instead of c_0");
   c_log->add_option("--exploration", log.exploration, "proportional | white | held | ou")
       ->check(CLI::IsMember({"proportional", "white", "held", "ou"}))
       ->capture_default_str();
-  c_log->add_option("--noise", log.noise, "exploration level, relative to the action bound")->capture_default_str();
-  c_log->add_option("--hold", log.hold_s, "held noise: seconds a value is held")->capture_default_str();
+  c_log->add_option("--noise", log.noise, "exploration level, relative to the action bound")
+      ->capture_default_str();
+  c_log->add_option("--hold", log.hold_s, "held noise: seconds a value is held")
+      ->capture_default_str();
   c_log->add_option("--tau", log.tau_s, "ou noise: correlation time [s]")->capture_default_str();
-  c_log->add_option("--grid", log.grid, "start states (the system's training grid)")->capture_default_str();
+  c_log->add_option("--grid", log.grid, "start states (the system's training grid)")
+      ->capture_default_str();
   c_log->add_option("--horizon", log.horizon_s, "trajectory duration [s] (0: system default)");
   c_log->add_option("--seed", log.seed, "seed of the noise")->capture_default_str();
   c_log->add_flag("--quiet", log.quiet, "no progress on stderr");
 
   cwp::CompareCommand compare;
-  auto* c_compare = app.add_subcommand(
-      "compare", "fly a learned policy beside c_0, its behaviour clone and the LQR optimum on a built-in system");
-  c_compare->add_option("name", compare.system, "linear | pendulum | multicopter")->required()->check(CLI::IsMember(cwp::SystemNames()));
+  auto* c_compare = app.add_subcommand("compare",
+                                       "fly a learned policy beside c_0, its behaviour clone and "
+                                       "the LQR optimum on a built-in system");
+  c_compare->add_option("name", compare.system, "linear | pendulum | multicopter")
+      ->required()
+      ->check(CLI::IsMember(cwp::SystemNames()));
   c_compare->add_option("--policy", compare.policy, "a `cwp learn` output directory")->required();
   c_compare->add_option("--out", compare.out, "output directory (compare.json)")->required();
-  c_compare->add_option("--starts", compare.starts, "held-out starts inside the box, and as many outside")->capture_default_str();
-  c_compare->add_option("--seed", compare.seed, "seed of the held-out starts")->capture_default_str();
-  c_compare->add_option("--extrapolation", compare.extrapolation, "outside starts on the box scaled by this")->capture_default_str();
+  c_compare
+      ->add_option("--starts", compare.starts,
+                   "held-out starts inside the box, and as many outside")
+      ->capture_default_str();
+  c_compare->add_option("--seed", compare.seed, "seed of the held-out starts")
+      ->capture_default_str();
+  c_compare
+      ->add_option("--extrapolation", compare.extrapolation,
+                   "outside starts on the box scaled by this")
+      ->capture_default_str();
   c_compare->add_option("--horizon", compare.horizon_s, "rollout duration [s] (0: system default)");
   c_compare->add_flag("--quiet", compare.quiet, "no progress on stderr");
 
   std::vector<std::string> table_files;
   auto* c_tables = app.add_subcommand(
-      "tables", "print the results tables (markdown) of a run's metrics.json or of compare.json files");
-  c_tables->add_option("files", table_files, "metrics.json (cwp run) or compare.json (cwp compare)")->required();
+      "tables",
+      "print the results tables (markdown) of a run's metrics.json or of compare.json files");
+  c_tables->add_option("files", table_files, "metrics.json (cwp run) or compare.json (cwp compare)")
+      ->required();
 
   cwp::CollectCommand collect;
   auto* c_collect = app.add_subcommand(
@@ -186,13 +231,15 @@ int main(int argc, char** argv) {
   c_collect->add_flag("--quiet", collect.quiet, "no progress on stderr");
 
   std::string export_data, export_out;
-  auto* c_export = app.add_subcommand("export-csv", "write a flight dataset's numeric columns as trajectory CSV");
+  auto* c_export = app.add_subcommand("export-csv",
+                                      "write a flight dataset's numeric columns as trajectory CSV");
   c_export->add_option("--data", export_data, "DATA.h5")->required();
   c_export->add_option("--out", export_out, "output CSV (traj,t,x1..x3,u1..u3)")->required();
 
   std::string sheet_data, sheet_out;
   int sheet_traj = 0, sheet_frames = 16;
-  auto* c_sheet = app.add_subcommand("contact-sheet", "PNG of frames along one trajectory of a dataset");
+  auto* c_sheet =
+      app.add_subcommand("contact-sheet", "PNG of frames along one trajectory of a dataset");
   c_sheet->add_option("--data", sheet_data, "DATA.h5")->required();
   c_sheet->add_option("--out", sheet_out, "output PNG")->required();
   c_sheet->add_option("--traj", sheet_traj, "trajectory index")->capture_default_str();
@@ -200,20 +247,43 @@ int main(int argc, char** argv) {
 
   cwp::EvaluateCommand evaluate;
   auto* c_eval = app.add_subcommand("evaluate", "closed-loop evaluation harness in the simulator");
-  c_eval->add_option("--controller", evaluate.controller, "pbvs | photometric | mlvs | dlearning | ddpg")->capture_default_str();
-  c_eval->add_option("--policy", evaluate.policy, "for dlearning / ddpg: a `cwp learn` / `cwp train-ddpg` directory trained on `cwp encode-dataset` data");
-  c_eval->add_option("--encoder", evaluate.encoder, "for mlvs: a `cwp train-encoder` output directory");
+  c_eval
+      ->add_option("--controller", evaluate.controller,
+                   "pbvs | photometric | mlvs | dlearning | ddpg")
+      ->capture_default_str();
+  c_eval->add_option("--policy", evaluate.policy,
+                     "for dlearning / ddpg: a `cwp learn` / `cwp train-ddpg` directory trained on "
+                     "`cwp encode-dataset` data");
+  c_eval->add_option("--encoder", evaluate.encoder,
+                     "for mlvs: a `cwp train-encoder` output directory");
   c_eval->add_option("--vehicle", evaluate.vehicle, "quadrotor | kinematic")->capture_default_str();
   c_eval->add_option("--preset", evaluate.preset, "real | sim")->capture_default_str();
   c_eval->add_option("--random-starts", evaluate.random_starts, "held-out random starts")
       ->capture_default_str();
   c_eval->add_option("--seed", evaluate.seed, "seed")->capture_default_str();
-  c_eval->add_flag("--no-grid", evaluate.no_grid, "held-out random starts only (skip the training grid)");
-  c_eval->add_option("--config", evaluate.config,
-                     "JSON with camera (incl. camera.stream perturbations) and scene, as for collect")
+  c_eval
+      ->add_option("--extrapolation-starts", evaluate.extrapolation_starts,
+                   "starts outside the training box, inside it scaled by --extrapolation-scale")
+      ->capture_default_str();
+  c_eval
+      ->add_option("--extrapolation-scale", evaluate.extrapolation_scale,
+                   "see --extrapolation-starts")
+      ->capture_default_str();
+  c_eval
+      ->add_option(
+          "--horizon", evaluate.horizon_s,
+          "fly every run to this horizon [s] (final error at a fixed time); 0: stop once converged")
+      ->capture_default_str();
+  c_eval->add_flag("--no-grid", evaluate.no_grid,
+                   "held-out random starts only (skip the training grid)");
+  c_eval
+      ->add_option("--config", evaluate.config,
+                   "JSON with camera (incl. camera.stream perturbations) and scene, as for collect")
       ->check(CLI::ExistingFile);
   c_eval->add_option("--scene", evaluate.scene, "painting image (default assets/klimt.png)");
-  c_eval->add_option("--threads", evaluate.threads, "runs flown in parallel (libtorch then uses one thread per run)")
+  c_eval
+      ->add_option("--threads", evaluate.threads,
+                   "runs flown in parallel (libtorch then uses one thread per run)")
       ->capture_default_str();
   c_eval->add_option("--out", evaluate.out, "output directory")->required();
   c_eval->add_flag("--quiet", evaluate.quiet, "no progress on stderr");
@@ -235,66 +305,107 @@ int main(int argc, char** argv) {
   std::string enc_data, enc_encoder, enc_out;
   int enc_stride = 1;
   auto* c_encode = app.add_subcommand(
-      "encode-dataset", "latent dataset x = s(I) - s(I*), u = v_cmd as trajectory CSV (for lyapunov / learn)");
+      "encode-dataset",
+      "latent dataset x = s(I) - s(I*), u = v_cmd as trajectory CSV (for lyapunov / learn)");
   c_encode->add_option("--data", enc_data, "DATA.h5 with images")->required();
   c_encode->add_option("--encoder", enc_encoder, "a `cwp train-encoder` directory")->required();
   c_encode->add_option("--out", enc_out, "output CSV")->required();
   c_encode->add_option("--stride", enc_stride, "use every n-th frame")->capture_default_str();
 
   cwp::RunCommand run;
-  auto* c_run = app.add_subcommand(
-      "run", "the paper's visual-servoing experiment end to end: collect, encoder, D-learning, DDPG, evaluation, report");
-  c_run->add_option("config", run.config, "JSON config (configs/run_default.json)")->required()->check(CLI::ExistingFile);
+  auto* c_run = app.add_subcommand("run",
+                                   "the paper's visual-servoing experiment end to end: collect, "
+                                   "encoder, D-learning, DDPG, evaluation, report");
+  c_run->add_option("config", run.config, "JSON config (configs/run_default.json)")
+      ->required()
+      ->check(CLI::ExistingFile);
   c_run->add_option("--out", run.out, "output directory")->required();
-  c_run->add_option("--from", run.from, "rerun from this stage: collect, encoder, latent, dlearning, ddpg, evaluate, report");
+  c_run->add_option(
+      "--from", run.from,
+      "rerun from this stage: collect, encoder, latent, dlearning, ddpg, evaluate, report");
   c_run->add_option("--scene", run.scene, "painting image (default assets/klimt.png)");
-  c_run->add_flag("--check", run.check, "validate the config and print which stages would run; run nothing");
+  c_run->add_flag("--check", run.check,
+                  "validate the config and print which stages would run; run nothing");
   c_run->add_flag("--quiet", run.quiet, "no progress on stderr");
 
   cwp::FlyCommand fly;
   double fly_time = 0;
   auto* c_fly = app.add_subcommand(
-      "fly", "fly a Tello EDU with the learned image controller: takeoff, servo to the target view, land");
-  c_fly->add_option("--policy", fly.policy, "latent policy directory (`cwp run` OUT/policy)")->required();
-  c_fly->add_option("--encoder", fly.encoder, "encoder directory (`cwp run` OUT/encoder)")->required();
-  c_fly->add_option("--target", fly.target, "image of the camera's view at the goal (any size; resized)")->required();
-  c_fly->add_option("--latent", fly.latent, "the policy's latent training CSV (`cwp run` OUT/latent.csv): enables the out-of-distribution check");
-  c_fly->add_option("--config", fly.config, "JSON with a \"tello\" section (configs/tello.json)")->check(CLI::ExistingFile);
-  c_fly->add_option("--out", fly.out, "flight recording FLIGHT.h5 (flight-data format)")->required();
-  auto* fly_time_opt = c_fly->add_option("--time-limit", fly_time, "servo time limit [s] (overrides the config)");
-  c_fly->add_option("--drone", fly.drone_ip, "drone IPv4 address (overrides the config; default 192.168.10.1)");
+      "fly",
+      "fly a Tello EDU with the learned image controller: takeoff, servo to the target view, land");
+  c_fly->add_option("--policy", fly.policy, "latent policy directory (`cwp run` OUT/policy)")
+      ->required();
+  c_fly->add_option("--encoder", fly.encoder, "encoder directory (`cwp run` OUT/encoder)")
+      ->required();
+  c_fly
+      ->add_option("--target", fly.target,
+                   "image of the camera's view at the goal (any size; resized)")
+      ->required();
+  c_fly->add_option("--latent", fly.latent,
+                    "the policy's latent training CSV (`cwp run` OUT/latent.csv): enables the "
+                    "out-of-distribution check");
+  c_fly->add_option("--config", fly.config, "JSON with a \"tello\" section (configs/tello.json)")
+      ->check(CLI::ExistingFile);
+  c_fly->add_option("--out", fly.out, "flight recording FLIGHT.h5 (flight-data format)")
+      ->required();
+  auto* fly_time_opt =
+      c_fly->add_option("--time-limit", fly_time, "servo time limit [s] (overrides the config)");
+  c_fly->add_option("--drone", fly.drone_ip,
+                    "drone IPv4 address (overrides the config; default 192.168.10.1)");
   c_fly->add_flag("--record-full", fly.store_full, "also record the decoded 960x720 frames");
   c_fly->add_flag("--quiet", fly.quiet, "no progress on stderr");
 
   cwp::CollectRealCommand collect_real;
-  auto* c_creal = app.add_subcommand(
-      "collect-real", "PBVS flights of a Tello EDU from the grid starts, positions from motion capture or mission pads");
-  c_creal->add_option("--config", collect_real.config, "JSON (configs/tello_collect_real.json)")->required()->check(CLI::ExistingFile);
+  auto* c_creal = app.add_subcommand("collect-real",
+                                     "PBVS flights of a Tello EDU from the grid starts, positions "
+                                     "from motion capture or mission pads");
+  c_creal->add_option("--config", collect_real.config, "JSON (configs/tello_collect_real.json)")
+      ->required()
+      ->check(CLI::ExistingFile);
   c_creal->add_option("--out", collect_real.out, "output DATA.h5")->required();
-  c_creal->add_option("--drone", collect_real.drone_ip, "drone IPv4 address (overrides the config)");
+  c_creal->add_option("--drone", collect_real.drone_ip,
+                      "drone IPv4 address (overrides the config)");
   c_creal->add_flag("--quiet", collect_real.quiet, "no progress on stderr");
 
   cwp::TelloEmulatorCommand emulator;
   std::vector<double> emu_ground;
-  auto* c_emu = app.add_subcommand(
-      "tello-emulator", "a Tello EDU on loopback: SDK 2.0 protocol, simulated dynamics, 960x720 H.264 video of the scene");
-  c_emu->add_option("--config", emulator.config, "JSON with tello.rc, emulator, camera, scene sections")->check(CLI::ExistingFile);
-  c_emu->add_option("--encoder", emulator.encoder, "render the camera and scene this encoder was trained on");
+  auto* c_emu = app.add_subcommand("tello-emulator",
+                                   "a Tello EDU on loopback: SDK 2.0 protocol, simulated dynamics, "
+                                   "960x720 H.264 video of the scene");
+  c_emu
+      ->add_option("--config", emulator.config,
+                   "JSON with tello.rc, emulator, camera, scene sections")
+      ->check(CLI::ExistingFile);
+  c_emu->add_option("--encoder", emulator.encoder,
+                    "render the camera and scene this encoder was trained on");
   c_emu->add_option("--scene", emulator.scene, "painting image (default assets/klimt.png)");
-  c_emu->add_option("--ip", emulator.ip, "address the emulated drone listens on")->capture_default_str();
+  c_emu->add_option("--ip", emulator.ip, "address the emulated drone listens on")
+      ->capture_default_str();
   c_emu->add_option("--command-port", emulator.command_port, "command port")->capture_default_str();
-  c_emu->add_option("--client-ip", emulator.client_ip, "where state, video and mocap go")->capture_default_str();
-  c_emu->add_option("--state-port", emulator.state_port, "client's state port")->capture_default_str();
-  c_emu->add_option("--video-port", emulator.video_port, "client's video port")->capture_default_str();
-  c_emu->add_option("--mocap-port", emulator.mocap_port, "client's motion-capture port (0: no mocap stream)")->capture_default_str();
-  c_emu->add_option("--ground", emu_ground, "where the drone stands before takeoff: x y z [m]")->expected(3);
-  c_emu->add_option("--duration", emulator.duration_s, "stop after this long [s] (0: at Ctrl-C)")->capture_default_str();
+  c_emu->add_option("--client-ip", emulator.client_ip, "where state, video and mocap go")
+      ->capture_default_str();
+  c_emu->add_option("--state-port", emulator.state_port, "client's state port")
+      ->capture_default_str();
+  c_emu->add_option("--video-port", emulator.video_port, "client's video port")
+      ->capture_default_str();
+  c_emu
+      ->add_option("--mocap-port", emulator.mocap_port,
+                   "client's motion-capture port (0: no mocap stream)")
+      ->capture_default_str();
+  c_emu->add_option("--ground", emu_ground, "where the drone stands before takeoff: x y z [m]")
+      ->expected(3);
+  c_emu->add_option("--duration", emulator.duration_s, "stop after this long [s] (0: at Ctrl-C)")
+      ->capture_default_str();
   c_emu->add_flag("--quiet", emulator.quiet, "no progress on stderr");
 
   cwp::ReplayCommand replay;
-  auto* c_replay = app.add_subcommand(
-      "replay", "run an image controller on a recorded flight's frames offline; CSV of its commands beside the recorded ones");
-  c_replay->add_option("--data", replay.data, "FLIGHT.h5 from cwp fly / collect-real (or any dataset with images)")->required();
+  auto* c_replay = app.add_subcommand("replay",
+                                      "run an image controller on a recorded flight's frames "
+                                      "offline; CSV of its commands beside the recorded ones");
+  c_replay
+      ->add_option("--data", replay.data,
+                   "FLIGHT.h5 from cwp fly / collect-real (or any dataset with images)")
+      ->required();
   c_replay->add_option("--policy", replay.policy, "latent policy directory")->required();
   c_replay->add_option("--encoder", replay.encoder, "encoder directory")->required();
   c_replay->add_option("--target", replay.target, "target image")->required();
@@ -303,12 +414,17 @@ int main(int argc, char** argv) {
 
   cwp::RenderCommand render;
   std::vector<double> render_at;
-  auto* c_render = app.add_subcommand("render", "the simulated camera's frame at a position facing the painting, as PNG");
-  c_render->add_option("--config", render.config, "JSON with camera and scene (as for collect)")->check(CLI::ExistingFile);
-  c_render->add_option("--encoder", render.encoder, "use the camera and scene this encoder was trained on");
+  auto* c_render = app.add_subcommand(
+      "render", "the simulated camera's frame at a position facing the painting, as PNG");
+  c_render->add_option("--config", render.config, "JSON with camera and scene (as for collect)")
+      ->check(CLI::ExistingFile);
+  c_render->add_option("--encoder", render.encoder,
+                       "use the camera and scene this encoder was trained on");
   c_render->add_option("--scene", render.scene, "painting image (default assets/klimt.png)");
-  c_render->add_option("--at", render_at, "camera position x y z [m] (default r* = 1.5 0 1.5)")->expected(3);
-  c_render->add_flag("--full", render.full, "the camera's full resolution (default: the learning resolution)");
+  c_render->add_option("--at", render_at, "camera position x y z [m] (default r* = 1.5 0 1.5)")
+      ->expected(3);
+  c_render->add_flag("--full", render.full,
+                     "the camera's full resolution (default: the learning resolution)");
   c_render->add_option("--out", render.out, "output PNG")->required();
 
   try {
@@ -329,7 +445,8 @@ int main(int argc, char** argv) {
       ddpg.options = cwp::RlOptions::Defaults(cwp::ParseRlAlgorithm(rl_algorithm));
       ddpg.options.steps = given.steps;
       ddpg.options.batch_size = given.batch_size;
-      if (c_ddpg->count("--actor-lr") > 0) ddpg.options.actor_learning_rate = given.actor_learning_rate;
+      if (c_ddpg->count("--actor-lr") > 0)
+        ddpg.options.actor_learning_rate = given.actor_learning_rate;
       ddpg.options.critic_learning_rate = given.critic_learning_rate;
       ddpg.options.tau = given.tau;
       ddpg.options.gamma = given.gamma;
@@ -344,11 +461,13 @@ int main(int argc, char** argv) {
     if (*c_act) return cwp::RunActCommand(policy_dir, std::cin, std::cout);
     if (*c_example) return cwp::RunExampleCommand(example);
     if (*c_log) return cwp::RunLogCommand(log);
-    if (*c_tables) return cwp::RunTablesCommand({table_files.begin(), table_files.end()}, std::cout);
+    if (*c_tables)
+      return cwp::RunTablesCommand({table_files.begin(), table_files.end()}, std::cout);
     if (*c_compare) return cwp::RunCompareCommand(compare);
     if (*c_collect) return cwp::RunCollectCommand(collect);
     if (*c_export) return cwp::RunExportCsvCommand(export_data, export_out);
-    if (*c_sheet) return cwp::RunContactSheetCommand(sheet_data, sheet_out, sheet_traj, sheet_frames);
+    if (*c_sheet)
+      return cwp::RunContactSheetCommand(sheet_data, sheet_out, sheet_traj, sheet_frames);
     if (*c_eval) return cwp::RunEvaluateCommand(evaluate);
     if (*c_train_enc) return cwp::RunTrainEncoderCommand(train_enc);
     if (*c_run) return cwp::RunPipelineCommand(run);
@@ -358,12 +477,14 @@ int main(int argc, char** argv) {
     }
     if (*c_creal) return cwp::RunCollectRealCommand(collect_real);
     if (*c_emu) {
-      if (emu_ground.size() == 3) emulator.ground_W = Eigen::Vector3d(emu_ground[0], emu_ground[1], emu_ground[2]);
+      if (emu_ground.size() == 3)
+        emulator.ground_W = Eigen::Vector3d(emu_ground[0], emu_ground[1], emu_ground[2]);
       return cwp::RunTelloEmulatorCommand(emulator);
     }
     if (*c_replay) return cwp::RunReplayCommand(replay);
     if (*c_render) {
-      if (render_at.size() == 3) render.at_W = Eigen::Vector3d(render_at[0], render_at[1], render_at[2]);
+      if (render_at.size() == 3)
+        render.at_W = Eigen::Vector3d(render_at[0], render_at[1], render_at[2]);
       return cwp::RunRenderCommand(render);
     }
     if (*c_encode) return cwp::RunEncodeDatasetCommand(enc_data, enc_encoder, enc_out, enc_stride);

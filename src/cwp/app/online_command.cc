@@ -1,10 +1,11 @@
 #include "cwp/app/online_command.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
-
 #include <nlohmann/json.hpp>
+#include <random>
 
 #include "cwp/app/camera_setup.h"
 #include "cwp/app/commands.h"
@@ -26,8 +27,8 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   CWP_THROW_IF(c.stride < 1, "online: stride must be >= 1, got ", c.stride);
   const Dataset data = ReadCsv(c.latent_csv);
   const ImageEncoder encoder = ImageEncoder::Load(c.encoder);
-  CWP_THROW_IF(data.n != encoder.options().latent_dim, c.latent_csv.string(), ": states have ", data.n,
-               " dimensions, the encoder's latent ", encoder.options().latent_dim);
+  CWP_THROW_IF(data.n != encoder.options().latent_dim, c.latent_csv.string(), ": states have ",
+               data.n, " dimensions, the encoder's latent ", encoder.options().latent_dim);
   EvaluationOptions o;
   o.scenario = c.scenario;
   o.vehicle = c.vehicle;
@@ -38,7 +39,8 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   o.Validate();
   const Eigen::Vector3d r_star = TargetPosition(o.scenario);
   const json config = EncoderCameraConfig(c.encoder);
-  const CameraSetup cam = ParseCameraSetup(config, c.encoder / "encoder_report.json", o.scenario, c.scene, o.seed);
+  const CameraSetup cam =
+      ParseCameraSetup(config, c.encoder / "encoder_report.json", o.scenario, c.scene, o.seed);
   const ImageLoop loop = MakeImageLoop(cam, r_star);
   const Eigen::VectorXd s_star = encoder.Encode(loop.desired);
 
@@ -57,8 +59,9 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   const FlyFunction fly = [&](const Policy& p, int k) {
     // One libtorch thread per flight while several fly; the learner's own after.
     if (o.threads > 1) ConfigureThreads(1);
-    const EvaluationSummary s = EvaluateWithCameras(
-        o, MakeLatentPolicyController(encoder, p, s_star), loop.cameras, std::string("c").append(std::to_string(k)));
+    const EvaluationSummary s =
+        EvaluateWithCameras(o, MakeLatentPolicyController(encoder, p, s_star), loop.cameras,
+                            std::string("c").append(std::to_string(k)));
     if (o.threads > 1) ConfigureThreads(c.options.num_threads);
     WriteEvaluationCsv(c.out / "online" / ("flights_" + std::to_string(k) + ".csv"), s);
     flights.push_back({{"k", k},
@@ -67,21 +70,28 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
                        {"median_final_error_m", s.overall.median_final_error_m},
                        {"median_time_to_converge_s", s.overall.median_time_to_converge_s}});
     if (!c.quiet)
-      std::fprintf(stderr, "[online] flew c_%d%s from %d grid starts: %d converged, median final error %.3f m (%s)\n",
-                   k, k == 0 ? " (behaviour clone of PBVS)" : "", s.overall.runs, s.overall.converged, s.overall.median_final_error_m,
-                   FormatDuration(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()).c_str());
+      std::fprintf(stderr,
+                   "[online] flew c_%d%s from %d grid starts: %d converged, median final error "
+                   "%.3f m (%s)\n",
+                   k, k == 0 ? " (behaviour clone of PBVS)" : "", s.overall.runs,
+                   s.overall.converged, s.overall.median_final_error_m,
+                   FormatDuration(
+                       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count())
+                       .c_str());
     return FlightBatchFromEvaluation(s, encoder.options().latent_dim);
   };
   ProgressCallback progress;
   if (!c.quiet)
     progress = [&](const IterationRecord& r) {
-      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double el =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       std::fprintf(stderr, "[online] %s\n", ProgressLine(r, c.options.max_iterations, el).c_str());
     };
   if (!c.quiet)
-    std::fprintf(stderr, "[online] c_0 = PBVS: %zu flights, %.0f%% converged; %d iterations, seed %llu\n",
-                 data.trajectories.size(), 100 * initial.converged_fraction, c.options.max_iterations,
-                 static_cast<unsigned long long>(c.options.seed));
+    std::fprintf(stderr,
+                 "[online] c_0 = PBVS: %zu flights, %.0f%% converged; %d iterations, seed %llu\n",
+                 data.trajectories.size(), 100 * initial.converged_fraction,
+                 c.options.max_iterations, static_cast<unsigned long long>(c.options.seed));
   DLearningResult r;
   try {
     r = RunOnlineWithFlights(initial, fly, c.options, /*require_no_slower=*/false, progress);
@@ -91,17 +101,103 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   int accepted = 0;
   for (const auto& it : r.iterations) accepted += it.policy_accepted ? 1 : 0;
   WriteLearnOutputs(c.out, "online", c.latent_csv.string(), r.data, c.options, r,
-                    {{"online", {{"initial_pbvs_converged_fraction", initial.converged_fraction},
-                                 {"initial_pbvs_median_settling_time_s", initial.median_settling_time_s},
-                                 {"flights", flights},
-                                 {"accepted_candidates", accepted},
-                                 {"vehicle", c.vehicle},
-                                 {"flight_seed", c.seed},
-                                 {"stride", c.stride}}}});
+                    {{"online",
+                      {{"initial_pbvs_converged_fraction", initial.converged_fraction},
+                       {"initial_pbvs_median_settling_time_s", initial.median_settling_time_s},
+                       {"flights", flights},
+                       {"accepted_candidates", accepted},
+                       {"vehicle", c.vehicle},
+                       {"flight_seed", c.seed},
+                       {"stride", c.stride}}}});
   if (!c.quiet)
-    std::fprintf(stderr, "[online] %d of %zu candidates accepted; final policy %s by its D-function; wrote %s (%.1f s)\n", accepted,
-                 r.iterations.size(), r.evaluation.certified ? "certified" : "NOT certified", c.out.string().c_str(),
+    std::fprintf(stderr,
+                 "[online] %d of %zu candidates accepted; final policy %s by its D-function; wrote "
+                 "%s (%.1f s)\n",
+                 accepted, r.iterations.size(),
+                 r.evaluation.certified ? "certified" : "NOT certified", c.out.string().c_str(),
                  r.seconds);
+  return 0;
+}
+
+int RunOnlineRlCommand(const OnlineRlCommand& c) {
+  c.options.Validate();
+  CWP_THROW_IF(c.options.algorithm != RlAlgorithm::kDdpg,
+               "online rl: only ddpg learns online here");
+  CWP_THROW_IF(c.rounds < 1 || c.flights_per_round < 1 || c.stride < 1,
+               "online rl: rounds, flights_per_round and stride must be >= 1");
+  const Dataset data = ReadCsv(c.latent_csv);
+  const ImageEncoder encoder = ImageEncoder::Load(c.encoder);
+  CWP_THROW_IF(data.n != encoder.options().latent_dim, c.latent_csv.string(), ": states have ",
+               data.n, " dimensions, the encoder's latent ", encoder.options().latent_dim);
+  EvaluationOptions o;
+  o.scenario = c.scenario;
+  o.vehicle = c.vehicle;
+  o.grid_starts = false;
+  o.random_starts = c.flights_per_round;
+  o.trajectory_stride = c.stride;
+  o.time_limit_s = c.time_limit_s;
+  o.threads = 1;
+  o.Validate();
+  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  const json config = EncoderCameraConfig(c.encoder);
+  const CameraSetup cam =
+      ParseCameraSetup(config, c.encoder / "encoder_report.json", o.scenario, c.scene, c.seed);
+  const ImageLoop loop = MakeImageLoop(cam, r_star);
+  const Eigen::VectorXd s_star = encoder.Encode(loop.desired);
+
+  RlTrainer t(data, c.options);
+  const int per_round = c.options.steps / c.rounds;
+  json rounds = json::array();
+  for (int r = 1; r <= c.rounds; ++r) {
+    t.Train(r == c.rounds ? c.options.steps - per_round * (c.rounds - 1) : per_round);
+    if (r == c.rounds) break;
+    // The flights of this round: their own starts and noise (streams of the seed).
+    o.seed = RunSeed(c.seed * 7919ULL + 17, r);
+    const Policy actor = t.actor();
+    const ControllerFactory base = MakeLatentPolicyController(encoder, actor, s_star);
+    const Eigen::VectorXd bound = actor.action_bound();
+    const double sigma = c.options.exploration_sigma;
+    auto counter = std::make_shared<std::atomic<std::uint64_t>>(0);
+    const std::uint64_t noise_seed = o.seed;
+    const ControllerFactory noisy = [base, counter, noise_seed, sigma, bound]() {
+      const VelocityController inner = base();
+      auto rng =
+          std::make_shared<std::mt19937_64>(RunSeed(noise_seed, static_cast<int>((*counter)++)));
+      return VelocityController([inner, rng, sigma, bound](const Observation& obs) {
+        Eigen::Vector3d v = inner(obs);
+        std::normal_distribution<double> normal(0.0, 1.0);
+        for (int j = 0; j < 3 && j < bound.size(); ++j)
+          v(j) = std::clamp(v(j) + sigma * bound(j) * normal(*rng), -bound(j), bound(j));
+        return v;
+      });
+    };
+    const EvaluationSummary s = EvaluateWithCameras(o, noisy, loop.cameras, "ddpg_online");
+    const FlightBatch b = FlightBatchFromEvaluation(s, encoder.options().latent_dim);
+    if (!b.data.trajectories.empty()) t.AddData(b.data);
+    rounds.push_back({{"round", r},
+                      {"after_steps", t.history().empty() ? 0 : t.history().back().step},
+                      {"flights", s.random.runs},
+                      {"converged", s.random.converged},
+                      {"median_final_error_m", s.random.median_final_error_m},
+                      {"transitions", t.num_transitions()}});
+    if (!c.quiet)
+      std::fprintf(stderr,
+                   "[online ddpg] round %d/%d: %d/%d flights converged, buffer %d transitions\n", r,
+                   c.rounds - 1, s.random.converged, s.random.runs, t.num_transitions());
+  }
+  TrainRlCommand rc;
+  rc.data = c.latent_csv;
+  rc.out = c.out;
+  rc.options = c.options;
+  WriteRlOutputs(rc, t, data,
+                 {{"online",
+                   {{"rounds", rounds},
+                    {"flights_per_round", c.flights_per_round},
+                    {"time_limit_s", c.time_limit_s},
+                    {"exploration_sigma", c.options.exploration_sigma},
+                    {"flight_seed", c.seed},
+                    {"stride", c.stride},
+                    {"buffer", "the logged flights, then the actor's own exploratory flights"}}}});
   return 0;
 }
 

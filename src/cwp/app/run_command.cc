@@ -33,9 +33,10 @@ namespace {
 constexpr const char* kStages[] = {"collect",   "encoder",  "latent", "dlearning",
                                    "baselines", "evaluate", "report", nullptr};
 constexpr int kVersion = 3;  // bump when a stage's meaning changes
-const std::vector<std::string> kControllers = {"dlearning", "clone", "bc",   "ddpg", "td3bc",
-                                               "iql",       "cql",   "mlvs", "pbvs", "photometric"};
-const std::vector<std::string> kRl = {"bc", "ddpg", "td3bc", "iql", "cql"};
+const std::vector<std::string> kControllers = {"dlearning",   "clone", "bc",         "ddpg",
+                                               "ddpg_online", "td3bc", "iql",        "cql",
+                                               "mlvs",        "pbvs",  "photometric"};
+const std::vector<std::string> kRl = {"bc", "ddpg", "ddpg_online", "td3bc", "iql", "cql"};
 bool IsRl(const std::string& k) { return std::find(kRl.begin(), kRl.end(), k) != kRl.end(); }
 
 // The options of one baseline: the published defaults of its algorithm, then the
@@ -62,8 +63,11 @@ RlOptions RlOptionsFromJson(const json& section, const std::string& algo, const 
                                          "cql_alpha",
                                          "cql_samples",
                                          "cql_temperature",
-                                         "threads"};
-  RlOptions o = RlOptions::Defaults(ParseRlAlgorithm(algo));
+                                         "threads",
+                                         "exploration_sigma",
+                                         "rounds",
+                                         "flights_per_round"};
+  RlOptions o = RlOptions::Defaults(ParseRlAlgorithm(algo == "ddpg_online" ? "ddpg" : algo));
   auto apply = [&](const json& j, const std::string& where) {
     for (auto it = j.begin(); it != j.end(); ++it) {
       const std::string& k = it.key();
@@ -72,6 +76,7 @@ RlOptions RlOptionsFromJson(const json& section, const std::string& algo, const 
                    ".", k, " is not a baseline option");
       const json& v = *it;
       const bool integer = k == "steps" || k == "seed" || k == "hidden" || k == "batch_size" ||
+                           k == "rounds" || k == "flights_per_round" ||
                            k == "behaviour_clone_steps" || k == "policy_delay" ||
                            k == "cql_samples" || k == "threads";
       CWP_THROW_IF(k == "clip_targets" ? !v.is_boolean()
@@ -103,6 +108,7 @@ RlOptions RlOptionsFromJson(const json& section, const std::string& algo, const 
       if (k == "cql_samples") o.cql_samples = v;
       if (k == "cql_temperature") o.cql_temperature = v;
       if (k == "threads") o.num_threads = v;
+      if (k == "exploration_sigma") o.exploration_sigma = v;
     }
   };
   apply(section, "baselines");
@@ -250,7 +256,7 @@ int RunPipelineCommand(const RunCommand& c) {
     for (const auto& a : baselines["algorithms"]) {
       CWP_THROW_IF(!a.is_string() || !IsRl(a.get<std::string>()), c.config.string(),
                    ": baselines.algorithms: ", a.dump(),
-                   " is not one of bc, ddpg, td3bc, iql, cql");
+                   " is not one of bc, ddpg, ddpg_online, td3bc, iql, cql");
       algorithms.push_back(a.get<std::string>());
     }
   }
@@ -259,6 +265,11 @@ int RunPipelineCommand(const RunCommand& c) {
   const int workers = baselines.value("workers", 2);
   CWP_THROW_IF(workers < 1, c.config.string(), ": baselines.workers must be >= 1");
   // The collection and encoder sections too: a typo fails here, not an hour in.
+  CheckKeys(evaluate,
+            {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed",
+             "perturbed_outside", "horizon_s", "extrapolation_starts", "extrapolation_scale",
+             "threads", "grid_controllers", "perturbed_starts"},
+            "evaluate", c.config);
   CheckKeys(collect, {"collect", "camera", "scene"}, "collect", c.config);
   CollectOptions co;
   try {
@@ -271,14 +282,26 @@ int RunPipelineCommand(const RunCommand& c) {
         "encoder.encoder.input_width/height ", eo.encoder.input_width, "x", eo.encoder.input_height,
         " differ from the collected frames ", cam.learn.width, "x", cam.learn.height,
         " (collect.camera.width/height)");
-    if (evaluate.contains("perturbed")) {
-      CWP_THROW_IF(!evaluate["perturbed"].is_object(),
-                   "evaluate.perturbed must be an object of camera.stream keys");
+    for (const char* key : {"perturbed", "perturbed_outside"}) {
+      if (!evaluate.contains(key)) continue;
+      CWP_THROW_IF(!evaluate[key].is_object(), "evaluate.", key,
+                   " must be an object of camera.stream keys");
       json with_stream = collect;
-      with_stream["camera"]["stream"] = evaluate["perturbed"];
-      ParseCameraSetup(with_stream, c.config.string() + " (evaluate.perturbed)", co.scenario,
+      with_stream["camera"]["stream"] = evaluate[key];
+      ParseCameraSetup(with_stream, c.config.string() + " (evaluate." + key + ")", co.scenario,
                        c.scene, co.seed);
     }
+    CWP_THROW_IF(evaluate.contains("grid_controllers") && !evaluate["grid_controllers"].is_array(),
+                 "evaluate.grid_controllers must be an array of controller names");
+    CWP_THROW_IF(
+        evaluate.contains("perturbed_starts") && !evaluate["perturbed_starts"].is_number_unsigned(),
+        "evaluate.perturbed_starts must be an integer >= 0");
+    CWP_THROW_IF(evaluate.contains("horizon_s") && !(evaluate["horizon_s"].is_number() &&
+                                                     evaluate["horizon_s"].get<double>() >= 0),
+                 "evaluate.horizon_s must be a number >= 0 [s]");
+    CWP_THROW_IF(evaluate.contains("extrapolation_starts") &&
+                     !evaluate["extrapolation_starts"].is_number_unsigned(),
+                 "evaluate.extrapolation_starts must be an integer >= 0");
   } catch (const Error& e) {
     const std::string what = e.what();
     if (what.rfind(c.config.string(), 0) == 0) throw;
@@ -296,7 +319,8 @@ int RunPipelineCommand(const RunCommand& c) {
       CWP_THROW_IF(
           std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(),
           c.config.string(), ": evaluate.controllers: '", k,
-          "' is not one of dlearning, clone, bc, ddpg, td3bc, iql, cql, mlvs, pbvs, photometric");
+          "' is not one of dlearning, clone, bc, ddpg, ddpg_online, td3bc, iql, cql, mlvs, pbvs, "
+          "photometric");
     for (const auto& k : controllers)
       CWP_THROW_IF(IsRl(k) && !rl_options.count(k), c.config.string(), ": evaluate.controllers: '",
                    k, "' is not trained (add it to baselines.algorithms)");
@@ -496,12 +520,32 @@ int RunPipelineCommand(const RunCommand& c) {
       }
       for (const auto s : seeds)
         for (const auto& a : algorithms) {
+          const fs::path out = baselines_dir / a / ("seed" + std::to_string(s));
+          RlOptions ro = rl_options.at(a);
+          ro.seed = s;
+          ro.num_threads = 1;
+          if (a == "ddpg_online") {
+            const json own = baselines.value("ddpg_online", json::object());
+            OnlineRlCommand oc;
+            oc.latent_csv = latent_csv;
+            oc.encoder = enc_dir;
+            oc.out = out;
+            oc.options = ro;
+            oc.vehicle = evaluate.value("vehicle", oc.vehicle);
+            oc.scenario = co.scenario;
+            oc.stride = sampling.at("stride").get<int>();
+            oc.rounds = own.value("rounds", oc.rounds);
+            oc.flights_per_round = own.value("flights_per_round", oc.flights_per_round);
+            oc.seed = s;
+            oc.scene = c.scene;
+            jobs.push_back(
+                {a + " seed " + std::to_string(s), false, [oc] { RunOnlineRlCommand(oc); }});
+            continue;
+          }
           TrainRlCommand rc;
           rc.data = latent_csv;
-          rc.out = baselines_dir / a / ("seed" + std::to_string(s));
-          rc.options = rl_options.at(a);
-          rc.options.seed = s;
-          rc.options.num_threads = 1;
+          rc.out = out;
+          rc.options = ro;
           rc.quiet = true;
           jobs.push_back(
               {a + " seed " + std::to_string(s), false, [rc] { RunTrainRlCommand(rc); }});
@@ -540,13 +584,50 @@ int RunPipelineCommand(const RunCommand& c) {
         WriteFileAtomic(cam_cfg, clean_cfg.dump(1) + "\n");
       }
       conditions.push_back({tmp, cam_cfg, false});
-      if (evaluate.contains("perturbed")) {
+      // Perturbations within the encoder's training augmentations (perturbed) and
+      // outside them (perturbed_outside), each a second camera for the image
+      // controllers from the held-out starts.
+      for (const char* key : {"perturbed", "perturbed_outside"}) {
+        if (!evaluate.contains(key)) continue;
         json cfg = clean_cfg;
-        for (const auto& [k, v] : evaluate["perturbed"].items()) cfg["camera"]["stream"][k] = v;
-        const fs::path p = dir / "config" / "evaluate_camera_perturbed.json";
+        for (const auto& [k, v] : evaluate[key].items()) cfg["camera"]["stream"][k] = v;
+        const fs::path p = dir / "config" / ("evaluate_camera_" + std::string(key) + ".json");
         WriteFileAtomic(p, cfg.dump(1) + "\n");
-        conditions.push_back({tmp / "perturbed", p, true});
+        conditions.push_back({tmp / key, p, true});
       }
+      // Every run to the same horizon, so that final errors compare; the held-out
+      // set adds starts outside the training box (extrapolation) on clean images.
+      const double horizon_s = evaluate.value("horizon_s", 15.0);
+      const int extrapolation = evaluate.value("extrapolation_starts", 10);
+      const double extrapolation_scale = evaluate.value("extrapolation_scale", 1.5);
+      // The training grid (97 starts at the horizon) is flown by these only; every
+      // controller flies the held-out starts.
+      const std::vector<std::string> grid_controllers =
+          evaluate.value("grid_controllers", std::vector<std::string>(controllers));
+      const int perturbed_starts =
+          evaluate.value("perturbed_starts", evaluate.value("random_starts", 20));
+      auto command = [&](const std::string& k, const fs::path& policy, const fs::path& cam,
+                         bool grid, bool clean, const fs::path& out) {
+        EvaluateCommand ec;
+        ec.controller = k == "clone" ? "dlearning" : IsRl(k) ? "ddpg" : k;
+        ec.vehicle = evaluate.value("vehicle", ec.vehicle);
+        ec.random_starts =
+            clean ? evaluate.value("random_starts", ec.random_starts) : perturbed_starts;
+        ec.extrapolation_starts = clean ? extrapolation : 0;
+        ec.extrapolation_scale = extrapolation_scale;
+        ec.horizon_s = horizon_s;
+        ec.scenario = co.scenario;  // the collection's grid and box
+        ec.seed = evaluate.value("seed", ec.seed);
+        ec.threads = evaluate.value("threads", ec.threads);
+        ec.no_grid = !grid;
+        ec.encoder = enc_dir;
+        ec.policy = policy;
+        ec.scene = c.scene;
+        if (k != "pbvs") ec.config = cam;
+        ec.out = out;
+        ec.quiet = c.quiet;
+        RunEvaluateCommand(ec);
+      };
       // D-learning after each iteration, and the ablation, on the held-out starts.
       std::vector<std::pair<std::string, fs::path>> extra;
       if (std::find(controllers.begin(), controllers.end(), "dlearning") != controllers.end()) {
@@ -561,64 +642,26 @@ int RunPipelineCommand(const RunCommand& c) {
         if (fs::exists(dir / "policy_no_trust_region" / "policy.json"))
           extra.emplace_back("no_trust_region", dir / "policy_no_trust_region");
       }
-      for (const auto& [sub, pdir] : extra) {
-        EvaluateCommand ec;
-        ec.controller = "dlearning";
-        ec.vehicle = evaluate.value("vehicle", ec.vehicle);
-        ec.random_starts = evaluate.value("random_starts", ec.random_starts);
-        ec.scenario = co.scenario;
-        ec.seed = evaluate.value("seed", ec.seed);
-        ec.threads = evaluate.value("threads", ec.threads);
-        ec.no_grid = true;
-        ec.encoder = enc_dir;
-        ec.policy = pdir;
-        ec.scene = c.scene;
-        ec.config = conditions.front().cam_cfg;
-        ec.out = tmp / sub;
-        ec.quiet = c.quiet;
-        RunEvaluateCommand(ec);
-      }
+      for (const auto& [sub, pdir] : extra)
+        command("dlearning", pdir, conditions.front().cam_cfg, false, false, tmp / sub);
       for (const auto& cond : conditions) {
+        // The perturbed conditions fly the held-out starts only (the grid is the
+        // training set; it would double the stage's time).
         for (const auto& k : controllers) {
           if (cond.images_only && k == "pbvs") continue;  // reads no images
-          EvaluateCommand ec;
-          ec.controller = k == "clone" ? "dlearning" : IsRl(k) ? "ddpg" : k;
-          ec.vehicle = evaluate.value("vehicle", ec.vehicle);
-          ec.random_starts = evaluate.value("random_starts", ec.random_starts);
-          ec.scenario = co.scenario;  // the collection's grid and box
-          ec.seed = evaluate.value("seed", ec.seed);
-          ec.threads = evaluate.value("threads", ec.threads);
-          // The perturbed condition flies the held-out starts only (the grid is
-          // the training set; it would double the stage's time).
-          ec.no_grid = evaluate.value("no_grid", false) || cond.images_only;
-          ec.encoder = enc_dir;
-          if (IsLearned(k)) ec.policy = PolicyDir(dir, seeds, k, seeds.front());
-          ec.scene = c.scene;
-          if (k != "pbvs") ec.config = cond.cam_cfg;
-          ec.out = cond.out / k;
-          ec.quiet = c.quiet;
-          RunEvaluateCommand(ec);
+          command(k, IsLearned(k) ? PolicyDir(dir, seeds, k, seeds.front()) : fs::path(),
+                  cond.cam_cfg,
+                  !evaluate.value("no_grid", false) && !cond.images_only &&
+                      std::find(grid_controllers.begin(), grid_controllers.end(), k) !=
+                          grid_controllers.end(),
+                  !cond.images_only, cond.out / k);
         }
         // The other seeds of every learned controller, on the held-out starts.
         for (size_t si = 1; si < seeds.size(); ++si)
-          for (const auto& k : controllers) {
-            if (!IsLearned(k)) continue;
-            EvaluateCommand ec;
-            ec.controller = IsRl(k) || k == "clone" ? (k == "clone" ? "dlearning" : "ddpg") : k;
-            ec.vehicle = evaluate.value("vehicle", ec.vehicle);
-            ec.random_starts = evaluate.value("random_starts", ec.random_starts);
-            ec.scenario = co.scenario;
-            ec.seed = evaluate.value("seed", ec.seed);
-            ec.threads = evaluate.value("threads", ec.threads);
-            ec.no_grid = true;
-            ec.encoder = enc_dir;
-            ec.policy = PolicyDir(dir, seeds, k, seeds[si]);
-            ec.scene = c.scene;
-            ec.config = cond.cam_cfg;
-            ec.out = cond.out / "seeds" / std::to_string(seeds[si]) / k;
-            ec.quiet = c.quiet;
-            RunEvaluateCommand(ec);
-          }
+          for (const auto& k : controllers)
+            if (IsLearned(k))
+              command(k, PolicyDir(dir, seeds, k, seeds[si]), cond.cam_cfg, false,
+                      !cond.images_only, cond.out / "seeds" / std::to_string(seeds[si]) / k);
       }
       fs::rename(tmp, eval_dir);
     } else if (name == "report") {

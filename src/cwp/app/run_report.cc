@@ -76,6 +76,7 @@ const std::map<std::string, std::string> kLabels = {
     {"clone", "c_0: behaviour clone of the data (images)"},
     {"bc", "behaviour cloning (images)"},
     {"ddpg", "DDPG (images)"},
+    {"ddpg_online", "DDPG, online in the simulator (images)"},
     {"td3bc", "TD3+BC (images)"},
     {"iql", "IQL (images)"},
     {"cql", "CQL (images)"},
@@ -156,7 +157,8 @@ std::uint64_t SeedOf(const json& config) {
 std::vector<std::uint64_t> SeedsBlock(const fs::path& dir,
                                       const std::vector<std::string>& controllers,
                                       const json& config, const std::map<std::string, json>& evals,
-                                      const std::map<std::string, json>& perturbed, json& metrics) {
+                                      const std::map<std::string, json>& perturbed,
+                                      const std::map<std::string, json>& outside, json& metrics) {
   std::vector<std::uint64_t> seeds;
   if (config.contains("seeds"))
     seeds = config["seeds"].get<std::vector<std::uint64_t>>();
@@ -164,7 +166,7 @@ std::vector<std::uint64_t> SeedsBlock(const fs::path& dir,
     seeds.push_back(SeedOf(config));
   const auto learned = [](const std::string& k) {
     return k == "dlearning" || k == "clone" || k == "bc" || k == "ddpg" || k == "td3bc" ||
-           k == "iql" || k == "cql";
+           k == "iql" || k == "cql" || k == "ddpg_online";
   };
   json block = {
       {"seeds", seeds}, {"set", "random (held-out starts)"}, {"controllers", json::object()}};
@@ -174,19 +176,28 @@ std::vector<std::uint64_t> SeedsBlock(const fs::path& dir,
     if (!learned(k)) continue;
     json per_seed = json::array();
     for (size_t i = 0; i < seeds.size(); ++i) {
-      json clean, pert;
+      json clean, pert, outs, extra;
       if (i == 0) {
         clean = evals.at(k).at("summary").at("random");
+        extra = evals.at(k).at("summary").value("extrapolation", json());
         if (perturbed.count(k)) pert = perturbed.at(k).at("summary").at("random");
+        if (outside.count(k)) outs = outside.at(k).at("summary").at("random");
       } else {
         const fs::path sd = fs::path("seeds") / std::to_string(seeds[i]) / k / "evaluation.json";
-        const fs::path pc = dir / "eval" / sd, pp = dir / "eval" / "perturbed" / sd;
+        const fs::path pc = dir / "eval" / sd, pp = dir / "eval" / "perturbed" / sd,
+                       po = dir / "eval" / "perturbed_outside" / sd;
         CWP_THROW_IF(!fs::exists(pc), pc.string(), ": missing (run the evaluate stage)");
-        clean = json::parse(ReadFile(pc)).at("summary").at("random");
+        const json cs = json::parse(ReadFile(pc)).at("summary");
+        clean = cs.at("random");
+        extra = cs.value("extrapolation", json());
         if (fs::exists(pp)) pert = json::parse(ReadFile(pp)).at("summary").at("random");
+        if (fs::exists(po)) outs = json::parse(ReadFile(po)).at("summary").at("random");
       }
+      if (extra.is_object() && extra.value("runs", 0) == 0) extra = json();
       json row = {{"seed", seeds[i]}, {"random", clean}};
       if (!pert.is_null()) row["perturbed_random"] = pert;
+      if (!outs.is_null()) row["perturbed_outside_random"] = outs;
+      if (!extra.is_null()) row["extrapolation"] = extra;
       per_seed.push_back(row);
       auto num = [](const json& j, const char* key) {
         return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
@@ -194,6 +205,11 @@ std::vector<std::uint64_t> SeedsBlock(const fs::path& dir,
       values[k]["convergence_rate"].push_back(num(clean, "convergence_rate"));
       values[k]["median_final_error_m"].push_back(num(clean, "median_final_error_m"));
       values[k]["median_time_to_converge_s"].push_back(num(clean, "median_time_to_converge_s"));
+      values[k]["relative_convergence_rate"].push_back(num(clean, "relative_convergence_rate"));
+      values[k]["extrapolation_convergence_rate"].push_back(num(extra, "convergence_rate"));
+      values[k]["extrapolation_median_final_error_m"].push_back(num(extra, "median_final_error_m"));
+      values[k]["outside_convergence_rate"].push_back(num(outs, "convergence_rate"));
+      values[k]["outside_median_final_error_m"].push_back(num(outs, "median_final_error_m"));
       values[k]["perturbed_convergence_rate"].push_back(num(pert, "convergence_rate"));
       values[k]["perturbed_median_final_error_m"].push_back(num(pert, "median_final_error_m"));
     }
@@ -276,10 +292,12 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     CWP_THROW_IF(!fs::exists(p), p.string(), ": missing (run the evaluate stage)");
     evals[k] = json::parse(ReadFile(p));
   }
-  std::map<std::string, json> perturbed;
+  std::map<std::string, json> perturbed, outside;
   for (const auto& k : controllers) {
     const fs::path p = dir / "eval" / "perturbed" / k / "evaluation.json";
     if (fs::exists(p)) perturbed[k] = json::parse(ReadFile(p));
+    const fs::path q = dir / "eval" / "perturbed_outside" / k / "evaluation.json";
+    if (fs::exists(q)) outside[k] = json::parse(ReadFile(q));
   }
   const json policy = json::parse(ReadFile(dir / "policy" / "report.json"));
   const json encoder = json::parse(ReadFile(dir / "encoder" / "encoder_report.json"));
@@ -295,6 +313,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
                                  {"overall", s.at("overall")},
                                  {"seed", evals[k].at("seed")},
                                  {"vehicle", evals[k].at("vehicle_name")}};
+    if (s.contains("extrapolation") && s["extrapolation"].value("runs", 0) > 0)
+      metrics["controllers"][k]["extrapolation"] = s["extrapolation"];
   }
   const json& ly = policy.at("evaluation");
   auto evaluation_metrics = [](const json& e) {
@@ -367,6 +387,26 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
                                {"overall", s.at("overall")},
                                {"camera", e.at("camera")}};
   }
+  for (const auto& [k, e] : outside) {
+    const json& s = e.at("summary");
+    metrics["perturbed_outside"][k] = {
+        {"random", s.at("random")}, {"overall", s.at("overall")}, {"camera", e.at("camera")}};
+  }
+  if (!evals.empty()) {
+    const json& o = evals.begin()->second.at("options");
+    metrics["evaluation_rules"] = {
+        {"horizon_s", o.value("stop_on_converge", true) ? json(nullptr) : o.at("time_limit_s")},
+        {"stop_on_converge", o.value("stop_on_converge", true)},
+        {"converged", "within converge_radius_m of r* for converge_hold_s, before the horizon"},
+        {"converge_radius_m", o.at("converge_radius_m")},
+        {"converge_hold_s", o.at("converge_hold_s")},
+        {"converged_relative",
+         "final error at the horizon <= max(relative_fraction |start - r*|, relative_floor_m)"},
+        {"relative_fraction", o.value("relative_fraction", 0.1)},
+        {"relative_floor_m", o.value("relative_floor_m", 0.01)},
+        {"extrapolation_starts", o.value("extrapolation_starts", 0)},
+        {"extrapolation_scale", o.value("extrapolation_scale", 1.5)}};
+  }
   // V(e(t)) along the closed-loop runs of the latent controllers.
   const Eigen::MatrixXd P = MatrixFromJson(ly.at("P"));
   // The along-the-flight check is D's condition in the norm form, (V(e_{k+1}) -
@@ -423,7 +463,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   metrics["encoder"] = encoder.at("quality_held_out");
   metrics["encoder"]["encode_latency_ms_median"] = encoder.at("encode_latency_ms_median");
   const std::vector<std::uint64_t> seed_list =
-      SeedsBlock(dir, controllers, config, evals, perturbed, metrics);
+      SeedsBlock(dir, controllers, config, evals, perturbed, outside, metrics);
 
   // Figures.
   EnsureDirectory(dir / "figures");

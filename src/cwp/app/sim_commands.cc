@@ -1,19 +1,22 @@
 #include "cwp/app/sim_commands.h"
 
-#include "cwp/app/camera_setup.h"
-
 #include <algorithm>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
-
 #include <nlohmann/json.hpp>
+#include <optional>
 
+#include "cwp/app/camera_setup.h"
 #include "cwp/core/error.h"
-#include "cwp/core/image_resize.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/image_resize.h"
+#include "cwp/dlearning/d_learning.h"
 #include "cwp/evaluation/evaluation.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/flightdata/flight_dataset.h"
+#include "cwp/learn/threads.h"
+#include "cwp/pipeline/latent.h"
 #include "cwp/render/camera.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/render/contact_sheet.h"
@@ -21,11 +24,6 @@
 #include "cwp/render/scene_renderer.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/mlvs.h"
-#include "cwp/pipeline/latent.h"
-#include "cwp/dlearning/d_learning.h"
-#include "cwp/learn/threads.h"
-
-#include <optional>
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -55,7 +53,8 @@ int RunCollectCommand(const CollectCommand& c) {
   CollectCameraFactory camera;
   json render_config = nullptr;
   if (!c.no_images) {
-    const SceneRenderer renderer(cam.scene, cam.render_camera());  // throws naming an unreadable scene file
+    const SceneRenderer renderer(cam.scene,
+                                 cam.render_camera());  // throws naming an unreadable scene file
     const RenderFn clean = renderer.MakeRenderFn(CameraMount());
     camera = [cam, clean](int k) -> CollectCameraFn {
       const RenderFn frame =
@@ -91,11 +90,13 @@ int RunCollectCommand(const CollectCommand& c) {
   std::signal(SIGINT, previous_int);
   std::signal(SIGTERM, previous_term);
   if (!c.quiet) std::fprintf(stderr, "\n");
-  CWP_THROW_IF(s.interrupted, "collection interrupted after ", s.trajectories,
-               " trajectories; no ", c.out.string(), " written");
+  CWP_THROW_IF(s.interrupted, "collection interrupted after ", s.trajectories, " trajectories; no ",
+               c.out.string(), " written");
   writer.Finish();
   if (!c.quiet)
-    std::fprintf(stderr, "[collect] %d trajectories, %ld frames, %d converged, max final error %.3f m, %.1f s -> %s\n",
+    std::fprintf(stderr,
+                 "[collect] %d trajectories, %ld frames, %d converged, max final error %.3f m, "
+                 "%.1f s -> %s\n",
                  s.trajectories, s.frames, s.converged, s.max_final_error_m, s.wall_time_s,
                  c.out.string().c_str());
   return 0;
@@ -110,9 +111,9 @@ int RunExportCsvCommand(const fs::path& data, const fs::path& out) {
 int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajectory, int frames) {
   CWP_THROW_IF(frames < 1, "--frames must be >= 1, got ", frames);
   const FlightDataset d = ReadFlightDataset(data, /*load_images=*/true);
-  CWP_THROW_IF(trajectory < 0 || trajectory >= static_cast<int>(d.trajectories.size()),
-               "--traj ", trajectory, " out of range: ", data.string(), " has ",
-               d.trajectories.size(), " trajectories");
+  CWP_THROW_IF(trajectory < 0 || trajectory >= static_cast<int>(d.trajectories.size()), "--traj ",
+               trajectory, " out of range: ", data.string(), " has ", d.trajectories.size(),
+               " trajectories");
   const FlightTrajectory& tr = d.trajectories[trajectory];
   CWP_THROW_IF(tr.images.empty(), data.string(), ": trajectory ", trajectory,
                " has no images (collected with --no-images?)");
@@ -134,8 +135,9 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   const bool latent = c.controller == "mlvs" || learned;
   CWP_THROW_IF(latent && c.encoder.empty(), "--controller ", c.controller,
                " needs --encoder DIR (from `cwp train-encoder`)");
-  CWP_THROW_IF(learned && c.policy.empty(), "--controller ", c.controller, " needs --policy DIR (from `cwp ",
-               c.controller == "ddpg" ? "train-ddpg" : "learn", "` on `cwp encode-dataset` data)");
+  CWP_THROW_IF(learned && c.policy.empty(), "--controller ", c.controller,
+               " needs --policy DIR (from `cwp ", c.controller == "ddpg" ? "train-ddpg" : "learn",
+               "` on `cwp encode-dataset` data)");
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
   EvaluationOptions o;
   CWP_THROW_IF(c.preset != "real" && c.preset != "sim", "--preset must be real or sim, got '",
@@ -144,6 +146,14 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   if (c.scenario) o.scenario = *c.scenario;
   o.vehicle = c.vehicle;
   o.random_starts = c.random_starts;
+  o.extrapolation_starts = c.extrapolation_starts;
+  o.extrapolation_scale = c.extrapolation_scale;
+  CWP_THROW_IF(c.horizon_s < 0 || !std::isfinite(c.horizon_s), "--horizon must be >= 0 s, got ",
+               c.horizon_s);
+  if (c.horizon_s > 0) {
+    o.time_limit_s = c.horizon_s;
+    o.stop_on_converge = false;
+  }
   o.grid_starts = !c.no_grid;
   o.seed = c.seed;
   o.threads = c.threads;
@@ -156,12 +166,14 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   if (latent) encoder = ImageEncoder::Load(c.encoder);
   // Without --config, an image controller sees the camera and scene the encoder
   // (when given) was trained on.
-  if (c.controller != "pbvs" && c.config.empty() && !c.encoder.empty()) config = EncoderCameraConfig(c.encoder);
+  if (c.controller != "pbvs" && c.config.empty() && !c.encoder.empty())
+    config = EncoderCameraConfig(c.encoder);
   CheckKeys(config, {"camera", "scene"}, "", c.config);
   const CameraSetup cam = ParseCameraSetup(config, c.config, o.scenario, c.scene, o.seed);
   CWP_THROW_IF(c.controller == "pbvs" && !c.config.empty() && config.contains("camera") &&
                    !cam.stream.IsIdentity(),
-               c.config.string(), ": camera.stream perturbs images, but --controller pbvs reads "
+               c.config.string(),
+               ": camera.stream perturbs images, but --controller pbvs reads "
                "the true position and no images");
   ControllerFactory factory = MakePbvsController(TargetPosition(o.scenario));
   CameraFactory cameras;
@@ -177,8 +189,8 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
       CWP_THROW_IF(cam.learn.width != encoder->options().input_width ||
                        cam.learn.height != encoder->options().input_height,
                    "--encoder ", c.encoder.string(), " takes ", encoder->options().input_width, "x",
-                   encoder->options().input_height, " frames but the camera gives ", cam.learn.width,
-                   "x", cam.learn.height);
+                   encoder->options().input_height, " frames but the camera gives ",
+                   cam.learn.width, "x", cam.learn.height);
       if (c.controller == "mlvs")
         factory = MakeMlvsController(*encoder, loop.desired, TargetPosition(o.scenario));
       else
@@ -193,10 +205,16 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   if (!c.quiet)
     std::fprintf(stderr,
                  "[evaluate %s] %s: grid %d/%d converged, random %d/%d converged, median final "
-                 "error %.3f m, median time to converge %.2f s -> %s\n",
+                 "error %.3f m, median time to converge %.2f s%s -> %s\n",
                  c.controller.c_str(), s.vehicle_name.c_str(), s.grid.converged, s.grid.runs,
                  s.random.converged, s.random.runs, s.overall.median_final_error_m,
-                 s.overall.median_time_to_converge_s, c.out.string().c_str());
+                 s.overall.median_time_to_converge_s,
+                 s.extrapolation.runs > 0
+                     ? (", extrapolation " + std::to_string(s.extrapolation.converged) + "/" +
+                        std::to_string(s.extrapolation.runs) + " converged")
+                           .c_str()
+                     : "",
+                 c.out.string().c_str());
   return 0;
 }
 

@@ -11,8 +11,8 @@ namespace cwp {
 
 struct CollectCommand {
   std::filesystem::path config, out;
-  std::string scene;      ///< overrides the painting image (--scene FILE)
-  bool no_images = false; ///< numeric data only
+  std::string scene;       ///< overrides the painting image (--scene FILE)
+  bool no_images = false;  ///< numeric data only
   bool quiet = false;
 };
 /// `cwp collect --config FILE --out DATA.h5`. The config is JSON:
@@ -27,8 +27,8 @@ struct CollectCommand {
 /// every key optional. camera.stream (render/camera_stream.h) is what the camera
 /// link delivers; perturbations act at the rendered resolution: the learning one,
 /// or the preset's full one with store_full_resolution (the learning frame is then
-/// the area-resized delivered full frame, as on the drone). Ctrl-C stops after the current trajectory and leaves no
-/// DATA.h5 (the writer removes DATA.h5.part).
+/// the area-resized delivered full frame, as on the drone). Ctrl-C stops after the current
+/// trajectory and leaves no DATA.h5 (the writer removes DATA.h5.part).
 int RunCollectCommand(const CollectCommand& c);
 
 /// `cwp export-csv --data DATA.h5 --out D.csv`: x = p - r*, u = v_cmd.
@@ -40,13 +40,22 @@ int RunContactSheetCommand(const std::filesystem::path& data, const std::filesys
                            int trajectory, int frames);
 
 struct EvaluateCommand {
-  std::string controller = "pbvs";  ///< "pbvs" (true position), "photometric", "mlvs", "dlearning" or "ddpg" (images)
-  std::filesystem::path encoder;    ///< for mlvs, dlearning, ddpg: a `cwp train-encoder` directory
-  std::filesystem::path policy;     ///< for dlearning / ddpg: a `cwp learn` / `cwp train-ddpg` directory (latent policy)
+  std::string controller =
+      "pbvs";  ///< "pbvs" (true position), "photometric", "mlvs", "dlearning" or "ddpg" (images)
+  std::filesystem::path encoder;  ///< for mlvs, dlearning, ddpg: a `cwp train-encoder` directory
+  std::filesystem::path
+      policy;  ///< for dlearning / ddpg: a `cwp learn` / `cwp train-ddpg` directory (latent policy)
   std::string vehicle = "quadrotor";
   std::string preset = "real";
-  std::optional<ScenarioOptions> scenario;  ///< when set, replaces the preset (cwp run: the collection's)
+  std::optional<ScenarioOptions>
+      scenario;  ///< when set, replaces the preset (cwp run: the collection's)
   int random_starts = 20;
+  int extrapolation_starts = 0;  ///< starts outside the training box (EvaluationOptions)
+  double extrapolation_scale = 1.5;
+  /// > 0: every run flies to this horizon [s] (no stop at convergence), so the
+  /// final error of every controller is measured at the same time; 0: runs stop
+  /// once converged, within a 30 s limit.
+  double horizon_s = 0.0;
   bool no_grid = false;  ///< held-out random starts only
   unsigned long long seed = 1;
   std::filesystem::path config;  ///< optional JSON with "camera" and "scene" (as for collect)

@@ -33,6 +33,7 @@ const std::vector<std::pair<std::string, std::string>> kRunLabels = {
     {"clone", "c_0: behaviour clone of the data, images only"},
     {"bc", "behaviour cloning (BC)"},
     {"ddpg", "DDPG (offline, same latent data)"},
+    {"ddpg_online", "DDPG (online: the logged data + its own flights)"},
     {"td3bc", "TD3+BC (alpha 2.5)"},
     {"iql", "IQL (expectile 0.7, beta 3)"},
     {"cql", "CQL (alpha 10)"},
@@ -58,7 +59,7 @@ std::string Help(const json& m, const std::string& k) {
 }
 
 std::string MeanSdCell(const json& st, const char* key, double scale, const char* fmt) {
-  if (!st.contains(key) || !st[key]["mean"].is_number()) return "—";
+  if (!st.contains(key) || !st[key]["mean"].is_number() || st[key].value("n", 0) == 0) return "—";
   char buf[96];
   std::snprintf(buf, sizeof(buf), fmt, scale * st[key]["mean"].get<double>(),
                 scale * st[key]["sd"].get<double>());
@@ -71,22 +72,42 @@ std::string SeedTables(const json& m) {
   const json& sb = m["seeds"];
   std::string seeds;
   for (const auto& s : sb["seeds"]) seeds += (seeds.empty() ? "" : ", ") + s.dump();
+  const std::string horizon =
+      m.contains("evaluation_rules") && m["evaluation_rules"]["horizon_s"].is_number()
+          ? Fmt(m["evaluation_rules"]["horizon_s"], "%.0f s")
+          : std::string("the end of the run");
   std::string o =
-      "\n| across seeds " + seeds +
-      " (held-out starts) | converged | median final error | p vs D-learning (error) | "
-      "perturbed: converged | perturbed: median final error |\n|---|---|---|---|---|---|\n";
+      "\n| across seeds " + seeds + ", held-out starts (mean ± sd) | converged (5 cm for 2 s) | " +
+      "converged (error at " + horizon + " <= 10% of the start's or 1 cm) | final error at " +
+      horizon + " (median) | p vs D-learning (error) |\n|---|---|---|---|---|\n";
+  auto welch = [](const json& st, const char* key) {
+    const json w = st.contains(key) ? st[key].value("welch_vs_dlearning", json()) : json();
+    return w.is_object() ? Fmt(w["p"], "%.2g") : std::string("—");
+  };
   for (const auto& [k, label] : kRunLabels) {
     if (!sb["controllers"].contains(k)) continue;
     const json& st = sb["controllers"][k]["statistics"];
-    const json w = st.contains("median_final_error_m")
-                       ? st["median_final_error_m"].value("welch_vs_dlearning", json())
-                       : json();
     o += "| " + label + Help(m, k) + " | " +
          MeanSdCell(st, "convergence_rate", 100, "%.0f ± %.0f%%") + " | " +
+         MeanSdCell(st, "relative_convergence_rate", 100, "%.0f ± %.0f%%") + " | " +
          MeanSdCell(st, "median_final_error_m", 100, "%.1f ± %.1f cm") + " | " +
-         (w.is_object() ? Fmt(w["p"], "%.2g") : "—") + " | " +
+         welch(st, "median_final_error_m") + " |\n";
+  }
+  o += "\n| generalization, across seeds " + seeds +
+       " | starts outside the box: converged | ... final error | perturbed within the "
+       "augmentations: "
+       "converged | ... final error | perturbed outside them: converged | ... final error |\n"
+       "|---|---|---|---|---|---|---|\n";
+  for (const auto& [k, label] : kRunLabels) {
+    if (!sb["controllers"].contains(k)) continue;
+    const json& st = sb["controllers"][k]["statistics"];
+    o += "| " + label + " | " +
+         MeanSdCell(st, "extrapolation_convergence_rate", 100, "%.0f ± %.0f%%") + " | " +
+         MeanSdCell(st, "extrapolation_median_final_error_m", 100, "%.1f ± %.1f cm") + " | " +
          MeanSdCell(st, "perturbed_convergence_rate", 100, "%.0f ± %.0f%%") + " | " +
-         MeanSdCell(st, "perturbed_median_final_error_m", 100, "%.1f ± %.1f cm") + " |\n";
+         MeanSdCell(st, "perturbed_median_final_error_m", 100, "%.1f ± %.1f cm") + " | " +
+         MeanSdCell(st, "outside_convergence_rate", 100, "%.0f ± %.0f%%") + " | " +
+         MeanSdCell(st, "outside_median_final_error_m", 100, "%.1f ± %.1f cm") + " |\n";
   }
   if (m.contains("paper_claims") && !m["paper_claims"].empty()) {
     o += "\n| the paper's claim | measured | holds | seeds |\n|---|---|---|---|\n";

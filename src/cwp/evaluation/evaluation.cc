@@ -64,6 +64,10 @@ json OptionsJson(const EvaluationOptions& o) {
   j["converge_hold_s"] = o.converge_hold_s;
   j["grid_starts"] = o.grid_starts;
   j["random_starts"] = o.random_starts;
+  j["extrapolation_starts"] = o.extrapolation_starts;
+  j["extrapolation_scale"] = o.extrapolation_scale;
+  j["relative_fraction"] = o.relative_fraction;
+  j["relative_floor_m"] = o.relative_floor_m;
   j["seed"] = o.seed;
   j["stop_on_converge"] = o.stop_on_converge;
   j["divergence_factor"] = o.divergence_factor;
@@ -76,8 +80,10 @@ json SetJson(const SetSummary& s) {
   return {{"set", s.set},
           {"runs", s.runs},
           {"converged", s.converged},
+          {"converged_relative", s.converged_relative},
           {"diverged", s.diverged},
           {"convergence_rate", s.convergence_rate},
+          {"relative_convergence_rate", s.relative_convergence_rate},
           {"median_final_error_m", s.median_final_error_m},
           {"mean_final_error_m", s.mean_final_error_m},
           {"max_final_error_m", s.max_final_error_m},
@@ -107,6 +113,7 @@ json RunJson(const RunResult& r) {
           {"start", Vec(r.start)},
           {"final_error_m", r.final_error_m},
           {"converged", r.converged},
+          {"converged_relative", r.converged_relative},
           {"time_to_converge_s", r.converged ? json(r.time_to_converge_s) : json(nullptr)},
           {"duration_s", r.duration_s},
           {"path_length_m", r.path_length_m},
@@ -141,7 +148,14 @@ void EvaluationOptions::Validate() const {
   CWP_THROW_IF(!(converge_hold_s < time_limit_s), "evaluation converge_hold_s=", converge_hold_s,
                " s must be < time_limit_s=", time_limit_s, " s");
   CWP_THROW_IF(random_starts < 0, "evaluation random_starts must be >= 0, got ", random_starts);
-  CWP_THROW_IF(!grid_starts && random_starts == 0,
+  CWP_THROW_IF(extrapolation_starts < 0, "evaluation extrapolation_starts must be >= 0, got ",
+               extrapolation_starts);
+  CWP_THROW_IF(!(extrapolation_scale > 1.0) || !std::isfinite(extrapolation_scale),
+               "evaluation extrapolation_scale must be > 1, got ", extrapolation_scale);
+  CWP_THROW_IF(!(relative_fraction >= 0) || !(relative_floor_m >= 0) ||
+                   !std::isfinite(relative_fraction) || !std::isfinite(relative_floor_m),
+               "evaluation relative_fraction and relative_floor_m must be >= 0");
+  CWP_THROW_IF(!grid_starts && random_starts == 0 && extrapolation_starts == 0,
                "evaluation: no starts (grid_starts is off and random_starts is 0)");
   CWP_THROW_IF(!(divergence_factor >= 0) || !(divergence_min_m >= 0),
                "evaluation divergence_factor and divergence_min_m must be >= 0, got ",
@@ -222,6 +236,9 @@ RunResult RunEpisode(const EvaluationOptions& o, const VelocityController& contr
   r.steps = k;
   r.duration_s = k * dt;
   r.final_error_m = (p - r_star).norm();
+  r.converged_relative =
+      !r.diverged &&
+      r.final_error_m <= std::max(o.relative_fraction * r.straight_line_m, o.relative_floor_m);
   r.path_ratio = r.straight_line_m > 0 ? r.path_length_m / r.straight_line_m : kNaN;
   if (o.trajectory_stride > 0)
     r.trajectory.push_back({r.duration_s, p, Eigen::Vector3d::Zero(), {}});
@@ -241,8 +258,11 @@ SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set)
       ++s.converged;
       ttc.push_back(r.time_to_converge_s);
     }
+    if (r.converged_relative) ++s.converged_relative;
   }
   s.convergence_rate = runs.empty() ? kNaN : static_cast<double>(s.converged) / s.runs;
+  s.relative_convergence_rate =
+      runs.empty() ? kNaN : static_cast<double>(s.converged_relative) / s.runs;
   s.median_final_error_m = Median(err);
   s.mean_final_error_m =
       err.empty() ? kNaN : std::accumulate(err.begin(), err.end(), 0.0) / err.size();
@@ -277,13 +297,15 @@ EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
   const auto grid =
       options.grid_starts ? GridStarts(options.scenario) : std::vector<Eigen::Vector3d>();
   const auto random = RandomStarts(options.scenario, options.random_starts, options.seed);
-  std::vector<RunResult> runs(grid.size() + random.size());
+  const auto extra = ExtrapolationStarts(options.scenario, options.extrapolation_starts,
+                                         options.seed, options.extrapolation_scale);
+  std::vector<RunResult> runs(grid.size() + random.size() + extra.size());
+  const size_t g_end = grid.size(), r_end = grid.size() + random.size();
   for (size_t i = 0; i < runs.size(); ++i) {
-    const bool is_grid = i < grid.size();
     runs[i].index = static_cast<int>(i);
-    runs[i].start_set = is_grid ? "grid" : "random";
-    runs[i].start_index = static_cast<int>(is_grid ? i : i - grid.size());
-    runs[i].start = is_grid ? grid[i] : random[i - grid.size()];
+    runs[i].start_set = i < g_end ? "grid" : i < r_end ? "random" : "extrapolation";
+    runs[i].start_index = static_cast<int>(i < g_end ? i : i < r_end ? i - g_end : i - r_end);
+    runs[i].start = i < g_end ? grid[i] : i < r_end ? random[i - g_end] : extra[i - r_end];
   }
 
   auto run_one = [&](size_t i) {
@@ -320,10 +342,12 @@ EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
       if (e) std::rethrow_exception(e);  // the lowest run index, as a serial run would
   }
 
-  std::vector<RunResult> g(runs.begin(), runs.begin() + grid.size());
-  std::vector<RunResult> rnd(runs.begin() + grid.size(), runs.end());
+  std::vector<RunResult> g(runs.begin(), runs.begin() + g_end);
+  std::vector<RunResult> rnd(runs.begin() + g_end, runs.begin() + r_end);
+  std::vector<RunResult> ext(runs.begin() + r_end, runs.end());
   summary.grid = Summarize(g, "grid");
   summary.random = Summarize(rnd, "random");
+  summary.extrapolation = Summarize(ext, "extrapolation");
   summary.overall = Summarize(runs, "overall");
   summary.runs = std::move(runs);
   return summary;
@@ -344,8 +368,10 @@ std::string EvaluationJsonString(const EvaluationSummary& s) {
       "converged iff ||p - r*|| <= converge_radius_m at every control sample during "
       "[t_c, t_c + converge_hold_s] with t_c + converge_hold_s <= time_limit_s; "
       "time_to_converge_s is the smallest such t_c";
-  j["summary"] = {
-      {"grid", SetJson(s.grid)}, {"random", SetJson(s.random)}, {"overall", SetJson(s.overall)}};
+  j["summary"] = {{"grid", SetJson(s.grid)},
+                  {"random", SetJson(s.random)},
+                  {"extrapolation", SetJson(s.extrapolation)},
+                  {"overall", SetJson(s.overall)}};
   json runs = json::array();
   for (const auto& r : s.runs) runs.push_back(RunJson(r));
   j["runs"] = std::move(runs);

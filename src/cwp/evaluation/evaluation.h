@@ -31,13 +31,12 @@
 // each run gets a fresh controller from the factory, so the same options,
 // controller and renderer give identical results and identical output files —
 // also with several threads.
+#include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "cwp/core/image.h"
 #include "cwp/sim/scenario.h"
@@ -47,9 +46,9 @@ namespace cwp {
 
 /// What a controller sees at one control step.
 struct Observation {
-  double t = 0.0;          ///< time since the start of the run [s]
-  GrayImage image;         ///< camera frame of the current state; empty when no camera
-  VehicleState true_state; ///< ground truth, for baselines (PBVS) only
+  double t = 0.0;           ///< time since the start of the run [s]
+  GrayImage image;          ///< camera frame of the current state; empty when no camera
+  VehicleState true_state;  ///< ground truth, for baselines (PBVS) only
   /// Optional output channel: a controller may store its internal state here
   /// (the latent controllers write e = s(I) - s(I*)); the harness records it with
   /// the trajectory sample of this step. Null when nothing is recorded.
@@ -70,50 +69,65 @@ struct EvaluationOptions {
   double time_limit_s = 30.0;
   double converge_radius_m = 0.05;
   double converge_hold_s = 2.0;
-  bool grid_starts = true;             ///< run the scenario's training grid
-  int random_starts = 20;              ///< held-out starts (in addition to the grid)
+  bool grid_starts = true;  ///< run the scenario's training grid
+  int random_starts = 20;   ///< held-out starts (in addition to the grid)
+  /// Extrapolation starts: outside the training box, inside the box scaled by
+  /// extrapolation_scale (ExtrapolationStarts), after the random starts.
+  int extrapolation_starts = 0;
+  double extrapolation_scale = 1.5;
+  /// The metric-learning visual-servoing rule, judged at the end of the run:
+  /// converged_relative iff final error <= max(relative_fraction |start - r*|,
+  /// relative_floor_m). With stop_on_converge = false and time_limit_s the
+  /// horizon, every controller is judged at the same time.
+  double relative_fraction = 0.1;
+  double relative_floor_m = 0.01;
   std::uint64_t seed = 1;
-  bool stop_on_converge = true;        ///< end a run once it has converged
-  double divergence_factor = 3.0;      ///< see "diverged" above; 0 disables the check
-  double divergence_min_m = 1.0;       ///< [m]
-  int trajectory_stride = 3;           ///< record every n-th step (0: none); the last state always
-  int threads = 1;                     ///< runs in parallel (factory and render_fn must then be thread-safe)
+  bool stop_on_converge = true;    ///< end a run once it has converged
+  double divergence_factor = 3.0;  ///< see "diverged" above; 0 disables the check
+  double divergence_min_m = 1.0;   ///< [m]
+  int trajectory_stride = 3;       ///< record every n-th step (0: none); the last state always
+  int threads = 1;  ///< runs in parallel (factory and render_fn must then be thread-safe)
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
 };
 
 struct TrajectorySample {
-  double t = 0.0;                                   ///< [s]
-  Eigen::Vector3d p = Eigen::Vector3d::Zero();      ///< position at t [m]
-  Eigen::Vector3d v_cmd = Eigen::Vector3d::Zero();  ///< command issued at t [m/s] (zero at the final state)
-  Eigen::VectorXd feature;  ///< what the controller stored in Observation::feature at t (empty: nothing)
+  double t = 0.0;                               ///< [s]
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();  ///< position at t [m]
+  Eigen::Vector3d v_cmd =
+      Eigen::Vector3d::Zero();  ///< command issued at t [m/s] (zero at the final state)
+  Eigen::VectorXd
+      feature;  ///< what the controller stored in Observation::feature at t (empty: nothing)
 };
 
 struct RunResult {
-  int index = 0;              ///< position in EvaluationSummary::runs
-  std::string start_set;      ///< "grid" | "random"
-  int start_index = 0;        ///< index within its start set
+  int index = 0;                                    ///< position in EvaluationSummary::runs
+  std::string start_set;                            ///< "grid" | "random" | "extrapolation"
+  int start_index = 0;                              ///< index within its start set
   Eigen::Vector3d start = Eigen::Vector3d::Zero();  ///< [m], W
-  double final_error_m = 0.0; ///< ||p - r*|| at the end of the run
+  double final_error_m = 0.0;                       ///< ||p - r*|| at the end of the run
   bool converged = false;
+  bool converged_relative = false;   ///< final error within the relative rule (options)
   double time_to_converge_s = -1.0;  ///< t_c (see the criterion); -1 when not converged
-  double duration_s = 0.0;    ///< simulated time of the run
-  double path_length_m = 0.0; ///< sum of ||p_{k+1} - p_k|| over control steps
-  double straight_line_m = 0.0;  ///< ||start - r*||
-  double path_ratio = 0.0;    ///< path_length / straight_line (NaN if straight_line is 0)
-  double max_command_m_s = 0.0;  ///< max ||v_cmd||
-  int steps = 0;              ///< control steps executed
-  bool diverged = false;      ///< ended early: left the flight area (see the header comment)
+  double duration_s = 0.0;           ///< simulated time of the run
+  double path_length_m = 0.0;        ///< sum of ||p_{k+1} - p_k|| over control steps
+  double straight_line_m = 0.0;      ///< ||start - r*||
+  double path_ratio = 0.0;           ///< path_length / straight_line (NaN if straight_line is 0)
+  double max_command_m_s = 0.0;      ///< max ||v_cmd||
+  int steps = 0;                     ///< control steps executed
+  bool diverged = false;             ///< ended early: left the flight area (see the header comment)
   std::vector<TrajectorySample> trajectory;
 };
 
 /// Aggregates of a set of runs. Medians of an even count average the middle two.
 struct SetSummary {
-  std::string set;                 ///< "grid" | "random" | "overall"
+  std::string set;  ///< "grid" | "random" | "extrapolation" | "overall"
   int runs = 0;
   int converged = 0;
+  int converged_relative = 0;  ///< by the relative rule
+  double relative_convergence_rate = 0.0;
   int diverged = 0;
-  double convergence_rate = 0.0;   ///< converged / runs (NaN if no runs)
+  double convergence_rate = 0.0;  ///< converged / runs (NaN if no runs)
   double median_final_error_m = 0.0;
   double mean_final_error_m = 0.0;
   double max_final_error_m = 0.0;
@@ -122,15 +136,15 @@ struct SetSummary {
 };
 
 struct EvaluationSummary {
-  std::string name;           ///< controller name
-  std::string vehicle_name;   ///< Vehicle::name()
+  std::string name;          ///< controller name
+  std::string vehicle_name;  ///< Vehicle::name()
   EvaluationOptions options;
   /// The camera / scene / stream configuration as JSON text (set by the caller;
   /// written into the JSON output as "camera"; empty: null).
   std::string camera_json;
   Eigen::Vector3d r_star = Eigen::Vector3d::Zero();
   std::vector<RunResult> runs;  ///< grid starts first, then random starts
-  SetSummary grid, random, overall;
+  SetSummary grid, random, extrapolation, overall;
 };
 
 /// Runs one closed-loop episode from `start` (fields index/start_set/start_index
@@ -146,13 +160,12 @@ using CameraFactory = std::function<RenderFn(int run_index, std::uint64_t run_se
 
 /// Runs the training grid and the held-out random starts; see the header comment.
 EvaluationSummary Evaluate(const EvaluationOptions& options,
-                           const ControllerFactory& controller_factory,
-                           const RenderFn& render_fn, const std::string& name);
+                           const ControllerFactory& controller_factory, const RenderFn& render_fn,
+                           const std::string& name);
 /// The same with one camera per run from `camera_factory` (empty: no camera).
 EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
-                           const ControllerFactory& controller_factory,
-                                      const CameraFactory& camera_factory,
-                                      const std::string& name);
+                                      const ControllerFactory& controller_factory,
+                                      const CameraFactory& camera_factory, const std::string& name);
 
 /// Aggregates runs (any subset) under the label `set`.
 SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set);
@@ -170,6 +183,7 @@ std::string EvaluationJsonString(const EvaluationSummary& summary);
 std::string EvaluationCsvString(const EvaluationSummary& summary);
 
 /// Baseline c_0: PBVS on the true position, v = PbvsCommand(p_true, r*, options).
-ControllerFactory MakePbvsController(const Eigen::Vector3d& r_star, const PbvsOptions& options = {});
+ControllerFactory MakePbvsController(const Eigen::Vector3d& r_star,
+                                     const PbvsOptions& options = {});
 
 }  // namespace cwp

@@ -11,8 +11,8 @@ ScenarioOptions ScenarioOptions::RealFlight() {
   ScenarioOptions s;
   s.preset = "real";
   s.target_distance_m = 1.5;
-  s.box_size_m = {0.6, 1.6, 0.8};   // 1.6 m wide x 0.8 m high, 0.6 m deep
-  s.grid_points = {3, 11, 3};       // 99 points, r* and its nearest neighbour dropped
+  s.box_size_m = {0.6, 1.6, 0.8};  // 1.6 m wide x 0.8 m high, 0.6 m deep
+  s.grid_points = {3, 11, 3};      // 99 points, r* and its nearest neighbour dropped
   s.num_starts = 97;
   return s;
 }
@@ -26,7 +26,7 @@ ScenarioOptions ScenarioOptions::Simulation() {
   s.target_distance_m = 12.0;
   s.painting_centre_height_m = 5.0;
   s.box_size_m = {4.0, 22.0, 8.0};
-  s.grid_points = {3, 17, 6};       // 306 points, the 5 nearest r* dropped
+  s.grid_points = {3, 17, 6};  // 306 points, the 5 nearest r* dropped
   s.num_starts = 301;
   return s;
 }
@@ -83,6 +83,26 @@ std::vector<Eigen::Vector3d> RandomStarts(const ScenarioOptions& s, int count, s
     const Eigen::Vector3d p(unit(rng) * s.box_size_m.x(), unit(rng) * s.box_size_m.y(),
                             unit(rng) * s.box_size_m.z());
     if (p.norm() >= 0.05) out.push_back(r_star + p);
+  }
+  return out;
+}
+
+std::vector<Eigen::Vector3d> ExtrapolationStarts(const ScenarioOptions& s, int count,
+                                                 std::uint64_t seed, double scale) {
+  s.Validate();
+  CWP_THROW_IF(count < 0, "extrapolation start count must be >= 0, got ", count);
+  CWP_THROW_IF(!(scale > 1.0) || !std::isfinite(scale), "extrapolation scale must be > 1, got ",
+               scale);
+  std::mt19937_64 rng(seed ^ 0xA5A5A5A5F00DULL);
+  std::uniform_real_distribution<double> unit(-0.5, 0.5);
+  const Eigen::Vector3d r_star = TargetPosition(s);
+  std::vector<Eigen::Vector3d> out;
+  while (static_cast<int>(out.size()) < count) {
+    const Eigen::Vector3d p =
+        scale * Eigen::Vector3d(unit(rng) * s.box_size_m.x(), unit(rng) * s.box_size_m.y(),
+                                unit(rng) * s.box_size_m.z());
+    const bool inside = (p.cwiseAbs().array() <= 0.5 * s.box_size_m.array()).all();
+    if (!inside) out.push_back(r_star + p);
   }
   return out;
 }

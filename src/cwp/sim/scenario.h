@@ -7,26 +7,26 @@
 // its centre is at (0, 0, painting_centre_height_m). r* is at distance
 // `target_distance_m` in front of it, at the same height: r* = (d, 0, h). The box
 // extends along y_W (width) and z_W (height) and along x_W (depth).
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
 namespace cwp {
 
 struct ScenarioOptions {
-  std::string preset = "real";       ///< "real" (1.6 m x 0.8 m, 97 starts) or "sim" (22 m x 8 m, 301); defaults = real
-  double target_distance_m = 1.5;    ///< r* distance from the painting [m]
+  std::string preset =
+      "real";  ///< "real" (1.6 m x 0.8 m, 97 starts) or "sim" (22 m x 8 m, 301); defaults = real
+  double target_distance_m = 1.5;  ///< r* distance from the painting [m]
   double painting_centre_height_m = 1.5;
   Eigen::Vector3d box_size_m{0.6, 1.6, 0.8};  ///< (depth x, width y, height z), centred on r*
   Eigen::Vector3i grid_points{3, 11, 3};      ///< points per axis; the farthest num_starts are used
-  int num_starts = 97;               ///< grid points used (nearest-to-r* excluded first)
+  int num_starts = 97;                        ///< grid points used (nearest-to-r* excluded first)
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
   /// The paper's presets.
-  static ScenarioOptions RealFlight();   ///< 1.6 m x 0.8 m box, 97 trajectories
-  static ScenarioOptions Simulation();   ///< 22 m x 8 m box, 301 trajectories
+  static ScenarioOptions RealFlight();  ///< 1.6 m x 0.8 m box, 97 trajectories
+  static ScenarioOptions Simulation();  ///< 22 m x 8 m box, 301 trajectories
 };
 
 /// r* [m] in W.
@@ -39,12 +39,16 @@ constexpr double kFacingPaintingYaw = 3.14159265358979323846;
 std::vector<Eigen::Vector3d> GridStarts(const ScenarioOptions& s);
 /// Uniform random starts in the same box, seeded; rejects points within 5 cm of r*.
 std::vector<Eigen::Vector3d> RandomStarts(const ScenarioOptions& s, int count, std::uint64_t seed);
+/// Extrapolation starts: uniform in the box scaled by `scale` (> 1) about r*,
+/// outside the training box, seeded (a stream apart from RandomStarts').
+std::vector<Eigen::Vector3d> ExtrapolationStarts(const ScenarioOptions& s, int count,
+                                                 std::uint64_t seed, double scale);
 
 /// PBVS: v = -gain (r - r*), each component saturated at v_max (the admissible
 /// c_0; the paper flies it with motion-capture positions).
 struct PbvsOptions {
-  double gain = 0.6;    ///< [1/s]
-  double v_max = 0.5;   ///< [m/s] per axis
+  double gain = 0.6;   ///< [1/s]
+  double v_max = 0.5;  ///< [m/s] per axis
 };
 Eigen::Vector3d PbvsCommand(const Eigen::Vector3d& r_W, const Eigen::Vector3d& r_star_W,
                             const PbvsOptions& o);
