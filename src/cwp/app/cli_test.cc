@@ -717,7 +717,8 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   online_cfg.replace(online_cfg.find("\"iterations\": 2"), 15,
                      "\"mode\": \"online\", \"iterations\": 2");
   // Online flights are budgeted for one seed.
-  online_cfg.replace(online_cfg.find("\"seeds\": [1, 2]"), 16, "\"seeds\": [1]");
+  const std::string two_seeds = "\"seeds\": [1, 2]";
+  online_cfg.replace(online_cfg.find(two_seeds), two_seeds.size(), "\"seeds\": [1]");
   const fs::path config_online = Fresh("run_tiny_online.json");
   WriteFileAtomic(config_online, online_cfg);
   const RunResult online = RunCwp("run " + config_online.string() + " --out " + dir.string() +
