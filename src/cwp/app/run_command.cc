@@ -607,13 +607,13 @@ int RunPipelineCommand(const RunCommand& c) {
       const int perturbed_starts =
           evaluate.value("perturbed_starts", evaluate.value("random_starts", 20));
       auto command = [&](const std::string& k, const fs::path& policy, const fs::path& cam,
-                         bool grid, bool clean, const fs::path& out) {
+                         bool grid, bool clean, const fs::path& out, bool extrapolate = true) {
         EvaluateCommand ec;
         ec.controller = k == "clone" ? "dlearning" : IsRl(k) ? "ddpg" : k;
         ec.vehicle = evaluate.value("vehicle", ec.vehicle);
         ec.random_starts =
             clean ? evaluate.value("random_starts", ec.random_starts) : perturbed_starts;
-        ec.extrapolation_starts = clean ? extrapolation : 0;
+        ec.extrapolation_starts = clean && extrapolate ? extrapolation : 0;
         ec.extrapolation_scale = extrapolation_scale;
         ec.horizon_s = horizon_s;
         ec.scenario = co.scenario;  // the collection's grid and box
@@ -643,7 +643,7 @@ int RunPipelineCommand(const RunCommand& c) {
           extra.emplace_back("no_trust_region", dir / "policy_no_trust_region");
       }
       for (const auto& [sub, pdir] : extra)
-        command("dlearning", pdir, conditions.front().cam_cfg, false, false, tmp / sub);
+        command("dlearning", pdir, conditions.front().cam_cfg, false, true, tmp / sub, false);
       for (const auto& cond : conditions) {
         // The perturbed conditions fly the held-out starts only (the grid is the
         // training set; it would double the stage's time).
