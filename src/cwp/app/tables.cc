@@ -79,7 +79,9 @@ std::string SeedTables(const json& m) {
   std::string o =
       "\n| across seeds " + seeds + ", held-out starts (mean ± sd) | converged (5 cm for 2 s) | " +
       "converged (error at " + horizon + " <= 10% of the start's or 1 cm) | final error at " +
-      horizon + " (median) | p vs D-learning (error) |\n|---|---|---|---|---|\n";
+      horizon +
+      " (median) | p vs D-learning (error) | time to converge (median) | p vs D-learning (time) |\n"
+      "|---|---|---|---|---|---|---|\n";
   auto welch = [](const json& st, const char* key) {
     const json w = st.contains(key) ? st[key].value("welch_vs_dlearning", json()) : json();
     return w.is_object() ? Fmt(w["p"], "%.2g") : std::string("—");
@@ -91,7 +93,9 @@ std::string SeedTables(const json& m) {
          MeanSdCell(st, "convergence_rate", 100, "%.0f ± %.0f%%") + " | " +
          MeanSdCell(st, "relative_convergence_rate", 100, "%.0f ± %.0f%%") + " | " +
          MeanSdCell(st, "median_final_error_m", 100, "%.1f ± %.1f cm") + " | " +
-         welch(st, "median_final_error_m") + " |\n";
+         welch(st, "median_final_error_m") + " | " +
+         MeanSdCell(st, "median_time_to_converge_s", 1, "%.2f ± %.2f s") + " | " +
+         welch(st, "median_time_to_converge_s") + " |\n";
   }
   o += "\n| generalization, across seeds " + seeds +
        " | starts outside the box: converged | ... final error | perturbed within the "
