@@ -625,6 +625,7 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_THAT(html, HasSubstr("D-learning (images)"));
   EXPECT_THAT(html, HasSubstr("DDPG (images)"));
   EXPECT_THAT(html, HasSubstr("perturbed images"));
+  EXPECT_THAT(html, HasSubstr("<h2>Tables (cwp tables metrics.json)</h2><table>"));
   // A rerun skips every stage.
   const RunResult again = RunCwp(args);
   ASSERT_EQ(again.exit_code, 0) << again.err;

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "cwp/app/run_evidence.h"
+#include "cwp/app/tables.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/statistics.h"
@@ -62,6 +63,51 @@ std::string Html(const std::string& s) {
       o += c;
   }
   return o;
+}
+
+// Markdown pipe tables -> HTML tables; other lines become paragraphs. Cells are
+// escaped; the separator row (|---|) is dropped; ** marks bold.
+std::string MarkdownTablesToHtml(const std::string& md) {
+  std::ostringstream o;
+  std::istringstream in(md);
+  std::string line;
+  bool open = false, header = false;
+  while (std::getline(in, line)) {
+    if (line.rfind("|", 0) == 0) {
+      if (line.rfind("|---", 0) == 0) continue;
+      if (!open) o << "<table>", open = header = true;
+      o << "<tr>";
+      std::vector<std::string> cells(1);
+      for (size_t k = 1; k < line.size(); ++k) {
+        if (line[k] == '\\' && k + 1 < line.size() && line[k + 1] == '|') {
+          cells.back() += '|';  // an escaped pipe inside a cell
+          ++k;
+        } else if (line[k] == '|') {
+          cells.emplace_back();
+        } else {
+          cells.back() += line[k];
+        }
+      }
+      cells.pop_back();  // after the closing pipe
+      for (std::string cell : cells) {
+        while (!cell.empty() && cell.front() == ' ') cell.erase(0, 1);
+        while (!cell.empty() && cell.back() == ' ') cell.pop_back();
+        const bool bold = cell.size() > 4 && cell.rfind("**", 0) == 0 &&
+                          cell.compare(cell.size() - 2, 2, "**") == 0;
+        if (bold) cell = cell.substr(2, cell.size() - 4);
+        const std::string esc = Html(cell);
+        o << (header ? "<th>" : "<td>") << (bold ? "<b>" + esc + "</b>" : esc)
+          << (header ? "</th>" : "</td>");
+      }
+      o << "</tr>\n";
+      header = false;
+    } else {
+      if (open) o << "</table>\n", open = false;
+      if (!line.empty()) o << "<p>" << Html(line) << "</p>\n";
+    }
+  }
+  if (open) o << "</table>\n";
+  return o.str();
 }
 
 std::string Num(const json& v, const char* fmt = "%.3f") {
@@ -820,6 +866,10 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   img(dir / "encoder" / "latent_pca.png",
       "Latent trajectories of planar motions (cf. MetricLearning b).");
   img(dir / "encoder" / "training_loss.png", "Encoder training loss.");
+  // The tables of `cwp tables metrics.json` (the README's), so that the report and
+  // the README show the same numbers from the same code.
+  h << "<h2>Tables (cwp tables metrics.json)</h2>"
+    << MarkdownTablesToHtml(ResultTables(metrics, ""));
   h << "<h2>Configuration</h2><pre>" << Html(config.dump(2)) << "</pre></body></html>\n";
   WriteFileAtomic(dir / "report.html", h.str());
 }
