@@ -4,14 +4,13 @@
 #include <cstdint>
 #include <filesystem>
 #include <iosfwd>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
-#include "cwp/rl/offline_rl.h"
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/lyapunov/lyapunov_program.h"
+#include "cwp/rl/offline_rl.h"
 
 namespace cwp {
 
@@ -32,8 +31,9 @@ struct LearnCommand {
 /// Writes a D-learning result: DIR/{policy.*, initial_policy/, dfunction.*,
 /// lyapunov.json, margins.csv (offline: of `data`), report.json (mode, options, seed,
 /// iterations, certificate; plus the keys of `extra`)}.
-void WriteLearnOutputs(const std::filesystem::path& out, const std::string& mode, const std::string& data_label,
-                       const Dataset& data, const DLearningOptions& options, const DLearningResult& r,
+void WriteLearnOutputs(const std::filesystem::path& out, const std::string& mode,
+                       const std::string& data_label, const Dataset& data,
+                       const DLearningOptions& options, const DLearningResult& r,
                        const nlohmann::json& extra);
 
 /// Reads and concatenates trajectory CSVs of the same n, m (labels prefixed by

@@ -1,9 +1,9 @@
 #include "cwp/app/report.h"
 
+#include <unistd.h>
+
 #include <cmath>
 #include <cstdio>
-
-#include <unistd.h>
 
 #include "cwp/core/file_util.h"
 
@@ -34,7 +34,8 @@ std::string FormatDuration(double s) {
   char buf[32];
   if (!std::isfinite(s) || s < 0) return "?";
   if (s >= 3600)
-    std::snprintf(buf, sizeof(buf), "%dh%02dm", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
+    std::snprintf(buf, sizeof(buf), "%dh%02dm", static_cast<int>(s / 3600),
+                  static_cast<int>(s / 60) % 60);
   else if (s >= 60)
     std::snprintf(buf, sizeof(buf), "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
   else
@@ -57,34 +58,36 @@ json ToJson(const LyapunovOptions& o) {
 }
 
 json ToJson(const LyapunovSummary& s) {
-  return {{"P", MatrixToJson(s.P)},
-          {"eta", Num(s.eta)},
-          {"eta_solver", Num(s.eta_solver)},
-          {"a", Num(s.a)},
-          {"sigma", Num(s.sigma)},
-          {"rho", Num(s.rho)},
-          {"k1", Num(s.k1)},
-          {"k2", Num(s.k2)},
-          {"alpha", Num(s.alpha)},
-          {"lambda", Num(s.lambda)},
-          {"certified", s.certified},
-          {"satisfied_fraction", Num(s.satisfied_fraction)},
-          {"solver_status", s.solver_status},
-          {"num_constraints", s.num_constraints},
-          {"num_excluded", s.num_excluded},
-          {"state_norm_floor", s.state_norm_floor},
-          {"working_set_size", s.working_set_size},
-          {"rounds", s.rounds},
-          {"sdpa_iterations", s.sdpa_iterations},
-          {"solve_seconds", s.solve_seconds},
-          {"num_violations", s.num_violations},
-          {"worst", [&] {
-             json w = json::array();
-             for (const auto& m : s.worst)
-               w.push_back({{"trajectory", m.trajectory}, {"sample", m.sample}, {"rate", Num(m.rate)}});
-             return w;
-           }()},
-          {"bound", "|x(t)| <= alpha |x(0)| exp(-lambda t) on the data (Theorem 1)"}};
+  return {
+      {"P", MatrixToJson(s.P)},
+      {"eta", Num(s.eta)},
+      {"eta_solver", Num(s.eta_solver)},
+      {"a", Num(s.a)},
+      {"sigma", Num(s.sigma)},
+      {"rho", Num(s.rho)},
+      {"k1", Num(s.k1)},
+      {"k2", Num(s.k2)},
+      {"alpha", Num(s.alpha)},
+      {"lambda", Num(s.lambda)},
+      {"certified", s.certified},
+      {"satisfied_fraction", Num(s.satisfied_fraction)},
+      {"solver_status", s.solver_status},
+      {"num_constraints", s.num_constraints},
+      {"num_excluded", s.num_excluded},
+      {"state_norm_floor", s.state_norm_floor},
+      {"working_set_size", s.working_set_size},
+      {"rounds", s.rounds},
+      {"sdpa_iterations", s.sdpa_iterations},
+      {"solve_seconds", s.solve_seconds},
+      {"num_violations", s.num_violations},
+      {"worst",
+       [&] {
+         json w = json::array();
+         for (const auto& m : s.worst)
+           w.push_back({{"trajectory", m.trajectory}, {"sample", m.sample}, {"rate", Num(m.rate)}});
+         return w;
+       }()},
+      {"bound", "|x(t)| <= alpha |x(0)| exp(-lambda t) on the data (Theorem 1)"}};
 }
 
 json ToJson(const PolicyEvaluationOptions& o) {
@@ -99,9 +102,11 @@ json ToJson(const PolicyEvaluationOptions& o) {
 json ToJson(const PolicyEvaluation& e) {
   json worst = json::array();
   for (const auto& w : e.worst)
-    worst.push_back({{"trajectory", w.trajectory}, {"sample", w.sample}, {"t", w.t}, {"rate", Num(w.rate)}});
-  return {{"certificate", "D-function: D(x,u) = x'Qx + 2x'Ru fitted to the measured dV/dt of every pair, "
-                          "decreasing at the policy's actions on every state (docs/policy-evaluation.md)"},
+    worst.push_back(
+        {{"trajectory", w.trajectory}, {"sample", w.sample}, {"t", w.t}, {"rate", Num(w.rate)}});
+  return {{"certificate",
+           "D-function: D(x,u) = x'Qx + 2x'Ru fitted to the measured dV/dt of every pair, "
+           "decreasing at the policy's actions on every state (docs/policy-evaluation.md)"},
           {"form", DecreaseFormName(e.form)},
           {"P", MatrixToJson(e.P)},
           {"Q", MatrixToJson(e.d.Q)},
@@ -119,13 +124,15 @@ json ToJson(const PolicyEvaluation& e) {
           {"lambda", Num(e.lambda)},
           {"settling_bound_s", Num(e.settling_bound_s)},
           {"certified", e.certified},
-          {"region", {{"fraction", Num(e.region_fraction)},
-                      {"level", Num(e.region_level)},
-                      {"eta", Num(e.region_eta)},
-                      {"settling_bound_s", Num(e.region_settling_bound_s)},
-                      {"P", MatrixToJson(e.region_P)},
-                      {"what", "the largest sublevel set {V_r < level * max V_r} of the data's states on "
-                               "which D certifies the decrease"}}},
+          {"region",
+           {{"fraction", Num(e.region_fraction)},
+            {"level", Num(e.region_level)},
+            {"eta", Num(e.region_eta)},
+            {"settling_bound_s", Num(e.region_settling_bound_s)},
+            {"P", MatrixToJson(e.region_P)},
+            {"what",
+             "the largest sublevel set {V_r < level * max V_r} of the data's states on "
+             "which D certifies the decrease"}}},
           {"satisfied_fraction", Num(e.satisfied_fraction)},
           {"num_violations", e.num_violations},
           {"worst", worst},
@@ -190,21 +197,22 @@ json ToJson(const IterationRecord& r) {
 }
 
 json ToJson(const DLearningOptions& o) {
-  return {{"hidden", o.hidden},
-          {"layers", o.layers},
-          {"evaluation", ToJson(o.evaluation)},
-          {"policy_steps", o.policy_steps},
-          {"policy_learning_rate", o.policy_learning_rate},
-          {"trust_region", o.trust_region < 0 ? json("derived from the data") : json(o.trust_region)},
-          {"trust_weight", o.trust_weight},
-          {"mean_weight", o.mean_weight},
-          {"target_quantile", o.target_quantile},
-          {"softmin_temperature", o.softmin_temperature},
-          {"bc_steps", o.bc_steps},
-          {"batch_size", o.batch_size},
-          {"max_iterations", o.max_iterations},
-          {"stop_tolerance", o.stop_tolerance},
-          {"seed", o.seed}};
+  return {
+      {"hidden", o.hidden},
+      {"layers", o.layers},
+      {"evaluation", ToJson(o.evaluation)},
+      {"policy_steps", o.policy_steps},
+      {"policy_learning_rate", o.policy_learning_rate},
+      {"trust_region", o.trust_region < 0 ? json("derived from the data") : json(o.trust_region)},
+      {"trust_weight", o.trust_weight},
+      {"mean_weight", o.mean_weight},
+      {"target_quantile", o.target_quantile},
+      {"softmin_temperature", o.softmin_temperature},
+      {"bc_steps", o.bc_steps},
+      {"batch_size", o.batch_size},
+      {"max_iterations", o.max_iterations},
+      {"stop_tolerance", o.stop_tolerance},
+      {"seed", o.seed}};
 }
 
 json ToJson(const ClosedLoopSummary& s) {
@@ -244,13 +252,14 @@ std::string ProgressLine(const IterationRecord& r, int max_iterations, double el
   char buf[512];
   const double per_iter = elapsed_s / (r.k + 1);
   std::snprintf(buf, sizeof(buf),
-                "iteration %d/%d  c_k: eta=%.4g 1/s %s (%.1f%% of states, region %.1f%%, T2%% <= %.3g s), D fit rms %.3g (held-out %.3g)  "
+                "iteration %d/%d  c_k: eta=%.4g 1/s %s (%.1f%% of states, region %.1f%%, T2%% <= "
+                "%.3g s), D fit rms %.3g (held-out %.3g)  "
                 "candidate: eta %.4g 1/s%s (trust %.3g, drift %.3g)  %.1f s, ETA <= %.0f s",
                 r.k + 1, max_iterations, r.eta, r.certified ? "certified" : "not certified",
-                100 * r.satisfied_fraction, 100 * r.region_fraction, r.settling_bound_s, r.b_rms, r.b_rms_heldout,
-                r.candidate_eta,
-                r.policy_accepted ? " kept" : " rejected, trust region halved", r.trust_region, r.drift,
-                elapsed_s, per_iter * (max_iterations - r.k - 1));
+                100 * r.satisfied_fraction, 100 * r.region_fraction, r.settling_bound_s, r.b_rms,
+                r.b_rms_heldout, r.candidate_eta,
+                r.policy_accepted ? " kept" : " rejected, trust region halved", r.trust_region,
+                r.drift, elapsed_s, per_iter * (max_iterations - r.k - 1));
   std::string line = buf;
   if (r.closed_loop_converged_fraction >= 0) {
     std::snprintf(buf, sizeof(buf), "  closed loop: %.0f%% converged, settling %.2f s",

@@ -1,10 +1,9 @@
 #pragma once
 // JSON forms of the summaries, shared by the commands and the reports.
-#include <filesystem>
-#include <string>
-
 #include <Eigen/Core>
+#include <filesystem>
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/lyapunov/lyapunov_program.h"
@@ -12,7 +11,7 @@
 
 namespace cwp {
 
-nlohmann::json MatrixToJson(const Eigen::MatrixXd& m);   ///< nested list, rows first
+nlohmann::json MatrixToJson(const Eigen::MatrixXd& m);  ///< nested list, rows first
 /// A duration for progress lines: "42s", "3m07s", "1h05m"; "?" when unknown.
 std::string FormatDuration(double seconds);
 /// True when stderr is a terminal (progress bars may then redraw with \r).

@@ -1,11 +1,11 @@
 #include "cwp/dlearning/networks.h"
 
+#include <torch/serialize.h>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
-
 #include <nlohmann/json.hpp>
-#include <torch/serialize.h>
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -33,7 +33,8 @@ torch::Tensor RowTensor(const Eigen::VectorXd& v) {
 }
 std::vector<double> ToVector(const Eigen::VectorXd& v) { return {v.data(), v.data() + v.size()}; }
 Eigen::VectorXd FromJson(const json& j, const std::string& key, const fs::path& file) {
-  CWP_THROW_IF(!j.contains(key) || !j[key].is_array(), file.string(), ": missing array '", key, "'");
+  CWP_THROW_IF(!j.contains(key) || !j[key].is_array(), file.string(), ": missing array '", key,
+               "'");
   std::vector<double> v = j[key].get<std::vector<double>>();
   return Eigen::Map<Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
 }
@@ -152,11 +153,14 @@ void Policy::Save(const fs::path& dir) const {
   j["x_scale"] = ToVector(impl_->x_scale);
   j["u_max"] = ToVector(impl_->u_max);
   json lin = json::array();
-  for (int i = 0; i < impl_->linear.rows(); ++i) lin.push_back(ToVector(impl_->linear.row(i).transpose()));
+  for (int i = 0; i < impl_->linear.rows(); ++i)
+    lin.push_back(ToVector(impl_->linear.row(i).transpose()));
   j["linear"] = lin;
-  j["parametrization"] = impl_->homogeneous
-                             ? "u = u_max * tanh((L x) / u_max + |xs| N(xs / |xs|)), xs = x / x_scale, L = linear (m x n)"
-                             : "u = u_max * tanh((L x) / u_max + N(x / x_scale) - N(0)), L = linear (m x n)";
+  j["parametrization"] =
+      impl_->homogeneous
+          ? "u = u_max * tanh((L x) / u_max + |xs| N(xs / |xs|)), xs = x / x_scale, L = linear (m "
+            "x n)"
+          : "u = u_max * tanh((L x) / u_max + N(x / x_scale) - N(0)), L = linear (m x n)";
   WriteFileAtomic(dir / "policy.json", j.dump(2) + "\n");
 }
 
@@ -187,14 +191,16 @@ Policy Policy::Load(const fs::path& dir) {
   impl->linear = Eigen::MatrixXd::Zero(m, n);
   if (j.contains("linear")) {
     const json& L = j["linear"];
-    CWP_THROW_IF(!L.is_array() || static_cast<int>(L.size()) != m, meta.string(), ": 'linear' must have ", m, " rows");
+    CWP_THROW_IF(!L.is_array() || static_cast<int>(L.size()) != m, meta.string(),
+                 ": 'linear' must have ", m, " rows");
     for (int i = 0; i < m; ++i) {
-      CWP_THROW_IF(!L[i].is_array() || static_cast<int>(L[i].size()) != n, meta.string(), ": 'linear' row ", i + 1,
-                   " must have ", n, " numbers");
+      CWP_THROW_IF(!L[i].is_array() || static_cast<int>(L[i].size()) != n, meta.string(),
+                   ": 'linear' row ", i + 1, " must have ", n, " numbers");
       for (int k = 0; k < n; ++k) {
         CWP_THROW_IF(!L[i][k].is_number(), meta.string(), ": 'linear' has a non-number");
         impl->linear(i, k) = L[i][k].get<double>();
-        CWP_THROW_IF(!std::isfinite(impl->linear(i, k)), meta.string(), ": 'linear' has a non-finite entry");
+        CWP_THROW_IF(!std::isfinite(impl->linear(i, k)), meta.string(),
+                     ": 'linear' has a non-finite entry");
       }
     }
   }
@@ -230,14 +236,15 @@ json MatrixJson(const Eigen::MatrixXd& M) {
   for (int i = 0; i < M.rows(); ++i) rows.push_back(ToVector(M.row(i).transpose()));
   return rows;
 }
-Eigen::MatrixXd MatrixFromJson(const json& j, const std::string& key, int rows, int cols, const fs::path& file) {
-  CWP_THROW_IF(!j.contains(key) || !j[key].is_array() || static_cast<int>(j[key].size()) != rows, file.string(),
-               ": '", key, "' must be a list of ", rows, " rows");
+Eigen::MatrixXd MatrixFromJson(const json& j, const std::string& key, int rows, int cols,
+                               const fs::path& file) {
+  CWP_THROW_IF(!j.contains(key) || !j[key].is_array() || static_cast<int>(j[key].size()) != rows,
+               file.string(), ": '", key, "' must be a list of ", rows, " rows");
   Eigen::MatrixXd M(rows, cols);
   for (int i = 0; i < rows; ++i) {
     const json& r = j[key][i];
-    CWP_THROW_IF(!r.is_array() || static_cast<int>(r.size()) != cols, file.string(), ": '", key, "' row ", i + 1,
-                 " must have ", cols, " numbers");
+    CWP_THROW_IF(!r.is_array() || static_cast<int>(r.size()) != cols, file.string(), ": '", key,
+                 "' row ", i + 1, " must have ", cols, " numbers");
     for (int k = 0; k < cols; ++k) {
       CWP_THROW_IF(!r[k].is_number(), file.string(), ": '", key, "' row ", i + 1, " entry ", k + 1,
                    " is not a number");

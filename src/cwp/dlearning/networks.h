@@ -1,9 +1,9 @@
 #pragma once
 // Internal (torch) side of d_learning.h: the networks behind Policy and DFunction.
-#include <filesystem>
+#include <torch/types.h>
 
 #include <Eigen/Core>
-#include <torch/types.h>
+#include <filesystem>
 
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/learn/mlp.h"

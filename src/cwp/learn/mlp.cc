@@ -1,9 +1,9 @@
 #include "cwp/learn/mlp.h"
 
-#include <mutex>
-
 #include <torch/nn/init.h>
 #include <torch/utils.h>
+
+#include <mutex>
 
 #include "cwp/core/error.h"
 
