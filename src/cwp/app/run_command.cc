@@ -189,6 +189,21 @@ int StageIndex(const std::string& name) {
   throw Error("--from '" + name + "' is not a stage (stages: " + all + ")");
 }
 
+// D-learning's options for one seed: the dlearning section, with the noise floor
+// derived (or given) in latent_sampling.json.
+DLearningOptions DLearningOptionsFromConfig(const json& dlearn, const json& sampling,
+                                            std::uint64_t seed) {
+  DLearningOptions lo;
+  lo.max_iterations = dlearn.value("iterations", lo.max_iterations);
+  lo.seed = seed;
+  lo.hidden = dlearn.value("hidden", lo.hidden);
+  lo.policy_steps = dlearn.value("policy_steps", lo.policy_steps);
+  lo.trust_region = dlearn.value("trust_region", lo.trust_region);
+  lo.num_threads = dlearn.value("threads", lo.num_threads);
+  lo.evaluation.lyapunov.min_state_norm = sampling.at("floor").get<double>();
+  return lo;
+}
+
 // Where the policy of a learned controller for one seed lives.
 fs::path DLearningSeedDir(const fs::path& dir, const std::vector<std::uint64_t>& seeds,
                           std::uint64_t seed) {
@@ -451,15 +466,8 @@ int RunPipelineCommand(const RunCommand& c) {
             "[run] latent: jitter %.3g per component -> noise floor %.3g, stride %d (%.2f s)\n",
             derived.jitter_sigma, floor, stride, stride * derived.frame_period_s);
     } else if (name == "dlearning") {
-      DLearningOptions lo;
-      lo.max_iterations = dlearn.value("iterations", lo.max_iterations);
-      lo.seed = seeds.front();
-      lo.hidden = dlearn.value("hidden", lo.hidden);
-      lo.policy_steps = dlearn.value("policy_steps", lo.policy_steps);
-      lo.trust_region = dlearn.value("trust_region", lo.trust_region);
-      lo.num_threads = dlearn.value("threads", lo.num_threads);
       const json sampling = ParseConfig(dir / "latent_sampling.json");
-      lo.evaluation.lyapunov.min_state_norm = sampling.at("floor").get<double>();
+      DLearningOptions lo = DLearningOptionsFromConfig(dlearn, sampling, seeds.front());
       fs::remove_all(policy_dir);  // no mix of an earlier mode's files
       if (mode == "online") {
         OnlineImagesCommand oc;
@@ -470,8 +478,7 @@ int RunPipelineCommand(const RunCommand& c) {
         oc.vehicle = evaluate.value("vehicle", oc.vehicle);
         oc.scenario = co.scenario;
         oc.stride = sampling.at("stride").get<int>();
-        oc.seed = dlearn.value("seed", 1ULL) * 1000003ULL +
-                  11;  // flights: a stream apart from the evaluation's
+        oc.seed = seeds.front() * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
         oc.scene = c.scene;
         oc.flight_threads = evaluate.value("threads", 1);
         oc.quiet = c.quiet;
@@ -505,12 +512,7 @@ int RunPipelineCommand(const RunCommand& c) {
         lc.data = {latent_csv};
         lc.out = DLearningSeedDir(dir, seeds, seeds[k]);
         lc.quiet = true;
-        lc.options.max_iterations = dlearn.value("iterations", lc.options.max_iterations);
-        lc.options.hidden = dlearn.value("hidden", lc.options.hidden);
-        lc.options.policy_steps = dlearn.value("policy_steps", lc.options.policy_steps);
-        lc.options.trust_region = dlearn.value("trust_region", lc.options.trust_region);
-        lc.options.evaluation.lyapunov.min_state_norm = sampling.at("floor").get<double>();
-        lc.options.seed = seeds[k];
+        lc.options = DLearningOptionsFromConfig(dlearn, sampling, seeds[k]);
         lc.options.num_threads = 1;
         CWP_THROW_IF(mode == "online", c.config.string(),
                      ": several seeds need dlearning.mode offline (online flights per seed are not "
