@@ -21,14 +21,36 @@ namespace cwp {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
+namespace {
+
+// What both online learners fly with: the logged latent data, the encoder, the
+// encoder's camera closed around r*, and s* = s(I*).
+struct LatentFlights {
+  Dataset data;
+  ImageEncoder encoder;
+  ImageLoop loop;
+  Eigen::VectorXd s_star;
+};
+LatentFlights LoadLatentFlights(const fs::path& latent_csv, const fs::path& encoder_dir,
+                                const ScenarioOptions& scenario, const std::string& scene,
+                                std::uint64_t seed) {
+  Dataset data = ReadCsv(latent_csv);
+  ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
+  CWP_THROW_IF(data.n != encoder.options().latent_dim, latent_csv.string(), ": states have ",
+               data.n, " dimensions, the encoder's latent ", encoder.options().latent_dim);
+  const CameraSetup cam = ParseCameraSetup(
+      EncoderCameraConfig(encoder_dir), encoder_dir / "encoder_report.json", scenario, scene, seed);
+  ImageLoop loop = MakeImageLoop(cam, TargetPosition(scenario));
+  Eigen::VectorXd s_star = encoder.Encode(loop.desired);
+  return {std::move(data), std::move(encoder), std::move(loop), std::move(s_star)};
+}
+
+}  // namespace
+
 int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   c.options.Validate();
   CheckOutputDirectory(c.out);
   CWP_THROW_IF(c.stride < 1, "online: stride must be >= 1, got ", c.stride);
-  const Dataset data = ReadCsv(c.latent_csv);
-  const ImageEncoder encoder = ImageEncoder::Load(c.encoder);
-  CWP_THROW_IF(data.n != encoder.options().latent_dim, c.latent_csv.string(), ": states have ",
-               data.n, " dimensions, the encoder's latent ", encoder.options().latent_dim);
   EvaluationOptions o;
   o.scenario = c.scenario;
   o.vehicle = c.vehicle;
@@ -38,11 +60,11 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   o.trajectory_stride = c.stride;
   o.Validate();
   const Eigen::Vector3d r_star = TargetPosition(o.scenario);
-  const json config = EncoderCameraConfig(c.encoder);
-  const CameraSetup cam =
-      ParseCameraSetup(config, c.encoder / "encoder_report.json", o.scenario, c.scene, o.seed);
-  const ImageLoop loop = MakeImageLoop(cam, r_star);
-  const Eigen::VectorXd s_star = encoder.Encode(loop.desired);
+  const LatentFlights f = LoadLatentFlights(c.latent_csv, c.encoder, o.scenario, c.scene, o.seed);
+  const Dataset& data = f.data;
+  const ImageEncoder& encoder = f.encoder;
+  const ImageLoop& loop = f.loop;
+  const Eigen::VectorXd& s_star = f.s_star;
 
   // c_0 = PBVS: its closed loop from the grid (true position), its flights the data.
   FlightBatch initial;
@@ -125,10 +147,6 @@ int RunOnlineRlCommand(const OnlineRlCommand& c) {
                "online rl: only ddpg learns online here");
   CWP_THROW_IF(c.rounds < 1 || c.flights_per_round < 1 || c.stride < 1,
                "online rl: rounds, flights_per_round and stride must be >= 1");
-  const Dataset data = ReadCsv(c.latent_csv);
-  const ImageEncoder encoder = ImageEncoder::Load(c.encoder);
-  CWP_THROW_IF(data.n != encoder.options().latent_dim, c.latent_csv.string(), ": states have ",
-               data.n, " dimensions, the encoder's latent ", encoder.options().latent_dim);
   EvaluationOptions o;
   o.scenario = c.scenario;
   o.vehicle = c.vehicle;
@@ -138,12 +156,11 @@ int RunOnlineRlCommand(const OnlineRlCommand& c) {
   o.time_limit_s = c.time_limit_s;
   o.threads = 1;
   o.Validate();
-  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
-  const json config = EncoderCameraConfig(c.encoder);
-  const CameraSetup cam =
-      ParseCameraSetup(config, c.encoder / "encoder_report.json", o.scenario, c.scene, c.seed);
-  const ImageLoop loop = MakeImageLoop(cam, r_star);
-  const Eigen::VectorXd s_star = encoder.Encode(loop.desired);
+  const LatentFlights f = LoadLatentFlights(c.latent_csv, c.encoder, o.scenario, c.scene, c.seed);
+  const Dataset& data = f.data;
+  const ImageEncoder& encoder = f.encoder;
+  const ImageLoop& loop = f.loop;
+  const Eigen::VectorXd& s_star = f.s_star;
 
   RlTrainer t(data, c.options);
   const int per_round = c.options.steps / c.rounds;
