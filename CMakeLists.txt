@@ -14,6 +14,16 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 
+# ccache, when installed, caches compilations; the base directory makes the
+# cache shared by every clone and worktree of the repository (paths inside the
+# source tree are hashed relative to it).
+find_program(CWP_CCACHE ccache)
+if(CWP_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${CMAKE_SOURCE_DIR}
+      CCACHE_NOHASHDIR=true ${CWP_CCACHE})
+  set(CMAKE_C_COMPILER_LAUNCHER ${CMAKE_CXX_COMPILER_LAUNCHER})
+endif()
+
 option(CWP_BUILD_TESTS "Build the unit tests" ON)
 option(CWP_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 

@@ -5,6 +5,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake pkg-config
+  ccache                # compiler cache (used by the build when present)
   libtorch-dev          # PyTorch C++ API (CPU, 1.13): networks and autograd
   libeigen3-dev         # linear algebra
   libboost-math-dev     # Student's t distribution (Welch's test across seeds)

@@ -21,6 +21,7 @@
 #include "cwp/core/dataset.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/image_resize.h"
+#include "cwp/core/test_temp.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/render/image_io.h"
 #include "cwp/systems/system.h"
@@ -56,7 +57,7 @@ RunResult RunCwp(const std::string& args, const std::string& stdin_text = "") {
 }
 
 fs::path Fresh(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("cwp_cli_" + name);
+  const fs::path p = cwp::testing_util::TestTempPath("cli_" + name);
   fs::remove_all(p);
   return p;
 }
@@ -362,12 +363,12 @@ TEST(Cli, CollectContactSheetExportAndEvaluate) {
       RunCwp("export-csv --data " + cut.string() + " --out " + Fresh("cut.csv").string());
   EXPECT_EQ(rc.exit_code, 1);
   EXPECT_THAT(rc.err, HasSubstr(cut.string()));
-  EXPECT_FALSE(fs::exists(fs::temp_directory_path() / "cwp_cli_cut.csv"));
+  EXPECT_FALSE(fs::exists(cwp::testing_util::TestTempPath("cli_cut.csv")));
   const RunResult rs = RunCwp("collect --config " + config.string() +
                               " --scene /nonexistent.png --out " + Fresh("y.h5").string());
   EXPECT_EQ(rs.exit_code, 1);
   EXPECT_THAT(rs.err, HasSubstr("/nonexistent.png"));
-  EXPECT_FALSE(fs::exists(fs::temp_directory_path() / "cwp_cli_y.h5"));
+  EXPECT_FALSE(fs::exists(cwp::testing_util::TestTempPath("cli_y.h5")));
 }
 
 TEST(Cli, CollectFullResolutionThroughTheCameraStream) {

@@ -1,14 +1,15 @@
 #include "cwp/core/dataset.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
 #include <string>
 
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
-
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/test_temp.h"
 
 namespace cwp {
 namespace {
@@ -105,7 +106,8 @@ TEST(DatasetCsv, RejectsNanAndInf) {
 }
 
 TEST(DatasetCsv, RejectsWrongCellCount) {
-  ExpectRejected("traj,t,x1,u1\na,0,1,2\na,1,1\n", {"bad.csv:3:4", "row has 3 cells, header has 4"});
+  ExpectRejected("traj,t,x1,u1\na,0,1,2\na,1,1\n",
+                 {"bad.csv:3:4", "row has 3 cells, header has 4"});
   ExpectRejected("traj,t,x1,u1\na,0,1,2,9\n", {"bad.csv:2:5", "row has 5 cells"});
 }
 
@@ -133,7 +135,7 @@ TEST(DatasetCsv, ReadCsvNamesMissingFile) {
 }
 
 TEST(FileUtil, AtomicWriteLeavesNoTemporaries) {
-  const auto dir = std::filesystem::temp_directory_path() / "cwp_atomic_test";
+  const auto dir = cwp::testing_util::TestTempPath("atomic_test");
   std::filesystem::remove_all(dir);
   WriteFileAtomic(dir / "sub" / "a.txt", "hello");
   WriteFileAtomic(dir / "sub" / "a.txt", "world");

@@ -1,10 +1,11 @@
 #include "cwp/dlearning/d_learning.h"
 
-#include <filesystem>
-
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include "cwp/core/error.h"
+#include "cwp/core/test_temp.h"
 #include "cwp/systems/lqr.h"
 
 namespace cwp {
@@ -19,12 +20,14 @@ DLearningOptions FastOptions() {
   return o;
 }
 
-ClosedLoopSummary Fly(const System& system, const Controller& c, const std::vector<Eigen::VectorXd>& starts) {
+ClosedLoopSummary Fly(const System& system, const Controller& c,
+                      const std::vector<Eigen::VectorXd>& starts) {
   RolloutOptions eval;
   eval.sample_period = system.default_sample_period();
   eval.horizon = system.default_horizon();
   std::vector<ClosedLoopMetrics> m;
-  for (const auto& tr : RolloutMany(system, c, starts, eval, 1).trajectories) m.push_back(EvaluateTrajectory(tr));
+  for (const auto& tr : RolloutMany(system, c, starts, eval, 1).trajectories)
+    m.push_back(EvaluateTrajectory(tr));
   return Summarize(m);
 }
 
@@ -52,10 +55,12 @@ TEST(DLearningOffline, NonNormalLinearLogWithHeldExplorationBeatsC0) {
   EXPECT_TRUE(r.evaluation.certified) << r.evaluation.BriefReport();
   const auto inside = sys.RandomStarts(30, 77);
   const auto outside = ExtrapolationStarts(sys, 30, 78, 1.25);
-  const ClosedLoopSummary base = Fly(sys, c0, inside), learned = Fly(sys, r.policy.AsController(), inside);
+  const ClosedLoopSummary base = Fly(sys, c0, inside),
+                          learned = Fly(sys, r.policy.AsController(), inside);
   EXPECT_EQ(learned.converged_fraction, 1.0);
   EXPECT_LT(learned.median_settling_time, 0.8 * base.median_settling_time)
-      << "c0 " << base.median_settling_time << " s, learned " << learned.median_settling_time << " s";
+      << "c0 " << base.median_settling_time << " s, learned " << learned.median_settling_time
+      << " s";
   EXPECT_EQ(Fly(sys, r.policy.AsController(), outside).converged_fraction, 1.0);
   const DTruthCheck check = CheckDAgainstTruth(sys, r.d_function, r.policy.action_bound(), 200, 5);
   EXPECT_LT(check.d_relative_rms, 1e-2);
@@ -78,7 +83,8 @@ TEST(DLearningOffline, KinematicVehicleDMatchesTheClosedForm) {
   o.max_iterations = 2;
   const DLearningResult r = RunOffline(data, o);
   // The data's actions stay below the 0.5 m/s saturation's reach of the truth check.
-  const DTruthCheck check = CheckDAgainstTruth(copter, r.d_function, 0.45 * Eigen::VectorXd::Ones(3), 300, 6);
+  const DTruthCheck check =
+      CheckDAgainstTruth(copter, r.d_function, 0.45 * Eigen::VectorXd::Ones(3), 300, 6);
   EXPECT_EQ(check.samples, 300);
   EXPECT_LT(check.d_relative_rms, 2e-2) << check.d_relative_rms;
   EXPECT_LT(check.grad_relative_rms, 2e-2) << check.grad_relative_rms;
@@ -101,7 +107,8 @@ TEST(DLearningOnline, PendulumPolicyStabilizesHeldOutStartsAndSettlesFaster) {
   ASSERT_FALSE(r.iterations.empty());
   const auto starts = pendulum.RandomStarts(40, /*seed=*/777);  // not the training grid
   const Controller nominal = [&](const Eigen::VectorXd& x) { return pendulum.NominalControl(x); };
-  const ClosedLoopSummary sb = Fly(pendulum, nominal, starts), sl = Fly(pendulum, r.policy.AsController(), starts);
+  const ClosedLoopSummary sb = Fly(pendulum, nominal, starts),
+                          sl = Fly(pendulum, r.policy.AsController(), starts);
   EXPECT_EQ(sl.converged_fraction, 1.0);
   EXPECT_LT(sl.median_settling_time, sb.median_settling_time)
       << "c0 " << sb.median_settling_time << " s, learned " << sl.median_settling_time << " s";
@@ -167,11 +174,14 @@ TEST(DLearningOnlineWithFlights, MulticopterCandidatesAreFlownJudgedAndKeptCerti
   int flights = 0;
   DLearningOptions o = FastOptions();
   o.max_iterations = 2;
-  const DLearningResult r = RunOnlineWithFlights(initial, [&](const Policy& p, int k) {
-    EXPECT_EQ(k, flights);  // c_0's clone first (k = 0), then each candidate
-    ++flights;
-    return batch(p.AsController(), 100 + k);
-  }, o);
+  const DLearningResult r = RunOnlineWithFlights(
+      initial,
+      [&](const Policy& p, int k) {
+        EXPECT_EQ(k, flights);  // c_0's clone first (k = 0), then each candidate
+        ++flights;
+        return batch(p.AsController(), 100 + k);
+      },
+      o);
   EXPECT_EQ(flights, 3);
   ASSERT_EQ(r.iterations.size(), 2u);
   // Every flight joined the D data: c_0's, its clone's and both candidates'.
@@ -185,16 +195,21 @@ TEST(DLearningOnlineWithFlights, MulticopterCandidatesAreFlownJudgedAndKeptCerti
   EXPECT_NE(r.iterations[0].eta, r.iterations[1].eta);
   // The final policy (accepted or c_0's clone) converges from held-out starts.
   std::vector<ClosedLoopMetrics> held;
-  for (const auto& tr : RolloutMany(copter, r.policy.AsController(), copter.RandomStarts(20, 5), ro, 3).trajectories)
+  for (const auto& tr :
+       RolloutMany(copter, r.policy.AsController(), copter.RandomStarts(20, 5), ro, 3).trajectories)
     held.push_back(EvaluateTrajectory(tr));
   EXPECT_EQ(Summarize(held).converged_fraction, 1.0);
   // A flight function of the wrong dimension is refused.
-  EXPECT_THROW(RunOnlineWithFlights(initial, [&](const Policy&, int) {
-    FlightBatch b;
-    b.data.n = 2;
-    b.data.m = 3;
-    return b;
-  }, o), Error);
+  EXPECT_THROW(RunOnlineWithFlights(
+                   initial,
+                   [&](const Policy&, int) {
+                     FlightBatch b;
+                     b.data.n = 2;
+                     b.data.m = 3;
+                     return b;
+                   },
+                   o),
+               Error);
 }
 
 TEST(DLearningOffline, SameSeedSameResult) {
@@ -215,7 +230,7 @@ TEST(DLearningPolicy, SaveLoadRoundTripAndCorruptCheckpoint) {
   const Dataset data = MulticopterData(0.2, 2);
   const DLearningOptions o = OneShortIteration(10);
   const DLearningResult r = RunOffline(data, o);
-  const auto dir = std::filesystem::temp_directory_path() / "cwp_policy_roundtrip";
+  const auto dir = cwp::testing_util::TestTempPath("policy_roundtrip");
   std::filesystem::remove_all(dir);
   r.policy.Save(dir);
   const Policy back = Policy::Load(dir);

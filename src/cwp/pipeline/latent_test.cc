@@ -1,11 +1,12 @@
 #include "cwp/pipeline/latent.h"
 
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <random>
 
-#include <gtest/gtest.h>
-
 #include "cwp/core/error.h"
+#include "cwp/core/test_temp.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/render/camera.h"
 #include "cwp/render/scene_renderer.h"
@@ -34,7 +35,7 @@ const FlightDataset& Flights() {
     so.painting_centre_W = TargetPosition(o.scenario);
     so.painting_centre_W.x() = 0.0;
     const SceneRenderer renderer(so, CameraIntrinsics::TelloEdu().Scaled(32, 24));
-    const fs::path path = fs::temp_directory_path() / "cwp_latent_test.h5";
+    const fs::path path = cwp::testing_util::TestTempPath("latent_test.h5");
     {
       FlightDatasetWriter w(path);
       Collect(o, renderer.MakeRenderFn(CameraMount()), w);
@@ -132,13 +133,15 @@ TEST(LatentTest, PolicyClosesTheLoopThroughTheImage) {
   so.painting_centre_W = TargetPosition(eo.scenario);
   so.painting_centre_W.x() = 0.0;
   const SceneRenderer renderer(so, CameraIntrinsics::TelloEdu().Scaled(32, 24));
-  const EvaluationSummary es = Evaluate(eo, factory, renderer.MakeRenderFn(CameraMount()), "latent");
+  const EvaluationSummary es =
+      Evaluate(eo, factory, renderer.MakeRenderFn(CameraMount()), "latent");
   const FlightBatch b = FlightBatchFromEvaluation(es, 32);
   ASSERT_EQ(b.data.trajectories.size(), 3u);
   for (size_t k = 0; k < 3; ++k) {
     const RunResult& run = es.runs[k];
     const Trajectory& t = b.data.trajectories[k];
-    ASSERT_EQ(t.size() + 1, static_cast<int>(run.trajectory.size()));  // the final state has no command
+    ASSERT_EQ(t.size() + 1,
+              static_cast<int>(run.trajectory.size()));  // the final state has no command
     EXPECT_EQ(t.label, "random" + std::to_string(k));
     for (int j = 0; j < t.size(); ++j) {
       EXPECT_DOUBLE_EQ(t.t(j), run.trajectory[static_cast<size_t>(j)].t);
@@ -194,7 +197,8 @@ TEST(LatentSampling, DerivesTheJitterFloorAndStrideFromTheData) {
   std::vector<double> chords;
   for (const auto& tr : d.trajectories)
     for (int i = 0; i + s.stride - 1 < tr.size(); ++i)
-      if (tr.x.row(i).norm() > s.floor) chords.push_back((tr.x.row(i + s.stride - 1) - tr.x.row(i)).norm());
+      if (tr.x.row(i).norm() > s.floor)
+        chords.push_back((tr.x.row(i + s.stride - 1) - tr.x.row(i)).norm());
   std::nth_element(chords.begin(), chords.begin() + chords.size() / 2, chords.end());
   EXPECT_LT(chords[chords.size() / 2], 3 * s.jitter_sigma * std::sqrt(2.0 * n));
   // Subsampling keeps every stride-th frame and the mean command over its chord.

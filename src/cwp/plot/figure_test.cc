@@ -1,11 +1,12 @@
 #include "cwp/plot/figure.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <filesystem>
 
-#include <gtest/gtest.h>
-
 #include "cwp/core/error.h"
+#include "cwp/core/test_temp.h"
 #include "cwp/render/image_io.h"
 
 namespace cwp {
@@ -33,7 +34,7 @@ TEST(FigureTest, WritesAPngWithTheDataDrawn) {
   l.label = "decay";
   p.lines.push_back(l);
   p.circles.push_back({5, 0.5, 1, {0, 0, 1}, 1.2, true, "circle"});
-  const fs::path path = fs::temp_directory_path() / "cwp_figure_test.png";
+  const fs::path path = cwp::testing_util::TestTempPath("figure_test.png");
   fs::remove(path);
   WriteFigurePng(path, {p, p}, {.title = "two panels", .columns = 2});
   ASSERT_TRUE(fs::exists(path));
@@ -56,7 +57,7 @@ TEST(FigureTest, RefusesBadInput) {
   l.x = {1, 2};
   l.y = {1};
   p.lines.push_back(l);
-  const fs::path path = fs::temp_directory_path() / "cwp_figure_bad.png";
+  const fs::path path = cwp::testing_util::TestTempPath("figure_bad.png");
   fs::remove(path);
   EXPECT_THROW(WriteFigurePng(path, {p}), Error);
   EXPECT_THROW(WriteFigurePng(path, {}), Error);

@@ -10,6 +10,7 @@
 #include <random>
 
 #include "cwp/core/error.h"
+#include "cwp/core/test_temp.h"
 #include "cwp/rl/rl_losses.h"
 
 namespace cwp {
@@ -237,7 +238,7 @@ TEST(OfflineRl, SavedActorLoadsAsAPolicy) {
   RlOptions o = SmallOptions(RlAlgorithm::kTd3Bc);
   RlTrainer t(d, o);
   t.Train(50);
-  const auto dir = std::filesystem::temp_directory_path() / "cwp_rl_test_save";
+  const auto dir = cwp::testing_util::TestTempPath("rl_test_save");
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   t.Save(dir);

@@ -1,13 +1,14 @@
 #include "cwp/vision/encoder.h"
 
-#include <filesystem>
-#include <fstream>
-
 #include <gtest/gtest.h>
 #include <torch/types.h>
 
+#include <filesystem>
+#include <fstream>
+
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/test_temp.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/learn/threads.h"
 #include "cwp/render/camera.h"
@@ -30,7 +31,8 @@ EncoderOptions Tiny() {
 
 GrayImage Noise(int w, int h, int seed) {
   GrayImage g(w, h);
-  for (size_t i = 0; i < g.pixels.size(); ++i) g.pixels[i] = static_cast<std::uint8_t>((i * 37 + seed * 101) % 251);
+  for (size_t i = 0; i < g.pixels.size(); ++i)
+    g.pixels[i] = static_cast<std::uint8_t>((i * 37 + seed * 101) % 251);
   return g;
 }
 
@@ -66,7 +68,8 @@ TEST(EncoderTest, FoldingBatchNormKeepsTheOutput) {
   const torch::Tensor before = net->forward(x);
   net->FuseBatchNorm();
   const torch::Tensor after = net->forward(x);
-  EXPECT_LT((before - after).abs().max().item<double>(), 1e-4 * (1 + before.abs().max().item<double>()));
+  EXPECT_LT((before - after).abs().max().item<double>(),
+            1e-4 * (1 + before.abs().max().item<double>()));
 }
 
 TEST(EncoderTest, LossTermsOnAHandComputedPair) {
@@ -86,7 +89,8 @@ TEST(EncoderTest, LossTermsOnAHandComputedPair) {
 TEST(EncoderTest, InteractionMatrixMatchesCentralDifferences) {
   ImageEncoder e(Tiny(), 5);
   e.SetPositionNormalization({1.5, 0.0, 1.5}, {0.2, 0.5, 0.3});
-  for (const Eigen::Vector3d& r : {Eigen::Vector3d(1.5, 0.0, 1.5), Eigen::Vector3d(1.3, 0.4, 1.2)}) {
+  for (const Eigen::Vector3d& r :
+       {Eigen::Vector3d(1.5, 0.0, 1.5), Eigen::Vector3d(1.3, 0.4, 1.2)}) {
     const Eigen::MatrixXd L = e.PositionJacobian(r);
     ASSERT_EQ(L.rows(), 32);
     ASSERT_EQ(L.cols(), 3);
@@ -126,7 +130,7 @@ const FlightDataset& SmallDataset() {
     so.painting_centre_W = TargetPosition(o.scenario);
     so.painting_centre_W.x() = 0.0;
     const SceneRenderer renderer(so, CameraIntrinsics::TelloEdu().Scaled(32, 24));
-    const fs::path path = fs::temp_directory_path() / "cwp_encoder_test_data.h5";
+    const fs::path path = cwp::testing_util::TestTempPath("encoder_test_data.h5");
     {
       FlightDatasetWriter w(path);
       Collect(o, renderer.MakeRenderFn(CameraMount()), w);
@@ -151,7 +155,7 @@ EncoderTrainOptions SmallTraining() {
 
 TEST(EncoderTest, TrainingLearnsTheMetric) {
   ConfigureThreads(2);
-  const fs::path dir = fs::temp_directory_path() / "cwp_encoder_test_train";
+  const fs::path dir = cwp::testing_util::TestTempPath("encoder_test_train");
   fs::remove_all(dir);
   const EncoderTrainSummary s = TrainEncoder(SmallTraining(), SmallDataset(), dir, false);
   ASSERT_EQ(s.history.size(), 4u);
@@ -177,17 +181,18 @@ TEST(EncoderTest, ResumeEqualsAnUninterruptedRunAndCorruptionIsRefused) {
   ConfigureThreads(1);
   EncoderTrainOptions o = SmallTraining();
   o.epochs = 2;
-  const fs::path a = fs::temp_directory_path() / "cwp_encoder_test_a";
-  const fs::path b = fs::temp_directory_path() / "cwp_encoder_test_b";
+  const fs::path a = cwp::testing_util::TestTempPath("encoder_test_a");
+  const fs::path b = cwp::testing_util::TestTempPath("encoder_test_b");
   fs::remove_all(a);
   fs::remove_all(b);
   TrainEncoder(o, SmallDataset(), a, false);
   // Interrupt halfway through epoch 2, then resume.
   int calls = 0;
-  const EncoderTrainSummary cut = TrainEncoder(o, SmallDataset(), b, false, [&](const EncoderTrainProgress& p) {
-    ++calls;
-    return !(p.epoch == 2 && p.step == p.steps / 2);
-  });
+  const EncoderTrainSummary cut =
+      TrainEncoder(o, SmallDataset(), b, false, [&](const EncoderTrainProgress& p) {
+        ++calls;
+        return !(p.epoch == 2 && p.step == p.steps / 2);
+      });
   EXPECT_TRUE(cut.interrupted);
   EXPECT_FALSE(fs::exists(b / "encoder.pt"));
   const EncoderTrainSummary resumed = TrainEncoder(o, SmallDataset(), b, true);
