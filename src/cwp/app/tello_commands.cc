@@ -6,9 +6,8 @@
 #include <csignal>
 #include <cstdio>
 #include <limits>
-#include <thread>
-
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "cwp/app/camera_setup.h"
 #include "cwp/app/flight_figure.h"
@@ -59,7 +58,8 @@ class AbortSignals {
   }
 
  private:
-  struct sigaction old_int_ {}, old_term_ {};
+  struct sigaction old_int_ {
+  }, old_term_{};
 };
 
 // ------------------------------------------------------------ config reading
@@ -75,10 +75,14 @@ class Section {
       j_ = json::object();
     }
   }
-  void Keys(const std::vector<std::string>& allowed) const { CheckKeys(j_, allowed, where_, file_); }
+  void Keys(const std::vector<std::string>& allowed) const {
+    CheckKeys(j_, allowed, where_, file_);
+  }
   double Num(const char* k, double d) const { return ConfigValue(j_, k, d, where_, file_); }
   bool Bool(const char* k, bool d) const { return ConfigValue(j_, k, d, where_, file_); }
-  std::string Str(const char* k, const std::string& d) const { return ConfigValue(j_, k, d, where_, file_); }
+  std::string Str(const char* k, const std::string& d) const {
+    return ConfigValue(j_, k, d, where_, file_);
+  }
   int Int(const char* k, int d) const {
     CWP_THROW_IF(j_.contains(k) && !j_[k].is_number_integer(), file_.string(), ": ", where_, ".", k,
                  " must be an integer");
@@ -87,7 +91,8 @@ class Section {
   Eigen::Vector3d Vec(const char* k, const Eigen::Vector3d& d) const {
     if (!j_.contains(k)) return d;
     const json& a = j_[k];
-    CWP_THROW_IF(!a.is_array() || a.size() != 3 || !a[0].is_number() || !a[1].is_number() || !a[2].is_number(),
+    CWP_THROW_IF(!a.is_array() || a.size() != 3 || !a[0].is_number() || !a[1].is_number() ||
+                     !a[2].is_number(),
                  file_.string(), ": ", where_, ".", k, " must be an array of three numbers");
     return {a[0].get<double>(), a[1].get<double>(), a[2].get<double>()};
   }
@@ -101,48 +106,82 @@ class Section {
 
 struct TelloSettings {
   TelloLinkOptions link;
-  FlightOptions flight;     // with safety and rc
+  FlightOptions flight;  // with safety and rc
   double time_limit_s = 30.0;
   double converge_radius_m = 0.05;
   std::string pose_source = "none";
   std::string mocap_ip = "0.0.0.0";
   int mocap_port = 9091;
+  SenderFilter mocap_sender{"127.0.0.1",
+                            0};  ///< the mocap bridge (poses from anyone else are dropped)
   json ToJson() const;
 };
 
 json TelloSettings::ToJson() const {
   const SafetyOptions& s = flight.safety;
   const RcMapping& r = flight.rc;
-  return {{"link", {{"drone_ip", link.drone_ip}, {"drone_command_port", link.drone_command_port},
-                    {"local_ip", link.local_ip}, {"local_command_port", link.local_command_port},
-                    {"state_port", link.state_port}, {"video_port", link.video_port},
-                    {"reply_timeout_s", link.reply_timeout_s}, {"motion_timeout_s", link.motion_timeout_s},
-                    {"keepalive_s", link.keepalive_s}}},
-          {"rc", {{"rc_per_m_s_xy", r.rc_per_m_s_xy}, {"rc_per_m_s_z", r.rc_per_m_s_z}, {"heading_rad", r.heading_rad}}},
-          {"safety", {{"geofence_half_size_m", {s.geofence_half_size_m.x(), s.geofence_half_size_m.y(), s.geofence_half_size_m.z()}},
-                      {"geofence_margin_m", s.geofence_margin_m}, {"max_speed_m_s", s.max_speed_m_s},
-                      {"max_output_m_s", s.max_output_m_s}, {"stale_output_s", s.stale_output_s},
-                      {"lost_hover_s", s.lost_hover_s}, {"lost_land_s", s.lost_land_s},
-                      {"min_battery_pct", s.min_battery_pct}, {"ood_threshold", s.ood_threshold},
-                      {"max_hover_s", s.max_hover_s}}},
-          {"flight", {{"control_rate_hz", flight.control_rate_hz}, {"time_limit_s", time_limit_s},
-                      {"converge_hold_s", flight.converge_hold_s}, {"converge_radius_m", converge_radius_m},
-                      {"first_frame_timeout_s", flight.first_frame_timeout_s},
-                      {"frozen_frame_mad", flight.frozen_frame_mad}}},
-          {"pose", {{"source", pose_source}, {"mocap_ip", mocap_ip}, {"mocap_port", mocap_port},
-                    {"pad_origin_W", {flight.pad.origin_W.x(), flight.pad.origin_W.y(), flight.pad.origin_W.z()}},
-                    {"pad_yaw_rad", flight.pad.yaw_rad}}}};
+  return {{"link",
+           {{"drone_ip", link.drone_ip},
+            {"drone_command_port", link.drone_command_port},
+            {"local_ip", link.local_ip},
+            {"local_command_port", link.local_command_port},
+            {"state_port", link.state_port},
+            {"video_port", link.video_port},
+            {"reply_timeout_s", link.reply_timeout_s},
+            {"motion_timeout_s", link.motion_timeout_s},
+            {"keepalive_s", link.keepalive_s},
+            {"state_source_port", link.state_source_port},
+            {"video_source_port", link.video_source_port},
+            {"late_reply_s", link.late_reply_s},
+            {"duplicate_window_s", link.duplicate_window_s}}},
+          {"rc",
+           {{"rc_per_m_s_xy", r.rc_per_m_s_xy},
+            {"rc_per_m_s_z", r.rc_per_m_s_z},
+            {"heading_rad", r.heading_rad}}},
+          {"safety",
+           {{"geofence_half_size_m",
+             {s.geofence_half_size_m.x(), s.geofence_half_size_m.y(), s.geofence_half_size_m.z()}},
+            {"geofence_margin_m", s.geofence_margin_m},
+            {"max_speed_m_s", s.max_speed_m_s},
+            {"max_output_m_s", s.max_output_m_s},
+            {"stale_output_s", s.stale_output_s},
+            {"lost_hover_s", s.lost_hover_s},
+            {"lost_land_s", s.lost_land_s},
+            {"min_battery_pct", s.min_battery_pct},
+            {"ood_threshold", s.ood_threshold},
+            {"max_hover_s", s.max_hover_s}}},
+          {"flight",
+           {{"control_rate_hz", flight.control_rate_hz},
+            {"time_limit_s", time_limit_s},
+            {"converge_hold_s", flight.converge_hold_s},
+            {"converge_radius_m", converge_radius_m},
+            {"first_frame_timeout_s", flight.first_frame_timeout_s},
+            {"frozen_frame_mad", flight.frozen_frame_mad},
+            {"watchdog_rate_hz", flight.watchdog_rate_hz},
+            {"emergency_attempts", flight.emergency_attempts},
+            {"emergency_reply_s", flight.emergency_reply_s}}},
+          {"pose",
+           {{"source", pose_source},
+            {"mocap_ip", mocap_ip},
+            {"mocap_port", mocap_port},
+            {"mocap_sender_ip", mocap_sender.ip},
+            {"mocap_sender_port", mocap_sender.port},
+            {"pad_origin_W",
+             {flight.pad.origin_W.x(), flight.pad.origin_W.y(), flight.pad.origin_W.z()}},
+            {"pad_yaw_rad", flight.pad.yaw_rad}}}};
 }
 
 // `drone_ip` (--drone), when not empty, replaces tello.link.drone_ip.
-TelloSettings ParseTelloSettings(const json& config, const fs::path& path, const std::string& drone_ip = "") {
+TelloSettings ParseTelloSettings(const json& config, const fs::path& path,
+                                 const std::string& drone_ip = "") {
   TelloSettings t;
   const Section tello(config, "tello", "tello", path);
   tello.Keys({"link", "rc", "safety", "flight", "pose"});
   {
     const Section l(tello.raw(), "link", "tello.link", path);
-    l.Keys({"drone_ip", "drone_command_port", "local_ip", "local_command_port", "state_port", "video_port",
-            "reply_timeout_s", "motion_timeout_s", "keepalive_s"});
+    l.Keys({"drone_ip", "drone_command_port", "local_ip", "local_command_port", "state_port",
+            "video_port", "reply_timeout_s", "motion_timeout_s", "keepalive_s", "state_source_port",
+            "video_source_port", "late_reply_s", "duplicate_window_s"});
     t.link.drone_ip = l.Str("drone_ip", t.link.drone_ip);
     if (!drone_ip.empty()) {
       ValidateEndpoint("--drone", drone_ip, 0);
@@ -156,6 +195,10 @@ TelloSettings ParseTelloSettings(const json& config, const fs::path& path, const
     t.link.reply_timeout_s = l.Num("reply_timeout_s", t.link.reply_timeout_s);
     t.link.motion_timeout_s = l.Num("motion_timeout_s", t.link.motion_timeout_s);
     t.link.keepalive_s = l.Num("keepalive_s", t.link.keepalive_s);
+    t.link.state_source_port = l.Int("state_source_port", t.link.state_source_port);
+    t.link.video_source_port = l.Int("video_source_port", t.link.video_source_port);
+    t.link.late_reply_s = l.Num("late_reply_s", t.link.late_reply_s);
+    t.link.duplicate_window_s = l.Num("duplicate_window_s", t.link.duplicate_window_s);
   }
   {
     const Section r(tello.raw(), "rc", "tello.rc", path);
@@ -167,8 +210,9 @@ TelloSettings ParseTelloSettings(const json& config, const fs::path& path, const
   }
   {
     const Section s(tello.raw(), "safety", "tello.safety", path);
-    s.Keys({"geofence_half_size_m", "geofence_margin_m", "max_speed_m_s", "max_output_m_s", "stale_output_s",
-            "lost_hover_s", "lost_land_s", "min_battery_pct", "ood_threshold", "max_hover_s"});
+    s.Keys({"geofence_half_size_m", "geofence_margin_m", "max_speed_m_s", "max_output_m_s",
+            "stale_output_s", "lost_hover_s", "lost_land_s", "min_battery_pct", "ood_threshold",
+            "max_hover_s"});
     SafetyOptions& o = t.flight.safety;
     o.geofence_half_size_m = s.Vec("geofence_half_size_m", o.geofence_half_size_m);
     o.geofence_margin_m = s.Num("geofence_margin_m", o.geofence_margin_m);
@@ -183,39 +227,54 @@ TelloSettings ParseTelloSettings(const json& config, const fs::path& path, const
   }
   {
     const Section f(tello.raw(), "flight", "tello.flight", path);
-    f.Keys({"control_rate_hz", "time_limit_s", "converge_hold_s", "converge_radius_m", "first_frame_timeout_s",
-            "frozen_frame_mad"});
+    f.Keys({"control_rate_hz", "time_limit_s", "converge_hold_s", "converge_radius_m",
+            "first_frame_timeout_s", "frozen_frame_mad", "watchdog_rate_hz", "emergency_attempts",
+            "emergency_reply_s"});
     t.flight.control_rate_hz = f.Num("control_rate_hz", t.flight.control_rate_hz);
     t.time_limit_s = f.Num("time_limit_s", t.time_limit_s);
     t.flight.converge_hold_s = f.Num("converge_hold_s", t.flight.converge_hold_s);
     t.converge_radius_m = f.Num("converge_radius_m", t.converge_radius_m);
     t.flight.first_frame_timeout_s = f.Num("first_frame_timeout_s", t.flight.first_frame_timeout_s);
     t.flight.frozen_frame_mad = f.Num("frozen_frame_mad", t.flight.frozen_frame_mad);
+    t.flight.watchdog_rate_hz = f.Num("watchdog_rate_hz", t.flight.watchdog_rate_hz);
+    t.flight.emergency_attempts = f.Int("emergency_attempts", t.flight.emergency_attempts);
+    t.flight.emergency_reply_s = f.Num("emergency_reply_s", t.flight.emergency_reply_s);
   }
   {
     const Section p(tello.raw(), "pose", "tello.pose", path);
-    p.Keys({"source", "mocap_ip", "mocap_port", "pad_origin_W", "pad_yaw_rad"});
+    p.Keys({"source", "mocap_ip", "mocap_port", "mocap_sender_ip", "mocap_sender_port",
+            "pad_origin_W", "pad_yaw_rad"});
     t.pose_source = p.Str("source", t.pose_source);
-    CWP_THROW_IF(t.pose_source != "mocap" && t.pose_source != "mission_pad" && t.pose_source != "none",
-                 path.string(), ": tello.pose.source must be mocap, mission_pad or none, got '", t.pose_source, "'");
+    CWP_THROW_IF(
+        t.pose_source != "mocap" && t.pose_source != "mission_pad" && t.pose_source != "none",
+        path.string(), ": tello.pose.source must be mocap, mission_pad or none, got '",
+        t.pose_source, "'");
     t.mocap_ip = p.Str("mocap_ip", t.mocap_ip);
     t.mocap_port = p.Int("mocap_port", t.mocap_port);
+    t.mocap_sender.ip = p.Str("mocap_sender_ip", t.mocap_sender.ip);
+    t.mocap_sender.port = p.Int("mocap_sender_port", t.mocap_sender.port);
     t.flight.pad.origin_W = p.Vec("pad_origin_W", t.flight.pad.origin_W);
     t.flight.pad.yaw_rad = p.Num("pad_yaw_rad", t.flight.pad.yaw_rad);
   }
   try {
     t.link.Validate();
     t.flight.Validate();
-    CWP_THROW_IF(!(t.time_limit_s > 0), "tello.flight.time_limit_s must be > 0, got ", t.time_limit_s);
+    CWP_THROW_IF(!(t.time_limit_s > 0), "tello.flight.time_limit_s must be > 0, got ",
+                 t.time_limit_s);
     CWP_THROW_IF(!(t.converge_radius_m > 0), "tello.flight.converge_radius_m must be > 0");
-    if (t.pose_source == "mocap") ValidateEndpoint("tello.pose.mocap", t.mocap_ip, t.mocap_port);
+    if (t.pose_source == "mocap") {
+      ValidateEndpoint("tello.pose.mocap", t.mocap_ip, t.mocap_port);
+      ValidateEndpoint("tello.pose.mocap_sender", t.mocap_sender.ip, t.mocap_sender.port);
+    }
   } catch (const Error& e) {
     throw Error((path.empty() ? std::string("config") : path.string()) + ": " + e.what());
   }
   return t;
 }
 
-json LoadConfigOrEmpty(const fs::path& path) { return path.empty() ? json::object() : ParseConfig(path); }
+json LoadConfigOrEmpty(const fs::path& path) {
+  return path.empty() ? json::object() : ParseConfig(path);
+}
 
 // The "collect" section (scenario, PBVS) of a flight config; defaults when absent.
 CollectOptions CollectOptionsOf(const json& config, const fs::path& path) {
@@ -231,13 +290,15 @@ CollectOptions CollectOptionsOf(const json& config, const fs::path& path) {
 // I area-resized to the encoder's input.
 class LatentImageController {
  public:
-  LatentImageController(const fs::path& policy_dir, const fs::path& encoder_dir, const fs::path& target_file)
+  LatentImageController(const fs::path& policy_dir, const fs::path& encoder_dir,
+                        const fs::path& target_file)
       : policy_(Policy::Load(policy_dir)), encoder_(ImageEncoder::Load(encoder_dir)) {
     const int n = encoder_.options().latent_dim;
-    CWP_THROW_IF(policy_.state_dim() != n, "--policy ", policy_dir.string(), " takes ", policy_.state_dim(),
-                 "-dimensional states but --encoder ", encoder_dir.string(), " gives ", n);
-    CWP_THROW_IF(policy_.action_dim() != 3, "--policy ", policy_dir.string(), " gives ", policy_.action_dim(),
-                 " actions, a velocity command has 3");
+    CWP_THROW_IF(policy_.state_dim() != n, "--policy ", policy_dir.string(), " takes ",
+                 policy_.state_dim(), "-dimensional states but --encoder ", encoder_dir.string(),
+                 " gives ", n);
+    CWP_THROW_IF(policy_.action_dim() != 3, "--policy ", policy_dir.string(), " gives ",
+                 policy_.action_dim(), " actions, a velocity command has 3");
     s_star_ = encoder_.Encode(Learning(ReadGrayImage(target_file)));
   }
   int width() const { return encoder_.options().input_width; }
@@ -245,7 +306,9 @@ class LatentImageController {
   const ImageEncoder& encoder() const { return encoder_; }
   /// `frame` at the encoder's input size.
   GrayImage Learning(const GrayImage& frame) const {
-    return frame.width == width() && frame.height == height() ? frame : ResizeArea(frame, width(), height());
+    return frame.width == width() && frame.height == height()
+               ? frame
+               : ResizeArea(frame, width(), height());
   }
   /// e = psi(I) - s* of a learning-size image, and the command c(e) [m/s].
   std::pair<Eigen::VectorXd, Eigen::Vector3d> Act(const GrayImage& learning_image) const {
@@ -268,25 +331,25 @@ std::string V3(const Eigen::Vector3d& v) {
 // Prints safety events as they happen and a status line every second.
 class FlightLog {
  public:
-  FlightLog(bool quiet, const SafetyMonitor* safety) : quiet_(quiet), safety_(safety) {}
+  FlightLog(bool quiet, const TelloFlight* flight) : quiet_(quiet), flight_(flight) {}
   void Tick(const FlightTick& k, const std::string& extra) {
     if (quiet_) return;
-    const auto& ev = safety_->events();
+    const std::vector<SafetyEvent> ev = flight_->events();
     for (; printed_ < ev.size(); ++printed_)
-      std::fprintf(stderr, "[safety] t %6.2f s  %-9s %s\n", ev[printed_].t_s, SafetyActionName(ev[printed_].action),
-                   ev[printed_].reason.c_str());
+      std::fprintf(stderr, "[safety] t %6.2f s  %-9s %s\n", ev[printed_].t_s,
+                   SafetyActionName(ev[printed_].action), ev[printed_].reason.c_str());
     if (k.obs.t_s - last_status_ < 1.0) return;
     last_status_ = k.obs.t_s;
     const double bat = k.obs.state ? k.obs.state->state.battery_pct : kNaN;
-    std::fprintf(stderr, "[%s] t %6.2f s  %s  sent %s m/s  battery %.0f%%  position %s (%s)\n", k.segment.c_str(),
-                 k.obs.t_s, extra.c_str(), V3(k.decision.v_W).c_str(), bat,
+    std::fprintf(stderr, "[%s] t %6.2f s  %s  sent %s m/s  battery %.0f%%  position %s (%s)\n",
+                 k.segment.c_str(), k.obs.t_s, extra.c_str(), V3(k.decision.v_W).c_str(), bat,
                  k.obs.position_W ? V3(*k.obs.position_W).c_str() : "unknown",
                  PositionSourceName(k.obs.position_source));
   }
 
  private:
   bool quiet_;
-  const SafetyMonitor* safety_;
+  const TelloFlight* flight_;
   size_t printed_ = 0;
   double last_status_ = -1e300;
 };
@@ -306,11 +369,14 @@ void WriteFigureOf(const fs::path& h5, const std::string& title, bool quiet) {
 
 void PrintSummary(const FlightSummary& s, const fs::path& out, bool quiet) {
   if (quiet) return;
-  std::fprintf(stderr, "[flight] %s; %s; %.1f s; %zu segments; %zu safety events; max |rc| %d; video %ld frames "
-               "(%ld decode errors), state %ld packets (%ld rejected), %ld reply timeouts -> %s\n",
-               s.end_reason.c_str(), s.emergency ? "EMERGENCY STOP" : (s.landed ? "landed" : "NOT confirmed landed"),
-               s.duration_s, s.segments.size(), s.events.size(), s.max_abs_rc, s.link.video_frames, s.link.video_errors,
-               s.link.state_packets, s.link.state_errors, s.link.reply_timeouts, out.string().c_str());
+  std::fprintf(
+      stderr,
+      "[flight] %s; %s; %.1f s; %zu segments; %zu safety events; max |rc| %d; video %ld frames "
+      "(%ld decode errors), state %ld packets (%ld rejected), %ld reply timeouts -> %s\n",
+      s.end_reason.c_str(),
+      s.emergency ? "EMERGENCY STOP" : (s.landed ? "landed" : "NOT confirmed landed"), s.duration_s,
+      s.segments.size(), s.events.size(), s.max_abs_rc, s.link.video_frames, s.link.video_errors,
+      s.link.state_packets, s.link.state_errors, s.link.reply_timeouts, out.string().c_str());
 }
 
 // Runs `fly` with the flight; lands on any exception after takeoff, keeps the
@@ -320,8 +386,8 @@ void FlyGuarded(TelloFlight& flight, FlightDatasetWriter& writer, FlightRecorder
   try {
     fly();
   } catch (...) {
+    flight.Land();  // before anything else: nothing may delay the landing
     rec.End();
-    flight.Land();
     if (writer.num_frames() > 0) {
       json events = FlightSummaryJson(flight.summary());
       events["error"] = "the flight was ended by an error";
@@ -339,7 +405,8 @@ void FlyGuarded(TelloFlight& flight, FlightDatasetWriter& writer, FlightRecorder
 int RunFlyCommand(const FlyCommand& c) {
   // Everything is read and checked before the drone is contacted.
   CWP_THROW_IF(c.policy.empty(), "--policy DIR is required (from `cwp learn` or `cwp run`)");
-  CWP_THROW_IF(c.encoder.empty(), "--encoder DIR is required (from `cwp train-encoder` or `cwp run`)");
+  CWP_THROW_IF(c.encoder.empty(),
+               "--encoder DIR is required (from `cwp train-encoder` or `cwp run`)");
   CWP_THROW_IF(c.target.empty(), "--target IMAGE is required (the camera's view at the goal)");
   CWP_THROW_IF(c.out.empty(), "--out FLIGHT.h5 is required");
   CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected FLIGHT.h5");
@@ -360,10 +427,13 @@ int RunFlyCommand(const FlyCommand& c) {
   Eigen::VectorXd range = Eigen::VectorXd::Constant(n, kNaN);
   if (!c.latent.empty()) {
     const Dataset d = ReadCsv(c.latent);
-    CWP_THROW_IF(d.n != n, "--latent ", c.latent.string(), " has ", d.n, "-dimensional states, the encoder ", n);
+    CWP_THROW_IF(d.n != n, "--latent ", c.latent.string(), " has ", d.n,
+                 "-dimensional states, the encoder ", n);
     range.setZero();
-    for (const auto& tr : d.trajectories) range = range.cwiseMax(tr.x.cwiseAbs().colwise().maxCoeff().transpose());
-    CWP_THROW_IF(!(range.minCoeff() > 0), "--latent ", c.latent.string(), ": a latent coordinate is always 0");
+    for (const auto& tr : d.trajectories)
+      range = range.cwiseMax(tr.x.cwiseAbs().colwise().maxCoeff().transpose());
+    CWP_THROW_IF(!(range.minCoeff() > 0), "--latent ", c.latent.string(),
+                 ": a latent coordinate is always 0");
   }
   // Image-only convergence: |e| within the latent image of a ball of
   // converge_radius_m around r* (phi, the encoder's position branch).
@@ -382,11 +452,15 @@ int RunFlyCommand(const FlyCommand& c) {
   }
   const bool use_mocap = t.pose_source == "mocap";
   if (!c.quiet)
-    std::fprintf(stderr, "[fly] policy %s, encoder %s (%dx%d -> %d), target %s; converge at |e| < %.3g (%.0f cm at r*)%s; "
+    std::fprintf(stderr,
+                 "[fly] policy %s, encoder %s (%dx%d -> %d), target %s; converge at |e| < %.3g "
+                 "(%.0f cm at r*)%s; "
                  "out-of-distribution check %s; drone %s:%d\n",
-                 c.policy.string().c_str(), c.encoder.string().c_str(), W, H, n, c.target.string().c_str(),
-                 latent_radius, 100 * t.converge_radius_m, use_mocap ? " or by motion capture" : "",
-                 c.latent.empty() ? "OFF (no --latent)" : "on", t.link.drone_ip.c_str(), t.link.drone_command_port);
+                 c.policy.string().c_str(), c.encoder.string().c_str(), W, H, n,
+                 c.target.string().c_str(), latent_radius, 100 * t.converge_radius_m,
+                 use_mocap ? " or by motion capture" : "",
+                 c.latent.empty() ? "OFF (no --latent)" : "on", t.link.drone_ip.c_str(),
+                 t.link.drone_command_port);
 
   json meta = {{"format", "cwp-flightdata"},
                {"source", "tello"},
@@ -397,21 +471,29 @@ int RunFlyCommand(const FlyCommand& c) {
                {"latent", c.latent.string()},
                {"latent_radius", latent_radius},
                {"tello", t.ToJson()},
-               {"render", {{"camera_preset", "tello"}, {"width", W}, {"height", H}, {"store_full_resolution", c.store_full}}}};
+               {"render",
+                {{"camera_preset", "tello"},
+                 {"width", W},
+                 {"height", H},
+                 {"store_full_resolution", c.store_full}}}};
   AbortSignals signals;
   TelloLink link(t.link);
   std::unique_ptr<MocapPoseSource> mocap;
-  if (use_mocap) mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, [&link] { return link.Now(); });
+  if (use_mocap)
+    mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, t.mocap_sender,
+                                              [&link] { return link.Now(); });
   FlightDatasetWriter writer(c.out);
   writer.SetMetadata(meta.dump(), 0, r_star);
   // The recorder stores the image the controller looked at (ControllerOutput::image),
   // resizing only frames the controller did not see.
-  FlightRecorder rec(&writer, [&latent](const GrayImage& f) { return latent.Learning(f); }, c.store_full,
-                     t.flight.rc.heading_rad);
+  FlightRecorder rec(
+      &writer, [&latent](const GrayImage& f) { return latent.Learning(f); }, c.store_full,
+      t.flight.rc.heading_rad);
   TelloFlight flight(link, t.flight, mocap.get(), &g_aborts);
-  FlightLog log(c.quiet, &flight.safety());
+  FlightLog log(c.quiet, &flight);
   double last_e = kNaN;
-  const FlightController controller = [&](const FlightObservation& o) -> std::optional<ControllerOutput> {
+  const FlightController controller =
+      [&](const FlightObservation& o) -> std::optional<ControllerOutput> {
     if (!o.frame) return std::nullopt;
     ControllerOutput out;
     out.image = latent.Learning(*o.frame);
@@ -420,12 +502,14 @@ int RunFlyCommand(const FlyCommand& c) {
     out.ood_score = (e.cwiseAbs().array() / range.array()).maxCoeff();
     last_e = e.norm();
     out.metric = last_e;
-    out.converged = o.position_source == PositionSource::kMocap ? (*o.position_W - r_star).norm() < t.converge_radius_m
-                                                                : e.norm() < latent_radius;
+    out.converged = o.position_source == PositionSource::kMocap
+                        ? (*o.position_W - r_star).norm() < t.converge_radius_m
+                        : e.norm() < latent_radius;
     return out;
   };
   flight.Connect();  // throws before anything flies
-  if (!c.quiet) std::fprintf(stderr, "[fly] connected; taking off (Ctrl-C: land; twice: stop the motors)\n");
+  if (!c.quiet)
+    std::fprintf(stderr, "[fly] connected; taking off (Ctrl-C: land; twice: stop the motors)\n");
   SegmentResult seg;
   FlyGuarded(flight, writer, rec, [&] {
     flight.Takeoff();
@@ -447,8 +531,8 @@ int RunFlyCommand(const FlyCommand& c) {
   PrintSummary(s, recorded ? c.out : fs::path("(nothing recorded)"), c.quiet);
   if (recorded) WriteFigureOf(c.out, "cwp fly: " + seg.end_reason + ", " + s.end_reason, c.quiet);
   if (!c.quiet)
-    std::fprintf(stderr, "[fly] %s after %.1f s%s\n", seg.converged ? "converged" : "NOT converged", seg.duration_s,
-                 seg.converged ? "" : (" (" + seg.end_reason + ")").c_str());
+    std::fprintf(stderr, "[fly] %s after %.1f s%s\n", seg.converged ? "converged" : "NOT converged",
+                 seg.duration_s, seg.converged ? "" : (" (" + seg.end_reason + ")").c_str());
   return s.emergency || !s.landed ? 3 : 0;
 }
 
@@ -465,14 +549,16 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
                ": tello.pose.source must be mocap or mission_pad: PBVS needs positions");
   const CollectOptions o = CollectOptionsOf(config, c.config);
   const Section cr(config, "collect_real", "collect_real", c.config);
-  cr.Keys({"max_starts", "reposition_radius_m", "reposition_time_s", "store_full_resolution", "images"});
+  cr.Keys({"max_starts", "reposition_radius_m", "reposition_time_s", "store_full_resolution",
+           "images"});
   const int max_starts = cr.Int("max_starts", 0);
   const double repos_radius = cr.Num("reposition_radius_m", 0.1);
   const double repos_time = cr.Num("reposition_time_s", 15.0);
   const bool images = cr.Bool("images", true);
   const bool store_full = cr.Bool("store_full_resolution", false);
-  CWP_THROW_IF(max_starts < 0 || !(repos_radius > 0) || !(repos_time > 0), c.config.string(),
-               ": collect_real.max_starts must be >= 0, reposition_radius_m and reposition_time_s > 0");
+  CWP_THROW_IF(
+      max_starts < 0 || !(repos_radius > 0) || !(repos_time > 0), c.config.string(),
+      ": collect_real.max_starts must be >= 0, reposition_radius_m and reposition_time_s > 0");
   const CameraSetup cam = ParseCameraSetup(config, c.config, o.scenario, "", o.seed);
   const Eigen::Vector3d r_star = TargetPosition(o.scenario);
   std::vector<Eigen::Vector3d> starts = GridStarts(o.scenario);
@@ -482,23 +568,33 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
 
   json render = cam.ToJson();
   render["store_full_resolution"] = store_full;
-  const json meta = {{"format", "cwp-flightdata"}, {"source", "tello"}, {"command", "collect-real"},
-                     {"collect", CollectOptionsToJson(o)}, {"render", images ? render : json(nullptr)},
+  const json meta = {{"format", "cwp-flightdata"},
+                     {"source", "tello"},
+                     {"command", "collect-real"},
+                     {"collect", CollectOptionsToJson(o)},
+                     {"render", images ? render : json(nullptr)},
                      {"tello", t.ToJson()},
-                     {"collect_real", {{"max_starts", max_starts}, {"reposition_radius_m", repos_radius},
-                                       {"reposition_time_s", repos_time}, {"images", images}}}};
+                     {"collect_real",
+                      {{"max_starts", max_starts},
+                       {"reposition_radius_m", repos_radius},
+                       {"reposition_time_s", repos_time},
+                       {"images", images}}}};
   AbortSignals signals;
   TelloLink link(t.link);
   std::unique_ptr<MocapPoseSource> mocap;
   if (t.pose_source == "mocap")
-    mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, [&link] { return link.Now(); });
+    mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, t.mocap_sender,
+                                              [&link] { return link.Now(); });
   FlightDatasetWriter writer(c.out);
   writer.SetMetadata(meta.dump(), o.seed, r_star);
   std::function<GrayImage(const GrayImage&)> learn;
-  if (images) learn = [w = cam.learn.width, h = cam.learn.height](const GrayImage& f) { return ResizeArea(f, w, h); };
+  if (images)
+    learn = [w = cam.learn.width, h = cam.learn.height](const GrayImage& f) {
+      return ResizeArea(f, w, h);
+    };
   FlightRecorder rec(&writer, learn, store_full, t.flight.rc.heading_rad);
   TelloFlight flight(link, t.flight, mocap.get(), &g_aborts);
-  FlightLog log(c.quiet, &flight.safety());
+  FlightLog log(c.quiet, &flight);
   auto pbvs_to = [&](const Eigen::Vector3d& goal, double radius) -> FlightController {
     return [&, goal, radius](const FlightObservation& ob) -> std::optional<ControllerOutput> {
       if (!ob.position_W || ob.position_source == PositionSource::kEstimate) return std::nullopt;
@@ -511,43 +607,51 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   };
   flight.Connect();
   if (!c.quiet)
-    std::fprintf(stderr, "[collect-real] connected; %zu starts, r* %s, positions from %s (Ctrl-C: land; twice: stop "
-                 "the motors)\n", starts.size(), V3(r_star).c_str(), t.pose_source.c_str());
+    std::fprintf(
+        stderr,
+        "[collect-real] connected; %zu starts, r* %s, positions from %s (Ctrl-C: land; twice: stop "
+        "the motors)\n",
+        starts.size(), V3(r_star).c_str(), t.pose_source.c_str());
   int recorded = 0, converged = 0;
   FlyGuarded(flight, writer, rec, [&] {
     flight.Takeoff();
     for (size_t k = 0; k < starts.size() && flight.can_continue(); ++k) {
       const std::string label = "real" + std::to_string(k);
-      const SegmentResult go = flight.Servo("reposition " + std::to_string(k), pbvs_to(starts[k], repos_radius),
-                                            repos_time, [&](const FlightTick& tk) { log.Tick(tk, "to start"); });
+      const SegmentResult go =
+          flight.Servo("reposition " + std::to_string(k), pbvs_to(starts[k], repos_radius),
+                       repos_time, [&](const FlightTick& tk) { log.Tick(tk, "to start"); });
       if (!flight.can_continue()) break;
       if (!go.converged && !c.quiet)
-        std::fprintf(stderr, "[collect-real] start %zu not reached within %.0f s; recording from where it is\n", k,
-                     repos_time);
+        std::fprintf(
+            stderr,
+            "[collect-real] start %zu not reached within %.0f s; recording from where it is\n", k,
+            repos_time);
       rec.Begin(label, flight.last_position().value_or(starts[k]));
-      const SegmentResult seg = flight.Servo(label, pbvs_to(r_star, o.converge_radius_m), o.max_duration_s,
-                                             [&](const FlightTick& tk) {
+      const SegmentResult seg = flight.Servo(label, pbvs_to(r_star, o.converge_radius_m),
+                                             o.max_duration_s, [&](const FlightTick& tk) {
                                                rec.Record(tk);
                                                log.Tick(tk, "to r*");
                                              });
       if (rec.End() > 0) ++recorded;
       converged += seg.converged ? 1 : 0;
       if (!c.quiet)
-        std::fprintf(stderr, "[collect-real] trajectory %zu/%zu: %s after %.1f s\n", k + 1, starts.size(),
-                     seg.converged ? "converged" : seg.end_reason.c_str(), seg.duration_s);
+        std::fprintf(stderr, "[collect-real] trajectory %zu/%zu: %s after %.1f s\n", k + 1,
+                     starts.size(), seg.converged ? "converged" : seg.end_reason.c_str(),
+                     seg.duration_s);
     }
     flight.Land();
   });
   const FlightSummary s = flight.summary();
   writer.SetEvents(FlightSummaryJson(s).dump());
-  CWP_THROW_IF(writer.num_frames() == 0, "no trajectory was recorded (", s.end_reason, "); no ", c.out.string(),
-               " written");
+  CWP_THROW_IF(writer.num_frames() == 0, "no trajectory was recorded (", s.end_reason, "); no ",
+               c.out.string(), " written");
   writer.Finish();
   PrintSummary(s, c.out, c.quiet);
   WriteFigureOf(c.out, "cwp collect-real: " + s.end_reason, c.quiet);
   if (!c.quiet)
-    std::fprintf(stderr, "[collect-real] %d trajectories recorded (%d converged), %ld frames -> %s\n", recorded,
-                 converged, writer.num_frames(), c.out.string().c_str());
+    std::fprintf(stderr,
+                 "[collect-real] %d trajectories recorded (%d converged), %ld frames -> %s\n",
+                 recorded, converged, writer.num_frames(), c.out.string().c_str());
   return s.emergency || !s.landed ? 3 : 0;
 }
 
@@ -555,17 +659,19 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
 
 int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
   json config = LoadConfigOrEmpty(c.config);
-  CheckKeys(config, {"tello", "emulator", "camera", "scene", "collect", "collect_real"}, "", c.config);
+  CheckKeys(config, {"tello", "emulator", "camera", "scene", "collect", "collect_real"}, "",
+            c.config);
   if (!config.contains("camera") && !c.encoder.empty()) {
     const json ec = EncoderCameraConfig(c.encoder);
     for (const char* k : {"camera", "scene"})
       if (ec.contains(k) && !config.contains(k)) config[k] = ec[k];
   }
   const TelloSettings t = ParseTelloSettings(config, c.config);
-  const CameraSetup cam = ParseCameraSetup(config, c.config, CollectOptionsOf(config, c.config).scenario, c.scene, 1);
+  const CameraSetup cam =
+      ParseCameraSetup(config, c.config, CollectOptionsOf(config, c.config).scenario, c.scene, 1);
   const Section e(config, "emulator", "emulator", c.config);
-  e.Keys({"ground_W", "takeoff_height_m", "video_fps", "video_bitrate_kbps", "gop", "noise_sigma", "render_scale",
-          "auto_land_s", "battery_pct", "mission_pad", "pad_W", "seed", "faults"});
+  e.Keys({"ground_W", "takeoff_height_m", "video_fps", "video_bitrate_kbps", "gop", "noise_sigma",
+          "render_scale", "auto_land_s", "battery_pct", "mission_pad", "pad_W", "seed", "faults"});
   const double render_scale = e.Num("render_scale", 0.5);
   CWP_THROW_IF(!(render_scale > 0.05 && render_scale <= 1), c.config.string(),
                ": emulator.render_scale must be in (0.05, 1], got ", render_scale);
@@ -592,8 +698,8 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
   o.seed = static_cast<std::uint64_t>(e.Int("seed", 1));
   {
     const Section f(e.raw(), "faults", "emulator.faults", c.config);
-    f.Keys({"state_loss", "video_loss", "delay_s", "state_silent", "video_silent", "frozen_frame", "battery_pct",
-            "ignore_commands"});
+    f.Keys({"state_loss", "video_loss", "delay_s", "state_silent", "video_silent", "frozen_frame",
+            "battery_pct", "ignore_commands"});
     o.faults.state_loss = f.Num("state_loss", 0);
     o.faults.video_loss = f.Num("video_loss", 0);
     o.faults.delay_s = f.Num("delay_s", 0);
@@ -603,19 +709,22 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
     o.faults.battery_pct = f.Num("battery_pct", kNaN);
     o.faults.ignore_commands = f.Bool("ignore_commands", false);
   }
-  CWP_THROW_IF(!(noise >= 0 && noise < 50), c.config.string(), ": emulator.noise_sigma must be in [0, 50)");
+  CWP_THROW_IF(!(noise >= 0 && noise < 50), c.config.string(),
+               ": emulator.noise_sigma must be in [0, 50)");
   CWP_THROW_IF(!(c.duration_s >= 0), "--duration must be >= 0");
   try {
     o.Validate();
   } catch (const Error& err) {
-    throw Error((c.config.empty() ? std::string("emulator") : c.config.string()) + ": " + err.what());
+    throw Error((c.config.empty() ? std::string("emulator") : c.config.string()) + ": " +
+                err.what());
   }
   // ViSP renders 960x720 in ~93 ms here (10 fps); by default the scene is
   // rendered at half resolution and enlarged (area weights) to the video size,
   // which keeps the 30 fps stream on two cores and gives the controller, which
   // area-averages down to 64x48, the same picture.
-  const CameraIntrinsics render_cam = cam.full.Scaled(std::max(16, static_cast<int>(std::lround(cam.full.width * render_scale))),
-                                                      std::max(16, static_cast<int>(std::lround(cam.full.height * render_scale))));
+  const CameraIntrinsics render_cam =
+      cam.full.Scaled(std::max(16, static_cast<int>(std::lround(cam.full.width * render_scale))),
+                      std::max(16, static_cast<int>(std::lround(cam.full.height * render_scale))));
   const SceneRenderer renderer(cam.scene, render_cam);
   RenderFn camera = renderer.MakeRenderFn(CameraMount());
   if (noise > 0) {
@@ -628,18 +737,22 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
     if (k * render_cam.width == o.video.width && k * render_cam.height == o.video.height)
       camera = [camera, k](const VehicleState& s) { return UpscaleInteger(camera(s), k); };
     else
-      camera = [camera, w = o.video.width, h = o.video.height](const VehicleState& s) { return ResizeArea(camera(s), w, h); };
+      camera = [camera, w = o.video.width, h = o.video.height](const VehicleState& s) {
+        return ResizeArea(camera(s), w, h);
+      };
   }
   TelloEmulator emu(o, camera);
   AbortSignals signals;
   emu.Start();
   if (!c.quiet)
-    std::fprintf(stderr, "[tello-emulator] listening on %s:%d; state -> %s:%d, video %dx%d H.264 -> %s:%d%s; drone "
-                 "on the ground at %s, takeoff to +%.2f m; scene %s\n",
-                 o.ip.c_str(), emu.command_port(), o.client_ip.c_str(), o.state_port, o.video.width, o.video.height,
-                 o.client_ip.c_str(), o.video_port,
-                 o.mocap_port > 0 ? (", mocap -> port " + std::to_string(o.mocap_port)).c_str() : "",
-                 V3(o.ground_W).c_str(), o.takeoff_height_m, cam.scene.texture_path.c_str());
+    std::fprintf(
+        stderr,
+        "[tello-emulator] listening on %s:%d; state -> %s:%d, video %dx%d H.264 -> %s:%d%s; drone "
+        "on the ground at %s, takeoff to +%.2f m; scene %s\n",
+        o.ip.c_str(), emu.command_port(), o.client_ip.c_str(), o.state_port, o.video.width,
+        o.video.height, o.client_ip.c_str(), o.video_port,
+        o.mocap_port > 0 ? (", mocap -> port " + std::to_string(o.mocap_port)).c_str() : "",
+        V3(o.ground_W).c_str(), o.takeoff_height_m, cam.scene.texture_path.c_str());
   const auto t0 = std::chrono::steady_clock::now();
   EmulatorPhase last = EmulatorPhase::kLanded;
   double last_print = 0;
@@ -649,10 +762,14 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
     if (c.duration_s > 0 && t >= c.duration_s) break;
     const EmulatorSnapshot s = emu.Snapshot();
     if (!c.quiet && (s.phase != last || t - last_print > 5)) {
-      std::fprintf(stderr, "[tello-emulator] t %6.1f s  %-14s p %s  battery %.0f%%  frames %ld  state %ld%s%s\n", t,
-                   EmulatorPhaseName(s.phase), V3(s.vehicle.p_WB).c_str(), s.battery_pct, s.frames_sent, s.state_sent,
-                   s.phase == EmulatorPhase::kLanded && !s.last_landing_reason.empty() ? "  last landing: " : "",
-                   s.phase == EmulatorPhase::kLanded ? s.last_landing_reason.c_str() : "");
+      std::fprintf(
+          stderr,
+          "[tello-emulator] t %6.1f s  %-14s p %s  battery %.0f%%  frames %ld  state %ld%s%s\n", t,
+          EmulatorPhaseName(s.phase), V3(s.vehicle.p_WB).c_str(), s.battery_pct, s.frames_sent,
+          s.state_sent,
+          s.phase == EmulatorPhase::kLanded && !s.last_landing_reason.empty() ? "  last landing: "
+                                                                              : "",
+          s.phase == EmulatorPhase::kLanded ? s.last_landing_reason.c_str() : "");
       last = s.phase;
       last_print = t;
     }
@@ -660,9 +777,11 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
   emu.Stop();
   const EmulatorSnapshot s = emu.Snapshot();
   if (!c.quiet)
-    std::fprintf(stderr, "[tello-emulator] stopped: %d takeoffs, %d landings, %d emergencies, %ld frames, %ld state "
-                 "packets, %zu commands\n", s.takeoffs, s.landings, s.emergencies, s.frames_sent, s.state_sent,
-                 emu.Commands().size());
+    std::fprintf(
+        stderr,
+        "[tello-emulator] stopped: %d takeoffs, %d landings, %d emergencies, %ld frames, %ld state "
+        "packets, %zu commands\n",
+        s.takeoffs, s.landings, s.emergencies, s.frames_sent, s.state_sent, emu.Commands().size());
   return 0;
 }
 
@@ -671,11 +790,14 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
 int RunReplayCommand(const ReplayCommand& c) {
   CWP_THROW_IF(c.out.empty(), "--out REPLAY.csv is required");
   const FlightDataset d = ReadFlightDataset(c.data, /*load_images=*/true);
-  CWP_THROW_IF(d.trajectories.empty() || d.trajectories[0].images.empty(), c.data.string(), " has no images");
+  CWP_THROW_IF(d.trajectories.empty() || d.trajectories[0].images.empty(), c.data.string(),
+               " has no images");
   LatentImageController latent(c.policy, c.encoder, c.target);
   const auto it = std::find(d.extra_columns.begin(), d.extra_columns.end(), "v_ctrl_x");
-  const int c_ctrl = it == d.extra_columns.end() ? -1 : static_cast<int>(it - d.extra_columns.begin());
-  std::string csv = "traj,t,e_norm,u1,u2,u3,recorded_u1,recorded_u2,recorded_u3,sent_u1,sent_u2,sent_u3\n";
+  const int c_ctrl =
+      it == d.extra_columns.end() ? -1 : static_cast<int>(it - d.extra_columns.begin());
+  std::string csv =
+      "traj,t,e_norm,u1,u2,u3,recorded_u1,recorded_u2,recorded_u3,sent_u1,sent_u2,sent_u3\n";
   double max_diff = 0;
   long frames = 0, compared = 0;
   char row[512];
@@ -688,17 +810,19 @@ int RunReplayCommand(const ReplayCommand& c) {
         max_diff = std::max(max_diff, (u - rec).cwiseAbs().maxCoeff());
         ++compared;
       }
-      std::snprintf(row, sizeof row, "%s,%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g\n", tr.label.c_str(),
-                    tr.t(i), e.norm(), u(0), u(1), u(2), rec(0), rec(1), rec(2), tr.v_cmd(i, 0), tr.v_cmd(i, 1),
-                    tr.v_cmd(i, 2));
+      std::snprintf(row, sizeof row, "%s,%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g\n",
+                    tr.label.c_str(), tr.t(i), e.norm(), u(0), u(1), u(2), rec(0), rec(1), rec(2),
+                    tr.v_cmd(i, 0), tr.v_cmd(i, 1), tr.v_cmd(i, 2));
       csv += row;
     }
   }
   WriteFileAtomic(c.out, csv);
   if (!c.quiet)
-    std::fprintf(stderr, "[replay] %ld frames of %zu trajectories; %ld with a recorded controller output, largest "
-                 "difference %.3g m/s -> %s\n", frames, d.trajectories.size(), compared, max_diff,
-                 c.out.string().c_str());
+    std::fprintf(
+        stderr,
+        "[replay] %ld frames of %zu trajectories; %ld with a recorded controller output, largest "
+        "difference %.3g m/s -> %s\n",
+        frames, d.trajectories.size(), compared, max_diff, c.out.string().c_str());
   return 0;
 }
 
@@ -708,8 +832,10 @@ int RunRenderCommand(const RenderCommand& c) {
   CWP_THROW_IF(c.out.empty(), "--out IMAGE.png is required");
   json config = LoadConfigOrEmpty(c.config);
   if (c.config.empty() && !c.encoder.empty()) config = EncoderCameraConfig(c.encoder);
-  CheckKeys(config, {"camera", "scene", "collect", "tello", "emulator", "collect_real"}, "", c.config);
-  const CameraSetup cam = ParseCameraSetup(config, c.config, CollectOptionsOf(config, c.config).scenario, c.scene, 1);
+  CheckKeys(config, {"camera", "scene", "collect", "tello", "emulator", "collect_real"}, "",
+            c.config);
+  const CameraSetup cam =
+      ParseCameraSetup(config, c.config, CollectOptionsOf(config, c.config).scenario, c.scene, 1);
   CWP_THROW_IF(!c.at_W.allFinite(), "--at must be three finite numbers");
   // The learning-resolution frame is made as in collection (area-resized from
   // the full frame when the camera stores full frames).

@@ -33,21 +33,33 @@ void SendDue(const UdpSocket& socket, std::deque<Delayed>* queue, double now_s) 
 
 const char* EmulatorPhaseName(EmulatorPhase p) {
   switch (p) {
-    case EmulatorPhase::kLanded: return "landed";
-    case EmulatorPhase::kTakingOff: return "taking off";
-    case EmulatorPhase::kFlying: return "flying";
-    case EmulatorPhase::kLanding: return "landing";
-    case EmulatorPhase::kStopped: return "motors stopped";
+    case EmulatorPhase::kLanded:
+      return "landed";
+    case EmulatorPhase::kTakingOff:
+      return "taking off";
+    case EmulatorPhase::kFlying:
+      return "flying";
+    case EmulatorPhase::kLanding:
+      return "landing";
+    case EmulatorPhase::kStopped:
+      return "motors stopped";
   }
   return "?";
 }
 
 void TelloEmulatorFaults::Validate() const {
-  CWP_THROW_IF(!(state_loss >= 0 && state_loss <= 1), "faults.state_loss must be in [0, 1], got ", state_loss);
-  CWP_THROW_IF(!(video_loss >= 0 && video_loss <= 1), "faults.video_loss must be in [0, 1], got ", video_loss);
-  CWP_THROW_IF(!(delay_s >= 0 && delay_s <= 10), "faults.delay_s must be in [0, 10], got ", delay_s);
+  CWP_THROW_IF(!(state_loss >= 0 && state_loss <= 1), "faults.state_loss must be in [0, 1], got ",
+               state_loss);
+  CWP_THROW_IF(!(video_loss >= 0 && video_loss <= 1), "faults.video_loss must be in [0, 1], got ",
+               video_loss);
+  CWP_THROW_IF(!(delay_s >= 0 && delay_s <= 10), "faults.delay_s must be in [0, 10], got ",
+               delay_s);
   CWP_THROW_IF(std::isfinite(battery_pct) && !(battery_pct >= 0 && battery_pct <= 100),
                "faults.battery_pct must be in [0, 100], got ", battery_pct);
+  CWP_THROW_IF(!(reply_delay_s >= 0 && reply_delay_s <= 30),
+               "faults.reply_delay_s must be in [0, 30], got ", reply_delay_s);
+  CWP_THROW_IF(drop_emergencies < 0, "faults.drop_emergencies must be >= 0, got ",
+               drop_emergencies);
 }
 
 void TelloEmulatorOptions::Validate() const {
@@ -55,19 +67,23 @@ void TelloEmulatorOptions::Validate() const {
   ValidateEndpoint("emulator.client_ip", client_ip, state_port);
   ValidateEndpoint("emulator.video_port", client_ip, video_port);
   ValidateEndpoint("emulator.mocap", mocap_ip, mocap_port);
-  CWP_THROW_IF(!(state_rate_hz > 0 && state_rate_hz <= 100), "emulator.state_rate_hz must be in (0, 100], got ",
-               state_rate_hz);
+  CWP_THROW_IF(!(state_rate_hz > 0 && state_rate_hz <= 100),
+               "emulator.state_rate_hz must be in (0, 100], got ", state_rate_hz);
   video.Validate();
-  CWP_THROW_IF(max_datagram < 16 || max_datagram > 65507, "emulator.max_datagram must be in [16, 65507]");
+  CWP_THROW_IF(max_datagram < 16 || max_datagram > 65507,
+               "emulator.max_datagram must be in [16, 65507]");
   CWP_THROW_IF(!ground_W.allFinite(), "emulator.ground_W must be finite");
-  CWP_THROW_IF(!(takeoff_height_m > 0.1 && takeoff_height_m < 5), "emulator.takeoff_height_m must be in (0.1, 5), got ",
-               takeoff_height_m);
+  CWP_THROW_IF(!(takeoff_height_m > 0.1 && takeoff_height_m < 5),
+               "emulator.takeoff_height_m must be in (0.1, 5), got ", takeoff_height_m);
   rc.Validate();
   params.Validate();
   CWP_THROW_IF(!(auto_land_s > 0), "emulator.auto_land_s must be > 0");
-  CWP_THROW_IF(!(battery_pct >= 0 && battery_pct <= 100), "emulator.battery_pct must be in [0, 100]");
-  CWP_THROW_IF(!(battery_drain_pct_per_min >= 0), "emulator.battery_drain_pct_per_min must be >= 0");
-  CWP_THROW_IF(!(mocap_rate_hz > 0 && mocap_rate_hz <= 500), "emulator.mocap_rate_hz must be in (0, 500]");
+  CWP_THROW_IF(!(battery_pct >= 0 && battery_pct <= 100),
+               "emulator.battery_pct must be in [0, 100]");
+  CWP_THROW_IF(!(battery_drain_pct_per_min >= 0),
+               "emulator.battery_drain_pct_per_min must be >= 0");
+  CWP_THROW_IF(!(mocap_rate_hz > 0 && mocap_rate_hz <= 500),
+               "emulator.mocap_rate_hz must be in (0, 500]");
   faults.Validate();
 }
 
@@ -75,11 +91,12 @@ TelloEmulator::TelloEmulator(const TelloEmulatorOptions& options, RenderFn rende
     : options_(options),
       render_(std::move(render)),
       start_(std::chrono::steady_clock::now()),
-      quad_(options.params, [&] {
-        QuadrotorOptions q = options.quadrotor;
-        q.yaw_rad = options.rc.heading_rad;
-        return q;
-      }()),
+      quad_(options.params,
+            [&] {
+              QuadrotorOptions q = options.quadrotor;
+              q.yaw_rad = options.rc.heading_rad;
+              return q;
+            }()),
       rng_(options.seed) {
   options_.Validate();
   command_socket_ = std::make_unique<UdpSocket>(options_.ip, options_.command_port);
@@ -87,6 +104,8 @@ TelloEmulator::TelloEmulator(const TelloEmulatorOptions& options, RenderFn rende
   quad_.Reset(options_.ground_W);
   battery_pct_ = options_.battery_pct;
   faults_ = options_.faults;
+  reply_delay_s_ = faults_.reply_delay_s;
+  duplicate_replies_ = faults_.duplicate_replies;
 }
 
 TelloEmulator::~TelloEmulator() { Stop(); }
@@ -123,6 +142,11 @@ void TelloEmulator::SetClientPorts(int state_port, int video_port, int mocap_por
 
 void TelloEmulator::SetFaults(const TelloEmulatorFaults& faults) {
   faults.Validate();
+  {
+    std::lock_guard<std::mutex> lock(reply_mutex_);
+    reply_delay_s_ = faults.reply_delay_s;
+    duplicate_replies_ = faults.duplicate_replies;
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   faults_ = faults;
 }
@@ -142,7 +166,25 @@ std::vector<EmulatorCommand> TelloEmulator::Commands() const {
   return commands_;
 }
 
-void TelloEmulator::Reply(const UdpEndpoint& to, const std::string& text) { command_socket_->SendTo(to, text); }
+void TelloEmulator::Reply(const UdpEndpoint& to, const std::string& text) {
+  std::lock_guard<std::mutex> lock(reply_mutex_);
+  if (reply_delay_s_ <= 0 && !duplicate_replies_) {
+    command_socket_->SendTo(to, text);
+    return;
+  }
+  const double due = Now() + reply_delay_s_;
+  replies_.push_back({due, to, text});
+  if (duplicate_replies_) replies_.push_back({due + 0.01, to, text});
+}
+
+void TelloEmulator::SendDueReplies() {
+  std::lock_guard<std::mutex> lock(reply_mutex_);
+  const double now = Now();
+  while (!replies_.empty() && replies_.front().due_s <= now) {
+    command_socket_->SendTo(replies_.front().to, replies_.front().text);
+    replies_.pop_front();
+  }
+}
 
 void TelloEmulator::CommandLoop() {
   std::vector<std::uint8_t> buf;
@@ -158,9 +200,19 @@ void TelloEmulator::CommandLoop() {
       commands_.push_back({now, text.size() > 200 ? text.substr(0, 200) : text, c});
       if (faults_.ignore_commands) continue;
       using K = TelloCommand::Kind;
-      const bool airborne = phase_ == EmulatorPhase::kTakingOff || phase_ == EmulatorPhase::kFlying ||
-                            phase_ == EmulatorPhase::kLanding;
-      if (c.kind == K::kInvalid) {
+      if (c.kind == K::kEmergency && faults_.drop_emergencies > 0) {
+        --faults_.drop_emergencies;  // lost on the way: not executed, no reply
+        continue;
+      }
+      const bool airborne = phase_ == EmulatorPhase::kTakingOff ||
+                            phase_ == EmulatorPhase::kFlying || phase_ == EmulatorPhase::kLanding;
+      if (c.kind == K::kRc) {
+        // Never a reply, well formed or not; a malformed one is ignored.
+        if (sdk_ && c.error.empty() && phase_ == EmulatorPhase::kFlying) {
+          last_command_s_ = now;
+          rc_velocity_W_ = options_.rc.ToVelocity(RcCommand{c.rc});
+        }
+      } else if (c.kind == K::kInvalid) {
         reply = "error " + c.error;
       } else if (c.kind == K::kCommand) {
         sdk_ = true;
@@ -171,11 +223,18 @@ void TelloEmulator::CommandLoop() {
       } else {
         last_command_s_ = now;
         switch (c.kind) {
-          case K::kStreamOn: stream_ = true; reply = "ok"; break;
-          case K::kStreamOff: stream_ = false; reply = "ok"; break;
+          case K::kStreamOn:
+            stream_ = true;
+            reply = "ok";
+            break;
+          case K::kStreamOff:
+            stream_ = false;
+            reply = "ok";
+            break;
           case K::kTakeoff:
             if (phase_ != EmulatorPhase::kLanded) {
-              reply = phase_ == EmulatorPhase::kStopped ? "error motors stopped (emergency)" : "error already flying";
+              reply = phase_ == EmulatorPhase::kStopped ? "error motors stopped (emergency)"
+                                                        : "error already flying";
             } else if (battery_pct_ < 10) {
               reply = "error battery low";
             } else if (pending_reply_) {
@@ -192,7 +251,8 @@ void TelloEmulator::CommandLoop() {
             break;
           case K::kLand:
             if (!airborne || phase_ == EmulatorPhase::kLanding) {
-              reply = phase_ == EmulatorPhase::kLanding ? "error already landing" : "error not flying";
+              reply =
+                  phase_ == EmulatorPhase::kLanding ? "error already landing" : "error not flying";
             } else {
               // A takeoff still climbing is abandoned without a reply (its
               // sender has stopped waiting: it sent land).
@@ -214,20 +274,33 @@ void TelloEmulator::CommandLoop() {
             }
             reply = "ok";
             break;
-          case K::kRc:
-            if (phase_ == EmulatorPhase::kFlying) rc_velocity_W_ = options_.rc.ToVelocity(RcCommand{c.rc});
-            break;  // no reply, as the drone
+          case K::kStop:  // hover; "works at any time"
+            rc_velocity_W_.setZero();
+            reply = "ok";
+            break;
+          case K::kSetSpeed:
+            speed_cm_s_ = c.speed_cm_s;
+            reply = "ok";
+            break;
           case K::kQuery: {
             char b[64];
-            if (c.query == "battery?") std::snprintf(b, sizeof b, "%d", static_cast<int>(battery_pct_));
-            else if (c.query == "time?") std::snprintf(b, sizeof b, "%ds", static_cast<int>(flight_time_s_));
-            else if (c.query == "speed?") std::snprintf(b, sizeof b, "100.0");
-            else if (c.query == "sdk?") std::snprintf(b, sizeof b, "20");
-            else std::snprintf(b, sizeof b, "0TQZEMULATOR01");
+            if (c.query == "battery?")
+              std::snprintf(b, sizeof b, "%d", static_cast<int>(battery_pct_));
+            else if (c.query == "time?")
+              std::snprintf(b, sizeof b, "%ds", static_cast<int>(flight_time_s_));
+            else if (c.query == "speed?")
+              std::snprintf(b, sizeof b, "%d.0", speed_cm_s_);
+            else if (c.query == "wifi?")
+              std::snprintf(b, sizeof b, "90");  // signal-to-noise ratio
+            else if (c.query == "sdk?")
+              std::snprintf(b, sizeof b, "20");
+            else
+              std::snprintf(b, sizeof b, "0TQZEMULATOR01");
             reply = b;
             break;
           }
-          default: break;
+          default:
+            break;
         }
       }
     }
@@ -264,7 +337,8 @@ TelloState TelloEmulator::StateNow() const {
                       d.head<2>().norm() < 1.0 && d.z() > 0.3 && d.z() < 2.5;
     s.mid = seen ? 1 : -1;
     s.pad_xyz_cm = seen ? Eigen::Vector3d(d * 100) : Eigen::Vector3d(-100, -100, -100);
-    s.mpry_deg = seen ? Eigen::Vector3d(s.pitch_deg, s.roll_deg, s.yaw_deg) : Eigen::Vector3d::Zero();
+    s.mpry_deg =
+        seen ? Eigen::Vector3d(s.pitch_deg, s.roll_deg, s.yaw_deg) : Eigen::Vector3d::Zero();
   }
   return s;
 }
@@ -275,6 +349,7 @@ void TelloEmulator::PhysicsLoop() {
   const UdpEndpoint state_to{options_.client_ip, options_.state_port};
   const UdpEndpoint mocap_to{options_.mocap_ip, options_.mocap_port};
   double next_state = 0, next_mocap = 0;
+  std::string last_mocap;
   auto tick = std::chrono::steady_clock::now();
   while (!stop_) {
     tick += std::chrono::microseconds(static_cast<long>(kPhysicsDt * 1e6));
@@ -287,7 +362,8 @@ void TelloEmulator::PhysicsLoop() {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       const double now = Now();
-      const Eigen::Vector3d hover = takeoff_from_W_ + Eigen::Vector3d(0, 0, options_.takeoff_height_m);
+      const Eigen::Vector3d hover =
+          takeoff_from_W_ + Eigen::Vector3d(0, 0, options_.takeoff_height_m);
       const Eigen::Vector3d p = quad_.state().p_WB;
       Eigen::Vector3d v = Eigen::Vector3d::Zero();
       auto land = [&](const std::string& why) {
@@ -327,12 +403,15 @@ void TelloEmulator::PhysicsLoop() {
             pending_reply_.reset();
           }
           break;
-        default: break;
+        default:
+          break;
       }
-      if (phase_ == EmulatorPhase::kTakingOff || phase_ == EmulatorPhase::kFlying || phase_ == EmulatorPhase::kLanding) {
+      if (phase_ == EmulatorPhase::kTakingOff || phase_ == EmulatorPhase::kFlying ||
+          phase_ == EmulatorPhase::kLanding) {
         quad_.Advance(v, kPhysicsDt);
         flight_time_s_ += kPhysicsDt;
-        battery_pct_ = std::max(0.0, battery_pct_ - options_.battery_drain_pct_per_min / 60.0 * kPhysicsDt);
+        battery_pct_ =
+            std::max(0.0, battery_pct_ - options_.battery_drain_pct_per_min / 60.0 * kPhysicsDt);
       }
       if (std::isfinite(faults_.battery_pct)) battery_pct_ = faults_.battery_pct;
       if (sdk_ && now >= next_state) {
@@ -347,12 +426,16 @@ void TelloEmulator::PhysicsLoop() {
       if (options_.mocap_port > 0 && now >= next_mocap) {
         next_mocap = now + 1.0 / options_.mocap_rate_hz;
         const VehicleState& s = quad_.state();
-        mocap_packet = FormatPosePacket(now, s.p_WB, s.q_WB);
+        if (!faults_.mocap_frozen || last_mocap.empty())
+          last_mocap = FormatPosePacket(now, s.p_WB, s.q_WB);
+        if (!faults_.mocap_silent) mocap_packet = last_mocap;
       }
     }
     if (reply_to) Reply(*reply_to, reply);
+    SendDueReplies();
     const double now = Now();
-    if (send_state) queue.push_back({now + delay, state_to, {state_packet.begin(), state_packet.end()}});
+    if (send_state)
+      queue.push_back({now + delay, state_to, {state_packet.begin(), state_packet.end()}});
     if (!mocap_packet.empty()) out_socket_->SendTo(mocap_to, mocap_packet);
     SendDue(*out_socket_, &queue, now);
   }
@@ -375,7 +458,8 @@ void TelloEmulator::VideoLoop() {
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
     next += period;
-    if (std::chrono::steady_clock::now() > next + 4 * period) next = std::chrono::steady_clock::now();  // fell behind
+    if (std::chrono::steady_clock::now() > next + 4 * period)
+      next = std::chrono::steady_clock::now();  // fell behind
     bool streaming = false, frozen = false, silent = false;
     double loss = 0, delay = 0;
     VehicleState state;
@@ -399,7 +483,8 @@ void TelloEmulator::VideoLoop() {
     if (!frozen || last.empty()) {
       last = render_ ? render_(state) : GrayImage(options_.video.width, options_.video.height, 128);
       if (last.width != options_.video.width || last.height != options_.video.height)
-        last = GrayImage(options_.video.width, options_.video.height, 0);  // wrong renderer size: black
+        last = GrayImage(options_.video.width, options_.video.height,
+                         0);  // wrong renderer size: black
     }
     const std::vector<std::uint8_t> au = encoder->Encode(last);
     {
@@ -410,8 +495,10 @@ void TelloEmulator::VideoLoop() {
     const double now = Now();
     for (auto& d : PacketizeH264(au, static_cast<std::size_t>(options_.max_datagram))) {
       if (uni(rng) < loss) continue;
-      if (delay <= 0) out_socket_->SendTo(to, d.data(), d.size());
-      else queue.push_back({now + delay, to, std::move(d)});
+      if (delay <= 0)
+        out_socket_->SendTo(to, d.data(), d.size());
+      else
+        queue.push_back({now + delay, to, std::move(d)});
     }
   }
 }

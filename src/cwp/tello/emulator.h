@@ -7,6 +7,9 @@
 // capture poses in the format of pose_source.h. It honours command, streamon,
 // streamoff, takeoff, land, emergency, rc and a few queries, and lands by
 // itself after 15 s without a command or below 10% battery, as the drone does.
+// Replies follow the SDK 2.0 document: "ok" / "error ..." to control and set
+// commands, a value to the read commands (speed?, battery?, time?, wifi?,
+// sdk?, sn?), and nothing at all to rc, well formed or not.
 //
 // Faults can be switched at any time (SetFaults): datagram loss and delay on
 // the state and video ports, silence on either, a frozen frame, a battery
@@ -18,6 +21,7 @@
 // climbs from where the drone stands (ground_W before the first flight) by
 // takeoff_height_m and replies "ok" there; land descends at 0.5 m/s to the
 // floor height ground_W.z and replies "ok" on the ground.
+#include <Eigen/Core>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -30,8 +34,6 @@
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "cwp/sim/vehicle.h"
 #include "cwp/tello/h264.h"
@@ -48,7 +50,12 @@ struct TelloEmulatorFaults {
   bool video_silent = false;  ///< no video at all
   bool frozen_frame = false;  ///< the camera repeats its last frame
   double battery_pct = std::numeric_limits<double>::quiet_NaN();  ///< forces the battery level
-  bool ignore_commands = false;  ///< no replies, commands not executed
+  bool ignore_commands = false;    ///< no replies, commands not executed
+  double reply_delay_s = 0;        ///< every reply is sent this late
+  bool duplicate_replies = false;  ///< every reply is sent twice, 10 ms apart
+  int drop_emergencies = 0;  ///< the next N `emergency` datagrams are lost (not executed, no reply)
+  bool mocap_silent = false;  ///< no motion-capture poses
+  bool mocap_frozen = false;  ///< the motion-capture stream repeats its last packet
   void Validate() const;
 };
 
@@ -59,22 +66,22 @@ struct TelloEmulatorOptions {
   int state_port = 8890;
   int video_port = 11111;
   double state_rate_hz = 10.0;
-  H264EncoderOptions video;             ///< 960x720, 30 fps, a keyframe every 30 frames
+  H264EncoderOptions video;  ///< 960x720, 30 fps, a keyframe every 30 frames
   int max_datagram = 1460;
   Eigen::Vector3d ground_W{1.9, 0.3, 0.7};  ///< where the drone sits before takeoff [m], W
   double takeoff_height_m = 0.8;
-  RcMapping rc;                         ///< rc -> velocity (and the heading held)
+  RcMapping rc;  ///< rc -> velocity (and the heading held)
   QuadrotorParams params = QuadrotorParams::Tello();
-  QuadrotorOptions quadrotor;           ///< yaw is set to rc.heading_rad
+  QuadrotorOptions quadrotor;  ///< yaw is set to rc.heading_rad
   double auto_land_s = 15.0;
   double battery_pct = 87.0;
   double battery_drain_pct_per_min = 7.0;  ///< ~13 min of flight from full
-  bool mission_pad = true;              ///< EDU: report pad 1 when over it
-  Eigen::Vector3d pad_W{1.5, 0.0, 0.0}; ///< mission pad origin [m], axes those of W
+  bool mission_pad = true;                 ///< EDU: report pad 1 when over it
+  Eigen::Vector3d pad_W{1.5, 0.0, 0.0};    ///< mission pad origin [m], axes those of W
   std::string mocap_ip = "127.0.0.1";
-  int mocap_port = 0;                   ///< 0: no motion-capture stream
+  int mocap_port = 0;  ///< 0: no motion-capture stream
   double mocap_rate_hz = 50.0;
-  std::uint64_t seed = 1;               ///< datagram loss
+  std::uint64_t seed = 1;  ///< datagram loss
   TelloEmulatorFaults faults;
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
@@ -85,9 +92,9 @@ enum class EmulatorPhase { kLanded, kTakingOff, kFlying, kLanding, kStopped };
 const char* EmulatorPhaseName(EmulatorPhase p);
 
 struct EmulatorSnapshot {
-  double t_s = 0;                  ///< emulator clock
+  double t_s = 0;  ///< emulator clock
   EmulatorPhase phase = EmulatorPhase::kLanded;
-  VehicleState vehicle;            ///< true state (W)
+  VehicleState vehicle;  ///< true state (W)
   double battery_pct = 0;
   long frames_sent = 0;
   long state_sent = 0;
@@ -118,6 +125,8 @@ class TelloEmulator {
   double Now() const;
   /// The bound command port (options' port, or the one picked for 0).
   int command_port() const { return command_socket_->local_port(); }
+  /// The port state, video and motion capture are sent from.
+  int out_port() const { return out_socket_->local_port(); }
   /// Where state and video go (before Start(): for clients on ports picked at run time).
   /// `mocap_port` > 0 also (re)directs the motion-capture stream.
   void SetClientPorts(int state_port, int video_port, int mocap_port = 0);
@@ -127,6 +136,7 @@ class TelloEmulator {
   void PhysicsLoop();
   void VideoLoop();
   void Reply(const UdpEndpoint& to, const std::string& text);
+  void SendDueReplies();
   TelloState StateNow() const;  // under mutex_
 
   TelloEmulatorOptions options_;
@@ -141,6 +151,16 @@ class TelloEmulator {
   bool sdk_ = false, stream_ = false;
   double last_command_s_ = 0, flight_time_s_ = 0, battery_pct_ = 0;
   std::optional<UdpEndpoint> pending_reply_;  // takeoff/land reply when done
+  int speed_cm_s_ = 100;                      // `speed x`
+  struct DelayedReply {
+    double due_s;
+    UdpEndpoint to;
+    std::string text;
+  };
+  std::mutex reply_mutex_;  // the queue below (Reply is called with and without mutex_)
+  std::deque<DelayedReply> replies_;
+  double reply_delay_s_ = 0;
+  bool duplicate_replies_ = false;
   double phase_start_s_ = 0;
   TelloEmulatorFaults faults_;
   EmulatorSnapshot counters_;

@@ -1,9 +1,8 @@
 #include "cwp/tello/flight_record.h"
 
+#include <Eigen/Geometry>
 #include <cmath>
 #include <limits>
-
-#include <Eigen/Geometry>
 
 #include "cwp/core/error.h"
 
@@ -14,14 +13,20 @@ constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
 }  // namespace
 
 std::vector<std::string> RealFlightColumns() {
-  return {"rc_a", "rc_b", "rc_c", "rc_d", "safety_action", "v_ctrl_x", "v_ctrl_y", "v_ctrl_z", "ood_score",
-          "position_source", "battery_pct", "h_cm", "tof_cm", "state_age_s", "video_age_s", "frame_index",
-          "mid", "pad_x_cm", "pad_y_cm", "pad_z_cm", "pitch_deg", "roll_deg", "yaw_deg", "flight_time_s", "controller_metric"};
+  return {"rc_a",        "rc_b",     "rc_c",     "rc_d",          "safety_action",
+          "v_ctrl_x",    "v_ctrl_y", "v_ctrl_z", "ood_score",     "position_source",
+          "battery_pct", "h_cm",     "tof_cm",   "state_age_s",   "video_age_s",
+          "frame_index", "mid",      "pad_x_cm", "pad_y_cm",      "pad_z_cm",
+          "pitch_deg",   "roll_deg", "yaw_deg",  "flight_time_s", "controller_metric"};
 }
 
-FlightRecorder::FlightRecorder(FlightDatasetWriter* writer, std::function<GrayImage(const GrayImage&)> learn_image,
+FlightRecorder::FlightRecorder(FlightDatasetWriter* writer,
+                               std::function<GrayImage(const GrayImage&)> learn_image,
                                bool store_full, double heading_rad)
-    : writer_(writer), learn_image_(std::move(learn_image)), store_full_(store_full), heading_rad_(heading_rad) {
+    : writer_(writer),
+      learn_image_(std::move(learn_image)),
+      store_full_(store_full),
+      heading_rad_(heading_rad) {
   CWP_CHECK(writer_ != nullptr);
   writer_->SetExtraColumns(RealFlightColumns());
 }
@@ -58,7 +63,8 @@ void FlightRecorder::Record(const FlightTick& k) {
   }
   if (o.position_W) last_p_ = *o.position_W;
   Eigen::Vector3d v = Eigen::Vector3d::Zero();
-  Eigen::Quaterniond q = Eigen::Quaterniond(Eigen::AngleAxisd(heading_rad_, Eigen::Vector3d::UnitZ()));
+  Eigen::Quaterniond q =
+      Eigen::Quaterniond(Eigen::AngleAxisd(heading_rad_, Eigen::Vector3d::UnitZ()));
   if (o.state) {
     const TelloState& s = o.state->state;
     v = StateVelocityW(s, heading_rad_);
@@ -79,14 +85,16 @@ void FlightRecorder::Record(const FlightTick& k) {
     const TelloState& s = o.state->state;
     x[10] = s.battery_pct, x[11] = s.h_cm, x[12] = s.tof_cm, x[13] = o.t_s - o.state->t_s;
     x[16] = s.has_mission_pad ? s.mid : kNaN;
-    if (s.has_mission_pad) x[17] = s.pad_xyz_cm.x(), x[18] = s.pad_xyz_cm.y(), x[19] = s.pad_xyz_cm.z();
+    if (s.has_mission_pad)
+      x[17] = s.pad_xyz_cm.x(), x[18] = s.pad_xyz_cm.y(), x[19] = s.pad_xyz_cm.z();
     x[20] = s.pitch_deg, x[21] = s.roll_deg, x[22] = s.yaw_deg;
   }
   if (o.frame) x[14] = o.t_s - o.frame_t_s, x[15] = static_cast<double>(o.frame_index);
   x[23] = o.t_s;
   if (k.output) x[24] = k.output->metric;
   if (frames_ == 0) t0_ = o.t_s;
-  writer_->AddFrame(o.t_s - t0_, last_p_, v, Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()), k.decision.v_W, learn, full, x);
+  writer_->AddFrame(o.t_s - t0_, last_p_, v, Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()),
+                    k.decision.v_W, learn, full, x);
   last_t_ = o.t_s;
   ++frames_;
   ++total_frames_;
@@ -99,6 +107,12 @@ long FlightRecorder::End() {
   return frames_;
 }
 
+namespace {
+nlohmann::json Dropped(const DroppedDatagrams& d) {
+  return {{"count", d.count}, {"senders", d.senders}};
+}
+}  // namespace
+
 nlohmann::json FlightSummaryJson(const FlightSummary& s) {
   nlohmann::json j;
   j["connected"] = s.connected;
@@ -110,23 +124,47 @@ nlohmann::json FlightSummaryJson(const FlightSummary& s) {
   j["max_abs_rc"] = s.max_abs_rc;
   nlohmann::json seg = nlohmann::json::array();
   for (const auto& r : s.segments)
-    seg.push_back({{"label", r.label}, {"converged", r.converged}, {"time_to_converge_s", r.time_to_converge_s},
-                   {"duration_s", r.duration_s}, {"end_reason", r.end_reason}, {"ticks", r.ticks},
-                   {"fly_ticks", r.fly_ticks}, {"hover_ticks", r.hover_ticks}});
+    seg.push_back({{"label", r.label},
+                   {"converged", r.converged},
+                   {"time_to_converge_s", r.time_to_converge_s},
+                   {"duration_s", r.duration_s},
+                   {"end_reason", r.end_reason},
+                   {"ticks", r.ticks},
+                   {"fly_ticks", r.fly_ticks},
+                   {"hover_ticks", r.hover_ticks}});
   j["segments"] = seg;
   nlohmann::json ev = nlohmann::json::array();
   for (const auto& e : s.events)
     ev.push_back({{"t_s", e.t_s}, {"action", SafetyActionName(e.action)}, {"reason", e.reason}});
   j["safety_events"] = ev;
   const TelloLinkStats& l = s.link;
-  j["link"] = {{"state_packets", l.state_packets},   {"state_errors", l.state_errors},
-               {"last_state_error", l.last_state_error}, {"video_datagrams", l.video_datagrams},
-               {"video_frames", l.video_frames},     {"video_errors", l.video_errors},
-               {"commands", l.commands},             {"replies_ok", l.replies_ok},
-               {"replies_error", l.replies_error},   {"reply_timeouts", l.reply_timeouts},
-               {"stray_replies", l.stray_replies},   {"rc_sent", l.rc_sent},
-               {"keepalives", l.keepalives},         {"send_failures", l.send_failures}};
-  j["mocap"] = {{"packets", s.mocap_packets}, {"errors", s.mocap_errors}};
+  j["link"] = {{"state_packets", l.state_packets},
+               {"state_errors", l.state_errors},
+               {"last_state_error", l.last_state_error},
+               {"video_datagrams", l.video_datagrams},
+               {"video_frames", l.video_frames},
+               {"video_errors", l.video_errors},
+               {"commands", l.commands},
+               {"replies_ok", l.replies_ok},
+               {"replies_error", l.replies_error},
+               {"reply_timeouts", l.reply_timeouts},
+               {"stray_replies", l.stray_replies},
+               {"rc_sent", l.rc_sent},
+               {"keepalives", l.keepalives},
+               {"send_failures", l.send_failures},
+               {"late_replies", l.late_replies},
+               {"state_sender", l.state_sender},
+               {"video_sender", l.video_sender},
+               {"dropped",
+                {{"state", Dropped(l.state_dropped)},
+                 {"video", Dropped(l.video_dropped)},
+                 {"replies", Dropped(l.replies_dropped)}}}};
+  j["mocap"] = {{"packets", s.mocap_packets},
+                {"errors", s.mocap_errors},
+                {"stale", s.mocap_stale},
+                {"dropped", Dropped(s.mocap_dropped)}};
+  j["watchdog_ticks"] = s.watchdog_ticks;
+  j["emergency_sent"] = s.emergency_sent;
   return j;
 }
 

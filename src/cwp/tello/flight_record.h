@@ -8,10 +8,9 @@
 // RealFlightColumns(). The safety events and the flight summary go to the
 // file's `events` attribute (FlightSummaryJson).
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/tello/flight.h"
@@ -32,12 +31,12 @@ class FlightRecorder {
  public:
   /// `learn_image` maps a decoded frame to the learning-resolution image (empty
   /// function: no images stored; a tick whose controller output carries the
-  /// image it computed from this frame stores that one instead); `store_full` also stores the decoded frame.
-  /// Declares the extra columns on `writer` (before its first frame).
-  /// `heading_rad`: the drone's heading in W (RcMapping::heading_rad), for the
-  /// state's velocity and angles.
-  FlightRecorder(FlightDatasetWriter* writer, std::function<GrayImage(const GrayImage&)> learn_image,
-                 bool store_full, double heading_rad);
+  /// image it computed from this frame stores that one instead); `store_full` also stores the
+  /// decoded frame. Declares the extra columns on `writer` (before its first frame). `heading_rad`:
+  /// the drone's heading in W (RcMapping::heading_rad), for the state's velocity and angles.
+  FlightRecorder(FlightDatasetWriter* writer,
+                 std::function<GrayImage(const GrayImage&)> learn_image, bool store_full,
+                 double heading_rad);
   void Begin(const std::string& label, const Eigen::Vector3d& start_W);
   /// Records one tick (ticks before the first frame are skipped when images are stored).
   void Record(const FlightTick& tick);

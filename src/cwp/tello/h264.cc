@@ -23,7 +23,8 @@ void QuietLibav() {
 GrayImage LumaOf(const AVFrame* f) {
   GrayImage im(f->width, f->height);
   for (int y = 0; y < f->height; ++y)
-    std::memcpy(&im.pixels[static_cast<size_t>(y) * f->width], f->data[0] + static_cast<ptrdiff_t>(y) * f->linesize[0],
+    std::memcpy(&im.pixels[static_cast<size_t>(y) * f->width],
+                f->data[0] + static_cast<ptrdiff_t>(y) * f->linesize[0],
                 static_cast<size_t>(f->width));
   return im;
 }
@@ -75,7 +76,8 @@ H264Decoder::H264Decoder() : impl_(std::make_unique<Impl>()) {
                "cannot allocate the H.264 decoder");
   impl_->ctx->thread_count = 1;
   impl_->ctx->flags |= AV_CODEC_FLAG_LOW_DELAY;
-  CWP_THROW_IF(avcodec_open2(impl_->ctx, impl_->codec, nullptr) < 0, "cannot open the H.264 decoder");
+  CWP_THROW_IF(avcodec_open2(impl_->ctx, impl_->codec, nullptr) < 0,
+               "cannot open the H.264 decoder");
 }
 
 H264Decoder::~H264Decoder() = default;
@@ -110,8 +112,8 @@ void H264Decoder::Feed(const std::uint8_t* data, std::size_t size, std::vector<G
   }
 }
 
-void H264Decoder::FeedDatagram(const std::uint8_t* data, std::size_t size, std::vector<GrayImage>* out,
-                               std::size_t max_datagram) {
+void H264Decoder::FeedDatagram(const std::uint8_t* data, std::size_t size,
+                               std::vector<GrayImage>* out, std::size_t max_datagram) {
   stats_.bytes += static_cast<long>(size);
   Impl& m = *impl_;
   m.unit.insert(m.unit.end(), data, data + size);
@@ -196,8 +198,8 @@ H264Encoder::~H264Encoder() = default;
 std::vector<std::uint8_t> H264Encoder::Encode(const GrayImage& im) {
   CWP_THROW_IF(im.width != options_.width || im.height != options_.height ||
                    im.pixels.size() != static_cast<size_t>(im.width) * im.height,
-               "H.264 encoder takes ", options_.width, "x", options_.height, " frames, got ", im.width,
-               "x", im.height);
+               "H.264 encoder takes ", options_.width, "x", options_.height, " frames, got ",
+               im.width, "x", im.height);
   Impl& m = *impl_;
   CWP_THROW_IF(av_frame_make_writable(m.frame) < 0, "encoder frame is not writable");
   for (int y = 0; y < im.height; ++y)

@@ -14,10 +14,10 @@ namespace cwp {
 
 /// Counters of one decoder.
 struct H264DecoderStats {
-  long bytes = 0;           ///< bytes fed
-  long frames = 0;          ///< pictures decoded
-  long errors = 0;          ///< packets the decoder rejected (missing PPS before the
-                            ///< first keyframe, corrupted slices after losses)
+  long bytes = 0;   ///< bytes fed
+  long frames = 0;  ///< pictures decoded
+  long errors = 0;  ///< packets the decoder rejected (missing PPS before the
+                    ///< first keyframe, corrupted slices after losses)
 };
 
 /// Decodes an Annex-B H.264 elementary stream fed in arbitrary pieces (UDP
@@ -49,8 +49,8 @@ class H264Decoder {
 struct H264EncoderOptions {
   int width = 960, height = 720;  ///< [px], even
   double fps = 30.0;
-  int gop = 30;                   ///< frames between keyframes (SPS/PPS repeated at each)
-  int bitrate_kbps = 2000;        ///< target; libx264 ultrafast, zerolatency, no B-frames
+  int gop = 30;             ///< frames between keyframes (SPS/PPS repeated at each)
+  int bitrate_kbps = 2000;  ///< target; libx264 ultrafast, zerolatency, no B-frames
   void Validate() const;
 };
 

@@ -1,9 +1,9 @@
 #include "cwp/tello/h264.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
 
@@ -17,7 +17,8 @@ GrayImage Frame(int w, int h, int k) {
   for (int v = 0; v < h; ++v)
     for (int u = 0; u < w; ++u) {
       const double x = (u + 3.0 * k) / w, y = (v + 2.0 * k) / h;
-      const double g = 128 + 60 * std::sin(9 * x + 2 * std::cos(7 * y)) + 40 * std::cos(13 * y - 3 * x);
+      const double g =
+          128 + 60 * std::sin(9 * x + 2 * std::cos(7 * y)) + 40 * std::cos(13 * y - 3 * x);
       im.at(u, v) = static_cast<std::uint8_t>(std::clamp(g, 0.0, 255.0));
     }
   return im;

@@ -25,14 +25,18 @@ std::optional<PoseSample> ParsePosePacket(std::string_view text, std::string* er
     if (sp == std::string_view::npos) break;
     pos = sp + 1;
   }
-  if (f.size() < 2 || f[0] != "cwp-pose") return fail("pose datagram does not start with 'cwp-pose'");
-  if (f[1] != "1") return fail("pose format version '" + std::string(f[1].substr(0, 10)) + "' (this reader knows 1)");
+  if (f.size() < 2 || f[0] != "cwp-pose")
+    return fail("pose datagram does not start with 'cwp-pose'");
+  if (f[1] != "1")
+    return fail("pose format version '" + std::string(f[1].substr(0, 10)) +
+                "' (this reader knows 1)");
   if (f.size() != 6 && f.size() != 10)
     return fail("pose datagram has " + std::to_string(f.size()) + " fields (6 or 10 expected)");
   double v[8] = {};
   for (std::size_t i = 2; i < f.size(); ++i) {
     if (f[i].empty() || !ParseFiniteNumber(f[i], &v[i - 2]))
-      return fail("pose field " + std::to_string(i) + " '" + std::string(f[i].substr(0, 20)) + "' is not a finite number");
+      return fail("pose field " + std::to_string(i) + " '" + std::string(f[i].substr(0, 20)) +
+                  "' is not a finite number");
   }
   PoseSample p;
   p.sender_t_s = v[0];
@@ -40,7 +44,8 @@ std::optional<PoseSample> ParsePosePacket(std::string_view text, std::string* er
   if (f.size() == 10) {
     Eigen::Quaterniond q(v[4], v[5], v[6], v[7]);
     const double n = q.norm();
-    if (!(std::abs(n - 1) < 1e-3)) return fail("pose quaternion is not unit (norm " + std::to_string(n) + ")");
+    if (!(std::abs(n - 1) < 1e-3))
+      return fail("pose quaternion is not unit (norm " + std::to_string(n) + ")");
     q.normalize();
     p.q_WB = q;
   }
@@ -49,29 +54,47 @@ std::optional<PoseSample> ParsePosePacket(std::string_view text, std::string* er
 
 std::string FormatPosePacket(double t_s, const Eigen::Vector3d& p, const Eigen::Quaterniond& q) {
   char b[256];
-  std::snprintf(b, sizeof b, "cwp-pose 1 %.4f %.5f %.5f %.5f %.6f %.6f %.6f %.6f\n", t_s, p.x(), p.y(), p.z(), q.w(),
-                q.x(), q.y(), q.z());
+  std::snprintf(b, sizeof b, "cwp-pose 1 %.4f %.5f %.5f %.5f %.6f %.6f %.6f %.6f\n", t_s, p.x(),
+                p.y(), p.z(), q.w(), q.x(), q.y(), q.z());
   return b;
 }
 
-MocapPoseSource::MocapPoseSource(const std::string& ip, int port, std::function<double()> clock)
-    : socket_(std::make_unique<UdpSocket>(ip, port)), clock_(std::move(clock)) {
+MocapPoseSource::MocapPoseSource(const std::string& ip, int port, const SenderFilter& sender,
+                                 std::function<double()> clock)
+    : socket_(std::make_unique<UdpSocket>(ip, port)), clock_(std::move(clock)), sender_(sender) {
+  ValidateEndpoint("mocap sender", sender_.ip, sender_.port);
   thread_ = std::thread([this] {
     std::vector<std::uint8_t> buf;
+    UdpEndpoint from;
     while (!stop_) {
-      if (!socket_->Receive(&buf, 0.05)) continue;
+      if (!socket_->Receive(&buf, 0.05, &from)) continue;
+      if (!sender_.Accepts(from)) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        dropped_.Note(from);
+        continue;
+      }
       ++packets_;
       std::string err;
-      const auto p = ParsePosePacket(std::string_view(reinterpret_cast<const char*>(buf.data()), buf.size()), &err);
+      const auto p = ParsePosePacket(
+          std::string_view(reinterpret_cast<const char*>(buf.data()), buf.size()), &err);
       std::lock_guard<std::mutex> lock(mutex_);
       if (!p) {
         ++errors_;
         last_error_ = err;
         continue;
       }
+      if (latest_ && !(p->sender_t_s > latest_->pose.sender_t_s)) {
+        ++stale_;
+        continue;
+      }
       latest_ = TimedPose{clock_(), *p};
     }
   });
+}
+
+DroppedDatagrams MocapPoseSource::dropped() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return dropped_;
 }
 
 MocapPoseSource::~MocapPoseSource() {

@@ -17,6 +17,8 @@
 // Mission-pad fallback (Tello EDU): the state's `mid`, `x`, `y`, `z` give the
 // drone relative to a detected pad [cm]; with the pad's origin in W (axes those
 // of W rotated by pad_yaw_rad), that is a position in W.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <atomic>
 #include <functional>
 #include <memory>
@@ -25,9 +27,6 @@
 #include <string>
 #include <string_view>
 #include <thread>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "cwp/tello/tello_protocol.h"
 #include "cwp/tello/udp.h"
@@ -43,18 +42,24 @@ struct PoseSample {
 /// Parses one pose datagram; std::nullopt with *error set when malformed. Total.
 std::optional<PoseSample> ParsePosePacket(std::string_view text, std::string* error);
 /// The datagram for a pose (what the emulator's mocap stream sends).
-std::string FormatPosePacket(double t_s, const Eigen::Vector3d& p_W, const Eigen::Quaterniond& q_WB);
+std::string FormatPosePacket(double t_s, const Eigen::Vector3d& p_W,
+                             const Eigen::Quaterniond& q_WB);
 
 struct TimedPose {
   double t_s = 0;  ///< receiver clock (the `clock` given to the source) at arrival
   PoseSample pose;
 };
 
-/// Receives motion-capture poses on ip:port in a thread.
+/// Receives motion-capture poses on ip:port in a thread, only from `sender`
+/// (the mocap bridge; others are dropped and counted). A pose whose sender
+/// time stamp does not advance (a frozen or replayed stream) is counted as
+/// stale and does not refresh latest(): its age keeps growing, so a frozen
+/// stream ends like a lost one.
 class MocapPoseSource {
  public:
   /// `clock` gives the time stamps of received poses (the flight clock).
-  MocapPoseSource(const std::string& ip, int port, std::function<double()> clock);
+  MocapPoseSource(const std::string& ip, int port, const SenderFilter& sender,
+                  std::function<double()> clock);
   ~MocapPoseSource();
   MocapPoseSource(const MocapPoseSource&) = delete;
   MocapPoseSource& operator=(const MocapPoseSource&) = delete;
@@ -62,6 +67,8 @@ class MocapPoseSource {
   int port() const { return socket_->local_port(); }  ///< bound port (for port 0)
   long packets() const { return packets_; }
   long errors() const { return errors_; }
+  long stale() const { return stale_; }
+  DroppedDatagrams dropped() const;
   std::string last_error() const;
 
  private:
@@ -70,7 +77,9 @@ class MocapPoseSource {
   mutable std::mutex mutex_;
   std::optional<TimedPose> latest_;
   std::string last_error_;
-  std::atomic<long> packets_{0}, errors_{0};
+  DroppedDatagrams dropped_;
+  SenderFilter sender_;
+  std::atomic<long> packets_{0}, errors_{0}, stale_{0};
   std::atomic<bool> stop_{false};
   std::thread thread_;
 };

@@ -1,8 +1,8 @@
 #include "cwp/tello/safety.h"
 
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "cwp/core/error.h"
 
@@ -23,7 +23,9 @@ SafetyInputs Fresh(double t, Eigen::Vector3d v = Eigen::Vector3d(-0.1, 0.05, 0))
   return in;
 }
 
-SafetyMonitor Monitor(SafetyOptions o = {}) { return SafetyMonitor(o, RcMapping{}, Eigen::Vector3d(1.5, 0, 1.5)); }
+SafetyMonitor Monitor(SafetyOptions o = {}) {
+  return SafetyMonitor(o, RcMapping{}, Eigen::Vector3d(1.5, 0, 1.5));
+}
 
 TEST(Safety, FreshInputsFly) {
   SafetyMonitor m = Monitor();

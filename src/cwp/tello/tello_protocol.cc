@@ -60,18 +60,55 @@ TelloStateParse ParseTelloState(std::string_view packet) {
   for (std::size_t i = 0; i < packet.size(); ++i) {
     const unsigned char c = static_cast<unsigned char>(packet[i]);
     if (c != '\r' && c != '\n' && (c < 0x20 || c > 0x7e))
-      return fail("byte " + std::to_string(i) + " is not printable ASCII (0x" +
-                  [](unsigned v) { char b[4]; std::snprintf(b, sizeof b, "%02x", v); return std::string(b); }(c) + ")");
+      return fail("byte " + std::to_string(i) + " is not printable ASCII (0x" + [](unsigned v) {
+        char b[4];
+        std::snprintf(b, sizeof b, "%02x", v);
+        return std::string(b);
+      }(c) + ")");
   }
-  while (!packet.empty() && (packet.back() == '\r' || packet.back() == '\n')) packet.remove_suffix(1);
-  if (packet.find_first_of("\r\n") != std::string_view::npos) return fail("line break inside the packet");
+  while (!packet.empty() && (packet.back() == '\r' || packet.back() == '\n'))
+    packet.remove_suffix(1);
+  if (packet.find_first_of("\r\n") != std::string_view::npos)
+    return fail("line break inside the packet");
 
   // Fields, by key: 0 = seen flags.
-  enum Field { kMid, kX, kY, kZ, kMpry, kPitch, kRoll, kYaw, kVgx, kVgy, kVgz, kTempl, kTemph,
-               kTof, kH, kBat, kBaro, kTime, kAgx, kAgy, kAgz, kNumFields };
+  enum Field {
+    kMid,
+    kX,
+    kY,
+    kZ,
+    kMpry,
+    kPitch,
+    kRoll,
+    kYaw,
+    kVgx,
+    kVgy,
+    kVgz,
+    kTempl,
+    kTemph,
+    kTof,
+    kH,
+    kBat,
+    kBaro,
+    kTime,
+    kAgx,
+    kAgy,
+    kAgz,
+    kNumFields
+  };
   static constexpr const char* kNames[kNumFields] = {
-      "mid", "x", "y", "z", "mpry", "pitch", "roll", "yaw", "vgx", "vgy", "vgz", "templ",
-      "temph", "tof", "h", "bat", "baro", "time", "agx", "agy", "agz"};
+      "mid",   "x",     "y",   "z", "mpry", "pitch", "roll", "yaw", "vgx", "vgy", "vgz",
+      "templ", "temph", "tof", "h", "bat",  "baro",  "time", "agx", "agy", "agz"};
+  // Plausible ranges (see the header): a value outside is not a Tello's.
+  static constexpr double kPlausible[kNumFields][2] = {
+      {-2, 8},         {-1000, 1000},   {-1000, 1000},
+      {-1000, 1000},   {-180, 180},                   // mid x y z mpry
+      {-180, 180},     {-180, 180},     {-180, 180},  // pitch roll yaw
+      {-100, 100},     {-100, 100},     {-100, 100},  // vgx vgy vgz
+      {-40, 150},      {-40, 150},                    // templ temph
+      {0, 10000},      {-500, 3000},    {0, 100},
+      {-1000, 9000},   {0, 36000},                         // tof h bat baro time
+      {-16000, 16000}, {-16000, 16000}, {-16000, 16000}};  // agx agy agz
   bool seen[kNumFields] = {};
   TelloState& s = r.state;
   std::size_t pos = 0;
@@ -104,6 +141,9 @@ TelloStateParse ParseTelloState(std::string_view packet) {
         const std::string_view item = k < 2 ? rest.substr(0, comma) : rest;
         if ((k < 2 && comma == std::string_view::npos) || !ParseFiniteNumber(item, &a[k]))
           return fail("mpry '" + std::string(value.substr(0, 40)) + "' is not three numbers");
+        if (a[k] < kPlausible[kMpry][0] || a[k] > kPlausible[kMpry][1])
+          return fail("mpry '" + std::string(value.substr(0, 40)) +
+                      "' outside its plausible range [-180, 180]");
         if (k < 2) rest = rest.substr(comma + 1);
       }
       s.mpry_deg = Eigen::Vector3d(a[0], a[1], a[2]);
@@ -113,28 +153,75 @@ TelloStateParse ParseTelloState(std::string_view packet) {
     if (!ParseFiniteNumber(value, &v))
       return fail("value of '" + std::string(key) + "' is not a finite number: '" +
                   std::string(Trim(value).substr(0, 40)) + "'");
+    if (v < kPlausible[f][0] || v > kPlausible[f][1]) {
+      char b[160];
+      std::snprintf(b, sizeof b, "value of '%s' %g outside its plausible range [%g, %g]", kNames[f],
+                    v, kPlausible[f][0], kPlausible[f][1]);
+      return fail(b);
+    }
     switch (f) {
-      case kMid: s.mid = static_cast<int>(std::clamp(v, -1e6, 1e6)); break;
-      case kX: s.pad_xyz_cm.x() = v; break;
-      case kY: s.pad_xyz_cm.y() = v; break;
-      case kZ: s.pad_xyz_cm.z() = v; break;
-      case kPitch: s.pitch_deg = v; break;
-      case kRoll: s.roll_deg = v; break;
-      case kYaw: s.yaw_deg = v; break;
-      case kVgx: s.vg_dm_s.x() = v; break;
-      case kVgy: s.vg_dm_s.y() = v; break;
-      case kVgz: s.vg_dm_s.z() = v; break;
-      case kTempl: s.templ_c = v; break;
-      case kTemph: s.temph_c = v; break;
-      case kTof: s.tof_cm = v; break;
-      case kH: s.h_cm = v; break;
-      case kBat: s.battery_pct = v; break;
-      case kBaro: s.baro_m = v; break;
-      case kTime: s.motor_time_s = v; break;
-      case kAgx: s.accel_mg.x() = v; break;
-      case kAgy: s.accel_mg.y() = v; break;
-      case kAgz: s.accel_mg.z() = v; break;
-      default: break;
+      case kMid:
+        s.mid = static_cast<int>(std::clamp(v, -1e6, 1e6));
+        break;
+      case kX:
+        s.pad_xyz_cm.x() = v;
+        break;
+      case kY:
+        s.pad_xyz_cm.y() = v;
+        break;
+      case kZ:
+        s.pad_xyz_cm.z() = v;
+        break;
+      case kPitch:
+        s.pitch_deg = v;
+        break;
+      case kRoll:
+        s.roll_deg = v;
+        break;
+      case kYaw:
+        s.yaw_deg = v;
+        break;
+      case kVgx:
+        s.vg_dm_s.x() = v;
+        break;
+      case kVgy:
+        s.vg_dm_s.y() = v;
+        break;
+      case kVgz:
+        s.vg_dm_s.z() = v;
+        break;
+      case kTempl:
+        s.templ_c = v;
+        break;
+      case kTemph:
+        s.temph_c = v;
+        break;
+      case kTof:
+        s.tof_cm = v;
+        break;
+      case kH:
+        s.h_cm = v;
+        break;
+      case kBat:
+        s.battery_pct = v;
+        break;
+      case kBaro:
+        s.baro_m = v;
+        break;
+      case kTime:
+        s.motor_time_s = v;
+        break;
+      case kAgx:
+        s.accel_mg.x() = v;
+        break;
+      case kAgy:
+        s.accel_mg.y() = v;
+        break;
+      case kAgz:
+        s.accel_mg.z() = v;
+        break;
+      default:
+        break;
     }
   }
   for (int k : {kPitch, kRoll, kYaw, kH, kBat})
@@ -154,13 +241,13 @@ std::string FormatTelloState(const TelloState& s) {
                   i(s.mpry_deg.y()), i(s.mpry_deg.z()));
     out += buf;
   }
-  std::snprintf(buf, sizeof buf,
-                "pitch:%ld;roll:%ld;yaw:%ld;vgx:%ld;vgy:%ld;vgz:%ld;templ:%ld;temph:%ld;tof:%ld;h:%ld;"
-                "bat:%ld;baro:%.2f;time:%ld;agx:%.2f;agy:%.2f;agz:%.2f;\r\n",
-                i(s.pitch_deg), i(s.roll_deg), i(s.yaw_deg), i(s.vg_dm_s.x()), i(s.vg_dm_s.y()),
-                i(s.vg_dm_s.z()), i(s.templ_c), i(s.temph_c), i(s.tof_cm), i(s.h_cm),
-                i(s.battery_pct), s.baro_m, i(s.motor_time_s), s.accel_mg.x(), s.accel_mg.y(),
-                s.accel_mg.z());
+  std::snprintf(
+      buf, sizeof buf,
+      "pitch:%ld;roll:%ld;yaw:%ld;vgx:%ld;vgy:%ld;vgz:%ld;templ:%ld;temph:%ld;tof:%ld;h:%ld;"
+      "bat:%ld;baro:%.2f;time:%ld;agx:%.2f;agy:%.2f;agz:%.2f;\r\n",
+      i(s.pitch_deg), i(s.roll_deg), i(s.yaw_deg), i(s.vg_dm_s.x()), i(s.vg_dm_s.y()),
+      i(s.vg_dm_s.z()), i(s.templ_c), i(s.temph_c), i(s.tof_cm), i(s.h_cm), i(s.battery_pct),
+      s.baro_m, i(s.motor_time_s), s.accel_mg.x(), s.accel_mg.y(), s.accel_mg.z());
   out += buf;
   return out;
 }
@@ -175,32 +262,55 @@ TelloCommand ParseTelloCommand(std::string_view text) {
   if (text.size() > 256) return fail("command longer than 256 bytes");
   for (char ch : text) {
     const unsigned char u = static_cast<unsigned char>(ch);
-    if (u != '\r' && u != '\n' && (u < 0x20 || u > 0x7e)) return fail("command is not printable ASCII");
+    if (u != '\r' && u != '\n' && (u < 0x20 || u > 0x7e))
+      return fail("command is not printable ASCII");
   }
   while (!text.empty() && (text.back() == '\r' || text.back() == '\n')) text.remove_suffix(1);
   text = Trim(text);
-  if (text == "command") c.kind = TelloCommand::Kind::kCommand;
-  else if (text == "streamon") c.kind = TelloCommand::Kind::kStreamOn;
-  else if (text == "streamoff") c.kind = TelloCommand::Kind::kStreamOff;
-  else if (text == "takeoff") c.kind = TelloCommand::Kind::kTakeoff;
-  else if (text == "land") c.kind = TelloCommand::Kind::kLand;
-  else if (text == "emergency") c.kind = TelloCommand::Kind::kEmergency;
-  else if (text == "battery?" || text == "speed?" || text == "time?" || text == "sdk?" || text == "sn?") {
+  if (text == "command")
+    c.kind = TelloCommand::Kind::kCommand;
+  else if (text == "streamon")
+    c.kind = TelloCommand::Kind::kStreamOn;
+  else if (text == "streamoff")
+    c.kind = TelloCommand::Kind::kStreamOff;
+  else if (text == "takeoff")
+    c.kind = TelloCommand::Kind::kTakeoff;
+  else if (text == "land")
+    c.kind = TelloCommand::Kind::kLand;
+  else if (text == "emergency")
+    c.kind = TelloCommand::Kind::kEmergency;
+  else if (text == "stop")
+    c.kind = TelloCommand::Kind::kStop;
+  else if (text == "battery?" || text == "speed?" || text == "time?" || text == "wifi?" ||
+           text == "sdk?" || text == "sn?") {
     c.kind = TelloCommand::Kind::kQuery;
     c.query = std::string(text);
-  } else if (text.substr(0, 3) == "rc ") {
-    std::string_view rest = text.substr(3);
+  } else if (text.substr(0, 6) == "speed ") {
+    int v = 0;
+    if (!ParseInt(Trim(text.substr(6)), &v) || v < 10 || v > 100)
+      return fail("speed needs an integer in [10, 100] cm/s, got '" +
+                  std::string(text.substr(0, 60)) + "'");
+    c.kind = TelloCommand::Kind::kSetSpeed;
+    c.speed_cm_s = v;
+  } else if (text == "rc" || text.substr(0, 3) == "rc ") {
+    c.kind = TelloCommand::Kind::kRc;  // even when malformed: the drone never replies to rc
+    std::string_view rest = text.size() > 3 ? text.substr(3) : std::string_view();
     for (int k = 0; k < 4; ++k) {
       rest = Trim(rest);
       const std::size_t sp = rest.find(' ');
       const std::string_view item = k < 3 ? rest.substr(0, sp) : rest;
-      if ((k < 3 && sp == std::string_view::npos) || !ParseInt(item, &c.rc[k]))
-        return fail("rc needs four integers, got '" + std::string(text.substr(0, 60)) + "'");
-      if (c.rc[k] < -100 || c.rc[k] > 100)
-        return fail("rc value " + std::to_string(c.rc[k]) + " outside [-100, 100]");
+      if ((k < 3 && sp == std::string_view::npos) || !ParseInt(item, &c.rc[k])) {
+        c.rc = {0, 0, 0, 0};
+        c.error = "rc needs four integers, got '" + std::string(text.substr(0, 60)) + "'";
+        return c;
+      }
+      if (c.rc[k] < -100 || c.rc[k] > 100) {
+        c.error = "rc value " + std::to_string(c.rc[k]) + " outside [-100, 100]";
+        c.rc = {0, 0, 0, 0};
+        return c;
+      }
       if (k < 3) rest = rest.substr(sp + 1);
     }
-    c.kind = TelloCommand::Kind::kRc;
   } else {
     return fail("unknown command '" + std::string(text.substr(0, 60)) + "'");
   }
@@ -259,7 +369,8 @@ Eigen::Vector3d RcMapping::ToVelocity(const RcCommand& rc) const {
 }
 
 Eigen::Vector3d StateVelocityW(const TelloState& s, double heading_rad) {
-  const double forward = s.vg_dm_s.x() / 10.0, right = s.vg_dm_s.y() / 10.0, down = s.vg_dm_s.z() / 10.0;
+  const double forward = s.vg_dm_s.x() / 10.0, right = s.vg_dm_s.y() / 10.0,
+               down = s.vg_dm_s.z() / 10.0;
   const double c = std::cos(heading_rad), sn = std::sin(heading_rad);
   const double left = -right;
   return {c * forward - sn * left, sn * forward + c * left, -down};

@@ -16,13 +16,12 @@
 // rc (stick) command `rc a b c d`, each an integer in [-100, 100]: a = lateral
 // (+ right), b = forward (+ forward), c = vertical (+ up), d = yaw rate (+ clockwise
 // seen from above). The Tello sends no reply to rc.
+#include <Eigen/Core>
 #include <array>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <string_view>
-
-#include <Eigen/Core>
 
 namespace cwp {
 
@@ -30,7 +29,7 @@ namespace cwp {
 /// `has_mission_pad` tells whether the EDU fields were present.
 struct TelloState {
   bool has_mission_pad = false;
-  int mid = -2;                      ///< mission pad id; -1 none seen, -2 detection off
+  int mid = -2;                                  ///< mission pad id; -1 none seen, -2 detection off
   Eigen::Vector3d pad_xyz_cm{-200, -200, -200};  ///< drone relative to the pad [cm]
   Eigen::Vector3d mpry_deg = Eigen::Vector3d::Zero();  ///< attitude relative to the pad [deg]
   double pitch_deg = 0, roll_deg = 0, yaw_deg = 0;
@@ -46,7 +45,7 @@ struct TelloState {
 struct TelloStateParse {
   bool ok = false;
   TelloState state;
-  std::string error;  ///< why the packet was rejected (empty when ok)
+  std::string error;     ///< why the packet was rejected (empty when ok)
   int unknown_keys = 0;  ///< keys this parser does not know (ignored)
 };
 
@@ -59,7 +58,17 @@ bool ParseFiniteNumber(std::string_view s, double* out);
 /// Rejected (ok = false, `error` says why): longer than 2048 bytes, a byte that
 /// is not printable ASCII (besides \r \n), a pair without ':', an empty key, a
 /// known key twice, a value that is not a finite number (mpry: three of them,
-/// comma separated), or a packet missing any of pitch, roll, yaw, h, bat.
+/// comma separated), a value outside its plausible range, or a packet missing
+/// any of pitch, roll, yaw, h, bat.
+///
+/// Plausible ranges (the SDK document names the fields and units, not their
+/// ranges; these are physical bounds of the drone, wide enough for any flight):
+///   mid [-2, 8] (-1 none, -2 detection off); pad x, y, z [-1000, 1000] cm;
+///   mpry, pitch, roll, yaw [-180, 180] deg; vgx..vgz [-100, 100] dm/s (the
+///   Tello flies at most 8 m/s); templ, temph [-40, 150] degC; tof [0, 10000] cm
+///   (6553 reads "out of range"); h [-500, 3000] cm (relative to takeoff);
+///   bat [0, 100] %; baro [-1000, 9000] m; time [0, 36000] s;
+///   agx..agz [-16000, 16000] 0.001 g.
 TelloStateParse ParseTelloState(std::string_view packet);
 
 /// The packet the drone would send for `s` (EDU fields first when
@@ -69,14 +78,30 @@ std::string FormatTelloState(const TelloState& s);
 
 /// A command the drone accepts on port 8889 (the subset cwp uses).
 struct TelloCommand {
-  enum class Kind { kInvalid, kCommand, kStreamOn, kStreamOff, kTakeoff, kLand, kEmergency, kRc, kQuery };
+  enum class Kind {
+    kInvalid,
+    kCommand,
+    kStreamOn,
+    kStreamOff,
+    kTakeoff,
+    kLand,
+    kEmergency,
+    kStop,
+    kRc,
+    kSetSpeed,
+    kQuery
+  };
   Kind kind = Kind::kInvalid;
   std::array<int, 4> rc{0, 0, 0, 0};  ///< a, b, c, d for kRc
+  int speed_cm_s = 0;                 ///< for kSetSpeed
   std::string query;                  ///< e.g. "battery?" for kQuery
-  std::string error;                  ///< why it is invalid
+  std::string error;                  ///< why it is invalid (also set for a malformed rc)
 };
-/// Parses a command datagram. Total: never throws. rc needs exactly four
-/// integers in [-100, 100]; queries are "battery?", "speed?", "time?", "sdk?", "sn?".
+/// Parses a command datagram. Total: never throws. Anything starting with "rc"
+/// is kRc (the drone never answers rc); a malformed one has `error` set and
+/// zero sticks. rc needs exactly four integers in [-100, 100]; `speed x` an
+/// integer in [10, 100]; the read commands are "speed?", "battery?", "time?",
+/// "wifi?", "sdk?", "sn?".
 TelloCommand ParseTelloCommand(std::string_view text);
 
 /// Reply to a command (drone -> the command's sender).
@@ -108,10 +133,10 @@ struct RcCommand {
 /// steady speed by 30, repeat for a and c, and put the results in the config
 /// ("rc": {"rc_per_m_s_xy", "rc_per_m_s_z"}).
 struct RcMapping {
-  double rc_per_m_s_xy = 100.0;  ///< rc units per m/s, lateral and forward
-  double rc_per_m_s_z = 100.0;   ///< rc units per m/s, vertical
+  double rc_per_m_s_xy = 100.0;                 ///< rc units per m/s, lateral and forward
+  double rc_per_m_s_z = 100.0;                  ///< rc units per m/s, vertical
   double heading_rad = 3.14159265358979323846;  ///< forward axis in W [rad]
-  int rc_limit = 100;            ///< |a|, |b|, |c|, |d| <= rc_limit (<= 100)
+  int rc_limit = 100;                           ///< |a|, |b|, |c|, |d| <= rc_limit (<= 100)
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
   RcCommand ToRc(const Eigen::Vector3d& v_W) const;

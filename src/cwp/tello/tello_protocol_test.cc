@@ -1,9 +1,9 @@
 #include "cwp/tello/tello_protocol.h"
 
+#include <gtest/gtest.h>
+
 #include <random>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
 #include "cwp/tello/pose_source.h"
@@ -15,7 +15,8 @@ constexpr double kPi = 3.14159265358979323846;
 
 TEST(TelloState, ParsesTheSdkExamplePacket) {
   const auto p = ParseTelloState(
-      "pitch:0;roll:0;yaw:0;vgx:0;vgy:0;vgz:0;templ:66;temph:68;tof:6553;h:0;bat:87;baro:118.26;time:0;"
+      "pitch:0;roll:0;yaw:0;vgx:0;vgy:0;vgz:0;templ:66;temph:68;tof:6553;h:0;bat:87;baro:118.26;"
+      "time:0;"
       "agx:7.00;agy:0.00;agz:-997.00;\r\n");
   ASSERT_TRUE(p.ok) << p.error;
   EXPECT_FALSE(p.state.has_mission_pad);
@@ -29,7 +30,8 @@ TEST(TelloState, ParsesTheSdkExamplePacket) {
 
 TEST(TelloState, ParsesTheEduMissionPadFields) {
   const auto p = ParseTelloState(
-      "mid:3;x:-12;y:40;z:95;mpry:1,-2,179;pitch:1;roll:-2;yaw:-179;vgx:3;vgy:-1;vgz:0;templ:70;temph:72;"
+      "mid:3;x:-12;y:40;z:95;mpry:1,-2,179;pitch:1;roll:-2;yaw:-179;vgx:3;vgy:-1;vgz:0;templ:70;"
+      "temph:72;"
       "tof:102;h:90;bat:55;baro:101.02;time:21;agx:-3.00;agy:1.00;agz:-1001.00;\r\n");
   ASSERT_TRUE(p.ok) << p.error;
   EXPECT_TRUE(p.state.has_mission_pad);
@@ -48,17 +50,17 @@ TEST(TelloState, UnknownKeysAreCountedAndIgnored) {
 
 TEST(TelloState, RejectsMalformedPacketsWithAReason) {
   const char* bad[] = {
-      "",                                               // missing keys
-      "pitch:0;roll:0;yaw:0;h:10;",                     // no bat
-      "pitch:0;roll:0;yaw:0;h:10;bat:x;",               // not a number
-      "pitch:0;roll:0;yaw:0;h:10;bat:nan;",             // not finite (letters refused)
-      "pitch:0;roll:0;yaw:0;h:10;bat:1e999;",           // overflows to inf
-      "pitch:0;roll:0;yaw:0;h:10;bat:50;bat:51;",       // twice
-      "pitch:0;roll:0;yaw:0;h:10;bat:50;garbage;",      // no ':'
-      "pitch:0;roll:0;yaw:0;h:10;bat:50;:5;",           // empty key
-      "mpry:1,2;pitch:0;roll:0;yaw:0;h:10;bat:50;",     // mpry needs three
-      "pitch:0;roll:0;yaw:0;h:10;bat:50;\x01;",         // control byte
-      "pitch:0;roll:0\r\nyaw:0;h:10;bat:50;",           // line break inside
+      "",                                            // missing keys
+      "pitch:0;roll:0;yaw:0;h:10;",                  // no bat
+      "pitch:0;roll:0;yaw:0;h:10;bat:x;",            // not a number
+      "pitch:0;roll:0;yaw:0;h:10;bat:nan;",          // not finite (letters refused)
+      "pitch:0;roll:0;yaw:0;h:10;bat:1e999;",        // overflows to inf
+      "pitch:0;roll:0;yaw:0;h:10;bat:50;bat:51;",    // twice
+      "pitch:0;roll:0;yaw:0;h:10;bat:50;garbage;",   // no ':'
+      "pitch:0;roll:0;yaw:0;h:10;bat:50;:5;",        // empty key
+      "mpry:1,2;pitch:0;roll:0;yaw:0;h:10;bat:50;",  // mpry needs three
+      "pitch:0;roll:0;yaw:0;h:10;bat:50;\x01;",      // control byte
+      "pitch:0;roll:0\r\nyaw:0;h:10;bat:50;",        // line break inside
   };
   for (const char* b : bad) {
     const auto p = ParseTelloState(b);
@@ -112,11 +114,21 @@ TEST(TelloState, FuzzedPacketsNeverCrashTheParser) {
         for (int m = 1 + pick(rng); m > 0; --m) {
           const size_t at = static_cast<size_t>(byte(rng)) % (s.size() + 1);
           switch (pick(rng)) {
-            case 0: if (at < s.size()) s.erase(at, 1); break;
-            case 1: s.insert(at, 1, alphabet[byte(rng) % alphabet.size()]); break;
-            case 2: if (at < s.size()) s[at] = static_cast<char>(byte(rng)); break;
-            case 3: s = s.substr(0, at); break;
-            default: s.insert(at, s.substr(0, std::min<size_t>(at, 20))); break;
+            case 0:
+              if (at < s.size()) s.erase(at, 1);
+              break;
+            case 1:
+              s.insert(at, 1, alphabet[byte(rng) % alphabet.size()]);
+              break;
+            case 2:
+              if (at < s.size()) s[at] = static_cast<char>(byte(rng));
+              break;
+            case 3:
+              s = s.substr(0, at);
+              break;
+            default:
+              s.insert(at, s.substr(0, std::min<size_t>(at, 20)));
+              break;
           }
         }
       }
@@ -156,9 +168,57 @@ TEST(TelloCommand, ParsesTheCommandsCwpSends) {
   const TelloCommand rc = ParseTelloCommand("rc -10 20 -30 100");
   ASSERT_EQ(rc.kind, K::kRc);
   EXPECT_EQ(rc.rc, (std::array<int, 4>{-10, 20, -30, 100}));
-  for (const char* bad : {"rc 1 2 3", "rc 1 2 3 101", "rc a b c d", "rc 1.5 0 0 0", "fly", "rc 1 2 3 4 5"})
+  EXPECT_TRUE(rc.error.empty());
+  // A malformed rc is still rc (the drone never answers rc), with its error and
+  // the sticks at zero.
+  for (const char* bad :
+       {"rc", "rc 1 2 3", "rc 1 2 3 101", "rc a b c d", "rc 1.5 0 0 0", "rc 1 2 3 4 5"}) {
+    const TelloCommand c = ParseTelloCommand(bad);
+    EXPECT_EQ(c.kind, K::kRc) << bad;
+    EXPECT_FALSE(c.error.empty()) << bad;
+    EXPECT_EQ(c.rc, (std::array<int, 4>{0, 0, 0, 0})) << bad;
+  }
+  for (const char* bad : {"fly", "speed 5", "speed 101", "speed x", "wifi"})
     EXPECT_EQ(ParseTelloCommand(bad).kind, K::kInvalid) << bad;
+  EXPECT_EQ(ParseTelloCommand("stop").kind, K::kStop);
+  const TelloCommand sp = ParseTelloCommand("speed 60");
+  ASSERT_EQ(sp.kind, K::kSetSpeed);
+  EXPECT_EQ(sp.speed_cm_s, 60);
+  for (const char* q : {"speed?", "battery?", "time?", "wifi?", "sdk?", "sn?"}) {
+    const TelloCommand c = ParseTelloCommand(q);
+    EXPECT_EQ(c.kind, K::kQuery) << q;
+    EXPECT_EQ(c.query, q);
+  }
   EXPECT_EQ((RcCommand{{1, -2, 3, 0}}.ToString()), "rc 1 -2 3 0");
+}
+
+TEST(TelloState, AbsurdValuesAreRejectedWithTheirRange) {
+  const std::string ok =
+      "pitch:0;roll:0;yaw:0;vgx:0;vgy:0;vgz:0;templ:66;temph:68;tof:6553;h:0;bat:87;"
+      "baro:118.26;time:0;agx:7.00;agy:0.00;agz:-997.00;\r\n";
+  ASSERT_TRUE(ParseTelloState(ok).ok);
+  auto with = [&](const std::string& key, const std::string& value) {
+    std::string p = ok;
+    const std::size_t at = p.rfind(";" + key + ":") == std::string::npos ? p.find(key + ":")
+                                                                          : p.rfind(";" + key + ":") + 1;
+    const std::size_t end = p.find(';', at);
+    return p.replace(at, end - at, key + ":" + value);
+  };
+  const TelloStateParse bat = ParseTelloState(with("bat", "255"));
+  EXPECT_FALSE(bat.ok);
+  EXPECT_EQ(bat.error, "value of 'bat' 255 outside its plausible range [0, 100]");
+  const TelloStateParse h = ParseTelloState(with("h", "-1000"));
+  EXPECT_FALSE(h.ok);
+  EXPECT_EQ(h.error, "value of 'h' -1000 outside its plausible range [-500, 3000]");
+  EXPECT_FALSE(ParseTelloState(with("vgx", "1e6")).ok);
+  EXPECT_FALSE(ParseTelloState(with("yaw", "720")).ok);
+  EXPECT_FALSE(ParseTelloState(with("bat", "-1")).ok);
+  EXPECT_FALSE(ParseTelloState("mid:99;x:0;y:0;z:0;mpry:0,0,0;" + ok).ok);
+  EXPECT_FALSE(ParseTelloState("mid:1;x:0;y:0;z:0;mpry:0,0,400;" + ok).ok);
+  // The edges are plausible.
+  EXPECT_TRUE(ParseTelloState(with("bat", "100")).ok);
+  EXPECT_TRUE(ParseTelloState(with("h", "-500")).ok);
+  EXPECT_TRUE(ParseTelloState(with("tof", "10000")).ok);
 }
 
 TEST(TelloReply, ClassifiesReplies) {
@@ -212,12 +272,16 @@ TEST(PosePacket, ParsesTheDocumentedFormat) {
   ASSERT_TRUE(p) << err;
   EXPECT_EQ(p->p_W, Eigen::Vector3d(1.5, -0.25, 1.4));
   EXPECT_FALSE(p->q_WB);
-  p = ParsePosePacket(FormatPosePacket(3.0, {1, 2, 3}, Eigen::Quaterniond(Eigen::AngleAxisd(kPi, Eigen::Vector3d::UnitZ()))), &err);
+  p = ParsePosePacket(
+      FormatPosePacket(3.0, {1, 2, 3},
+                       Eigen::Quaterniond(Eigen::AngleAxisd(kPi, Eigen::Vector3d::UnitZ()))),
+      &err);
   ASSERT_TRUE(p) << err;
   ASSERT_TRUE(p->q_WB);
   EXPECT_NEAR(std::abs(p->q_WB->z()), 1.0, 1e-6);
-  for (const char* bad : {"cwp-pose 2 0 0 0 0", "pose 1 0 0 0 0", "cwp-pose 1 0 0 0", "cwp-pose 1 0 0 0 x",
-                          "cwp-pose 1 0 0 0 0 2 0 0 0", "cwp-pose 1 0 0 0 0 1 0 0"}) {
+  for (const char* bad :
+       {"cwp-pose 2 0 0 0 0", "pose 1 0 0 0 0", "cwp-pose 1 0 0 0", "cwp-pose 1 0 0 0 x",
+        "cwp-pose 1 0 0 0 0 2 0 0 0", "cwp-pose 1 0 0 0 0 1 0 0"}) {
     EXPECT_FALSE(ParsePosePacket(bad, &err)) << bad;
     EXPECT_FALSE(err.empty());
   }

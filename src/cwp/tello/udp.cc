@@ -26,6 +26,16 @@ sockaddr_in Address(const std::string& ip, int port) {
 
 }  // namespace
 
+bool DroppedDatagrams::Note(const UdpEndpoint& from) {
+  ++count;
+  const std::string who = from.ToString();
+  for (const std::string& s : senders)
+    if (s == who) return false;
+  if (senders.size() >= kMaxSenders) return false;
+  senders.push_back(who);
+  return true;
+}
+
 void ValidateEndpoint(const std::string& what, const std::string& ip, int port) {
   in_addr a{};
   CWP_THROW_IF(inet_pton(AF_INET, ip.c_str(), &a) != 1, what, ": '", ip,
@@ -62,7 +72,8 @@ bool UdpSocket::SendTo(const UdpEndpoint& to, const void* data, std::size_t size
          static_cast<ssize_t>(size);
 }
 
-bool UdpSocket::Receive(std::vector<std::uint8_t>* data, double timeout_s, UdpEndpoint* from) const {
+bool UdpSocket::Receive(std::vector<std::uint8_t>* data, double timeout_s,
+                        UdpEndpoint* from) const {
   pollfd p{fd_, POLLIN, 0};
   const int ms = static_cast<int>(std::ceil(std::max(0.0, timeout_s) * 1000.0));
   int r = 0;
@@ -73,7 +84,8 @@ bool UdpSocket::Receive(std::vector<std::uint8_t>* data, double timeout_s, UdpEn
   data->resize(65536);
   sockaddr_in src{};
   socklen_t len = sizeof src;
-  const ssize_t n = ::recvfrom(fd_, data->data(), data->size(), 0, reinterpret_cast<sockaddr*>(&src), &len);
+  const ssize_t n =
+      ::recvfrom(fd_, data->data(), data->size(), 0, reinterpret_cast<sockaddr*>(&src), &len);
   if (n < 0) {
     data->clear();
     return false;

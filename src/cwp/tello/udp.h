@@ -14,6 +14,30 @@ struct UdpEndpoint {
   std::string ToString() const { return ip + ":" + std::to_string(port); }
 };
 
+/// Who may send to a socket: one address and one port (port 0: any port of
+/// that address). UDP carries no authentication; this keeps out every other
+/// host and program, not a sender that forges the source address.
+struct SenderFilter {
+  std::string ip;
+  int port = 0;
+  bool Accepts(const UdpEndpoint& from) const {
+    return from.ip == ip && (port == 0 || from.port == port);
+  }
+  std::string ToString() const {
+    return ip + ":" + (port == 0 ? std::string("*") : std::to_string(port));
+  }
+};
+
+/// Datagrams refused by a SenderFilter: how many, and the distinct senders
+/// (the first kMaxSenders of them, "ip:port").
+struct DroppedDatagrams {
+  static constexpr std::size_t kMaxSenders = 8;
+  long count = 0;
+  std::vector<std::string> senders;
+  /// Counts one; true when `from` is a new sender, now listed (worth a log line).
+  bool Note(const UdpEndpoint& from);
+};
+
 class UdpSocket {
  public:
   /// Binds to ip:port (port 0: any free port). Throws cwp::Error naming the
@@ -30,7 +54,8 @@ class UdpSocket {
   }
   /// Waits up to timeout_s (>= 0) for one datagram; false on timeout. `from`, if
   /// given, receives the sender.
-  bool Receive(std::vector<std::uint8_t>* data, double timeout_s, UdpEndpoint* from = nullptr) const;
+  bool Receive(std::vector<std::uint8_t>* data, double timeout_s,
+               UdpEndpoint* from = nullptr) const;
   /// Discards every datagram already queued; returns how many.
   int Drain() const;
   /// The bound local port.
