@@ -35,6 +35,13 @@ find_package(SDPA REQUIRED)
 find_package(Threads REQUIRED)
 
 add_compile_options(-Wall -Wextra)
+# AddressSanitizer + UndefinedBehaviorSanitizer for the whole tree
+# (scripts/test-sanitizers.sh); the libraries from Debian are not instrumented.
+option(CWP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+if(CWP_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 # Tests: one executable per *_test.cc, next to the code it tests.
 if(CWP_BUILD_TESTS)

@@ -520,8 +520,8 @@ int RunFlyCommand(const FlyCommand& c) {
       std::snprintf(b, sizeof b, "|e| %.3f", last_e);
       log.Tick(k, b);
     });
+    flight.Land();  // first: closing the recording waits
     rec.End();
-    flight.Land();
   });
   const FlightSummary s = flight.summary();
   json events = FlightSummaryJson(s);
