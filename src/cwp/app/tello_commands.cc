@@ -699,7 +699,8 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
   {
     const Section f(e.raw(), "faults", "emulator.faults", c.config);
     f.Keys({"state_loss", "video_loss", "delay_s", "state_silent", "video_silent", "frozen_frame",
-            "battery_pct", "ignore_commands"});
+            "battery_pct", "ignore_commands", "reply_delay_s", "duplicate_replies",
+            "drop_emergencies", "mocap_silent", "mocap_frozen"});
     o.faults.state_loss = f.Num("state_loss", 0);
     o.faults.video_loss = f.Num("video_loss", 0);
     o.faults.delay_s = f.Num("delay_s", 0);
@@ -708,6 +709,11 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
     o.faults.frozen_frame = f.Bool("frozen_frame", false);
     o.faults.battery_pct = f.Num("battery_pct", kNaN);
     o.faults.ignore_commands = f.Bool("ignore_commands", false);
+    o.faults.reply_delay_s = f.Num("reply_delay_s", 0);
+    o.faults.duplicate_replies = f.Bool("duplicate_replies", false);
+    o.faults.drop_emergencies = f.Int("drop_emergencies", 0);
+    o.faults.mocap_silent = f.Bool("mocap_silent", false);
+    o.faults.mocap_frozen = f.Bool("mocap_frozen", false);
   }
   CWP_THROW_IF(!(noise >= 0 && noise < 50), c.config.string(),
                ": emulator.noise_sigma must be in [0, 50)");
