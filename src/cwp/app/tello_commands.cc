@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <thread>
 
 #include "cwp/app/camera_setup.h"
@@ -340,6 +341,20 @@ class FlightLog {
                    SafetyActionName(ev[printed_].action), ev[printed_].reason.c_str());
     if (k.obs.t_s - last_status_ < 1.0) return;
     last_status_ = k.obs.t_s;
+    // Datagrams from senders that are not the drone (or the mocap bridge): each
+    // new sender once.
+    const FlightSummary s = flight_->summary();
+    const std::pair<const char*, const DroppedDatagrams*> streams[] = {
+        {"state", &s.link.state_dropped},
+        {"video", &s.link.video_dropped},
+        {"replies", &s.link.replies_dropped},
+        {"mocap", &s.mocap_dropped}};
+    for (const auto& [name, d] : streams)
+      for (const std::string& who : d->senders)
+        if (warned_.insert(std::string(name) + " " + who).second)
+          std::fprintf(
+              stderr, "[link] warning: dropping %s datagrams from %s (not the configured sender)\n",
+              name, who.c_str());
     const double bat = k.obs.state ? k.obs.state->state.battery_pct : kNaN;
     std::fprintf(stderr, "[%s] t %6.2f s  %s  sent %s m/s  battery %.0f%%  position %s (%s)\n",
                  k.segment.c_str(), k.obs.t_s, extra.c_str(), V3(k.decision.v_W).c_str(), bat,
@@ -352,6 +367,7 @@ class FlightLog {
   const TelloFlight* flight_;
   size_t printed_ = 0;
   double last_status_ = -1e300;
+  std::set<std::string> warned_;
 };
 
 // FLIGHT.png beside FLIGHT.h5 (a failure to draw is reported, not fatal: the
@@ -372,11 +388,15 @@ void PrintSummary(const FlightSummary& s, const fs::path& out, bool quiet) {
   std::fprintf(
       stderr,
       "[flight] %s; %s; %.1f s; %zu segments; %zu safety events; max |rc| %d; video %ld frames "
-      "(%ld decode errors), state %ld packets (%ld rejected), %ld reply timeouts -> %s\n",
+      "(%ld decode errors), state %ld packets (%ld rejected), %ld reply timeouts, dropped from "
+      "other "
+      "senders: state %ld, video %ld, replies %ld, mocap %ld -> %s\n",
       s.end_reason.c_str(),
       s.emergency ? "EMERGENCY STOP" : (s.landed ? "landed" : "NOT confirmed landed"), s.duration_s,
       s.segments.size(), s.events.size(), s.max_abs_rc, s.link.video_frames, s.link.video_errors,
-      s.link.state_packets, s.link.state_errors, s.link.reply_timeouts, out.string().c_str());
+      s.link.state_packets, s.link.state_errors, s.link.reply_timeouts, s.link.state_dropped.count,
+      s.link.video_dropped.count, s.link.replies_dropped.count, s.mocap_dropped.count,
+      out.string().c_str());
 }
 
 // Runs `fly` with the flight; lands on any exception after takeoff, keeps the
