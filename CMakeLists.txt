@@ -35,12 +35,16 @@ find_package(SDPA REQUIRED)
 find_package(Threads REQUIRED)
 
 add_compile_options(-Wall -Wextra)
-# AddressSanitizer + UndefinedBehaviorSanitizer for the whole tree
-# (scripts/test-sanitizers.sh); the libraries from Debian are not instrumented.
-option(CWP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# Sanitizers for the whole tree: "address,undefined" (scripts/test-sanitizers.sh)
+# or "thread" (the flight stack's threads); the libraries from Debian are not
+# instrumented.
+set(CWP_SANITIZE "" CACHE STRING "Sanitizers to build with: address,undefined or thread (empty: none)")
 if(CWP_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1)
-  add_link_options(-fsanitize=address,undefined)
+  add_compile_options(-fsanitize=${CWP_SANITIZE} -fno-omit-frame-pointer -g1)
+  if(CWP_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+  add_link_options(-fsanitize=${CWP_SANITIZE})
 endif()
 
 # Tests: one executable per *_test.cc, next to the code it tests.

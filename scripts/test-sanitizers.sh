@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The whole test suite built with AddressSanitizer and UndefinedBehaviorSanitizer
-# (gcc; -DCWP_SANITIZE=ON) in its own build folder. Any report ends the test that
+# (gcc; -DCWP_SANITIZE=address,undefined) in its own build folder. Any report ends the test that
 # raised it with a non-zero exit (halt_on_error); ctest then fails.
 #
 #   bash scripts/test-sanitizers.sh [ctest arguments, e.g. -R Tello]
@@ -14,7 +14,7 @@ cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 dir=${CWP_SANITIZE_BUILD:-build-sanitize}
 jobs=$(nproc 2>/dev/null || echo 2)
-cmake -S . -B "$dir" -DCMAKE_BUILD_TYPE=Release -DCWP_SANITIZE=ON
+cmake -S . -B "$dir" -DCMAKE_BUILD_TYPE=Release -DCWP_SANITIZE=address,undefined
 cmake --build "$dir" -j"$jobs"
 export ASAN_OPTIONS=detect_leaks=0:alloc_dealloc_mismatch=0:abort_on_error=0:halt_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
