@@ -72,6 +72,7 @@ struct Rig {
     emu->Start();
   }
   ~Rig() {
+    mocap.reset();  // its thread reads the link's clock
     link.reset();
     emu->Stop();
   }
