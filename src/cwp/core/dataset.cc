@@ -1,5 +1,6 @@
 #include "cwp/core/dataset.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -7,10 +8,12 @@
 #include <cstdlib>
 #include <sstream>
 #include <string_view>
+#include <system_error>
 #include <unordered_map>
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/input_limits.h"
 
 namespace cwp {
 namespace {
@@ -138,6 +141,10 @@ Dataset ParseCsv(const std::string& text, const std::string& name) {
   std::getline(in, line);
   ++line_no;
   const Location header_loc{name, line_no};
+  // The header's own length bounds the columns, and every row must match it, so
+  // nothing is allocated from a number the file merely claims.
+  CWP_THROW_IF(std::count(line.begin(), line.end(), ',') >= kMaxCsvColumns, header_loc.Where(1),
+               "header has more than ", kMaxCsvColumns, " columns");
   const auto header = SplitCells(line);
   CWP_THROW_IF(header.size() < 3 || Trim(header[0]) != "traj", header_loc.Where(1),
                "header must start with traj,t,x1 (format traj,t,x1,...,xn,u1,...,um), got '",
@@ -245,6 +252,10 @@ Dataset ParseCsv(const std::string& text, const std::string& name) {
 }
 
 Dataset ReadCsv(const std::filesystem::path& path) {
+  std::error_code ec;
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  CWP_THROW_IF(!ec && size > kMaxCsvFileBytes, path.string(), ": ", size,
+               " bytes is larger than the ", kMaxCsvFileBytes, "-byte limit of a CSV file");
   return ParseCsv(ReadFile(path), path.string());
 }
 

@@ -9,6 +9,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/input_limits.h"
 #include "cwp/core/test_temp.h"
 
 namespace cwp {
@@ -160,6 +161,23 @@ TEST(DatasetValidate, RejectsShapeMismatch) {
   tr.u = Eigen::MatrixXd::Zero(3, 1);
   d.trajectories.push_back(tr);
   EXPECT_THROW(d.Validate(), Error);
+}
+
+}  // namespace
+}  // namespace cwp
+
+namespace cwp {
+namespace {
+
+TEST(DatasetCsvLimits, RefusesHugeClaimedDimensionsBeforeAllocating) {
+  // A header may not claim a dimension its columns do not have.
+  ExpectRejected("traj,t,x1,x1000000000,u1\na,0,1,2,3\n",
+                 {"bad.csv:1:4:", "header column 'x1000000000' out of order, expected x2"});
+  ExpectRejected("traj,t,x2147483648\na,0,1\n", {"bad.csv:1:3:", "unknown header column"});
+  // Nor more columns than the cap, however they are named.
+  std::string header = "traj,t";
+  for (int k = 1; k <= kMaxCsvColumns; ++k) header += ",x" + std::to_string(k);
+  ExpectRejected(header + "\n", {"bad.csv:1:1:", "header has more than 4096 columns"});
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <initializer_list>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "cwp/core/error.h"
 
@@ -30,12 +31,17 @@ inline constexpr std::int64_t kMaxExtraColumns = 1024;
 /// Deflate cannot compress by more than about 1032:1; a dataset claiming more raw
 /// bytes than this many times its stored bytes is lying about its shape.
 inline constexpr std::uint64_t kMaxCompressionRatio = 1100;
+/// Width (units per layer, state and action dimensions) of a network read from a
+/// file or config: 4096^2 float weights are 64 MB a layer.
+inline constexpr int kMaxNetworkWidth = 4096;
+/// Layers of such a network.
+inline constexpr int kMaxNetworkLayers = 64;
 /// Points of a scenario start grid (the paper's grids have 99 and 306).
 inline constexpr std::int64_t kMaxGridPoints = 1'000'000;
 
 /// The product of `factors`; cwp::Error "WHAT: A x B x ... overflows" when it
 /// exceeds `limit` or 2^63 - 1, or a factor is negative.
-inline std::int64_t CheckedProduct(std::initializer_list<std::int64_t> factors,
+inline std::int64_t CheckedProduct(const std::vector<std::int64_t>& factors,
                                    const std::string& what,
                                    std::int64_t limit = std::numeric_limits<std::int64_t>::max()) {
   std::int64_t product = 1;
@@ -53,6 +59,11 @@ inline std::int64_t CheckedProduct(std::initializer_list<std::int64_t> factors,
                                 std::to_string(limit)));
   }
   return product;
+}
+inline std::int64_t CheckedProduct(std::initializer_list<std::int64_t> factors,
+                                   const std::string& what,
+                                   std::int64_t limit = std::numeric_limits<std::int64_t>::max()) {
+  return CheckedProduct(std::vector<std::int64_t>(factors), what, limit);
 }
 
 }  // namespace cwp

@@ -5,12 +5,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <system_error>
-
 #include <nlohmann/json.hpp>
+#include <system_error>
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/input_limits.h"
+#include "cwp/core/json_strict.h"
 
 namespace cwp {
 namespace {
@@ -249,8 +250,22 @@ std::vector<T> ReadDataset(hid_t file_id, const std::string& name, hid_t mem_typ
     Fail(file, "inconsistent lengths: dataset " + name + " has shape " + fmt(dims) +
                    ", expected " + fmt(expected));
   }
-  size_t total = 1;
-  for (hsize_t d : expected) total *= d;
+  // The claimed shape against the bytes the file really holds, before anything
+  // is allocated: deflate cannot expand a chunk by more than kMaxCompressionRatio,
+  // so a 12 KB file cannot hold 10^9 frames (unwritten chunks store nothing).
+  std::vector<std::int64_t> factors;
+  for (hsize_t d : expected) factors.push_back(static_cast<std::int64_t>(d));
+  factors.push_back(static_cast<std::int64_t>(sizeof(T)));
+  const std::int64_t bytes = CheckedProduct(factors, file + ": dataset " + name + " shape");
+  hsize_t file_bytes = 0;
+  if (H5Fget_filesize(file_id, &file_bytes) < 0) Fail(file, "cannot read the file size");
+  const std::uint64_t stored = std::min<std::uint64_t>(H5Dget_storage_size(ds.get()), file_bytes);
+  constexpr std::int64_t kAlwaysAllowed = 64 << 10;  // tiny datasets compress irregularly
+  if (bytes > kAlwaysAllowed && static_cast<std::uint64_t>(bytes) / kMaxCompressionRatio > stored)
+    Fail(file, "dataset " + name + " claims " + std::to_string(bytes) + " bytes but stores " +
+                   std::to_string(stored) + " (the file has " + std::to_string(file_bytes) +
+                   "): truncated or corrupt");
+  const size_t total = static_cast<size_t>(bytes) / sizeof(T);
   std::vector<T> out(total);
   if (total > 0 && H5Dread(ds.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0)
     Fail(file, "checksum failure or corrupt data in dataset " + name);
@@ -656,6 +671,9 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
 
   FlightDataset data;
   data.config_json = ReadStringAttr(f, "config", file);
+  // Readers of the dataset parse this again; check it once, strictly, here.
+  if (!ParseJsonStrict(data.config_json, file + ": attribute config").is_object())
+    Fail(file, "attribute config is not a JSON object");
   {
     const auto s = ReadNumAttr<std::uint64_t>(f, "seed", H5T_NATIVE_UINT64, file);
     if (s.size() != 1) Fail(file, "attribute seed is not a scalar");
@@ -669,20 +687,30 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
   const std::int64_t T = ReadInt64Attr(f, "num_trajectories", file);
   const std::int64_t N = ReadInt64Attr(f, "num_frames", file);
   if (T < 0 || N < 0) Fail(file, "inconsistent lengths: negative trajectory or frame count");
+  if (N > kMaxFrames || T > kMaxTrajectories)
+    Fail(file, "num_frames " + std::to_string(N) + " or num_trajectories " + std::to_string(T) +
+                   " exceeds the limit of " + std::to_string(kMaxFrames) + " frames and " +
+                   std::to_string(kMaxTrajectories) + " trajectories");
   const std::int64_t iw = ReadInt64Attr(f, "image_width", file);
   const std::int64_t ih = ReadInt64Attr(f, "image_height", file);
   const std::int64_t fw = ReadInt64Attr(f, "full_image_width", file);
   const std::int64_t fh = ReadInt64Attr(f, "full_image_height", file);
   if (iw < 0 || ih < 0 || fw < 0 || fh < 0 || (iw == 0) != (ih == 0) || (fw == 0) != (fh == 0))
     Fail(file, "inconsistent image size attributes");
+  for (const std::int64_t side : {iw, ih, fw, fh})
+    if (side > kMaxImageSide)
+      Fail(file, "image size " + std::to_string(iw) + "x" + std::to_string(ih) + " / full " +
+                     std::to_string(fw) + "x" + std::to_string(fh) + " exceeds the limit of " +
+                     std::to_string(kMaxImageSide) + " px a side");
 
   std::vector<std::string> labels;
   {
     H5Id g(H5Gopen2(f, "/trajectories", H5P_DEFAULT));
     if (!g.ok()) Fail(file, "missing group /trajectories");
     try {
-      labels = nlohmann::json::parse(ReadStringAttr(g.get(), "labels", file))
-                   .get<std::vector<std::string>>();
+      labels =
+          ParseJsonStrict(ReadStringAttr(g.get(), "labels", file), file + ": /trajectories labels")
+              .get<std::vector<std::string>>();
     } catch (const nlohmann::json::exception& e) {
       Fail(file, std::string("attribute /trajectories labels is not a JSON string array: ") +
                      e.what());
@@ -711,11 +739,16 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
     H5Id ds(H5Dopen2(f, "/frames/extra", H5P_DEFAULT));
     if (!ds.ok() || !HasAttr(ds.get(), "columns")) Fail(file, "/frames/extra has no columns attribute");
     try {
-      data.extra_columns = nlohmann::json::parse(ReadStringAttr(ds.get(), "columns", file)).get<std::vector<std::string>>();
+      data.extra_columns = ParseJsonStrict(ReadStringAttr(ds.get(), "columns", file),
+                                           file + ": /frames/extra columns")
+                               .get<std::vector<std::string>>();
     } catch (const nlohmann::json::exception& e) {
       Fail(file, std::string("attribute /frames/extra columns is not a JSON string array: ") + e.what());
     }
     if (data.extra_columns.empty()) Fail(file, "/frames/extra has no columns");
+    if (static_cast<std::int64_t>(data.extra_columns.size()) > kMaxExtraColumns)
+      Fail(file, "/frames/extra has " + std::to_string(data.extra_columns.size()) +
+                     " columns, more than the limit of " + std::to_string(kMaxExtraColumns));
     extra = ReadDataset<double>(f, "/frames/extra", H5T_NATIVE_DOUBLE, {n, static_cast<hsize_t>(data.extra_columns.size())}, file);
   }
   if (HasAttr(f, "events")) data.events_json = ReadStringAttr(f, "events", file);

@@ -296,6 +296,67 @@ TEST_F(FlightDatasetTest, OtherBadFilesAreRefusedWithOneLine) {
   EXPECT_THAT(ReadError(t), HasSubstr("inconsistent lengths"));
 }
 
+// Makes a small file claim `frames` frames: the count attribute, the last
+// trajectory offset and the extent of every /frames dataset (the new chunks are
+// never written, so the file stays a few KB).
+void ClaimFrames(const fs::path& p, std::int64_t frames) {
+  EditHdf5(p, [&](hid_t f) {
+    SetInt64Attr(f, "num_frames", frames);
+    const hid_t off = H5Dopen2(f, "/trajectories/offset", H5P_DEFAULT);
+    ASSERT_GE(off, 0);
+    std::int64_t offsets[4] = {0, 0, 0, 0};
+    ASSERT_GE(H5Dread(off, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, offsets), 0);
+    offsets[3] = frames;
+    ASSERT_GE(H5Dwrite(off, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, offsets), 0);
+    H5Dclose(off);
+    for (const auto& [name, cols] :
+         std::vector<std::pair<const char*, hsize_t>>{{"/frames/t", 0},
+                                                      {"/frames/p_WB", 3},
+                                                      {"/frames/v_WB", 3},
+                                                      {"/frames/q_WB", 4},
+                                                      {"/frames/v_cmd", 3}}) {
+      const hid_t ds = H5Dopen2(f, name, H5P_DEFAULT);
+      ASSERT_GE(ds, 0) << name;
+      const hsize_t dims[2] = {static_cast<hsize_t>(frames), cols};
+      ASSERT_GE(H5Dset_extent(ds, dims), 0) << name;
+      H5Dclose(ds);
+    }
+  });
+}
+
+TEST_F(FlightDatasetTest, SmallFileClaimingAFrameCountPastTheCapIsRefused) {
+  const fs::path p = dir_ / "claims_1e9.h5";
+  WriteFlightDataset(p, MakeData(false));
+  ClaimFrames(p, 1'000'000'000);
+  EXPECT_LT(fs::file_size(p), 64u << 10);
+  EXPECT_EQ(ReadError(p), p.string() +
+                              ": num_frames 1000000000 or num_trajectories 3 exceeds the limit of "
+                              "100000000 frames and 10000000 trajectories");
+}
+
+TEST_F(FlightDatasetTest, SmallFileClaimingMoreFramesThanItStoresIsRefused) {
+  const fs::path p = dir_ / "claims_5e6.h5";
+  WriteFlightDataset(p, MakeData(false));
+  ClaimFrames(p, 5'000'000);
+  const auto size = fs::file_size(p);
+  EXPECT_LT(size, 64u << 10);
+  const std::string e = ReadError(p);
+  EXPECT_THAT(e, HasSubstr(p.string() + ": dataset /frames/t claims 40000000 bytes but stores "));
+  EXPECT_THAT(e, HasSubstr("(the file has " + std::to_string(size) + "): truncated or corrupt"));
+  EXPECT_EQ(e.find('\n'), std::string::npos);
+}
+
+TEST_F(FlightDatasetTest, ImageSidesPastTheCapAreRefused) {
+  const fs::path p = dir_ / "wide.h5";
+  WriteFlightDataset(p, MakeData(true));
+  EditHdf5(p, [](hid_t f) {
+    SetInt64Attr(f, "image_width", 65536);
+    SetInt64Attr(f, "image_height", 65537);
+  });
+  EXPECT_THAT(ReadError(p), HasSubstr(": image size 65536x65537 / full 0x0 exceeds the limit of "
+                                      "8192 px a side"));
+}
+
 TEST_F(FlightDatasetTest, ToTrajectoryDatasetIsTheFoundationFormat) {
   const FlightDataset d = MakeData(false);
   const Dataset ds = ToTrajectoryDataset(d);

@@ -4,6 +4,7 @@
 #include <random>
 
 #include "cwp/core/error.h"
+#include "cwp/core/input_limits.h"
 
 namespace cwp {
 
@@ -39,7 +40,9 @@ void ScenarioOptions::Validate() const {
                "scenario box reaches the wall: depth/2=", box_size_m.x() / 2,
                " m >= target_distance_m=", target_distance_m, " m");
   CWP_THROW_IF(grid_points.minCoeff() < 1, "scenario grid_points must be >= 1 per axis");
-  const int total = grid_points.prod();
+  // The product is formed in 64 bits and capped: 65537 x 65536 would overflow int.
+  const std::int64_t total = CheckedProduct({grid_points.x(), grid_points.y(), grid_points.z()},
+                                            "scenario grid_points", kMaxGridPoints);
   CWP_THROW_IF(num_starts < 1 || num_starts >= total, "scenario num_starts=", num_starts,
                " must be in [1, ", total - 1, "] for a ", grid_points.x(), "x", grid_points.y(),
                "x", grid_points.z(), " grid (r* itself is never a start)");

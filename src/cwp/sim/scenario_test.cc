@@ -59,5 +59,24 @@ TEST(Scenario, ValidateRejectsBadSettings) {
   EXPECT_THROW(s.Validate(), Error);
 }
 
+// 65537 x 65536 points overflow int (the product used to wrap and print a
+// range like "[1, -1]"); the grid is refused before any point is allocated.
+TEST(Scenario, HugeGridIsRefusedBeforeAllocating) {
+  auto s = ScenarioOptions::RealFlight();
+  s.grid_points = {65537, 65536, 1};
+  s.num_starts = 10;
+  try {
+    GridStarts(s);
+    FAIL() << "accepted a 65537 x 65536 grid";
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(),
+                 "scenario grid_points: 65537 x 65536 x 1 = 4295032832 exceeds the limit of "
+                 "1000000");
+  }
+  s.grid_points = {100, 100, 100};  // exactly the cap
+  s.num_starts = 5;
+  EXPECT_NO_THROW(s.Validate());
+}
+
 }  // namespace
 }  // namespace cwp
