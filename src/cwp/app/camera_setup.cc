@@ -10,14 +10,7 @@ namespace cwp {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-json ParseConfig(const fs::path& path) {
-  try {
-    return json::parse(ReadFile(path));
-  } catch (const json::parse_error& e) {
-    std::string what = e.what();
-    throw Error(path.string() + ": invalid JSON: " + what.substr(what.find(':') + 1));
-  }
-}
+json ParseConfig(const fs::path& path) { return ReadJsonFile(path); }
 
 CameraIntrinsics CameraPreset(const std::string& name, const fs::path& config) {
   if (name == "tello") return CameraIntrinsics::TelloEdu();

@@ -4,13 +4,13 @@
 // of a JSON config (see sim_commands.h for the keys).
 #include <cstdint>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
 #include "cwp/core/error.h"
 #include "cwp/core/hash.h"
+#include "cwp/core/json_strict.h"
 #include "cwp/evaluation/evaluation.h"
 #include "cwp/render/camera.h"
 #include "cwp/render/camera_stream.h"
@@ -19,22 +19,35 @@
 
 namespace cwp {
 
-/// Parses a JSON file; cwp::Error naming the file on a syntax error.
+/// Reads a JSON config with ReadJsonFile (size cap, duplicate keys refused);
+/// cwp::Error naming the file.
 nlohmann::json ParseConfig(const std::filesystem::path& path);
 /// Rejects keys of object `j` not in `allowed` (cwp::Error naming config and key).
 void CheckKeys(const nlohmann::json& j, const std::vector<std::string>& allowed,
                const std::string& where, const std::filesystem::path& config);
-/// j[key] as a T, `fallback` when absent; cwp::Error "CONFIG: where.key has the
-/// wrong type (value)" when it is not a T.
+/// j[key] as a T by the strict rules of JsonAs (an int field takes only an
+/// integer that fits), `fallback` when absent; cwp::Error "CONFIG: where.key must
+/// be ..., got VALUE" otherwise.
 template <typename T>
 T ConfigValue(const nlohmann::json& j, const char* key, T fallback, const std::string& where,
               const std::filesystem::path& config) {
   if (!j.contains(key)) return fallback;
-  try {
-    return j.at(key).get<T>();
-  } catch (const nlohmann::json::exception&) {
-    throw Error(config.string() + ": " + where + "." + key + " has the wrong type (" + j.at(key).dump() + ")");
-  }
+  return JsonAs<T>(j.at(key), config.string() + ": " + (where.empty() ? "" : where + ".") + key);
+}
+/// ConfigValue of a number that must lie in `range`.
+inline double ConfigNumber(const nlohmann::json& j, const char* key, double fallback,
+                           const JsonRange& range, const std::string& where,
+                           const std::filesystem::path& config) {
+  if (!j.contains(key)) return fallback;
+  return JsonNumber(j.at(key), config.string() + ": " + (where.empty() ? "" : where + ".") + key,
+                    range);
+}
+/// ConfigValue of an integer that must lie in [lo, hi].
+inline int ConfigInt(const nlohmann::json& j, const char* key, int fallback, int lo, int hi,
+                     const std::string& where, const std::filesystem::path& config) {
+  if (!j.contains(key)) return fallback;
+  return static_cast<int>(JsonInteger(
+      j.at(key), config.string() + ": " + (where.empty() ? "" : where + ".") + key, lo, hi));
 }
 CameraIntrinsics CameraPreset(const std::string& name, const std::filesystem::path& config);
 

@@ -788,6 +788,43 @@ TEST(Cli, FlightCommandsRefuseBadInputBeforeContactingTheDrone) {
   EXPECT_FALSE(fs::exists(out.string() + ".part"));
 }
 
+// Untrusted input (docs/inputs.md): every bad value gets exit 1, one line on
+// stderr naming the file and key, and no output file.
+TEST(Cli, StrictJsonAndSizeCapsRefuseBadConfigs) {
+  const fs::path out = Fresh("strict_never.h5");
+  const fs::path cfg = Fresh("strict_bad.json");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {R"({"tello": {"safety": {"max_speed_m_s": 1e308}}})",
+       ": tello.safety.max_speed_m_s must be in (0, 5], got 1e+308"},
+      {R"({"tello": {"safety": {"max_speed_m_s": 0.5, "max_speed_m_s": 4}}})",
+       ": duplicate key 'tello.safety.max_speed_m_s'"},
+      {R"({"tello": {"link": {"video_port": 64.7}}})",
+       ": tello.link.video_port must be an integer, got 64.7"},
+      {R"({"tello": {"link": {"state_port": 4294967297}}})",
+       ": tello.link.state_port must be in [0, 65535], got 4294967297"},
+      {R"({"tello": {"pose": {"source": "mission_pad"}}, "collect": {"scenario":
+          {"grid_points": [65537, 65536, 1], "num_starts": 10}}})",
+       "scenario grid_points: 65537 x 65536 x 1 = 4295032832 exceeds the limit of 1000000"},
+  };
+  for (const auto& [text, expected] : cases) {
+    WriteFileAtomic(cfg, text);
+    const RunResult r = RunCwp("collect-real --config " + cfg.string() + " --out " + out.string());
+    EXPECT_EQ(r.exit_code, 1) << text;
+    EXPECT_THAT(r.err, HasSubstr("cwp: error: ")) << text;
+    EXPECT_THAT(r.err, HasSubstr(expected)) << text;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(fs::exists(out)) << text;
+    EXPECT_FALSE(fs::exists(out.string() + ".part")) << text;
+  }
+  // The simulator's collection: a grid too large, before any frame is rendered.
+  WriteFileAtomic(cfg, R"({"collect": {"scenario": {"grid_points": [65537, 65536, 1]}}})");
+  const RunResult r = RunCwp("collect --config " + cfg.string() + " --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("exceeds the limit of 1000000"));
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+}
+
 // The committed configs parse and plan (the paper-scale one is too big to run here).
 TEST(Cli, CommittedRunConfigsValidate) {
   for (const char* name : {"run_default.json", "run_paper.json"}) {

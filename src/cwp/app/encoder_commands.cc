@@ -29,13 +29,7 @@ void OnStop(int) { g_stop = 1; }
 
 template <typename T>
 void Read(const json& j, const char* key, T& out, const std::string& where, const fs::path& file) {
-  if (!j.contains(key)) return;
-  try {
-    out = j.at(key).get<T>();
-  } catch (const json::exception&) {
-    throw Error(file.string() + ": " + where + "." + key + " has the wrong type (" +
-                j.at(key).dump() + ")");
-  }
+  out = ConfigValue(j, key, out, where, file);
 }
 
 }  // namespace

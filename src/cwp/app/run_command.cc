@@ -86,29 +86,34 @@ RlOptions RlOptionsFromJson(const json& section, const std::string& algo, const 
                    k == "clip_targets" ? "true or false"
                    : integer           ? "an integer"
                                        : "a number");
-      if (k == "steps") o.steps = v;
-      if (k == "seed") o.seed = v;
-      if (k == "hidden") o.hidden = v;
-      if (k == "batch_size") o.batch_size = v;
-      if (k == "actor_learning_rate") o.actor_learning_rate = v;
-      if (k == "critic_learning_rate") o.critic_learning_rate = v;
-      if (k == "tau") o.tau = v;
-      if (k == "gamma") o.gamma = v;
-      if (k == "action_weight") o.action_weight = v;
-      if (k == "clip_targets") o.clip_targets = v;
-      if (k == "behaviour_clone_steps") o.behaviour_clone_steps = v;
-      if (k == "td3_alpha") o.td3_alpha = v;
-      if (k == "policy_noise") o.policy_noise = v;
-      if (k == "noise_clip") o.noise_clip = v;
-      if (k == "policy_delay") o.policy_delay = v;
-      if (k == "iql_expectile") o.iql_expectile = v;
-      if (k == "iql_beta") o.iql_beta = v;
-      if (k == "iql_max_weight") o.iql_max_weight = v;
-      if (k == "cql_alpha") o.cql_alpha = v;
-      if (k == "cql_samples") o.cql_samples = v;
-      if (k == "cql_temperature") o.cql_temperature = v;
-      if (k == "threads") o.num_threads = v;
-      if (k == "exploration_sigma") o.exploration_sigma = v;
+      const std::string name = file.string() + ": " + where + "." + k;
+      if (k == "steps") o.steps = JsonAs<decltype(o.steps)>(v, name);
+      if (k == "seed") o.seed = JsonAs<decltype(o.seed)>(v, name);
+      if (k == "hidden") o.hidden = JsonAs<decltype(o.hidden)>(v, name);
+      if (k == "batch_size") o.batch_size = JsonAs<decltype(o.batch_size)>(v, name);
+      if (k == "actor_learning_rate")
+        o.actor_learning_rate = JsonAs<decltype(o.actor_learning_rate)>(v, name);
+      if (k == "critic_learning_rate")
+        o.critic_learning_rate = JsonAs<decltype(o.critic_learning_rate)>(v, name);
+      if (k == "tau") o.tau = JsonAs<decltype(o.tau)>(v, name);
+      if (k == "gamma") o.gamma = JsonAs<decltype(o.gamma)>(v, name);
+      if (k == "action_weight") o.action_weight = JsonAs<decltype(o.action_weight)>(v, name);
+      if (k == "clip_targets") o.clip_targets = JsonAs<decltype(o.clip_targets)>(v, name);
+      if (k == "behaviour_clone_steps")
+        o.behaviour_clone_steps = JsonAs<decltype(o.behaviour_clone_steps)>(v, name);
+      if (k == "td3_alpha") o.td3_alpha = JsonAs<decltype(o.td3_alpha)>(v, name);
+      if (k == "policy_noise") o.policy_noise = JsonAs<decltype(o.policy_noise)>(v, name);
+      if (k == "noise_clip") o.noise_clip = JsonAs<decltype(o.noise_clip)>(v, name);
+      if (k == "policy_delay") o.policy_delay = JsonAs<decltype(o.policy_delay)>(v, name);
+      if (k == "iql_expectile") o.iql_expectile = JsonAs<decltype(o.iql_expectile)>(v, name);
+      if (k == "iql_beta") o.iql_beta = JsonAs<decltype(o.iql_beta)>(v, name);
+      if (k == "iql_max_weight") o.iql_max_weight = JsonAs<decltype(o.iql_max_weight)>(v, name);
+      if (k == "cql_alpha") o.cql_alpha = JsonAs<decltype(o.cql_alpha)>(v, name);
+      if (k == "cql_samples") o.cql_samples = JsonAs<decltype(o.cql_samples)>(v, name);
+      if (k == "cql_temperature") o.cql_temperature = JsonAs<decltype(o.cql_temperature)>(v, name);
+      if (k == "threads") o.num_threads = JsonAs<decltype(o.num_threads)>(v, name);
+      if (k == "exploration_sigma")
+        o.exploration_sigma = JsonAs<decltype(o.exploration_sigma)>(v, name);
     }
   };
   apply(section, "baselines");
@@ -192,16 +197,47 @@ int StageIndex(const std::string& name) {
 // D-learning's options for one seed: the dlearning section, with the noise floor
 // derived (or given) in latent_sampling.json.
 DLearningOptions DLearningOptionsFromConfig(const json& dlearn, const json& sampling,
-                                            std::uint64_t seed) {
+                                            std::uint64_t seed, const fs::path& file) {
+  const JsonObject d(dlearn, file.string(), "dlearning");
   DLearningOptions lo;
-  lo.max_iterations = dlearn.value("iterations", lo.max_iterations);
+  lo.max_iterations = d.Int("iterations", lo.max_iterations, 1, 10000);
   lo.seed = seed;
-  lo.hidden = dlearn.value("hidden", lo.hidden);
-  lo.policy_steps = dlearn.value("policy_steps", lo.policy_steps);
-  lo.trust_region = dlearn.value("trust_region", lo.trust_region);
-  lo.num_threads = dlearn.value("threads", lo.num_threads);
-  lo.evaluation.lyapunov.min_state_norm = sampling.at("floor").get<double>();
+  lo.hidden = d.Int("hidden", lo.hidden, 1, kMaxNetworkWidth);
+  lo.policy_steps = d.Int("policy_steps", lo.policy_steps, 0, 10'000'000);
+  lo.trust_region = d.Num("trust_region", lo.trust_region, JsonRange{.hi = 1.0});
+  lo.num_threads = d.Int("threads", lo.num_threads, 0, 1024);
+  lo.evaluation.lyapunov.min_state_norm =
+      JsonNumber(sampling.at("floor"), "latent_sampling.json: floor", JsonRange::Closed(0, 1e6));
   return lo;
+}
+
+// Every scalar of a run config, by the strict rules of json_strict.h, checked
+// before any stage runs (the stages then read values known to be valid).
+void CheckRunConfig(const json& config, const fs::path& file) {
+  const JsonObject top(config, file.string(), "");
+  const JsonObject d = top.Sub("dlearning");
+  DLearningOptionsFromConfig(config.value("dlearning", json::object()), json{{"floor", 0}}, 1,
+                             file);
+  d.Choice("mode", "offline", {"offline", "online"});
+  d.Unsigned("seed", 1);
+  d.Bool("ablation", true);
+  const JsonObject l = top.Sub("latent");
+  l.Num("snr", 3.0, JsonRange::OpenClosed(0, 1e6));
+  if (l.Has("stride") && l.Raw("stride") != "auto") l.Int("stride", 1, 1, 1'000'000);
+  if (l.Has("min_state_norm") && l.Raw("min_state_norm") != "auto")
+    l.Num("min_state_norm", 0, JsonRange::Closed(0, 1e6));
+  const JsonObject b = top.Sub("baselines");
+  b.Int("workers", 2, 1, 256);
+  const JsonObject e = top.Sub("evaluate");
+  e.Str("vehicle", "");
+  e.Int("random_starts", 0, 0, 100'000);
+  e.Int("perturbed_starts", 0, 0, 100'000);
+  e.Unsigned("seed", 1);
+  e.Bool("no_grid", false);
+  e.Num("horizon_s", 15.0, JsonRange::OpenClosed(0, 3600));
+  e.Int("extrapolation_starts", 10, 0, 100'000);
+  e.Num("extrapolation_scale", 1.5, JsonRange::OpenClosed(0, 100));
+  e.Int("threads", 1, 1, 1024);
 }
 
 // Where the policy of a learned controller for one seed lives.
@@ -226,6 +262,7 @@ int RunPipelineCommand(const RunCommand& c) {
   const json config = ParseConfig(c.config);
   CheckKeys(config, {"seeds", "collect", "encoder", "latent", "dlearning", "baselines", "evaluate"},
             "", c.config);
+  CheckRunConfig(config, c.config);
   const json collect = config.value("collect", json::object());
   const json encoder = config.value("encoder", json::object());
   const json latent = config.value("latent", json::object());
@@ -375,7 +412,7 @@ int RunPipelineCommand(const RunCommand& c) {
     bool fresh = s < from && fs::exists(stamp);
     if (fresh) {
       try {
-        fresh = json::parse(ReadFile(stamp)).value("key", "") == key;
+        fresh = ParseConfig(stamp).value("key", "") == key;
       } catch (const std::exception&) {
         fresh = false;
       }
@@ -467,7 +504,7 @@ int RunPipelineCommand(const RunCommand& c) {
             derived.jitter_sigma, floor, stride, stride * derived.frame_period_s);
     } else if (name == "dlearning") {
       const json sampling = ParseConfig(dir / "latent_sampling.json");
-      DLearningOptions lo = DLearningOptionsFromConfig(dlearn, sampling, seeds.front());
+      DLearningOptions lo = DLearningOptionsFromConfig(dlearn, sampling, seeds.front(), c.config);
       fs::remove_all(policy_dir);  // no mix of an earlier mode's files
       if (mode == "online") {
         OnlineImagesCommand oc;
@@ -512,7 +549,7 @@ int RunPipelineCommand(const RunCommand& c) {
         lc.data = {latent_csv};
         lc.out = DLearningSeedDir(dir, seeds, seeds[k]);
         lc.quiet = true;
-        lc.options = DLearningOptionsFromConfig(dlearn, sampling, seeds[k]);
+        lc.options = DLearningOptionsFromConfig(dlearn, sampling, seeds[k], c.config);
         lc.options.num_threads = 1;
         CWP_THROW_IF(mode == "online", c.config.string(),
                      ": several seeds need dlearning.mode offline (online flights per seed are not "

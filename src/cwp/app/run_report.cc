@@ -11,6 +11,7 @@
 #include "cwp/app/tables.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/json_strict.h"
 #include "cwp/core/statistics.h"
 #include "cwp/plot/figure.h"
 
@@ -233,11 +234,11 @@ std::vector<std::uint64_t> SeedsBlock(const fs::path& dir,
         const fs::path pc = dir / "eval" / sd, pp = dir / "eval" / "perturbed" / sd,
                        po = dir / "eval" / "perturbed_outside" / sd;
         CWP_THROW_IF(!fs::exists(pc), pc.string(), ": missing (run the evaluate stage)");
-        const json cs = json::parse(ReadFile(pc)).at("summary");
+        const json cs = ReadJsonFile(pc).at("summary");
         clean = cs.at("random");
         extra = cs.value("extrapolation", json());
-        if (fs::exists(pp)) pert = json::parse(ReadFile(pp)).at("summary").at("random");
-        if (fs::exists(po)) outs = json::parse(ReadFile(po)).at("summary").at("random");
+        if (fs::exists(pp)) pert = ReadJsonFile(pp).at("summary").at("random");
+        if (fs::exists(po)) outs = ReadJsonFile(po).at("summary").at("random");
       }
       if (extra.is_object() && extra.value("runs", 0) == 0) extra = json();
       json row = {{"seed", seeds[i]}, {"random", clean}};
@@ -336,17 +337,17 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   for (const auto& k : controllers) {
     const fs::path p = dir / "eval" / k / "evaluation.json";
     CWP_THROW_IF(!fs::exists(p), p.string(), ": missing (run the evaluate stage)");
-    evals[k] = json::parse(ReadFile(p));
+    evals[k] = ReadJsonFile(p);
   }
   std::map<std::string, json> perturbed, outside;
   for (const auto& k : controllers) {
     const fs::path p = dir / "eval" / "perturbed" / k / "evaluation.json";
-    if (fs::exists(p)) perturbed[k] = json::parse(ReadFile(p));
+    if (fs::exists(p)) perturbed[k] = ReadJsonFile(p);
     const fs::path q = dir / "eval" / "perturbed_outside" / k / "evaluation.json";
-    if (fs::exists(q)) outside[k] = json::parse(ReadFile(q));
+    if (fs::exists(q)) outside[k] = ReadJsonFile(q);
   }
-  const json policy = json::parse(ReadFile(dir / "policy" / "report.json"));
-  const json encoder = json::parse(ReadFile(dir / "encoder" / "encoder_report.json"));
+  const json policy = ReadJsonFile(dir / "policy" / "report.json");
+  const json encoder = ReadJsonFile(dir / "encoder" / "encoder_report.json");
 
   json metrics = {{"format", "cwp-run-metrics"},
                   {"schema_version", 1},
@@ -423,8 +424,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
          {"candidate_eta_per_s", it.at("candidate_eta")},
          {"accepted", it.at("policy_accepted")}});
   const fs::path sampling_path = dir / "latent_sampling.json";
-  const json sampling =
-      fs::exists(sampling_path) ? json::parse(ReadFile(sampling_path)) : json::object();
+  const json sampling = fs::exists(sampling_path) ? ReadJsonFile(sampling_path) : json::object();
   if (!sampling.empty()) metrics["latent_sampling"] = sampling;
   for (const auto& [k, e] : perturbed) {
     const json& s = e.at("summary");
@@ -483,7 +483,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     const int k = it.at("k").get<int>();
     const fs::path p = dir / "eval" / "iterations" / std::to_string(k + 1) / "evaluation.json";
     if (!fs::exists(p)) continue;
-    const json e = json::parse(ReadFile(p));
+    const json e = ReadJsonFile(p);
     extra_rows.emplace_back(
         "D-learning after iteration " + std::to_string(k + 1) +
             (it.at("policy_accepted").get<bool>() ? "" : " (candidate rejected: c_k kept)"),
@@ -491,12 +491,12 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     metrics["iterations_closed_loop"][std::to_string(k + 1)] = e.at("summary");
   }
   if (fs::exists(dir / "eval" / "no_trust_region" / "evaluation.json")) {
-    const json e = json::parse(ReadFile(dir / "eval" / "no_trust_region" / "evaluation.json"));
+    const json e = ReadJsonFile(dir / "eval" / "no_trust_region" / "evaluation.json");
     extra_rows.emplace_back("D-learning without trust region or support (ablation)", e);
     metrics["ablation_no_trust_region"] = e.at("summary");
     const fs::path rp = dir / "policy_no_trust_region" / "report.json";
     if (fs::exists(rp)) {
-      const json ablation = json::parse(ReadFile(rp));
+      const json ablation = ReadJsonFile(rp);
       json& a = metrics["ablation_no_trust_region"];
       a["evaluation"] = evaluation_metrics(ablation.at("evaluation"));
       int accepted = 0;

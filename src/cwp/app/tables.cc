@@ -8,6 +8,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/json_strict.h"
 
 namespace cwp {
 using json = nlohmann::json;
@@ -311,12 +312,7 @@ int RunTablesCommand(const std::vector<std::filesystem::path>& files, std::ostre
   std::vector<std::string> parts;
   std::vector<json> docs;
   for (const auto& f : files) {
-    json j;
-    try {
-      j = json::parse(ReadFile(f));
-    } catch (const json::exception& e) {
-      throw Error(f.string() + ": invalid JSON: " + e.what());
-    }
+    json j = ReadJsonFile(f);
     parts.push_back(
         ResultTables(j, f.string()));  // also checks the file, naming it, before any output
     docs.push_back(std::move(j));

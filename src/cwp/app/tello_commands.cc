@@ -65,44 +65,30 @@ class AbortSignals {
 
 // ------------------------------------------------------------ config reading
 
+// One section of a flight config, read by the strict rules of json_strict.h:
+// every number has a range (physical bounds from the Tello SDK 2.0 where it
+// gives them) and the error names the file and key.
 class Section {
  public:
-  Section(const json& parent, const char* key, std::string where, fs::path file)
-      : where_(std::move(where)), file_(std::move(file)) {
-    if (parent.is_object() && parent.contains(key)) {
-      CWP_THROW_IF(!parent[key].is_object(), file_.string(), ": ", where_, " must be an object");
-      j_ = parent[key];
-    } else {
-      j_ = json::object();
-    }
+  Section(const json& parent, const char* key, std::string where, const fs::path& file)
+      : j_(parent.is_object() && parent.contains(key) ? parent.at(key) : json()),
+        obj_(j_, file.string(), std::move(where)) {}
+  void Keys(const std::vector<std::string>& allowed) const { obj_.Keys(allowed); }
+  double Num(const char* k, double d, const JsonRange& range) const {
+    return obj_.Num(k, d, range);
   }
-  void Keys(const std::vector<std::string>& allowed) const {
-    CheckKeys(j_, allowed, where_, file_);
+  std::string Str(const char* k, const std::string& d) const { return obj_.Str(k, d); }
+  bool Bool(const char* k, bool d) const { return obj_.Bool(k, d); }
+  std::uint64_t Unsigned(const char* k, std::uint64_t d) const { return obj_.Unsigned(k, d); }
+  int Int(const char* k, int d, int lo, int hi) const { return obj_.Int(k, d, lo, hi); }
+  Eigen::Vector3d Vec(const char* k, const Eigen::Vector3d& d, const JsonRange& range) const {
+    return obj_.Vec3(k, d, range);
   }
-  double Num(const char* k, double d) const { return ConfigValue(j_, k, d, where_, file_); }
-  bool Bool(const char* k, bool d) const { return ConfigValue(j_, k, d, where_, file_); }
-  std::string Str(const char* k, const std::string& d) const {
-    return ConfigValue(j_, k, d, where_, file_);
-  }
-  int Int(const char* k, int d) const {
-    CWP_THROW_IF(j_.contains(k) && !j_[k].is_number_integer(), file_.string(), ": ", where_, ".", k,
-                 " must be an integer");
-    return ConfigValue(j_, k, d, where_, file_);
-  }
-  Eigen::Vector3d Vec(const char* k, const Eigen::Vector3d& d) const {
-    if (!j_.contains(k)) return d;
-    const json& a = j_[k];
-    CWP_THROW_IF(!a.is_array() || a.size() != 3 || !a[0].is_number() || !a[1].is_number() ||
-                     !a[2].is_number(),
-                 file_.string(), ": ", where_, ".", k, " must be an array of three numbers");
-    return {a[0].get<double>(), a[1].get<double>(), a[2].get<double>()};
-  }
-  const json& raw() const { return j_; }
+  const json& raw() const { return obj_.object(); }
 
  private:
-  json j_;
-  std::string where_;
-  fs::path file_;
+  json j_;  // before obj_, which points into it
+  JsonObject obj_;
 };
 
 struct TelloSettings {
@@ -188,26 +174,29 @@ TelloSettings ParseTelloSettings(const json& config, const fs::path& path,
       ValidateEndpoint("--drone", drone_ip, 0);
       t.link.drone_ip = drone_ip;
     }
-    t.link.drone_command_port = l.Int("drone_command_port", t.link.drone_command_port);
+    t.link.drone_command_port = l.Int("drone_command_port", t.link.drone_command_port, 1, 65535);
     t.link.local_ip = l.Str("local_ip", t.link.local_ip);
-    t.link.local_command_port = l.Int("local_command_port", t.link.local_command_port);
-    t.link.state_port = l.Int("state_port", t.link.state_port);
-    t.link.video_port = l.Int("video_port", t.link.video_port);
-    t.link.reply_timeout_s = l.Num("reply_timeout_s", t.link.reply_timeout_s);
-    t.link.motion_timeout_s = l.Num("motion_timeout_s", t.link.motion_timeout_s);
-    t.link.keepalive_s = l.Num("keepalive_s", t.link.keepalive_s);
-    t.link.state_source_port = l.Int("state_source_port", t.link.state_source_port);
-    t.link.video_source_port = l.Int("video_source_port", t.link.video_source_port);
-    t.link.late_reply_s = l.Num("late_reply_s", t.link.late_reply_s);
-    t.link.duplicate_window_s = l.Num("duplicate_window_s", t.link.duplicate_window_s);
+    t.link.local_command_port = l.Int("local_command_port", t.link.local_command_port, 0, 65535);
+    t.link.state_port = l.Int("state_port", t.link.state_port, 0, 65535);
+    t.link.video_port = l.Int("video_port", t.link.video_port, 0, 65535);
+    t.link.reply_timeout_s =
+        l.Num("reply_timeout_s", t.link.reply_timeout_s, JsonRange::OpenClosed(0, 60));
+    t.link.motion_timeout_s =
+        l.Num("motion_timeout_s", t.link.motion_timeout_s, JsonRange::OpenClosed(0, 120));
+    t.link.keepalive_s = l.Num("keepalive_s", t.link.keepalive_s, JsonRange::Open(0, 15));
+    t.link.state_source_port = l.Int("state_source_port", t.link.state_source_port, 0, 65535);
+    t.link.video_source_port = l.Int("video_source_port", t.link.video_source_port, 0, 65535);
+    t.link.late_reply_s = l.Num("late_reply_s", t.link.late_reply_s, JsonRange::Closed(0, 30));
+    t.link.duplicate_window_s =
+        l.Num("duplicate_window_s", t.link.duplicate_window_s, JsonRange::Closed(0, 1));
   }
   {
     const Section r(tello.raw(), "rc", "tello.rc", path);
     r.Keys({"rc_per_m_s_xy", "rc_per_m_s_z", "heading_rad"});
     RcMapping& m = t.flight.rc;
-    m.rc_per_m_s_xy = r.Num("rc_per_m_s_xy", m.rc_per_m_s_xy);
-    m.rc_per_m_s_z = r.Num("rc_per_m_s_z", m.rc_per_m_s_z);
-    m.heading_rad = r.Num("heading_rad", m.heading_rad);
+    m.rc_per_m_s_xy = r.Num("rc_per_m_s_xy", m.rc_per_m_s_xy, JsonRange::OpenClosed(0, 1000));
+    m.rc_per_m_s_z = r.Num("rc_per_m_s_z", m.rc_per_m_s_z, JsonRange::OpenClosed(0, 1000));
+    m.heading_rad = r.Num("heading_rad", m.heading_rad, JsonRange::Closed(-2 * M_PI, 2 * M_PI));
   }
   {
     const Section s(tello.raw(), "safety", "tello.safety", path);
@@ -215,31 +204,39 @@ TelloSettings ParseTelloSettings(const json& config, const fs::path& path,
             "stale_output_s", "lost_hover_s", "lost_land_s", "min_battery_pct", "ood_threshold",
             "max_hover_s"});
     SafetyOptions& o = t.flight.safety;
-    o.geofence_half_size_m = s.Vec("geofence_half_size_m", o.geofence_half_size_m);
-    o.geofence_margin_m = s.Num("geofence_margin_m", o.geofence_margin_m);
-    o.max_speed_m_s = s.Num("max_speed_m_s", o.max_speed_m_s);
-    o.max_output_m_s = s.Num("max_output_m_s", o.max_output_m_s);
-    o.stale_output_s = s.Num("stale_output_s", o.stale_output_s);
-    o.lost_hover_s = s.Num("lost_hover_s", o.lost_hover_s);
-    o.lost_land_s = s.Num("lost_land_s", o.lost_land_s);
-    o.min_battery_pct = s.Num("min_battery_pct", o.min_battery_pct);
-    o.ood_threshold = s.Num("ood_threshold", o.ood_threshold);
-    o.max_hover_s = s.Num("max_hover_s", o.max_hover_s);
+    o.geofence_half_size_m =
+        s.Vec("geofence_half_size_m", o.geofence_half_size_m, JsonRange::OpenClosed(0, 50));
+    o.geofence_margin_m = s.Num("geofence_margin_m", o.geofence_margin_m, JsonRange::Closed(0, 10));
+    o.max_speed_m_s = s.Num("max_speed_m_s", o.max_speed_m_s, JsonRange::OpenClosed(0, 5));
+    o.max_output_m_s = s.Num("max_output_m_s", o.max_output_m_s, JsonRange::OpenClosed(0, 100));
+    o.stale_output_s = s.Num("stale_output_s", o.stale_output_s, JsonRange::OpenClosed(0, 10));
+    o.lost_hover_s = s.Num("lost_hover_s", o.lost_hover_s, JsonRange::OpenClosed(0, 10));
+    o.lost_land_s = s.Num("lost_land_s", o.lost_land_s, JsonRange::Open(0, 15));
+    o.min_battery_pct = s.Num("min_battery_pct", o.min_battery_pct, JsonRange::ClosedOpen(0, 100));
+    o.ood_threshold = s.Num("ood_threshold", o.ood_threshold, JsonRange::OpenClosed(0, 1e6));
+    o.max_hover_s = s.Num("max_hover_s", o.max_hover_s, JsonRange::Open(0, 15));
   }
   {
     const Section f(tello.raw(), "flight", "tello.flight", path);
     f.Keys({"control_rate_hz", "time_limit_s", "converge_hold_s", "converge_radius_m",
             "first_frame_timeout_s", "frozen_frame_mad", "watchdog_rate_hz", "emergency_attempts",
             "emergency_reply_s"});
-    t.flight.control_rate_hz = f.Num("control_rate_hz", t.flight.control_rate_hz);
-    t.time_limit_s = f.Num("time_limit_s", t.time_limit_s);
-    t.flight.converge_hold_s = f.Num("converge_hold_s", t.flight.converge_hold_s);
-    t.converge_radius_m = f.Num("converge_radius_m", t.converge_radius_m);
-    t.flight.first_frame_timeout_s = f.Num("first_frame_timeout_s", t.flight.first_frame_timeout_s);
-    t.flight.frozen_frame_mad = f.Num("frozen_frame_mad", t.flight.frozen_frame_mad);
-    t.flight.watchdog_rate_hz = f.Num("watchdog_rate_hz", t.flight.watchdog_rate_hz);
-    t.flight.emergency_attempts = f.Int("emergency_attempts", t.flight.emergency_attempts);
-    t.flight.emergency_reply_s = f.Num("emergency_reply_s", t.flight.emergency_reply_s);
+    t.flight.control_rate_hz =
+        f.Num("control_rate_hz", t.flight.control_rate_hz, JsonRange::OpenClosed(0, 100));
+    t.time_limit_s = f.Num("time_limit_s", t.time_limit_s, JsonRange::OpenClosed(0, 1800));
+    t.flight.converge_hold_s =
+        f.Num("converge_hold_s", t.flight.converge_hold_s, JsonRange::Closed(0, 600));
+    t.converge_radius_m =
+        f.Num("converge_radius_m", t.converge_radius_m, JsonRange::OpenClosed(0, 10));
+    t.flight.first_frame_timeout_s = f.Num("first_frame_timeout_s", t.flight.first_frame_timeout_s,
+                                           JsonRange::OpenClosed(0, 120));
+    t.flight.frozen_frame_mad =
+        f.Num("frozen_frame_mad", t.flight.frozen_frame_mad, JsonRange::Closed(0, 255));
+    t.flight.watchdog_rate_hz =
+        f.Num("watchdog_rate_hz", t.flight.watchdog_rate_hz, JsonRange::Closed(5, 100));
+    t.flight.emergency_attempts = f.Int("emergency_attempts", t.flight.emergency_attempts, 1, 100);
+    t.flight.emergency_reply_s =
+        f.Num("emergency_reply_s", t.flight.emergency_reply_s, JsonRange::OpenClosed(0, 2));
   }
   {
     const Section p(tello.raw(), "pose", "tello.pose", path);
@@ -251,11 +248,13 @@ TelloSettings ParseTelloSettings(const json& config, const fs::path& path,
         path.string(), ": tello.pose.source must be mocap, mission_pad or none, got '",
         t.pose_source, "'");
     t.mocap_ip = p.Str("mocap_ip", t.mocap_ip);
-    t.mocap_port = p.Int("mocap_port", t.mocap_port);
+    t.mocap_port = p.Int("mocap_port", t.mocap_port, 1, 65535);
     t.mocap_sender.ip = p.Str("mocap_sender_ip", t.mocap_sender.ip);
-    t.mocap_sender.port = p.Int("mocap_sender_port", t.mocap_sender.port);
-    t.flight.pad.origin_W = p.Vec("pad_origin_W", t.flight.pad.origin_W);
-    t.flight.pad.yaw_rad = p.Num("pad_yaw_rad", t.flight.pad.yaw_rad);
+    t.mocap_sender.port = p.Int("mocap_sender_port", t.mocap_sender.port, 0, 65535);
+    t.flight.pad.origin_W =
+        p.Vec("pad_origin_W", t.flight.pad.origin_W, JsonRange::Closed(-100, 100));
+    t.flight.pad.yaw_rad =
+        p.Num("pad_yaw_rad", t.flight.pad.yaw_rad, JsonRange::Closed(-2 * M_PI, 2 * M_PI));
   }
   try {
     t.link.Validate();
@@ -571,9 +570,9 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   const Section cr(config, "collect_real", "collect_real", c.config);
   cr.Keys({"max_starts", "reposition_radius_m", "reposition_time_s", "store_full_resolution",
            "images"});
-  const int max_starts = cr.Int("max_starts", 0);
-  const double repos_radius = cr.Num("reposition_radius_m", 0.1);
-  const double repos_time = cr.Num("reposition_time_s", 15.0);
+  const int max_starts = cr.Int("max_starts", 0, 0, kMaxGridPoints);
+  const double repos_radius = cr.Num("reposition_radius_m", 0.1, JsonRange::OpenClosed(0, 10));
+  const double repos_time = cr.Num("reposition_time_s", 15.0, JsonRange::OpenClosed(0, 600));
   const bool images = cr.Bool("images", true);
   const bool store_full = cr.Bool("store_full_resolution", false);
   CWP_THROW_IF(
@@ -692,7 +691,7 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
   const Section e(config, "emulator", "emulator", c.config);
   e.Keys({"ground_W", "takeoff_height_m", "video_fps", "video_bitrate_kbps", "gop", "noise_sigma",
           "render_scale", "auto_land_s", "battery_pct", "mission_pad", "pad_W", "seed", "faults"});
-  const double render_scale = e.Num("render_scale", 0.5);
+  const double render_scale = e.Num("render_scale", 0.5, JsonRange::OpenClosed(0.05, 1));
   CWP_THROW_IF(!(render_scale > 0.05 && render_scale <= 1), c.config.string(),
                ": emulator.render_scale must be in (0.05, 1], got ", render_scale);
   TelloEmulatorOptions o;
@@ -703,35 +702,35 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
   o.video_port = c.video_port;
   o.mocap_port = c.mocap_port;
   o.rc = t.flight.rc;
-  o.ground_W = c.ground_W.value_or(e.Vec("ground_W", o.ground_W));
-  o.takeoff_height_m = e.Num("takeoff_height_m", o.takeoff_height_m);
+  o.ground_W = c.ground_W.value_or(e.Vec("ground_W", o.ground_W, JsonRange::Closed(-100, 100)));
+  o.takeoff_height_m = e.Num("takeoff_height_m", o.takeoff_height_m, JsonRange::OpenClosed(0, 10));
   o.video.width = cam.full.width;
   o.video.height = cam.full.height;
-  o.video.fps = e.Num("video_fps", o.video.fps);
-  o.video.bitrate_kbps = e.Int("video_bitrate_kbps", o.video.bitrate_kbps);
-  o.video.gop = e.Int("gop", o.video.gop);
-  const double noise = e.Num("noise_sigma", 2.0);
-  o.auto_land_s = e.Num("auto_land_s", o.auto_land_s);
-  o.battery_pct = e.Num("battery_pct", o.battery_pct);
+  o.video.fps = e.Num("video_fps", o.video.fps, JsonRange::OpenClosed(0, 120));
+  o.video.bitrate_kbps = e.Int("video_bitrate_kbps", o.video.bitrate_kbps, 1, 100000);
+  o.video.gop = e.Int("gop", o.video.gop, 1, 10000);
+  const double noise = e.Num("noise_sigma", 2.0, JsonRange::ClosedOpen(0, 50));
+  o.auto_land_s = e.Num("auto_land_s", o.auto_land_s, JsonRange::OpenClosed(0, 3600));
+  o.battery_pct = e.Num("battery_pct", o.battery_pct, JsonRange::Closed(0, 100));
   o.mission_pad = e.Bool("mission_pad", o.mission_pad);
-  o.pad_W = e.Vec("pad_W", o.pad_W);
-  o.seed = static_cast<std::uint64_t>(e.Int("seed", 1));
+  o.pad_W = e.Vec("pad_W", o.pad_W, JsonRange::Closed(-100, 100));
+  o.seed = e.Unsigned("seed", 1);
   {
     const Section f(e.raw(), "faults", "emulator.faults", c.config);
     f.Keys({"state_loss", "video_loss", "delay_s", "state_silent", "video_silent", "frozen_frame",
             "battery_pct", "ignore_commands", "reply_delay_s", "duplicate_replies",
             "drop_emergencies", "mocap_silent", "mocap_frozen"});
-    o.faults.state_loss = f.Num("state_loss", 0);
-    o.faults.video_loss = f.Num("video_loss", 0);
-    o.faults.delay_s = f.Num("delay_s", 0);
+    o.faults.state_loss = f.Num("state_loss", 0, JsonRange::Closed(0, 1));
+    o.faults.video_loss = f.Num("video_loss", 0, JsonRange::Closed(0, 1));
+    o.faults.delay_s = f.Num("delay_s", 0, JsonRange::Closed(0, 10));
     o.faults.state_silent = f.Bool("state_silent", false);
     o.faults.video_silent = f.Bool("video_silent", false);
     o.faults.frozen_frame = f.Bool("frozen_frame", false);
-    o.faults.battery_pct = f.Num("battery_pct", kNaN);
+    o.faults.battery_pct = f.Num("battery_pct", kNaN, JsonRange::Closed(0, 100));
     o.faults.ignore_commands = f.Bool("ignore_commands", false);
-    o.faults.reply_delay_s = f.Num("reply_delay_s", 0);
+    o.faults.reply_delay_s = f.Num("reply_delay_s", 0, JsonRange::Closed(0, 30));
     o.faults.duplicate_replies = f.Bool("duplicate_replies", false);
-    o.faults.drop_emergencies = f.Int("drop_emergencies", 0);
+    o.faults.drop_emergencies = f.Int("drop_emergencies", 0, 0, 1000000);
     o.faults.mocap_silent = f.Bool("mocap_silent", false);
     o.faults.mocap_frozen = f.Bool("mocap_frozen", false);
   }

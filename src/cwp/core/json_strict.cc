@@ -33,12 +33,6 @@ std::string PathOf(const std::vector<Frame>& stack, const std::string& last) {
   return path + (path.empty() ? "" : ".") + last;
 }
 
-std::string Format(double v) {
-  std::ostringstream out;
-  out << v;
-  return out.str();
-}
-
 std::string Got(const json& v) {
   std::string s = v.dump();
   if (s.size() > 40) s = s.substr(0, 37) + "...";

@@ -12,6 +12,7 @@
 #include <random>
 
 #include "cwp/core/error.h"
+#include "cwp/core/input_limits.h"
 #include "cwp/dlearning/networks.h"
 #include "cwp/learn/threads.h"
 
@@ -471,13 +472,18 @@ bool Converged(const std::vector<IterationRecord>& its, double tol) {
 
 void DLearningOptions::Validate() const {
   evaluation.Validate();
-  CWP_THROW_IF(hidden < 1, "hidden must be >= 1, got ", hidden);
-  CWP_THROW_IF(layers < 2, "layers must be >= 2, got ", layers);
-  CWP_THROW_IF(policy_steps < 0 || bc_steps < 1,
-               "training steps must be >= 0 (policy_steps=", policy_steps,
-               ") and >= 1 (bc_steps=", bc_steps, ")");
-  CWP_THROW_IF(!(policy_learning_rate > 0) || !(bc_learning_rate > 0),
-               "learning rates must be > 0");
+  CWP_THROW_IF(hidden < 1 || hidden > kMaxNetworkWidth, "hidden must be in [1, ", kMaxNetworkWidth,
+               "], got ", hidden);
+  CWP_THROW_IF(layers < 2 || layers > kMaxNetworkLayers, "layers must be in [2, ",
+               kMaxNetworkLayers, "], got ", layers);
+  CWP_THROW_IF(policy_steps < 0 || policy_steps > 10'000'000,
+               "policy_steps must be in [0, 10000000], got ", policy_steps);
+  CWP_THROW_IF(bc_steps < 1 || bc_steps > 10'000'000, "bc_steps must be in [1, 10000000], got ",
+               bc_steps);
+  CWP_THROW_IF(!(policy_learning_rate > 0 && policy_learning_rate <= 10) ||
+                   !(bc_learning_rate > 0 && bc_learning_rate <= 10),
+               "learning rates must be in (0, 10], got policy_learning_rate=", policy_learning_rate,
+               " and bc_learning_rate=", bc_learning_rate);
   CWP_THROW_IF(!std::isfinite(trust_region) || trust_region == 0.0 || trust_region > 1.0,
                "trust_region must be in (0, 1], or < 0 to derive it from the data, got ",
                trust_region);
@@ -487,8 +493,10 @@ void DLearningOptions::Validate() const {
                "target_quantile must be in [0, 1], got ", target_quantile);
   CWP_THROW_IF(!(softmin_temperature > 0), "softmin_temperature must be > 0, got ",
                softmin_temperature);
-  CWP_THROW_IF(batch_size < 1, "batch_size must be >= 1, got ", batch_size);
-  CWP_THROW_IF(max_iterations < 1, "max_iterations must be >= 1, got ", max_iterations);
+  CWP_THROW_IF(batch_size < 1 || batch_size > 1'000'000, "batch_size must be in [1, 1000000], got ",
+               batch_size);
+  CWP_THROW_IF(max_iterations < 1 || max_iterations > 10000,
+               "max_iterations must be in [1, 10000], got ", max_iterations);
   CWP_THROW_IF(!(stop_tolerance >= 0), "stop_tolerance must be >= 0, got ", stop_tolerance);
 }
 

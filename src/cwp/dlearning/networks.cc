@@ -9,6 +9,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/json_strict.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -35,8 +36,12 @@ std::vector<double> ToVector(const Eigen::VectorXd& v) { return {v.data(), v.dat
 Eigen::VectorXd FromJson(const json& j, const std::string& key, const fs::path& file) {
   CWP_THROW_IF(!j.contains(key) || !j[key].is_array(), file.string(), ": missing array '", key,
                "'");
-  std::vector<double> v = j[key].get<std::vector<double>>();
-  return Eigen::Map<Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
+  const json& a = j[key];
+  Eigen::VectorXd v(static_cast<Eigen::Index>(a.size()));
+  for (std::size_t i = 0; i < a.size(); ++i)
+    v(static_cast<Eigen::Index>(i)) =
+        JsonNumber(a[i], file.string() + ": " + key + "[" + std::to_string(i) + "]");
+  return v;
 }
 void LoadModule(Mlp& net, const fs::path& path) {
   CWP_THROW_IF(!fs::exists(path), path.string(), ": no such file");
@@ -168,22 +173,20 @@ Policy Policy::Load(const fs::path& dir) {
   const fs::path meta = dir / "policy.json";
   CWP_THROW_IF(!fs::exists(meta), meta.string(), ": no such file (is ", dir.string(),
                " a policy directory written by cwp learn / cwp example?)");
-  json j;
-  try {
-    j = json::parse(ReadFile(meta));
-  } catch (const json::exception& e) {
-    throw Error(internal::Concat(meta.string(), ": invalid JSON: ", e.what()));
-  }
-  const std::string format = j.value("format", "");
+  const json j = ReadJsonFile(meta);
+  const JsonObject top(j, meta.string(), "");
+  const std::string format = top.Str("format", "");
   CWP_THROW_IF(format != "cwp-policy-1" && format != "cwp-policy-2", meta.string(),
                ": unknown format, expected \"cwp-policy-2\" (or -1)");
   auto impl = std::make_shared<Impl>();
   impl->homogeneous = format == "cwp-policy-2";
-  impl->hidden = j.value("hidden", 0);
-  impl->layers = j.value("layers", 0);
+  // Widths are capped before the network is built from them (docs/inputs.md).
+  impl->hidden = top.Int("hidden", 0, 1, kMaxNetworkWidth);
+  impl->layers = top.Int("layers", 0, 2, kMaxNetworkLayers);
   impl->x_scale = FromJson(j, "x_scale", meta);
   impl->u_max = FromJson(j, "u_max", meta);
-  const int n = j.value("state_dim", 0), m = j.value("action_dim", 0);
+  const int n = top.Int("state_dim", 0, 1, kMaxNetworkWidth);
+  const int m = top.Int("action_dim", 0, 1, kMaxNetworkWidth);
   CWP_THROW_IF(n < 1 || m < 1 || impl->x_scale.size() != n || impl->u_max.size() != m ||
                    impl->hidden < 1 || impl->layers < 2,
                meta.string(), ": inconsistent shapes (state_dim=", n, ", action_dim=", m,
@@ -275,18 +278,15 @@ DFunction DFunction::Load(const fs::path& dir) {
   const fs::path meta = dir / "dfunction.json";
   CWP_THROW_IF(!fs::exists(meta), meta.string(), ": no such file (is ", dir.string(),
                " a directory written by cwp learn?)");
-  json j;
-  try {
-    j = json::parse(ReadFile(meta));
-  } catch (const json::exception& e) {
-    throw Error(internal::Concat(meta.string(), ": invalid JSON: ", e.what()));
-  }
-  CWP_THROW_IF(j.value("format", "") != "cwp-dfunction-2", meta.string(),
+  const json j = ReadJsonFile(meta);
+  const JsonObject top(j, meta.string(), "");
+  CWP_THROW_IF(top.Str("format", "") != "cwp-dfunction-2", meta.string(),
                ": unknown format, expected \"cwp-dfunction-2\"");
-  const int n = j.value("state_dim", 0), m = j.value("action_dim", 0);
+  const int n = top.Int("state_dim", 0, 1, kMaxNetworkWidth);
+  const int m = top.Int("action_dim", 0, 1, kMaxNetworkWidth);
   CWP_THROW_IF(n < 1 || m < 1, meta.string(), ": state_dim and action_dim must be >= 1");
   auto impl = std::make_shared<Impl>();
-  impl->form = ParseDecreaseForm(j.value("form", "norm"));
+  impl->form = ParseDecreaseForm(top.Str("form", "norm"));
   impl->d.Q = MatrixFromJson(j, "Q", n, n, meta);
   impl->d.R = MatrixFromJson(j, "R", n, m, meta);
   impl->P = MatrixFromJson(j, "P", n, n, meta);

@@ -1,7 +1,5 @@
 #include "cwp/flightdata/collect.h"
 
-#include "cwp/sim/sim_json.h"
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -10,6 +8,8 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/hash.h"
+#include "cwp/core/json_strict.h"
+#include "cwp/sim/sim_json.h"
 
 namespace cwp {
 namespace {
@@ -27,7 +27,8 @@ json Vec(const V& v) {
   return a;
 }
 
-/// Reads keys of `j` into fields, rejecting unknown keys.
+/// Reads keys of `j` into fields by the strict rules of json_strict.h (an int
+/// field takes only an integer that fits), rejecting unknown keys.
 class Reader {
  public:
   Reader(const json& j, std::string where) : j_(j), where_(std::move(where)) {
@@ -36,31 +37,24 @@ class Reader {
   template <typename T>
   void Get(const char* key, T& out) {
     seen_.insert(key);
-    if (!j_.contains(key)) return;
-    try {
-      out = j_.at(key).get<T>();
-    } catch (const json::exception& e) {
-      throw Error("collect config: " + where_ + "." + key + ": " + e.what());
-    }
+    if (j_.contains(key)) out = JsonAs<T>(j_.at(key), Name(key));
   }
   template <typename Vec>
   void GetVec(const char* key, Vec& out) {
     seen_.insert(key);
     if (!j_.contains(key)) return;
     const json& a = j_.at(key);
-    CWP_THROW_IF(!a.is_array() || static_cast<long>(a.size()) != out.size(), "collect config: ",
-                 where_, ".", key, " must be an array of ", out.size(), " numbers");
-    try {
-      for (int i = 0; i < out.size(); ++i) out(i) = a[i].get<typename Vec::Scalar>();
-    } catch (const json::exception& e) {
-      throw Error("collect config: " + where_ + "." + key + ": " + e.what());
-    }
+    CWP_THROW_IF(!a.is_array() || static_cast<long>(a.size()) != out.size(), Name(key),
+                 " must be an array of ", out.size(), " numbers");
+    for (int i = 0; i < out.size(); ++i)
+      out(i) = JsonAs<typename Vec::Scalar>(a[i], Name(key) + "[" + std::to_string(i) + "]");
   }
   const json& Sub(const char* key) {
     seen_.insert(key);
     static const json kEmpty = json::object();
     return j_.contains(key) ? j_.at(key) : kEmpty;
   }
+  std::string Name(const char* key) const { return "collect config: " + where_ + "." + key; }
   void Finish() const {
     for (const auto& [k, v] : j_.items())
       CWP_THROW_IF(!seen_.count(k), "collect config: unknown key '", where_, ".", k, "'");

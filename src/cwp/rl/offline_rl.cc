@@ -9,6 +9,7 @@
 #include <random>
 
 #include "cwp/core/error.h"
+#include "cwp/core/input_limits.h"
 #include "cwp/dlearning/networks.h"
 #include "cwp/learn/threads.h"
 #include "cwp/rl/rl_losses.h"
@@ -87,31 +88,38 @@ RlOptions RlOptions::Defaults(RlAlgorithm a) {
 
 void RlOptions::Validate() const {
   const std::string p = std::string("rl ") + ToString(algorithm) + ": ";
-  CWP_THROW_IF(hidden < 1, p, "hidden must be >= 1, got ", hidden);
-  CWP_THROW_IF(layers < 2, p, "layers must be >= 2, got ", layers);
-  CWP_THROW_IF(steps < 1, p, "steps must be >= 1, got ", steps);
-  CWP_THROW_IF(batch_size < 1, p, "batch_size must be >= 1, got ", batch_size);
-  CWP_THROW_IF(!(actor_learning_rate > 0) || !(critic_learning_rate > 0), p,
-               "learning rates must be > 0");
+  CWP_THROW_IF(hidden < 1 || hidden > kMaxNetworkWidth, p, "hidden must be in [1, ",
+               kMaxNetworkWidth, "], got ", hidden);
+  CWP_THROW_IF(layers < 2 || layers > kMaxNetworkLayers, p, "layers must be in [2, ",
+               kMaxNetworkLayers, "], got ", layers);
+  CWP_THROW_IF(steps < 1 || steps > 100'000'000, p, "steps must be in [1, 100000000], got ", steps);
+  CWP_THROW_IF(batch_size < 1 || batch_size > 1'000'000, p,
+               "batch_size must be in [1, 1000000], got ", batch_size);
+  CWP_THROW_IF(!(actor_learning_rate > 0 && actor_learning_rate <= 10) ||
+                   !(critic_learning_rate > 0 && critic_learning_rate <= 10),
+               p, "learning rates must be in (0, 10]");
   CWP_THROW_IF(!(tau > 0 && tau <= 1), p, "tau must be in (0, 1], got ", tau);
   CWP_THROW_IF(!(gamma >= 0 && gamma < 1), p, "gamma must be in [0, 1), got ", gamma);
   CWP_THROW_IF(!(action_weight >= 0), p, "action_weight must be >= 0, got ", action_weight);
-  CWP_THROW_IF(behaviour_clone_steps < 0, p, "behaviour_clone_steps must be >= 0, got ",
-               behaviour_clone_steps);
+  CWP_THROW_IF(behaviour_clone_steps < 0 || behaviour_clone_steps > 100'000'000, p,
+               "behaviour_clone_steps must be in [0, 100000000], got ", behaviour_clone_steps);
   CWP_THROW_IF(!(td3_alpha > 0), p, "td3_alpha must be > 0, got ", td3_alpha);
   CWP_THROW_IF(!(policy_noise >= 0) || !(noise_clip >= 0), p,
                "policy_noise and noise_clip must be >= 0");
-  CWP_THROW_IF(policy_delay < 1, p, "policy_delay must be >= 1, got ", policy_delay);
+  CWP_THROW_IF(policy_delay < 1 || policy_delay > 1000, p,
+               "policy_delay must be in [1, 1000], got ", policy_delay);
   CWP_THROW_IF(!(iql_expectile > 0 && iql_expectile < 1), p,
                "iql_expectile must be in (0, 1), got ", iql_expectile);
   CWP_THROW_IF(!(iql_beta >= 0) || !(iql_max_weight > 0), p,
                "iql_beta must be >= 0 and iql_max_weight > 0");
   CWP_THROW_IF(!(cql_alpha >= 0), p, "cql_alpha must be >= 0, got ", cql_alpha);
-  CWP_THROW_IF(cql_samples < 1, p, "cql_samples must be >= 1, got ", cql_samples);
+  CWP_THROW_IF(cql_samples < 1 || cql_samples > 1024, p, "cql_samples must be in [1, 1024], got ",
+               cql_samples);
   CWP_THROW_IF(!(cql_temperature > 0), p, "cql_temperature must be > 0, got ", cql_temperature);
   CWP_THROW_IF(!(exploration_sigma >= 0), p, "exploration_sigma must be >= 0, got ",
                exploration_sigma);
-  CWP_THROW_IF(history_points < 1, p, "history_points must be >= 1, got ", history_points);
+  CWP_THROW_IF(history_points < 1 || history_points > 1'000'000, p,
+               "history_points must be in [1, 1000000], got ", history_points);
 }
 
 std::vector<std::string> RlOptions::Help() const {

@@ -12,6 +12,7 @@
 #include "cwp/core/file_util.h"
 #include "cwp/core/hash.h"
 #include "cwp/core/image_resize.h"
+#include "cwp/core/json_strict.h"
 #include "cwp/vision/encoder_impl.h"
 
 namespace cwp {
@@ -26,9 +27,14 @@ void EncoderOptions::Validate() const {
                "encoder: width_multiplier must be in (0, 4], got ", width_multiplier);
   CWP_THROW_IF(latent_dim < 1 || latent_dim > 1024,
                "encoder: latent_dim must be in [1, 1024], got ", latent_dim);
-  CWP_THROW_IF(position_hidden < 1 || position_layers < 2,
-               "encoder: position_hidden must be >= 1 and position_layers >= 2, got ",
-               position_hidden, " and ", position_layers);
+  // phi is position_layers dense layers of position_hidden units; the caps bound
+  // its weights whatever a file claims (docs/inputs.md).
+  CWP_THROW_IF(position_hidden < 1 || position_hidden > kMaxNetworkWidth,
+               "encoder: position_hidden must be in [1, ", kMaxNetworkWidth, "], got ",
+               position_hidden);
+  CWP_THROW_IF(position_layers < 2 || position_layers > kMaxNetworkLayers,
+               "encoder: position_layers must be in [2, ", kMaxNetworkLayers, "], got ",
+               position_layers);
 }
 
 torch::Tensor ImageEncoder::Impl::NormalizePositions(const std::vector<Eigen::Vector3d>& r) const {
@@ -125,18 +131,21 @@ json OptionsJson(const EncoderOptions& o) {
           {"width_multiplier", o.width_multiplier}, {"latent_dim", o.latent_dim},
           {"position_hidden", o.position_hidden},   {"position_layers", o.position_layers}};
 }
+// Every field is required; types and ranges are checked before any network is
+// built from them, so a corrupt file cannot make libtorch allocate.
 EncoderOptions OptionsFromJson(const json& j, const fs::path& file) {
+  const JsonObject in(j, file.string(), "options");
+  for (const char* key : {"input_width", "input_height", "width_multiplier", "latent_dim",
+                          "position_hidden", "position_layers"})
+    CWP_THROW_IF(!in.Has(key), in.Name(key), " is missing");
   EncoderOptions o;
-  try {
-    o.input_width = j.at("input_width").get<int>();
-    o.input_height = j.at("input_height").get<int>();
-    o.width_multiplier = j.at("width_multiplier").get<double>();
-    o.latent_dim = j.at("latent_dim").get<int>();
-    o.position_hidden = j.at("position_hidden").get<int>();
-    o.position_layers = j.at("position_layers").get<int>();
-  } catch (const json::exception& e) {
-    throw Error(file.string() + ": bad encoder options (" + e.what() + ")");
-  }
+  o.input_width = in.Int("input_width", 0, 16, 1024);
+  o.input_height = in.Int("input_height", 0, 16, 1024);
+  o.width_multiplier = in.Num("width_multiplier", 0, JsonRange::OpenClosed(0, 4));
+  o.latent_dim = in.Int("latent_dim", 0, 1, 1024);
+  o.position_hidden = in.Int("position_hidden", 0, 1, kMaxNetworkWidth);
+  o.position_layers = in.Int("position_layers", 0, 2, kMaxNetworkLayers);
+  in.Finish();
   try {
     o.Validate();
   } catch (const Error& e) {
@@ -166,20 +175,17 @@ ImageEncoder::ImageEncoder(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) 
 ImageEncoder ImageEncoder::Load(const fs::path& dir) {
   const fs::path meta = dir / "encoder.json", weights = dir / "encoder.pt";
   CWP_THROW_IF(!fs::exists(meta), meta.string(), ": no such file (not an encoder directory?)");
-  json j;
-  try {
-    j = json::parse(ReadFile(meta));
-  } catch (const json::parse_error& e) {
-    throw Error(meta.string() + ": invalid JSON");
-  }
-  CWP_THROW_IF(j.value("format", "") != "cwp-encoder", meta.string(),
-               ": not a cwp encoder (format '", j.value("format", ""), "')");
-  const EncoderOptions o = OptionsFromJson(j.value("options", json::object()), meta);
+  const json j = ReadJsonFile(meta);
+  const JsonObject top(j, meta.string(), "");
+  const std::string format = top.Str("format", "");
+  CWP_THROW_IF(format != "cwp-encoder", meta.string(), ": not a cwp encoder (format '", format,
+               "')");
+  const EncoderOptions o = OptionsFromJson(top.Raw("options"), meta);
   CWP_THROW_IF(!fs::exists(weights), weights.string(), ": no such file");
   const std::string sum = FileChecksum(weights);
-  CWP_THROW_IF(sum != j.value("checksum", ""), weights.string(), ": checksum ", sum,
-               " does not match ", meta.string(), " (", j.value("checksum", ""),
-               "): the file is corrupted or from another training");
+  const std::string recorded = top.Str("checksum", "");
+  CWP_THROW_IF(sum != recorded, weights.string(), ": checksum ", sum, " does not match ",
+               meta.string(), " (", recorded, "): the file is corrupted or from another training");
   auto impl = MakeImpl(o, 0);
   torch::serialize::InputArchive ar;
   LoadArchive(ar, weights);

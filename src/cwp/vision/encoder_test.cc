@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <nlohmann/json.hpp>
+
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/test_temp.h"
@@ -228,6 +230,71 @@ TEST(EncoderTest, ResumeEqualsAnUninterruptedRunAndCorruptionIsRefused) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("encoder.pt"), std::string::npos) << e.what();
   }
+}
+
+// Rewrites the JSON file `p` with `edit` applied.
+template <typename F>
+void EditJson(const fs::path& p, F edit) {
+  nlohmann::json j = nlohmann::json::parse(ReadFile(p));
+  edit(j);
+  WriteFileAtomic(p, j.dump(1));
+}
+
+std::string LoadError(const fs::path& dir) {
+  try {
+    ImageEncoder::Load(dir);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+// A hidden width of 200,000 would make phi 40 G weights; it is refused from
+// encoder.json before any network is built, as are non-integers and overflows.
+TEST(EncoderTest, OptionsPastTheCapsAreRefusedBeforeBuilding) {
+  const fs::path dir = cwp::testing_util::TestTempPath("encoder_test_caps");
+  fs::remove_all(dir);
+  ImageEncoder(Tiny(), 1).Save(dir);
+  const fs::path meta = dir / "encoder.json";
+  const std::string good = ReadFile(meta);
+  EditJson(meta, [](nlohmann::json& j) { j["options"]["position_hidden"] = 200000; });
+  EXPECT_EQ(LoadError(dir),
+            meta.string() + ": options.position_hidden must be in [1, 4096], got 200000");
+  WriteFileAtomic(meta, good);
+  EditJson(meta, [](nlohmann::json& j) { j["options"]["latent_dim"] = 64.7; });
+  EXPECT_EQ(LoadError(dir), meta.string() + ": options.latent_dim must be an integer, got 64.7");
+  WriteFileAtomic(meta, good);
+  EditJson(meta, [](nlohmann::json& j) { j["options"]["input_width"] = 4294967297ull; });
+  EXPECT_EQ(LoadError(dir),
+            meta.string() + ": options.input_width must be in [16, 1024], got 4294967297");
+  WriteFileAtomic(meta, good);
+  EXPECT_NO_THROW(ImageEncoder::Load(dir));
+  fs::remove_all(dir);
+}
+
+// A checkpoint claiming epoch 999 of a 1-epoch training is refused before its
+// weights are loaded, and nothing in the directory changes.
+TEST(EncoderTest, CheckpointEpochPastTheConfiguredEpochsIsRefused) {
+  ConfigureThreads(1);
+  EncoderTrainOptions o = SmallTraining();
+  o.epochs = 1;
+  const fs::path dir = cwp::testing_util::TestTempPath("encoder_test_epoch");
+  fs::remove_all(dir);
+  TrainEncoder(o, SmallDataset(), dir, false);
+  const fs::path meta = dir / "checkpoint.json";
+  ASSERT_TRUE(fs::exists(meta));
+  EditJson(meta, [](nlohmann::json& j) { j["epoch"] = 999; });
+  const std::string encoder_json = ReadFile(dir / "encoder.json");
+  const auto checkpoint_time = fs::last_write_time(dir / "checkpoint.pt");
+  try {
+    TrainEncoder(o, SmallDataset(), dir, true);
+    FAIL() << "epoch 999 of 1 accepted";
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(), (meta.string() + ": epoch must be in [0, 1], got 999").c_str());
+  }
+  EXPECT_EQ(ReadFile(dir / "encoder.json"), encoder_json);
+  EXPECT_EQ(fs::last_write_time(dir / "checkpoint.pt"), checkpoint_time);
+  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <numeric>
 #include <random>
@@ -12,6 +13,7 @@
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/hash.h"
+#include "cwp/core/json_strict.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/encoder_impl.h"
 
@@ -52,19 +54,22 @@ json EpochJson(const EncoderEpochStats& e) {
           {"learning_rate", e.learning_rate},
           {"wall_s", e.wall_s}};
 }
-EncoderEpochStats EpochFromJson(const json& j) {
+// A checkpoint's epoch record; a loss written as null (NaN) reads as NaN.
+EncoderEpochStats EpochFromJson(const JsonObject& j) {
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
   EncoderEpochStats e;
-  e.epoch = j.at("epoch");
-  e.train_loss = j.at("train_loss");
-  e.train_phi = j.at("train_phi");
-  e.train_psi = j.at("train_psi");
-  e.train_cross = j.at("train_cross");
-  e.val_loss = j.at("val_loss");
-  e.val_phi = j.at("val_phi");
-  e.val_psi = j.at("val_psi");
-  e.val_cross = j.at("val_cross");
-  e.learning_rate = j.at("learning_rate");
-  e.wall_s = j.at("wall_s");
+  e.epoch = j.Int("epoch", 0, 1, 100000);
+  e.train_loss = j.Num("train_loss", kNaN);
+  e.train_phi = j.Num("train_phi", kNaN);
+  e.train_psi = j.Num("train_psi", kNaN);
+  e.train_cross = j.Num("train_cross", kNaN);
+  e.val_loss = j.Num("val_loss", kNaN);
+  e.val_phi = j.Num("val_phi", kNaN);
+  e.val_psi = j.Num("val_psi", kNaN);
+  e.val_cross = j.Num("val_cross", kNaN);
+  e.learning_rate = j.Num("learning_rate", kNaN);
+  e.wall_s = j.Num("wall_s", kNaN);
+  j.Finish();
   return e;
 }
 
@@ -198,27 +203,38 @@ std::string DataFingerprint(const FlightDataset& data) {
 
 void EncoderTrainOptions::Validate() const {
   encoder.Validate();
-  CWP_THROW_IF(epochs < 1, "encoder training: epochs must be >= 1, got ", epochs);
-  CWP_THROW_IF(batch_size < 4, "encoder training: batch_size must be >= 4, got ", batch_size);
+  CWP_THROW_IF(epochs < 1 || epochs > 100000,
+               "encoder training: epochs must be in [1, 100000], got ", epochs);
+  CWP_THROW_IF(batch_size < 4 || batch_size > 65536,
+               "encoder training: batch_size must be in [4, 65536], got ", batch_size);
   CWP_THROW_IF(!(near_fraction >= 0 && near_fraction < 1),
                "encoder training: near_fraction must be in [0, 1), got ", near_fraction);
-  CWP_THROW_IF(near_window_frames < 1, "encoder training: near_window_frames must be >= 1, got ",
+  CWP_THROW_IF(near_window_frames < 1 || near_window_frames > 1000000,
+               "encoder training: near_window_frames must be in [1, 1000000], got ",
                near_window_frames);
-  CWP_THROW_IF(!(learning_rate > 0), "encoder training: learning_rate must be > 0, got ",
-               learning_rate);
-  CWP_THROW_IF(!(weight_decay >= 0), "encoder training: weight_decay must be >= 0, got ",
-               weight_decay);
+  CWP_THROW_IF(!(learning_rate > 0 && learning_rate <= 10),
+               "encoder training: learning_rate must be in (0, 10], got ", learning_rate);
+  CWP_THROW_IF(!(weight_decay >= 0 && weight_decay <= 1),
+               "encoder training: weight_decay must be in [0, 1], got ", weight_decay);
   CWP_THROW_IF(!(final_learning_rate_fraction > 0 && final_learning_rate_fraction <= 1),
                "encoder training: final_learning_rate_fraction must be in (0, 1], got ",
                final_learning_rate_fraction);
   CWP_THROW_IF(!(validation_fraction > 0 && validation_fraction < 1),
                "encoder training: validation_fraction must be in (0, 1), got ",
                validation_fraction);
-  CWP_THROW_IF(frame_stride < 1, "encoder training: frame_stride must be >= 1, got ", frame_stride);
-  CWP_THROW_IF(
-      !(augment_brightness >= 0 && augment_contrast >= 0 && augment_contrast < 1 &&
-        augment_noise >= 0 && augment_erase_probability >= 0 && augment_erase_probability <= 1),
-      "encoder training: augmentations must be >= 0 (contrast < 1, erase probability <= 1)");
+  CWP_THROW_IF(frame_stride < 1 || frame_stride > 1000000,
+               "encoder training: frame_stride must be in [1, 1000000], got ", frame_stride);
+  // Brightness and noise are in gray levels (0-255).
+  CWP_THROW_IF(!(augment_brightness >= 0 && augment_brightness <= 255),
+               "encoder training: augment_brightness must be in [0, 255], got ",
+               augment_brightness);
+  CWP_THROW_IF(!(augment_contrast >= 0 && augment_contrast < 1),
+               "encoder training: augment_contrast must be in [0, 1), got ", augment_contrast);
+  CWP_THROW_IF(!(augment_noise >= 0 && augment_noise <= 255),
+               "encoder training: augment_noise must be in [0, 255], got ", augment_noise);
+  CWP_THROW_IF(!(augment_erase_probability >= 0 && augment_erase_probability <= 1),
+               "encoder training: augment_erase_probability must be in [0, 1], got ",
+               augment_erase_probability);
 }
 
 std::vector<int> ValidationTrajectories(int n, double fraction, std::uint64_t seed) {
@@ -279,22 +295,35 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   int start_epoch = 0;
   if (resume) {
     CWP_THROW_IF(!fs::exists(ckpt_meta), ckpt_meta.string(), ": no checkpoint to resume from");
-    json j;
-    try {
-      j = json::parse(ReadFile(ckpt_meta));
-    } catch (const json::parse_error&) {
-      throw Error(ckpt_meta.string() + ": invalid JSON (corrupted checkpoint)");
-    }
-    CWP_THROW_IF(j.value("format", "") != "cwp-encoder-checkpoint", ckpt_meta.string(),
+    const json j = ReadJsonFile(ckpt_meta);
+    const JsonObject meta(j, ckpt_meta.string(), "");
+    CWP_THROW_IF(meta.Str("format", "") != "cwp-encoder-checkpoint", ckpt_meta.string(),
                  ": not an encoder checkpoint");
     CWP_THROW_IF(
-        j.value("options", json()) != options_json, ckpt_meta.string(),
+        meta.Raw("options") != options_json, ckpt_meta.string(),
         ": made with other training options; rerun without --resume or with the same options");
-    CWP_THROW_IF(j.value("data", "") != fingerprint, ckpt_meta.string(), ": made from other data (",
-                 j.value("data", ""), "; now ", fingerprint, ")");
+    const std::string data_id = meta.Str("data", "");
+    CWP_THROW_IF(data_id != fingerprint, ckpt_meta.string(), ": made from other data (", data_id,
+                 "; now ", fingerprint, ")");
+    // The epoch and history are checked before the weights are loaded: an epoch
+    // past the configured ones would make the remaining step count negative.
+    CWP_THROW_IF(!meta.Has("epoch"), meta.Name("epoch"), " is missing");
+    start_epoch = meta.Int("epoch", 0, 0, o.epochs);
+    const json& history = meta.Raw("history");
+    CWP_THROW_IF(!history.is_array() || static_cast<int>(history.size()) != start_epoch,
+                 meta.Name("history"), " must be an array of ", start_epoch,
+                 " epochs (one per epoch done), got ",
+                 history.is_array() ? std::to_string(history.size()) + " entries" : history.dump());
+    for (std::size_t i = 0; i < history.size(); ++i) {
+      summary.history.push_back(EpochFromJson(
+          JsonObject(history[i], ckpt_meta.string(), "history[" + std::to_string(i) + "]")));
+      CWP_THROW_IF(summary.history.back().epoch != static_cast<int>(i) + 1, ckpt_meta.string(),
+                   ": history[", i, "].epoch must be ", i + 1, ", got ",
+                   summary.history.back().epoch);
+    }
     CWP_THROW_IF(!fs::exists(ckpt), ckpt.string(), ": no such file");
     const std::string sum = FileChecksum(ckpt);
-    CWP_THROW_IF(sum != j.value("checksum", ""), ckpt.string(), ": checksum ", sum,
+    CWP_THROW_IF(sum != meta.Str("checksum", ""), ckpt.string(), ": checksum ", sum,
                  " does not match ", ckpt_meta.string(), ": the checkpoint is corrupted");
     torch::serialize::InputArchive ar;
     LoadArchive(ar, ckpt);
@@ -310,8 +339,6 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
       throw Error(ckpt.string() + ": cannot restore the checkpoint (" +
                   what.substr(0, what.find('\n')) + ")");
     }
-    start_epoch = j.at("epoch").get<int>();
-    for (const auto& e : j.at("history")) summary.history.push_back(EpochFromJson(e));
     summary.resumed_from_epoch = start_epoch;
   }
 
