@@ -816,6 +816,15 @@ TEST(Cli, StrictJsonAndSizeCapsRefuseBadConfigs) {
     EXPECT_FALSE(fs::exists(out)) << text;
     EXPECT_FALSE(fs::exists(out.string() + ".part")) << text;
   }
+  // The pipeline's config: checked before any stage runs.
+  WriteFileAtomic(cfg, R"({"dlearning": {"iterations": 64.7}})");
+  const fs::path run_out = Fresh("strict_run_out");
+  const RunResult rr = RunCwp("run " + cfg.string() + " --out " + run_out.string());
+  EXPECT_EQ(rr.exit_code, 1);
+  EXPECT_THAT(rr.err,
+              HasSubstr(cfg.string() + ": dlearning.iterations must be an integer, got 64.7"));
+  EXPECT_EQ(std::count(rr.err.begin(), rr.err.end(), '\n'), 1) << rr.err;
+  EXPECT_FALSE(fs::exists(run_out / "stages"));
   // The simulator's collection: a grid too large, before any frame is rendered.
   WriteFileAtomic(cfg, R"({"collect": {"scenario": {"grid_points": [65537, 65536, 1]}}})");
   const RunResult r = RunCwp("collect --config " + cfg.string() + " --out " + out.string());

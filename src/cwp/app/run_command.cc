@@ -238,6 +238,14 @@ void CheckRunConfig(const json& config, const fs::path& file) {
   e.Int("extrapolation_starts", 10, 0, 100'000);
   e.Num("extrapolation_scale", 1.5, JsonRange::OpenClosed(0, 100));
   e.Int("threads", 1, 1, 1024);
+  for (const char* key : {"controllers", "grid_controllers"}) {
+    const json& names = e.Raw(key);
+    if (names.is_null()) continue;
+    CWP_THROW_IF(!names.is_array(), e.Name(key), " must be an array of controller names, got ",
+                 names.dump());
+    for (std::size_t i = 0; i < names.size(); ++i)
+      JsonString(names[i], e.Name(key) + "[" + std::to_string(i) + "]");
+  }
 }
 
 // Where the policy of a learned controller for one seed lives.
