@@ -59,8 +59,8 @@ TEST(Scenario, ValidateRejectsBadSettings) {
   EXPECT_THROW(s.Validate(), Error);
 }
 
-// 65537 x 65536 points overflow int (the product used to wrap and print a
-// range like "[1, -1]"); the grid is refused before any point is allocated.
+// 65537 x 65536 points overflow int; the grid is refused, naming the product,
+// before any point is allocated.
 TEST(Scenario, HugeGridIsRefusedBeforeAllocating) {
   auto s = ScenarioOptions::RealFlight();
   s.grid_points = {65537, 65536, 1};
