@@ -13,23 +13,11 @@
 #include "cwp/core/hash.h"
 #include "cwp/core/image_resize.h"
 #include "cwp/vision/encoder_impl.h"
+#include "cwp/vision/encoder_metadata.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-
-void EncoderOptions::Validate() const {
-  CWP_THROW_IF(input_width < 16 || input_height < 16 || input_width > 1024 || input_height > 1024,
-               "encoder: input size must be between 16x16 and 1024x1024 px, got ", input_width, "x",
-               input_height);
-  CWP_THROW_IF(!(width_multiplier > 0 && width_multiplier <= 4),
-               "encoder: width_multiplier must be in (0, 4], got ", width_multiplier);
-  CWP_THROW_IF(latent_dim < 1 || latent_dim > 1024,
-               "encoder: latent_dim must be in [1, 1024], got ", latent_dim);
-  CWP_THROW_IF(position_hidden < 1 || position_layers < 2,
-               "encoder: position_hidden must be >= 1 and position_layers >= 2, got ",
-               position_hidden, " and ", position_layers);
-}
 
 torch::Tensor ImageEncoder::Impl::NormalizePositions(const std::vector<Eigen::Vector3d>& r) const {
   torch::Tensor t = torch::empty({static_cast<long>(r.size()), 3}, torch::kFloat32);
@@ -120,30 +108,6 @@ void SaveArchive(torch::serialize::OutputArchive& archive, const fs::path& path)
 }
 
 namespace {
-json OptionsJson(const EncoderOptions& o) {
-  return {{"input_width", o.input_width},           {"input_height", o.input_height},
-          {"width_multiplier", o.width_multiplier}, {"latent_dim", o.latent_dim},
-          {"position_hidden", o.position_hidden},   {"position_layers", o.position_layers}};
-}
-EncoderOptions OptionsFromJson(const json& j, const fs::path& file) {
-  EncoderOptions o;
-  try {
-    o.input_width = j.at("input_width").get<int>();
-    o.input_height = j.at("input_height").get<int>();
-    o.width_multiplier = j.at("width_multiplier").get<double>();
-    o.latent_dim = j.at("latent_dim").get<int>();
-    o.position_hidden = j.at("position_hidden").get<int>();
-    o.position_layers = j.at("position_layers").get<int>();
-  } catch (const json::exception& e) {
-    throw Error(file.string() + ": bad encoder options (" + e.what() + ")");
-  }
-  try {
-    o.Validate();
-  } catch (const Error& e) {
-    throw Error(file.string() + ": " + e.what());
-  }
-  return o;
-}
 std::shared_ptr<ImageEncoder::Impl> MakeImpl(const EncoderOptions& options, std::uint64_t seed) {
   options.Validate();
   auto impl = std::make_shared<ImageEncoder::Impl>();
@@ -157,8 +121,6 @@ std::shared_ptr<ImageEncoder::Impl> MakeImpl(const EncoderOptions& options, std:
 }
 }  // namespace
 
-std::string EncoderOptionsToJson(const EncoderOptions& o) { return OptionsJson(o).dump(); }
-
 ImageEncoder::ImageEncoder(const EncoderOptions& options, std::uint64_t seed)
     : impl_(MakeImpl(options, seed)) {}
 ImageEncoder::ImageEncoder(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -166,19 +128,12 @@ ImageEncoder::ImageEncoder(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) 
 ImageEncoder ImageEncoder::Load(const fs::path& dir) {
   const fs::path meta = dir / "encoder.json", weights = dir / "encoder.pt";
   CWP_THROW_IF(!fs::exists(meta), meta.string(), ": no such file (not an encoder directory?)");
-  json j;
-  try {
-    j = json::parse(ReadFile(meta));
-  } catch (const json::parse_error& e) {
-    throw Error(meta.string() + ": invalid JSON");
-  }
-  CWP_THROW_IF(j.value("format", "") != "cwp-encoder", meta.string(),
-               ": not a cwp encoder (format '", j.value("format", ""), "')");
-  const EncoderOptions o = OptionsFromJson(j.value("options", json::object()), meta);
+  const EncoderMetadata m = ParseEncoderMetadata(ReadFile(meta), meta.string());
+  const EncoderOptions& o = m.options;
   CWP_THROW_IF(!fs::exists(weights), weights.string(), ": no such file");
   const std::string sum = FileChecksum(weights);
-  CWP_THROW_IF(sum != j.value("checksum", ""), weights.string(), ": checksum ", sum,
-               " does not match ", meta.string(), " (", j.value("checksum", ""),
+  CWP_THROW_IF(sum != m.checksum, weights.string(), ": checksum ", sum, " does not match ",
+               meta.string(), " (", m.checksum,
                "): the file is corrupted or from another training");
   auto impl = MakeImpl(o, 0);
   torch::serialize::InputArchive ar;
@@ -206,7 +161,7 @@ void ImageEncoder::Save(const fs::path& dir, const std::string& extra_json) cons
   json j = {{"format", "cwp-encoder"},
             {"schema_version", 1},
             {"version", 1},  // schema_version's older name, for readers of earlier files
-            {"options", OptionsJson(impl_->options)},
+            {"options", EncoderOptionsJsonObject(impl_->options)},
             {"position_offset_m", {impl_->offset(0), impl_->offset(1), impl_->offset(2)}},
             {"position_scale_m", {impl_->scale(0), impl_->scale(1), impl_->scale(2)}},
             {"checksum", FileChecksum(dir / "encoder.pt")},

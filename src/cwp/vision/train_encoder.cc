@@ -14,6 +14,7 @@
 #include "cwp/core/hash.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/encoder_impl.h"
+#include "cwp/vision/encoder_metadata.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -52,22 +53,6 @@ json EpochJson(const EncoderEpochStats& e) {
           {"learning_rate", e.learning_rate},
           {"wall_s", e.wall_s}};
 }
-EncoderEpochStats EpochFromJson(const json& j) {
-  EncoderEpochStats e;
-  e.epoch = j.at("epoch");
-  e.train_loss = j.at("train_loss");
-  e.train_phi = j.at("train_phi");
-  e.train_psi = j.at("train_psi");
-  e.train_cross = j.at("train_cross");
-  e.val_loss = j.at("val_loss");
-  e.val_phi = j.at("val_phi");
-  e.val_psi = j.at("val_psi");
-  e.val_cross = j.at("val_cross");
-  e.learning_rate = j.at("learning_rate");
-  e.wall_s = j.at("wall_s");
-  return e;
-}
-
 // The frames used for training or validation.
 struct FrameSet {
   std::vector<int> traj, frame;           // origin of each sample
@@ -279,23 +264,17 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   int start_epoch = 0;
   if (resume) {
     CWP_THROW_IF(!fs::exists(ckpt_meta), ckpt_meta.string(), ": no checkpoint to resume from");
-    json j;
-    try {
-      j = json::parse(ReadFile(ckpt_meta));
-    } catch (const json::parse_error&) {
-      throw Error(ckpt_meta.string() + ": invalid JSON (corrupted checkpoint)");
-    }
-    CWP_THROW_IF(j.value("format", "") != "cwp-encoder-checkpoint", ckpt_meta.string(),
-                 ": not an encoder checkpoint");
+    const EncoderCheckpointMetadata meta =
+        ParseEncoderCheckpointMetadata(ReadFile(ckpt_meta), ckpt_meta.string());
     CWP_THROW_IF(
-        j.value("options", json()) != options_json, ckpt_meta.string(),
+        meta.options != options_json, ckpt_meta.string(),
         ": made with other training options; rerun without --resume or with the same options");
-    CWP_THROW_IF(j.value("data", "") != fingerprint, ckpt_meta.string(), ": made from other data (",
-                 j.value("data", ""), "; now ", fingerprint, ")");
+    CWP_THROW_IF(meta.data != fingerprint, ckpt_meta.string(), ": made from other data (",
+                 meta.data, "; now ", fingerprint, ")");
     CWP_THROW_IF(!fs::exists(ckpt), ckpt.string(), ": no such file");
     const std::string sum = FileChecksum(ckpt);
-    CWP_THROW_IF(sum != j.value("checksum", ""), ckpt.string(), ": checksum ", sum,
-                 " does not match ", ckpt_meta.string(), ": the checkpoint is corrupted");
+    CWP_THROW_IF(sum != meta.checksum, ckpt.string(), ": checksum ", sum, " does not match ",
+                 ckpt_meta.string(), ": the checkpoint is corrupted");
     torch::serialize::InputArchive ar;
     LoadArchive(ar, ckpt);
     try {
@@ -310,8 +289,8 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
       throw Error(ckpt.string() + ": cannot restore the checkpoint (" +
                   what.substr(0, what.find('\n')) + ")");
     }
-    start_epoch = j.at("epoch").get<int>();
-    for (const auto& e : j.at("history")) summary.history.push_back(EpochFromJson(e));
+    start_epoch = meta.epoch;
+    summary.history = meta.history;
     summary.resumed_from_epoch = start_epoch;
   }
 

@@ -1,0 +1,50 @@
+#pragma once
+// The JSON metadata of a trained encoder, without libtorch, so that it can be
+// validated (and fuzzed) on its own:
+//  - encoder.json, beside encoder.pt (ImageEncoder::Save writes it, Load reads it
+//    before the weights): {"format": "cwp-encoder", "options": {...},
+//    "checksum": FNV-1a 64 of encoder.pt (hex), ...};
+//  - checkpoint.json, beside checkpoint.pt (TrainEncoder writes it after every
+//    epoch and reads it to resume): {"format": "cwp-encoder-checkpoint",
+//    "epoch": E, "options": training options, "data": data fingerprint,
+//    "checksum": of checkpoint.pt, "history": E epoch records}.
+#include <nlohmann/json.hpp>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "cwp/vision/encoder.h"
+
+namespace cwp {
+
+/// encoder.json, validated.
+struct EncoderMetadata {
+  EncoderOptions options;  ///< passed EncoderOptions::Validate()
+  std::string checksum;    ///< of encoder.pt as recorded ("" when absent)
+};
+
+/// Parses the text of encoder.json. Throws cwp::Error starting with `file` when
+/// it is not JSON, not an object, not format "cwp-encoder", or its options are
+/// missing, of the wrong type or invalid.
+EncoderMetadata ParseEncoderMetadata(std::string_view text, const std::string& file);
+
+/// The "options" object of encoder.json.
+nlohmann::json EncoderOptionsJsonObject(const EncoderOptions& o);
+
+/// checkpoint.json, validated.
+struct EncoderCheckpointMetadata {
+  nlohmann::json options;  ///< training options the checkpoint was made with (null when absent)
+  std::string data;        ///< fingerprint of the training data ("" when absent)
+  std::string checksum;    ///< of checkpoint.pt as recorded ("" when absent)
+  int epoch = 0;           ///< epochs done, >= 0
+  std::vector<EncoderEpochStats> history;  ///< one record per epoch done
+};
+
+/// Parses the text of checkpoint.json. Throws cwp::Error starting with `file`
+/// when it is not JSON ("invalid JSON (corrupted checkpoint)"), not format
+/// "cwp-encoder-checkpoint" ("not an encoder checkpoint"), or its epoch or
+/// history are missing, of the wrong type, or disagree (E records for epoch E).
+EncoderCheckpointMetadata ParseEncoderCheckpointMetadata(std::string_view text,
+                                                         const std::string& file);
+
+}  // namespace cwp
