@@ -1,15 +1,16 @@
 #include "cwp/flightdata/collect.h"
 
-#include "cwp/sim/sim_json.h"
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 #include <set>
+#include <type_traits>
 
 #include "cwp/core/error.h"
 #include "cwp/core/hash.h"
+#include "cwp/sim/sim_json.h"
 
 namespace cwp {
 namespace {
@@ -17,7 +18,8 @@ namespace {
 using json = nlohmann::json;
 
 std::uint64_t TrajectorySeed(std::uint64_t seed, int index, std::uint64_t stream) {
-  return SplitMix64(SplitMix64(seed ^ (stream * 0x632be59bd9b4e019ull)) + static_cast<std::uint64_t>(index));
+  return SplitMix64(SplitMix64(seed ^ (stream * 0x632be59bd9b4e019ull)) +
+                    static_cast<std::uint64_t>(index));
 }
 
 template <typename V>
@@ -25,6 +27,22 @@ json Vec(const V& v) {
   json a = json::array();
   for (int i = 0; i < v.size(); ++i) a.push_back(v(i));
   return a;
+}
+
+/// True when the JSON number `v` lies in the range of the integral type T.
+template <typename T>
+bool InIntegerRange(const json& v) {
+  using Limits = std::numeric_limits<T>;
+  const auto max = static_cast<std::uint64_t>(Limits::max());
+  if (v.is_number_unsigned()) return v.get<std::uint64_t>() <= max;
+  if (v.is_number_integer()) {
+    const std::int64_t i = v.get<std::int64_t>();
+    if (i < 0) return std::is_signed_v<T> && i >= static_cast<std::int64_t>(Limits::min());
+    return static_cast<std::uint64_t>(i) <= max;
+  }
+  // A float: T's range is [min, max + 1), and max + 1 = 2^digits is exact in a double.
+  const double d = v.get<double>();
+  return d >= static_cast<double>(Limits::min()) && d < std::ldexp(1.0, Limits::digits);
 }
 
 /// Reads keys of `j` into fields, rejecting unknown keys.
@@ -37,8 +55,10 @@ class Reader {
   void Get(const char* key, T& out) {
     seen_.insert(key);
     if (!j_.contains(key)) return;
+    const json& v = j_.at(key);
+    CheckIntegerRange<T>(v, key);
     try {
-      out = j_.at(key).get<T>();
+      out = v.get<T>();
     } catch (const json::exception& e) {
       throw Error("collect config: " + where_ + "." + key + ": " + e.what());
     }
@@ -48,8 +68,10 @@ class Reader {
     seen_.insert(key);
     if (!j_.contains(key)) return;
     const json& a = j_.at(key);
-    CWP_THROW_IF(!a.is_array() || static_cast<long>(a.size()) != out.size(), "collect config: ",
-                 where_, ".", key, " must be an array of ", out.size(), " numbers");
+    CWP_THROW_IF(!a.is_array() || static_cast<long>(a.size()) != out.size(),
+                 "collect config: ", where_, ".", key, " must be an array of ", out.size(),
+                 " numbers");
+    for (int i = 0; i < out.size(); ++i) CheckIntegerRange<typename Vec::Scalar>(a[i], key);
     try {
       for (int i = 0; i < out.size(); ++i) out(i) = a[i].get<typename Vec::Scalar>();
     } catch (const json::exception& e) {
@@ -67,6 +89,18 @@ class Reader {
   }
 
  private:
+  // json::get<T> of an integral T converts a number outside T's range with
+  // undefined behaviour (a float, e.g. 1e300) or wraps it (an integer): refuse it.
+  template <typename T>
+  void CheckIntegerRange(const json& v, const char* key) const {
+    if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+      // A value that is not a number is left to get<T>, which reports its type.
+      CWP_THROW_IF(v.is_number() && !InIntegerRange<T>(v), "collect config: ", where_, ".", key,
+                   ": ", v.dump(), " is outside the integer range [",
+                   +std::numeric_limits<T>::min(), ", ", +std::numeric_limits<T>::max(), "]");
+    }
+  }
+
   const json& j_;
   std::string where_;
   std::set<std::string> seen_;
@@ -94,8 +128,8 @@ void CollectOptions::Validate() const {
                converge_hold_s);
   CWP_THROW_IF(!(exploration_noise >= 0 && exploration_noise <= 10),
                "collect exploration_noise must be in [0, 10], got ", exploration_noise);
-  CWP_THROW_IF(exploration != "white" && exploration != "held", "collect exploration must be 'white' or 'held', got '",
-               exploration, "'");
+  CWP_THROW_IF(exploration != "white" && exploration != "held",
+               "collect exploration must be 'white' or 'held', got '", exploration, "'");
   CWP_THROW_IF(!(exploration_hold_s > 0 && exploration_hold_s <= 60),
                "collect exploration_hold_s must be in (0, 60], got ", exploration_hold_s);
 }
@@ -149,9 +183,12 @@ CollectOptions CollectOptionsFromJson(const json& j) {
     Reader q(qj, "quadrotor");
     std::string name = "quad450";
     q.Get("name", name);
-    if (name == "tello") o.quadrotor = QuadrotorParams::Tello();
-    else if (name == "quad450") o.quadrotor = QuadrotorParams::Quad450();
-    else o.quadrotor.name = name;  // custom airframe: every field from the defaults/overrides
+    if (name == "tello")
+      o.quadrotor = QuadrotorParams::Tello();
+    else if (name == "quad450")
+      o.quadrotor = QuadrotorParams::Quad450();
+    else
+      o.quadrotor.name = name;  // custom airframe: every field from the defaults/overrides
     q.Get("mass_kg", o.quadrotor.mass_kg);
     q.Get("arm_length_m", o.quadrotor.arm_length_m);
     q.GetVec("inertia_kg_m2", o.quadrotor.inertia_kg_m2);
@@ -218,9 +255,8 @@ CollectSummary Collect(const CollectOptions& options, const RenderFn& render,
   return CollectWithCameras(options, camera, out, progress, render_config);
 }
 
-CollectSummary CollectWithCameras(const CollectOptions& options,
-                                  const CollectCameraFactory& camera, FlightDatasetWriter& out,
-                                  const CollectProgressFn& progress,
+CollectSummary CollectWithCameras(const CollectOptions& options, const CollectCameraFactory& camera,
+                                  FlightDatasetWriter& out, const CollectProgressFn& progress,
                                   const nlohmann::json& render_config) {
   options.Validate();
   const auto wall0 = std::chrono::steady_clock::now();
@@ -233,8 +269,10 @@ CollectSummary CollectWithCameras(const CollectOptions& options,
 
   const double dt = 1.0 / options.camera_rate_hz;
   // Frame counts from integer arithmetic so t_i = i * dt exactly, with no drift.
-  const long max_frames = static_cast<long>(std::floor(options.max_duration_s * options.camera_rate_hz + 1e-9)) + 1;
-  const long hold_frames = static_cast<long>(std::ceil(options.converge_hold_s * options.camera_rate_hz - 1e-9));
+  const long max_frames =
+      static_cast<long>(std::floor(options.max_duration_s * options.camera_rate_hz + 1e-9)) + 1;
+  const long hold_frames =
+      static_cast<long>(std::ceil(options.converge_hold_s * options.camera_rate_hz - 1e-9));
   const double sigma = options.exploration_noise * options.pbvs.v_max;
 
   CollectSummary summary;
@@ -252,7 +290,8 @@ CollectSummary CollectWithCameras(const CollectOptions& options,
     Eigen::Vector3d xi = Eigen::Vector3d::Zero();
     const long hold_noise_frames =
         options.exploration == "held"
-            ? std::max(1L, static_cast<long>(std::llround(options.exploration_hold_s * options.camera_rate_hz)))
+            ? std::max(1L, static_cast<long>(
+                               std::llround(options.exploration_hold_s * options.camera_rate_hz)))
             : 1L;
     bool converged = false;
     double err = 0.0, t_last = 0.0;
@@ -294,8 +333,7 @@ CollectSummary CollectWithCameras(const CollectOptions& options,
     summary.duration_s.push_back(t_last);
     summary.max_final_error_m = std::max(summary.max_final_error_m, err);
     summary.frames = out.num_frames();
-    if (progress &&
-        !progress(CollectProgress{k, total, summary.frames, err, converged})) {
+    if (progress && !progress(CollectProgress{k, total, summary.frames, err, converged})) {
       summary.interrupted = k + 1 < total;
       break;
     }

@@ -1,5 +1,6 @@
 #include "cwp/flightdata/collect.h"
 
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -7,8 +8,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iterator>
-
-#include <gtest/gtest.h>
+#include <string>
 
 #include "cwp/core/error.h"
 
@@ -70,9 +70,7 @@ void ExpectSameNumbers(const FlightDataset& a, const FlightDataset& b) {
   }
 }
 
-
-class CollectVehicleTest : public CollectTest,
-                           public ::testing::WithParamInterface<const char*> {};
+class CollectVehicleTest : public CollectTest, public ::testing::WithParamInterface<const char*> {};
 
 TEST_P(CollectVehicleTest, ConvergesFromEveryStartAt30Hz) {
   const CollectOptions o = SmallScenario(GetParam());
@@ -98,8 +96,7 @@ TEST_P(CollectVehicleTest, ConvergesFromEveryStartAt30Hz) {
     for (int i = 0; i < n; ++i) EXPECT_NEAR(tr.t(i), i / 30.0, 1e-12);
     // The last 1 s (31 frames) stays within the radius.
     ASSERT_GE(n, 31);
-    for (int i = n - 31; i < n; ++i)
-      EXPECT_LT((tr.p_WB.row(i).transpose() - r_star).norm(), 0.02);
+    for (int i = n - 31; i < n; ++i) EXPECT_LT((tr.p_WB.row(i).transpose() - r_star).norm(), 0.02);
     // The images are what the camera saw at each recorded frame.
     ASSERT_EQ(tr.images.size(), static_cast<size_t>(n));
     for (int i = 0; i < n; i += 17) {
@@ -127,8 +124,7 @@ TEST_P(CollectVehicleTest, ConvergesFromEveryStartAt30Hz) {
             CollectOptionsToJson(o));
 }
 
-INSTANTIATE_TEST_SUITE_P(Vehicles, CollectVehicleTest,
-                         ::testing::Values("kinematic", "quadrotor"));
+INSTANTIATE_TEST_SUITE_P(Vehicles, CollectVehicleTest, ::testing::Values("kinematic", "quadrotor"));
 
 TEST_F(CollectTest, DeterministicForASeedAndNoiseChangesCommands) {
   CollectOptions o = SmallScenario("quadrotor");
@@ -152,8 +148,7 @@ TEST_F(CollectTest, DeterministicForASeedAndNoiseChangesCommands) {
   long count = 0;
   for (const auto& tr : a.trajectories)
     for (int i = 0; i < tr.size(); ++i, ++count)
-      dev += (tr.v_cmd.row(i).transpose() -
-              PbvsCommand(tr.p_WB.row(i).transpose(), r_star, o.pbvs))
+      dev += (tr.v_cmd.row(i).transpose() - PbvsCommand(tr.p_WB.row(i).transpose(), r_star, o.pbvs))
                  .squaredNorm();
   EXPECT_GT(std::sqrt(dev / count), 0.03);  // sigma = 0.2 * 0.5 = 0.1 per axis, clipped
   EXPECT_NE(a.trajectories[0].v_cmd.row(0), c.trajectories[0].v_cmd.row(0));
@@ -205,6 +200,42 @@ TEST_F(CollectTest, OptionsValidateAndJsonRejectsUnknownKeys) {
   EXPECT_EQ(sim.vehicle, "kinematic");
 }
 
+// The message of the cwp::Error that CollectOptionsFromJson throws on `config`.
+std::string CollectConfigError(const char* config) {
+  try {
+    CollectOptionsFromJson(nlohmann::json::parse(config));
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "(accepted)";
+}
+
+// Integers out of range used to reach json::get<int>: a float such as 1e300 was
+// converted with undefined behaviour (found by fuzz/collect_config_fuzz.cc under
+// UBSan), an integer wrapped around. Both are refused, naming the key.
+TEST(CollectOptionsJson, RefusesIntegersOutOfRange) {
+  EXPECT_EQ(CollectConfigError(R"({"scenario": {"num_starts": 1e300}})"),
+            "collect config: scenario.num_starts: 1e+300 is outside the integer range "
+            "[-2147483648, 2147483647]");
+  EXPECT_EQ(CollectConfigError(R"({"scenario": {"num_starts": 4294967297}})"),
+            "collect config: scenario.num_starts: 4294967297 is outside the integer range "
+            "[-2147483648, 2147483647]");
+  EXPECT_EQ(CollectConfigError(R"({"scenario": {"grid_points": [3, -1e20, 3]}})"),
+            "collect config: scenario.grid_points: -1e+20 is outside the integer range "
+            "[-2147483648, 2147483647]");
+  EXPECT_EQ(CollectConfigError(R"({"seed": -1})"),
+            "collect config: collect.seed: -1 is outside the integer range "
+            "[0, 18446744073709551615]");
+  EXPECT_EQ(CollectConfigError(R"({"seed": 2e19})"),
+            "collect config: collect.seed: 2e+19 is outside the integer range "
+            "[0, 18446744073709551615]");
+  // In range, integral floats still read as before.
+  const CollectOptions o = CollectOptionsFromJson(
+      nlohmann::json::parse(R"({"seed": 12.0, "scenario": {"num_starts": 5}})"));
+  EXPECT_EQ(o.seed, 12u);
+  EXPECT_EQ(o.scenario.num_starts, 5);
+}
+
 TEST_F(CollectTest, ExportedTrajectoriesPassValidate) {
   const FlightDataset d = CollectToFile(SmallScenario("kinematic"), dir_ / "d.h5", {});
   const Dataset ds = ToTrajectoryDataset(d);
@@ -221,8 +252,7 @@ TEST_F(CollectTest, TimeToCollectTheRealFlightPreset) {
   CollectSummary s;
   const auto t0 = std::chrono::steady_clock::now();
   CollectToFile(o, dir_ / "real.h5", {}, &s);
-  const double total =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::printf(
       "[ measure  ] RealFlight preset, quadrotor, no images: %d trajectories, %ld frames, "
       "%d converged, collect %.3f s, collect+write+read %.3f s, file %.1f kB\n",
@@ -241,7 +271,8 @@ TEST_F(CollectTest, TimeToCollectTheRealFlightPreset) {
       for (int u = 0; u < 64; ++u)
         im.at(u, v) = static_cast<std::uint8_t>(
             static_cast<int>(std::lround(128 + 60 * std::sin(u * 0.2 + st.p_WB.y() * 10) +
-                                         60 * std::cos(v * 0.2 + st.p_WB.z() * 10))) & 0xff);
+                                         60 * std::cos(v * 0.2 + st.p_WB.z() * 10))) &
+            0xff);
     render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
     return im;
   };
@@ -254,7 +285,8 @@ TEST_F(CollectTest, TimeToCollectTheRealFlightPreset) {
   std::printf(
       "[ measure  ] same with a 64x64 synthetic camera: %ld frames, %.3f s (of which the fake "
       "render %.3f s, so simulation + HDF5 write %.3f s), file %.1f MB\n",
-      si.frames, with_images, render_s, with_images - render_s, fs::file_size(dir_ / "img.h5") / 1e6);
+      si.frames, with_images, render_s, with_images - render_s,
+      fs::file_size(dir_ / "img.h5") / 1e6);
 }
 
 }  // namespace
