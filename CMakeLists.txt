@@ -72,6 +72,11 @@ add_subdirectory(src/cwp/pipeline)
 add_subdirectory(src/cwp/app)
 if(CWP_BUILD_TESTS)
   add_subdirectory(docs/schemas)  # JSON Schemas of the outputs, and their test
+  # The libFuzzer targets of every parser (fuzz/, a separate clang project with
+  # ASan + UBSan), built into fuzz/ here and run for 3 seconds each.
+  add_test(NAME FuzzSmoke COMMAND ${CMAKE_COMMAND} -E env CWP_FUZZ_BUILD_DIR=${CMAKE_BINARY_DIR}/fuzz
+                                  bash ${CMAKE_SOURCE_DIR}/scripts/fuzz.sh --smoke)
+  set_tests_properties(FuzzSmoke PROPERTIES TIMEOUT 900)
 endif()
 if(CWP_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)

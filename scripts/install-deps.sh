@@ -20,6 +20,8 @@ packages=(
   libavcodec-dev libavutil-dev  # H.264 video of the Tello link (decoder; libx264 encoder for the emulator)
   fonts-dejavu-core     # the font the figures use
   python3-jsonschema    # the test JsonOutputsMatchSchemas: JSON outputs against docs/schemas/
+  clang                 # the fuzz build (fuzz/, scripts/fuzz.sh, the test FuzzSmoke): clang 14
+  libclang-rt-14-dev    # libFuzzer's runtime (libclang_rt.fuzzer-x86_64.a) and ASan/UBSan's
 )
 
 missing=()
