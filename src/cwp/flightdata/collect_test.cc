@@ -210,9 +210,8 @@ std::string CollectConfigError(const char* config) {
   return "(accepted)";
 }
 
-// Integers out of range used to reach json::get<int>: a float such as 1e300 was
-// converted with undefined behaviour (found by fuzz/collect_config_fuzz.cc under
-// UBSan), an integer wrapped around. Both are refused, naming the key.
+// json::get<int> converts a float out of int's range (1e300) with undefined
+// behaviour and wraps an integer out of range: both are refused, naming the key.
 TEST(CollectOptionsJson, RefusesIntegersOutOfRange) {
   EXPECT_EQ(CollectConfigError(R"({"scenario": {"num_starts": 1e300}})"),
             "collect config: scenario.num_starts: 1e+300 is outside the integer range "

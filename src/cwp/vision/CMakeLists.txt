@@ -5,3 +5,4 @@ add_library(cwp_vision encoder_metadata.cc encoder_nets.cc encoder.cc train_enco
 target_link_libraries(cwp_vision PUBLIC cwp_flightdata cwp_evaluation cwp_core
                                  PRIVATE cwp_learn nlohmann_json::nlohmann_json "${TORCH_LIBRARIES}")
 cwp_add_test(encoder_test SOURCES encoder_test.cc LIBS cwp_vision cwp_learn cwp_render "${TORCH_LIBRARIES}")
+cwp_add_test(encoder_metadata_test SOURCES encoder_metadata_test.cc LIBS cwp_vision)
