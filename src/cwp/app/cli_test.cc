@@ -235,6 +235,19 @@ TEST(Cli, BadInputGivesOneLineErrorNonZeroExitAndNoOutput) {
   EXPECT_NE(RunCwp("example nosuchsystem --out " + out.string()).exit_code, 0);
 }
 
+// nlohmann's parser throws out_of_range, not parse_error, for a number such as
+// 1e400: still "invalid JSON", naming the file.
+TEST(Cli, ConfigWithANumberOutOfRangeIsInvalidJsonNamingTheFile) {
+  const fs::path config = Fresh("overflow.json");
+  WriteFileAtomic(config, R"({"collect": {"seed": 1e400}})");
+  const fs::path out = Fresh("overflow.h5");
+  const RunResult r = RunCwp("collect --config " + config.string() + " --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr(config.string() + ": invalid JSON:"));
+  EXPECT_THAT(r.err, HasSubstr("number overflow parsing '1e400'"));
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST(Cli, LearnThenActClosesTheLoopThroughAPipe) {
   const fs::path data = WriteCopterCsv("learn", 0.3);
   const fs::path out = Fresh("learn_out");
