@@ -93,7 +93,10 @@ for t in "${targets[@]}"; do
   before=$(artifacts)
   start=$(date +%s%N)
   rc=0
-  (cd "$work" && "$build/${t}_fuzz" "${limit[@]}" -timeout=25 -print_final_stats=1 \
+  # Scratch files of a target (flight_dataset writes its input to a file) stay in
+  # its work directory, also when a crash skips their removal.
+  mkdir -p "$work/tmp"
+  (cd "$work" && TMPDIR="$work/tmp" "$build/${t}_fuzz" "${limit[@]}" -timeout=25 -print_final_stats=1 \
     -artifact_prefix="$work/" corpus "$root/fuzz/corpus/$t") >"$work/log" 2>&1 || rc=$?
   wall_ms=$((($(date +%s%N) - start) / 1000000))
   stat() { sed -n "s/^stat::$1: *//p" "$work/log" | tail -1; }
