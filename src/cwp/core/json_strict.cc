@@ -86,13 +86,17 @@ json ParseJsonStrict(std::string_view text, const std::string& source) {
   }
 }
 
-json ReadJsonFile(const fs::path& path, std::uintmax_t max_bytes) {
+std::string ReadJsonText(const fs::path& path, std::uintmax_t max_bytes) {
   std::error_code ec;
   const std::uintmax_t size = fs::file_size(path, ec);
   CWP_THROW_IF(ec, path.string(), ": cannot read (", ec.message(), ")");
   CWP_THROW_IF(size > max_bytes, path.string(), ": ", size, " bytes is larger than the ", max_bytes,
                "-byte limit of a JSON file");
-  return ParseJsonStrict(ReadFile(path), path.string());
+  return ReadFile(path);
+}
+
+json ReadJsonFile(const fs::path& path, std::uintmax_t max_bytes) {
+  return ParseJsonStrict(ReadJsonText(path, max_bytes), path.string());
 }
 
 bool JsonRange::Contains(double v) const {

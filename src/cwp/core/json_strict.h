@@ -31,6 +31,10 @@ namespace cwp {
 /// "SOURCE: duplicate key 'a.b'" when a key repeats in one object,
 /// "SOURCE: nested deeper than 64 levels at 'a.b'" past kMaxJsonDepth.
 nlohmann::json ParseJsonStrict(std::string_view text, const std::string& source);
+/// The text of `path`; a file larger than `max_bytes` is refused (cwp::Error
+/// naming its size) before it is read.
+std::string ReadJsonText(const std::filesystem::path& path,
+                         std::uintmax_t max_bytes = kMaxJsonFileBytes);
 /// Reads `path` and parses it with ParseJsonStrict. A file larger than
 /// `max_bytes` is refused (cwp::Error naming its size) before it is read.
 nlohmann::json ReadJsonFile(const std::filesystem::path& path,

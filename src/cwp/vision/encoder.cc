@@ -14,28 +14,11 @@
 #include "cwp/core/image_resize.h"
 #include "cwp/core/json_strict.h"
 #include "cwp/vision/encoder_impl.h"
+#include "cwp/vision/encoder_metadata.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-
-void EncoderOptions::Validate() const {
-  CWP_THROW_IF(input_width < 16 || input_height < 16 || input_width > 1024 || input_height > 1024,
-               "encoder: input size must be between 16x16 and 1024x1024 px, got ", input_width, "x",
-               input_height);
-  CWP_THROW_IF(!(width_multiplier > 0 && width_multiplier <= 4),
-               "encoder: width_multiplier must be in (0, 4], got ", width_multiplier);
-  CWP_THROW_IF(latent_dim < 1 || latent_dim > 1024,
-               "encoder: latent_dim must be in [1, 1024], got ", latent_dim);
-  // phi is position_layers dense layers of position_hidden units; the caps bound
-  // its weights whatever a file claims (docs/inputs.md).
-  CWP_THROW_IF(position_hidden < 1 || position_hidden > kMaxNetworkWidth,
-               "encoder: position_hidden must be in [1, ", kMaxNetworkWidth, "], got ",
-               position_hidden);
-  CWP_THROW_IF(position_layers < 2 || position_layers > kMaxNetworkLayers,
-               "encoder: position_layers must be in [2, ", kMaxNetworkLayers, "], got ",
-               position_layers);
-}
 
 torch::Tensor ImageEncoder::Impl::NormalizePositions(const std::vector<Eigen::Vector3d>& r) const {
   torch::Tensor t = torch::empty({static_cast<long>(r.size()), 3}, torch::kFloat32);
@@ -126,33 +109,6 @@ void SaveArchive(torch::serialize::OutputArchive& archive, const fs::path& path)
 }
 
 namespace {
-json OptionsJson(const EncoderOptions& o) {
-  return {{"input_width", o.input_width},           {"input_height", o.input_height},
-          {"width_multiplier", o.width_multiplier}, {"latent_dim", o.latent_dim},
-          {"position_hidden", o.position_hidden},   {"position_layers", o.position_layers}};
-}
-// Every field is required; types and ranges are checked before any network is
-// built from them, so a corrupt file cannot make libtorch allocate.
-EncoderOptions OptionsFromJson(const json& j, const fs::path& file) {
-  const JsonObject in(j, file.string(), "options");
-  for (const char* key : {"input_width", "input_height", "width_multiplier", "latent_dim",
-                          "position_hidden", "position_layers"})
-    CWP_THROW_IF(!in.Has(key), in.Name(key), " is missing");
-  EncoderOptions o;
-  o.input_width = in.Int("input_width", 0, 16, 1024);
-  o.input_height = in.Int("input_height", 0, 16, 1024);
-  o.width_multiplier = in.Num("width_multiplier", 0, JsonRange::OpenClosed(0, 4));
-  o.latent_dim = in.Int("latent_dim", 0, 1, 1024);
-  o.position_hidden = in.Int("position_hidden", 0, 1, kMaxNetworkWidth);
-  o.position_layers = in.Int("position_layers", 0, 2, kMaxNetworkLayers);
-  in.Finish();
-  try {
-    o.Validate();
-  } catch (const Error& e) {
-    throw Error(file.string() + ": " + e.what());
-  }
-  return o;
-}
 std::shared_ptr<ImageEncoder::Impl> MakeImpl(const EncoderOptions& options, std::uint64_t seed) {
   options.Validate();
   auto impl = std::make_shared<ImageEncoder::Impl>();
@@ -166,8 +122,6 @@ std::shared_ptr<ImageEncoder::Impl> MakeImpl(const EncoderOptions& options, std:
 }
 }  // namespace
 
-std::string EncoderOptionsToJson(const EncoderOptions& o) { return OptionsJson(o).dump(); }
-
 ImageEncoder::ImageEncoder(const EncoderOptions& options, std::uint64_t seed)
     : impl_(MakeImpl(options, seed)) {}
 ImageEncoder::ImageEncoder(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -175,17 +129,13 @@ ImageEncoder::ImageEncoder(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) 
 ImageEncoder ImageEncoder::Load(const fs::path& dir) {
   const fs::path meta = dir / "encoder.json", weights = dir / "encoder.pt";
   CWP_THROW_IF(!fs::exists(meta), meta.string(), ": no such file (not an encoder directory?)");
-  const json j = ReadJsonFile(meta);
-  const JsonObject top(j, meta.string(), "");
-  const std::string format = top.Str("format", "");
-  CWP_THROW_IF(format != "cwp-encoder", meta.string(), ": not a cwp encoder (format '", format,
-               "')");
-  const EncoderOptions o = OptionsFromJson(top.Raw("options"), meta);
+  const EncoderMetadata m = ParseEncoderMetadata(ReadJsonText(meta), meta.string());
+  const EncoderOptions& o = m.options;
   CWP_THROW_IF(!fs::exists(weights), weights.string(), ": no such file");
   const std::string sum = FileChecksum(weights);
-  const std::string recorded = top.Str("checksum", "");
-  CWP_THROW_IF(sum != recorded, weights.string(), ": checksum ", sum, " does not match ",
-               meta.string(), " (", recorded, "): the file is corrupted or from another training");
+  CWP_THROW_IF(sum != m.checksum, weights.string(), ": checksum ", sum, " does not match ",
+               meta.string(), " (", m.checksum,
+               "): the file is corrupted or from another training");
   auto impl = MakeImpl(o, 0);
   torch::serialize::InputArchive ar;
   LoadArchive(ar, weights);
@@ -212,7 +162,7 @@ void ImageEncoder::Save(const fs::path& dir, const std::string& extra_json) cons
   json j = {{"format", "cwp-encoder"},
             {"schema_version", 1},
             {"version", 1},  // schema_version's older name, for readers of earlier files
-            {"options", OptionsJson(impl_->options)},
+            {"options", EncoderOptionsJsonObject(impl_->options)},
             {"position_offset_m", {impl_->offset(0), impl_->offset(1), impl_->offset(2)}},
             {"position_scale_m", {impl_->scale(0), impl_->scale(1), impl_->scale(2)}},
             {"checksum", FileChecksum(dir / "encoder.pt")},

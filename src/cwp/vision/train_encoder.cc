@@ -16,6 +16,7 @@
 #include "cwp/core/json_strict.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/encoder_impl.h"
+#include "cwp/vision/encoder_metadata.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -54,25 +55,6 @@ json EpochJson(const EncoderEpochStats& e) {
           {"learning_rate", e.learning_rate},
           {"wall_s", e.wall_s}};
 }
-// A checkpoint's epoch record; a loss written as null (NaN) reads as NaN.
-EncoderEpochStats EpochFromJson(const JsonObject& j) {
-  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-  EncoderEpochStats e;
-  e.epoch = j.Int("epoch", 0, 1, 100000);
-  e.train_loss = j.Num("train_loss", kNaN);
-  e.train_phi = j.Num("train_phi", kNaN);
-  e.train_psi = j.Num("train_psi", kNaN);
-  e.train_cross = j.Num("train_cross", kNaN);
-  e.val_loss = j.Num("val_loss", kNaN);
-  e.val_phi = j.Num("val_phi", kNaN);
-  e.val_psi = j.Num("val_psi", kNaN);
-  e.val_cross = j.Num("val_cross", kNaN);
-  e.learning_rate = j.Num("learning_rate", kNaN);
-  e.wall_s = j.Num("wall_s", kNaN);
-  j.Finish();
-  return e;
-}
-
 // The frames used for training or validation.
 struct FrameSet {
   std::vector<int> traj, frame;           // origin of each sample
@@ -295,36 +277,19 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   int start_epoch = 0;
   if (resume) {
     CWP_THROW_IF(!fs::exists(ckpt_meta), ckpt_meta.string(), ": no checkpoint to resume from");
-    const json j = ReadJsonFile(ckpt_meta);
-    const JsonObject meta(j, ckpt_meta.string(), "");
-    CWP_THROW_IF(meta.Str("format", "") != "cwp-encoder-checkpoint", ckpt_meta.string(),
-                 ": not an encoder checkpoint");
+    const EncoderCheckpointMetadata meta =
+        ParseEncoderCheckpointMetadata(ReadJsonText(ckpt_meta), ckpt_meta.string(), o.epochs);
     CWP_THROW_IF(
-        meta.Raw("options") != options_json, ckpt_meta.string(),
+        meta.options != options_json, ckpt_meta.string(),
         ": made with other training options; rerun without --resume or with the same options");
-    const std::string data_id = meta.Str("data", "");
-    CWP_THROW_IF(data_id != fingerprint, ckpt_meta.string(), ": made from other data (", data_id,
-                 "; now ", fingerprint, ")");
-    // The epoch and history are checked before the weights are loaded: an epoch
-    // past the configured ones would make the remaining step count negative.
-    CWP_THROW_IF(!meta.Has("epoch"), meta.Name("epoch"), " is missing");
-    start_epoch = meta.Int("epoch", 0, 0, o.epochs);
-    const json& history = meta.Raw("history");
-    CWP_THROW_IF(!history.is_array() || static_cast<int>(history.size()) != start_epoch,
-                 meta.Name("history"), " must be an array of ", start_epoch,
-                 " epochs (one per epoch done), got ",
-                 history.is_array() ? std::to_string(history.size()) + " entries" : history.dump());
-    for (std::size_t i = 0; i < history.size(); ++i) {
-      summary.history.push_back(EpochFromJson(
-          JsonObject(history[i], ckpt_meta.string(), "history[" + std::to_string(i) + "]")));
-      CWP_THROW_IF(summary.history.back().epoch != static_cast<int>(i) + 1, ckpt_meta.string(),
-                   ": history[", i, "].epoch must be ", i + 1, ", got ",
-                   summary.history.back().epoch);
-    }
+    CWP_THROW_IF(meta.data != fingerprint, ckpt_meta.string(), ": made from other data (",
+                 meta.data, "; now ", fingerprint, ")");
+    start_epoch = meta.epoch;
+    summary.history = meta.history;
     CWP_THROW_IF(!fs::exists(ckpt), ckpt.string(), ": no such file");
     const std::string sum = FileChecksum(ckpt);
-    CWP_THROW_IF(sum != meta.Str("checksum", ""), ckpt.string(), ": checksum ", sum,
-                 " does not match ", ckpt_meta.string(), ": the checkpoint is corrupted");
+    CWP_THROW_IF(sum != meta.checksum, ckpt.string(), ": checksum ", sum, " does not match ",
+                 ckpt_meta.string(), ": the checkpoint is corrupted");
     torch::serialize::InputArchive ar;
     LoadArchive(ar, ckpt);
     try {
