@@ -16,6 +16,7 @@ packages=(
   libpng-dev            # PNG figures in reports
   libvisp-dev           # ViSP 3.5 (ships VISPConfig.cmake): image simulator, visual servoing
   libhdf5-dev           # flight datasets
+  libssl-dev            # OpenSSL libcrypto: SHA-256 of every artefact, checked on load
   libcairo2-dev         # PNG figures (2D drawing, text)
   libavcodec-dev libavutil-dev  # H.264 video of the Tello link (decoder; libx264 encoder for the emulator)
   fonts-dejavu-core     # the font the figures use
