@@ -9,6 +9,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/json_seal.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -50,13 +51,8 @@ void LoadModule(Mlp& net, const fs::path& path) {
 }
 }  // namespace
 
-void SaveModule(const Mlp& net, const fs::path& path) {
-  EnsureDirectory(path.parent_path());
-  const fs::path tmp = path.string() + ".tmp.save";
-  torch::save(net, tmp.string());
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  CWP_THROW_IF(ec, path.string(), ": cannot rename into place: ", ec.message());
+std::string SaveModule(const Mlp& net, const fs::path& path, FileSet& set) {
+  return set.AddWith(path, [&](const fs::path& tmp) { torch::save(net, tmp.string()); });
 }
 Eigen::VectorXd RmsPerColumn(const Eigen::MatrixXd& a) {
   Eigen::VectorXd s = (a.array().square().colwise().mean()).sqrt().transpose();
@@ -142,7 +138,9 @@ Controller Policy::AsController() const {
 }
 
 void Policy::Save(const fs::path& dir) const {
-  SaveModule(impl_->net, dir / "policy.pt");
+  // policy.pt, then policy.json holding its SHA-256, committed as one set.
+  FileSet set;
+  const std::string weights_sha256 = SaveModule(impl_->net, dir / "policy.pt", set);
   json j;
   j["format"] = impl_->homogeneous ? "cwp-policy-2" : "cwp-policy-1";
   j["schema_version"] = impl_->homogeneous ? 2 : 1;  // the format name's number (docs/schemas)
@@ -161,7 +159,10 @@ void Policy::Save(const fs::path& dir) const {
           ? "u = u_max * tanh((L x) / u_max + |xs| N(xs / |xs|)), xs = x / x_scale, L = linear (m "
             "x n)"
           : "u = u_max * tanh((L x) / u_max + N(x / x_scale) - N(0)), L = linear (m x n)";
-  WriteFileAtomic(dir / "policy.json", j.dump(2) + "\n");
+  j["sha256"] = {{"policy.pt", weights_sha256}};
+  SealJson(j);
+  set.Add(dir / "policy.json", j.dump(2) + "\n");
+  set.Commit();
 }
 
 Policy Policy::Load(const fs::path& dir) {
@@ -174,6 +175,11 @@ Policy Policy::Load(const fs::path& dir) {
   } catch (const json::exception& e) {
     throw Error(internal::Concat(meta.string(), ": invalid JSON: ", e.what()));
   }
+  CheckJsonSeal(j, meta);
+  CWP_THROW_IF(!j.contains("sha256") || !j["sha256"].is_object() ||
+                   !j["sha256"].contains("policy.pt") || !j["sha256"]["policy.pt"].is_string(),
+               meta.string(), ": no sha256 of policy.pt");
+  CheckFileSha256(dir / "policy.pt", j["sha256"]["policy.pt"].get<std::string>(), meta);
   const std::string format = j.value("format", "");
   CWP_THROW_IF(format != "cwp-policy-1" && format != "cwp-policy-2", meta.string(),
                ": unknown format, expected \"cwp-policy-2\" (or -1)");
@@ -268,6 +274,7 @@ void DFunction::Save(const fs::path& dir) const {
   j["Q"] = MatrixJson(impl_->d.Q);
   j["R"] = MatrixJson(impl_->d.R);
   j["P"] = MatrixJson(impl_->P);
+  SealJson(j);  // the matrices are the model: their SHA-256 is checked on load
   WriteFileAtomic(dir / "dfunction.json", j.dump(2) + "\n");
 }
 
@@ -281,6 +288,7 @@ DFunction DFunction::Load(const fs::path& dir) {
   } catch (const json::exception& e) {
     throw Error(internal::Concat(meta.string(), ": invalid JSON: ", e.what()));
   }
+  CheckJsonSeal(j, meta);
   CWP_THROW_IF(j.value("format", "") != "cwp-dfunction-2", meta.string(),
                ": unknown format, expected \"cwp-dfunction-2\"");
   const int n = j.value("state_dim", 0), m = j.value("action_dim", 0);

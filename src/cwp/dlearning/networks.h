@@ -4,7 +4,9 @@
 
 #include <Eigen/Core>
 #include <filesystem>
+#include <string>
 
+#include "cwp/core/file_util.h"
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/learn/mlp.h"
 
@@ -54,7 +56,8 @@ Eigen::MatrixXd TensorToEigen(const torch::Tensor& t);
 /// Root mean square of each column, floored at max(1e-12, 1e-9 x the largest):
 /// the input scales of the networks.
 Eigen::VectorXd RmsPerColumn(const Eigen::MatrixXd& a);
-/// Saves a module to `path` atomically (torch::save to a temporary name, then rename).
-void SaveModule(const Mlp& net, const std::filesystem::path& path);
+/// Stages a module for `path` in `set` (torch::save to a unique temporary name,
+/// fsynced; renamed at set.Commit()) and returns the file's SHA-256.
+std::string SaveModule(const Mlp& net, const std::filesystem::path& path, FileSet& set);
 
 }  // namespace cwp

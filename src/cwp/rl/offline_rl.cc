@@ -9,6 +9,8 @@
 #include <random>
 
 #include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
+#include "cwp/core/json_seal.h"
 #include "cwp/dlearning/networks.h"
 #include "cwp/learn/threads.h"
 #include "cwp/rl/rl_losses.h"
@@ -517,9 +519,19 @@ const RlOptions& RlTrainer::options() const { return impl_->o; }
 
 void RlTrainer::Save(const fs::path& dir) const {
   actor().Save(dir);
-  for (size_t i = 0; i < impl_->q.size(); ++i)
-    SaveModule(impl_->q[i], dir / (i == 0 ? std::string("critic.pt")
-                                          : "critic" + std::to_string(i + 1) + ".pt"));
+  if (impl_->q.empty()) return;
+  // The critics, then critics.json with their SHA-256, committed as one set.
+  FileSet set;
+  nlohmann::json sha = nlohmann::json::object();
+  for (size_t i = 0; i < impl_->q.size(); ++i) {
+    const std::string name =
+        i == 0 ? std::string("critic.pt") : "critic" + std::to_string(i + 1) + ".pt";
+    sha[name] = SaveModule(impl_->q[i], dir / name, set);
+  }
+  nlohmann::json manifest = {{"format", "cwp-critics"}, {"schema_version", 1}, {"sha256", sha}};
+  SealJson(manifest);
+  set.Add(dir / "critics.json", manifest.dump(2) + "\n");
+  set.Commit();
 }
 
 }  // namespace cwp

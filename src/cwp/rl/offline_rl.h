@@ -132,7 +132,8 @@ class RlTrainer {
   double mean_reward() const;    ///< over the buffer
   double seconds() const;
   const RlOptions& options() const;
-  /// DIR/policy.{pt,json} (loadable with Policy::Load) and DIR/critic.pt (when any).
+  /// DIR/policy.{pt,json} (loadable with Policy::Load) and DIR/critic.pt, critic2.pt
+  /// (when any) with DIR/critics.json, their SHA-256, written last.
   void Save(const std::filesystem::path& dir) const;
 
   struct Impl;

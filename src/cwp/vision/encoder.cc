@@ -10,8 +10,8 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
-#include "cwp/core/hash.h"
 #include "cwp/core/image_resize.h"
+#include "cwp/core/json_seal.h"
 #include "cwp/vision/encoder_impl.h"
 
 namespace cwp {
@@ -87,18 +87,6 @@ torch::Tensor ImagesToUnitTensor(const std::vector<GrayImage>& images, int width
 
 torch::Tensor NormalizeImages(const torch::Tensor& unit) { return (unit - 0.5) * 4.0; }
 
-std::string FileChecksum(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  CWP_THROW_IF(!in, path.string(), ": cannot read");
-  std::uint64_t h = kFnv1aOffset;
-  char buf[1 << 16];
-  while (in) {
-    in.read(buf, sizeof(buf));
-    h = Fnv1a64(buf, static_cast<std::size_t>(in.gcount()), h);
-  }
-  return Hex64(h);
-}
-
 void LoadArchive(torch::serialize::InputArchive& archive, const fs::path& path) {
   CWP_THROW_IF(!fs::exists(path), path.string(), ": no such file");
   try {
@@ -110,13 +98,9 @@ void LoadArchive(torch::serialize::InputArchive& archive, const fs::path& path) 
   }
 }
 
-void SaveArchive(torch::serialize::OutputArchive& archive, const fs::path& path) {
-  EnsureDirectory(path.parent_path());
-  const fs::path tmp = path.string() + ".tmp.save";
-  archive.save_to(tmp.string());
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  CWP_THROW_IF(ec, path.string(), ": cannot rename into place: ", ec.message());
+std::string SaveArchive(torch::serialize::OutputArchive& archive, const fs::path& path,
+                        FileSet& set) {
+  return set.AddWith(path, [&](const fs::path& tmp) { archive.save_to(tmp.string()); });
 }
 
 namespace {
@@ -175,11 +159,11 @@ ImageEncoder ImageEncoder::Load(const fs::path& dir) {
   CWP_THROW_IF(j.value("format", "") != "cwp-encoder", meta.string(),
                ": not a cwp encoder (format '", j.value("format", ""), "')");
   const EncoderOptions o = OptionsFromJson(j.value("options", json::object()), meta);
-  CWP_THROW_IF(!fs::exists(weights), weights.string(), ": no such file");
-  const std::string sum = FileChecksum(weights);
-  CWP_THROW_IF(sum != j.value("checksum", ""), weights.string(), ": checksum ", sum,
-               " does not match ", meta.string(), " (", j.value("checksum", ""),
-               "): the file is corrupted or from another training");
+  CheckJsonSeal(j, meta);
+  CWP_THROW_IF(!j.contains("sha256") || !j["sha256"].is_object() ||
+                   !j["sha256"].contains("encoder.pt") || !j["sha256"]["encoder.pt"].is_string(),
+               meta.string(), ": no sha256 of encoder.pt");
+  CheckFileSha256(weights, j["sha256"]["encoder.pt"].get<std::string>(), meta);
   auto impl = MakeImpl(o, 0);
   torch::serialize::InputArchive ar;
   LoadArchive(ar, weights);
@@ -202,16 +186,20 @@ void ImageEncoder::Save(const fs::path& dir, const std::string& extra_json) cons
   EnsureDirectory(dir);
   torch::serialize::OutputArchive ar;
   impl_->Write(ar);
-  SaveArchive(ar, dir / "encoder.pt");
+  // encoder.pt, then encoder.json holding its SHA-256, committed as one set.
+  FileSet set;
+  const std::string weights_sha256 = SaveArchive(ar, dir / "encoder.pt", set);
   json j = {{"format", "cwp-encoder"},
             {"schema_version", 1},
             {"version", 1},  // schema_version's older name, for readers of earlier files
             {"options", OptionsJson(impl_->options)},
             {"position_offset_m", {impl_->offset(0), impl_->offset(1), impl_->offset(2)}},
             {"position_scale_m", {impl_->scale(0), impl_->scale(1), impl_->scale(2)}},
-            {"checksum", FileChecksum(dir / "encoder.pt")},
+            {"sha256", {{"encoder.pt", weights_sha256}}},
             {"extra", json::parse(extra_json)}};
-  WriteFileAtomic(dir / "encoder.json", j.dump(1) + "\n");
+  SealJson(j);
+  set.Add(dir / "encoder.json", j.dump(1) + "\n");
+  set.Commit();
 }
 
 Eigen::MatrixXd ImageEncoder::EncodeBatch(const std::vector<GrayImage>& images, int batch) const {

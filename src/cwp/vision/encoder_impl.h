@@ -1,13 +1,14 @@
 #pragma once
 // Internals of ImageEncoder shared by encoder.cc and train_encoder.cc (torch).
+#include <torch/serialize/input-archive.h>
+#include <torch/serialize/output-archive.h>
+
 #include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
 
-#include <torch/serialize/input-archive.h>
-#include <torch/serialize/output-archive.h>
-
+#include "cwp/core/file_util.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/encoder_nets.h"
 
@@ -32,12 +33,11 @@ torch::Tensor ImagesToUnitTensor(const std::vector<GrayImage>& images, int width
 /// (x - 0.5) / 0.25, psi's input normalization.
 torch::Tensor NormalizeImages(const torch::Tensor& unit);
 
-/// FNV-1a 64-bit hash of a file's bytes, as 16 hex digits; throws if unreadable.
-std::string FileChecksum(const std::filesystem::path& path);
-
 /// Reads a torch archive, translating torch's errors into one-line cwp::Error.
 void LoadArchive(torch::serialize::InputArchive& archive, const std::filesystem::path& path);
-/// Saves an archive to `path` atomically (temporary name, then rename).
-void SaveArchive(torch::serialize::OutputArchive& archive, const std::filesystem::path& path);
+/// Stages an archive for `path` in `set` (a unique temporary name, fsynced;
+/// renamed at set.Commit()) and returns the file's SHA-256.
+std::string SaveArchive(torch::serialize::OutputArchive& archive, const std::filesystem::path& path,
+                        FileSet& set);
 
 }  // namespace cwp

@@ -12,6 +12,7 @@
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/hash.h"
+#include "cwp/core/json_seal.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/encoder_impl.h"
 
@@ -275,7 +276,11 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
 
   const json options_json = TrainOptionsJson(o);
   const std::string fingerprint = DataFingerprint(data);
-  const fs::path ckpt = dir / "checkpoint.pt", ckpt_meta = dir / "checkpoint.json";
+  // checkpoint.json names the weights of its epoch (checkpoint-EPOCH.pt) and
+  // holds their SHA-256: the weights are written under a new name first, the
+  // JSON replaces the old one, then the old weights are removed, so at every
+  // moment the JSON on disk names a complete file that matches it.
+  const fs::path ckpt_meta = dir / "checkpoint.json";
   int start_epoch = 0;
   if (resume) {
     CWP_THROW_IF(!fs::exists(ckpt_meta), ckpt_meta.string(), ": no checkpoint to resume from");
@@ -292,10 +297,12 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
         ": made with other training options; rerun without --resume or with the same options");
     CWP_THROW_IF(j.value("data", "") != fingerprint, ckpt_meta.string(), ": made from other data (",
                  j.value("data", ""), "; now ", fingerprint, ")");
-    CWP_THROW_IF(!fs::exists(ckpt), ckpt.string(), ": no such file");
-    const std::string sum = FileChecksum(ckpt);
-    CWP_THROW_IF(sum != j.value("checksum", ""), ckpt.string(), ": checksum ", sum,
-                 " does not match ", ckpt_meta.string(), ": the checkpoint is corrupted");
+    CheckJsonSeal(j, ckpt_meta);
+    const std::string weights = j.value("weights", "");
+    CWP_THROW_IF(weights.empty() || weights.find('/') != std::string::npos, ckpt_meta.string(),
+                 ": no weights file named");
+    const fs::path ckpt = dir / weights;
+    CheckFileSha256(ckpt, j.value("sha256", ""), ckpt_meta);
     torch::serialize::InputArchive ar;
     LoadArchive(ar, ckpt);
     try {
@@ -394,18 +401,29 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
     m.Write(ar);
     adam.save(opt_ar);
     ar.write("optimizer", opt_ar);
-    SaveArchive(ar, ckpt);
+    const std::string weights = "checkpoint-" + std::to_string(epoch) + ".pt";
+    FileSet set;
+    const std::string weights_sha256 = SaveArchive(ar, dir / weights, set);
     json history = json::array();
     for (const auto& e : summary.history) history.push_back(EpochJson(e));
-    WriteFileAtomic(ckpt_meta, json{{"format", "cwp-encoder-checkpoint"},
-                                    {"schema_version", 1},
-                                    {"epoch", epoch},
-                                    {"options", options_json},
-                                    {"data", fingerprint},
-                                    {"checksum", FileChecksum(ckpt)},
-                                    {"history", history}}
-                                       .dump(1) +
-                                   "\n");
+    json meta = {{"format", "cwp-encoder-checkpoint"},
+                 {"schema_version", 2},
+                 {"epoch", epoch},
+                 {"options", options_json},
+                 {"data", fingerprint},
+                 {"weights", weights},
+                 {"sha256", weights_sha256},
+                 {"history", history}};
+    SealJson(meta);
+    set.Add(ckpt_meta, meta.dump(1) + "\n");
+    set.Commit();
+    // Earlier epochs' weights (and any left by a killed run) are no longer named.
+    for (const auto& entry : fs::directory_iterator(dir)) {
+      const std::string name = entry.path().filename().string();
+      if (name != weights && name.rfind("checkpoint", 0) == 0 &&
+          (entry.path().extension() == ".pt" || IsAtomicTemp(entry.path())))
+        fs::remove(entry.path());
+    }
   }
   m.psi->eval();
   m.phi->eval();
