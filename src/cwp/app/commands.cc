@@ -60,8 +60,14 @@ int RunLyapunovCommand(const LyapunovCommand& c) {
   j["num_trajectories"] = data.trajectories.size();
   j["options"] = ToJson(c.options);
   j["provenance"] = Provenance("lyapunov");
-  WriteMarginsCsv(c.out / "margins.csv", data, s);
-  WriteJson(c.out / "lyapunov.json", WithFormat(j, "cwp-lyapunov", 1));
+  // margins.csv, then lyapunov.json holding its SHA-256, committed as one set:
+  // a failure while writing either leaves neither.
+  FileSet set;
+  j["sha256"] = {{"margins.csv", set.AddWith(c.out / "margins.csv", [&](const fs::path& tmp) {
+                    WriteMarginsCsv(tmp, data, s);
+                  })}};
+  set.Add(c.out / "lyapunov.json", WithFormat(j, "cwp-lyapunov", 1).dump(2) + "\n");
+  set.Commit();
   if (!c.quiet) std::fprintf(stderr, "[lyapunov] %s\n", s.BriefReport().c_str());
   return 0;
 }

@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "cwp/core/error.h"
+#include "cwp/core/file_util.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -266,15 +267,17 @@ void WriteFigurePng(const fs::path& path, const std::vector<PlotPanel>& panels,
     throw;
   }
   cairo_destroy(cr);
-  if (!path.parent_path().empty()) fs::create_directories(path.parent_path());
-  const fs::path tmp = path.string() + ".tmp.png";
-  const cairo_status_t st = cairo_surface_write_to_png(surface, tmp.c_str());
+  try {
+    WriteFileAtomicWith(path, [&](const fs::path& tmp) {
+      const cairo_status_t st = cairo_surface_write_to_png(surface, tmp.c_str());
+      CWP_THROW_IF(st != CAIRO_STATUS_SUCCESS, path.string(), ": cannot write PNG (",
+                   cairo_status_to_string(st), ")");
+    });
+  } catch (...) {
+    cairo_surface_destroy(surface);
+    throw;
+  }
   cairo_surface_destroy(surface);
-  CWP_THROW_IF(st != CAIRO_STATUS_SUCCESS, path.string(), ": cannot write PNG (",
-               cairo_status_to_string(st), ")");
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  CWP_THROW_IF(ec, path.string(), ": cannot rename into place: ", ec.message());
 }
 
 }  // namespace cwp
