@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -20,6 +21,8 @@
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/hash.h"
+#include "cwp/core/json_seal.h"
+#include "cwp/core/sha256.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/learn/threads.h"
 #include "cwp/pipeline/latent.h"
@@ -218,6 +221,55 @@ fs::path PolicyDir(const fs::path& dir, const std::vector<std::uint64_t>& seeds,
 }
 bool IsLearned(const std::string& k) { return k == "dlearning" || k == "clone" || IsRl(k); }
 
+// The SHA-256 of every regular file under `paths` (files, or directories taken
+// whole; absent ones are skipped), keyed by the path relative to `dir`.
+// Temporaries of a killed writer (NAME.tmp.XXXXXX) are not outputs.
+json StageManifest(const fs::path& dir, const std::vector<fs::path>& paths) {
+  std::map<std::string, std::string> files;
+  auto add = [&](const fs::path& f) {
+    if (!IsAtomicTemp(f)) files[fs::relative(f, dir).generic_string()] = Sha256File(f);
+  };
+  for (const auto& p : paths) {
+    if (fs::is_regular_file(p)) add(p);
+    if (!fs::is_directory(p)) continue;
+    for (const auto& e : fs::recursive_directory_iterator(p))
+      if (e.is_regular_file()) add(e.path());
+  }
+  return files;
+}
+
+// Removes the temporaries a killed writer left among `paths` (inside the
+// directories, and beside the files).
+void RemoveStaleTemps(const std::vector<fs::path>& paths) {
+  std::error_code ec;
+  for (const auto& p : paths) {
+    std::vector<fs::path> stale;
+    if (fs::is_directory(p, ec)) {
+      for (const auto& e : fs::recursive_directory_iterator(p, ec))
+        if (IsAtomicTemp(e.path())) stale.push_back(e.path());
+    } else if (fs::is_directory(p.parent_path(), ec)) {
+      for (const auto& e : fs::directory_iterator(p.parent_path(), ec))
+        if (IsAtomicTemp(e.path()) &&
+            e.path().filename().string().rfind(p.filename().string() + ".tmp.", 0) == 0)
+          stale.push_back(e.path());
+    }
+    for (const auto& f : stale) fs::remove(f, ec);
+  }
+}
+
+// Throws cwp::Error naming the first file of the stamp's manifest that is
+// missing or whose SHA-256 differs.
+void VerifyStageManifest(const fs::path& dir, const json& stamp_json, const fs::path& stamp) {
+  CWP_THROW_IF(!stamp_json.contains("sha256") || !stamp_json["sha256"].is_object(), stamp.string(),
+               ": no manifest (written by an older cwp)");
+  for (const auto& [rel, sha] : stamp_json["sha256"].items()) {
+    const fs::path f = dir / rel;
+    CWP_THROW_IF(!fs::is_regular_file(f), f.string(), ": missing (listed in ", stamp.string(), ")");
+    CWP_THROW_IF(!sha.is_string() || Sha256File(f) != sha.get<std::string>(), rel,
+                 ": SHA-256 does not match ", stamp.string(), " (file modified or truncated)");
+  }
+}
+
 }  // namespace
 
 const char* const* RunStageNames() { return kStages; }
@@ -364,6 +416,19 @@ int RunPipelineCommand(const RunCommand& c) {
       {baselines_dir / "summary.json"},
       {eval_dir},
       {dir / "report.html", dir / "metrics.json"}};
+  // Everything each stage writes (files, or directories taken whole): the
+  // stage's manifest, its stamp, lists the SHA-256 of every file under these.
+  const std::vector<fs::path> owned[] = {
+      {data, dir / "config" / "collect.json"},
+      {enc_dir, dir / "config" / "encoder.json"},
+      {dir / "latent_frames.csv", latent_csv, dir / "latent_sampling.json"},
+      {policy_dir, dir / "policy_no_trust_region"},
+      {baselines_dir, dir / "seeds"},
+      {eval_dir, dir / "config" / "evaluate_camera.json",
+       dir / "config" / "evaluate_camera_perturbed.json",
+       dir / "config" / "evaluate_camera_perturbed_outside.json"},
+      {dir / "report.html", dir / "metrics.json", dir / "figures"}};
+  const auto stamp_of = [&](int s) { return dir / "stages" / (std::string(kStages[s]) + ".json"); };
   std::string key = Hash("cwp-run v" + std::to_string(kVersion));
   const auto t_all = std::chrono::steady_clock::now();
   json timings = json::object();
@@ -371,18 +436,25 @@ int RunPipelineCommand(const RunCommand& c) {
   for (int s = 0; kStages[s]; ++s) {
     const std::string name = kStages[s];
     key = Hash(key + "|" + name + "|" + sections[s].dump());
-    const fs::path stamp = dir / "stages" / (name + ".json");
+    const fs::path stamp = stamp_of(s);
     bool fresh = s < from && fs::exists(stamp);
-    if (fresh) {
-      try {
-        fresh = json::parse(ReadFile(stamp)).value("key", "") == key;
-      } catch (const std::exception&) {
-        fresh = false;
-      }
-    }
     for (const auto& o : outputs[s]) fresh = fresh && fs::exists(o);
     // A stage that reruns invalidates every later one (its outputs are their inputs).
     fresh = fresh && !ran_earlier;
+    // Up to date only when the stamp's key matches and every file of its
+    // manifest is there with the same SHA-256.
+    std::string why_not;
+    if (fresh) {
+      try {
+        const json j = json::parse(ReadFile(stamp));
+        CheckJsonSeal(j, stamp);
+        fresh = j.value("key", "") == key;
+        if (fresh) VerifyStageManifest(dir, j, stamp);
+      } catch (const std::exception& e) {
+        fresh = false;
+        why_not = e.what();
+      }
+    }
     if (c.check) {
       std::printf("%-9s %s\n", name.c_str(), fresh ? "up to date" : "would run");
       ran_earlier = ran_earlier || !fresh;
@@ -393,8 +465,14 @@ int RunPipelineCommand(const RunCommand& c) {
       timings[name] = "cached";
       continue;
     }
+    if (!why_not.empty() && !c.quiet)
+      std::fprintf(stderr, "[run] %-9s rerun: %s\n", name.c_str(), why_not.c_str());
     ran_earlier = true;
-    fs::remove(stamp);
+    // This stage's stamp and every later one go before any output changes, so a
+    // kill from here on can never leave a later stage stamped on outputs that
+    // are about to be replaced.
+    for (int later = s; kStages[later]; ++later) RemoveDurably(stamp_of(later));
+    RemoveStaleTemps(owned[s]);
     if (!c.quiet) std::fprintf(stderr, "[run] %-9s ...\n", name.c_str());
     const auto t0 = std::chrono::steady_clock::now();
     if (name == "collect") {
@@ -468,7 +546,8 @@ int RunPipelineCommand(const RunCommand& c) {
     } else if (name == "dlearning") {
       const json sampling = ParseConfig(dir / "latent_sampling.json");
       DLearningOptions lo = DLearningOptionsFromConfig(dlearn, sampling, seeds.front());
-      fs::remove_all(policy_dir);  // no mix of an earlier mode's files
+      fs::remove_all(policy_dir);                      // no mix of an earlier mode's files
+      fs::remove_all(dir / "policy_no_trust_region");  // nor an earlier ablation
       if (mode == "online") {
         OnlineImagesCommand oc;
         oc.latent_csv = latent_csv;
@@ -665,20 +744,22 @@ int RunPipelineCommand(const RunCommand& c) {
               command(k, PolicyDir(dir, seeds, k, seeds[si]), cond.cam_cfg, false,
                       !cond.images_only, cond.out / "seeds" / std::to_string(seeds[si]) / k);
       }
-      fs::rename(tmp, eval_dir);
+      RenameDurably(tmp, eval_dir);
     } else if (name == "report") {
       WriteRunReport(dir, controllers, config);
     }
     const double secs =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     timings[name] = secs;
-    WriteFileAtomic(stamp, json{{"format", "cwp-run-stage"},
-                                {"schema_version", 1},
-                                {"stage", name},
-                                {"key", key},
-                                {"seconds", secs}}
-                                   .dump(1) +
-                               "\n");
+    // The stamp is the stage's manifest, written last: it makes the outputs valid.
+    json stamp_json = {{"format", "cwp-run-stage"},
+                       {"schema_version", 2},
+                       {"stage", name},
+                       {"key", key},
+                       {"seconds", secs},
+                       {"sha256", StageManifest(dir, owned[s])}};
+    SealJson(stamp_json);
+    WriteFileAtomic(stamp, stamp_json.dump(1) + "\n");
     if (!c.quiet) std::fprintf(stderr, "[run] %-9s done in %.1f s\n", name.c_str(), secs);
   }
   if (c.check) return 0;
