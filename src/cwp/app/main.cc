@@ -412,6 +412,14 @@ int main(int argc, char** argv) {
   c_replay->add_option("--out", replay.out, "output CSV")->required();
   c_replay->add_flag("--quiet", replay.quiet, "no progress on stderr");
 
+  cwp::RecoverFlightCommand recover;
+  auto* c_recover = app.add_subcommand(
+      "recover-flight",
+      "write FLIGHT.h5 of an interrupted cwp fly / collect-real from FLIGHT.h5.journal");
+  c_recover->add_option("FLIGHT", recover.record, "the flight record to write (FLIGHT.h5)")
+      ->required();
+  c_recover->add_flag("--quiet", recover.quiet, "no progress on stderr");
+
   cwp::RenderCommand render;
   std::vector<double> render_at;
   auto* c_render = app.add_subcommand(
@@ -482,6 +490,7 @@ int main(int argc, char** argv) {
       return cwp::RunTelloEmulatorCommand(emulator);
     }
     if (*c_replay) return cwp::RunReplayCommand(replay);
+    if (*c_recover) return cwp::RunRecoverFlightCommand(recover);
     if (*c_render) {
       if (render_at.size() == 3)
         render.at_W = Eigen::Vector3d(render_at[0], render_at[1], render_at[2]);

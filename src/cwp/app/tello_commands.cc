@@ -6,9 +6,8 @@
 #include <csignal>
 #include <cstdio>
 #include <limits>
-#include <thread>
-
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "cwp/app/camera_setup.h"
 #include "cwp/app/flight_figure.h"
@@ -19,6 +18,7 @@
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/flightdata/flight_dataset.h"
+#include "cwp/flightdata/flight_journal.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/render/image_io.h"
 #include "cwp/render/scene_renderer.h"
@@ -313,6 +313,15 @@ void PrintSummary(const FlightSummary& s, const fs::path& out, bool quiet) {
                s.link.state_packets, s.link.state_errors, s.link.reply_timeouts, out.string().c_str());
 }
 
+// A journal left beside `out` is the only copy of a crashed flight's record:
+// never truncated by the next flight.
+void RefuseCrashedJournal(const fs::path& out) {
+  const fs::path journal = FlightJournalPath(out);
+  CWP_THROW_IF(fs::exists(journal), journal.string(),
+               ": the journal of an interrupted recording; run `cwp recover-flight ", out.string(),
+               "` first (or remove it)");
+}
+
 // Runs `fly` with the flight; lands on any exception after takeoff, keeps the
 // recording, rethrows.
 template <typename Fn>
@@ -343,6 +352,7 @@ int RunFlyCommand(const FlyCommand& c) {
   CWP_THROW_IF(c.target.empty(), "--target IMAGE is required (the camera's view at the goal)");
   CWP_THROW_IF(c.out.empty(), "--out FLIGHT.h5 is required");
   CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected FLIGHT.h5");
+  RefuseCrashedJournal(c.out);
   const json config = LoadConfigOrEmpty(c.config);
   CheckKeys(config, {"tello", "collect"}, "", c.config);
   TelloSettings t = ParseTelloSettings(config, c.config, c.drone_ip);
@@ -402,7 +412,8 @@ int RunFlyCommand(const FlyCommand& c) {
   TelloLink link(t.link);
   std::unique_ptr<MocapPoseSource> mocap;
   if (use_mocap) mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, [&link] { return link.Now(); });
-  FlightDatasetWriter writer(c.out);
+  // Journaled: a crash of this process keeps every frame (RecoverFlightJournal).
+  FlightDatasetWriter writer(c.out, /*journal=*/true);
   writer.SetMetadata(meta.dump(), 0, r_star);
   // The recorder stores the image the controller looked at (ControllerOutput::image),
   // resizing only frames the controller did not see.
@@ -458,6 +469,7 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   CWP_THROW_IF(c.config.empty(), "--config FILE is required (see configs/tello_collect_real.json)");
   CWP_THROW_IF(c.out.empty(), "--out DATA.h5 is required");
   CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected DATA.h5");
+  RefuseCrashedJournal(c.out);
   const json config = ParseConfig(c.config);
   CheckKeys(config, {"tello", "collect", "collect_real", "camera", "scene"}, "", c.config);
   TelloSettings t = ParseTelloSettings(config, c.config, c.drone_ip);
@@ -492,7 +504,8 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   std::unique_ptr<MocapPoseSource> mocap;
   if (t.pose_source == "mocap")
     mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, [&link] { return link.Now(); });
-  FlightDatasetWriter writer(c.out);
+  // Journaled: a crash of this process keeps every frame (RecoverFlightJournal).
+  FlightDatasetWriter writer(c.out, /*journal=*/true);
   writer.SetMetadata(meta.dump(), o.seed, r_star);
   std::function<GrayImage(const GrayImage&)> learn;
   if (images) learn = [w = cam.learn.width, h = cam.learn.height](const GrayImage& f) { return ResizeArea(f, w, h); };
@@ -549,6 +562,19 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
     std::fprintf(stderr, "[collect-real] %d trajectories recorded (%d converged), %ld frames -> %s\n", recorded,
                  converged, writer.num_frames(), c.out.string().c_str());
   return s.emergency || !s.landed ? 3 : 0;
+}
+
+// ================================================================== recover-flight
+
+int RunRecoverFlightCommand(const RecoverFlightCommand& c) {
+  CWP_THROW_IF(c.record.empty(), "FLIGHT.h5 is required");
+  CWP_THROW_IF(fs::exists(c.record), c.record.string(),
+               ": exists; the recovery would replace it (move it away first)");
+  const long frames = RecoverFlightJournal(c.record);
+  if (!c.quiet)
+    std::fprintf(stderr, "[recover-flight] %ld frames from %s -> %s\n", frames,
+                 FlightJournalPath(c.record).string().c_str(), c.record.string().c_str());
+  return 0;
 }
 
 // ================================================================== emulator

@@ -75,6 +75,15 @@ struct ReplayCommand {
 /// recorded, as CSV, and the largest difference to the recorded controller output.
 int RunReplayCommand(const ReplayCommand& c);
 
+struct RecoverFlightCommand {
+  std::filesystem::path record;  ///< FLIGHT.h5 whose FLIGHT.h5.journal is left by a crash
+  bool quiet = false;
+};
+/// Writes the flight record FLIGHT.h5 of an interrupted `cwp fly` or
+/// `cwp collect-real` from its journal FLIGHT.h5.journal (flight_journal.h):
+/// every frame recorded before the process stopped.
+int RunRecoverFlightCommand(const RecoverFlightCommand& c);
+
 struct RenderCommand {
   std::filesystem::path config, encoder, out;
   std::string scene;

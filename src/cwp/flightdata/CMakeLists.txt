@@ -11,9 +11,10 @@ else()
   target_compile_definitions(cwp_hdf5 INTERFACE ${HDF5_DEFINITIONS})
 endif()
 
-add_library(cwp_flightdata flight_dataset.cc collect.cc)
+add_library(cwp_flightdata flight_dataset.cc flight_journal.cc collect.cc)
 target_link_libraries(cwp_flightdata PUBLIC cwp_sim cwp_core nlohmann_json::nlohmann_json
                       PRIVATE cwp_hdf5)
 # The tests poke at HDF5 directly (corrupting chunks, dropping the complete attribute).
 cwp_add_test(flight_dataset_test SOURCES flight_dataset_test.cc LIBS cwp_flightdata cwp_hdf5)
+cwp_add_test(flight_journal_test SOURCES flight_journal_test.cc LIBS cwp_flightdata)
 cwp_add_test(collect_test SOURCES collect_test.cc LIBS cwp_flightdata)

@@ -17,6 +17,15 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// Whether a writer's temporary (TARGET.tmp.XXXXXX, file_util.h) of `target` is left.
+bool TempLeft(const fs::path& target) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(target.parent_path(), ec))
+    if (e.path().filename().string().rfind(target.filename().string() + ".tmp.", 0) == 0)
+      return true;
+  return false;
+}
+
 class CollectTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -184,7 +193,7 @@ TEST_F(CollectTest, ProgressCanStopAndNothingIsLeftWithoutFinish) {
   }  // interrupted: no Finish
   EXPECT_EQ(calls, 3);
   EXPECT_FALSE(fs::exists(p));
-  EXPECT_FALSE(fs::exists(dir_ / "DATA.h5.part"));
+  EXPECT_FALSE(TempLeft(p));
 }
 
 TEST_F(CollectTest, OptionsValidateAndJsonRejectsUnknownKeys) {

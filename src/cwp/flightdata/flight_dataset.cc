@@ -5,12 +5,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <system_error>
-
 #include <nlohmann/json.hpp>
+#include <system_error>
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/flightdata/flight_journal.h"
 
 namespace cwp {
 namespace {
@@ -368,7 +368,11 @@ struct FlightDatasetWriter::Impl {
   long frames = 0, traj_frames = 0;
   double last_t = 0;
   bool broken = false, finished = false;
+  std::unique_ptr<FlightJournalWriter> journal;  // crash-proof copy (flight_journal.h)
 
+  void JournalMetadata() {
+    if (journal) journal->Metadata(config_json, seed, r_star, extra_columns);
+  }
   void CloseAll() {
     t.Close(), p.Close(), v.Close(), q.Close(), cmd.Close();
     extra.reset();
@@ -378,21 +382,24 @@ struct FlightDatasetWriter::Impl {
   }
 };
 
-std::filesystem::path FlightDatasetWriter::part_path() const {
-  return std::filesystem::path(path_.string() + ".part");
-}
+std::filesystem::path FlightDatasetWriter::part_path() const { return part_; }
 
-FlightDatasetWriter::FlightDatasetWriter(const std::filesystem::path& path)
+FlightDatasetWriter::FlightDatasetWriter(const std::filesystem::path& path, bool journal)
     : path_(path), impl_(std::make_unique<Impl>()) {
   SilenceHdf5();
   CWP_THROW_IF(path.empty(), "flight dataset output path is empty");
   if (path.has_parent_path()) EnsureDirectory(path.parent_path());
+  part_ = CreateUniqueTemp(path);
   impl_->file = part_path().string();
-  H5Id fapl(H5Pcreate(H5P_FILE_ACCESS));
-  H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_LATEST);
-  impl_->h5 = H5Id(H5Fcreate(impl_->file.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()));
-  CWP_THROW_IF(!impl_->h5.ok(), impl_->file, ": cannot create the HDF5 file");
   try {
+    if (journal) impl_->journal = std::make_unique<FlightJournalWriter>(FlightJournalPath(path));
+    H5Id fapl(H5Pcreate(H5P_FILE_ACCESS));
+    H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_LATEST);
+    // The root group without modification times too: the same data, the same bytes.
+    H5Id fcpl(H5Pcreate(H5P_FILE_CREATE));
+    H5Pset_obj_track_times(fcpl.get(), false);
+    impl_->h5 = H5Id(H5Fcreate(impl_->file.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()));
+    CWP_THROW_IF(!impl_->h5.ok(), impl_->file, ": cannot create the HDF5 file");
     const hid_t f = impl_->h5.get();
     H5Id g(H5Gcreate2(f, "/frames", H5P_DEFAULT, UntimedGroup().get(), H5P_DEFAULT));
     CWP_THROW_IF(!g.ok(), impl_->file, ": cannot create group /frames");
@@ -418,6 +425,13 @@ FlightDatasetWriter::~FlightDatasetWriter() {
   impl_->CloseAll();
   std::error_code ec;
   std::filesystem::remove(part_path(), ec);
+  // The journal stays when it holds frames: RecoverFlightJournal makes the file.
+  if (impl_->journal && impl_->frames == 0) {
+    try {
+      impl_->journal->Remove();
+    } catch (const Error&) {
+    }
+  }
 }
 
 void FlightDatasetWriter::SetMetadata(std::string config_json, std::uint64_t seed,
@@ -426,6 +440,7 @@ void FlightDatasetWriter::SetMetadata(std::string config_json, std::uint64_t see
   impl_->config_json = std::move(config_json);
   impl_->seed = seed;
   impl_->r_star = r_star;
+  impl_->JournalMetadata();
 }
 
 void FlightDatasetWriter::SetExtraColumns(std::vector<std::string> names) {
@@ -436,9 +451,13 @@ void FlightDatasetWriter::SetExtraColumns(std::vector<std::string> names) {
   m.extra.emplace(m.h5.get(), "/frames/extra", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, sizeof(double),
                   std::vector<hsize_t>{static_cast<hsize_t>(names.size())}, kNumericChunkRows, m.file);
   m.extra_columns = std::move(names);
+  m.JournalMetadata();
 }
 
-void FlightDatasetWriter::SetEvents(std::string events_json) { impl_->events_json = std::move(events_json); }
+void FlightDatasetWriter::SetEvents(std::string events_json) {
+  impl_->events_json = std::move(events_json);
+  if (impl_->journal) impl_->journal->Events(impl_->events_json);
+}
 
 int FlightDatasetWriter::num_trajectories() const { return static_cast<int>(impl_->labels.size()); }
 long FlightDatasetWriter::num_frames() const { return impl_->frames; }
@@ -453,6 +472,7 @@ void FlightDatasetWriter::BeginTrajectory(const std::string& label, const Eigen:
   m.traj_frames = 0;
   m.labels.push_back(label);
   m.starts.insert(m.starts.end(), start.data(), start.data() + 3);
+  if (m.journal) m.journal->BeginTrajectory(label, start);
 }
 
 void FlightDatasetWriter::AddFrame(double t_s, const Eigen::Vector3d& p, const Eigen::Vector3d& v,
@@ -521,6 +541,7 @@ void FlightDatasetWriter::AddFrame(double t_s, const Eigen::Vector3d& p, const E
     if (m.extra) m.extra->Append(extra.data());
     if (m.has_image) m.image->Append(image.pixels.data());
     if (m.has_full) m.image_full->Append(image_full.pixels.data());
+    if (m.journal) m.journal->Frame(t_s, p, v, q_wxyz, cmd, image, image_full, extra);
   } catch (...) {
     m.broken = true;
     throw;
@@ -536,11 +557,13 @@ void FlightDatasetWriter::EndTrajectory() {
   CWP_THROW_IF(m.traj_frames < 1, m.file, ": trajectory '", m.labels.back(), "' has no frames");
   m.in_trajectory = false;
   m.offsets.push_back(m.frames);
+  if (m.journal) m.journal->EndTrajectory();
 }
 
 void FlightDatasetWriter::AddTrajectory(const FlightTrajectory& tr) {
   FlightDataset one;
   one.trajectories.push_back(tr);  // cheap enough relative to compression; keeps one check
+  one.extra_columns = impl_->extra_columns;
   one.Validate(impl_->file);
   CWP_THROW_IF(tr.extra.cols() != static_cast<long>(impl_->extra_columns.size()) ||
                    (tr.extra.size() > 0 && tr.extra.rows() != tr.size()),
@@ -609,9 +632,9 @@ void FlightDatasetWriter::Finish() {
     m.image_full.reset();
     const hid_t fid = m.h5.release();
     CWP_THROW_IF(H5Fclose(fid) < 0, m.file, ": cannot close the HDF5 file (disk full?)");
-    std::error_code ec;
-    std::filesystem::rename(part_path(), path_, ec);
-    CWP_THROW_IF(ec, m.file, ": cannot rename to ", path_.string(), ": ", ec.message());
+    SyncFile(part_path());
+    RenameDurably(part_path(), path_);
+    if (m.journal) m.journal->Remove();  // the HDF5 file is in place
   } catch (...) {
     m.broken = true;
     m.CloseAll();

@@ -38,10 +38,14 @@
 // checksum, so a corrupted chunk fails to read instead of returning wrong data.
 // Image chunks hold up to 64 frames (fewer for large frames, ~2 MiB per chunk).
 //
-// Crash safety: the writer writes PATH.part, sets `complete` last, closes the
-// file, then renames it to PATH (atomic on one filesystem). A writer destroyed
-// without Finish() deletes PATH.part. The reader refuses a file without
-// `complete`, so an interrupted collection never passes for a whole one.
+// Crash safety: the writer writes a temporary file with a unique name beside
+// PATH (PATH.tmp.XXXXXX, part_path()), sets `complete` last, closes and fsyncs
+// the file, then renames it to PATH and syncs the directory. A writer destroyed
+// without Finish() deletes its temporary. The reader refuses a file without
+// `complete`, so an interrupted collection never passes for a whole one. A
+// writer made with `journal` also appends every call to PATH.journal
+// (flight_journal.h), from which RecoverFlightJournal rebuilds the file after a
+// crash (the flight record of `cwp fly`); Finish() removes the journal.
 #include <cstdint>
 #include <filesystem>
 #include <memory>
@@ -94,14 +98,18 @@ struct FlightDataset {
   void Validate(const std::string& what = "flight dataset") const;
 };
 
-/// Streams trajectories into PATH.part; Finish() completes and renames to PATH.
+/// Streams trajectories into a unique temporary beside PATH; Finish() completes
+/// and renames it to PATH.
 /// Only one trajectory's frames are buffered at a time (and at most one chunk of
 /// images), so a long collection does not hold all images in memory.
 class FlightDatasetWriter {
  public:
-  /// Creates PATH.part (and the parent directory). Throws cwp::Error on failure.
-  explicit FlightDatasetWriter(const std::filesystem::path& path);
-  ~FlightDatasetWriter();  ///< without Finish(): closes and removes PATH.part
+  /// Creates the temporary (and the parent directory), and with `journal`
+  /// PATH.journal. Throws cwp::Error on failure.
+  explicit FlightDatasetWriter(const std::filesystem::path& path, bool journal = false);
+  /// Without Finish(): closes and removes the temporary; keeps a journal that
+  /// holds frames (for RecoverFlightJournal).
+  ~FlightDatasetWriter();
   FlightDatasetWriter(const FlightDatasetWriter&) = delete;
   FlightDatasetWriter& operator=(const FlightDatasetWriter&) = delete;
 
@@ -126,7 +134,8 @@ class FlightDatasetWriter {
   void AddTrajectory(const FlightTrajectory& trajectory);
 
   /// Writes the trajectory tables and attributes (complete last), closes, renames
-  /// PATH.part to PATH. Throws cwp::Error on failure (PATH.part is then removed).
+  /// the temporary to PATH, removes the journal. Throws cwp::Error on failure
+  /// (the temporary is then removed).
   void Finish();
 
   const std::filesystem::path& path() const { return path_; }
@@ -136,11 +145,11 @@ class FlightDatasetWriter {
 
  private:
   struct Impl;
-  std::filesystem::path path_;
+  std::filesystem::path path_, part_;
   std::unique_ptr<Impl> impl_;
 };
 
-/// Writes `data` (validated first) to PATH via PATH.part + rename.
+/// Writes `data` (validated first) to PATH via a unique temporary + rename.
 void WriteFlightDataset(const std::filesystem::path& path, const FlightDataset& data);
 
 /// Reads a flight dataset. Throws a one-line cwp::Error naming the file when it is

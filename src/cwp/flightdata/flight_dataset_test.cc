@@ -16,6 +16,15 @@ namespace cwp {
 namespace {
 
 namespace fs = std::filesystem;
+
+// Whether a writer's temporary (TARGET.tmp.XXXXXX, file_util.h) of `target` is left.
+bool TempLeft(const fs::path& target) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(target.parent_path(), ec))
+    if (e.path().filename().string().rfind(target.filename().string() + ".tmp.", 0) == 0)
+      return true;
+  return false;
+}
 using ::testing::HasSubstr;
 
 class FlightDatasetTest : public ::testing::Test {
@@ -124,7 +133,7 @@ TEST_F(FlightDatasetTest, RoundTripIsExactWithImages) {
   const fs::path p = dir_ / "sub" / "data.h5";
   WriteFlightDataset(p, d);
   EXPECT_TRUE(fs::exists(p));
-  EXPECT_FALSE(fs::exists(dir_ / "sub" / "data.h5.part"));
+  EXPECT_FALSE(TempLeft(p));
   const FlightDataset r = ReadFlightDataset(p);
   ExpectSame(d, r);
   EXPECT_EQ(r.num_frames(), 175);
@@ -188,7 +197,7 @@ TEST_F(FlightDatasetTest, WriterDestroyedWithoutFinishLeavesNothing) {
     EXPECT_TRUE(fs::exists(w.part_path()));
   }
   EXPECT_FALSE(fs::exists(p));
-  EXPECT_FALSE(fs::exists(dir_ / "DATA.h5.part"));
+  EXPECT_FALSE(TempLeft(p));
 }
 
 TEST_F(FlightDatasetTest, CrashedWriterLeavesARefusedPartFile) {
@@ -208,9 +217,12 @@ TEST_F(FlightDatasetTest, CrashedWriterLeavesARefusedPartFile) {
   ::waitpid(pid, &status, 0);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_FALSE(fs::exists(p));
-  ASSERT_TRUE(fs::exists(dir_ / "DATA.h5.part"));
-  const std::string e = ReadError(dir_ / "DATA.h5.part");
-  EXPECT_THAT(e, HasSubstr("DATA.h5.part: "));
+  fs::path part;
+  for (const auto& f : fs::directory_iterator(dir_))
+    if (f.path().filename().string().rfind("DATA.h5.tmp.", 0) == 0) part = f.path();
+  ASSERT_FALSE(part.empty()) << "the crashed writer's temporary";
+  const std::string e = ReadError(part);
+  EXPECT_THAT(e, HasSubstr(part.filename().string() + ": "));
   EXPECT_THAT(e, ::testing::AnyOf(HasSubstr("incomplete dataset"), HasSubstr("cannot open"),
                                   HasSubstr("not a cwp flight dataset")));
 }
