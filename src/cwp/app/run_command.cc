@@ -474,6 +474,11 @@ int RunPipelineCommand(const RunCommand& c) {
     for (int later = s; kStages[later]; ++later) RemoveDurably(stamp_of(later));
     RemoveStaleTemps(owned[s]);
     if (!c.quiet) std::fprintf(stderr, "[run] %-9s ...\n", name.c_str());
+    // Every stage starts from the same thread settings (libtorch on all cores,
+    // OpenBLAS on one), whichever stages ran before it in this process: the
+    // order of floating-point sums, hence the output bytes, depend on them, and
+    // a run resumed after a kill must give the bytes of an uninterrupted one.
+    ConfigureThreads(0);
     const auto t0 = std::chrono::steady_clock::now();
     if (name == "collect") {
       const fs::path cfg = dir / "config" / "collect.json";
