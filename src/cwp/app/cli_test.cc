@@ -1,7 +1,9 @@
 // Runs the cwp program itself on tiny data and checks its output files and exit
 // codes (as MuJoCo tests its sample programs).
+#include <fcntl.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -10,8 +12,10 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
@@ -19,11 +23,16 @@
 #include <thread>
 
 #include "cwp/core/dataset.h"
+#include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/image_resize.h"
+#include "cwp/core/sha256.h"
+#include "cwp/dlearning/d_learning.h"
 #include "cwp/flightdata/flight_dataset.h"
+#include "cwp/flightdata/flight_journal.h"
 #include "cwp/render/image_io.h"
 #include "cwp/systems/system.h"
+#include "cwp/vision/encoder.h"
 
 namespace cwp {
 namespace {
@@ -77,6 +86,15 @@ fs::path WriteCopterCsv(const std::string& name, double noise) {
   const fs::path p = Fresh(name + ".csv");
   WriteCsv(p, d);
   return p;
+}
+
+// Whether a writer's temporary (TARGET.tmp.XXXXXX, file_util.h) of `target` is left.
+bool TempLeft(const fs::path& target) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(target.parent_path(), ec))
+    if (e.path().filename().string().rfind(target.filename().string() + ".tmp.", 0) == 0)
+      return true;
+  return false;
 }
 
 json ReadJson(const fs::path& p) { return json::parse(ReadFile(p)); }
@@ -279,6 +297,51 @@ TEST(Cli, LearnThenActClosesTheLoopThroughAPipe) {
   const RunResult bad_row = RunCwp("act --policy " + out.string(), "x1,x2,x3\n1,2\n");
   EXPECT_EQ(bad_row.exit_code, 1);
   EXPECT_THAT(bad_row.err, HasSubstr("stdin:2"));
+
+  // A model file changed after it was written is refused with one line naming
+  // it (a flipped weight would otherwise give other actions and exit 0).
+  const std::string weights = ReadFile(out / "policy.pt");
+  std::string flipped = weights;
+  flipped[flipped.size() / 2] ^= 0x01;
+  WriteFileAtomic(out / "policy.pt", flipped);
+  const RunResult tampered = RunCwp("act --policy " + out.string(), "x1,x2,x3\n0.5,0,0\n");
+  EXPECT_EQ(tampered.exit_code, 1);
+  EXPECT_THAT(tampered.err, HasSubstr("policy.pt: SHA-256 does not match policy.json (file "
+                                      "modified or truncated)"));
+  EXPECT_EQ(std::count(tampered.err.begin(), tampered.err.end(), '\n'), 1) << tampered.err;
+  WriteFileAtomic(out / "policy.pt", weights.substr(0, weights.size() - 10));  // truncated
+  EXPECT_THAT(RunCwp("act --policy " + out.string(), "x1,x2,x3\n0.5,0,0\n").err,
+              HasSubstr("policy.pt: SHA-256 does not match policy.json"));
+  WriteFileAtomic(out / "policy.pt", weights);
+  EXPECT_EQ(RunCwp("act --policy " + out.string(), "x1,x2,x3\n0.5,0,0\n").exit_code, 0);
+  // The metadata's numbers (scales, the linear part L; the D-function's
+  // matrices) are sealed by their own SHA-256.
+  for (const char* meta : {"policy.json", "dfunction.json"}) {
+    const std::string text = ReadFile(out / meta);
+    json j = json::parse(text);
+    j["state_dim"] = 3;  // same value: the seal holds
+    const std::string key = std::string(meta) == "policy.json" ? "x_scale" : "Q";
+    if (key == "x_scale") {
+      j[key][0] = j[key][0].get<double>() * 1.001;
+    } else {
+      j[key][0][0] = j[key][0][0].get<double>() * 1.001;
+    }
+    WriteFileAtomic(out / meta, j.dump(2));
+    const RunResult r2 = RunCwp("act --policy " + out.string(), "x1,x2,x3\n0.5,0,0\n");
+    if (key == "x_scale") {
+      EXPECT_EQ(r2.exit_code, 1);
+      EXPECT_THAT(r2.err, HasSubstr("policy.json: SHA-256 of the content does not match"));
+    } else {
+      try {
+        DFunction::Load(out);
+        ADD_FAILURE() << "a changed dfunction.json loaded";
+      } catch (const Error& e) {
+        EXPECT_THAT(e.what(), HasSubstr("dfunction.json: SHA-256 of the content does not match"));
+      }
+    }
+    WriteFileAtomic(out / meta, text);
+  }
+  EXPECT_NO_THROW(DFunction::Load(out));
   const RunResult no_policy = RunCwp("act --policy /nonexistent", "x1\n");
   EXPECT_EQ(no_policy.exit_code, 1);
   EXPECT_THAT(no_policy.err, HasSubstr("policy.json"));
@@ -318,7 +381,7 @@ TEST(Cli, CollectContactSheetExportAndEvaluate) {
       RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(fs::exists(h5));
-  EXPECT_FALSE(fs::exists(h5.string() + ".part"));
+  EXPECT_FALSE(TempLeft(h5));
 
   const fs::path sheet = Fresh("sheet.png");
   ASSERT_EQ(
@@ -465,7 +528,7 @@ TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
   EXPECT_EQ(report["history"].size(), 2u);
   EXPECT_GT(report["quality_held_out"]["spearman_latent_vs_position_distance"].get<double>(), 0.5);
   for (const char* f :
-       {"encoder.pt", "encoder.json", "checkpoint.pt", "latent_pca.png", "training_loss.png"})
+       {"encoder.pt", "encoder.json", "checkpoint.json", "latent_pca.png", "training_loss.png"})
     EXPECT_TRUE(fs::exists(dir / f)) << f;
   // Unknown config key: refused.
   const fs::path bad = Fresh("enc_bad.json");
@@ -784,7 +847,7 @@ TEST(Cli, FlightCommandsRefuseBadInputBeforeContactingTheDrone) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.err, HasSubstr("faults.video_loss must be in [0, 1], got 2"));
   EXPECT_FALSE(fs::exists(out));
-  EXPECT_FALSE(fs::exists(out.string() + ".part"));
+  EXPECT_FALSE(TempLeft(out));
 }
 
 // The committed configs parse and plan (the paper-scale one is too big to run here).
@@ -822,6 +885,295 @@ TEST(Cli, RunPipelineEndToEndOnAPhotograph) {
   ASSERT_EQ(tables.exit_code, 0) << tables.err;
   EXPECT_THAT(tables.out, HasSubstr("without trust region (ablation"));
   EXPECT_TRUE(fs::exists(dir / "report.html"));
+}
+
+// Starts `cwp ARGS...` with stderr to `err_file` (stdin and stdout /dev/null);
+// returns its pid.
+pid_t SpawnCwp(const std::vector<std::string>& args, const fs::path& err_file) {
+  { std::ofstream truncate(err_file, std::ios::trunc); }  // exists before the child runs
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int err = ::open(err_file.c_str(), O_WRONLY | O_APPEND);
+    const int null = ::open("/dev/null", O_RDWR);
+    ::dup2(null, 0);
+    ::dup2(null, 1);
+    ::dup2(err, 2);
+    std::vector<char*> argv{const_cast<char*>(kCwp.c_str())};
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    ::execv(kCwp.c_str(), argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
+// The SHA-256 of every file under `dir`, keyed by the path relative to it.
+std::map<std::string, std::string> TreeHashes(const fs::path& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.is_regular_file())
+      out[fs::relative(e.path(), dir).generic_string()] = Sha256File(e.path());
+  return out;
+}
+
+// The smallest pipeline that runs every stage (7 starts of 2 s, 2 encoder
+// epochs, one D-learning iteration, two baselines, three controllers on 2 starts).
+// The baselines train one at a time: with two concurrent jobs the DDPG
+// critic's first losses once differed between two runs of the same stage (a
+// cross-thread dependence of the baselines stage, not of resuming).
+std::string KillTestConfig() {
+  return R"({
+    "collect": {"collect": {"scenario": {"preset": "real", "grid_points": [2, 2, 2], "num_starts": 7},
+                            "vehicle": "kinematic", "max_duration_s": 2.0, "seed": 3,
+                            "exploration_noise": 0.3, "exploration": "held", "exploration_hold_s": 0.5,
+                            "exploration_relative": true},
+                "camera": {"preset": "tello", "width": 64, "height": 48}},
+    "encoder": {"encoder": {"width_multiplier": 0.25, "latent_dim": 3},
+                "training": {"epochs": 2, "batch_size": 16, "frame_stride": 6, "validation_fraction": 0.15,
+                             "seed": 2}},
+    "latent": {"stride": "auto", "min_state_norm": "auto"},
+    "seeds": [1],
+    "dlearning": {"iterations": 1, "policy_steps": 50, "hidden": 16, "ablation": false},
+    "baselines": {"algorithms": ["bc", "ddpg"], "steps": 50, "hidden": 16, "workers": 1},
+    "evaluate": {"vehicle": "kinematic", "random_starts": 2, "no_grid": true, "seed": 5, "threads": 1,
+                 "horizon_s": 3, "extrapolation_starts": 0,
+                 "controllers": ["dlearning", "ddpg", "pbvs"]}
+  })";
+}
+
+// How a resumed run's file is compared with the uninterrupted run's. Every
+// file is compared byte for byte except:
+//  - JSON files that record wall-clock time (seconds, wall_s, wall_time_s,
+//    solve_seconds, the encoder's latency) or whether it resumed
+//    (resumed_from_epoch): compared with those keys removed (and their
+//    content_sha256, which covers them);
+//  - the stage stamps: each holds its stage's duration and the SHA-256 of the
+//    stage's files, which are compared themselves;
+//  - encoder/checkpoint-*.pt, and checkpoint.json's sha256 of it: libtorch
+//    writes the Adam state keyed by tensor addresses, so equal states differ
+//    in bytes (the encoder.pt trained from them is compared byte for byte);
+//  - report.html: it prints the encoder's latency.
+enum class Compare { kBytes, kJsonWithoutTimes, kSkip };
+Compare HowToCompare(const std::string& rel) {
+  auto ends_with = [&](const std::string& end) {
+    return rel.size() >= end.size() && rel.compare(rel.size() - end.size(), end.size(), end) == 0;
+  };
+  if (rel.rfind("stages/", 0) == 0 || rel == "report.html") return Compare::kSkip;
+  if (rel.rfind("encoder/checkpoint-", 0) == 0) return Compare::kSkip;
+  const bool timed = rel == "metrics.json" || rel == "policy/lyapunov.json" ||
+                     rel.rfind("encoder/", 0) == 0 || ends_with("report.json");
+  return timed && ends_with(".json") ? Compare::kJsonWithoutTimes : Compare::kBytes;
+}
+json WithoutTimes(json j) {
+  if (j.is_object()) {
+    for (const char* k : {"seconds", "wall_s", "wall_time_s", "solve_seconds",
+                          "encode_latency_ms_median", "resumed_from_epoch", "content_sha256"})
+      j.erase(k);
+    if (j.value("format", "") == "cwp-encoder-checkpoint") j.erase("sha256");
+    for (auto& [k, v] : j.items()) v = WithoutTimes(v);
+  } else if (j.is_array()) {
+    for (auto& v : j) v = WithoutTimes(v);
+  }
+  return j;
+}
+
+// `cwp run` killed with SIGKILL at random moments of every stage (3 kills per
+// stage, times drawn from a fixed seed within the stage's duration in an
+// uninterrupted run), rerun after each kill, then run to the end: its outputs
+// equal the uninterrupted run's (HowToCompare), and no temporary is left.
+TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
+  // libtorch's OpenMP threads spin while they wait; on a machine shared with
+  // other jobs that makes the encoder 20x slower, not different.
+  ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+  const auto t_start = std::chrono::steady_clock::now();
+  const fs::path config = Fresh("kill_run.json");
+  WriteFileAtomic(config, KillTestConfig());
+  // Both runs write to the same path (outputs record the paths of their inputs).
+  const fs::path dir = Fresh("kill_run_out"), ref = Fresh("kill_run_ref");
+  const fs::path log = Fresh("kill_run.log");
+  const RunResult r = RunCwp("run " + config.string() + " --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  fs::rename(dir, ref);
+  const char* const stages[] = {"collect",   "encoder",  "latent", "dlearning",
+                                "baselines", "evaluate", "report"};
+  std::map<std::string, double> seconds;
+  for (const char* s : stages)
+    seconds[s] = ReadJson(ref / "stages" / (std::string(s) + ".json"))["seconds"].get<double>();
+  std::mt19937_64 rng(20261217);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  std::map<std::string, int> kills;
+  int total = 0;
+  for (const char* target : stages)
+    for (int k = 0; k < 3; ++k) {
+      const pid_t pid = SpawnCwp({"run", config.string(), "--out", dir.string()}, log);
+      ASSERT_GT(pid, 0);
+      char marker[64];
+      std::snprintf(marker, sizeof marker, "[run] %-9s ...", target);
+      bool started = false;
+      int status = 0;
+      for (int waited = 0; waited < 60000 && !started; waited += 2) {
+        started = ReadFile(log).find(marker) != std::string::npos;
+        if (!started && ::waitpid(pid, &status, WNOHANG) == pid) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
+      if (!started) {
+        ::kill(pid, SIGKILL);
+        ::waitpid(pid, &status, 0);
+        continue;
+      }
+      std::this_thread::sleep_for(std::chrono::duration<double>(uniform(rng) * seconds[target]));
+      ::kill(pid, SIGKILL);
+      ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+      if (!(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)) continue;  // had finished
+      // The stage it was in: the last one that started.
+      const std::string err = ReadFile(log);
+      std::string in;
+      for (const char* s : stages) {
+        std::snprintf(marker, sizeof marker, "[run] %-9s ...", s);
+        if (err.find(marker) != std::string::npos) in = s;
+      }
+      ++kills[in];
+      ++total;
+    }
+  const RunResult done = RunCwp("run " + config.string() + " --out " + dir.string());
+  ASSERT_EQ(done.exit_code, 0) << done.err;
+  std::string per_stage;
+  for (const auto& [s, n] : kills) per_stage += " " + s + ":" + std::to_string(n);
+  EXPECT_GE(total, 20) << per_stage;
+  for (const char* s : stages) EXPECT_GE(kills[s], 1) << s << ";" << per_stage;
+  const auto a = TreeHashes(ref), b = TreeHashes(dir);
+  for (const auto& [rel, sha] : b) {
+    EXPECT_FALSE(IsAtomicTemp(rel)) << rel << ": a temporary left behind";
+    EXPECT_TRUE(a.count(rel)) << rel << ": not in the uninterrupted run";
+  }
+  int bytes = 0, json_files = 0;
+  for (const auto& [rel, sha] : a) {
+    ASSERT_TRUE(b.count(rel)) << rel << ": missing after the kills";
+    switch (HowToCompare(rel)) {
+      case Compare::kBytes:
+        EXPECT_EQ(b.at(rel), sha) << rel << " differs from the uninterrupted run";
+        ++bytes;
+        break;
+      case Compare::kJsonWithoutTimes:
+        EXPECT_EQ(WithoutTimes(ReadJson(dir / rel)).dump(1),
+                  WithoutTimes(ReadJson(ref / rel)).dump(1))
+            << rel;
+        ++json_files;
+        break;
+      case Compare::kSkip:
+        break;
+    }
+  }
+  EXPECT_GT(bytes, 20);
+  std::fprintf(stderr,
+               "[kill test] %d kills (%s), %d files equal byte for byte, %d JSON files equal "
+               "without their times, %.1f s\n",
+               total, per_stage.c_str(), bytes, json_files,
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count());
+}
+
+// `cwp fly` against the emulator killed with SIGKILL mid-flight: the journal
+// holds every frame up to the kill (its last write is within a control tick
+// or two of the kill), `cwp recover-flight` turns it into the HDF5 record,
+// and the next flight refuses to overwrite it before that.
+TEST(Cli, FlyEndToEndRecordSurvivesKillNine) {
+  // An untrained encoder and a policy learned on position data: what the drone
+  // does does not matter here, only that frames are recorded until the kill.
+  const fs::path enc = Fresh("kill_fly_encoder"), pol = Fresh("kill_fly_policy");
+  EncoderOptions eo;
+  eo.width_multiplier = 0.25;
+  eo.latent_dim = 3;
+  ImageEncoder(eo, 7).Save(enc);
+  const RunResult learn =
+      RunCwp("learn --data " + WriteCopterCsv("kill_fly", 0.3).string() + " --out " + pol.string() +
+             " --iterations 1 --hidden 16 --policy-steps 50 --seed 2");
+  ASSERT_EQ(learn.exit_code, 0) << learn.err;
+  const fs::path target = Fresh("kill_fly_target.png");
+  GrayImage im(64, 48);
+  for (int v = 0; v < 48; ++v)
+    for (int u = 0; u < 64; ++u) im.at(u, v) = static_cast<std::uint8_t>((u * 7 + v * 13) % 256);
+  WritePngAtomic(target, im);
+  const int base = 30000 + static_cast<int>(::getpid() % 9000) * 3;
+  const fs::path tello_cfg = Fresh("kill_fly_tello.json"), emu_log = Fresh("kill_fly_emu.log"),
+                 fly_log = Fresh("kill_fly.log"), flight = Fresh("kill_fly.h5");
+  const fs::path journal = FlightJournalPath(flight);
+  fs::remove(journal);
+  WriteFileAtomic(tello_cfg,
+                  "{\"tello\": {\"link\": {\"drone_ip\": \"127.0.0.1\", "
+                  "\"drone_command_port\": " +
+                      std::to_string(base) +
+                      ", \"local_ip\": \"127.0.0.1\", \"state_port\": " + std::to_string(base + 1) +
+                      ", \"video_port\": " + std::to_string(base + 2) + "}}}");
+  const pid_t emu = SpawnCwp({"tello-emulator", "--encoder", enc.string(), "--command-port",
+                              std::to_string(base), "--state-port", std::to_string(base + 1),
+                              "--video-port", std::to_string(base + 2), "--duration", "90"},
+                             emu_log);
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const pid_t fly = SpawnCwp(
+      {"fly", "--policy", pol.string(), "--encoder", enc.string(), "--target", target.string(),
+       "--config", tello_cfg.string(), "--time-limit", "60", "--out", flight.string()},
+      fly_log);
+  // Once frames are being journaled (about 30 frames of 64x48), kill at a
+  // random moment of the next 1.5 s.
+  int status = 0;
+  bool flying = false;
+  for (int waited = 0; waited < 60000 && !flying; waited += 10) {
+    std::error_code ec;
+    flying = fs::file_size(journal, ec) > 100000 && !ec;
+    if (!flying && ::waitpid(fly, &status, WNOHANG) == fly) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  std::mt19937_64 rng(31);
+  std::this_thread::sleep_for(
+      std::chrono::duration<double>(std::uniform_real_distribution<double>(0.2, 1.5)(rng)));
+  timespec killed_at{};
+  ::clock_gettime(CLOCK_REALTIME, &killed_at);
+  ::kill(fly, SIGKILL);
+  ::waitpid(fly, &status, 0);
+  ::kill(emu, SIGTERM);
+  ::waitpid(emu, nullptr, 0);
+  ASSERT_TRUE(flying) << ReadFile(fly_log) << "\nemulator: " << ReadFile(emu_log);
+  ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)
+      << "the flight ended before the kill: " << ReadFile(fly_log);
+  EXPECT_FALSE(fs::exists(flight));
+  // The journal was written up to the kill: nothing was held back in memory.
+  struct stat st {};
+  ASSERT_EQ(::stat(journal.c_str(), &st), 0);
+  const double lag =
+      (killed_at.tv_sec - st.st_mtim.tv_sec) + 1e-9 * (killed_at.tv_nsec - st.st_mtim.tv_nsec);
+  EXPECT_LT(lag, 0.5) << "last journal write " << lag << " s before the kill";
+  const FlightJournalContents c = ReadFlightJournal(journal);
+  ASSERT_EQ(c.data.trajectories.size(), 1u);
+  const long frames = c.data.num_frames();
+  EXPECT_GT(frames, 20);
+  EXPECT_FALSE(c.ended);
+  // The next flight does not truncate the only copy of this one.
+  const RunResult again =
+      RunCwp("fly --policy " + pol.string() + " --encoder " + enc.string() + " --target " +
+             target.string() + " --config " + tello_cfg.string() + " --out " + flight.string());
+  EXPECT_EQ(again.exit_code, 1);
+  EXPECT_THAT(again.err, HasSubstr("the journal of an interrupted recording"));
+  const RunResult rec = RunCwp("recover-flight " + flight.string());
+  ASSERT_EQ(rec.exit_code, 0) << rec.err;
+  EXPECT_FALSE(fs::exists(journal));
+  const FlightDataset d = ReadFlightDataset(flight);
+  ASSERT_EQ(d.trajectories.size(), 1u);
+  const FlightTrajectory& tr = d.trajectories[0];
+  EXPECT_EQ(tr.size(), frames);
+  EXPECT_EQ(static_cast<long>(tr.images.size()), frames);
+  const json events = json::parse(d.events_json);
+  EXPECT_TRUE(events["recovered_from_journal"].get<bool>());
+  // Every tick from the first frame to the kill: no gap in time or frame index.
+  const auto col = std::find(d.extra_columns.begin(), d.extra_columns.end(), "frame_index");
+  ASSERT_NE(col, d.extra_columns.end());
+  const long fi = col - d.extra_columns.begin();
+  double max_gap = 0;
+  for (int i = 1; i < tr.size(); ++i) {
+    max_gap = std::max(max_gap, tr.t(i) - tr.t(i - 1));
+    EXPECT_GT(tr.extra(i, fi), tr.extra(i - 1, fi)) << "frame " << i;
+  }
+  EXPECT_LT(max_gap, 0.5);
+  EXPECT_EQ(RunCwp("recover-flight " + flight.string()).exit_code, 1);  // exists: not replaced
 }
 
 }  // namespace
