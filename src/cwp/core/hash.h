@@ -1,7 +1,8 @@
 #pragma once
 // Small deterministic hashes shared by every layer: SplitMix64 for deriving
 // independent seeds (every random stream of the project comes from a user seed
-// through these), FNV-1a for content keys and file checksums.
+// through these), FNV-1a for cache keys (cwp run's stage keys). Neither is an
+// integrity check: files are checked by SHA-256 (sha256.h).
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
