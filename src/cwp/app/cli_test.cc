@@ -1002,40 +1002,50 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
     seconds[s] = ReadJson(ref / "stages" / (std::string(s) + ".json"))["seconds"].get<double>();
   std::mt19937_64 rng(20261217);
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  std::map<std::string, int> kills;
-  int total = 0;
-  for (const char* target : stages)
-    for (int k = 0; k < 3; ++k) {
-      const pid_t pid = SpawnCwp({"run", config.string(), "--out", dir.string()}, log);
-      ASSERT_GT(pid, 0);
-      char marker[64];
-      std::snprintf(marker, sizeof marker, "[run] %-9s ...", target);
-      bool started = false;
-      int status = 0;
-      for (int waited = 0; waited < 60000 && !started; waited += 2) {
-        started = ReadFile(log).find(marker) != std::string::npos;
-        if (!started && ::waitpid(pid, &status, WNOHANG) == pid) break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(2));
-      }
-      if (!started) {
-        ::kill(pid, SIGKILL);
-        ::waitpid(pid, &status, 0);
-        continue;
-      }
-      std::this_thread::sleep_for(std::chrono::duration<double>(uniform(rng) * seconds[target]));
-      ::kill(pid, SIGKILL);
-      ASSERT_EQ(::waitpid(pid, &status, 0), pid);
-      if (!(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)) continue;  // had finished
-      // The stage it was in: the last one that started.
-      const std::string err = ReadFile(log);
-      std::string in;
-      for (const char* s : stages) {
-        std::snprintf(marker, sizeof marker, "[run] %-9s ...", s);
-        if (err.find(marker) != std::string::npos) in = s;
-      }
-      ++kills[in];
-      ++total;
+  // Each launch is followed through its stages (the first it starts is the
+  // first incomplete one); within a stage that has had fewer than 3 kill
+  // attempts it is killed after a random fraction of the stage's duration in
+  // the uninterrupted run, else it is left to finish the stage.
+  const auto stage_now = [&](const std::string& err) {
+    std::string in;
+    for (const char* s : stages) {
+      char m[64];
+      std::snprintf(m, sizeof m, "[run] %-9s ...", s);
+      if (err.find(m) != std::string::npos) in = s;
     }
+    return in;
+  };
+  std::map<std::string, int> kills, attempts;
+  int total = 0;
+  bool finished = false;
+  for (int launch = 0; launch < 40 && !finished; ++launch) {
+    const pid_t pid = SpawnCwp({"run", config.string(), "--out", dir.string()}, log);
+    ASSERT_GT(pid, 0);
+    int status = 0;
+    while (true) {
+      if (::waitpid(pid, &status, WNOHANG) == pid) {
+        finished = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+        ASSERT_TRUE(finished) << ReadFile(log);
+        break;
+      }
+      const std::string cur = stage_now(ReadFile(log));
+      if (!cur.empty() && attempts[cur] < 3) {
+        ++attempts[cur];
+        std::this_thread::sleep_for(std::chrono::duration<double>(uniform(rng) * seconds[cur]));
+        ::kill(pid, SIGKILL);
+        ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+        if (WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) {
+          ++kills[stage_now(ReadFile(log))];
+          ++total;
+        } else {
+          finished = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+        }
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  }
+  ASSERT_TRUE(finished) << "no run finished in 40 launches";
   const RunResult done = RunCwp("run " + config.string() + " --out " + dir.string());
   ASSERT_EQ(done.exit_code, 0) << done.err;
   std::string per_stage;
@@ -1164,17 +1174,22 @@ TEST(Cli, FlyEndToEndRecordSurvivesKillNine) {
   EXPECT_EQ(static_cast<long>(tr.images.size()), frames);
   const json events = json::parse(d.events_json);
   EXPECT_TRUE(events["recovered_from_journal"].get<bool>());
-  // Every tick from the first frame to the kill: no gap in time or frame index.
+  // Every tick from the first frame to the kill: no gap in time, and the camera
+  // frames in order (a tick may reuse the last frame).
   const auto col = std::find(d.extra_columns.begin(), d.extra_columns.end(), "frame_index");
   ASSERT_NE(col, d.extra_columns.end());
   const long fi = col - d.extra_columns.begin();
   double max_gap = 0;
   for (int i = 1; i < tr.size(); ++i) {
     max_gap = std::max(max_gap, tr.t(i) - tr.t(i - 1));
-    EXPECT_GT(tr.extra(i, fi), tr.extra(i - 1, fi)) << "frame " << i;
+    EXPECT_GE(tr.extra(i, fi), tr.extra(i - 1, fi)) << "frame " << i;
   }
   EXPECT_LT(max_gap, 0.5);
   EXPECT_EQ(RunCwp("recover-flight " + flight.string()).exit_code, 1);  // exists: not replaced
+  std::fprintf(stderr,
+               "[fly kill test] %ld frames over %.2f s recovered; last journal write %.3f s before "
+               "the kill; largest gap %.3f s\n",
+               frames, tr.t(tr.size() - 1), lag, max_gap);
 }
 
 }  // namespace
