@@ -1001,11 +1001,13 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
   for (const char* s : stages)
     seconds[s] = ReadJson(ref / "stages" / (std::string(s) + ".json"))["seconds"].get<double>();
   std::mt19937_64 rng(20261217);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  // Within the first 70% of the stage: a resumed stage (the encoder, from its
+  // checkpoint) is shorter than in the uninterrupted run.
+  std::uniform_real_distribution<double> uniform(0.0, 0.7);
   // Each launch is followed through its stages (the first it starts is the
-  // first incomplete one); within a stage that has had fewer than 3 kill
-  // attempts it is killed after a random fraction of the stage's duration in
-  // the uninterrupted run, else it is left to finish the stage.
+  // first incomplete one); within a stage killed fewer than 3 times (and tried
+  // fewer than 6) it is killed after a random fraction of the stage's duration
+  // in the uninterrupted run, else it is left to finish the stage.
   const auto stage_now = [&](const std::string& err) {
     std::string in;
     for (const char* s : stages) {
@@ -1029,9 +1031,19 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
         break;
       }
       const std::string cur = stage_now(ReadFile(log));
-      if (!cur.empty() && attempts[cur] < 3) {
+      if (!cur.empty() && kills[cur] < 3 && attempts[cur] < 6) {
         ++attempts[cur];
-        std::this_thread::sleep_for(std::chrono::duration<double>(uniform(rng) * seconds[cur]));
+        // Killed at the drawn moment unless the stage ends first (then this
+        // launch goes on to the next stage).
+        const auto at = std::chrono::steady_clock::now() +
+                        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                            std::chrono::duration<double>(uniform(rng) * seconds[cur]));
+        bool moved_on = false;
+        while (std::chrono::steady_clock::now() < at && !moved_on) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(2));
+          moved_on = stage_now(ReadFile(log)) != cur;
+        }
+        if (moved_on) continue;
         ::kill(pid, SIGKILL);
         ASSERT_EQ(::waitpid(pid, &status, 0), pid);
         if (WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) {
@@ -1049,7 +1061,8 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
   const RunResult done = RunCwp("run " + config.string() + " --out " + dir.string());
   ASSERT_EQ(done.exit_code, 0) << done.err;
   std::string per_stage;
-  for (const auto& [s, n] : kills) per_stage += " " + s + ":" + std::to_string(n);
+  for (const auto& [s, n] : kills)
+    per_stage += " " + s + ":" + std::to_string(n) + "/" + std::to_string(attempts[s]);
   EXPECT_GE(total, 20) << per_stage;
   for (const char* s : stages) EXPECT_GE(kills[s], 1) << s << ";" << per_stage;
   const auto a = TreeHashes(ref), b = TreeHashes(dir);
