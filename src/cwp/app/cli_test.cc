@@ -1031,7 +1031,8 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
         break;
       }
       const std::string cur = stage_now(ReadFile(log));
-      if (!cur.empty() && kills[cur] < 3 && attempts[cur] < 6) {
+      // One more for the encoder, whose resumed runs are shorter (a margin on 20).
+      if (!cur.empty() && kills[cur] < (cur == "encoder" ? 4 : 3) && attempts[cur] < 6) {
         ++attempts[cur];
         // Killed at the drawn moment unless the stage ends first (then this
         // launch goes on to the next stage).
