@@ -3,11 +3,13 @@
 // validated (and fuzzed) on its own:
 //  - encoder.json, beside encoder.pt (ImageEncoder::Save writes it, Load reads it
 //    before the weights): {"format": "cwp-encoder", "options": {...},
-//    "checksum": FNV-1a 64 of encoder.pt (hex), ...};
+//    "sha256": {"encoder.pt": ...}, "content_sha256": ..., ...} (the hashes
+//    are checked by ImageEncoder::Load, json_seal.h);
 //  - checkpoint.json, beside checkpoint.pt (TrainEncoder writes it after every
 //    epoch and reads it to resume): {"format": "cwp-encoder-checkpoint",
 //    "epoch": E, "options": training options, "data": data fingerprint,
-//    "checksum": of checkpoint.pt, "history": E epoch records}.
+//    "weights": the checkpoint-E.pt it names, "sha256": of that file,
+//    "history": E epoch records}.
 #include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
@@ -20,7 +22,7 @@ namespace cwp {
 /// encoder.json, validated.
 struct EncoderMetadata {
   EncoderOptions options;  ///< passed EncoderOptions::Validate()
-  std::string checksum;    ///< of encoder.pt as recorded ("" when absent)
+  std::string checksum;    ///< "checksum" of files written before SHA-256 ("" when absent)
 };
 
 /// Parses the text of encoder.json by the strict rules of json_strict.h. Throws
@@ -35,7 +37,7 @@ nlohmann::json EncoderOptionsJsonObject(const EncoderOptions& o);
 struct EncoderCheckpointMetadata {
   nlohmann::json options;  ///< training options the checkpoint was made with (null when absent)
   std::string data;        ///< fingerprint of the training data ("" when absent)
-  std::string checksum;    ///< of checkpoint.pt as recorded ("" when absent)
+  std::string checksum;    ///< "checksum" of files written before SHA-256 ("" when absent)
   int epoch = 0;           ///< epochs done, >= 0
   std::vector<EncoderEpochStats> history;  ///< one record per epoch done
 };
