@@ -56,9 +56,12 @@ add_link_options(${CWP_SANITIZE})
 
 # The parsers, in one library per dependency set, compiled from the main tree.
 set(SRC ${CWP_ROOT}/src/cwp)
-add_library(fuzz_core STATIC ${SRC}/core/dataset.cc ${SRC}/core/file_util.cc)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+add_library(fuzz_core STATIC ${SRC}/core/dataset.cc ${SRC}/core/file_util.cc
+            ${SRC}/core/json_strict.cc ${SRC}/core/sha256.cc)
 target_include_directories(fuzz_core PUBLIC ${CWP_ROOT}/src)
-target_link_libraries(fuzz_core PUBLIC Eigen3::Eigen)
+target_link_libraries(fuzz_core PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+                      PRIVATE OpenSSL::Crypto)
 
 add_library(fuzz_tello STATIC ${SRC}/tello/tello_protocol.cc ${SRC}/tello/pose_source.cc
             ${SRC}/tello/udp.cc)
@@ -68,7 +71,7 @@ add_library(fuzz_h264 STATIC ${SRC}/tello/h264.cc)
 target_link_libraries(fuzz_h264 PUBLIC fuzz_core PRIVATE PkgConfig::LIBAV)
 
 add_library(fuzz_flightdata STATIC ${SRC}/flightdata/flight_dataset.cc
-            ${SRC}/flightdata/collect.cc ${SRC}/sim/vehicle.cc ${SRC}/sim/scenario.cc
+            ${SRC}/flightdata/flight_journal.cc ${SRC}/flightdata/collect.cc ${SRC}/sim/vehicle.cc ${SRC}/sim/scenario.cc
             ${SRC}/sim/sim_json.cc)
 target_link_libraries(fuzz_flightdata PUBLIC fuzz_core nlohmann_json::nlohmann_json)
 if(TARGET hdf5::hdf5)

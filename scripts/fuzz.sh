@@ -3,7 +3,8 @@
 # clang, AddressSanitizer + UndefinedBehaviorSanitizer) and runs them.
 #
 # Usage: bash scripts/fuzz.sh [--smoke] [--runs N | --seconds S] [--no-build] [TARGET...]
-#   --smoke       3 seconds per target on a fresh copy of the seed corpus (the
+#   --smoke       a fixed seed and a fixed number of executions per target (a few
+#                 seconds each) on a fresh copy of the seed corpus (the
 #                 ctest FuzzSmoke)
 #   --runs N      N executions per target (libFuzzer -runs=N)
 #   --seconds S   S seconds per target (-max_total_time=S; the default: 60)
@@ -88,6 +89,18 @@ for t in "${targets[@]}"; do
   mkdir -p "$work/corpus"
   limit=(-max_total_time="$seconds")
   [ -z "$runs" ] || limit=(-runs="$runs")
+  if [ $smoke -eq 1 ] && [ -z "$runs" ]; then
+    # The suite's smoke run is deterministic: a fixed seed and a fixed number of
+    # executions per target (a few seconds each here), so it never depends on the
+    # machine's speed (a time limit would reach further on a faster machine, e.g.
+    # into libhdf5's known hang, docs/fuzzing.md).
+    case "$t" in
+      flight_dataset) n=60 ;;
+      h264_datagram) n=400 ;;
+      *) n=20000 ;;
+    esac
+    limit=(-runs="$n" -seed=1)
+  fi
   artifacts() { find "$work" -maxdepth 1 \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' \
     -o -name 'oom-*' \) | sort; }
   before=$(artifacts)

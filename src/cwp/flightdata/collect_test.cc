@@ -223,23 +223,21 @@ std::string CollectConfigError(const char* config) {
 // behaviour and wraps an integer out of range: both are refused, naming the key.
 TEST(CollectOptionsJson, RefusesIntegersOutOfRange) {
   EXPECT_EQ(CollectConfigError(R"({"scenario": {"num_starts": 1e300}})"),
-            "collect config: scenario.num_starts: 1e+300 is outside the integer range "
-            "[-2147483648, 2147483647]");
-  EXPECT_EQ(CollectConfigError(R"({"scenario": {"num_starts": 4294967297}})"),
-            "collect config: scenario.num_starts: 4294967297 is outside the integer range "
-            "[-2147483648, 2147483647]");
+            "collect config: scenario.num_starts must be an integer, got 1e+300");
+  EXPECT_EQ(
+      CollectConfigError(R"({"scenario": {"num_starts": 4294967297}})"),
+      "collect config: scenario.num_starts must be in [-2147483648, 2147483647], got 4294967297");
   EXPECT_EQ(CollectConfigError(R"({"scenario": {"grid_points": [3, -1e20, 3]}})"),
-            "collect config: scenario.grid_points: -1e+20 is outside the integer range "
-            "[-2147483648, 2147483647]");
+            "collect config: scenario.grid_points[1] must be an integer, got -1e+20");
   EXPECT_EQ(CollectConfigError(R"({"seed": -1})"),
-            "collect config: collect.seed: -1 is outside the integer range "
-            "[0, 18446744073709551615]");
+            "collect config: collect.seed must be >= 0, got -1");
   EXPECT_EQ(CollectConfigError(R"({"seed": 2e19})"),
-            "collect config: collect.seed: 2e+19 is outside the integer range "
-            "[0, 18446744073709551615]");
-  // In range, integral floats still read as before.
+            "collect config: collect.seed must be an integer, got 2e+19");
+  // Integers are integers: 12.0 is refused too (docs/inputs.md); 12 reads.
+  EXPECT_EQ(CollectConfigError(R"({"seed": 12.0})"),
+            "collect config: collect.seed must be an integer, got 12.0");
   const CollectOptions o = CollectOptionsFromJson(
-      nlohmann::json::parse(R"({"seed": 12.0, "scenario": {"num_starts": 5}})"));
+      nlohmann::json::parse(R"({"seed": 12, "scenario": {"num_starts": 5}})"));
   EXPECT_EQ(o.seed, 12u);
   EXPECT_EQ(o.scenario.num_starts, 5);
 }

@@ -70,33 +70,37 @@ TEST(EncoderMetadata, ReadsWhatSaveWrites) {
   EXPECT_EQ(m.checksum, "00ff");
 }
 
-// Wrong types and numbers out of range are a cwp::Error naming the file, not a
-// json::type_error (nor, for a float read as int, undefined behaviour).
+// The options of kOptions with input_width replaced by `width`.
+std::string WithWidth(const std::string& width) {
+  std::string o = kOptions;
+  const std::string key = R"("input_width": 64)";
+  return o.replace(o.find(key), key.size(), R"("input_width": )" + width);
+}
+
+// Wrong types, repeated keys and numbers out of range are a cwp::Error naming
+// the file and the key (the strict rules of json_strict.h), never a
+// json::type_error nor, for a float read as int, undefined behaviour.
 TEST(EncoderMetadata, RefusesMalformedFilesNamingThem) {
-  EXPECT_EQ(EncoderError("{"), "dir/encoder.json: invalid JSON");
-  EXPECT_EQ(EncoderError(R"({"format": 1e400})"), "dir/encoder.json: invalid JSON");
+  EXPECT_THAT(EncoderError("{"), HasSubstr("dir/encoder.json: invalid JSON: parse error"));
+  EXPECT_EQ(EncoderError(R"({"format": 1e400})"),
+            "dir/encoder.json: invalid JSON: number overflow parsing '1e400'");
   EXPECT_EQ(EncoderError("[1, 2]"), "dir/encoder.json: not a cwp encoder (not a JSON object)");
-  EXPECT_EQ(EncoderError(R"({"format": 7})"),
-            "dir/encoder.json: 'format' must be a string, got number");
+  EXPECT_EQ(EncoderError(R"({"format": 7})"), "dir/encoder.json: format must be a string, got 7");
   EXPECT_EQ(EncoderError(R"({"format": "cwp-policy-2"})"),
             "dir/encoder.json: not a cwp encoder (format 'cwp-policy-2')");
   EXPECT_EQ(EncoderError(Encoder(kOptions, R"(, "checksum": [1])")),
-            "dir/encoder.json: 'checksum' must be a string, got array");
-  EXPECT_EQ(EncoderError(Encoder("[]")),
-            "dir/encoder.json: bad encoder options (options must be an object, got array)");
+            "dir/encoder.json: duplicate key 'checksum'");
+  EXPECT_EQ(EncoderError(Encoder("[]")), "dir/encoder.json: options must be a JSON object, got []");
   EXPECT_EQ(EncoderError(Encoder(R"({"input_width": 64})")),
-            "dir/encoder.json: bad encoder options (missing 'input_height')");
-  EXPECT_EQ(EncoderError(Encoder(R"({"input_width": 1e300})")),
-            "dir/encoder.json: bad encoder options (input_width must be an integer in int's "
-            "range, got 1e+300)");
-  EXPECT_EQ(EncoderError(Encoder(R"({"input_width": 64.5})")),
-            "dir/encoder.json: bad encoder options (input_width must be an integer in int's "
-            "range, got 64.5)");
-  EXPECT_EQ(EncoderError(Encoder(R"({"input_width": "64"})")),
-            "dir/encoder.json: bad encoder options (input_width must be an integer, got string)");
-  EXPECT_THAT(EncoderError(Encoder(R"({"input_width": 8, "input_height": 48,
-      "width_multiplier": 0.375, "latent_dim": 32, "position_hidden": 128, "position_layers": 4})")),
-              HasSubstr("dir/encoder.json: encoder: input size must be between 16x16"));
+            "dir/encoder.json: options.input_height is missing");
+  EXPECT_THAT(EncoderError(Encoder(WithWidth("1e300"))),
+              HasSubstr("dir/encoder.json: options.input_width must be an integer"));
+  EXPECT_THAT(EncoderError(Encoder(WithWidth("64.5"))),
+              HasSubstr("dir/encoder.json: options.input_width must be an integer"));
+  EXPECT_THAT(EncoderError(Encoder(WithWidth(R"("64")"))),
+              HasSubstr("dir/encoder.json: options.input_width must be an integer"));
+  EXPECT_THAT(EncoderError(Encoder(WithWidth("8"))),
+              HasSubstr("dir/encoder.json: options.input_width must be in [16, 1024], got 8"));
 }
 
 TEST(EncoderCheckpointMetadata, ReadsWhatTrainingWrites) {
@@ -113,25 +117,32 @@ TEST(EncoderCheckpointMetadata, ReadsWhatTrainingWrites) {
 }
 
 TEST(EncoderCheckpointMetadata, RefusesMalformedFilesNamingThem) {
-  EXPECT_EQ(CheckpointError("not json"),
-            "dir/checkpoint.json: invalid JSON (corrupted checkpoint)");
+  EXPECT_THAT(CheckpointError("not json"),
+              HasSubstr("dir/checkpoint.json: invalid JSON: parse error"));
   EXPECT_EQ(CheckpointError("3"), "dir/checkpoint.json: not an encoder checkpoint");
   EXPECT_EQ(CheckpointError(R"({"format": "cwp-encoder"})"),
             "dir/checkpoint.json: not an encoder checkpoint");
   EXPECT_EQ(CheckpointError(R"({"format": "cwp-encoder-checkpoint", "history": []})"),
-            "dir/checkpoint.json: missing 'epoch'");
+            "dir/checkpoint.json: epoch is missing");
   EXPECT_EQ(CheckpointError(Checkpoint(R"("1")", "[]")),
-            "dir/checkpoint.json: epoch must be an integer, got string");
+            "dir/checkpoint.json: epoch must be an integer, got \"1\"");
   EXPECT_EQ(CheckpointError(Checkpoint("-1", "[]")),
-            "dir/checkpoint.json: epoch must be >= 0, got -1");
+            "dir/checkpoint.json: epoch must be in [0, 100], got -1");
+  EXPECT_EQ(CheckpointError(Checkpoint("101", "[]")),
+            "dir/checkpoint.json: epoch must be in [0, 100], got 101");
   EXPECT_EQ(CheckpointError(Checkpoint("1", "{}")),
-            "dir/checkpoint.json: history must be an array, got object");
+            "dir/checkpoint.json: history must be an array of 1 epochs (one per epoch done), got "
+            "object");
   EXPECT_EQ(CheckpointError(Checkpoint("2", History({1}))),
-            "dir/checkpoint.json: history has 1 epochs for epoch 2");
+            "dir/checkpoint.json: history must be an array of 2 epochs (one per epoch done), got 1 "
+            "entries");
   EXPECT_EQ(CheckpointError(Checkpoint("1", "[3]")),
-            "dir/checkpoint.json: history[0] must be an object, got number");
-  EXPECT_EQ(CheckpointError(Checkpoint("1", R"([{"epoch": 1}])")),
-            "dir/checkpoint.json: history[0] missing 'train_loss'");
+            "dir/checkpoint.json: history[0] must be a JSON object, got 3");
+  EXPECT_EQ(CheckpointError(Checkpoint("2", History({1, 3}))),
+            "dir/checkpoint.json: history[1].epoch must be 2, got 3");
+  // A loss written as null (NaN) or absent reads as NaN; an unknown key is refused.
+  EXPECT_EQ(CheckpointError(Checkpoint("1", R"([{"epoch": 1}])")), "(accepted)");
+  EXPECT_THAT(CheckpointError(Checkpoint("1", R"([{"epoch": 1, "loss": 2}])")), HasSubstr("loss"));
 }
 
 }  // namespace

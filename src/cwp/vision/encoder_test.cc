@@ -142,6 +142,12 @@ const FlightDataset& SmallDataset() {
   return data;
 }
 
+// The weights file a training directory's checkpoint.json names.
+fs::path CheckpointWeights(const fs::path& dir) {
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(dir / "checkpoint.json"));
+  return dir / j.at("weights").get<std::string>();
+}
+
 EncoderTrainOptions SmallTraining() {
   EncoderTrainOptions o;
   o.encoder = Tiny();
@@ -204,18 +210,22 @@ TEST(EncoderTest, ResumeEqualsAnUninterruptedRunAndCorruptionIsRefused) {
   EXPECT_EQ(ea.Encode(img), eb.Encode(img));
   EXPECT_EQ(ea.EmbedPosition({1.4, 0.2, 1.6}), eb.EmbedPosition({1.4, 0.2, 1.6}));
 
-  // A corrupted checkpoint: one flipped byte.
+  // A corrupted checkpoint: one flipped byte in the weights checkpoint.json names.
+  const fs::path weights = CheckpointWeights(b);
   {
-    std::fstream f(b / "checkpoint.pt", std::ios::in | std::ios::out | std::ios::binary);
-    f.seekp(static_cast<std::streamoff>(fs::file_size(b / "checkpoint.pt") / 2));
+    std::fstream f(weights, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(fs::file_size(weights) / 2));
     f.put('\x5a');
   }
   try {
     TrainEncoder(o, SmallDataset(), b, true);
     FAIL() << "corrupted checkpoint accepted";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("checkpoint.pt"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("corrupted"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(weights.filename().string()), std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("SHA-256 does not match checkpoint.json"),
+              std::string::npos)
+        << e.what();
   }
   // Other options: refused.
   EncoderTrainOptions other = o;
@@ -284,7 +294,8 @@ TEST(EncoderTest, CheckpointEpochPastTheConfiguredEpochsIsRefused) {
   ASSERT_TRUE(fs::exists(meta));
   EditJson(meta, [](nlohmann::json& j) { j["epoch"] = 999; });
   const std::string encoder_json = ReadFile(dir / "encoder.json");
-  const auto checkpoint_time = fs::last_write_time(dir / "checkpoint.pt");
+  const fs::path weights = CheckpointWeights(dir);
+  const auto checkpoint_time = fs::last_write_time(weights);
   try {
     TrainEncoder(o, SmallDataset(), dir, true);
     FAIL() << "epoch 999 of 1 accepted";
@@ -292,7 +303,7 @@ TEST(EncoderTest, CheckpointEpochPastTheConfiguredEpochsIsRefused) {
     EXPECT_STREQ(e.what(), (meta.string() + ": epoch must be in [0, 1], got 999").c_str());
   }
   EXPECT_EQ(ReadFile(dir / "encoder.json"), encoder_json);
-  EXPECT_EQ(fs::last_write_time(dir / "checkpoint.pt"), checkpoint_time);
+  EXPECT_EQ(fs::last_write_time(weights), checkpoint_time);
   fs::remove_all(dir);
 }
 
