@@ -32,7 +32,8 @@ void CheckKeys(const json& j, const std::vector<std::string>& allowed, const std
 
 namespace {
 template <typename T>
-T Get(const json& j, const char* key, T fallback, const std::string& where, const fs::path& config) {
+T Get(const json& j, const char* key, T fallback, const std::string& where,
+      const fs::path& config) {
   return ConfigValue(j, key, std::move(fallback), where, config);
 }
 
@@ -46,7 +47,8 @@ CameraStreamOptions ParseStream(const json& j, const fs::path& config) {
   const std::string preset = Get<std::string>(j, "preset", "none", w, config);
   CWP_THROW_IF(preset != "none" && preset != "tello", config.string(), ": camera.stream.preset '",
                preset, "' is not one of none, tello");
-  CameraStreamOptions o = preset == "tello" ? CameraStreamOptions::TelloLink() : CameraStreamOptions();
+  CameraStreamOptions o =
+      preset == "tello" ? CameraStreamOptions::TelloLink() : CameraStreamOptions();
   PerturbationOptions& p = o.perturbation;
   o.latency_s = Get(j, "latency_s", o.latency_s, w, config);
   o.frame_drop_probability = Get(j, "frame_drop_probability", o.frame_drop_probability, w, config);
@@ -84,30 +86,30 @@ json StreamToJson(const CameraStreamOptions& o) {
 
 }  // namespace
 
-
 json CameraSetup::ToJson() const {
-    return {{"camera_preset", preset},
-            {"width", learn.width},
-            {"height", learn.height},
-            {"fx", learn.fx},
-            {"fy", learn.fy},
-            {"cx", learn.cx},
-            {"cy", learn.cy},
-            {"store_full_resolution", store_full},
-            {"full_width", full.width},
-            {"full_height", full.height},
-            {"stream", StreamToJson(stream)},
-            {"stream_seed", stream_seed},
-            {"texture", scene.texture_path},
-            {"painting_width_m", scene.painting_width_m},
-            {"wall_seed", scene.wall_seed}};
+  return {{"camera_preset", preset},
+          {"width", learn.width},
+          {"height", learn.height},
+          {"fx", learn.fx},
+          {"fy", learn.fy},
+          {"cx", learn.cx},
+          {"cy", learn.cy},
+          {"store_full_resolution", store_full},
+          {"full_width", full.width},
+          {"full_height", full.height},
+          {"stream", StreamToJson(stream)},
+          {"stream_seed", stream_seed},
+          {"texture", scene.texture_path},
+          {"painting_width_m", scene.painting_width_m},
+          {"wall_seed", scene.wall_seed}};
 }
 
 CameraSetup ParseCameraSetup(const json& config, const fs::path& path,
                              const ScenarioOptions& scenario, const std::string& scene_override,
                              std::uint64_t seed) {
   const json camera = config.value("camera", json::object());
-  CheckKeys(camera, {"preset", "width", "height", "store_full_resolution", "stream"}, "camera", path);
+  CheckKeys(camera, {"preset", "width", "height", "store_full_resolution", "stream"}, "camera",
+            path);
   const json scene = config.value("scene", json::object());
   CheckKeys(scene, {"texture", "painting_width_m"}, "scene", path);
   CameraSetup c;
@@ -126,7 +128,8 @@ CameraSetup ParseCameraSetup(const json& config, const fs::path& path,
   c.scene.painting_centre_W.x() = 0.0;
   c.scene.texture_path = Get(scene, "texture", c.scene.texture_path, "scene", path);
   if (!scene_override.empty()) c.scene.texture_path = scene_override;
-  c.scene.painting_width_m = Get(scene, "painting_width_m", c.scene.painting_width_m, "scene", path);
+  c.scene.painting_width_m =
+      Get(scene, "painting_width_m", c.scene.painting_width_m, "scene", path);
   try {
     c.scene.Validate();
   } catch (const Error& e) {
@@ -142,19 +145,21 @@ RenderFn DeliveredFrames(const CameraSetup& cam, const RenderFn& clean, std::uin
   return MakeCameraStream(clean, cam.render_camera(), CameraMount(), cam.stream, seed);
 }
 
-
 json ConfigFromRenderJson(const json& render) {
-  CWP_THROW_IF(!render.is_object(), "render configuration missing (data collected without images?)");
+  CWP_THROW_IF(!render.is_object(),
+               "render configuration missing (data collected without images?)");
   json camera = {{"preset", render.value("camera_preset", std::string("tello"))},
                  {"width", render.at("width")},
                  {"height", render.at("height")}};
-  if (render.contains("store_full_resolution")) camera["store_full_resolution"] = render["store_full_resolution"];
+  if (render.contains("store_full_resolution"))
+    camera["store_full_resolution"] = render["store_full_resolution"];
   json scene = {{"painting_width_m", render.at("painting_width_m")}};
   if (render.contains("texture")) scene["texture"] = render["texture"];
   return {{"camera", camera}, {"scene", scene}};
 }
 
-GrayImage DesiredImage(const CameraSetup& cam, const RenderFn& clean, const Eigen::Vector3d& r_star) {
+GrayImage DesiredImage(const CameraSetup& cam, const RenderFn& clean,
+                       const Eigen::Vector3d& r_star) {
   VehicleState s;
   s.p_WB = r_star;
   s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));

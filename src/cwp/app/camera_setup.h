@@ -77,7 +77,8 @@ nlohmann::json ConfigFromRenderJson(const nlohmann::json& render);
 
 /// I*: the clean frame `clean` renders at r*, facing the painting, at the learning
 /// resolution (resized when the render camera is the full one).
-GrayImage DesiredImage(const CameraSetup& cam, const RenderFn& clean, const Eigen::Vector3d& r_star);
+GrayImage DesiredImage(const CameraSetup& cam, const RenderFn& clean,
+                       const Eigen::Vector3d& r_star);
 
 /// The delivered frames of one run or trajectory at the render camera's
 /// resolution: `clean` through the configured stream, seeded.

@@ -23,22 +23,22 @@
 //   "camera", "scene":    the learning resolution of stored images (collect-real), and
 //                         the emulator's camera and scene (as for `cwp collect`)
 //   "emulator": {"ground_W": [x, y, z], "takeoff_height_m", "video_fps", "video_bitrate_kbps",
-//                "gop", "noise_sigma", "render_scale" (0.5: render 480x360, enlarge), "auto_land_s", "battery_pct", "mission_pad",
-//                "pad_W": [x, y, z], "seed", "faults": {"state_loss", "video_loss", "delay_s",
-//                "state_silent", "video_silent", "frozen_frame", "battery_pct", "ignore_commands"}}
+//                "gop", "noise_sigma", "render_scale" (0.5: render 480x360, enlarge),
+//                "auto_land_s", "battery_pct", "mission_pad", "pad_W": [x, y, z], "seed", "faults":
+//                {"state_loss", "video_loss", "delay_s", "state_silent", "video_silent",
+//                "frozen_frame", "battery_pct", "ignore_commands"}}
+#include <Eigen/Core>
 #include <filesystem>
 #include <optional>
 #include <string>
-
-#include <Eigen/Core>
 
 namespace cwp {
 
 struct FlyCommand {
   std::filesystem::path policy, encoder, target, latent, config, out;
   std::optional<double> time_limit_s;
-  std::string drone_ip;       ///< overrides tello.link.drone_ip
-  bool store_full = false;    ///< also record the decoded 960x720 frames
+  std::string drone_ip;     ///< overrides tello.link.drone_ip
+  bool store_full = false;  ///< also record the decoded 960x720 frames
   bool quiet = false;
 };
 /// Takeoff, servo with the learned image controller until converged or the
@@ -60,7 +60,7 @@ struct TelloEmulatorCommand {
   std::string ip = "127.0.0.1", client_ip = "127.0.0.1";
   int command_port = 8889, state_port = 8890, video_port = 11111, mocap_port = 0;
   std::optional<Eigen::Vector3d> ground_W;
-  double duration_s = 0;      ///< 0: until SIGINT/SIGTERM
+  double duration_s = 0;  ///< 0: until SIGINT/SIGTERM
   bool quiet = false;
 };
 /// The Tello emulator on loopback, rendering the configured scene at 960x720.
@@ -88,7 +88,7 @@ struct RenderCommand {
   std::filesystem::path config, encoder, out;
   std::string scene;
   Eigen::Vector3d at_W{1.5, 0.0, 1.5};
-  bool full = false;          ///< the camera's full resolution instead of the learning one
+  bool full = false;  ///< the camera's full resolution instead of the learning one
 };
 /// Writes the simulated camera's clean frame at `at_W` (facing the painting) as PNG.
 int RunRenderCommand(const RenderCommand& c);

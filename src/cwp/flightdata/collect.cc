@@ -17,7 +17,8 @@ namespace {
 using json = nlohmann::json;
 
 std::uint64_t TrajectorySeed(std::uint64_t seed, int index, std::uint64_t stream) {
-  return SplitMix64(SplitMix64(seed ^ (stream * 0x632be59bd9b4e019ull)) + static_cast<std::uint64_t>(index));
+  return SplitMix64(SplitMix64(seed ^ (stream * 0x632be59bd9b4e019ull)) +
+                    static_cast<std::uint64_t>(index));
 }
 
 template <typename V>
@@ -88,8 +89,8 @@ void CollectOptions::Validate() const {
                converge_hold_s);
   CWP_THROW_IF(!(exploration_noise >= 0 && exploration_noise <= 10),
                "collect exploration_noise must be in [0, 10], got ", exploration_noise);
-  CWP_THROW_IF(exploration != "white" && exploration != "held", "collect exploration must be 'white' or 'held', got '",
-               exploration, "'");
+  CWP_THROW_IF(exploration != "white" && exploration != "held",
+               "collect exploration must be 'white' or 'held', got '", exploration, "'");
   CWP_THROW_IF(!(exploration_hold_s > 0 && exploration_hold_s <= 60),
                "collect exploration_hold_s must be in (0, 60], got ", exploration_hold_s);
 }
@@ -143,9 +144,12 @@ CollectOptions CollectOptionsFromJson(const json& j) {
     Reader q(qj, "quadrotor");
     std::string name = "quad450";
     q.Get("name", name);
-    if (name == "tello") o.quadrotor = QuadrotorParams::Tello();
-    else if (name == "quad450") o.quadrotor = QuadrotorParams::Quad450();
-    else o.quadrotor.name = name;  // custom airframe: every field from the defaults/overrides
+    if (name == "tello")
+      o.quadrotor = QuadrotorParams::Tello();
+    else if (name == "quad450")
+      o.quadrotor = QuadrotorParams::Quad450();
+    else
+      o.quadrotor.name = name;  // custom airframe: every field from the defaults/overrides
     q.Get("mass_kg", o.quadrotor.mass_kg);
     q.Get("arm_length_m", o.quadrotor.arm_length_m);
     q.GetVec("inertia_kg_m2", o.quadrotor.inertia_kg_m2);
@@ -212,9 +216,8 @@ CollectSummary Collect(const CollectOptions& options, const RenderFn& render,
   return CollectWithCameras(options, camera, out, progress, render_config);
 }
 
-CollectSummary CollectWithCameras(const CollectOptions& options,
-                                  const CollectCameraFactory& camera, FlightDatasetWriter& out,
-                                  const CollectProgressFn& progress,
+CollectSummary CollectWithCameras(const CollectOptions& options, const CollectCameraFactory& camera,
+                                  FlightDatasetWriter& out, const CollectProgressFn& progress,
                                   const nlohmann::json& render_config) {
   options.Validate();
   const auto wall0 = std::chrono::steady_clock::now();
@@ -227,8 +230,10 @@ CollectSummary CollectWithCameras(const CollectOptions& options,
 
   const double dt = 1.0 / options.camera_rate_hz;
   // Frame counts from integer arithmetic so t_i = i * dt exactly, with no drift.
-  const long max_frames = static_cast<long>(std::floor(options.max_duration_s * options.camera_rate_hz + 1e-9)) + 1;
-  const long hold_frames = static_cast<long>(std::ceil(options.converge_hold_s * options.camera_rate_hz - 1e-9));
+  const long max_frames =
+      static_cast<long>(std::floor(options.max_duration_s * options.camera_rate_hz + 1e-9)) + 1;
+  const long hold_frames =
+      static_cast<long>(std::ceil(options.converge_hold_s * options.camera_rate_hz - 1e-9));
   const double sigma = options.exploration_noise * options.pbvs.v_max;
 
   CollectSummary summary;
@@ -246,7 +251,8 @@ CollectSummary CollectWithCameras(const CollectOptions& options,
     Eigen::Vector3d xi = Eigen::Vector3d::Zero();
     const long hold_noise_frames =
         options.exploration == "held"
-            ? std::max(1L, static_cast<long>(std::llround(options.exploration_hold_s * options.camera_rate_hz)))
+            ? std::max(1L, static_cast<long>(
+                               std::llround(options.exploration_hold_s * options.camera_rate_hz)))
             : 1L;
     bool converged = false;
     double err = 0.0, t_last = 0.0;
@@ -288,8 +294,7 @@ CollectSummary CollectWithCameras(const CollectOptions& options,
     summary.duration_s.push_back(t_last);
     summary.max_final_error_m = std::max(summary.max_final_error_m, err);
     summary.frames = out.num_frames();
-    if (progress &&
-        !progress(CollectProgress{k, total, summary.frames, err, converged})) {
+    if (progress && !progress(CollectProgress{k, total, summary.frames, err, converged})) {
       summary.interrupted = k + 1 < total;
       break;
     }

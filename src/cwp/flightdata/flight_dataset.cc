@@ -80,11 +80,13 @@ H5Id UntimedGroup() {
 class RowDataset {
  public:
   RowDataset() = default;
-  RowDataset(hid_t loc, const std::string& name, hid_t file_type, hid_t mem_type,
-             size_t elem_bytes, std::vector<hsize_t> row_shape, hsize_t chunk_rows,
-             const std::string& file)
-      : mem_type_(mem_type), row_shape_(std::move(row_shape)), chunk_rows_(chunk_rows),
-        name_(name), file_(file) {
+  RowDataset(hid_t loc, const std::string& name, hid_t file_type, hid_t mem_type, size_t elem_bytes,
+             std::vector<hsize_t> row_shape, hsize_t chunk_rows, const std::string& file)
+      : mem_type_(mem_type),
+        row_shape_(std::move(row_shape)),
+        chunk_rows_(chunk_rows),
+        name_(name),
+        file_(file) {
     row_elems_ = 1;
     for (hsize_t d : row_shape_) row_elems_ *= d;
     row_bytes_ = row_elems_ * elem_bytes;
@@ -96,12 +98,11 @@ class RowDataset {
     H5Id space(H5Screate_simple(rank, dims.data(), maxd.data()));
     H5Id dcpl(H5Pcreate(H5P_DATASET_CREATE));
     H5Id dapl(H5Pcreate(H5P_DATASET_ACCESS));
-    bool ok = space.ok() && dcpl.ok() && dapl.ok() &&
-              H5Pset_chunk(dcpl.get(), rank, chunk.data()) >= 0 &&
-              H5Pset_obj_track_times(dcpl.get(), false) >= 0 &&  // reproducible bytes
-              H5Pset_fletcher32(dcpl.get()) >= 0 &&
-              H5Pset_deflate(dcpl.get(), kDeflateLevel) >= 0 &&
-              H5Pset_chunk_cache(dapl.get(), 521, 8u << 20, 1.0) >= 0;
+    bool ok =
+        space.ok() && dcpl.ok() && dapl.ok() && H5Pset_chunk(dcpl.get(), rank, chunk.data()) >= 0 &&
+        H5Pset_obj_track_times(dcpl.get(), false) >= 0 &&  // reproducible bytes
+        H5Pset_fletcher32(dcpl.get()) >= 0 && H5Pset_deflate(dcpl.get(), kDeflateLevel) >= 0 &&
+        H5Pset_chunk_cache(dapl.get(), 521, 8u << 20, 1.0) >= 0;
     if (ok) {
       ds_ = H5Id(H5Dcreate2(loc, name.c_str(), file_type, space.get(), H5P_DEFAULT, dcpl.get(),
                             dapl.get()));
@@ -248,8 +249,8 @@ std::vector<T> ReadDataset(hid_t file_id, const std::string& name, hid_t mem_typ
       for (size_t i = 0; i < d.size(); ++i) s += (i ? ", " : "") + std::to_string(d[i]);
       return s + ")";
     };
-    Fail(file, "inconsistent lengths: dataset " + name + " has shape " + fmt(dims) +
-                   ", expected " + fmt(expected));
+    Fail(file, "inconsistent lengths: dataset " + name + " has shape " + fmt(dims) + ", expected " +
+                   fmt(expected));
   }
   // The claimed shape against the bytes the file really holds, before anything
   // is allocated: deflate cannot expand a chunk by more than kMaxCompressionRatio,
@@ -341,20 +342,21 @@ void FlightDataset::Validate(const std::string& what) const {
       for (const auto& im : imgs) {
         CWP_THROW_IF(im.width < 1 || im.height < 1 ||
                          im.pixels.size() != static_cast<size_t>(im.width) * im.height,
-                     where, " has a malformed ", kind, " frame (", im.width, "x", im.height,
-                     ", ", im.pixels.size(), " bytes)");
+                     where, " has a malformed ", kind, " frame (", im.width, "x", im.height, ", ",
+                     im.pixels.size(), " bytes)");
         if (iw < 0) {
           iw = im.width;
           ih = im.height;
         }
-        CWP_THROW_IF(im.width != iw || im.height != ih, where, ": ", kind, " frame size ",
-                     im.width, "x", im.height, " differs from ", iw, "x", ih);
+        CWP_THROW_IF(im.width != iw || im.height != ih, where, ": ", kind, " frame size ", im.width,
+                     "x", im.height, " differs from ", iw, "x", ih);
       }
     };
-    CWP_THROW_IF(!(tr.extra.size() == 0 && extra_columns.empty()) &&
-                     (tr.extra.rows() != n || tr.extra.cols() != static_cast<long>(extra_columns.size())),
-                 where, ": extra channels are ", tr.extra.rows(), "x", tr.extra.cols(), " for ", n,
-                 " frames and ", extra_columns.size(), " columns");
+    CWP_THROW_IF(
+        !(tr.extra.size() == 0 && extra_columns.empty()) &&
+            (tr.extra.rows() != n || tr.extra.cols() != static_cast<long>(extra_columns.size())),
+        where, ": extra channels are ", tr.extra.rows(), "x", tr.extra.cols(), " for ", n,
+        " frames and ", extra_columns.size(), " columns");
     check_images(tr.images, has_img, w, h, "images");
     check_images(tr.images_full, has_full, wf, hf, "full-resolution images");
   }
@@ -461,11 +463,13 @@ void FlightDatasetWriter::SetMetadata(std::string config_json, std::uint64_t see
 
 void FlightDatasetWriter::SetExtraColumns(std::vector<std::string> names) {
   Impl& m = *impl_;
-  CWP_THROW_IF(m.frames > 0 || m.in_trajectory || m.extra, m.file, ": SetExtraColumns after the first frame");
+  CWP_THROW_IF(m.frames > 0 || m.in_trajectory || m.extra, m.file,
+               ": SetExtraColumns after the first frame");
   if (names.empty()) return;
   for (const auto& n : names) CWP_THROW_IF(n.empty(), m.file, ": an extra column name is empty");
   m.extra.emplace(m.h5.get(), "/frames/extra", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, sizeof(double),
-                  std::vector<hsize_t>{static_cast<hsize_t>(names.size())}, kNumericChunkRows, m.file);
+                  std::vector<hsize_t>{static_cast<hsize_t>(names.size())}, kNumericChunkRows,
+                  m.file);
   m.extra_columns = std::move(names);
   m.JournalMetadata();
 }
@@ -517,8 +521,8 @@ void FlightDatasetWriter::AddFrame(double t_s, const Eigen::Vector3d& p, const E
   check(image_full, "full-resolution image");
   if (!m.images_decided) {
     m.images_decided = true;
-    auto create = [&](const GrayImage& im, const char* name, std::optional<RowDataset>& ds,
-                      int& w, int& h) {
+    auto create = [&](const GrayImage& im, const char* name, std::optional<RowDataset>& ds, int& w,
+                      int& h) {
       if (im.empty()) return false;
       w = im.width;
       h = im.height;
@@ -583,8 +587,8 @@ void FlightDatasetWriter::AddTrajectory(const FlightTrajectory& tr) {
   one.Validate(impl_->file);
   CWP_THROW_IF(tr.extra.cols() != static_cast<long>(impl_->extra_columns.size()) ||
                    (tr.extra.size() > 0 && tr.extra.rows() != tr.size()),
-               impl_->file, ": trajectory '", tr.label, "' has ", tr.extra.cols(), " extra channels, the writer ",
-               impl_->extra_columns.size());
+               impl_->file, ": trajectory '", tr.label, "' has ", tr.extra.cols(),
+               " extra channels, the writer ", impl_->extra_columns.size());
   BeginTrajectory(tr.label, tr.start);
   std::vector<double> extra(impl_->extra_columns.size());
   for (int i = 0; i < tr.size(); ++i) {
@@ -736,8 +740,8 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
           ParseJsonStrict(ReadStringAttr(g.get(), "labels", file), file + ": /trajectories labels")
               .get<std::vector<std::string>>();
     } catch (const nlohmann::json::exception& e) {
-      Fail(file, std::string("attribute /trajectories labels is not a JSON string array: ") +
-                     e.what());
+      Fail(file,
+           std::string("attribute /trajectories labels is not a JSON string array: ") + e.what());
     }
   }
   if (static_cast<std::int64_t>(labels.size()) != T)
@@ -746,7 +750,8 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
   const hsize_t n = static_cast<hsize_t>(N), t = static_cast<hsize_t>(T);
   const auto offsets =
       ReadDataset<std::int64_t>(f, "/trajectories/offset", H5T_NATIVE_INT64, {t + 1}, file);
-  const auto starts = ReadDataset<double>(f, "/trajectories/start", H5T_NATIVE_DOUBLE, {t, 3}, file);
+  const auto starts =
+      ReadDataset<double>(f, "/trajectories/start", H5T_NATIVE_DOUBLE, {t, 3}, file);
   if (offsets[0] != 0 || offsets[T] != N)
     Fail(file, "inconsistent lengths: trajectory offsets do not span the " + std::to_string(N) +
                    " frames");
@@ -761,19 +766,22 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
   std::vector<double> extra;
   if (H5Lexists(f, "/frames/extra", H5P_DEFAULT) > 0) {
     H5Id ds(H5Dopen2(f, "/frames/extra", H5P_DEFAULT));
-    if (!ds.ok() || !HasAttr(ds.get(), "columns")) Fail(file, "/frames/extra has no columns attribute");
+    if (!ds.ok() || !HasAttr(ds.get(), "columns"))
+      Fail(file, "/frames/extra has no columns attribute");
     try {
       data.extra_columns = ParseJsonStrict(ReadStringAttr(ds.get(), "columns", file),
                                            file + ": /frames/extra columns")
                                .get<std::vector<std::string>>();
     } catch (const nlohmann::json::exception& e) {
-      Fail(file, std::string("attribute /frames/extra columns is not a JSON string array: ") + e.what());
+      Fail(file,
+           std::string("attribute /frames/extra columns is not a JSON string array: ") + e.what());
     }
     if (data.extra_columns.empty()) Fail(file, "/frames/extra has no columns");
     if (static_cast<std::int64_t>(data.extra_columns.size()) > kMaxExtraColumns)
       Fail(file, "/frames/extra has " + std::to_string(data.extra_columns.size()) +
                      " columns, more than the limit of " + std::to_string(kMaxExtraColumns));
-    extra = ReadDataset<double>(f, "/frames/extra", H5T_NATIVE_DOUBLE, {n, static_cast<hsize_t>(data.extra_columns.size())}, file);
+    extra = ReadDataset<double>(f, "/frames/extra", H5T_NATIVE_DOUBLE,
+                                {n, static_cast<hsize_t>(data.extra_columns.size())}, file);
   }
   if (HasAttr(f, "events")) data.events_json = ReadStringAttr(f, "events", file);
   std::vector<std::uint8_t> img, full;
@@ -782,8 +790,7 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
                                     {n, static_cast<hsize_t>(ih), static_cast<hsize_t>(iw)}, file);
   if (load_images && fw > 0)
     full = ReadDataset<std::uint8_t>(f, "/frames/image_full", H5T_NATIVE_UINT8,
-                                     {n, static_cast<hsize_t>(fh), static_cast<hsize_t>(fw)},
-                                     file);
+                                     {n, static_cast<hsize_t>(fh), static_cast<hsize_t>(fw)}, file);
 
   data.trajectories.resize(static_cast<size_t>(T));
   for (std::int64_t k = 0; k < T; ++k) {
@@ -796,7 +803,8 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
     tr.v_WB = RowsToMatrix(v, r0, len, 3);
     tr.q_WB = RowsToMatrix(q, r0, len, 4);
     tr.v_cmd = RowsToMatrix(c, r0, len, 3);
-    if (!extra.empty()) tr.extra = RowsToMatrix(extra, r0, len, static_cast<int>(data.extra_columns.size()));
+    if (!extra.empty())
+      tr.extra = RowsToMatrix(extra, r0, len, static_cast<int>(data.extra_columns.size()));
     auto slice = [&](const std::vector<std::uint8_t>& all, std::int64_t w, std::int64_t h,
                      std::vector<GrayImage>& out) {
       if (all.empty()) return;

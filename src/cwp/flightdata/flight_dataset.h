@@ -46,14 +46,13 @@
 // writer made with `journal` also appends every call to PATH.journal
 // (flight_journal.h), from which RecoverFlightJournal rebuilds the file after a
 // crash (the flight record of `cwp fly`); Finish() removes the journal.
+#include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "cwp/core/dataset.h"
 #include "cwp/core/image.h"
@@ -66,25 +65,26 @@ inline constexpr int kFlightDataFormatVersion = 1;
 struct FlightTrajectory {
   std::string label;
   Eigen::Vector3d start = Eigen::Vector3d::Zero();  ///< start position [m] in W
-  Eigen::VectorXd t;        ///< (N) [s], strictly increasing
-  Eigen::MatrixXd p_WB;     ///< (N x 3) [m]
-  Eigen::MatrixXd v_WB;     ///< (N x 3) [m/s]
-  Eigen::MatrixXd q_WB;     ///< (N x 4) quaternion w, x, y, z
-  Eigen::MatrixXd v_cmd;    ///< (N x 3) commanded velocity [m/s]
+  Eigen::VectorXd t;                                ///< (N) [s], strictly increasing
+  Eigen::MatrixXd p_WB;                             ///< (N x 3) [m]
+  Eigen::MatrixXd v_WB;                             ///< (N x 3) [m/s]
+  Eigen::MatrixXd q_WB;                             ///< (N x 4) quaternion w, x, y, z
+  Eigen::MatrixXd v_cmd;                            ///< (N x 3) commanded velocity [m/s]
   std::vector<GrayImage> images;       ///< empty, or N frames at the learning resolution
   std::vector<GrayImage> images_full;  ///< empty, or N full-resolution frames
-  Eigen::MatrixXd extra;    ///< (N x K) extra channels (FlightDataset::extra_columns); 0 x 0 when none
+  Eigen::MatrixXd
+      extra;  ///< (N x K) extra channels (FlightDataset::extra_columns); 0 x 0 when none
 
   int size() const { return static_cast<int>(t.size()); }
   /// Appends one frame (images may be empty when not stored; extra channels are
   /// left empty: fill `extra` directly when the dataset has them).
   void AddFrame(double t_s, const Eigen::Vector3d& p, const Eigen::Vector3d& v,
-                const Eigen::Vector4d& q_wxyz, const Eigen::Vector3d& cmd,
-                GrayImage image = {}, GrayImage image_full = {});
+                const Eigen::Vector4d& q_wxyz, const Eigen::Vector3d& cmd, GrayImage image = {},
+                GrayImage image_full = {});
 };
 
 struct FlightDataset {
-  std::string config_json = "{}";     ///< how the data was made
+  std::string config_json = "{}";  ///< how the data was made
   std::uint64_t seed = 0;
   std::optional<Eigen::Vector3d> r_star;  ///< desired position [m], when known
   std::vector<FlightTrajectory> trajectories;

@@ -1,14 +1,13 @@
 #include "cwp/flightdata/flight_dataset.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
 #include <hdf5.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <fstream>
 #include <random>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
 
@@ -184,8 +183,7 @@ TEST_F(FlightDatasetTest, WriterRejectsInconsistentFrames) {
   EXPECT_THROW(w.AddFrame(0.1, z, z, q, z, RandomImage(8, 9, rng)), Error);  // size changed
   EXPECT_THROW(w.AddFrame(0.1, z, z, q, z), Error);                          // image missing
   EXPECT_THROW(w.AddFrame(0.0, z, z, q, z, RandomImage(8, 8, rng)), Error);  // t not increasing
-  EXPECT_THROW(w.AddFrame(0.2, Eigen::Vector3d(NAN, 0, 0), z, q, z, RandomImage(8, 8, rng)),
-               Error);
+  EXPECT_THROW(w.AddFrame(0.2, Eigen::Vector3d(NAN, 0, 0), z, q, z, RandomImage(8, 8, rng)), Error);
   EXPECT_THROW(w.Finish(), Error);  // inside a trajectory
 }
 
@@ -231,8 +229,7 @@ TEST_F(FlightDatasetTest, MissingCompleteAttributeIsRefused) {
   const fs::path p = dir_ / "x.h5";
   WriteFlightDataset(p, MakeData(true));
   EditHdf5(p, [](hid_t f) { ASSERT_GE(H5Adelete(f, "complete"), 0); });
-  EXPECT_EQ(ReadError(p),
-            p.string() + ": incomplete dataset: the collection was interrupted");
+  EXPECT_EQ(ReadError(p), p.string() + ": incomplete dataset: the collection was interrupted");
 }
 
 TEST_F(FlightDatasetTest, TruncatedFileIsRefused) {
@@ -245,8 +242,7 @@ TEST_F(FlightDatasetTest, TruncatedFileIsRefused) {
     fs::resize_file(q, static_cast<std::uintmax_t>(size * frac));
     const std::string e = ReadError(q);
     EXPECT_THAT(e, HasSubstr(q.string() + ": ")) << frac;
-    EXPECT_THAT(e, ::testing::AnyOf(HasSubstr("truncated"), HasSubstr("not an HDF5 file")))
-        << frac;
+    EXPECT_THAT(e, ::testing::AnyOf(HasSubstr("truncated"), HasSubstr("not an HDF5 file"))) << frac;
     EXPECT_EQ(e.find('\n'), std::string::npos);
   }
 }
@@ -280,16 +276,15 @@ TEST_F(FlightDatasetTest, FlippedByteInImageDataFailsTheChecksum) {
     f.seekp(static_cast<std::streamoff>(addr + size / 2));
     f.write(&c, 1);
   }
-  EXPECT_EQ(ReadError(p), p.string() + ": checksum failure or corrupt data in dataset /frames/image");
+  EXPECT_EQ(ReadError(p),
+            p.string() + ": checksum failure or corrupt data in dataset /frames/image");
   // The numeric data alone is still readable.
   EXPECT_NO_THROW(ReadFlightDataset(p, false));
 }
 
 TEST_F(FlightDatasetTest, OtherBadFilesAreRefusedWithOneLine) {
   EXPECT_EQ(ReadError(dir_ / "none.h5"), (dir_ / "none.h5").string() + ": no such file");
-  {
-    std::ofstream(dir_ / "text.h5") << "traj,t,x1\n";
-  }
+  { std::ofstream(dir_ / "text.h5") << "traj,t,x1\n"; }
   EXPECT_EQ(ReadError(dir_ / "text.h5"), (dir_ / "text.h5").string() + ": not an HDF5 file");
 
   const fs::path v = dir_ / "v.h5";
@@ -377,8 +372,7 @@ TEST_F(FlightDatasetTest, ToTrajectoryDatasetIsTheFoundationFormat) {
   EXPECT_EQ(ds.m, 3);
   ASSERT_EQ(ds.trajectories.size(), 3u);
   EXPECT_EQ(ds.trajectories[1].label, "traj_1");
-  EXPECT_EQ(ds.trajectories[2].x.row(4), d.trajectories[2].p_WB.row(4) -
-                                             d.r_star->transpose());
+  EXPECT_EQ(ds.trajectories[2].x.row(4), d.trajectories[2].p_WB.row(4) - d.r_star->transpose());
   EXPECT_EQ(ds.trajectories[2].u, d.trajectories[2].v_cmd);
   const std::string csv = FormatCsv(ds);
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "traj,t,x1,x2,x3,u1,u2,u3");

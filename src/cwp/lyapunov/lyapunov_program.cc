@@ -65,8 +65,9 @@ std::string LyapunovSummary::BriefReport() const {
   if (num_excluded > 0) out += " excluded=" + std::to_string(num_excluded);
   if (num_violations > 0 && !worst.empty()) {
     char v[200];
-    std::snprintf(v, sizeof(v), " violations=%d (worst rate %.3g/s at trajectory %d, sample %d)", num_violations,
-                  worst.front().rate, worst.front().trajectory, worst.front().sample);
+    std::snprintf(v, sizeof(v), " violations=%d (worst rate %.3g/s at trajectory %d, sample %d)",
+                  num_violations, worst.front().rate, worst.front().trajectory,
+                  worst.front().sample);
     out += v;
   }
   return out;

@@ -9,8 +9,8 @@
 #include <random>
 
 #include "cwp/core/error.h"
-#include "cwp/core/input_limits.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/input_limits.h"
 #include "cwp/core/json_seal.h"
 #include "cwp/dlearning/networks.h"
 #include "cwp/learn/threads.h"

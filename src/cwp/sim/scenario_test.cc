@@ -1,8 +1,8 @@
 #include "cwp/sim/scenario.h"
 
-#include <set>
-
 #include <gtest/gtest.h>
+
+#include <set>
 
 #include "cwp/core/error.h"
 
@@ -17,7 +17,7 @@ TEST(Scenario, PresetsHaveThePapersTrajectoryCounts) {
   const Eigen::Vector3d r_star = TargetPosition(real);
   for (const auto& p : GridStarts(real)) {
     const Eigen::Vector3d d = p - r_star;
-    EXPECT_GT(d.norm(), 1e-9);  // r* is never a start
+    EXPECT_GT(d.norm(), 1e-9);                // r* is never a start
     EXPECT_LE(std::abs(d.y()), 0.8 + 1e-12);  // inside the 1.6 m wide box
     EXPECT_LE(std::abs(d.z()), 0.4 + 1e-12);  // and 0.8 m high
   }

@@ -199,8 +199,9 @@ TEST(TelloState, AbsurdValuesAreRejectedWithTheirRange) {
   ASSERT_TRUE(ParseTelloState(ok).ok);
   auto with = [&](const std::string& key, const std::string& value) {
     std::string p = ok;
-    const std::size_t at = p.rfind(";" + key + ":") == std::string::npos ? p.find(key + ":")
-                                                                          : p.rfind(";" + key + ":") + 1;
+    const std::size_t at = p.rfind(";" + key + ":") == std::string::npos
+                               ? p.find(key + ":")
+                               : p.rfind(";" + key + ":") + 1;
     const std::size_t end = p.find(';', at);
     return p.replace(at, end - at, key + ":" + value);
   };
