@@ -89,14 +89,7 @@ fs::path WriteCopterCsv(const std::string& name, double noise) {
   return p;
 }
 
-// Whether a writer's temporary (TARGET.tmp.XXXXXX, file_util.h) of `target` is left.
-bool TempLeft(const fs::path& target) {
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator(target.parent_path(), ec))
-    if (e.path().filename().string().rfind(target.filename().string() + ".tmp.", 0) == 0)
-      return true;
-  return false;
-}
+bool TempLeft(const fs::path& target) { return cwp::testing_util::TemporaryLeftBeside(target); }
 
 json ReadJson(const fs::path& p) { return json::parse(ReadFile(p)); }
 

@@ -109,14 +109,9 @@ void RemoveDurably(const fs::path& path) {
 }
 
 void WriteFileAtomic(const fs::path& path, std::string_view contents) {
-  WriteFileAtomicWith(path, [&](const fs::path& tmp) {
-    const int fd = ::open(tmp.c_str(), O_WRONLY | O_TRUNC | O_CLOEXEC);
-    CWP_THROW_IF(fd < 0, path.string(), ": cannot write: ", std::strerror(errno));
-    const bool ok = WriteAll(fd, contents);
-    const int err = errno;
-    ::close(fd);
-    CWP_THROW_IF(!ok, path.string(), ": write failed: ", std::strerror(err));
-  });
+  FileSet one;
+  one.Add(path, contents);
+  one.Commit();
 }
 
 void WriteFileAtomicWith(const fs::path& path, const std::function<void(const fs::path&)>& write) {

@@ -17,4 +17,14 @@ inline std::filesystem::path TestTempPath(std::string_view name) {
          ("cwp_" + std::to_string(::getpid()) + "_" + std::string(name));
 }
 
+/// Whether a writer's temporary of `target` (TARGET.tmp.XXXXXX, file_util.h) is
+/// left beside it.
+inline bool TemporaryLeftBeside(const std::filesystem::path& target) {
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(target.parent_path(), ec))
+    if (e.path().filename().string().rfind(target.filename().string() + ".tmp.", 0) == 0)
+      return true;
+  return false;
+}
+
 }  // namespace cwp::testing_util

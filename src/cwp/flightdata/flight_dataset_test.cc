@@ -10,20 +10,14 @@
 #include <random>
 
 #include "cwp/core/error.h"
+#include "cwp/core/test_temp.h"
 
 namespace cwp {
 namespace {
 
 namespace fs = std::filesystem;
 
-// Whether a writer's temporary (TARGET.tmp.XXXXXX, file_util.h) of `target` is left.
-bool TempLeft(const fs::path& target) {
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator(target.parent_path(), ec))
-    if (e.path().filename().string().rfind(target.filename().string() + ".tmp.", 0) == 0)
-      return true;
-  return false;
-}
+bool TempLeft(const fs::path& target) { return cwp::testing_util::TemporaryLeftBeside(target); }
 using ::testing::HasSubstr;
 
 class FlightDatasetTest : public ::testing::Test {
