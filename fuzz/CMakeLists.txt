@@ -67,8 +67,11 @@ add_library(fuzz_tello STATIC ${SRC}/tello/tello_protocol.cc ${SRC}/tello/pose_s
             ${SRC}/tello/udp.cc)
 target_link_libraries(fuzz_tello PUBLIC fuzz_core Threads::Threads)
 
+add_library(fuzz_h264_framer STATIC ${SRC}/tello/h264_framer.cc)
+target_link_libraries(fuzz_h264_framer PUBLIC fuzz_core)
+
 add_library(fuzz_h264 STATIC ${SRC}/tello/h264.cc)
-target_link_libraries(fuzz_h264 PUBLIC fuzz_core PRIVATE PkgConfig::LIBAV)
+target_link_libraries(fuzz_h264 PUBLIC fuzz_h264_framer PRIVATE PkgConfig::LIBAV)
 
 add_library(fuzz_flightdata STATIC ${SRC}/flightdata/flight_dataset.cc
             ${SRC}/flightdata/flight_journal.cc ${SRC}/flightdata/collect.cc ${SRC}/sim/vehicle.cc ${SRC}/sim/scenario.cc
@@ -97,6 +100,7 @@ cwp_fuzz_target(tello_state fuzz_tello)
 cwp_fuzz_target(tello_command fuzz_tello)
 cwp_fuzz_target(pose_packet fuzz_tello)
 cwp_fuzz_target(h264_datagram fuzz_h264)
+cwp_fuzz_target(h264_framing fuzz_h264_framer)
 cwp_fuzz_target(csv fuzz_core)
 cwp_fuzz_target(collect_config fuzz_flightdata)
 cwp_fuzz_target(flight_dataset fuzz_flightdata)

@@ -64,11 +64,11 @@ done
 
 if [ $build_step -eq 1 ]; then
   echo "fuzz.sh: building ${#targets[@]} target(s) in $build"
-  if [ ! -f "$build/CMakeCache.txt" ]; then
-    mkdir -p "$build"
-    CC=clang CXX=clang++ cmake -S "$root/fuzz" -B "$build" >"$build/configure.log" 2>&1 ||
-      { tail -20 "$build/configure.log" >&2; die "configuring the fuzz project failed (log: $build/configure.log)"; }
-  fi
+  # Configured every time (a second or two): a target added since the last
+  # configure is then known to the generated build files.
+  mkdir -p "$build"
+  CC=clang CXX=clang++ cmake -S "$root/fuzz" -B "$build" >"$build/configure.log" 2>&1 ||
+    { tail -20 "$build/configure.log" >&2; die "configuring the fuzz project failed (log: $build/configure.log)"; }
   cmake --build "$build" -j "$jobs" --target "${targets[@]/%/_fuzz}" >"$build/build.log" 2>&1 ||
     { tail -40 "$build/build.log" >&2; die "building the fuzz targets failed (log: $build/build.log)"; }
 else

@@ -38,7 +38,9 @@ struct H264Decoder::Impl {
   AVPacket* packet = nullptr;
   AVFrame* frame = nullptr;
   std::vector<std::uint8_t> padded;  // input copy with AV_INPUT_BUFFER_PADDING_SIZE zeros
-  std::vector<std::uint8_t> unit;    // FeedDatagram's access unit being collected
+  H264Framer framer;                 // FeedDatagram's access units
+  explicit Impl(std::size_t max_datagram)
+      : framer(max_datagram, 4u << 20, AV_INPUT_BUFFER_PADDING_SIZE) {}
   void Decode(AVPacket* pkt, H264DecoderStats* stats, std::vector<GrayImage>* out) {
     if (avcodec_send_packet(ctx, pkt) < 0) {
       ++stats->errors;
@@ -64,7 +66,10 @@ struct H264Decoder::Impl {
   }
 };
 
-H264Decoder::H264Decoder() : impl_(std::make_unique<Impl>()) {
+H264Decoder::H264Decoder(std::size_t max_datagram, std::int64_t max_pixels)
+    : impl_(std::make_unique<Impl>(max_datagram)) {
+  CWP_THROW_IF(max_pixels < 16 * 16 || max_pixels > std::int64_t{8192} * 8192,
+               "H.264 decoder: max_pixels must be in [256, 8192^2], got ", max_pixels);
   QuietLibav();
   impl_->codec = avcodec_find_decoder(AV_CODEC_ID_H264);
   CWP_THROW_IF(!impl_->codec, "libavcodec has no H.264 decoder");
@@ -76,6 +81,7 @@ H264Decoder::H264Decoder() : impl_(std::make_unique<Impl>()) {
                "cannot allocate the H.264 decoder");
   impl_->ctx->thread_count = 1;
   impl_->ctx->flags |= AV_CODEC_FLAG_LOW_DELAY;
+  impl_->ctx->max_pixels = max_pixels;
   CWP_THROW_IF(avcodec_open2(impl_->ctx, impl_->codec, nullptr) < 0,
                "cannot open the H.264 decoder");
 }
@@ -113,25 +119,23 @@ void H264Decoder::Feed(const std::uint8_t* data, std::size_t size, std::vector<G
 }
 
 void H264Decoder::FeedDatagram(const std::uint8_t* data, std::size_t size,
-                               std::vector<GrayImage>* out, std::size_t max_datagram) {
+                               std::vector<GrayImage>* out) {
   stats_.bytes += static_cast<long>(size);
   Impl& m = *impl_;
-  m.unit.insert(m.unit.end(), data, data + size);
-  if (m.unit.size() > (4u << 20)) {
-    m.unit.clear();
-    ++stats_.errors;
-    return;
-  }
-  if (size >= max_datagram) return;
-  const std::size_t n = m.unit.size();
-  m.unit.resize(n + AV_INPUT_BUFFER_PADDING_SIZE, 0);
-  m.packet->data = m.unit.data();
-  m.packet->size = static_cast<int>(n);
+  const long oversized = m.framer.stats().oversized;
+  const bool complete = m.framer.Push(data, size);
+  stats_.errors += m.framer.stats().oversized - oversized;
+  if (!complete) return;
+  // The framer keeps AV_INPUT_BUFFER_PADDING_SIZE zeros after the unit; the
+  // decoder only reads them, the const_cast is libavcodec's non-const API.
+  m.packet->data = const_cast<std::uint8_t*>(m.framer.unit_data());
+  m.packet->size = static_cast<int>(m.framer.unit_size());
   m.Decode(m.packet, &stats_, out);
   m.packet->data = nullptr;
   m.packet->size = 0;
-  m.unit.clear();
 }
+
+const H264FramerStats& H264Decoder::framer_stats() const { return impl_->framer.stats(); }
 
 void H264Decoder::Flush(std::vector<GrayImage>* out) {
   Feed(nullptr, 0, out);

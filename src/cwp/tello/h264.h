@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "cwp/core/image.h"
+#include "cwp/tello/h264_framer.h"
 
 namespace cwp {
 
@@ -17,14 +18,20 @@ struct H264DecoderStats {
   long bytes = 0;   ///< bytes fed
   long frames = 0;  ///< pictures decoded
   long errors = 0;  ///< packets the decoder rejected (missing PPS before the
-                    ///< first keyframe, corrupted slices after losses)
+                    ///< first keyframe, corrupted slices after losses, pictures
+                    ///< over max_pixels) and access units over the 4 MiB cap
 };
 
 /// Decodes an Annex-B H.264 elementary stream fed in arbitrary pieces (UDP
 /// datagrams; some may be lost). Not thread-safe; one per stream.
 class H264Decoder {
  public:
-  H264Decoder();  ///< throws cwp::Error if libavcodec has no H.264 decoder
+  /// `max_datagram`: the framing of FeedDatagram (the drone's 1460 bytes).
+  /// `max_pixels`: the largest picture decoded (width x height); libavcodec
+  /// refuses a larger one (counted in errors) before allocating for it. The
+  /// default admits 1920 x 1088, twice every side of the Tello's 960 x 720.
+  /// Throws cwp::Error if libavcodec has no H.264 decoder.
+  explicit H264Decoder(std::size_t max_datagram = 1460, std::int64_t max_pixels = 1920 * 1088);
   ~H264Decoder();
   H264Decoder(const H264Decoder&) = delete;
   H264Decoder& operator=(const H264Decoder&) = delete;
@@ -32,13 +39,14 @@ class H264Decoder {
   void Feed(const std::uint8_t* data, std::size_t size, std::vector<GrayImage>* out);
   /// Flushes the frame still held by the parser (end of a stream).
   void Flush(std::vector<GrayImage>* out);
-  /// The Tello's framing instead of the parser: datagrams are collected until one
-  /// shorter than `max_datagram` ends the access unit, which is then decoded at
-  /// once (the parser would wait for the next frame's first bytes: one frame of
-  /// latency). A unit that grows past 4 MiB is dropped and counted as an error.
-  void FeedDatagram(const std::uint8_t* data, std::size_t size, std::vector<GrayImage>* out,
-                    std::size_t max_datagram = 1460);
+  /// The Tello's framing instead of the parser (H264Framer): datagrams are
+  /// collected until one shorter than `max_datagram` ends the access unit, which
+  /// is then decoded at once (the parser would wait for the next frame's first
+  /// bytes: one frame of latency). A unit that grows past 4 MiB is dropped whole
+  /// and counted as an error.
+  void FeedDatagram(const std::uint8_t* data, std::size_t size, std::vector<GrayImage>* out);
   const H264DecoderStats& stats() const { return stats_; }
+  const H264FramerStats& framer_stats() const;
 
  private:
   struct Impl;

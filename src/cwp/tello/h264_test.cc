@@ -97,7 +97,7 @@ TEST(H264, LostDatagramsAndGarbageNeverCrashTheDecoder) {
   H264EncoderOptions o;
   o.width = 320, o.height = 240, o.gop = 10;
   H264Encoder enc(o);
-  H264Decoder dec;
+  H264Decoder dec(400);
   std::vector<GrayImage> out;
   std::mt19937_64 rng(11);
   std::uniform_real_distribution<double> u(0, 1);
@@ -107,16 +107,35 @@ TEST(H264, LostDatagramsAndGarbageNeverCrashTheDecoder) {
       if (u(rng) < 0.05) continue;  // 5% loss
       std::vector<std::uint8_t> b = d;
       if (u(rng) < 0.05) b[rng() % b.size()] ^= 0xff;  // corruption
-      dec.FeedDatagram(b.data(), b.size(), &out, 400);
+      dec.FeedDatagram(b.data(), b.size(), &out);
       ++fed;
     }
     std::vector<std::uint8_t> junk(1 + rng() % 300);
     for (auto& x : junk) x = static_cast<std::uint8_t>(rng());
-    if (k % 7 == 0) dec.FeedDatagram(junk.data(), junk.size(), &out, 400);
+    if (k % 7 == 0) dec.FeedDatagram(junk.data(), junk.size(), &out);
   }
   EXPECT_GT(fed, 100);
   EXPECT_GT(out.size(), 20u);  // most frames still come out
   for (const auto& f : out) EXPECT_EQ(f.pixels.size(), 320u * 240u);
+}
+
+TEST(H264, PicturesOverMaxPixelsAreRefusedNotDecoded) {
+  H264EncoderOptions o;
+  o.width = 320, o.height = 240, o.gop = 5;
+  H264Encoder enc(o);
+  H264Decoder small(1460, 320 * 240 - 1), fits(1460, 320 * 240);
+  std::vector<GrayImage> out_small, out_fits;
+  for (int k = 0; k < 10; ++k)
+    for (const auto& d : PacketizeH264(enc.Encode(Frame(320, 240, k)))) {
+      small.FeedDatagram(d.data(), d.size(), &out_small);
+      fits.FeedDatagram(d.data(), d.size(), &out_fits);
+    }
+  EXPECT_EQ(out_fits.size(), 10u);
+  EXPECT_EQ(fits.stats().errors, 0);
+  EXPECT_TRUE(out_small.empty());
+  EXPECT_GE(small.stats().errors, 10);  // every picture refused
+  EXPECT_THROW(H264Decoder(1460, 100), Error);
+  EXPECT_THROW(H264Decoder(0), Error);
 }
 
 TEST(H264, PacketizationLikeTheDrone) {

@@ -256,7 +256,7 @@ void TelloLink::StateLoop() {
 }
 
 void TelloLink::VideoLoop() {
-  H264Decoder decoder;
+  H264Decoder decoder(static_cast<std::size_t>(options_.max_datagram));
   std::vector<std::uint8_t> buf;
   std::vector<GrayImage> frames;
   UdpEndpoint from;
@@ -268,8 +268,7 @@ void TelloLink::VideoLoop() {
       continue;
     }
     frames.clear();
-    decoder.FeedDatagram(buf.data(), buf.size(), &frames,
-                         static_cast<std::size_t>(options_.max_datagram));
+    decoder.FeedDatagram(buf.data(), buf.size(), &frames);
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.video_datagrams;
     if (stats_.video_sender.empty()) stats_.video_sender = from.ToString();
