@@ -13,6 +13,10 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
+# cwp/version.h from project(VERSION): the one place the version is written.
+set(CWP_GENERATED_DIR ${PROJECT_BINARY_DIR}/generated)
+configure_file(cmake/version.h.in ${CWP_GENERATED_DIR}/cwp/version.h @ONLY)
 
 # ccache, when installed, caches compilations; the base directory makes the
 # cache shared by every clone and worktree of the repository (paths inside the
@@ -91,6 +95,56 @@ add_subdirectory(src/cwp/rl)
 add_subdirectory(src/cwp/vision)
 add_subdirectory(src/cwp/pipeline)
 add_subdirectory(src/cwp/app)
+
+# Installation: the library layers (static), their headers, the `cwp` program,
+# the assets, cwpConfig.cmake (find_package(cwp) -> cwp::cwp and cwp::<layer>)
+# and cwp.pc. The command-line layer (cwp_app) is the program's, not a library.
+include(CMakePackageConfigHelpers)
+set(CWP_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/cwp)
+# Highest layer first: the order a static link line needs.
+set(CWP_LIBRARY_LAYERS pipeline rl vision dlearning learn lyapunov tello evaluation flightdata
+    render plot sim systems core)
+set(CWP_LIBRARY_TARGETS)
+set(CWP_PC_LIBS)
+foreach(layer ${CWP_LIBRARY_LAYERS})
+  set_target_properties(cwp_${layer} PROPERTIES EXPORT_NAME ${layer})
+  list(APPEND CWP_LIBRARY_TARGETS cwp_${layer})
+  string(APPEND CWP_PC_LIBS " -lcwp_${layer}")
+endforeach()
+add_library(cwp_all INTERFACE)
+target_link_libraries(cwp_all INTERFACE ${CWP_LIBRARY_TARGETS})
+set_target_properties(cwp_all PROPERTIES EXPORT_NAME cwp)
+add_library(cwp::cwp ALIAS cwp_all)
+set_target_properties(cwp_hdf5 PROPERTIES EXPORT_NAME hdf5)
+install(TARGETS ${CWP_LIBRARY_TARGETS} cwp_hdf5 cwp_all EXPORT cwpTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS cwp RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY src/cwp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
+        FILES_MATCHING PATTERN "*.h" PATTERN "test_*.h" EXCLUDE PATTERN "app" EXCLUDE)
+install(FILES ${CWP_GENERATED_DIR}/cwp/version.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/cwp)
+install(DIRECTORY assets/ DESTINATION ${CMAKE_INSTALL_DATADIR}/cwp/assets)
+install(EXPORT cwpTargets NAMESPACE cwp:: DESTINATION ${CWP_INSTALL_CMAKEDIR})
+configure_package_config_file(cmake/cwpConfig.cmake.in ${PROJECT_BINARY_DIR}/cwpConfig.cmake
+                              INSTALL_DESTINATION ${CWP_INSTALL_CMAKEDIR})
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/cwpConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/cwpConfig.cmake ${PROJECT_BINARY_DIR}/cwpConfigVersion.cmake
+              cmake/FindSDPA.cmake DESTINATION ${CWP_INSTALL_CMAKEDIR})
+# cwp.pc: libtorch, SDPA (with MUMPS and LAPACK) and ViSP have no pkg-config files;
+# their link lines are written as this build found them.
+get_filename_component(CWP_TORCH_LIBDIR ${TORCH_LIBRARY} DIRECTORY)
+list(JOIN TORCH_INCLUDE_DIRS " -I" CWP_PC_CFLAGS)
+set(CWP_PC_CFLAGS "-I${CWP_PC_CFLAGS}")
+set(CWP_PC_LIBS_PRIVATE "-L${CWP_TORCH_LIBDIR} -ltorch -ltorch_cpu -lc10")
+foreach(lib ${SDPA_LIBRARY} ${SDPA_DMUMPS} ${SDPA_MUMPS_COMMON} ${SDPA_MPISEQ} ${SDPA_PORD}
+            ${SDPA_ESMUMPS} ${SDPA_SCOTCH} ${LAPACK_LIBRARIES})
+  string(APPEND CWP_PC_LIBS_PRIVATE " ${lib}")
+endforeach()
+string(APPEND CWP_PC_LIBS_PRIVATE " -lgfortran -lquadmath -lvisp_vs -lvisp_visual_features"
+       " -lvisp_robot -lvisp_io -lvisp_core -lpthread -ldl")
+configure_file(cmake/cwp.pc.in ${PROJECT_BINARY_DIR}/cwp.pc @ONLY)
+install(FILES ${PROJECT_BINARY_DIR}/cwp.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+
 if(CWP_BUILD_TESTS)
   add_subdirectory(docs/schemas)  # JSON Schemas of the outputs, and their test
   # The libFuzzer targets of every parser (fuzz/, a separate clang project with
@@ -98,6 +152,10 @@ if(CWP_BUILD_TESTS)
   add_test(NAME FuzzSmoke COMMAND ${CMAKE_COMMAND} -E env CWP_FUZZ_BUILD_DIR=${CMAKE_BINARY_DIR}/fuzz
                                   bash ${CMAKE_SOURCE_DIR}/scripts/fuzz.sh --smoke)
   set_tests_properties(FuzzSmoke PROPERTIES TIMEOUT 900)
+  # Installs the build into a temporary prefix and builds cmake/install_test
+  # against it with find_package(cwp) and with pkg-config.
+  add_test(NAME InstallTree COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/install-test.sh ${CMAKE_BINARY_DIR})
+  set_tests_properties(InstallTree PROPERTIES TIMEOUT 600)
 endif()
 if(CWP_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)

@@ -10,6 +10,7 @@
 #include "cwp/app/svg_plot.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/version.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -20,7 +21,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 json Provenance(const std::string& command) {
-  return {{"program", "cwp 0.1.0"}, {"command", command}};
+  return {{"program", kProgram}, {"command", command}};
 }
 
 ProgressCallback MakeProgress(bool quiet, int max_iterations, const std::string& tag) {

@@ -15,6 +15,7 @@
 #include "cwp/app/tello_commands.h"
 #include "cwp/core/error.h"
 #include "cwp/systems/system.h"
+#include "cwp/version.h"
 
 namespace {
 
@@ -76,7 +77,7 @@ int main(int argc, char** argv) {
       "cwp - Control with Patterns: learn controllers with Lyapunov evidence from data "
       "(D-learning)"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "cwp 0.1.0");
+  app.set_version_flag("--version", cwp::kProgram);
 
   cwp::LyapunovCommand lyap;
   std::string form = "difference";

@@ -10,6 +10,7 @@
 #include "cwp/core/error.h"
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/systems/lqr.h"
+#include "cwp/version.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -62,7 +63,7 @@ int RunLogCommand(const LogCommand& c) {
                        {"seed", c.seed},
                        {"num_trajectories", data.trajectories.size()},
                        {"num_samples", data.num_samples()},
-                       {"program", "cwp 0.1.0"}};
+                       {"program", kProgram}};
   WriteCsv(c.out, data);
   WriteJson(c.out.string() + ".json", WithFormat(config, "cwp-log", 1));
   if (!c.quiet)
@@ -127,7 +128,7 @@ int RunCompareCommand(const CompareCommand& c) {
                    {"A", MatrixToJson(A)},
                    {"B", MatrixToJson(B)}}},
                  {"controllers", rows},
-                 {"program", "cwp 0.1.0"}};
+                 {"program", kProgram}};
   if (fs::exists(c.policy / "dfunction.json")) {
     const DFunction d = DFunction::Load(c.policy);
     const DTruthCheck check =

@@ -1,7 +1,9 @@
 # OpenSSL's libcrypto: SHA-256 content hashes of artefacts (sha256.h).
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 add_library(cwp_core dataset.cc file_util.cc image_resize.cc json_strict.cc sha256.cc statistics.cc)
-target_include_directories(cwp_core PUBLIC ${PROJECT_SOURCE_DIR}/src)
+target_include_directories(cwp_core PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src>
+                           $<BUILD_INTERFACE:${CWP_GENERATED_DIR}>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(cwp_core PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json PRIVATE OpenSSL::Crypto)
 cwp_add_test(dataset_test SOURCES dataset_test.cc LIBS cwp_core)
 cwp_add_test(file_util_test SOURCES file_util_test.cc LIBS cwp_core nlohmann_json::nlohmann_json)

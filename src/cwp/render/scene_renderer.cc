@@ -1,38 +1,44 @@
 // ViSP lives only in this translation unit (compiled as C++17; see CMakeLists).
 #include "cwp/render/scene_renderer.h"
 
-#include <algorithm>
-#include <cmath>
-#include <cstring>
-#include <memory>
-#include <mutex>
-#include <random>
-#include <utility>
-
 #include <visp3/core/vpCameraParameters.h>
 #include <visp3/core/vpColVector.h>
 #include <visp3/core/vpHomogeneousMatrix.h>
 #include <visp3/core/vpImage.h>
 #include <visp3/robot/vpImageSimulator.h>
 
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <random>
+#include <utility>
+
 #include "cwp/core/error.h"
 #include "cwp/render/image_io.h"
 
-#ifndef CWP_RENDER_DEFAULT_SCENE
-#error "CWP_RENDER_DEFAULT_SCENE must be defined by the build"
+#if !defined(CWP_RENDER_DEFAULT_SCENE) || !defined(CWP_RENDER_INSTALLED_SCENE)
+#error "CWP_RENDER_DEFAULT_SCENE and CWP_RENDER_INSTALLED_SCENE must be defined by the build"
 #endif
 
 namespace cwp {
 
-std::string DefaultScenePath() { return CWP_RENDER_DEFAULT_SCENE; }
+std::string DefaultScenePath() {
+  // The source tree's copy while it exists (a build tree), else the installed one.
+  std::error_code ec;
+  if (std::filesystem::exists(CWP_RENDER_DEFAULT_SCENE, ec)) return CWP_RENDER_DEFAULT_SCENE;
+  return CWP_RENDER_INSTALLED_SCENE;
+}
 
 void SceneOptions::Validate() const {
   CWP_THROW_IF(!(painting_width_m > 0 && std::isfinite(painting_width_m)),
                "scene: painting_width_m must be > 0, got ", painting_width_m);
   CWP_THROW_IF(!painting_centre_W.allFinite(), "scene: non-finite painting_centre_W");
-  CWP_THROW_IF(painting_centre_W.x() != 0.0,
-               "scene: the painting must hang on the wall plane x_W = 0, got x = ",
-               painting_centre_W.x());
+  CWP_THROW_IF(
+      painting_centre_W.x() != 0.0,
+      "scene: the painting must hang on the wall plane x_W = 0, got x = ", painting_centre_W.x());
   CWP_THROW_IF(!(wall_width_m > 0 && wall_height_m > 0), "scene: wall size must be > 0, got ",
                wall_width_m, " x ", wall_height_m);
   CWP_THROW_IF(!(wall_texels_per_m > 0), "scene: wall_texels_per_m must be > 0, got ",
@@ -93,8 +99,8 @@ GrayImage MakeWallTexture(int width, int height, double texels_per_m, std::uint6
   // Large-scale gradient: the two halves of the wall differ in mean brightness.
   for (int v = 0; v < height; ++v)
     for (int u = 0; u < width; ++u)
-      acc[static_cast<size_t>(v) * width + u] +=
-          0.6 * (static_cast<double>(u) / width - 0.5) + 0.3 * (static_cast<double>(v) / height - 0.5);
+      acc[static_cast<size_t>(v) * width + u] += 0.6 * (static_cast<double>(u) / width - 0.5) +
+                                                 0.3 * (static_cast<double>(v) / height - 0.5);
   double mean = 0, sq = 0;
   for (double x : acc) mean += x;
   mean /= acc.size();
@@ -142,10 +148,18 @@ struct TexturedPlane {
   void InitSimulators(bool bilinear) {
     vpColVector X[4];
     for (auto& x : X) x.resize(3);
-    X[0][0] = -width_m / 2; X[0][1] = -height_m / 2; X[0][2] = 0;
-    X[1][0] = width_m / 2;  X[1][1] = -height_m / 2; X[1][2] = 0;
-    X[2][0] = width_m / 2;  X[2][1] = height_m / 2;  X[2][2] = 0;
-    X[3][0] = -width_m / 2; X[3][1] = height_m / 2;  X[3][2] = 0;
+    X[0][0] = -width_m / 2;
+    X[0][1] = -height_m / 2;
+    X[0][2] = 0;
+    X[1][0] = width_m / 2;
+    X[1][1] = -height_m / 2;
+    X[1][2] = 0;
+    X[2][0] = width_m / 2;
+    X[2][1] = height_m / 2;
+    X[2][2] = 0;
+    X[3][0] = -width_m / 2;
+    X[3][1] = height_m / 2;
+    X[3][2] = 0;
     sims.clear();
     for (const GrayImage& g : levels) {
       vpImage<unsigned char> I(static_cast<unsigned>(g.height), static_cast<unsigned>(g.width));
@@ -181,7 +195,8 @@ struct TexturedPlane {
     double max_depth = -1e300;
     for (double sx : {-0.5, 0.5})
       for (double sy : {-0.5, 0.5})
-        max_depth = std::max(max_depth, (X_CO * Eigen::Vector3d(sx * width_m, sy * height_m, 0)).z());
+        max_depth =
+            std::max(max_depth, (X_CO * Eigen::Vector3d(sx * width_m, sy * height_m, 0)).z());
     if (!(max_depth > 0.01)) return;
     vpHomogeneousMatrix cMo;
     for (int i = 0; i < 3; ++i) {
@@ -208,8 +223,12 @@ struct SceneRenderer::Impl {
 
   Impl() = default;
   Impl(const Impl& o)
-      : options(o.options), k(o.k), f_px(o.f_px), painting_height_m(o.painting_height_m),
-        cam(o.cam), frame(o.frame) {
+      : options(o.options),
+        k(o.k),
+        f_px(o.f_px),
+        painting_height_m(o.painting_height_m),
+        cam(o.cam),
+        frame(o.frame) {
     for (auto [dst, src] : {std::pair{&wall, &o.wall}, std::pair{&painting, &o.painting}}) {
       dst->X_WO = src->X_WO;
       dst->width_m = src->width_m;
@@ -244,14 +263,16 @@ SceneRenderer::SceneRenderer(const SceneOptions& options, const CameraIntrinsics
   m.options = options;
   m.k = intrinsics;
   m.f_px = std::sqrt(intrinsics.fx * intrinsics.fy);
-  GrayImage texture = options.texture_image.empty() ? ReadGrayImage(options.texture_path)
-                                                    : options.texture_image;
+  GrayImage texture =
+      options.texture_image.empty() ? ReadGrayImage(options.texture_path) : options.texture_image;
   CWP_THROW_IF(texture.width < 2 || texture.height < 2, "scene: image '", options.texture_path,
                "' is too small (", texture.width, "x", texture.height, ")");
   m.options.texture_image = GrayImage();  // the pyramid holds the pixels
   m.painting_height_m = options.painting_width_m * texture.height / texture.width;
-  const int ww = std::max(2, static_cast<int>(std::lround(options.wall_width_m * options.wall_texels_per_m)));
-  const int wh = std::max(2, static_cast<int>(std::lround(options.wall_height_m * options.wall_texels_per_m)));
+  const int ww =
+      std::max(2, static_cast<int>(std::lround(options.wall_width_m * options.wall_texels_per_m)));
+  const int wh =
+      std::max(2, static_cast<int>(std::lround(options.wall_height_m * options.wall_texels_per_m)));
   m.wall.Build(MakeWallTexture(ww, wh, options.wall_texels_per_m, options.wall_seed),
                options.wall_width_m, options.wall_height_m, options.painting_centre_W,
                options.bilinear, options.mipmap);

@@ -17,13 +17,12 @@
 // Anti-aliasing: each texture has a 2x box-filtered pyramid; each frame uses the
 // finest level whose texels are no smaller than the pixel footprint at the
 // plane's distance (so 1-2 texels per pixel), like a per-frame mipmap.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "cwp/core/image.h"
 #include "cwp/render/camera.h"
@@ -31,7 +30,8 @@
 
 namespace cwp {
 
-/// The default scene image: <source tree>/assets/klimt.png (Klimt, "The Kiss").
+/// The default scene image, assets/klimt.png (Klimt, "The Kiss"): the source tree's
+/// while it exists, else <prefix>/share/cwp/assets/klimt.png of the installation.
 std::string DefaultScenePath();
 
 struct SceneOptions {
@@ -47,10 +47,10 @@ struct SceneOptions {
   /// (12, 0, 5) m) with a 90 deg HFOV: half-width needed 11 + 14 * tan(45 deg) = 25 m.
   double wall_width_m = 64.0;
   double wall_height_m = 40.0;
-  double wall_texels_per_m = 25.0;  ///< procedural wall texture resolution [1/m]
-  std::uint64_t wall_seed = 1;      ///< seed of the wall's band-limited noise
-  bool bilinear = true;             ///< bilinear texture sampling (else nearest)
-  bool mipmap = true;               ///< pick a pyramid level per frame
+  double wall_texels_per_m = 25.0;     ///< procedural wall texture resolution [1/m]
+  std::uint64_t wall_seed = 1;         ///< seed of the wall's band-limited noise
+  bool bilinear = true;                ///< bilinear texture sampling (else nearest)
+  bool mipmap = true;                  ///< pick a pyramid level per frame
   std::uint8_t background_gray = 128;  ///< where neither plane is seen
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
