@@ -12,6 +12,7 @@
 #include "cwp/app/report.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/json_strict.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/learn/threads.h"
 #include "cwp/pipeline/latent.h"
@@ -98,7 +99,8 @@ json QualityJson(const EncoderQuality& q) {
 // two principal directions, and circles of radius d: the latent distance the
 // metric promises for a position error of d metres.
 json WriteLatentPca(const fs::path& png, const ImageEncoder& encoder, const FlightDataset& data) {
-  const json render = json::parse(data.config_json).value("render", json());
+  const json render =
+      ParseJsonStrict(data.config_json, "the dataset's config").value("render", json());
   const json config = ConfigFromRenderJson(render);
   ScenarioOptions scenario;  // only r* matters for the scene placement
   const Eigen::Vector3d r_star = *data.r_star;
@@ -289,28 +291,29 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                        {"val_cross", e.val_cross},
                        {"learning_rate", e.learning_rate},
                        {"wall_s", e.wall_s}});
-  const json report = {{"format", "cwp-encoder-report"},
-                       {"schema_version", 1},
-                       {"data", c.data.string()},
-                       {"data_seed", data.seed},
-                       {"r_star", {(*data.r_star)(0), (*data.r_star)(1), (*data.r_star)(2)}},
-                       {"render", json::parse(data.config_json).value("render", json())},
-                       {"seed", o.seed},
-                       {"options", json::parse(EncoderOptionsToJson(o.encoder))},
-                       {"epochs", o.epochs},
-                       {"threads", threads},
-                       {"train_images", s.train_images},
-                       {"val_images", s.val_images},
-                       {"val_trajectories", s.val_trajectories},
-                       {"resumed_from_epoch", s.resumed_from_epoch},
-                       {"wall_time_s", s.wall_time_s},
-                       {"image_parameters", encoder.num_image_parameters()},
-                       {"position_parameters", encoder.num_position_parameters()},
-                       {"encode_latency_ms_median", ms[ms.size() / 2]},
-                       {"history", history},
-                       {"quality_held_out", QualityJson(s.quality)},
-                       {"latent_pca", pca},
-                       {"figures", {"latent_pca.png", "training_loss.png"}}};
+  const json report = {
+      {"format", "cwp-encoder-report"},
+      {"schema_version", 1},
+      {"data", c.data.string()},
+      {"data_seed", data.seed},
+      {"r_star", {(*data.r_star)(0), (*data.r_star)(1), (*data.r_star)(2)}},
+      {"render", ParseJsonStrict(data.config_json, "the dataset's config").value("render", json())},
+      {"seed", o.seed},
+      {"options", json::parse(EncoderOptionsToJson(o.encoder))},
+      {"epochs", o.epochs},
+      {"threads", threads},
+      {"train_images", s.train_images},
+      {"val_images", s.val_images},
+      {"val_trajectories", s.val_trajectories},
+      {"resumed_from_epoch", s.resumed_from_epoch},
+      {"wall_time_s", s.wall_time_s},
+      {"image_parameters", encoder.num_image_parameters()},
+      {"position_parameters", encoder.num_position_parameters()},
+      {"encode_latency_ms_median", ms[ms.size() / 2]},
+      {"history", history},
+      {"quality_held_out", QualityJson(s.quality)},
+      {"latent_pca", pca},
+      {"figures", {"latent_pca.png", "training_loss.png"}}};
   WriteFileAtomic(c.out / "encoder_report.json", report.dump(1) + "\n");
   if (!c.quiet)
     std::fprintf(
@@ -329,7 +332,8 @@ int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_d
   const ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
   const FlightDataset data = ReadFlightDataset(data_path, /*load_images=*/true);
   CWP_THROW_IF(!data.r_star, data_path.string(), ": the dataset has no r*");
-  const json render = json::parse(data.config_json).value("render", json());
+  const json render =
+      ParseJsonStrict(data.config_json, "the dataset's config").value("render", json());
   CameraSetup cam =
       ParseCameraSetup(ConfigFromRenderJson(render), data_path.string() + " (render config)",
                        ScenarioOptions(), "", 1);

@@ -323,7 +323,7 @@ int main(int argc, char** argv) {
   c_run->add_option("--out", run.out, "output directory")->required();
   c_run->add_option(
       "--from", run.from,
-      "rerun from this stage: collect, encoder, latent, dlearning, ddpg, evaluate, report");
+      "rerun from this stage: collect, encoder, latent, dlearning, baselines, evaluate, report");
   c_run->add_option("--scene", run.scene, "painting image (default assets/klimt.png)");
   c_run->add_flag("--check", run.check,
                   "validate the config and print which stages would run; run nothing");

@@ -22,6 +22,7 @@
 #include "cwp/core/file_util.h"
 #include "cwp/core/hash.h"
 #include "cwp/core/json_seal.h"
+#include "cwp/core/json_strict.h"
 #include "cwp/core/sha256.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/learn/threads.h"
@@ -491,7 +492,7 @@ int RunPipelineCommand(const RunCommand& c) {
     std::string why_not;
     if (fresh) {
       try {
-        const json j = json::parse(ReadFile(stamp));
+        const json j = ReadJsonFile(stamp);
         CheckJsonSeal(j, stamp);
         fresh = j.value("key", "") == key;
         if (fresh) VerifyStageManifest(dir, j, stamp);

@@ -31,8 +31,9 @@
 //                                              rc sent, safety action, battery, ...), with
 //                                              attribute columns: string, JSON array of K names;
 //                                              NaN means "not known at that frame"
-//   /                       attribute events: string, JSON array (optional; real flights:
-//                                              safety decisions and link events)
+//   /                       attribute events: string, JSON (optional; real flights: an
+//                                              object, the flight summary with its safety
+//                                              decisions and link events)
 //
 // Every dataset is chunked, deflate-compressed (level 4) and carries a fletcher32
 // checksum, so a corrupted chunk fails to read instead of returning wrong data.
@@ -89,7 +90,8 @@ struct FlightDataset {
   std::optional<Eigen::Vector3d> r_star;  ///< desired position [m], when known
   std::vector<FlightTrajectory> trajectories;
   std::vector<std::string> extra_columns;  ///< names of the extra per-frame channels (may be empty)
-  std::string events_json;                 ///< JSON array of events; empty when none
+  std::string
+      events_json;  ///< JSON of the events (real flights: the summary object); empty when none
 
   int num_frames() const;
   /// Throws cwp::Error when shapes disagree, times do not increase, values are not
@@ -120,7 +122,8 @@ class FlightDatasetWriter {
   /// Declares K extra per-frame channels (before the first frame); every frame
   /// then carries K values (NaN allowed: "unknown").
   void SetExtraColumns(std::vector<std::string> names);
-  /// A JSON array of events, written at Finish() (may be called any time before it).
+  /// The events as JSON (real flights: the flight summary object), written at
+  /// Finish() (may be called any time before it).
   void SetEvents(std::string events_json);
 
   /// Frame-by-frame interface: Begin, AddFrame..., End.

@@ -10,6 +10,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/json_strict.h"
 #include "cwp/core/sha256.h"
 
 namespace cwp {
@@ -212,7 +213,7 @@ FlightJournalContents ReadFlightJournal(const fs::path& journal) {
     const std::string payload = rec.substr(8, head[1]);
     try {
       if (head[0] == kMetadata) {
-        const json j = json::parse(payload);
+        const json j = ParseJsonStrict(payload, "journal record");
         c.data.config_json = j.at("config").get<std::string>();
         c.data.seed = j.at("seed").get<std::uint64_t>();
         c.data.extra_columns = j.at("extra_columns").get<std::vector<std::string>>();
@@ -223,7 +224,7 @@ FlightJournalContents ReadFlightJournal(const fs::path& journal) {
         }
       } else if (head[0] == kBegin) {
         if (in_trajectory) open.Close(c.data.trajectories);
-        const json j = json::parse(payload);
+        const json j = ParseJsonStrict(payload, "journal record");
         open = OpenTrajectory();
         open.tr.label = j.at("label").get<std::string>();
         const auto s = j.at("start").get<std::vector<double>>();
@@ -272,7 +273,7 @@ long RecoverFlightJournal(const fs::path& record) {
   CWP_THROW_IF(frames == 0, journal.string(), ": holds no frame; nothing to recover");
   json events = json::object();
   try {
-    if (!c.data.events_json.empty()) events = json::parse(c.data.events_json);
+    if (!c.data.events_json.empty()) events = ParseJsonStrict(c.data.events_json, "journal events");
   } catch (const json::exception&) {
     events = json::object();
   }

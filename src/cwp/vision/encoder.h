@@ -14,14 +14,13 @@
 // Image preprocessing (Encode): the frame is area-resized to the input size if it
 // differs, scaled to [0, 1] and normalized as (x - 0.5) / 0.25. Positions enter
 // phi as (r - position_offset) / position_scale (per axis, from the training data).
+#include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <memory>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "cwp/core/image.h"
 #include "cwp/flightdata/flight_dataset.h"
@@ -95,16 +94,17 @@ struct EncoderTrainOptions {
   int batch_size = 64;
   double near_fraction = 0.5;
   int near_window_frames = 10;
-  double learning_rate = 1e-3;   ///< Adam
+  double learning_rate = 1e-3;  ///< Adam
   double weight_decay = 1e-5;
   /// Cosine decay of the learning rate to this fraction over the epochs.
   double final_learning_rate_fraction = 0.05;
   double validation_fraction = 0.15;  ///< of trajectories, held out
-  int frame_stride = 3;               ///< use every n-th frame of each trajectory (30 Hz frames are 1-2 cm apart)
+  int frame_stride =
+      3;  ///< use every n-th frame of each trajectory (30 Hz frames are 1-2 cm apart)
   // Augmentations of psi's input (invariance to them), per image:
-  double augment_brightness = 25.0;  ///< uniform offset in [-b, b] gray levels
-  double augment_contrast = 0.25;    ///< gain uniform in [1 - c, 1 + c]
-  double augment_noise = 6.0;        ///< Gaussian noise std uniform in [0, n] gray levels
+  double augment_brightness = 25.0;        ///< uniform offset in [-b, b] gray levels
+  double augment_contrast = 0.25;          ///< gain uniform in [1 - c, 1 + c]
+  double augment_noise = 6.0;              ///< Gaussian noise std uniform in [0, n] gray levels
   double augment_erase_probability = 0.4;  ///< one random rectangle, 10-40% of each side
   std::uint64_t seed = 1;
   /// Throws cwp::Error naming the first invalid field.
@@ -113,15 +113,16 @@ struct EncoderTrainOptions {
 
 /// Latent-geometry quality on held-out images.
 struct EncoderQuality {
-  int images = 0;           ///< query (held-out) images
-  int reference_images = 0; ///< retrieval database (training images)
-  long pairs = 0;           ///< pairs for the correlations
-  double pearson = 0;       ///< corr(|psi_j - psi_k|, |r_j - r_k|)
+  int images = 0;            ///< query (held-out) images
+  int reference_images = 0;  ///< retrieval database (training images)
+  long pairs = 0;            ///< pairs for the correlations
+  double pearson = 0;        ///< corr(|psi_j - psi_k|, |r_j - r_k|)
   double spearman = 0;
   double nn_median_cm = 0;  ///< |r_q - r_nn|, nn = the reference image nearest in latent space
   double nn_mean_cm = 0;
   double nn_p90_cm = 0;
-  double nn_floor_median_cm = 0;  ///< the same with the position-nearest reference (the data's spacing)
+  double nn_floor_median_cm =
+      0;                    ///< the same with the position-nearest reference (the data's spacing)
   double match_median = 0;  ///< |psi(I) - phi(r)| for matching pairs [latent ~ m]
   double match_mean = 0;
 };
@@ -145,17 +146,17 @@ using EncoderProgressFn = std::function<bool(const EncoderTrainProgress&)>;
 
 struct EncoderTrainSummary {
   std::vector<EncoderEpochStats> history;  ///< every epoch, also those before a resume
-  int resumed_from_epoch = 0;  ///< 0: fresh start
-  bool interrupted = false;    ///< stopped by the progress callback
+  int resumed_from_epoch = 0;              ///< 0: fresh start
+  bool interrupted = false;                ///< stopped by the progress callback
   int train_images = 0, val_images = 0;
   std::vector<int> val_trajectories;
-  EncoderQuality quality;      ///< on the validation images (after the last epoch)
-  double wall_time_s = 0;      ///< this call
+  EncoderQuality quality;  ///< on the validation images (after the last epoch)
+  double wall_time_s = 0;  ///< this call
 };
 
 /// Trains psi and phi on `data` (which must carry images and r*). Writes into DIR:
-/// checkpoint.pt + checkpoint.json after every epoch (networks, optimizer, epoch,
-/// history, options; the JSON carries a checksum of the .pt), and when training
+/// checkpoint-EPOCH.pt + checkpoint.json after every epoch (networks, optimizer,
+/// epoch, history, options; the JSON names the weights with their SHA-256), and when training
 /// completes encoder.pt + encoder.json (ImageEncoder::Save). With `resume`, starts
 /// from DIR's checkpoint (refused with cwp::Error if it is missing, corrupted, or
 /// made with other options or data); every epoch's randomness derives from

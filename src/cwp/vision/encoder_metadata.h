@@ -5,7 +5,7 @@
 //    before the weights): {"format": "cwp-encoder", "options": {...},
 //    "sha256": {"encoder.pt": ...}, "content_sha256": ..., ...} (the hashes
 //    are checked by ImageEncoder::Load, json_seal.h);
-//  - checkpoint.json, beside checkpoint.pt (TrainEncoder writes it after every
+//  - checkpoint.json, beside checkpoint-EPOCH.pt (TrainEncoder writes it after every
 //    epoch and reads it to resume): {"format": "cwp-encoder-checkpoint",
 //    "epoch": E, "options": training options, "data": data fingerprint,
 //    "weights": the checkpoint-E.pt it names, "sha256": of that file,
