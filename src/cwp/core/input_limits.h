@@ -31,6 +31,11 @@ inline constexpr std::int64_t kMaxExtraColumns = 1024;
 /// Deflate cannot compress by more than about 1032:1; a dataset claiming more raw
 /// bytes than this many times its stored bytes is lying about its shape.
 inline constexpr std::uint64_t kMaxCompressionRatio = 1100;
+/// Largest chunk of an HDF5 dataset, in bytes (cwp writes <= ~2 MiB): libhdf5
+/// allocates a whole chunk to read any part of it, whatever the dataset's size.
+inline constexpr std::uint64_t kMaxHdf5ChunkBytes = std::uint64_t{64} << 20;
+/// Largest element of a numeric HDF5 dataset in the file, in bytes.
+inline constexpr std::size_t kMaxHdf5ElementBytes = 16;
 /// Width (units per layer, state and action dimensions) of a network read from a
 /// file or config: 4096^2 float weights are 64 MB a layer.
 inline constexpr int kMaxNetworkWidth = 4096;

@@ -252,6 +252,34 @@ std::vector<T> ReadDataset(hid_t file_id, const std::string& name, hid_t mem_typ
     Fail(file, "inconsistent lengths: dataset " + name + " has shape " + fmt(dims) + ", expected " +
                    fmt(expected));
   }
+  // The chunk libhdf5 allocates to read any part of the dataset, and the element
+  // it converts from, before the read: a damaged layout message can claim a
+  // chunk of gigabytes for a dataset of a few frames.
+  {
+    H5Id type(H5Dget_type(ds.get()));
+    const std::size_t element = type.ok() ? H5Tget_size(type.get()) : 0;
+    if (element == 0 || element > kMaxHdf5ElementBytes)
+      Fail(file, "dataset " + name + " has elements of " + std::to_string(element) +
+                     " bytes (corrupt file)");
+    H5Id dcpl(H5Dget_create_plist(ds.get()));
+    if (!dcpl.ok()) Fail(file, "cannot read the layout of dataset " + name + " (corrupt file)");
+    if (H5Pget_layout(dcpl.get()) == H5D_CHUNKED) {
+      std::vector<hsize_t> chunk(std::max(rank, 1));
+      if (H5Pget_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()) != rank)
+        Fail(file, "cannot read the chunks of dataset " + name + " (corrupt file)");
+      std::uint64_t chunk_bytes = element;
+      for (hsize_t c : chunk) {
+        if (c == 0 || chunk_bytes > kMaxHdf5ChunkBytes / c) {
+          chunk_bytes = kMaxHdf5ChunkBytes + 1;
+          break;
+        }
+        chunk_bytes *= c;
+      }
+      if (chunk_bytes > kMaxHdf5ChunkBytes)
+        Fail(file, "dataset " + name + " claims chunks over " + std::to_string(kMaxHdf5ChunkBytes) +
+                       " bytes (corrupt file)");
+    }
+  }
   // The claimed shape against the bytes the file really holds, before anything
   // is allocated: deflate cannot expand a chunk by more than kMaxCompressionRatio,
   // so a 12 KB file cannot hold 10^9 frames (unwritten chunks store nothing).
@@ -261,7 +289,13 @@ std::vector<T> ReadDataset(hid_t file_id, const std::string& name, hid_t mem_typ
   const std::int64_t bytes = CheckedProduct(factors, file + ": dataset " + name + " shape");
   hsize_t file_bytes = 0;
   if (H5Fget_filesize(file_id, &file_bytes) < 0) Fail(file, "cannot read the file size");
-  const std::uint64_t stored = std::min<std::uint64_t>(H5Dget_storage_size(ds.get()), file_bytes);
+  // libhdf5 allocates a chunk's stored size to read it: a damaged chunk index
+  // claiming 4 GiB in a file of 34 KB made it allocate and clear 4 GiB (found by
+  // the fuzzer). Nothing can store more than the file holds.
+  const std::uint64_t stored = H5Dget_storage_size(ds.get());
+  if (stored > file_bytes)
+    Fail(file, "dataset " + name + " claims to store " + std::to_string(stored) +
+                   " bytes in a file of " + std::to_string(file_bytes) + " (corrupt file)");
   constexpr std::int64_t kAlwaysAllowed = 64 << 10;  // tiny datasets compress irregularly
   if (bytes > kAlwaysAllowed && static_cast<std::uint64_t>(bytes) / kMaxCompressionRatio > stored)
     Fail(file, "dataset " + name + " claims " + std::to_string(bytes) + " bytes but stores " +

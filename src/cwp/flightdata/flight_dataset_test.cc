@@ -347,6 +347,41 @@ TEST_F(FlightDatasetTest, SmallFileClaimingMoreFramesThanItStoresIsRefused) {
   EXPECT_EQ(e.find('\n'), std::string::npos);
 }
 
+// A dataset of a few frames whose layout claims chunks of 72 MiB: libhdf5 would
+// allocate and clear a whole chunk to read it (the fuzzer's timeout); the reader
+// refuses the layout before reading. /frames/t is replaced by such a dataset
+// (unlimited extent, so HDF5 accepts a chunk longer than the data).
+TEST_F(FlightDatasetTest, ChunksPastTheCapAreRefusedBeforeTheRead) {
+  const fs::path p = dir_ / "huge_chunks.h5";
+  const FlightDataset d = MakeData(false);
+  WriteFlightDataset(p, d);
+  const hsize_t n = static_cast<hsize_t>(d.num_frames());
+  EditHdf5(p, [&](hid_t f) {
+    ASSERT_GE(H5Ldelete(f, "/frames/t", H5P_DEFAULT), 0);
+    const hsize_t dims[1] = {n}, maxdims[1] = {H5S_UNLIMITED}, chunk[1] = {9u << 20};  // x 8 B
+    const hid_t space = H5Screate_simple(1, dims, maxdims);
+    const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+    ASSERT_GE(H5Pset_chunk(dcpl, 1, chunk), 0);
+    const hid_t ds =
+        H5Dcreate2(f, "/frames/t", H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+    ASSERT_GE(ds, 0);
+    H5Dclose(ds);  // nothing written: the chunk is never allocated here
+    H5Pclose(dcpl);
+    H5Sclose(space);
+  });
+  EXPECT_EQ(ReadError(p), p.string() + ": dataset /frames/t claims chunks over 67108864 bytes " +
+                              "(corrupt file)");
+}
+
+// The fuzzer's input (fuzz/libhdf5/chunk_size_4gib.h5): the chunk index of
+// /trajectories/offset claims 4294967295 stored bytes in a 34 KB file; libhdf5
+// would allocate and clear 4 GiB to read it.
+TEST_F(FlightDatasetTest, ADatasetStoringMoreThanTheFileIsRefusedBeforeTheRead) {
+  const std::string p = std::string(CWP_SOURCE_DIR) + "/fuzz/libhdf5/chunk_size_4gib.h5";
+  EXPECT_EQ(ReadError(p), p + ": dataset /trajectories/offset claims to store 4294967295 bytes " +
+                              "in a file of 34502 (corrupt file)");
+}
+
 TEST_F(FlightDatasetTest, ImageSidesPastTheCapAreRefused) {
   const fs::path p = dir_ / "wide.h5";
   WriteFlightDataset(p, MakeData(true));
