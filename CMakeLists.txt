@@ -39,6 +39,13 @@ find_package(SDPA REQUIRED)
 find_package(Threads REQUIRED)
 
 add_compile_options(-Wall -Wextra)
+# Warnings are errors: the supported compiler (Debian 12's GCC 12) builds the tree
+# without one, and the CI must stay so. Another compiler may warn where GCC 12 does
+# not: configure with -DCWP_WERROR=OFF there.
+option(CWP_WERROR "Treat compiler warnings as errors" ON)
+if(CWP_WERROR)
+  add_compile_options(-Werror)
+endif()
 # Sanitizers for the whole tree: "address,undefined" (scripts/test-sanitizers.sh)
 # or "thread" (the flight stack's threads); the libraries from Debian are not
 # instrumented.

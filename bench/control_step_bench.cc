@@ -19,7 +19,8 @@ namespace {
 cwp::GrayImage TelloFrame() {
   cwp::GrayImage g(960, 720);
   for (int v = 0; v < 720; ++v)
-    for (int u = 0; u < 960; ++u) g.at(u, v) = static_cast<std::uint8_t>((u * 7 + v * 13 + (u * v) % 17) % 256);
+    for (int u = 0; u < 960; ++u)
+      g.at(u, v) = static_cast<std::uint8_t>((u * 7 + v * 13 + (u * v) % 17) % 256);
   return g;
 }
 
@@ -39,7 +40,8 @@ void BM_ControlStep960x720(benchmark::State& state) {
     const Eigen::VectorXd u = policy.Act(encoder.Encode(small) - s_star);
     benchmark::DoNotOptimize(u.data());
   }
-  state.counters["Hz"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["Hz"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["threads"] = threads;
 }
 

@@ -54,9 +54,11 @@ void BM_PendulumExample(benchmark::State& state) {
     for (const auto& tr : cwp::RolloutMany(pendulum, c0, starts, online.rollout, 1).trajectories)
       mb.push_back(cwp::EvaluateTrajectory(tr));
     for (const auto& tr :
-         cwp::RolloutMany(pendulum, r.policy.AsController(), starts, online.rollout, 1).trajectories)
+         cwp::RolloutMany(pendulum, r.policy.AsController(), starts, online.rollout, 1)
+             .trajectories)
       ml.push_back(cwp::EvaluateTrajectory(tr));
-    settle_ratio = cwp::Summarize(ml).median_settling_time / cwp::Summarize(mb).median_settling_time;
+    settle_ratio =
+        cwp::Summarize(ml).median_settling_time / cwp::Summarize(mb).median_settling_time;
   }
   state.counters["settling_ratio"] = settle_ratio;
 }

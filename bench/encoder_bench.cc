@@ -4,7 +4,6 @@
 // second, batch 64 with the B^2-pair loss, Adam). Arguments: input width,
 // input height, width multiplier x 100 (and libtorch threads for inference).
 #include <benchmark/benchmark.h>
-
 #include <torch/optim/adam.h>
 
 #include "cwp/core/image.h"
@@ -28,9 +27,11 @@ void BM_EncodeBatch1(benchmark::State& state) {
   const cwp::ImageEncoder enc(Options(state), 1);
   enc.impl()->psi->FuseBatchNorm();  // as ImageEncoder::Load does
   cwp::GrayImage img(enc.options().input_width, enc.options().input_height);
-  for (size_t i = 0; i < img.pixels.size(); ++i) img.pixels[i] = static_cast<std::uint8_t>(i * 31 % 251);
+  for (size_t i = 0; i < img.pixels.size(); ++i)
+    img.pixels[i] = static_cast<std::uint8_t>(i * 31 % 251);
   for (auto _ : state) benchmark::DoNotOptimize(enc.Encode(img).data());
-  state.counters["Hz"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["Hz"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["threads"] = threads;
 }
 
@@ -51,8 +52,8 @@ void BM_TrainStep64(benchmark::State& state) {
     l.total().backward();
     adam.step();
   }
-  state.counters["images/s"] =
-      benchmark::Counter(64.0 * static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["images/s"] = benchmark::Counter(64.0 * static_cast<double>(state.iterations()),
+                                                  benchmark::Counter::kIsRate);
   state.counters["threads"] = threads;
 }
 
@@ -60,7 +61,21 @@ void BM_TrainStep64(benchmark::State& state) {
 
 // Default encoder (64x48, width 0.5), the paper's full width, and larger inputs.
 // Last argument: libtorch threads (0: all cores).
-BENCHMARK(BM_EncodeBatch1)->Args({64, 48, 50, 0})->Args({64, 48, 50, 1})->Args({64, 48, 38, 0})->Args({64, 48, 38, 1})->Args({64, 48, 25, 0})->Args({64, 48, 100, 0})
-    ->Args({64, 64, 100, 0})->Args({128, 96, 50, 0})->Args({128, 128, 100, 0})->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_TrainStep64)->Args({64, 48, 50})->Args({64, 48, 100})->Args({128, 96, 50})
-    ->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_EncodeBatch1)
+    ->Args({64, 48, 50, 0})
+    ->Args({64, 48, 50, 1})
+    ->Args({64, 48, 38, 0})
+    ->Args({64, 48, 38, 1})
+    ->Args({64, 48, 25, 0})
+    ->Args({64, 48, 100, 0})
+    ->Args({64, 64, 100, 0})
+    ->Args({128, 96, 50, 0})
+    ->Args({128, 128, 100, 0})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(BM_TrainStep64)
+    ->Args({64, 48, 50})
+    ->Args({64, 48, 100})
+    ->Args({128, 96, 50})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();

@@ -22,12 +22,13 @@ void RenderAt(benchmark::State& state, const cwp::CameraIntrinsics& k) {
   for (auto _ : state) {
     const double t = 0.01 * (i++ % 200);
     s.p_WB = {1.5 + 0.2 * std::sin(t), 0.3 * std::sin(2 * t), 1.5 + 0.1 * std::cos(t)};
-    s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(0.05 * std::sin(3 * t), Eigen::Vector3d::UnitZ()));
+    s.q_WB =
+        Eigen::Quaterniond(Eigen::AngleAxisd(0.05 * std::sin(3 * t), Eigen::Vector3d::UnitZ()));
     cwp::GrayImage g = r.Render(cwp::CameraPoseInWorld(s, rear));
     benchmark::DoNotOptimize(g.pixels.data());
   }
-  state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()),
-                                             benchmark::Counter::kIsRate);
+  state.counters["fps"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.SetLabel(std::to_string(k.width) + "x" + std::to_string(k.height));
 }
 

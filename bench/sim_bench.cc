@@ -4,9 +4,9 @@
 // (targets: >= 500 frames/s on one core; the preset in under a minute).
 //
 //   ./sim_bench
-#include <filesystem>
-
 #include <benchmark/benchmark.h>
+
+#include <filesystem>
 
 #include "cwp/flightdata/collect.h"
 #include "cwp/flightdata/flight_dataset.h"
@@ -59,7 +59,8 @@ BENCHMARK(BM_SimFrame_PaperSim720x405)->Unit(benchmark::kMillisecond);
 // `cwp collect --config configs/collect_real.json` without the CLI: 97 PBVS
 // flights with 64x48 frames, written to HDF5.
 void BM_CollectRealPreset(benchmark::State& state) {
-  const cwp::SceneRenderer renderer = MakeRenderer(cwp::CameraIntrinsics::TelloEdu().Scaled(64, 48));
+  const cwp::SceneRenderer renderer =
+      MakeRenderer(cwp::CameraIntrinsics::TelloEdu().Scaled(64, 48));
   const cwp::RenderFn render = renderer.MakeRenderFn(cwp::CameraMount());
   const auto path = std::filesystem::temp_directory_path() / "cwp_sim_bench.h5";
   long frames = 0;

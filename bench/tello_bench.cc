@@ -42,7 +42,8 @@ const Stream& TelloStream() {
     std::mt19937_64 rng(1);
     for (int k = 0; k < 60; ++k) {
       cwp::GrayImage g = cwp::ResizeArea(f(At(0.005 * k)), 960, 720);
-      for (auto& p : g.pixels) p = static_cast<std::uint8_t>(std::clamp<int>(p + static_cast<int>(rng() % 5) - 2, 0, 255));
+      for (auto& p : g.pixels)
+        p = static_cast<std::uint8_t>(std::clamp<int>(p + static_cast<int>(rng() % 5) - 2, 0, 255));
       st.datagrams.push_back(cwp::PacketizeH264(enc.Encode(g)));
       st.frames.push_back(std::move(g));
     }
@@ -90,16 +91,18 @@ void BM_DecodeTello960x720(benchmark::State& state) {
     bytes += player.DecodeNext(&out);
     benchmark::DoNotOptimize(out.data());
   }
-  state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
-  state.counters["kB/frame"] = static_cast<double>(bytes) / 1000.0 / static_cast<double>(state.iterations());
+  state.counters["fps"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["kB/frame"] =
+      static_cast<double>(bytes) / 1000.0 / static_cast<double>(state.iterations());
 }
 
 void BM_EmulatorFrame960x720(benchmark::State& state) {
   // render_scale = range(0) / 100
   const double scale = state.range(0) / 100.0;
   const cwp::CameraIntrinsics cam = cwp::CameraIntrinsics::TelloEdu();
-  const cwp::SceneRenderer r(cwp::SceneOptions{},
-                             cam.Scaled(static_cast<int>(960 * scale), static_cast<int>(720 * scale)));
+  const cwp::SceneRenderer r(cwp::SceneOptions{}, cam.Scaled(static_cast<int>(960 * scale),
+                                                             static_cast<int>(720 * scale)));
   const cwp::RenderFn f = r.MakeRenderFn(cwp::CameraMount());
   cwp::H264Encoder enc(cwp::H264EncoderOptions{});
   int k = 0;
@@ -109,7 +112,8 @@ void BM_EmulatorFrame960x720(benchmark::State& state) {
     const auto d = cwp::PacketizeH264(enc.Encode(g));
     benchmark::DoNotOptimize(d.data());
   }
-  state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["fps"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 
 // Datagrams of one frame in -> velocity command out, as in `cwp fly`.
@@ -126,10 +130,12 @@ void BM_FrameToCommand960x720(benchmark::State& state) {
     out.clear();
     player.DecodeNext(&out);
     if (out.empty()) continue;
-    const Eigen::VectorXd u = policy.Act(encoder.Encode(cwp::ResizeArea(out.back(), 64, 48)) - s_star);
+    const Eigen::VectorXd u =
+        policy.Act(encoder.Encode(cwp::ResizeArea(out.back(), 64, 48)) - s_star);
     benchmark::DoNotOptimize(u.data());
   }
-  state.counters["Hz"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["Hz"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 
 }  // namespace

@@ -23,6 +23,7 @@ packages=(
   fonts-dejavu-core     # the font the figures use
   python3-jsonschema    # the test JsonOutputsMatchSchemas: JSON outputs against docs/schemas/
   clang                 # the fuzz build (fuzz/, scripts/fuzz.sh, the test FuzzSmoke): clang 14
+  clang-format          # the format check of the CI (scripts/check-format.sh; .clang-format)
   libclang-rt-14-dev    # libFuzzer's runtime (libclang_rt.fuzzer-x86_64.a) and ASan/UBSan's
 )
 

@@ -86,7 +86,8 @@ def run_commands(cwp, inp, out, failures):
         t0 = time.monotonic()
         r = subprocess.run(argv, capture_output=True, text=True, timeout=120)
         print("  cwp %-14s %.1f s" % (name, time.monotonic() - t0))
-        if r.returncode != 0:
+        # `cwp lyapunov` exits 3 when the data are not certified (its outputs are written).
+        if r.returncode != 0 and not (name == "lyapunov" and r.returncode == 3):
             failures.append("cwp %s exited %d: %s" % (name, r.returncode, r.stderr.strip()[-2000:]))
             return False
     return True

@@ -22,6 +22,7 @@
 #include <string>
 #include <thread>
 
+#include "cwp/app/exit_codes.h"
 #include "cwp/core/dataset.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -33,6 +34,7 @@
 #include "cwp/flightdata/flight_journal.h"
 #include "cwp/render/image_io.h"
 #include "cwp/systems/system.h"
+#include "cwp/version.h"
 #include "cwp/vision/encoder.h"
 
 namespace cwp {
@@ -123,7 +125,7 @@ TEST(Cli, LyapunovCertifiesStableDataAndWritesJson) {
                                                // flat optimal face
 }
 
-TEST(Cli, LyapunovDoesNotCertifyUnstableDataButExitsZero) {
+TEST(Cli, LyapunovDoesNotCertifyUnstableDataAndExitsThree) {
   // x' = +0.5 x: growing trajectories.
   std::string csv = "traj,t,x1,x2,u1\n";
   for (int k = 0; k < 4; ++k)
@@ -140,7 +142,7 @@ TEST(Cli, LyapunovDoesNotCertifyUnstableDataButExitsZero) {
   WriteFileAtomic(data, csv);
   const fs::path out = Fresh("unstable_out");
   const RunResult r = RunCwp("lyapunov --quiet --data " + data.string() + " --out " + out.string());
-  ASSERT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_EQ(r.exit_code, kExitNotCertified) << r.err;  // and its outputs are written
   const json j = ReadJson(out / "lyapunov.json");
   EXPECT_FALSE(j["certified"].get<bool>());
   EXPECT_LE(j["eta"].get<double>(), 0.0);
@@ -243,8 +245,41 @@ TEST(Cli, BadInputGivesOneLineErrorNonZeroExitAndNoOutput) {
   const RunResult missing = RunCwp("lyapunov --data /nonexistent.csv --out " + out.string());
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_THAT(missing.err, HasSubstr("/nonexistent.csv: no such file"));
-  EXPECT_NE(RunCwp("lyapunov --data").exit_code, 0);  // CLI11 usage error
+  EXPECT_EQ(RunCwp("lyapunov --data").exit_code, kExitUsage);
   EXPECT_NE(RunCwp("example nosuchsystem --out " + out.string()).exit_code, 0);
+}
+
+// The documented exit codes for every command: 0 for --help, 2 for an unknown
+// option and for a missing value (not CLI11's own 105-109); no command at all is
+// a usage error too, --version is 0. The commands run side by side in one shell.
+TEST(Cli, UsageErrorsExitTwoAndHelpExitsZeroForEveryCommand) {
+  const std::vector<std::string> commands = {
+      "lyapunov",       "learn",   "train-rl",      "act",          "example",        "log",
+      "tables",         "compare", "collect",       "export-csv",   "contact-sheet",  "evaluate",
+      "train-encoder",  "run",     "fly",           "collect-real", "tello-emulator", "replay",
+      "recover-flight", "render",  "encode-dataset"};
+  const fs::path dir = Fresh("exit_codes");
+  fs::create_directories(dir);
+  std::string script;
+  for (const std::string& c : commands)
+    for (const std::string& how : {std::string("help"), std::string("bad")}) {
+      const std::string args = how == "help" ? " --help" : " --no-such-option";
+      script += "( " + kCwp + " " + c + args + " >/dev/null 2>&1; echo $? > " +
+                (dir / (c + "." + how)).string() + " ) &\n";
+    }
+  script += "wait\n";
+  WriteFileAtomic(dir / "run.sh", script);
+  ASSERT_EQ(std::system(("bash " + (dir / "run.sh").string()).c_str()), 0);
+  for (const std::string& c : commands) {
+    EXPECT_EQ(ReadFile(dir / (c + ".help")), "0\n") << c << " --help";
+    EXPECT_EQ(ReadFile(dir / (c + ".bad")), std::to_string(kExitUsage) + "\n")
+        << c << " --no-such-option";
+  }
+  EXPECT_EQ(RunCwp("").exit_code, kExitUsage);
+  EXPECT_EQ(RunCwp("no-such-command").exit_code, kExitUsage);
+  const RunResult v = RunCwp("--version");
+  EXPECT_EQ(v.exit_code, kExitOk);
+  EXPECT_EQ(v.out, std::string(kProgram) + "\n");
 }
 
 // nlohmann's parser throws out_of_range, not parse_error, for a number such as

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "cwp/app/exit_codes.h"
 #include "cwp/app/report.h"
 #include "cwp/app/svg_plot.h"
 #include "cwp/core/error.h"
@@ -70,7 +71,7 @@ int RunLyapunovCommand(const LyapunovCommand& c) {
   set.Add(c.out / "lyapunov.json", WithFormat(j, "cwp-lyapunov", 1).dump(2) + "\n");
   set.Commit();
   if (!c.quiet) std::fprintf(stderr, "[lyapunov] %s\n", s.BriefReport().c_str());
-  return 0;
+  return s.certified ? kExitOk : kExitNotCertified;
 }
 
 void WriteLearnOutputs(const fs::path& out, const std::string& mode, const std::string& data_label,

@@ -19,7 +19,8 @@ struct LyapunovCommand {
   LyapunovOptions options;
   bool quiet = false;
 };
-/// `cwp lyapunov`: DIR/lyapunov.json and DIR/margins.csv. Returns 0 (certified or not).
+/// `cwp lyapunov`: DIR/lyapunov.json and DIR/margins.csv (written certified or
+/// not). Returns kExitOk when certified, kExitNotCertified otherwise.
 int RunLyapunovCommand(const LyapunovCommand& c);
 
 struct LearnCommand {

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cwp/app/camera_setup.h"
+#include "cwp/app/progress.h"
 #include "cwp/app/report.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -235,22 +236,15 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
   g_stop = 0;
   auto prev_int = std::signal(SIGINT, OnStop);
   auto prev_term = std::signal(SIGTERM, OnStop);
-  auto last_print = std::chrono::steady_clock::now() - std::chrono::seconds(1);
   EncoderTrainSummary s;
+  Progress progress("train-encoder", c.quiet);
   try {
     s = TrainEncoder(o, data, c.out, c.resume, [&](const EncoderTrainProgress& p) {
-      const auto now = std::chrono::steady_clock::now();
-      if (!c.quiet && (now - last_print > std::chrono::milliseconds(250) || p.step == p.steps)) {
-        last_print = now;
-        const int width = 24, filled = static_cast<int>(width * p.step / std::max(1, p.steps));
-        std::fprintf(stderr,
-                     "\r[train-encoder] epoch %d/%d [%s%s] %d/%d  loss %.4f  elapsed %s  ETA %s   ",
-                     p.epoch, p.epochs, std::string(filled, '#').c_str(),
-                     std::string(width - filled, '.').c_str(), p.step, p.steps, p.loss,
-                     FormatDuration(p.elapsed_s).c_str(), FormatDuration(p.eta_s).c_str());
-        if (p.step == p.steps) std::fprintf(stderr, "\n");
-        std::fflush(stderr);
-      }
+      char detail[64];
+      std::snprintf(detail, sizeof detail, "steps (epoch %d/%d)  loss %.4f", p.epoch, p.epochs,
+                    p.loss);
+      progress.Update(static_cast<long>(p.epoch - 1) * p.steps + p.step,
+                      static_cast<long>(p.epochs) * p.steps, detail, p.eta_s);
       return g_stop == 0;
     });
   } catch (...) {

@@ -2,9 +2,8 @@
 // `cwp train-encoder` (issue 4): metric learning of the image encoder on a
 // flight dataset, with progress, checkpoints, resume, a report and figures.
 #include <filesystem>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "cwp/vision/encoder.h"
 
@@ -12,15 +11,16 @@ namespace cwp {
 
 /// The options of a train-encoder config {"encoder": {...}, "training": {...}}
 /// (unknown keys and wrong types refused, naming `path`).
-EncoderTrainOptions EncoderOptionsFromJson(const nlohmann::json& config, const std::filesystem::path& path);
+EncoderTrainOptions EncoderOptionsFromJson(const nlohmann::json& config,
+                                           const std::filesystem::path& path);
 
 struct TrainEncoderCommand {
   std::filesystem::path data, out;
   std::filesystem::path config;  ///< optional JSON {"encoder": {...}, "training": {...}}
   bool resume = false;
-  int epochs = 0;                ///< > 0 overrides the config
-  long long seed = -1;           ///< >= 0 overrides the config
-  int threads = 0;               ///< libtorch threads (0: all cores)
+  int epochs = 0;       ///< > 0 overrides the config
+  long long seed = -1;  ///< >= 0 overrides the config
+  int threads = 0;      ///< libtorch threads (0: all cores)
   bool quiet = false;
 };
 /// Writes DIR/checkpoint.{pt,json} every epoch, then DIR/encoder.{pt,json},

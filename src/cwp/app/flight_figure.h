@@ -9,6 +9,7 @@
 namespace cwp {
 
 /// Writes the PNG; throws cwp::Error when `data` lacks the real-flight columns.
-void WriteFlightFigure(const std::filesystem::path& png, const FlightDataset& data, const std::string& title);
+void WriteFlightFigure(const std::filesystem::path& png, const FlightDataset& data,
+                       const std::string& title);
 
 }  // namespace cwp

@@ -8,6 +8,7 @@
 
 #include "cwp/app/commands.h"
 #include "cwp/app/encoder_commands.h"
+#include "cwp/app/exit_codes.h"
 #include "cwp/app/run_command.h"
 #include "cwp/app/sim_commands.h"
 #include "cwp/app/system_commands.h"
@@ -439,7 +440,9 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // CLI11 prints the message (or the help); its own codes (105-109) are folded
+    // into the one usage code.
+    return app.exit(e) == 0 ? cwp::kExitOk : cwp::kExitUsage;
   }
 
   try {
@@ -500,11 +503,11 @@ int main(int argc, char** argv) {
     if (*c_encode) return cwp::RunEncodeDatasetCommand(enc_data, enc_encoder, enc_out, enc_stride);
   } catch (const cwp::Error& e) {
     std::fprintf(stderr, "cwp: error: %s\n", e.what());
-    return 1;
+    return cwp::kExitBadInput;
   } catch (const std::exception& e) {
     std::string what = e.what();
     std::fprintf(stderr, "cwp: error: %s\n", what.substr(0, what.find('\n')).c_str());
-    return 1;
+    return cwp::kExitBadInput;
   }
-  return 0;
+  return cwp::kExitOk;
 }

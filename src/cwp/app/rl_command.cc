@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cwp/app/commands.h"
+#include "cwp/app/progress.h"
 #include "cwp/app/report.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -224,21 +225,14 @@ int RunTrainRlCommand(const TrainRlCommand& c) {
                  label.c_str(), c.data.string().c_str(), data.trajectories.size(),
                  data.num_samples(), data.n, data.m,
                  static_cast<unsigned long long>(c.options.seed));
-  auto last_print = std::chrono::steady_clock::now() - std::chrono::seconds(10);
-  const bool tty = StderrIsTerminal();
   try {
     RlTrainer t(data, c.options);
+    Progress progress(label, c.quiet);
     t.Train(c.options.steps, [&](const RlProgress& p, int total) {
-      const auto now = std::chrono::steady_clock::now();
-      const auto gap = tty ? std::chrono::milliseconds(250) : std::chrono::milliseconds(10000);
-      if (c.quiet || (now - last_print < gap && p.step != total)) return;
-      last_print = now;
-      const double eta = p.seconds / p.step * (total - p.step);
-      std::fprintf(stderr, "%s[%s] %d/%d  critic loss %.4g  mean Q %.4g  elapsed %s  ETA %s%s",
-                   tty ? "\r" : "", label.c_str(), p.step, total, p.critic_loss, p.mean_q,
-                   FormatDuration(p.seconds).c_str(), FormatDuration(eta).c_str(),
-                   tty && p.step != total ? "   " : "\n");
-      std::fflush(stderr);
+      char detail[80];
+      std::snprintf(detail, sizeof detail, "steps  critic loss %.4g  mean Q %.4g", p.critic_loss,
+                    p.mean_q);
+      progress.Update(p.step, total, detail);
     });
     WriteRlOutputs(c, t, data, json::object());
     if (!c.quiet)

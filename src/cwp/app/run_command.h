@@ -14,8 +14,9 @@
 // makes every later stage run. `--from STAGE` reruns from STAGE on. The stamp is
 // written last, so an interrupted stage is rerun on the next call (its partial
 // outputs are replaced: evaluation writes to DIR/eval.part and renames), and
-// an interrupted encoder stage resumes from its last epoch checkpoint. Each stage is one of the standalone commands (collect,
-// train-encoder, encode-dataset, learn, evaluate), with the same outputs.
+// an interrupted encoder stage resumes from its last epoch checkpoint. Each stage is one of the
+// standalone commands (collect, train-encoder, encode-dataset, learn, evaluate), with the same
+// outputs.
 #include <filesystem>
 #include <string>
 
@@ -23,9 +24,9 @@ namespace cwp {
 
 struct RunCommand {
   std::filesystem::path config, out;
-  std::string from;   ///< "" or a stage name: rerun from it
-  std::string scene;  ///< --scene FILE: the painting (collect, evaluation)
-  bool check = false; ///< --check: validate the config, print each stage's status, run nothing
+  std::string from;    ///< "" or a stage name: rerun from it
+  std::string scene;   ///< --scene FILE: the painting (collect, evaluation)
+  bool check = false;  ///< --check: validate the config, print each stage's status, run nothing
   bool quiet = false;
 };
 /// The stage names, in order.

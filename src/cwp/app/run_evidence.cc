@@ -18,7 +18,8 @@ std::vector<LatentRun> LatentRuns(const json& evaluation) {
       if (f[k].empty()) continue;
       const std::vector<double> e = f[k].get<std::vector<double>>();
       run.t.push_back(t[k].get<double>());
-      run.e.push_back(Eigen::Map<const Eigen::VectorXd>(e.data(), static_cast<Eigen::Index>(e.size())));
+      run.e.push_back(
+          Eigen::Map<const Eigen::VectorXd>(e.data(), static_cast<Eigen::Index>(e.size())));
       run.p.emplace_back(p[k][0].get<double>(), p[k][1].get<double>(), p[k][2].get<double>());
       run.v.emplace_back(v[k][0].get<double>(), v[k][1].get<double>(), v[k][2].get<double>());
     }
@@ -39,8 +40,9 @@ json ClosedLoopDecrease::ToJson() const {
                                               : json(nullptr)}};
 }
 
-ClosedLoopDecrease MeasureDecrease(const std::vector<LatentRun>& runs, const Eigen::MatrixXd& P, double eta,
-                                   double floor, double spacing_s, const std::string& set) {
+ClosedLoopDecrease MeasureDecrease(const std::vector<LatentRun>& runs, const Eigen::MatrixXd& P,
+                                   double eta, double floor, double spacing_s,
+                                   const std::string& set) {
   ClosedLoopDecrease d;
   std::vector<double> ratios;
   for (const auto& r : runs) {
@@ -58,8 +60,10 @@ ClosedLoopDecrease MeasureDecrease(const std::vector<LatentRun>& runs, const Eig
       const double v0 = QuadraticV(P, r.e[k]), v1 = QuadraticV(P, r.e[j]);
       const double dt = r.t[j] - r.t[k];
       ++d.pairs;
-      if (v1 < v0) ++d.decreasing;
-      else monotone = false;
+      if (v1 < v0)
+        ++d.decreasing;
+      else
+        monotone = false;
       if ((v1 - v0) / dt <= -eta * r.e[k].squaredNorm()) ++d.at_rate;
     }
     if (monotone) ++d.monotone_runs;
@@ -71,7 +75,8 @@ ClosedLoopDecrease MeasureDecrease(const std::vector<LatentRun>& runs, const Eig
   } else {
     std::sort(ratios.begin(), ratios.end());
     const size_t n = ratios.size();
-    d.median_final_over_initial_v = n % 2 ? ratios[n / 2] : 0.5 * (ratios[n / 2 - 1] + ratios[n / 2]);
+    d.median_final_over_initial_v =
+        n % 2 ? ratios[n / 2] : 0.5 * (ratios[n / 2 - 1] + ratios[n / 2]);
   }
   return d;
 }

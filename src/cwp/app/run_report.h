@@ -2,10 +2,9 @@
 // The report of `cwp run`: DIR/metrics.json, PNG figures and a self-contained
 // DIR/report.html (figures embedded as base64, opens offline).
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 namespace cwp {
 

@@ -8,6 +8,7 @@
 #include <optional>
 
 #include "cwp/app/camera_setup.h"
+#include "cwp/app/progress.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/image_resize.h"
@@ -75,21 +76,22 @@ int RunCollectCommand(const CollectCommand& c) {
   auto previous_int = std::signal(SIGINT, OnSignal);
   auto previous_term = std::signal(SIGTERM, OnSignal);
   FlightDatasetWriter writer(c.out);
-  const CollectSummary s = CollectWithCameras(
-      options, camera, writer,
-      [&](const CollectProgress& p) {
-        if (!c.quiet) {
-          std::fprintf(stderr, "\r[collect] trajectory %d/%d  frames %ld  final error %.3f m %s",
-                       p.trajectory + 1, p.total, p.frames, p.final_error_m,
-                       p.converged ? "converged    " : "NOT converged");
-          std::fflush(stderr);
-        }
-        return g_interrupted == 0;
-      },
-      render_config);
+  CollectSummary s;
+  {
+    Progress progress("collect", c.quiet);
+    s = CollectWithCameras(
+        options, camera, writer,
+        [&](const CollectProgress& p) {
+          char detail[96];
+          std::snprintf(detail, sizeof detail, "trajectories  frames %ld  final error %.3f m %s",
+                        p.frames, p.final_error_m, p.converged ? "converged" : "NOT converged");
+          progress.Update(p.trajectory + 1, p.total, detail);
+          return g_interrupted == 0;
+        },
+        render_config);
+  }
   std::signal(SIGINT, previous_int);
   std::signal(SIGTERM, previous_term);
-  if (!c.quiet) std::fprintf(stderr, "\n");
   CWP_THROW_IF(s.interrupted, "collection interrupted after ", s.trajectories, " trajectories; no ",
                c.out.string(), " written");
   writer.Finish();
@@ -198,7 +200,10 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
     }
     cameras = loop.cameras;
   }
-  EvaluationSummary s = EvaluateWithCameras(o, factory, cameras, c.controller);
+  Progress progress("evaluate " + c.controller, c.quiet);
+  EvaluationSummary s =
+      EvaluateWithCameras(o, factory, cameras, c.controller,
+                          [&](int done, int total) { progress.Update(done, total, "runs"); });
   if (cameras) s.camera_json = cam.ToJson().dump();
   WriteEvaluationCsv(c.out / "evaluation.csv", s);
   WriteEvaluationJson(c.out / "evaluation.json", s);

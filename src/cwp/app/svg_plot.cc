@@ -30,27 +30,33 @@ std::string NormPlotSvg(const Dataset& reference, const Dataset& candidate,
   char buf[256];
   std::snprintf(buf, sizeof(buf),
                 "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%.0f\" height=\"%.0f\" "
-                "font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%%\" height=\"100%%\" fill=\"white\"/>\n",
+                "font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%%\" "
+                "height=\"100%%\" fill=\"white\"/>\n",
                 W, H);
   s += buf;
-  s += "<text x=\"" + std::to_string(int(W / 2)) + "\" y=\"22\" text-anchor=\"middle\" font-size=\"14\">" + title + "</text>\n";
+  s += "<text x=\"" + std::to_string(int(W / 2)) +
+       "\" y=\"22\" text-anchor=\"middle\" font-size=\"14\">" + title + "</text>\n";
   for (double l = l0; l <= l1 + 1e-9; l += 1) {
-    std::snprintf(buf, sizeof(buf),
-                  "<line x1=\"%.1f\" x2=\"%.1f\" y1=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/><text x=\"%.1f\" "
-                  "y=\"%.1f\" text-anchor=\"end\">1e%d</text>\n",
-                  left, W - right, Y(std::pow(10, l)), Y(std::pow(10, l)), left - 6, Y(std::pow(10, l)) + 4, int(l));
+    std::snprintf(
+        buf, sizeof(buf),
+        "<line x1=\"%.1f\" x2=\"%.1f\" y1=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/><text x=\"%.1f\" "
+        "y=\"%.1f\" text-anchor=\"end\">1e%d</text>\n",
+        left, W - right, Y(std::pow(10, l)), Y(std::pow(10, l)), left - 6, Y(std::pow(10, l)) + 4,
+        int(l));
     s += buf;
   }
   for (int k = 0; k <= 5; ++k) {
     const double t = t_max * k / 5;
-    std::snprintf(buf, sizeof(buf), "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">%.3g</text>\n",
-                  X(t), H - bottom + 18, t);
+    std::snprintf(buf, sizeof(buf),
+                  "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">%.3g</text>\n", X(t),
+                  H - bottom + 18, t);
     s += buf;
   }
-  std::snprintf(buf, sizeof(buf),
-                "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">t [s]</text><text x=\"16\" y=\"%.1f\" "
-                "transform=\"rotate(-90 16 %.1f)\" text-anchor=\"middle\">|x|</text>\n",
-                (W + left) / 2, H - 8, H / 2, H / 2);
+  std::snprintf(
+      buf, sizeof(buf),
+      "<text x=\"%.1f\" y=\"%.1f\" text-anchor=\"middle\">t [s]</text><text x=\"16\" y=\"%.1f\" "
+      "transform=\"rotate(-90 16 %.1f)\" text-anchor=\"middle\">|x|</text>\n",
+      (W + left) / 2, H - 8, H / 2, H / 2);
   s += buf;
   auto draw = [&](const Dataset& d, const char* colour) {
     for (const auto& tr : d.trajectories) {

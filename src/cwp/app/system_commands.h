@@ -25,12 +25,13 @@ int RunLogCommand(const LogCommand& c);
 
 struct CompareCommand {
   std::string system;
-  std::filesystem::path policy;  ///< a `cwp learn` directory (policy, initial_policy/, dfunction.json)
-  std::filesystem::path out;     ///< DIR/compare.json
+  std::filesystem::path
+      policy;                 ///< a `cwp learn` directory (policy, initial_policy/, dfunction.json)
+  std::filesystem::path out;  ///< DIR/compare.json
   int starts = 50;
   std::uint64_t seed = 7;
-  double extrapolation = 1.25;   ///< held-out starts on the boundary of the box scaled by this
-  double horizon_s = 0;          ///< 0: the system's default
+  double extrapolation = 1.25;  ///< held-out starts on the boundary of the box scaled by this
+  double horizon_s = 0;         ///< 0: the system's default
   bool quiet = false;
 };
 /// Flies c_0, the behaviour clone, the learned policy and the LQR optimum

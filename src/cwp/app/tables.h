@@ -2,10 +2,9 @@
 // `cwp tables`: the README's and the report's results tables, generated from the
 // outputs (a run's metrics.json, or compare.json of `cwp compare`), as markdown.
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 namespace cwp {
 

@@ -8,30 +8,29 @@
 //   rows    one sample each; rows of one trajectory are contiguous; `traj` is any
 //           label without a comma; t [s] strictly increasing within a trajectory.
 // Every trajectory has at least two samples. Cells are finite decimal numbers.
+#include <Eigen/Core>
 #include <filesystem>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace cwp {
 
 /// One trajectory of N samples. Row i of `x`, `u`, `xdot` is the sample at t(i).
 struct Trajectory {
-  std::string label;      ///< the CSV `traj` cell
-  Eigen::VectorXd t;      ///< sample times [s], (N), strictly increasing
-  Eigen::MatrixXd x;      ///< states, (N x n)
-  Eigen::MatrixXd u;      ///< actions, (N x m); m may be 0
-  Eigen::MatrixXd xdot;   ///< state derivatives, (N x n), or (0 x 0) when not measured
+  std::string label;     ///< the CSV `traj` cell
+  Eigen::VectorXd t;     ///< sample times [s], (N), strictly increasing
+  Eigen::MatrixXd x;     ///< states, (N x n)
+  Eigen::MatrixXd u;     ///< actions, (N x m); m may be 0
+  Eigen::MatrixXd xdot;  ///< state derivatives, (N x n), or (0 x 0) when not measured
 
   int size() const { return static_cast<int>(t.size()); }
 };
 
 /// A set of trajectories of one system: state dimension n, action dimension m.
 struct Dataset {
-  int n = 0;               ///< state dimension
-  int m = 0;               ///< action dimension
-  bool has_xdot = false;   ///< every trajectory carries xdot
+  int n = 0;              ///< state dimension
+  int m = 0;              ///< action dimension
+  bool has_xdot = false;  ///< every trajectory carries xdot
   std::vector<Trajectory> trajectories;
 
   /// Total number of samples over all trajectories.

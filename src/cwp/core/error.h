@@ -42,7 +42,7 @@ std::string Concat(const Args&... args) {
 #define CWP_DEBUG_ASSERT(cond) CWP_CHECK(cond)
 #endif
 /// Throws cwp::Error with the streamed arguments concatenated when `cond` holds.
-#define CWP_THROW_IF(cond, ...)                                     \
-  do {                                                              \
+#define CWP_THROW_IF(cond, ...)                                         \
+  do {                                                                  \
     if (cond) throw ::cwp::Error(::cwp::internal::Concat(__VA_ARGS__)); \
   } while (0)

@@ -7,8 +7,8 @@
 namespace cwp {
 
 struct GrayImage {
-  int width = 0;   ///< [px]
-  int height = 0;  ///< [px]
+  int width = 0;                     ///< [px]
+  int height = 0;                    ///< [px]
   std::vector<std::uint8_t> pixels;  ///< (height x width), row-major
 
   GrayImage() = default;

@@ -20,7 +20,8 @@ std::vector<std::vector<Tap>> Taps(int n_in, int n_out) {
   for (int o = 0; o < n_out; ++o) {
     const double a = o * s, b = (o + 1) * s;
     const double len = b - a;
-    for (int i = static_cast<int>(std::floor(a)); i < std::min(n_in, static_cast<int>(std::ceil(b))); ++i) {
+    for (int i = static_cast<int>(std::floor(a));
+         i < std::min(n_in, static_cast<int>(std::ceil(b))); ++i) {
       const double w = std::min<double>(b, i + 1) - std::max<double>(a, i);
       if (w > 1e-12) taps[o].push_back({i, static_cast<float>(w / len)});
     }
@@ -31,8 +32,8 @@ std::vector<std::vector<Tap>> Taps(int n_in, int n_out) {
 
 GrayImage ResizeArea(const GrayImage& in, int width, int height) {
   CWP_THROW_IF(in.empty(), "resize: empty input image");
-  CWP_THROW_IF(width <= 0 || height <= 0, "resize: target size must be positive, got ", width,
-               "x", height);
+  CWP_THROW_IF(width <= 0 || height <= 0, "resize: target size must be positive, got ", width, "x",
+               height);
   if (width == in.width && height == in.height) return in;
   if (in.width % width == 0 && in.height % height == 0) {
     // Integer factors (960x720 -> 64x48 is 15x15): exact block means in integers.
@@ -50,7 +51,8 @@ GrayImage ResizeArea(const GrayImage& in, int width, int height) {
           sums[u] += acc;
         }
       }
-      for (int u = 0; u < width; ++u) out.at(u, v) = static_cast<std::uint8_t>((sums[u] + n / 2) / n);
+      for (int u = 0; u < width; ++u)
+        out.at(u, v) = static_cast<std::uint8_t>((sums[u] + n / 2) / n);
     }
     return out;
   }
@@ -84,7 +86,8 @@ GrayImage UpscaleInteger(const GrayImage& in, int factor) {
     const std::uint8_t* src = &in.pixels[static_cast<size_t>(v) * in.width];
     for (int u = 0; u < in.width; ++u)
       for (int k = 0; k < factor; ++k) row[u * factor + k] = src[u];
-    for (int k = 1; k < factor; ++k) std::copy(row, row + out.width, row + static_cast<size_t>(k) * out.width);
+    for (int k = 1; k < factor; ++k)
+      std::copy(row, row + out.width, row + static_cast<size_t>(k) * out.width);
   }
   return out;
 }

@@ -38,7 +38,8 @@ TEST(ImageResizeTest, ConstantStaysConstantAndMeanIsKept) {
   GrayImage ramp(960, 720);
   double mean_in = 0, mean_out = 0;
   for (int v = 0; v < 720; ++v)
-    for (int u = 0; u < 960; ++u) mean_in += (ramp.at(u, v) = static_cast<std::uint8_t>((u * 7 + v * 3) % 256));
+    for (int u = 0; u < 960; ++u)
+      mean_in += (ramp.at(u, v) = static_cast<std::uint8_t>((u * 7 + v * 3) % 256));
   const GrayImage r = ResizeArea(ramp, 64, 48);
   for (auto p : r.pixels) mean_out += p;
   EXPECT_NEAR(mean_out / r.pixels.size(), mean_in / ramp.pixels.size(), 0.6);
@@ -48,7 +49,8 @@ TEST(ImageResizeTest, IntegerFactorFastPathIsTheRoundedBlockMean) {
   // 960x720 -> 64x48 (integer 15x15 blocks) is the rounded exact block mean.
   GrayImage in(960, 720);
   for (int v = 0; v < 720; ++v)
-    for (int u = 0; u < 960; ++u) in.at(u, v) = static_cast<std::uint8_t>((u * 7 + v * 13 + (u * v) % 17) % 256);
+    for (int u = 0; u < 960; ++u)
+      in.at(u, v) = static_cast<std::uint8_t>((u * 7 + v * 13 + (u * v) % 17) % 256);
   const GrayImage fast = ResizeArea(in, 64, 48);
   for (int v = 0; v < 48; ++v)
     for (int u = 0; u < 64; ++u) {
@@ -63,7 +65,6 @@ TEST(ImageResizeTest, RefusesBadInput) {
   EXPECT_THROW(ResizeArea(GrayImage(), 4, 4), Error);
   EXPECT_THROW(ResizeArea(GrayImage(4, 4), 0, 4), Error);
 }
-
 
 TEST(ImageResizeTest, IntegerUpscaleEqualsAreaResize) {
   GrayImage in(48, 36);

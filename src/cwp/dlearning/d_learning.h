@@ -24,14 +24,13 @@
 // Offline, a candidate c_{k+1} is kept when its own evaluation (the joint
 // program with its actions) certifies at least c_k's eta; otherwise c_k is kept
 // and delta halved.
+#include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <memory>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "cwp/core/dataset.h"
 #include "cwp/lyapunov/lyapunov_program.h"
@@ -41,8 +40,8 @@
 namespace cwp {
 
 struct DLearningOptions {
-  int hidden = 64;                 ///< width of the hidden layers of N_c
-  int layers = 4;                  ///< perceptron layers (the paper: 4)
+  int hidden = 64;  ///< width of the hidden layers of N_c
+  int layers = 4;   ///< perceptron layers (the paper: 4)
   /// The joint policy evaluation (its `lyapunov` member: normalization w,
   /// solver, noise floor; `form`: norm or rate; ridge; held-out trajectories).
   /// D-learning uses the rate form by default: it stays informative for a policy
@@ -54,25 +53,25 @@ struct DLearningOptions {
     return o;
   }();
   // Policy improvement.
-  int policy_steps = 500;          ///< Adam steps per iteration (warm started)
+  int policy_steps = 500;  ///< Adam steps per iteration (warm started)
   double policy_learning_rate = 1e-3;
   /// delta: allowed |c - c_ref| / u_max per iteration at |x| >= median |x|
   /// (linear below). < 0: derived from the data, the median spread of the logged
   /// actions around c_0 at that radius (the exploration).
   double trust_region = -1.0;
-  double trust_weight = 1e4;       ///< mu (large: the trust region is meant to hold); 0: no trust region
-  double mean_weight = 0.05;       ///< nu: weight of the mean decrease next to the softmin
-  double target_quantile = 0.75;   ///< q_target: this quantile of q under c_ref
+  double trust_weight = 1e4;  ///< mu (large: the trust region is meant to hold); 0: no trust region
+  double mean_weight = 0.05;  ///< nu: weight of the mean decrease next to the softmin
+  double target_quantile = 0.75;      ///< q_target: this quantile of q under c_ref
   double softmin_temperature = 0.05;  ///< tau, relative to the median q of c_ref
   // Behaviour cloning of c_0 (offline initialization).
-  int bc_steps = 800;              ///< Adam steps of the initial behaviour clone
+  int bc_steps = 800;  ///< Adam steps of the initial behaviour clone
   double bc_learning_rate = 2e-3;
   int batch_size = 512;
   // Algorithm 1.
-  int max_iterations = 5;          ///< iteration cap
-  double stop_tolerance = 0.02;    ///< stop when the certified eta changed less than this (relative)
-  std::uint64_t seed = 1;          ///< every generator derives from it
-  int num_threads = 0;             ///< libtorch threads; 0: all cores
+  int max_iterations = 5;        ///< iteration cap
+  double stop_tolerance = 0.02;  ///< stop when the certified eta changed less than this (relative)
+  std::uint64_t seed = 1;        ///< every generator derives from it
+  int num_threads = 0;           ///< libtorch threads; 0: all cores
   void Validate() const;
 };
 
@@ -125,7 +124,7 @@ class DFunction {
   /// Rows of x (N x n), u (N x m) -> D (N).
   Eigen::VectorXd Evaluate(const Eigen::MatrixXd& x, const Eigen::MatrixXd& u) const;
   const QuadraticDFunction& basis() const;
-  const Eigen::MatrixXd& P() const;  ///< the V this D is the derivative of
+  const Eigen::MatrixXd& P() const;                   ///< the V this D is the derivative of
   void Save(const std::filesystem::path& dir) const;  ///< DIR/dfunction.json
   /// Throws cwp::Error naming the file when DIR holds no valid D-function.
   static DFunction Load(const std::filesystem::path& dir);
@@ -136,33 +135,34 @@ class DFunction {
 /// One iteration k of Algorithm 1.
 struct IterationRecord {
   int k = 0;
-  int num_trajectories = 0;        ///< trajectories in the evaluation data (all policies so far)
-  int num_d_samples = 0;           ///< pairs in the D fit
+  int num_trajectories = 0;  ///< trajectories in the evaluation data (all policies so far)
+  int num_d_samples = 0;     ///< pairs in the D fit
   // Policy evaluation of c_k (the joint program).
-  double eta = 0.0;                ///< certified eta of c_k under D_k [1/s] (in the evaluation's form)
+  double eta = 0.0;  ///< certified eta of c_k under D_k [1/s] (in the evaluation's form)
   double eta_norm = 0.0, eta_rate = 0.0;  ///< both forms of c_k's decrease [1/s]
-  double median_rate = 0.0;        ///< median rate of c_k on the states [1/s]
-  double a = 0.0;                  ///< the program's a = -sigma
-  bool certified = false;          ///< c_k certified by D_k on the data
-  double satisfied_fraction = 0.0; ///< c_k: states with D_k(x, c_k(x)) decreasing
-  double region_fraction = 0.0;    ///< c_k: states in the certified sublevel set (1: all)
-  double settling_bound_s = 0.0;   ///< c_k: the certificate's 2% time (of the region when not all) [s]
+  double median_rate = 0.0;               ///< median rate of c_k on the states [1/s]
+  double a = 0.0;                         ///< the program's a = -sigma
+  bool certified = false;                 ///< c_k certified by D_k on the data
+  double satisfied_fraction = 0.0;        ///< c_k: states with D_k(x, c_k(x)) decreasing
+  double region_fraction = 0.0;           ///< c_k: states in the certified sublevel set (1: all)
+  double settling_bound_s =
+      0.0;  ///< c_k: the certificate's 2% time (of the region when not all) [s]
   std::string solver_status;
-  double b = 0.0;                  ///< max |D(m_i,u_i) - Vdot_i| / |m_i|^2 on the fitted pairs [1/s]
-  double b_rms = 0.0;              ///< rms of the same [1/s]
-  double b_rms_heldout = -1.0;     ///< on held-out trajectories (-1: none)
+  double b = 0.0;               ///< max |D(m_i,u_i) - Vdot_i| / |m_i|^2 on the fitted pairs [1/s]
+  double b_rms = 0.0;           ///< rms of the same [1/s]
+  double b_rms_heldout = -1.0;  ///< on held-out trajectories (-1: none)
   double heldout_satisfied_fraction = -1.0;  ///< c_k's decrease at eta on held-out states
   // Policy improvement.
-  double trust_region = 0.0;       ///< delta used
-  double eta_policy_before = 0.0;  ///< min_i q_i of c_k under D_k [1/s] (= eta)
-  double eta_policy = 0.0;         ///< min_i q_i of c_{k+1} predicted by D_k [1/s]
+  double trust_region = 0.0;               ///< delta used
+  double eta_policy_before = 0.0;          ///< min_i q_i of c_k under D_k [1/s] (= eta)
+  double eta_policy = 0.0;                 ///< min_i q_i of c_{k+1} predicted by D_k [1/s]
   double policy_satisfied_fraction = 0.0;  ///< c_{k+1} predicted by D_k: q_i > max(eta_k, 0)
   double policy_loss = 0.0;
-  double drift = 0.0;              ///< median |c_{k+1}(x) - c_0(x)|_inf / u_max on the states
+  double drift = 0.0;  ///< median |c_{k+1}(x) - c_0(x)|_inf / u_max on the states
   // The candidate's own evaluation (offline: the joint program with its actions).
-  double candidate_eta = 0.0;      ///< [1/s]
+  double candidate_eta = 0.0;  ///< [1/s]
   bool candidate_certified = false;
-  bool policy_accepted = true;     ///< false when c_{k+1} was rejected and c_k kept
+  bool policy_accepted = true;  ///< false when c_{k+1} was rejected and c_k kept
   double seconds = 0.0;
   // Online mode only: closed loop of the candidate and of the kept policy.
   double closed_loop_converged_fraction = -1.0;
@@ -184,8 +184,9 @@ struct BehaviourCloneSummary {
   /// noise's correlation time as the instrument is the other candidate; the one
   /// the joint evaluation rates better is c_0.
   std::string method = "least squares + perceptron";
-  double residual_autocorrelation = 0.0;  ///< lag-1 autocorrelation of u - c_0(x) along trajectories
-  int instrument_lag = 0;                 ///< samples (instrumental variables only)
+  double residual_autocorrelation =
+      0.0;                 ///< lag-1 autocorrelation of u - c_0(x) along trajectories
+  int instrument_lag = 0;  ///< samples (instrumental variables only)
   /// Under colored exploration both clones are candidates and D's evaluation
   /// picks c_0: the other one's method and eta (empty when there was no other).
   std::string alternative;
@@ -193,22 +194,24 @@ struct BehaviourCloneSummary {
 };
 
 struct DLearningResult {
-  Policy initial_policy;          ///< c_0 (behaviour clone offline; a network clone of the nominal law online)
-  Policy policy;                  ///< the final c_K
-  DFunction d_function;           ///< D of the final policy's evaluation
+  Policy
+      initial_policy;  ///< c_0 (behaviour clone offline; a network clone of the nominal law online)
+  Policy policy;       ///< the final c_K
+  DFunction d_function;                 ///< D of the final policy's evaluation
   PolicyEvaluation initial_evaluation;  ///< the joint program for c_0 on the data
-  PolicyEvaluation evaluation;    ///< the joint program for the final policy
+  PolicyEvaluation evaluation;          ///< the joint program for the final policy
   /// The strict program on the data (V decreasing on every logged pair): the
   /// certificate of the logged closed loop itself, evidence beside the learned D.
   LyapunovSummary data_certificate;
   bool has_data_certificate = false;
-  double trust_region = 0.0;      ///< delta of the first iteration (derived or given)
-  double support = 0.0;           ///< offline: the band around c_0 the policy stays in (0: none)
-  BehaviourCloneSummary clone;    ///< how c_0 was cloned
+  double trust_region = 0.0;    ///< delta of the first iteration (derived or given)
+  double support = 0.0;         ///< offline: the band around c_0 the policy stays in (0: none)
+  BehaviourCloneSummary clone;  ///< how c_0 was cloned
   std::vector<IterationRecord> iterations;
-  std::vector<Policy> iteration_policies;  ///< c_{k+1} as kept after iteration k (c_k when rejected)
+  std::vector<Policy>
+      iteration_policies;  ///< c_{k+1} as kept after iteration k (c_k when rejected)
   std::string stop_reason;
-  Dataset data;                   ///< all data used (online: every rollout)
+  Dataset data;  ///< all data used (online: every rollout)
   double seconds = 0.0;
 };
 
@@ -220,9 +223,9 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
 /// trajectories in the learning state (x, e.g. the latent error e) with the
 /// actions it took, and how the flights went.
 struct FlightBatch {
-  Dataset data;                        ///< closed-loop trajectories of this policy
-  double converged_fraction = 0.0;     ///< fraction of flights that converged
-  double median_settling_time_s = 0.0; ///< over the converged flights (NaN if none)
+  Dataset data;                         ///< closed-loop trajectories of this policy
+  double converged_fraction = 0.0;      ///< fraction of flights that converged
+  double median_settling_time_s = 0.0;  ///< over the converged flights (NaN if none)
 };
 /// Flies policy c_k (k = 1, 2, ...) and returns its batch; called once per iteration.
 using FlyFunction = std::function<FlightBatch(const Policy& policy, int k)>;
@@ -240,7 +243,8 @@ using FlyFunction = std::function<FlightBatch(const Policy& policy, int k)>;
 /// own flights. Every flight joins the data; a rejected candidate is dropped,
 /// c_k kept and the trust region halved.
 DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFunction& fly,
-                                     const DLearningOptions& options, bool require_no_slower = false,
+                                     const DLearningOptions& options,
+                                     bool require_no_slower = false,
                                      const ProgressCallback& progress = {});
 
 /// Online D-learning on a built-in system: c_0 is the system's nominal law; each
@@ -260,7 +264,7 @@ struct DTruthCheck {
   double grad_relative_rms = 0.0;  ///< rms |dD/du - dD_true/du| / rms |dD_true/du|
   double d_true_rms = 0.0;         ///< rms(D_true / |x|^2) [1/s], for scale
 };
-DTruthCheck CheckDAgainstTruth(const System& system, const DFunction& d, const Eigen::VectorXd& action_bound,
-                               int count, std::uint64_t seed);
+DTruthCheck CheckDAgainstTruth(const System& system, const DFunction& d,
+                               const Eigen::VectorXd& action_bound, int count, std::uint64_t seed);
 
 }  // namespace cwp

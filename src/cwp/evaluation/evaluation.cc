@@ -275,16 +275,16 @@ SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set)
 
 EvaluationSummary Evaluate(const EvaluationOptions& options,
                            const ControllerFactory& controller_factory, const RenderFn& render_fn,
-                           const std::string& name) {
+                           const std::string& name, const EvaluationProgress& progress) {
   CameraFactory camera;
   if (render_fn) camera = [render_fn](int, std::uint64_t) { return render_fn; };
-  return EvaluateWithCameras(options, controller_factory, camera, name);
+  return EvaluateWithCameras(options, controller_factory, camera, name, progress);
 }
 
 EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
                                       const ControllerFactory& controller_factory,
-                                      const CameraFactory& camera_factory,
-                                      const std::string& name) {
+                                      const CameraFactory& camera_factory, const std::string& name,
+                                      const EvaluationProgress& progress) {
   options.Validate();
   CWP_THROW_IF(!controller_factory, "evaluation: empty controller factory for \"", name, "\"");
 
@@ -308,6 +308,8 @@ EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
     runs[i].start = i < g_end ? grid[i] : i < r_end ? random[i - g_end] : extra[i - r_end];
   }
 
+  std::mutex progress_mutex;
+  int done = 0;
   auto run_one = [&](size_t i) {
     const VelocityController controller = controller_factory();
     const std::uint64_t run_seed = RunSeed(options.seed, static_cast<int>(i));
@@ -318,6 +320,10 @@ EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
     r.start_set = runs[i].start_set;
     r.start_index = runs[i].start_index;
     runs[i] = std::move(r);
+    if (progress) {
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      progress(++done, static_cast<int>(runs.size()));
+    }
   };
 
   const int threads = std::min<int>(options.threads, std::max<size_t>(1, runs.size()));

@@ -158,14 +158,19 @@ RunResult RunEpisode(const EvaluationOptions& options, const VelocityController&
 /// Must be thread-safe when EvaluationOptions::threads > 1.
 using CameraFactory = std::function<RenderFn(int run_index, std::uint64_t run_seed)>;
 
+/// Called after each run with the number of runs done and the total (from one
+/// thread at a time, in completion order).
+using EvaluationProgress = std::function<void(int done, int total)>;
+
 /// Runs the training grid and the held-out random starts; see the header comment.
 EvaluationSummary Evaluate(const EvaluationOptions& options,
                            const ControllerFactory& controller_factory, const RenderFn& render_fn,
-                           const std::string& name);
+                           const std::string& name, const EvaluationProgress& progress = {});
 /// The same with one camera per run from `camera_factory` (empty: no camera).
 EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
                                       const ControllerFactory& controller_factory,
-                                      const CameraFactory& camera_factory, const std::string& name);
+                                      const CameraFactory& camera_factory, const std::string& name,
+                                      const EvaluationProgress& progress = {});
 
 /// Aggregates runs (any subset) under the label `set`.
 SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set);

@@ -1,15 +1,15 @@
 #include "cwp/evaluation/evaluation.h"
 
+#include <gtest/gtest.h>
+
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <sstream>
 #include <mutex>
-#include <algorithm>
-
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -44,14 +44,13 @@ void ExpectPbvsConvergesEverywhere(const std::string& vehicle) {
   const EvaluationOptions o = RealFlight(vehicle);
   const auto t0 = std::chrono::steady_clock::now();
   const auto s = Evaluate(o, MakePbvsController(TargetPosition(o.scenario)), {}, "pbvs");
-  const double wall =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("[ info ] %s: %zu runs (97 grid + 20 random) in %.3f s wall; grid rate %.3f, "
-              "median final error %.4f m, median time to converge %.2f s, median path ratio "
-              "%.4f\n",
-              vehicle.c_str(), s.runs.size(), wall, s.grid.convergence_rate,
-              s.grid.median_final_error_m, s.grid.median_time_to_converge_s,
-              s.grid.median_path_ratio);
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::printf(
+      "[ info ] %s: %zu runs (97 grid + 20 random) in %.3f s wall; grid rate %.3f, "
+      "median final error %.4f m, median time to converge %.2f s, median path ratio "
+      "%.4f\n",
+      vehicle.c_str(), s.runs.size(), wall, s.grid.convergence_rate, s.grid.median_final_error_m,
+      s.grid.median_time_to_converge_s, s.grid.median_path_ratio);
   ASSERT_EQ(s.runs.size(), 117u);
   EXPECT_EQ(s.grid.runs, 97);
   EXPECT_EQ(s.random.runs, 20);
@@ -69,8 +68,12 @@ void ExpectPbvsConvergesEverywhere(const std::string& vehicle) {
   }
 }
 
-TEST(Evaluation, PbvsConvergesFromEveryStartKinematic) { ExpectPbvsConvergesEverywhere("kinematic"); }
-TEST(Evaluation, PbvsConvergesFromEveryStartQuadrotor) { ExpectPbvsConvergesEverywhere("quadrotor"); }
+TEST(Evaluation, PbvsConvergesFromEveryStartKinematic) {
+  ExpectPbvsConvergesEverywhere("kinematic");
+}
+TEST(Evaluation, PbvsConvergesFromEveryStartQuadrotor) {
+  ExpectPbvsConvergesEverywhere("quadrotor");
+}
 
 TEST(Evaluation, PbvsKinematicPathIsStraightFromAxisStarts) {
   const EvaluationOptions o = RealFlight("kinematic");
@@ -133,7 +136,9 @@ TEST(Evaluation, DivergingControllerEndsWhenItLeavesTheFlightArea) {
   EvaluationOptions o = Small("kinematic");
   const Eigen::Vector3d r_star = TargetPosition(o.scenario);
   const ControllerFactory diverge = [r_star] {
-    return [r_star](const Observation& obs) -> Eigen::Vector3d { return 0.5 * (obs.true_state.p_WB - r_star); };
+    return [r_star](const Observation& obs) -> Eigen::Vector3d {
+      return 0.5 * (obs.true_state.p_WB - r_star);
+    };
   };
   const auto s = Evaluate(o, diverge, {}, "diverge");
   EXPECT_EQ(s.overall.diverged, s.overall.runs);
@@ -155,25 +160,32 @@ TEST(Evaluation, ConvergenceNeedsTheHoldTime) {
   // Flies through r* at constant speed: inside the 5 cm ball < 2 s (grid starts >= 0.4 m).
   EvaluationOptions o = Small("kinematic");
   o.random_starts = 0;
-  const auto s = Evaluate(o, [&] {
-    const Eigen::Vector3d r_star = TargetPosition(o.scenario);
-    return [r_star, v = Eigen::Vector3d(), first = true](const Observation& obs) mutable {
-      if (first) v = -(obs.true_state.p_WB - r_star) / 4.0;  // reach r* at t = 4 s
-      first = false;
-      return Eigen::Vector3d(v);
-    };
-  }, {}, "flythrough");
+  const auto s = Evaluate(
+      o,
+      [&] {
+        const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+        return [r_star, v = Eigen::Vector3d(), first = true](const Observation& obs) mutable {
+          if (first) v = -(obs.true_state.p_WB - r_star) / 4.0;  // reach r* at t = 4 s
+          first = false;
+          return Eigen::Vector3d(v);
+        };
+      },
+      {}, "flythrough");
   EXPECT_EQ(s.overall.converged, 0);
   for (const auto& r : s.runs) EXPECT_GT(r.final_error_m, r.straight_line_m);
 
   // A controller that stops exactly at r*: converges, t_c is the entry time.
-  const auto s2 = Evaluate(o, [&] {
-    const Eigen::Vector3d r_star = TargetPosition(o.scenario);
-    return [r_star](const Observation& obs) -> Eigen::Vector3d {
-      const Eigen::Vector3d e = r_star - obs.true_state.p_WB;
-      return e.norm() < 1e-9 ? Eigen::Vector3d::Zero() : Eigen::Vector3d(e.normalized() * std::min(0.25, e.norm() * 30));
-    };
-  }, {}, "stop");
+  const auto s2 = Evaluate(
+      o,
+      [&] {
+        const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+        return [r_star](const Observation& obs) -> Eigen::Vector3d {
+          const Eigen::Vector3d e = r_star - obs.true_state.p_WB;
+          return e.norm() < 1e-9 ? Eigen::Vector3d::Zero()
+                                 : Eigen::Vector3d(e.normalized() * std::min(0.25, e.norm() * 30));
+        };
+      },
+      {}, "stop");
   EXPECT_DOUBLE_EQ(s2.overall.convergence_rate, 1.0);
   for (const auto& r : s2.runs) {
     // Enters the 5 cm ball after (d0 - 0.05) / 0.25 s, then holds 2 s.
@@ -206,15 +218,18 @@ TEST(Evaluation, DeterministicForASeed) {
 TEST(Evaluation, FreshControllerPerRun) {
   EvaluationOptions o = Small("kinematic");
   int created = 0;
-  const auto s = Evaluate(o, [&created] {
-    ++created;
-    return [calls = 0](const Observation& obs) mutable -> Eigen::Vector3d {
-      // The state must start fresh: calls counts this run's steps only.
-      EXPECT_NEAR(obs.t, calls / 30.0, 1e-12);
-      ++calls;
-      return Eigen::Vector3d::Zero();
-    };
-  }, {}, "counter");
+  const auto s = Evaluate(
+      o,
+      [&created] {
+        ++created;
+        return [calls = 0](const Observation& obs) mutable -> Eigen::Vector3d {
+          // The state must start fresh: calls counts this run's steps only.
+          EXPECT_NEAR(obs.t, calls / 30.0, 1e-12);
+          ++calls;
+          return Eigen::Vector3d::Zero();
+        };
+      },
+      {}, "counter");
   EXPECT_EQ(created, 12);  // 8 grid + 4 random
   EXPECT_EQ(s.runs.size(), 12u);
 }
@@ -296,7 +311,8 @@ TEST(Evaluation, ControllerFeaturesAreRecordedWithTheTrajectory) {
   EXPECT_EQ(f[0].size(), 3u);
   EXPECT_TRUE(f.back().empty());
   // Controllers that record nothing leave no "feature" key.
-  const json plain = json::parse(EvaluationJsonString(Evaluate(o, MakePbvsController(r_star), RenderFn(), "pbvs")));
+  const json plain = json::parse(
+      EvaluationJsonString(Evaluate(o, MakePbvsController(r_star), RenderFn(), "pbvs")));
   EXPECT_FALSE(plain["runs"][0]["trajectory"].contains("feature"));
 }
 
@@ -324,18 +340,20 @@ TEST(Evaluation, OptionsValidation) {
   expect_error([](auto& o) { o.trajectory_stride = -1; }, "trajectory_stride");
   expect_error([](auto& o) { o.threads = 0; }, "threads");
   expect_error([](auto& o) { o.scenario.num_starts = 0; }, "num_starts");
-  expect_error([](auto& o) {
-    o.vehicle = "quadrotor";
-    o.quadrotor_params.mass_kg = -1;
-  }, "mass");
+  expect_error(
+      [](auto& o) {
+        o.vehicle = "quadrotor";
+        o.quadrotor_params.mass_kg = -1;
+      },
+      "mass");
   EvaluationOptions o;
   o.time_limit_s = 0;
   EXPECT_THROW(Evaluate(o, Constant(Eigen::Vector3d::Zero()), {}, "x"), Error);
   EXPECT_THROW(Evaluate(EvaluationOptions(), ControllerFactory(), {}, "x"), Error);
   // A non-finite command is reported, not flown.
-  EXPECT_THROW(Evaluate(Small("kinematic"), Constant(Eigen::Vector3d(std::nan(""), 0, 0)), {},
-                        "nan"),
-               Error);
+  EXPECT_THROW(
+      Evaluate(Small("kinematic"), Constant(Eigen::Vector3d(std::nan(""), 0, 0)), {}, "nan"),
+      Error);
 }
 
 TEST(Evaluation, ObservationImageIsTheFrameOfTheCurrentState) {
@@ -343,13 +361,16 @@ TEST(Evaluation, ObservationImageIsTheFrameOfTheCurrentState) {
   const Eigen::Vector3d r_star = TargetPosition(o.scenario);
   // No camera: the image is empty.
   int checked = 0;
-  Evaluate(o, [&] {
-    return [&](const Observation& obs) {
-      EXPECT_TRUE(obs.image.empty());
-      ++checked;
-      return PbvsCommand(obs.true_state.p_WB, r_star, {});
-    };
-  }, RenderFn(), "no camera");
+  Evaluate(
+      o,
+      [&] {
+        return [&](const Observation& obs) {
+          EXPECT_TRUE(obs.image.empty());
+          ++checked;
+          return PbvsCommand(obs.true_state.p_WB, r_star, {});
+        };
+      },
+      RenderFn(), "no camera");
   EXPECT_GT(checked, 0);
 
   // A fake camera encoding x, y, z (cm from r*, offset 128) in three pixels.
@@ -362,22 +383,25 @@ TEST(Evaluation, ObservationImageIsTheFrameOfTheCurrentState) {
     return img;
   };
   checked = 0;
-  const auto s = Evaluate(o, [&] {
-    return [&](const Observation& obs) {
-      EXPECT_EQ(obs.image.width, 4);
-      EXPECT_EQ(obs.image.height, 2);
-      const Eigen::Vector3d d = obs.true_state.p_WB - r_star;
-      EXPECT_EQ(obs.image.at(0, 0), std::lround(128 + 100 * d.y())) << obs.t;
-      EXPECT_EQ(obs.image.at(1, 1), std::lround(128 + 100 * d.z())) << obs.t;
-      EXPECT_EQ(obs.image.at(3, 1), std::lround(128 + 100 * d.x())) << obs.t;
-      ++checked;
-      // An image-only controller: servo on the two pixels.
-      const double ey = (obs.image.at(0, 0) - 128) / 100.0;
-      const double ez = (obs.image.at(1, 1) - 128) / 100.0;
-      const double ex = (obs.image.at(3, 1) - 128) / 100.0;
-      return Eigen::Vector3d(-0.6 * ex, -0.6 * ey, -0.6 * ez);
-    };
-  }, fake, "fake camera");
+  const auto s = Evaluate(
+      o,
+      [&] {
+        return [&](const Observation& obs) {
+          EXPECT_EQ(obs.image.width, 4);
+          EXPECT_EQ(obs.image.height, 2);
+          const Eigen::Vector3d d = obs.true_state.p_WB - r_star;
+          EXPECT_EQ(obs.image.at(0, 0), std::lround(128 + 100 * d.y())) << obs.t;
+          EXPECT_EQ(obs.image.at(1, 1), std::lround(128 + 100 * d.z())) << obs.t;
+          EXPECT_EQ(obs.image.at(3, 1), std::lround(128 + 100 * d.x())) << obs.t;
+          ++checked;
+          // An image-only controller: servo on the two pixels.
+          const double ey = (obs.image.at(0, 0) - 128) / 100.0;
+          const double ez = (obs.image.at(1, 1) - 128) / 100.0;
+          const double ex = (obs.image.at(3, 1) - 128) / 100.0;
+          return Eigen::Vector3d(-0.6 * ex, -0.6 * ey, -0.6 * ez);
+        };
+      },
+      fake, "fake camera");
   EXPECT_GT(checked, 100);
   EXPECT_DOUBLE_EQ(s.overall.convergence_rate, 1.0);
 }
@@ -403,14 +427,17 @@ TEST(Evaluation, CameraFactoryGivesEachRunItsOwnSeededCamera) {
     };
   };
   int first_frames = 0;
-  const auto s = EvaluateWithCameras(o, [&] {
-    return [&, k = 0](const Observation& obs) mutable {
-      // Each run's camera starts at frame 0.
-      EXPECT_EQ(obs.image.at(0, 0), std::min(255, k));
-      if (k++ == 0) ++first_frames;
-      return PbvsCommand(obs.true_state.p_WB, r_star, {});
-    };
-  }, factory, "stateful camera");
+  const auto s = EvaluateWithCameras(
+      o,
+      [&] {
+        return [&, k = 0](const Observation& obs) mutable {
+          // Each run's camera starts at frame 0.
+          EXPECT_EQ(obs.image.at(0, 0), std::min(255, k));
+          if (k++ == 0) ++first_frames;
+          return PbvsCommand(obs.true_state.p_WB, r_star, {});
+        };
+      },
+      factory, "stateful camera");
   ASSERT_EQ(made.size(), s.runs.size());
   std::sort(made.begin(), made.end());
   for (size_t i = 0; i < made.size(); ++i) {

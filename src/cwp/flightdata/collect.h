@@ -19,10 +19,9 @@
 // its disturbances differ per trajectory but are reproducible.
 #include <cstdint>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/sim/scenario.h"
@@ -33,17 +32,17 @@ namespace cwp {
 struct CollectOptions {
   ScenarioOptions scenario = ScenarioOptions::RealFlight();
   PbvsOptions pbvs;
-  std::string vehicle = "quadrotor";   ///< "quadrotor" or "kinematic"
+  std::string vehicle = "quadrotor";  ///< "quadrotor" or "kinematic"
   QuadrotorParams quadrotor = QuadrotorParams::Quad450();
   QuadrotorOptions quadrotor_options;
-  double camera_rate_hz = 30.0;        ///< frames per second recorded
-  double max_duration_s = 20.0;        ///< per trajectory
+  double camera_rate_hz = 30.0;  ///< frames per second recorded
+  double max_duration_s = 20.0;  ///< per trajectory
   double converge_radius_m = 0.02;
-  double converge_hold_s = 1.0;        ///< stay within the radius this long, then stop
-  double exploration_noise = 0.0;      ///< command noise std relative to pbvs.v_max (or |PBVS command|)
-  std::string exploration = "white";   ///< "white" (per frame) or "held" (per exploration_hold_s)
-  double exploration_hold_s = 0.5;     ///< held noise: time a value is held [s]
-  bool exploration_relative = false;   ///< noise relative to |PBVS command| instead of v_max
+  double converge_hold_s = 1.0;    ///< stay within the radius this long, then stop
+  double exploration_noise = 0.0;  ///< command noise std relative to pbvs.v_max (or |PBVS command|)
+  std::string exploration = "white";  ///< "white" (per frame) or "held" (per exploration_hold_s)
+  double exploration_hold_s = 0.5;    ///< held noise: time a value is held [s]
+  bool exploration_relative = false;  ///< noise relative to |PBVS command| instead of v_max
   std::uint64_t seed = 1;
 
   /// Throws cwp::Error naming the first invalid field.
@@ -58,20 +57,20 @@ nlohmann::json CollectOptionsToJson(const CollectOptions& o);
 CollectOptions CollectOptionsFromJson(const nlohmann::json& j);
 
 struct CollectProgress {
-  int trajectory = 0;       ///< index of the trajectory just finished
-  int total = 0;            ///< number of trajectories
-  long frames = 0;          ///< frames recorded so far
-  double final_error_m = 0; ///< |p - r*| at the last frame of that trajectory
+  int trajectory = 0;        ///< index of the trajectory just finished
+  int total = 0;             ///< number of trajectories
+  long frames = 0;           ///< frames recorded so far
+  double final_error_m = 0;  ///< |p - r*| at the last frame of that trajectory
   bool converged = false;
 };
 /// Called after each trajectory; return false to stop the collection early.
 using CollectProgressFn = std::function<bool(const CollectProgress&)>;
 
 struct CollectSummary {
-  int trajectories = 0;     ///< trajectories flown and recorded
+  int trajectories = 0;  ///< trajectories flown and recorded
   long frames = 0;
   int converged = 0;
-  bool interrupted = false; ///< the progress callback asked to stop
+  bool interrupted = false;  ///< the progress callback asked to stop
   double max_final_error_m = 0;
   double wall_time_s = 0;
   std::vector<double> final_error_m;  ///< per trajectory
@@ -95,9 +94,8 @@ using CollectCameraFactory = std::function<CollectCameraFn(int index)>;
 /// Flies every GridStarts(options.scenario) start to r* and records it into `out`,
 /// with the frames of `camera(k)` for trajectory k (no images when `camera` is
 /// empty). Metadata, interruption and Finish() as in the RenderFn overload below.
-CollectSummary CollectWithCameras(const CollectOptions& options,
-                                  const CollectCameraFactory& camera, FlightDatasetWriter& out,
-                                  const CollectProgressFn& progress = {},
+CollectSummary CollectWithCameras(const CollectOptions& options, const CollectCameraFactory& camera,
+                                  FlightDatasetWriter& out, const CollectProgressFn& progress = {},
                                   const nlohmann::json& render_config = nullptr);
 
 /// Flies every GridStarts(options.scenario) start to r* and records it into `out`.

@@ -1,14 +1,14 @@
 #pragma once
 // Multilayer perceptrons (libtorch). Internal to the training layers: this header
 // includes torch and must not appear in headers of layers that do not train.
-#include <cstdint>
-
 #include <torch/nn/cloneable.h>
 #include <torch/nn/module.h>
+#include <torch/nn/modules/activation.h>
 #include <torch/nn/modules/container/sequential.h>
 #include <torch/nn/modules/linear.h>
-#include <torch/nn/modules/activation.h>
 #include <torch/types.h>
+
+#include <cstdint>
 
 namespace cwp {
 

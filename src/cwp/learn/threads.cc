@@ -1,10 +1,9 @@
 #include "cwp/learn/threads.h"
 
+#include <ATen/Parallel.h>
 #include <dlfcn.h>
 
 #include <thread>
-
-#include <ATen/Parallel.h>
 
 namespace cwp {
 

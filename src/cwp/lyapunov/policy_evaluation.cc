@@ -84,11 +84,13 @@ std::string PolicyEvaluation::BriefReport() const {
   std::snprintf(
       buf, sizeof(buf),
       "policy evaluation (%s form): %s eta=%.4g/s (eta_norm=%.4g, eta_rate=%.4g) k1=%.3g "
-      "T2%%<=%.3gs satisfied=%.4f violations=%d | D fit b=%.3g rms=%.3g (Vdot rms %.3g) held-out rms=%.3g "
+      "T2%%<=%.3gs satisfied=%.4f violations=%d | D fit b=%.3g rms=%.3g (Vdot rms %.3g) held-out "
+      "rms=%.3g "
       "| pairs=%d states=%d excluded=%d ridge=%.1e excitation=%.3f status=%s solves=%d %.2fs",
       DecreaseFormName(form), certified ? "certified" : "NOT certified", eta, eta_norm, eta_rate,
-      k1, settling_bound_s, satisfied_fraction, num_violations, b, b_rms, vdot_rms, b_rms_heldout, num_pairs,
-      num_states, num_excluded, ridge, action_excitation, solver_status.c_str(), solves, seconds);
+      k1, settling_bound_s, satisfied_fraction, num_violations, b, b_rms, vdot_rms, b_rms_heldout,
+      num_pairs, num_states, num_excluded, ridge, action_excitation, solver_status.c_str(), solves,
+      seconds);
   std::string out = buf;
   if (action_excitation < 0.01)
     out +=
@@ -185,7 +187,8 @@ PolicyEvaluator::PolicyEvaluator(const Dataset& data, const PolicyEvaluationOpti
       options.holdout_every > 0 && num_traj >= options.holdout_every ? options.holdout_every : 0;
   floor_ = StateNormFloor(data, options.lyapunov);
   int returning = 0;
-  for (const auto& tr : data.trajectories) returning += tr.x.row(tr.size() - 1).norm() <= tr.x.row(0).norm();
+  for (const auto& tr : data.trajectories)
+    returning += tr.x.row(tr.size() - 1).norm() <= tr.x.row(0).norm();
   cut_lost_tails_ = 2 * returning >= num_traj;
   fit_ = CollectPairs(data, false);
   if (holdout_every_ > 0) held_ = CollectPairs(data, true);
@@ -395,7 +398,8 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
     auto consider = [&](double eta_s, const internal::ProgramSolution& cand) {
       sol = cand;  // the largest feasible eta' so far
       if (!(eta_s > 0.0)) return;
-      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(0.5 * (cand.P + cand.P.transpose()), Eigen::EigenvaluesOnly);
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(0.5 * (cand.P + cand.P.transpose()),
+                                                       Eigen::EigenvaluesOnly);
       const double k1 = e.eigenvalues().minCoeff(), k2 = e.eigenvalues().maxCoeff();
       if (!(k1 > 0.0)) return;
       const double time = std::log(std::sqrt(k2 / k1) / 0.02) / (0.5 * eta_s * rho_);
@@ -422,7 +426,9 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
       }
       if (lo > -1e6) sol = trial;
     }
-    for (int step = 0; step < o_.bisection_steps && hi - lo > 1e-4 * std::max(std::abs(hi), std::abs(lo)); ++step) {
+    for (int step = 0;
+         step < o_.bisection_steps && hi - lo > 1e-4 * std::max(std::abs(hi), std::abs(lo));
+         ++step) {
       const double mid = 0.5 * (lo + hi);
       if (feasible(mid, &trial)) {
         lo = mid;
@@ -519,7 +525,8 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
     const double k1r = MinEigenvalue(Pr);
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(Pr, Eigen::EigenvaluesOnly);
     const double k2r = e.eigenvalues().maxCoeff();
-    if (!(eta_r > rate_floor) || !(k1r > o_.lyapunov.sigma_tolerance)) return std::numeric_limits<double>::infinity();
+    if (!(eta_r > rate_floor) || !(k1r > o_.lyapunov.sigma_tolerance))
+      return std::numeric_limits<double>::infinity();
     const double lam = o_.form == DecreaseForm::kNorm ? eta_r / (2.0 * k2r) : 0.5 * eta_r;
     return std::log(std::sqrt(k2r / k1r) / 0.02) / lam;
   };

@@ -67,8 +67,8 @@ struct PolicyEvaluationOptions {
   /// ...) is left out of the fit and of the decrease rows, and reported as
   /// held-out evidence; 0: none. Needs at least holdout_every trajectories.
   int holdout_every = 5;
-  int bisection_steps = 8;   ///< rate form: bisection steps on eta (bracket / 256)
-  void Validate() const;     ///< throws cwp::Error naming the field
+  int bisection_steps = 8;  ///< rate form: bisection steps on eta (bracket / 256)
+  void Validate() const;    ///< throws cwp::Error naming the field
 };
 
 /// D(x, u) = x'Q x + 2 x'R u.
@@ -112,15 +112,15 @@ struct PolicyEvaluation {
   /// on that set, up to 2 rounds). region_fraction is the share of the states in
   /// it (1 when certified everywhere, 0 when no such set holds n + 1 states).
   double region_fraction = 0.0;
-  double region_level = 0.0;     ///< c / max_j V_r(x_j) (1 when certified everywhere)
-  double region_eta = 0.0;       ///< min rate inside [1/s]
+  double region_level = 0.0;             ///< c / max_j V_r(x_j) (1 when certified everywhere)
+  double region_eta = 0.0;               ///< min rate inside [1/s]
   double region_settling_bound_s = 0.0;  ///< settling_bound_s of the region's certificate
-  Eigen::MatrixXd region_P;      ///< V_r
-  QuadraticDFunction region_d;   ///< D for V_r
-  std::vector<int> region_states;  ///< rows of PolicyEvaluator::states() inside
-  double b = 0.0;                     ///< max_i |D(m_i,u_i) - Vdot_i| / |m_i|^2, fitted pairs [1/s]
-  double b_rms = 0.0;                 ///< rms of the same [1/s]
-  double vdot_rms = 0.0;              ///< rms of Vdot_i / |m_i|^2, for scale [1/s]
+  Eigen::MatrixXd region_P;              ///< V_r
+  QuadraticDFunction region_d;           ///< D for V_r
+  std::vector<int> region_states;        ///< rows of PolicyEvaluator::states() inside
+  double b = 0.0;         ///< max_i |D(m_i,u_i) - Vdot_i| / |m_i|^2, fitted pairs [1/s]
+  double b_rms = 0.0;     ///< rms of the same [1/s]
+  double vdot_rms = 0.0;  ///< rms of Vdot_i / |m_i|^2, for scale [1/s]
   double b_heldout = -1.0, b_rms_heldout = -1.0;  ///< on held-out pairs (-1: none)
   double heldout_satisfied_fraction = -1.0;       ///< decrease at eta on held-out states (-1: none)
   int num_pairs = 0, num_heldout_pairs = 0, num_states = 0, num_heldout_states = 0;

@@ -134,7 +134,8 @@ TEST(PolicyEvaluation, WhiteAndOuExplorationAndTheRateForm) {
     EXPECT_DOUBLE_EQ(rate.eta, rate.eta_rate);
     // It keeps the V whose bound reaches 2% soonest; the norm form's V, read as
     // a rate certificate, guarantees no sooner.
-    const double norm_as_rate = std::log(std::sqrt(norm.k2 / norm.k1) / 0.02) / (0.5 * norm.eta_rate);
+    const double norm_as_rate =
+        std::log(std::sqrt(norm.k2 / norm.k1) / 0.02) / (0.5 * norm.eta_rate);
     EXPECT_LE(rate.settling_bound_s, norm_as_rate * (1.0 + 1e-2));
     EXPECT_GT(rate.solves, 2);  // bisection
     // The rate form's eta bounds the decay of V on every state: -D / V >= eta.

@@ -11,15 +11,16 @@ namespace cwp {
 Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
                            const Eigen::VectorXd& s_star, int stride) {
   const int d = encoder.options().latent_dim;
-  CWP_THROW_IF(s_star.size() != d, "latent dataset: s* has ", s_star.size(), " entries, the encoder ", d);
+  CWP_THROW_IF(s_star.size() != d, "latent dataset: s* has ", s_star.size(),
+               " entries, the encoder ", d);
   CWP_THROW_IF(stride < 1, "latent dataset: stride must be >= 1, got ", stride);
   Dataset out;
   out.n = d;
   out.m = 3;
   for (size_t k = 0; k < data.trajectories.size(); ++k) {
     const FlightTrajectory& tr = data.trajectories[k];
-    CWP_THROW_IF(tr.images.empty() && tr.size() > 0, "latent dataset: trajectory ", k, " (", tr.label,
-                 ") has no images");
+    CWP_THROW_IF(tr.images.empty() && tr.size() > 0, "latent dataset: trajectory ", k, " (",
+                 tr.label, ") has no images");
     std::vector<GrayImage> frames;
     std::vector<int> rows;
     for (int i = 0; i < tr.size(); i += stride) {
@@ -59,7 +60,8 @@ LatentSampling DeriveLatentSampling(const Dataset& frame_rate, double snr, int m
     }
     for (int i = 0; i + 1 < tr.size(); ++i) dts.push_back(tr.t(i + 1) - tr.t(i));
   }
-  CWP_THROW_IF(count == 0 || n < 1, "latent sampling: no trajectory has 3 frames to estimate the jitter from");
+  CWP_THROW_IF(count == 0 || n < 1,
+               "latent sampling: no trajectory has 3 frames to estimate the jitter from");
   std::nth_element(dts.begin(), dts.begin() + dts.size() / 2, dts.end());
   out.frame_period_s = dts[dts.size() / 2];
   out.frames = static_cast<int>(count);
@@ -70,7 +72,8 @@ LatentSampling DeriveLatentSampling(const Dataset& frame_rate, double snr, int m
     std::vector<double> chords;
     for (const auto& tr : frame_rate.trajectories)
       for (int i = 0; i + s < tr.size(); ++i)
-        if (tr.x.row(i).norm() > out.floor) chords.push_back((tr.x.row(i + s) - tr.x.row(i)).norm());
+        if (tr.x.row(i).norm() > out.floor)
+          chords.push_back((tr.x.row(i + s) - tr.x.row(i)).norm());
     if (chords.empty()) break;
     std::nth_element(chords.begin(), chords.begin() + chords.size() / 2, chords.end());
     out.stride = s;
@@ -142,11 +145,13 @@ FlightBatch FlightBatchFromEvaluation(const EvaluationSummary& s, int latent_dim
 
 ControllerFactory MakeLatentPolicyController(const ImageEncoder& encoder, const Policy& policy,
                                              const Eigen::VectorXd& s_star) {
-  CWP_THROW_IF(policy.state_dim() != encoder.options().latent_dim, "latent controller: the policy takes ",
-               policy.state_dim(), "-dimensional states, the encoder gives ", encoder.options().latent_dim);
-  CWP_THROW_IF(policy.action_dim() != 3, "latent controller: the policy gives ", policy.action_dim(),
-               " actions, a velocity command has 3");
-  CWP_THROW_IF(s_star.size() != encoder.options().latent_dim, "latent controller: s* has the wrong size");
+  CWP_THROW_IF(policy.state_dim() != encoder.options().latent_dim,
+               "latent controller: the policy takes ", policy.state_dim(),
+               "-dimensional states, the encoder gives ", encoder.options().latent_dim);
+  CWP_THROW_IF(policy.action_dim() != 3, "latent controller: the policy gives ",
+               policy.action_dim(), " actions, a velocity command has 3");
+  CWP_THROW_IF(s_star.size() != encoder.options().latent_dim,
+               "latent controller: s* has the wrong size");
   return [encoder, policy, s_star]() -> VelocityController {
     return [encoder, policy, s_star](const Observation& obs) -> Eigen::Vector3d {
       CWP_THROW_IF(obs.image.empty(), "latent controller: the observation has no image");

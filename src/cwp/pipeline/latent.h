@@ -29,18 +29,19 @@ Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& dat
 ///   stride = the smallest s with median_i |e_{i+s} - e_i| >= snr * sigma * sqrt(2 n)
 ///            over the samples with |e_i| > floor (the chord's jitter is sigma sqrt(2n)).
 struct LatentSampling {
-  double snr = 3.0;              ///< signal-to-jitter ratio asked of |e| and of a chord
-  double frame_period_s = 0.0;   ///< median time between frames [s]
-  double jitter_sigma = 0.0;     ///< per-component jitter (latent units)
-  double floor = 0.0;            ///< noise floor on |e|
-  int stride = 1;                ///< frames per latent sample
-  double chord_median = 0.0;     ///< median |e_{i+stride} - e_i| above the floor
-  int frames = 0;                ///< frames the estimate used
+  double snr = 3.0;             ///< signal-to-jitter ratio asked of |e| and of a chord
+  double frame_period_s = 0.0;  ///< median time between frames [s]
+  double jitter_sigma = 0.0;    ///< per-component jitter (latent units)
+  double floor = 0.0;           ///< noise floor on |e|
+  int stride = 1;               ///< frames per latent sample
+  double chord_median = 0.0;    ///< median |e_{i+stride} - e_i| above the floor
+  int frames = 0;               ///< frames the estimate used
 };
 /// Derives the sampling from a frame-rate latent dataset (stride 1). Throws
 /// cwp::Error for fewer than 3 frames per trajectory everywhere. `max_stride`
 /// caps the search (the stride that reaches the SNR or, if none, the cap).
-LatentSampling DeriveLatentSampling(const Dataset& frame_rate, double snr = 3.0, int max_stride = 60);
+LatentSampling DeriveLatentSampling(const Dataset& frame_rate, double snr = 3.0,
+                                    int max_stride = 60);
 
 /// Every `stride`-th frame of a frame-rate latent dataset, with u_i the mean of
 /// the commands held over [i, i + stride) (the action that moved the chord; the

@@ -21,9 +21,9 @@ struct PlotLine {
   Rgb color;
   double width_px = 1.6;
   double alpha = 1.0;
-  std::string label;         ///< empty: not in the legend
+  std::string label;  ///< empty: not in the legend
   bool dashed = false;
-  bool markers = false;      ///< a dot at every point (and no line if line = false)
+  bool markers = false;  ///< a dot at every point (and no line if line = false)
   bool line = true;
 };
 
@@ -46,7 +46,7 @@ struct PlotPanel {
 };
 
 struct FigureOptions {
-  std::string title;   ///< above all panels
+  std::string title;  ///< above all panels
   int columns = 1;
   int panel_width_px = 640;
   int panel_height_px = 440;

@@ -95,9 +95,9 @@ Eigen::Isometry3d CameraMount::X_BC() const {
   R0.col(0) = -Eigen::Vector3d::UnitY();
   R0.col(1) = -Eigen::Vector3d::UnitZ();
   R0.col(2) = Eigen::Vector3d::UnitX();
-  const Eigen::Matrix3d R = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
-                            Eigen::AngleAxisd(pitch_down_rad, Eigen::Vector3d::UnitY()).toRotationMatrix() *
-                            R0;
+  const Eigen::Matrix3d R =
+      Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+      Eigen::AngleAxisd(pitch_down_rad, Eigen::Vector3d::UnitY()).toRotationMatrix() * R0;
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
   X.linear() = R;
   X.translation() = p_BC;

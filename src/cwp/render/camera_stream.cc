@@ -73,18 +73,18 @@ RenderFn MakeCameraStream(RenderFn clean, const CameraIntrinsics& intrinsics,
       const Eigen::Matrix3d R_WB = s.q_WB.toRotationMatrix();
       const Eigen::Matrix3d R_CW = X_WC.linear().transpose();
       const Eigen::Vector3d w_C = R_CW * (R_WB * s.w_B);
-      motion = MotionBlurDisplacement(intrinsics, X_WC, s.v_WB, w_C,
-                                      WallDepthAlongAxis(X_WC, 1.0), 1.0);
+      motion =
+          MotionBlurDisplacement(intrinsics, X_WC, s.v_WB, w_C, WallDepthAlongAxis(X_WC, 1.0), 1.0);
     }
-    const bool dropped = index > 0 && std::uniform_real_distribution<double>(0.0, 1.0)(
-                                          st->drop_rng) < options.frame_drop_probability;
+    const bool dropped = index > 0 && std::uniform_real_distribution<double>(
+                                          0.0, 1.0)(st->drop_rng) < options.frame_drop_probability;
     if (dropped) {
       ++stats->dropped;
     } else {
       GrayImage frame = clean(s);
       if (!options.IsIdentity())
-        frame = Perturb(frame, options.perturbation, MixSeed(seed, static_cast<std::uint64_t>(index)),
-                        motion);
+        frame = Perturb(frame, options.perturbation,
+                        MixSeed(seed, static_cast<std::uint64_t>(index)), motion);
       st->ring.push_back({s.t, std::move(frame)});
     }
     // Deliver the newest capture taken at or before t - latency (the first one

@@ -26,9 +26,9 @@
 namespace cwp {
 
 struct CameraStreamOptions {
-  PerturbationOptions perturbation;   ///< per-frame image perturbations
+  PerturbationOptions perturbation;     ///< per-frame image perturbations
   double frame_drop_probability = 0.0;  ///< in [0, 1)
-  double latency_s = 0.0;              ///< capture-to-delivery delay [s], >= 0
+  double latency_s = 0.0;               ///< capture-to-delivery delay [s], >= 0
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
   /// True when the stream delivers the clean frame unchanged.

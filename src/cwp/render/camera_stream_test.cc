@@ -1,8 +1,8 @@
 #include "cwp/render/camera_stream.h"
 
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "cwp/core/error.h"
 #include "cwp/sim/scenario.h"

@@ -1,9 +1,9 @@
 #include "cwp/render/camera.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
 
@@ -49,7 +49,8 @@ TEST(CameraTest, PresetFieldsOfView) {
   EXPECT_NEAR(2 * std::atan(std::hypot(480.0, 360.0) / std::sqrt(cal.fx * cal.fy)) * 180 / kPi,
               66.2, 0.1);
   // Scaling keeps the field of view.
-  const auto small = tello.Scaled(CameraIntrinsics::kLearningWidth, CameraIntrinsics::kLearningHeight);
+  const auto small =
+      tello.Scaled(CameraIntrinsics::kLearningWidth, CameraIntrinsics::kLearningHeight);
   EXPECT_EQ(small.width, 64);
   EXPECT_EQ(small.height, 48);
   EXPECT_NEAR(small.HorizontalFov(), tello.HorizontalFov(), 1e-12);
@@ -87,7 +88,8 @@ TEST(CameraTest, MountAndWorldPose) {
   s0.p_WB = {1.5, 0, 1.5};
   CameraMount rear;
   rear.yaw_rad = kPi;
-  EXPECT_TRUE(CameraPoseInWorld(s0, rear).linear().isApprox(CameraPoseInWorld(s, CameraMount{}).linear()));
+  EXPECT_TRUE(
+      CameraPoseInWorld(s0, rear).linear().isApprox(CameraPoseInWorld(s, CameraMount{}).linear()));
 }
 
 }  // namespace

@@ -9,8 +9,8 @@
 namespace cwp {
 
 struct ContactSheetOptions {
-  int columns = 8;            ///< frames per row (fewer if there are fewer frames)
-  int border_px = 1;          ///< border around and between cells [px]
+  int columns = 8;    ///< frames per row (fewer if there are fewer frames)
+  int border_px = 1;  ///< border around and between cells [px]
   std::uint8_t border_gray = 255;
 };
 

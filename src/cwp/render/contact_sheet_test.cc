@@ -1,8 +1,8 @@
 #include "cwp/render/contact_sheet.h"
 
-#include <filesystem>
-
 #include <gtest/gtest.h>
+
+#include <filesystem>
 
 #include "cwp/core/error.h"
 #include "cwp/render/image_io.h"
@@ -15,7 +15,8 @@ TEST(ContactSheetTest, WrittenAndReReadable) {
   for (int i = 0; i < 10; ++i) {
     GrayImage g(64, 48);
     for (int v = 0; v < 48; ++v)
-      for (int u = 0; u < 64; ++u) g.at(u, v) = static_cast<std::uint8_t>((u * 4 + v + 20 * i) % 200);
+      for (int u = 0; u < 64; ++u)
+        g.at(u, v) = static_cast<std::uint8_t>((u * 4 + v + 20 * i) % 200);
     frames.push_back(g);
   }
   const std::filesystem::path dir = std::filesystem::path(CWP_BINARY_DIR) / "contact_sheet_test";
@@ -28,7 +29,8 @@ TEST(ContactSheetTest, WrittenAndReReadable) {
   ASSERT_TRUE(std::filesystem::exists(path));
   // Only the sheet, no temporary left behind.
   int files = 0;
-  for (const auto& e : std::filesystem::directory_iterator(path.parent_path())) files += e.is_regular_file();
+  for (const auto& e : std::filesystem::directory_iterator(path.parent_path()))
+    files += e.is_regular_file();
   EXPECT_EQ(files, 1);
   const GrayImage back = ReadGrayImage(path);
   EXPECT_EQ(back.width, 4 * 64 + 5 * 2);

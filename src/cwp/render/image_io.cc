@@ -1,14 +1,13 @@
 #include "cwp/render/image_io.h"
 
 #include <png.h>
+#include <visp3/core/vpException.h>
+#include <visp3/core/vpImage.h>
+#include <visp3/io/vpImageIo.h>
 
 #include <cstring>
 #include <string>
 #include <system_error>
-
-#include <visp3/core/vpException.h>
-#include <visp3/core/vpImage.h>
-#include <visp3/io/vpImageIo.h>
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -17,8 +16,8 @@ namespace cwp {
 
 GrayImage ReadGrayImage(const std::filesystem::path& path) {
   std::error_code ec;
-  CWP_THROW_IF(!std::filesystem::is_regular_file(path, ec), "image: no such file '",
-               path.string(), "'");
+  CWP_THROW_IF(!std::filesystem::is_regular_file(path, ec), "image: no such file '", path.string(),
+               "'");
   vpImage<unsigned char> I;
   try {
     vpImageIo::read(I, path.string());
@@ -67,8 +66,8 @@ bool EncodePng(const GrayImage& image, std::string* out, std::string* err) {
                PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_write_info(png, info);
   for (int v = 0; v < image.height; ++v) {
-    png_write_row(png, const_cast<png_bytep>(image.pixels.data() +
-                                             static_cast<size_t>(v) * image.width));
+    png_write_row(
+        png, const_cast<png_bytep>(image.pixels.data() + static_cast<size_t>(v) * image.width));
   }
   png_write_end(png, nullptr);
   png_destroy_write_struct(&png, &info);

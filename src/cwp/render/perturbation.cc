@@ -32,7 +32,8 @@ GrayImage Convolve1D(const GrayImage& in, const std::vector<double>& kernel, boo
 double SampleBilinear(const GrayImage& in, double u, double v) {
   u = std::clamp(u, 0.0, in.width - 1.0);
   v = std::clamp(v, 0.0, in.height - 1.0);
-  const int u0 = std::min(static_cast<int>(u), in.width - 1), v0 = std::min(static_cast<int>(v), in.height - 1);
+  const int u0 = std::min(static_cast<int>(u), in.width - 1),
+            v0 = std::min(static_cast<int>(v), in.height - 1);
   const int u1 = std::min(u0 + 1, in.width - 1), v1 = std::min(v0 + 1, in.height - 1);
   const double a = u - u0, b = v - v0;
   return (1 - b) * ((1 - a) * in.at(u0, v0) + a * in.at(u1, v0)) +
@@ -77,8 +78,8 @@ GrayImage AddOccludingPatches(const GrayImage& in, int count, double min_frac, d
                               std::uint64_t seed) {
   CWP_THROW_IF(count < 0, "perturbation: patch count must be >= 0, got ", count);
   CWP_THROW_IF(!(0 < min_frac && min_frac <= max_frac && max_frac <= 1),
-               "perturbation: need 0 < patch_min_frac <= patch_max_frac <= 1, got ", min_frac,
-               ", ", max_frac);
+               "perturbation: need 0 < patch_min_frac <= patch_max_frac <= 1, got ", min_frac, ", ",
+               max_frac);
   GrayImage out = in;
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> frac(min_frac, max_frac), pos(0.0, 1.0);
@@ -122,11 +123,13 @@ Eigen::Vector2d MotionBlurDisplacement(const CameraIntrinsics& k, const Eigen::I
 }
 
 void PerturbationOptions::Validate() const {
-  CWP_THROW_IF(!(contrast >= 0 && std::isfinite(contrast)), "perturbation: contrast must be >= 0, got ", contrast);
+  CWP_THROW_IF(!(contrast >= 0 && std::isfinite(contrast)),
+               "perturbation: contrast must be >= 0, got ", contrast);
   CWP_THROW_IF(!std::isfinite(brightness), "perturbation: non-finite brightness");
   CWP_THROW_IF(!(noise_sigma >= 0), "perturbation: noise_sigma must be >= 0, got ", noise_sigma);
   CWP_THROW_IF(!(blur_sigma >= 0), "perturbation: blur_sigma must be >= 0, got ", blur_sigma);
-  CWP_THROW_IF(box_blur_radius < 0, "perturbation: box_blur_radius must be >= 0, got ", box_blur_radius);
+  CWP_THROW_IF(box_blur_radius < 0, "perturbation: box_blur_radius must be >= 0, got ",
+               box_blur_radius);
   CWP_THROW_IF(num_patches < 0, "perturbation: num_patches must be >= 0, got ", num_patches);
   CWP_THROW_IF(!(0 < patch_min_frac && patch_min_frac <= patch_max_frac && patch_max_frac <= 1),
                "perturbation: need 0 < patch_min_frac <= patch_max_frac <= 1");
@@ -137,12 +140,15 @@ GrayImage Perturb(const GrayImage& in, const PerturbationOptions& o, std::uint64
                   const Eigen::Vector2d& motion_px_per_s) {
   o.Validate();
   GrayImage img = in;
-  if (o.motion_blur_exposure_s > 0) img = MotionBlur(img, o.motion_blur_exposure_s * motion_px_per_s);
+  if (o.motion_blur_exposure_s > 0)
+    img = MotionBlur(img, o.motion_blur_exposure_s * motion_px_per_s);
   if (o.blur_sigma > 0) img = GaussianBlur(img, o.blur_sigma);
   if (o.box_blur_radius > 0) img = BoxBlur(img, o.box_blur_radius);
-  if (o.brightness != 0 || o.contrast != 1) img = AdjustBrightnessContrast(img, o.brightness, o.contrast);
+  if (o.brightness != 0 || o.contrast != 1)
+    img = AdjustBrightnessContrast(img, o.brightness, o.contrast);
   if (o.num_patches > 0)
-    img = AddOccludingPatches(img, o.num_patches, o.patch_min_frac, o.patch_max_frac, MixSeed(seed, 1));
+    img = AddOccludingPatches(img, o.num_patches, o.patch_min_frac, o.patch_max_frac,
+                              MixSeed(seed, 1));
   if (o.noise_sigma > 0) img = AddGaussianNoise(img, o.noise_sigma, MixSeed(seed, 2));
   return img;
 }

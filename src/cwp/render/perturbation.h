@@ -3,10 +3,9 @@
 // Gaussian noise, box/Gaussian blur, occluding patches, motion blur. Every random
 // perturbation draws from a std::mt19937_64 seeded explicitly, so a (frame, seed)
 // pair always gives the same output. ViSP-free; C++17 and C++20.
-#include <cstdint>
-
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <cstdint>
 
 #include "cwp/core/image.h"
 #include "cwp/render/camera.h"

@@ -1,9 +1,9 @@
 #include "cwp/render/perturbation.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
 
@@ -13,7 +13,8 @@ namespace {
 GrayImage Pattern(int w, int h) {
   GrayImage g(w, h);
   for (int v = 0; v < h; ++v)
-    for (int u = 0; u < w; ++u) g.at(u, v) = static_cast<std::uint8_t>(((u / 4 + v / 4) % 2) ? 200 : 50);
+    for (int u = 0; u < w; ++u)
+      g.at(u, v) = static_cast<std::uint8_t>(((u / 4 + v / 4) % 2) ? 200 : 50);
   return g;
 }
 double Mean(const GrayImage& g) {
@@ -45,8 +46,10 @@ TEST(PerturbationTest, SeededAndDeterministic) {
   EXPECT_NE(a.pixels, Perturb(in, o, 8, motion).pixels);
   EXPECT_EQ(AddGaussianNoise(in, 3, 1).pixels, AddGaussianNoise(in, 3, 1).pixels);
   EXPECT_NE(AddGaussianNoise(in, 3, 1).pixels, AddGaussianNoise(in, 3, 2).pixels);
-  EXPECT_EQ(AddOccludingPatches(in, 4, 0.1, 0.3, 5).pixels, AddOccludingPatches(in, 4, 0.1, 0.3, 5).pixels);
-  EXPECT_NE(AddOccludingPatches(in, 4, 0.1, 0.3, 5).pixels, AddOccludingPatches(in, 4, 0.1, 0.3, 6).pixels);
+  EXPECT_EQ(AddOccludingPatches(in, 4, 0.1, 0.3, 5).pixels,
+            AddOccludingPatches(in, 4, 0.1, 0.3, 5).pixels);
+  EXPECT_NE(AddOccludingPatches(in, 4, 0.1, 0.3, 5).pixels,
+            AddOccludingPatches(in, 4, 0.1, 0.3, 6).pixels);
   EXPECT_EQ(Perturb(in, PerturbationOptions{}, 3).pixels, in.pixels);  // default = identity
 }
 
@@ -84,8 +87,10 @@ TEST(PerturbationTest, MotionBlurProportionalToSpeed) {
   VehicleState s;
   const Eigen::Isometry3d X_WC = CameraPoseInWorld(s, m);  // looking along +x_W
   // Moving left (+y_W) = camera moving along -x_C: the scene moves right in the image.
-  const Eigen::Vector2d d1 = MotionBlurDisplacement(k, X_WC, {0, 1, 0}, Eigen::Vector3d::Zero(), 2.0, 0.01);
-  const Eigen::Vector2d d2 = MotionBlurDisplacement(k, X_WC, {0, 2, 0}, Eigen::Vector3d::Zero(), 2.0, 0.01);
+  const Eigen::Vector2d d1 =
+      MotionBlurDisplacement(k, X_WC, {0, 1, 0}, Eigen::Vector3d::Zero(), 2.0, 0.01);
+  const Eigen::Vector2d d2 =
+      MotionBlurDisplacement(k, X_WC, {0, 2, 0}, Eigen::Vector3d::Zero(), 2.0, 0.01);
   EXPECT_NEAR(d1.x(), 360 * 1.0 / 2.0 * 0.01, 1e-12);
   EXPECT_NEAR(d1.y(), 0, 1e-12);
   EXPECT_TRUE(d2.isApprox(2 * d1));

@@ -1,15 +1,15 @@
 #include "cwp/render/photometric_vs.h"
 
-#include <algorithm>
-#include <cmath>
-#include <memory>
-#include <string>
-
-#include <Eigen/Cholesky>
 #include <visp3/core/vpCameraParameters.h>
 #include <visp3/core/vpImage.h>
 #include <visp3/core/vpMatrix.h>
 #include <visp3/visual_features/vpFeatureLuminance.h>
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <string>
 
 #include "cwp/core/error.h"
 #include "cwp/render/perturbation.h"
@@ -65,7 +65,8 @@ void BuildFeature(Luminance& f, const GrayImage& g, double blur_sigma) {
 void PhotometricVsOptions::Validate() const {
   auto finite_pos = [](double x) { return std::isfinite(x) && x > 0; };
   if (!finite_pos(gain)) throw Error("PhotometricVsOptions.gain must be positive and finite");
-  if (!(std::isfinite(mu) && mu >= 0)) throw Error("PhotometricVsOptions.mu must be >= 0 and finite");
+  if (!(std::isfinite(mu) && mu >= 0))
+    throw Error("PhotometricVsOptions.mu must be >= 0 and finite");
   if (!finite_pos(depth_m)) throw Error("PhotometricVsOptions.depth_m must be positive and finite");
   if (!finite_pos(v_max)) throw Error("PhotometricVsOptions.v_max must be positive and finite");
   if (border_px < 0) throw Error("PhotometricVsOptions.border_px must be >= 0");
@@ -99,9 +100,9 @@ ControllerFactory MakePhotometricVsController(const GrayImage& desired,
       CheckSize(obs.image, sh->intrinsics, "the observation's image");
       BuildFeature(*current, obs.image, sh->options.blur_sigma_px);
       vpMatrix L;
-      current->interaction(L);             // N x 6: (v_x, v_y, v_z, w_x, w_y, w_z) in C
+      current->interaction(L);  // N x 6: (v_x, v_y, v_z, w_x, w_y, w_z) in C
       vpColVector e;
-      current->error(*sh->desired, e);     // I - I*
+      current->error(*sh->desired, e);  // I - I*
       const int N = static_cast<int>(L.getRows());
       // H = L_v' L_v, g = L_v' e over the first 3 columns.
       Eigen::Matrix3d H = Eigen::Matrix3d::Zero();

@@ -27,10 +27,10 @@
 namespace cwp {
 
 struct PhotometricVsOptions {
-  double gain = 1.0;      ///< lambda [1/s]
-  double mu = 0.01;       ///< Levenberg-Marquardt damping (relative to diag(H)); 0 = Gauss-Newton
-  double depth_m = 1.5;   ///< Z used in the interaction matrix: camera-painting distance at r* [m]
-  double v_max = 0.5;     ///< per-axis saturation of the command in W [m/s]
+  double gain = 1.0;     ///< lambda [1/s]
+  double mu = 0.01;      ///< Levenberg-Marquardt damping (relative to diag(H)); 0 = Gauss-Newton
+  double depth_m = 1.5;  ///< Z used in the interaction matrix: camera-painting distance at r* [m]
+  double v_max = 0.5;    ///< per-axis saturation of the command in W [m/s]
   /// Pixels dropped at each image edge IN ADDITION to the 3 px that ViSP's 7-tap
   /// derivative filter needs (vpFeatureLuminance's border = 3 + border_px).
   int border_px = 2;

@@ -1,12 +1,12 @@
 #include "cwp/render/scene_renderer.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <random>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "cwp/core/error.h"
 #include "cwp/render/image_io.h"
@@ -55,7 +55,8 @@ struct Comparison {
 // (0, y, z); painting coordinates tu = (y + w/2) / w, tv = (h_c - z + h/2) / h;
 // texel (j, i) = (tu (W - 1), tv (H - 1)). Pixels within one texel of the
 // painting border are skipped.
-Comparison CompareWithAnalytic(const SceneRenderer& r, const Eigen::Isometry3d& X_WC, bool bilinear) {
+Comparison CompareWithAnalytic(const SceneRenderer& r, const Eigen::Isometry3d& X_WC,
+                               bool bilinear) {
   const GrayImage img = r.Render(X_WC);
   const GrayImage& tex = r.painting_texture(0);
   const CameraIntrinsics& k = r.intrinsics();
@@ -73,7 +74,8 @@ Comparison CompareWithAnalytic(const SceneRenderer& r, const Eigen::Isometry3d& 
       const double j = (p.y() + w / 2) / w * (tex.width - 1);
       const double i = (hc - p.z() + h / 2) / h * (tex.height - 1);
       if (j < 1 || i < 1 || j > tex.width - 2 || i > tex.height - 2) continue;
-      const double expected = bilinear ? Bilinear(tex, j, i) : tex.at(static_cast<int>(j), static_cast<int>(i));
+      const double expected =
+          bilinear ? Bilinear(tex, j, i) : tex.at(static_cast<int>(j), static_cast<int>(i));
       const double diff = std::abs(img.at(u, v) - expected);
       sum += diff;
       exact += diff <= (bilinear ? 1.0 : 0.5);  // ViSP truncates bilinear results
@@ -137,7 +139,8 @@ TEST(SceneRendererTest, FrameNeverBlankAroundScenarioBoxes) {
           for (int iz = -1; iz <= 1; ++iz)
             for (double tilt : {0.0, 0.35, -0.35}) {
               const Eigen::Vector3d p =
-                  c + 0.5 * Eigen::Vector3d(ix * s.box_size_m.x(), iy * s.box_size_m.y(), iz * s.box_size_m.z());
+                  c + 0.5 * Eigen::Vector3d(ix * s.box_size_m.x(), iy * s.box_size_m.y(),
+                                            iz * s.box_size_m.z());
               const GrayImage g = r.Render(LookAtWall(p, 0, tilt));
               EXPECT_GT(StdDev(g), 8.0) << s.preset << " at " << p.transpose() << " tilt " << tilt;
             }
@@ -175,7 +178,8 @@ TEST(SceneRendererTest, MipmapReducesAliasingAtLearningResolution) {
   EXPECT_LT(err_with, 12.0);
   RecordProperty("mean_abs_err_mipmap", std::to_string(err_with));
   RecordProperty("mean_abs_err_nomip", std::to_string(err_without));
-  std::printf("mean abs error vs 16x supersampled: mipmap %.2f, none %.2f\n", err_with, err_without);
+  std::printf("mean abs error vs 16x supersampled: mipmap %.2f, none %.2f\n", err_with,
+              err_without);
 }
 
 TEST(SceneRendererTest, DeterministicCloneAndRenderFn) {
@@ -198,7 +202,7 @@ TEST(SceneRendererTest, DeterministicCloneAndRenderFn) {
   {
     SceneRenderer scoped(SceneOptions{}, k);
     fn = scoped.MakeRenderFn(rear);
-  }  // fn outlives the renderer
+  }                // fn outlives the renderer
   VehicleState s;  // yaw 0, as the simulator holds it
   s.p_WB = {1.5, 0, 1.5};
   const GrayImage f = fn(s);

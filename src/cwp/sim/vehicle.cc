@@ -47,7 +47,7 @@ QuadrotorParams QuadrotorParams::Tello() {
   p.mass_kg = 0.080;
   p.arm_length_m = 0.06;
   p.inertia_kg_m2 = {6.5e-5, 6.5e-5, 1.2e-4};  // ~ box of 98 x 92.5 x 41 mm, 80 g
-  p.max_motor_thrust_N = 0.4;                 // thrust-to-weight ~2
+  p.max_motor_thrust_N = 0.4;                  // thrust-to-weight ~2
   p.yaw_moment_per_thrust_m = 0.006;
   p.motor_time_constant_s = 0.015;
   p.drag_coefficient_N_s_m = 0.04;
@@ -75,7 +75,8 @@ void QuadrotorOptions::Validate() const {
   CWP_THROW_IF(!(physics_rate_hz >= 50), "physics_rate_hz must be >= 50, got ", physics_rate_hz);
   CWP_THROW_IF(!(wind_gust_std_m_s >= 0 && wind_gust_time_s > 0), "wind gust settings invalid");
   CWP_THROW_IF(!(velocity_noise_std_m_s >= 0), "velocity_noise_std_m_s must be >= 0");
-  CWP_THROW_IF(!(command_latency_s >= 0), "command_latency_s must be >= 0, got ", command_latency_s);
+  CWP_THROW_IF(!(command_latency_s >= 0), "command_latency_s must be >= 0, got ",
+               command_latency_s);
 }
 
 // ---- Quadrotor ----

@@ -10,34 +10,32 @@
 //  - KinematicVehicle: p_dot = v_cmd exactly (the paper's model).
 //  - Quadrotor: a 6-DoF rigid body (X4 airframe) under a PX4-style cascade:
 //    velocity PI -> acceleration -> thrust vector and attitude setpoint (yaw
-//    held at QuadrotorOptions::yaw_rad) -> attitude P (geometric error on SO(3)) -> body-rate P with
-//    gyroscopic feed-forward -> X4 mixer -> per-motor thrust saturation
-//    [0, max_motor_thrust] and first-order motor lag. Velocity commands are
-//    tracked with realistic lag and the body tilts while accelerating.
-//    Optional wind gusts (Ornstein-Uhlenbeck, acting through linear drag),
+//    held at QuadrotorOptions::yaw_rad) -> attitude P (geometric error on SO(3)) -> body-rate P
+//    with gyroscopic feed-forward -> X4 mixer -> per-motor thrust saturation [0, max_motor_thrust]
+//    and first-order motor lag. Velocity commands are tracked with realistic lag and the body tilts
+//    while accelerating. Optional wind gusts (Ornstein-Uhlenbeck, acting through linear drag),
 //    velocity-estimate noise, and command latency; every random source is seeded.
 // All control loops run at the physics rate (default 400 Hz, RK4) — PX4 runs
 // its rate loop at that order and the outer loops slower; one rate keeps the
 // model small and is faster than any loop it replaces.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstdint>
 #include <deque>
 #include <functional>
 #include <random>
 #include <string>
 
-#include <Eigen/Core>
-#include <Eigen/Geometry>
-
 #include "cwp/core/image.h"
 
 namespace cwp {
 
 struct VehicleState {
-  double t = 0.0;                                       ///< [s]
-  Eigen::Vector3d p_WB = Eigen::Vector3d::Zero();       ///< position [m]
-  Eigen::Vector3d v_WB = Eigen::Vector3d::Zero();       ///< velocity [m/s]
+  double t = 0.0;                                            ///< [s]
+  Eigen::Vector3d p_WB = Eigen::Vector3d::Zero();            ///< position [m]
+  Eigen::Vector3d v_WB = Eigen::Vector3d::Zero();            ///< velocity [m/s]
   Eigen::Quaterniond q_WB = Eigen::Quaterniond::Identity();  ///< attitude
-  Eigen::Vector3d w_B = Eigen::Vector3d::Zero();        ///< body rates [rad/s]
+  Eigen::Vector3d w_B = Eigen::Vector3d::Zero();             ///< body rates [rad/s]
   Eigen::Vector4d motor_thrust_N = Eigen::Vector4d::Zero();  ///< per motor [N]
 };
 
@@ -78,12 +76,12 @@ class KinematicVehicle : public Vehicle {
 struct QuadrotorParams {
   std::string name;
   double mass_kg = 1.5;
-  double arm_length_m = 0.225;                 ///< centre to motor (450 mm diagonal)
+  double arm_length_m = 0.225;                            ///< centre to motor (450 mm diagonal)
   Eigen::Vector3d inertia_kg_m2{0.0123, 0.0123, 0.0224};  ///< diagonal, body frame
-  double max_motor_thrust_N = 8.0;             ///< per motor
-  double yaw_moment_per_thrust_m = 0.016;      ///< reaction torque / thrust
-  double motor_time_constant_s = 0.02;         ///< first-order lag of each motor
-  double drag_coefficient_N_s_m = 0.3;         ///< linear drag against the air velocity
+  double max_motor_thrust_N = 8.0;                        ///< per motor
+  double yaw_moment_per_thrust_m = 0.016;                 ///< reaction torque / thrust
+  double motor_time_constant_s = 0.02;                    ///< first-order lag of each motor
+  double drag_coefficient_N_s_m = 0.3;                    ///< linear drag against the air velocity
 
   /// The paper's simulated airframe: 1.5 kg, 450 mm diagonal.
   static QuadrotorParams Quad450();
@@ -104,11 +102,11 @@ struct QuadrotorOptions {
   double att_p = 6.5;         ///< attitude gain [1/s]
   double rate_p = 20.0;       ///< body-rate loop bandwidth [1/s]
   double max_rate_rad_s = 3.5;
-  double yaw_rad = 0.0;       ///< held heading [rad] (the scenario faces the painting: pi)
+  double yaw_rad = 0.0;  ///< held heading [rad] (the scenario faces the painting: pi)
   double physics_rate_hz = 400.0;
   // Disturbances.
-  double wind_gust_std_m_s = 0.0;     ///< stationary std of each wind component
-  double wind_gust_time_s = 2.0;      ///< correlation time of the gusts
+  double wind_gust_std_m_s = 0.0;  ///< stationary std of each wind component
+  double wind_gust_time_s = 2.0;   ///< correlation time of the gusts
   Eigen::Vector3d mean_wind_m_s = Eigen::Vector3d::Zero();
   double velocity_noise_std_m_s = 0.0;  ///< noise on the velocity estimate the loop uses
   double command_latency_s = 0.0;       ///< delay of v_cmd before the autopilot sees it
@@ -138,7 +136,7 @@ class Quadrotor : public Vehicle {
   QuadrotorParams params_;
   QuadrotorOptions options_;
   VehicleState state_;
-  Eigen::Matrix4d mixer_;      // [T, tau_x, tau_y, tau_z] = mixer_ * f
+  Eigen::Matrix4d mixer_;  // [T, tau_x, tau_y, tau_z] = mixer_ * f
   Eigen::Matrix4d mixer_inv_;
   Eigen::Vector3d vel_integral_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d wind_ = Eigen::Vector3d::Zero();

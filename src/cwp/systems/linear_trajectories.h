@@ -1,9 +1,8 @@
 #pragma once
 // Exact sampled trajectories of an autonomous linear system xdot = A x: golden
 // data for the Lyapunov program's tests and benchmarks.
-#include <cstdint>
-
 #include <Eigen/Core>
+#include <cstdint>
 
 #include "cwp/core/dataset.h"
 

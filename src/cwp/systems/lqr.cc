@@ -1,10 +1,9 @@
 #include "cwp/systems/lqr.h"
 
-#include <algorithm>
-#include <cmath>
-
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
 
 #include "cwp/core/error.h"
 
@@ -57,8 +56,9 @@ Eigen::MatrixXd SolveContinuousLyapunov(const Eigen::MatrixXd& A, const Eigen::M
   return 0.5 * (X + X.transpose());
 }
 
-Eigen::MatrixXd SolveLqr(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::MatrixXd& Q,
-                         const Eigen::MatrixXd& R, const Eigen::MatrixXd& K0, Eigen::MatrixXd* S_out) {
+Eigen::MatrixXd SolveLqr(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
+                         const Eigen::MatrixXd& Q, const Eigen::MatrixXd& R,
+                         const Eigen::MatrixXd& K0, Eigen::MatrixXd* S_out) {
   const Eigen::MatrixXd Ri = R.inverse();
   Eigen::MatrixXd K = K0;
   auto hurwitz = [](const Eigen::MatrixXd& M) { return M.eigenvalues().real().maxCoeff() < 0.0; };
@@ -105,8 +105,8 @@ std::vector<ControllerComparison> CompareControllers(
   return out;
 }
 
-std::vector<Eigen::VectorXd> ExtrapolationStarts(const System& system, int count, std::uint64_t seed,
-                                                 double factor) {
+std::vector<Eigen::VectorXd> ExtrapolationStarts(const System& system, int count,
+                                                 std::uint64_t seed, double factor) {
   CWP_THROW_IF(!(factor > 1.0), "ExtrapolationStarts: factor must be > 1, got ", factor);
   Eigen::VectorXd half = Eigen::VectorXd::Zero(system.state_dim());
   for (const auto& g : system.GridStarts(64)) half = half.cwiseMax(g.cwiseAbs());

@@ -1,13 +1,13 @@
 #include "cwp/vision/encoder_nets.h"
 
+#include <torch/nn/functional/activation.h>
+#include <torch/nn/functional/pooling.h>
+#include <torch/nn/modules/activation.h>
+
 #include <algorithm>
 #include <cmath>
 #include <tuple>
 #include <variant>
-
-#include <torch/nn/functional/activation.h>
-#include <torch/nn/functional/pooling.h>
-#include <torch/nn/modules/activation.h>
 
 #include "cwp/core/error.h"
 
@@ -36,10 +36,12 @@ BasicBlockImpl::BasicBlockImpl(int in_channels, int out_channels, int stride) {
 namespace {
 // (w, b) of conv followed by BatchNorm in eval mode: w' = w s, b' = beta - mu s,
 // s = gamma / sqrt(var + eps) per output channel.
-std::pair<torch::Tensor, torch::Tensor> Fold(const torch::nn::Conv2d& conv, const torch::nn::BatchNorm2d& bn) {
+std::pair<torch::Tensor, torch::Tensor> Fold(const torch::nn::Conv2d& conv,
+                                             const torch::nn::BatchNorm2d& bn) {
   torch::NoGradGuard no_grad;
   const torch::Tensor s = bn->weight / torch::sqrt(bn->running_var + bn->options.eps());
-  return {(conv->weight * s.view({-1, 1, 1, 1})).contiguous(), (bn->bias - bn->running_mean * s).contiguous()};
+  return {(conv->weight * s.view({-1, 1, 1, 1})).contiguous(),
+          (bn->bias - bn->running_mean * s).contiguous()};
 }
 }  // namespace
 
@@ -53,7 +55,8 @@ void BasicBlockImpl::FuseBatchNorm() {
   add(conv2_, bn2_);
   if (downsample_)
     add(torch::nn::Conv2d(std::dynamic_pointer_cast<torch::nn::Conv2dImpl>(downsample_->ptr(0))),
-        torch::nn::BatchNorm2d(std::dynamic_pointer_cast<torch::nn::BatchNorm2dImpl>(downsample_->ptr(1))));
+        torch::nn::BatchNorm2d(
+            std::dynamic_pointer_cast<torch::nn::BatchNorm2dImpl>(downsample_->ptr(1))));
 }
 
 torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
@@ -72,8 +75,8 @@ torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
 }
 
 ResNetEncoderImpl::ResNetEncoderImpl(double width_multiplier, int latent_dim) {
-  CWP_THROW_IF(!(width_multiplier > 0 && width_multiplier <= 4), "encoder: width multiplier must be in (0, 4], got ",
-               width_multiplier);
+  CWP_THROW_IF(!(width_multiplier > 0 && width_multiplier <= 4),
+               "encoder: width multiplier must be in (0, 4], got ", width_multiplier);
   CWP_THROW_IF(latent_dim < 1, "encoder: latent dimension must be >= 1, got ", latent_dim);
   auto channels = [&](int base) {
     return std::max(4, static_cast<int>(std::lround(base * width_multiplier)));

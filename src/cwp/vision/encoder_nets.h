@@ -9,9 +9,6 @@
 //       stride 2 from the second stage on), global average pooling, linear to d.
 //  phi: position [normalized] -> R^d, a perceptron with ReLU hidden layers.
 // Float32 throughout (the control loop's precision).
-#include <cstdint>
-#include <vector>
-
 #include <torch/nn/cloneable.h>
 #include <torch/nn/module.h>
 #include <torch/nn/modules/batchnorm.h>
@@ -19,6 +16,9 @@
 #include <torch/nn/modules/conv.h>
 #include <torch/nn/modules/linear.h>
 #include <torch/types.h>
+
+#include <cstdint>
+#include <vector>
 
 namespace cwp {
 

@@ -23,7 +23,8 @@ struct MlvsOptions {
 /// The controller factory (controllers share the encoder; each keeps no state).
 /// Throws cwp::Error for an empty desired image or invalid options.
 ControllerFactory MakeMlvsController(const ImageEncoder& encoder, const GrayImage& desired_image,
-                                     const Eigen::Vector3d& r_star_W, const MlvsOptions& options = {});
+                                     const Eigen::Vector3d& r_star_W,
+                                     const MlvsOptions& options = {});
 
 /// L^+ of the latent at r*: (3 x d).
 Eigen::MatrixXd MlvsGainMatrix(const ImageEncoder& encoder, const Eigen::Vector3d& r_star_W);

@@ -1,0 +1,12 @@
+#pragma once
+// The exit codes of every `cwp` command (README "Exit codes"; checked for each
+// command by cli_test).
+
+namespace cwp {
+
+inline constexpr int kExitOk = 0;            ///< done (help and --version too)
+inline constexpr int kExitBadInput = 1;      ///< bad input or a failure: one line "cwp: error: ..."
+inline constexpr int kExitUsage = 2;         ///< unknown or missing option, bad option value
+inline constexpr int kExitNotCertified = 3;  ///< `cwp lyapunov`: ran, the data are not certified
+
+}  // namespace cwp
