@@ -1,4 +1,4 @@
-// The control step a real flight waits on (issue 5, section 4): a 960x720 Tello
+// The control step a real flight waits on (the paper's section 4): a 960x720 Tello
 // frame in, a velocity command out — area resize to the learning resolution, the
 // default image encoder (64x48, width 0.375), the latent policy u = c(s - s*).
 // Target: < 4 ms on 2 cores. The policy is a 32-dimensional D-learning policy

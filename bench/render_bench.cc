@@ -1,5 +1,5 @@
 // Render throughput of cwp_render's SceneRenderer (ViSP vpImageSimulator: wall +
-// painting, bilinear, per-frame mip level) on one core. Target (issue 3): >= 500
+// painting, bilinear, per-frame mip level) on one core. Target: >= 500
 // frames/s at the learning resolution. Poses: small lateral motion and yaw
 // around r* = (1.5, 0, 1.5) m, looking at the painting.
 #include <benchmark/benchmark.h>

@@ -1,4 +1,4 @@
-// The real-flight video path (issue 6, part 5): H.264 decoding of the Tello's
+// The real-flight video path: H.264 decoding of the Tello's
 // 960x720 stream per frame, the emulator's cost per frame (render, enlarge,
 // libx264), and the whole frame-to-command path of `cwp fly` (decode, area
 // resize to 64x48, the default encoder, the latent policy).

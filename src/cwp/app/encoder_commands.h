@@ -1,5 +1,5 @@
 #pragma once
-// `cwp train-encoder` (issue 4): metric learning of the image encoder on a
+// `cwp train-encoder`: metric learning of the image encoder on a
 // flight dataset, with progress, checkpoints, resume, a report and figures.
 #include <filesystem>
 #include <nlohmann/json.hpp>

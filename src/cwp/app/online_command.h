@@ -1,5 +1,5 @@
 #pragma once
-// Online D-learning from images (issue 5, Algorithm 1 with flights): c_0 is PBVS
+// Online D-learning from images (Algorithm 1 with flights): c_0 is PBVS
 // (its flights are the collected dataset in the latent space); each iteration
 // flies the candidate controller u = c(s(I) - s(I*)) in the simulator from the
 // training grid, from rendered images, adds its flights to the data and

@@ -1,5 +1,5 @@
 #pragma once
-// Lyapunov evidence along closed-loop evaluation runs (issue 5, part 3): the
+// Lyapunov evidence along closed-loop evaluation runs: the
 // latent controllers record e = s(I) - s(I*) at every recorded step (the
 // harness's Observation::feature), and V(e) = e'Pe with the P learned from the
 // training data is evaluated along each run.

@@ -1,5 +1,5 @@
 #pragma once
-// The simulator's subcommands (issue 3): collect, export-csv, contact-sheet,
+// The simulator's subcommands: collect, export-csv, contact-sheet,
 // evaluate. Each throws cwp::Error for bad input before writing any output.
 #include <filesystem>
 #include <optional>

@@ -1,5 +1,5 @@
 #pragma once
-// The real-flight commands (issue 6): `cwp fly`, `cwp collect-real`,
+// The real-flight commands: `cwp fly`, `cwp collect-real`,
 // `cwp tello-emulator`, and `cwp render` (the simulated camera's frame at a
 // position, e.g. the target image I* for flights against the emulator).
 //

@@ -1,5 +1,5 @@
 #pragma once
-// Evaluation harness (issue 3, part 4): runs any velocity controller in closed
+// Evaluation harness: runs any velocity controller in closed
 // loop on a simulated vehicle from the scenario's training grid and from held-out
 // random starts in the same box, and summarises every run.
 //

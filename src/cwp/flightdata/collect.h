@@ -1,5 +1,5 @@
 #pragma once
-// Data collection (issue 3, part 3): fly every grid start of the scenario to r*
+// Data collection: fly every grid start of the scenario to r*
 // with the admissible controller c_0 = PBVS (true position), optionally with
 // Gaussian exploration noise on its commands, and record one row per camera
 // frame into a FlightDatasetWriter.

@@ -246,7 +246,7 @@ TEST_F(CollectTest, ExportedTrajectoriesPassValidate) {
   for (const auto& tr : ds.trajectories) EXPECT_LT(tr.x.row(tr.size() - 1).norm(), 0.02);
 }
 
-// Measurement (issue 3 target: the 97-trajectory preset, incl. rendering, under a minute).
+// Measurement (target: the 97-trajectory preset, incl. rendering, under a minute).
 TEST_F(CollectTest, TimeToCollectTheRealFlightPreset) {
   CollectOptions o;  // RealFlight, quadrotor Quad450
   CollectSummary s;

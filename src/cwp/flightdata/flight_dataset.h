@@ -1,5 +1,5 @@
 #pragma once
-// Recorded flights of the visual-servoing scenario (issue 3, part 3): per camera
+// Recorded flights of the visual-servoing scenario: per camera
 // frame the time, position, velocity, attitude, commanded velocity and image, in
 // memory and as an HDF5 file.
 //

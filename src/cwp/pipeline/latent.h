@@ -1,6 +1,6 @@
 #pragma once
 // The latent-space view of a flight dataset and the image-feedback controller of
-// the paper's section 4 (issue 5): the state the D-learning controller sees is
+// the paper's section 4: the state the D-learning controller sees is
 // e = s(I) - s(I*), the difference of the image encoder's codes of the current
 // and the desired frame; its action is the velocity command u [m/s, W].
 #include <Eigen/Core>

@@ -1,5 +1,5 @@
 #pragma once
-// Pinhole camera model and its rigid mount on the multicopter (issue 3, part 2).
+// Pinhole camera model and its rigid mount on the multicopter.
 //
 // Camera frame C (computer-vision convention, as in ViSP): z_C along the optical
 // axis, x_C right, y_C down in the image. Pixel (u, v): u along x_C (columns),

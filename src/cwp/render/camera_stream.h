@@ -1,5 +1,5 @@
 #pragma once
-// What a controller actually receives from a camera (issue 3, part 2): the clean
+// What a controller actually receives from a camera: the clean
 // rendered frame passed through image perturbations, motion blur proportional
 // to the camera's speed, frame drops and a fixed latency — the Tello's video
 // link as a RenderFn. ViSP-free; C++17 and C++20.

@@ -1,5 +1,5 @@
 #pragma once
-// Image perturbations for robustness (issue 3, part 2): brightness/contrast,
+// Image perturbations for robustness: brightness/contrast,
 // Gaussian noise, box/Gaussian blur, occluding patches, motion blur. Every random
 // perturbation draws from a std::mt19937_64 seeded explicitly, so a (frame, seed)
 // pair always gives the same output. ViSP-free; C++17 and C++20.

@@ -1,6 +1,6 @@
 #pragma once
 // Baseline: photometric (direct) visual servoing after Collewet & Marchand
-// (2011), with ViSP's vpFeatureLuminance (issue 3, part 4). ViSP-free header;
+// (2011), with ViSP's vpFeatureLuminance. ViSP-free header;
 // compiles as C++17 and C++20.
 //
 // Feature: the gray levels of the image (minus a border), s = I, desired

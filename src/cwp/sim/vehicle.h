@@ -1,5 +1,5 @@
 #pragma once
-// Multicopter vehicle models for the visual-servoing simulator (issue 3, part 1).
+// Multicopter vehicle models for the visual-servoing simulator.
 //
 // Frames: world W is z-up (gravity along -z_W), body B is FLU (x forward, y left,
 // z up; thrust along +z_B). Positions p_WB [m], velocities v_WB [m/s] in W,

@@ -1,5 +1,5 @@
 #pragma once
-// A Tello EDU on loopback (issue 6, part 4): speaks the SDK 2.0 protocol of
+// A Tello EDU on loopback: speaks the SDK 2.0 protocol of
 // tello_link.h, backed by the simulator's dynamic Tello (Quadrotor::Tello under
 // the velocity cascade) and a camera: frames from a RenderFn (the app passes
 // the ViSP scene renderer at 960x720), encoded to H.264 by libx264 and split

@@ -1,5 +1,5 @@
 #pragma once
-// H.264 video of the Tello link, through Debian's libavcodec (issue 6): the
+// H.264 video of the Tello link, through Debian's libavcodec: the
 // decoder the flight stack uses on the drone's port-11111 stream, the libx264
 // encoder the emulator uses, and the drone's packetization. Frames are gray:
 // the luma plane is the image the controllers see (chroma is dropped on

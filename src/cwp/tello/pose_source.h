@@ -1,5 +1,5 @@
 #pragma once
-// Where the drone is, for PBVS data collection and the geofence (issue 6, part 3).
+// Where the drone is, for PBVS data collection and the geofence.
 //
 // Motion capture over UDP, in a simple text format any mocap bridge can emit
 // (one datagram per pose, ASCII, fields separated by single spaces):

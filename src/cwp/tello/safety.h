@@ -1,5 +1,5 @@
 #pragma once
-// The safety layer between every controller and the Tello link (issue 6, part 2).
+// The safety layer between every controller and the Tello link.
 // Pure logic, no I/O: at each control tick the flight loop hands it what it
 // knows (the controller's latest output and its age, the ages of the newest
 // state packet and video frame, the battery, the position when a pose source

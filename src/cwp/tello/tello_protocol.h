@@ -1,5 +1,5 @@
 #pragma once
-// The DJI Tello SDK 2.0 text protocol (issue 6, part 1), without any I/O:
+// The DJI Tello SDK 2.0 text protocol, without any I/O:
 // the state packet parser (total: every input gives a state or an error), the
 // command grammar the emulator accepts, reply classification, and the mapping
 // from a velocity command in the world frame [m/s] to `rc a b c d` stick units.

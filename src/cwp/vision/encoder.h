@@ -1,5 +1,5 @@
 #pragma once
-// Image features by deep metric learning (issue 4; the paper's appendix "Details
+// Image features by deep metric learning (the paper's appendix "Details
 // of Feature Extraction", after Felton et al., ICRA 2023). Torch-free header.
 //
 // Two encoders share a latent space R^d (d = 32): psi maps a gray camera frame to

@@ -1,5 +1,5 @@
 #pragma once
-// Latent-space visual servoing, MLVS (issue 4, part 3; the paper's eq. (aevs),
+// Latent-space visual servoing, MLVS (the paper's eq. (aevs),
 // after Felton et al.): with e = s(I) - s(I*) the latent error of the current
 // frame, and L = d phi(r) / d r the interaction matrix of the latent taken at the
 // desired position r* (the controller does not know r; phi's metric makes L
