@@ -8,7 +8,7 @@
 // buffering, padding, the 4 MiB cap, the counters and the decoded frames.
 // Pictures are capped at 128 x 128 pixels (the seeds are 32 x 32 and 96 x 64):
 // a mutated SPS otherwise makes libavcodec allocate and clear up to the
-// production cap (1920 x 1088) in every input, which took 98% of the time at
+// production cap (1920 x 1088) in every input, most of the time at
 // about 130 inputs/s. Our code handles a picture of any size the same way.
 #include <algorithm>
 #include <cstddef>
