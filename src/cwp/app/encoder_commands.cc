@@ -95,13 +95,18 @@ json QualityJson(const EncoderQuality& q) {
           {"match_psi_phi_mean", q.match_mean}};
 }
 
+/// The "render" section of the dataset's config (how its images were made; null
+/// when absent). The reader has already checked that the config is a JSON object.
+json RenderSectionOf(const FlightDataset& data) {
+  return ParseJsonStrict(data.config_json, "the dataset's config").value("render", json());
+}
+
 // The paper's MetricLearning panel b: latent trajectories s(I) - s(I*) of planar
 // motions (straight lines to r* from a ring in the y-z plane), projected on their
 // two principal directions, and circles of radius d: the latent distance the
 // metric promises for a position error of d metres.
 json WriteLatentPca(const fs::path& png, const ImageEncoder& encoder, const FlightDataset& data) {
-  const json render =
-      ParseJsonStrict(data.config_json, "the dataset's config").value("render", json());
+  const json render = RenderSectionOf(data);
   const json config = ConfigFromRenderJson(render);
   ScenarioOptions scenario;  // only r* matters for the scene placement
   const Eigen::Vector3d r_star = *data.r_star;
@@ -285,29 +290,28 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                        {"val_cross", e.val_cross},
                        {"learning_rate", e.learning_rate},
                        {"wall_s", e.wall_s}});
-  const json report = {
-      {"format", "cwp-encoder-report"},
-      {"schema_version", 1},
-      {"data", c.data.string()},
-      {"data_seed", data.seed},
-      {"r_star", {(*data.r_star)(0), (*data.r_star)(1), (*data.r_star)(2)}},
-      {"render", ParseJsonStrict(data.config_json, "the dataset's config").value("render", json())},
-      {"seed", o.seed},
-      {"options", json::parse(EncoderOptionsToJson(o.encoder))},
-      {"epochs", o.epochs},
-      {"threads", threads},
-      {"train_images", s.train_images},
-      {"val_images", s.val_images},
-      {"val_trajectories", s.val_trajectories},
-      {"resumed_from_epoch", s.resumed_from_epoch},
-      {"wall_time_s", s.wall_time_s},
-      {"image_parameters", encoder.num_image_parameters()},
-      {"position_parameters", encoder.num_position_parameters()},
-      {"encode_latency_ms_median", ms[ms.size() / 2]},
-      {"history", history},
-      {"quality_held_out", QualityJson(s.quality)},
-      {"latent_pca", pca},
-      {"figures", {"latent_pca.png", "training_loss.png"}}};
+  const json report = {{"format", "cwp-encoder-report"},
+                       {"schema_version", 1},
+                       {"data", c.data.string()},
+                       {"data_seed", data.seed},
+                       {"r_star", {(*data.r_star)(0), (*data.r_star)(1), (*data.r_star)(2)}},
+                       {"render", RenderSectionOf(data)},
+                       {"seed", o.seed},
+                       {"options", json::parse(EncoderOptionsToJson(o.encoder))},
+                       {"epochs", o.epochs},
+                       {"threads", threads},
+                       {"train_images", s.train_images},
+                       {"val_images", s.val_images},
+                       {"val_trajectories", s.val_trajectories},
+                       {"resumed_from_epoch", s.resumed_from_epoch},
+                       {"wall_time_s", s.wall_time_s},
+                       {"image_parameters", encoder.num_image_parameters()},
+                       {"position_parameters", encoder.num_position_parameters()},
+                       {"encode_latency_ms_median", ms[ms.size() / 2]},
+                       {"history", history},
+                       {"quality_held_out", QualityJson(s.quality)},
+                       {"latent_pca", pca},
+                       {"figures", {"latent_pca.png", "training_loss.png"}}};
   WriteFileAtomic(c.out / "encoder_report.json", report.dump(1) + "\n");
   if (!c.quiet)
     std::fprintf(
@@ -326,8 +330,7 @@ int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_d
   const ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
   const FlightDataset data = ReadFlightDataset(data_path, /*load_images=*/true);
   CWP_THROW_IF(!data.r_star, data_path.string(), ": the dataset has no r*");
-  const json render =
-      ParseJsonStrict(data.config_json, "the dataset's config").value("render", json());
+  const json render = RenderSectionOf(data);
   CameraSetup cam =
       ParseCameraSetup(ConfigFromRenderJson(render), data_path.string() + " (render config)",
                        ScenarioOptions(), "", 1);
