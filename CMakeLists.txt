@@ -163,6 +163,10 @@ if(CWP_BUILD_TESTS)
   # against it with find_package(cwp) and with pkg-config.
   add_test(NAME InstallTree COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/install-test.sh ${CMAKE_BINARY_DIR})
   set_tests_properties(InstallTree PROPERTIES TIMEOUT 600)
+  # Includes and CMake links of every layer against docs/architecture.md's order.
+  add_test(NAME LayeringFollowsArchitecture
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_SOURCE_DIR}/scripts/check-layers.py
+                   --root ${CMAKE_SOURCE_DIR})
 endif()
 if(CWP_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
