@@ -37,6 +37,19 @@ find_package(CLI11 REQUIRED)
 find_package(Torch REQUIRED)
 find_package(SDPA REQUIRED)
 find_package(Threads REQUIRED)
+# Python: the interpreter of the Python tests and the schema test, and the headers
+# of the module `cwp` (python/). Debian's interpreter is the one
+# scripts/install-deps.sh gives numpy, pytest, jsonschema and torch: prefer it
+# over another python3 earlier on PATH (pyenv, a virtualenv).
+option(CWP_BUILD_PYTHON "Build the Python module cwp (pybind11)" ON)
+if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+if(CWP_BUILD_PYTHON)
+  find_package(Python3 COMPONENTS Interpreter Development.Module REQUIRED)
+else()
+  find_package(Python3 COMPONENTS Interpreter REQUIRED)
+endif()
 
 add_compile_options(-Wall -Wextra)
 # Warnings are errors: the supported compiler (Debian 12's GCC 12) builds the tree
@@ -102,6 +115,9 @@ add_subdirectory(src/cwp/rl)
 add_subdirectory(src/cwp/vision)
 add_subdirectory(src/cwp/pipeline)
 add_subdirectory(src/cwp/app)
+if(CWP_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 
 # Installation: the library layers (static), their headers, the `cwp` program,
 # the assets, cwpConfig.cmake (find_package(cwp) -> cwp::cwp and cwp::<layer>)

@@ -22,10 +22,21 @@ packages=(
   libavcodec-dev libavutil-dev  # H.264 video of the Tello link (decoder; libx264 encoder for the emulator)
   fonts-dejavu-core     # the font the figures use
   python3-jsonschema    # the test JsonOutputsMatchSchemas: JSON outputs against docs/schemas/
+  python3-dev pybind11-dev  # the Python module cwp (python/)
+  python3-numpy python3-pytest  # its arrays and its tests (ctest PythonTests)
+  python3-torch         # PyTorch: the tests load exported policies (policy_torchscript.pt)
+  chromium              # the report's browser test (headless, driven by playwright-core)
   clang                 # the fuzz build (fuzz/, scripts/fuzz.sh, the test FuzzSmoke): clang 14
   clang-format          # the format check of the CI (scripts/check-format.sh; .clang-format)
   libclang-rt-14-dev    # libFuzzer's runtime (libclang_rt.fuzzer-x86_64.a) and ASan/UBSan's
 )
+
+# Node.js and npm (playwright-core from the npm registry, for the browser test):
+# Debian's packages unless a Node.js with npm is already installed (a Node.js
+# from elsewhere bundles npm, and Debian's npm would conflict with it).
+if ! command -v npm >/dev/null 2>&1; then
+  packages+=(nodejs npm)
+fi
 
 missing=()
 for p in "${packages[@]}"; do
@@ -36,12 +47,18 @@ done
 
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#packages[@]} packages already installed"
-  exit 0
+else
+  SUDO=""
+  if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+  export DEBIAN_FRONTEND=noninteractive
+  echo "install-deps: installing ${missing[*]}"
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-SUDO=""
-if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-export DEBIAN_FRONTEND=noninteractive
-echo "install-deps: installing ${missing[*]}"
-$SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+# playwright-core for the report's browser test, at the version package-lock.json
+# pins (tools/browser-test); it drives Debian's chromium and downloads no browser.
+cd "$(dirname "$0")/../tools/browser-test"
+if [ ! -d node_modules/playwright-core ]; then
+  PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --no-audit --no-fund --loglevel=error
+fi

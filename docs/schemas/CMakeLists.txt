@@ -1,12 +1,7 @@
 # The JSON Schemas of cwp's JSON outputs (README.md here) and their test:
 # validate.py checks the committed docs/results and what a few fast cwp commands
 # write against them, and that broken copies fail (schema_test.py).
-# Debian's interpreter is the one scripts/install-deps.sh gives python3-jsonschema;
-# prefer it over another python3 earlier on PATH (pyenv, a virtualenv).
-if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
-  set(Python3_EXECUTABLE /usr/bin/python3)
-endif()
-find_package(Python3 COMPONENTS Interpreter REQUIRED)
+# The interpreter is the one the top-level CMakeLists.txt found (Debian's).
 execute_process(COMMAND ${Python3_EXECUTABLE} -c "import jsonschema"
                 RESULT_VARIABLE cwp_jsonschema_missing OUTPUT_QUIET ERROR_QUIET)
 if(cwp_jsonschema_missing)

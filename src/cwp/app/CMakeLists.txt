@@ -1,9 +1,36 @@
-# cwp_app: the command-line program and its reports.
-add_library(cwp_app progress.cc tables.cc system_commands.cc tello_commands.cc flight_figure.cc commands.cc rl_command.cc online_command.cc run_evidence.cc sim_commands.cc camera_setup.cc encoder_commands.cc run_command.cc run_report.cc report.cc svg_plot.cc)
-target_link_libraries(cwp_app PUBLIC cwp_tello cwp_pipeline cwp_rl cwp_dlearning cwp_vision cwp_plot cwp_flightdata cwp_evaluation cwp_render cwp_learn nlohmann_json::nlohmann_json)
-add_executable(cwp main.cc)
-target_link_libraries(cwp PRIVATE cwp_app CLI11::CLI11)
+# The command-line layer, in three parts (command_table.h, docs/architecture.md
+# "Startup"):
+#  - cwp_cli: what the program runs itself: `lyapunov`, `tables`, the report JSON
+#    helpers; links no libtorch, ViSP, HDF5 or libavcodec;
+#  - cwp_app: every other command (libtorch, ViSP, ...), and the command module
+#    libcwp_commands.so over it, which the program loads with dlopen;
+#  - the program `cwp`: argument parsing, cwp_cli, and the module's loader.
+add_library(cwp_cli lyapunov_command.cc tables.cc report.cc)
+target_link_libraries(cwp_cli PUBLIC cwp_lyapunov cwp_systems cwp_core nlohmann_json::nlohmann_json)
+
+add_library(cwp_app progress.cc system_commands.cc tello_commands.cc flight_figure.cc commands.cc rl_command.cc online_command.cc run_evidence.cc sim_commands.cc camera_setup.cc encoder_commands.cc run_command.cc run_report.cc svg_plot.cc)
+target_link_libraries(cwp_app PUBLIC cwp_cli cwp_tello cwp_pipeline cwp_rl cwp_dlearning cwp_vision cwp_plot cwp_flightdata cwp_evaluation cwp_render cwp_learn nlohmann_json::nlohmann_json)
+
+# The module sits beside the program in the build tree and in LIBDIR/cwp when
+# installed; the program looks in both (command_loader.cc).
+add_library(cwp_commands MODULE command_module.cc)
+target_link_libraries(cwp_commands PRIVATE cwp_app)
+# Only cwp_command_table_v1 is exported: the static layers' symbols stay local to
+# the module (--exclude-libs), so they cannot collide with the program's copies.
+target_link_options(cwp_commands PRIVATE -Wl,--exclude-libs,ALL)
+set_target_properties(cwp_commands PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}
+                      CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+install(TARGETS cwp_commands LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/cwp)
+
+file(RELATIVE_PATH CWP_MODULE_RELATIVE_PATH ${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_BINDIR}
+     ${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_LIBDIR}/cwp/libcwp_commands.so)
+add_executable(cwp main.cc command_loader.cc)
+target_compile_definitions(cwp PRIVATE CWP_MODULE_RELATIVE_PATH="${CWP_MODULE_RELATIVE_PATH}")
+target_link_libraries(cwp PRIVATE cwp_cli CLI11::CLI11 ${CMAKE_DL_LIBS})
 set_target_properties(cwp PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+# Building `cwp` builds the module it loads.
+add_dependencies(cwp cwp_commands)
+
 cwp_add_test(cli_test SOURCES cli_test.cc LIBS cwp_app SERIAL "*EndToEnd*")
 cwp_add_test(progress_test SOURCES progress_test.cc LIBS cwp_app)
 if(CWP_BUILD_TESTS)

@@ -67,6 +67,22 @@ RunResult RunCwp(const std::string& args, const std::string& stdin_text = "") {
   return r;
 }
 
+// Opens REPORT in Debian's chromium through tools/browser-test/check-report.mjs
+// (playwright-core, installed by scripts/install-deps.sh): loads offline, every
+// figure shown, no horizontal overflow, contents and a collapsed configuration.
+void ExpectReportLaysOutInABrowser(const fs::path& report) {
+  const fs::path tool = fs::path(CWP_SOURCE_DIR) / "tools" / "browser-test";
+  ASSERT_TRUE(fs::exists(tool / "node_modules" / "playwright-core"))
+      << "playwright-core is not installed in " << tool << ": run scripts/install-deps.sh";
+  const fs::path log = cwp::testing_util::TestTempPath("cli_browser.log");
+  const std::string cmd = "node " + (tool / "check-report.mjs").string() + " " + report.string() +
+                          " >" + log.string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << ReadFile(log);
+  EXPECT_THAT(ReadFile(log), HasSubstr(" 0 problem(s)"));
+  fs::remove(log);
+}
+
 fs::path Fresh(const std::string& name) {
   const fs::path p = cwp::testing_util::TestTempPath("cli_" + name);
   fs::remove_all(p);
@@ -730,7 +746,9 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_THAT(html, HasSubstr("D-learning (images)"));
   EXPECT_THAT(html, HasSubstr("DDPG (images)"));
   EXPECT_THAT(html, HasSubstr("perturbed images"));
-  EXPECT_THAT(html, HasSubstr("<h2>Tables (cwp tables metrics.json)</h2><table>"));
+  EXPECT_THAT(html, HasSubstr("<h2 id=\"tables\">Tables (cwp tables metrics.json)</h2>"));
+  // The report as a reader sees it, in a real browser (tools/browser-test).
+  ExpectReportLaysOutInABrowser(dir / "report.html");
   // A rerun skips every stage.
   const RunResult again = RunCwp(args);
   ASSERT_EQ(again.exit_code, 0) << again.err;

@@ -11,7 +11,6 @@
 #include "cwp/app/svg_plot.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
-#include "cwp/version.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -20,10 +19,6 @@ using json = nlohmann::json;
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-json Provenance(const std::string& command) {
-  return {{"program", kProgram}, {"command", command}};
-}
 
 ProgressCallback MakeProgress(bool quiet, int max_iterations, const std::string& tag) {
   if (quiet) return {};
@@ -43,36 +38,6 @@ json IterationsJson(const DLearningResult& r) {
 }
 
 }  // namespace
-
-void CheckOutputDirectory(const fs::path& out) {
-  CWP_THROW_IF(out.empty(), "--out: an output directory is required");
-  std::error_code ec;
-  CWP_THROW_IF(fs::exists(out, ec) && !fs::is_directory(out, ec), out.string(),
-               ": exists and is not a directory");
-}
-
-int RunLyapunovCommand(const LyapunovCommand& c) {
-  c.options.Validate();
-  CheckOutputDirectory(c.out);
-  const Dataset data = ReadCsv(c.data);
-  const LyapunovSummary s = SolveLyapunov(data, c.options);
-  json j = ToJson(s);
-  j["data"] = c.data.string();
-  j["n"] = data.n;
-  j["num_trajectories"] = data.trajectories.size();
-  j["options"] = ToJson(c.options);
-  j["provenance"] = Provenance("lyapunov");
-  // margins.csv, then lyapunov.json holding its SHA-256, committed as one set:
-  // a failure while writing either leaves neither.
-  FileSet set;
-  j["sha256"] = {{"margins.csv", set.AddWith(c.out / "margins.csv", [&](const fs::path& tmp) {
-                    WriteMarginsCsv(tmp, data, s);
-                  })}};
-  set.Add(c.out / "lyapunov.json", WithFormat(j, "cwp-lyapunov", 1).dump(2) + "\n");
-  set.Commit();
-  if (!c.quiet) std::fprintf(stderr, "[lyapunov] %s\n", s.BriefReport().c_str());
-  return s.certified ? kExitOk : kExitNotCertified;
-}
 
 void WriteLearnOutputs(const fs::path& out, const std::string& mode, const std::string& data_label,
                        const Dataset& data, const DLearningOptions& options,
@@ -116,7 +81,7 @@ void WriteLearnOutputs(const fs::path& out, const std::string& mode, const std::
       {"policy_satisfied_fraction", r.evaluation.satisfied_fraction},
       {"heldout_satisfied_fraction", r.evaluation.heldout_satisfied_fraction},
       {"seconds", r.seconds},
-      {"provenance", Provenance(mode == "offline" ? "learn" : "run (online)")}};
+      {"provenance", ProvenanceJson(mode == "offline" ? "learn" : "run (online)")}};
   if (r.has_data_certificate) {
     report["data_certificate"] = ToJson(r.data_certificate);
     report["data_certificate"]["what"] =
@@ -297,7 +262,7 @@ int RunExampleCommand(const ExampleCommand& c) {
                    {"learned", ToJson(sl)},
                    {"settling_time_ratio", sl.median_settling_time / sb.median_settling_time}}},
                  {"seconds", r.seconds},
-                 {"provenance", Provenance("example " + c.system)}};
+                 {"provenance", ProvenanceJson("example " + c.system)}};
   WriteJson(c.out / "report.json", WithFormat(report, "cwp-example-report", 1));
   if (!c.quiet) {
     std::fprintf(stderr,

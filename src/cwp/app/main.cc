@@ -6,14 +6,9 @@
 #include <map>
 #include <string>
 
-#include "cwp/app/commands.h"
-#include "cwp/app/encoder_commands.h"
+#include "cwp/app/command_table.h"
 #include "cwp/app/exit_codes.h"
-#include "cwp/app/run_command.h"
-#include "cwp/app/sim_commands.h"
-#include "cwp/app/system_commands.h"
 #include "cwp/app/tables.h"
-#include "cwp/app/tello_commands.h"
 #include "cwp/core/error.h"
 #include "cwp/systems/system.h"
 #include "cwp/version.h"
@@ -451,63 +446,43 @@ int main(int argc, char** argv) {
           form == "derivative" ? cwp::LyapunovForm::kDerivative : cwp::LyapunovForm::kDifference;
       return cwp::RunLyapunovCommand(lyap);
     }
-    if (*c_learn) return cwp::RunLearnCommand(learn);
-    if (*c_ddpg) {
-      const cwp::RlOptions given = ddpg.options;
-      ddpg.options = cwp::RlOptions::Defaults(cwp::ParseRlAlgorithm(rl_algorithm));
-      ddpg.options.steps = given.steps;
-      ddpg.options.batch_size = given.batch_size;
-      if (c_ddpg->count("--actor-lr") > 0)
-        ddpg.options.actor_learning_rate = given.actor_learning_rate;
-      ddpg.options.critic_learning_rate = given.critic_learning_rate;
-      ddpg.options.tau = given.tau;
-      ddpg.options.gamma = given.gamma;
-      ddpg.options.action_weight = given.action_weight;
-      ddpg.options.behaviour_clone_steps = given.behaviour_clone_steps;
-      ddpg.options.clip_targets = given.clip_targets;
-      ddpg.options.hidden = given.hidden;
-      ddpg.options.seed = given.seed;
-      ddpg.options.num_threads = given.num_threads;
-      return cwp::RunTrainRlCommand(ddpg);
-    }
-    if (*c_act) return cwp::RunActCommand(policy_dir, std::cin, std::cout);
-    if (*c_example) return cwp::RunExampleCommand(example);
-    if (*c_log) return cwp::RunLogCommand(log);
     if (*c_tables)
       return cwp::RunTablesCommand({table_files.begin(), table_files.end()}, std::cout);
-    if (*c_compare) return cwp::RunCompareCommand(compare);
-    if (*c_collect) return cwp::RunCollectCommand(collect);
-    if (*c_export) return cwp::RunExportCsvCommand(export_data, export_out);
-    if (*c_sheet)
-      return cwp::RunContactSheetCommand(sheet_data, sheet_out, sheet_traj, sheet_frames);
-    if (*c_eval) return cwp::RunEvaluateCommand(evaluate);
-    if (*c_train_enc) return cwp::RunTrainEncoderCommand(train_enc);
-    if (*c_run) return cwp::RunPipelineCommand(run);
+
+    // Every other command runs in the command module (command_table.h).
+    const cwp::CommandTable& commands = cwp::Commands();
+    if (*c_learn) return commands.learn(learn);
+    if (*c_ddpg) return commands.train_rl(ddpg, rl_algorithm, c_ddpg->count("--actor-lr") > 0);
+    if (*c_act) return commands.act(policy_dir, std::cin, std::cout);
+    if (*c_example) return commands.example(example);
+    if (*c_log) return commands.log(log);
+    if (*c_compare) return commands.compare(compare);
+    if (*c_collect) return commands.collect(collect);
+    if (*c_export) return commands.export_csv(export_data, export_out);
+    if (*c_sheet) return commands.contact_sheet(sheet_data, sheet_out, sheet_traj, sheet_frames);
+    if (*c_eval) return commands.evaluate(evaluate);
+    if (*c_train_enc) return commands.train_encoder(train_enc);
+    if (*c_run) return commands.run(run);
     if (*c_fly) {
       if (*fly_time_opt) fly.time_limit_s = fly_time;
-      return cwp::RunFlyCommand(fly);
+      return commands.fly(fly);
     }
-    if (*c_creal) return cwp::RunCollectRealCommand(collect_real);
+    if (*c_creal) return commands.collect_real(collect_real);
     if (*c_emu) {
       if (emu_ground.size() == 3)
         emulator.ground_W = Eigen::Vector3d(emu_ground[0], emu_ground[1], emu_ground[2]);
-      return cwp::RunTelloEmulatorCommand(emulator);
+      return commands.emulator(emulator);
     }
-    if (*c_replay) return cwp::RunReplayCommand(replay);
-    if (*c_recover) return cwp::RunRecoverFlightCommand(recover);
+    if (*c_replay) return commands.replay(replay);
+    if (*c_recover) return commands.recover_flight(recover);
     if (*c_render) {
       if (render_at.size() == 3)
         render.at_W = Eigen::Vector3d(render_at[0], render_at[1], render_at[2]);
-      return cwp::RunRenderCommand(render);
+      return commands.render(render);
     }
-    if (*c_encode) return cwp::RunEncodeDatasetCommand(enc_data, enc_encoder, enc_out, enc_stride);
-  } catch (const cwp::Error& e) {
-    std::fprintf(stderr, "cwp: error: %s\n", e.what());
-    return cwp::kExitBadInput;
+    if (*c_encode) return commands.encode_dataset(enc_data, enc_encoder, enc_out, enc_stride);
   } catch (const std::exception& e) {
-    std::string what = e.what();
-    std::fprintf(stderr, "cwp: error: %s\n", what.substr(0, what.find('\n')).c_str());
-    return cwp::kExitBadInput;
+    return cwp::ReportError(e);
   }
   return cwp::kExitOk;
 }

@@ -6,6 +6,7 @@
 #include <cstdio>
 
 #include "cwp/core/file_util.h"
+#include "cwp/version.h"
 
 namespace cwp {
 using json = nlohmann::json;
@@ -17,6 +18,10 @@ const char* FormName(LyapunovForm f) {
   return f == LyapunovForm::kDifference ? "difference" : "derivative";
 }
 }  // namespace
+
+nlohmann::json ProvenanceJson(const std::string& command) {
+  return {{"program", kProgram}, {"command", command}};
+}
 
 json MatrixToJson(const Eigen::MatrixXd& m) {
   json rows = json::array();

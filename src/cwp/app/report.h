@@ -12,6 +12,8 @@
 namespace cwp {
 
 nlohmann::json MatrixToJson(const Eigen::MatrixXd& m);  ///< nested list, rows first
+/// {"program": "cwp <version>", "command": command}: who wrote an output.
+nlohmann::json ProvenanceJson(const std::string& command);
 /// A duration for progress lines: "42s", "3m07s", "1h05m"; "?" when unknown.
 std::string FormatDuration(double seconds);
 /// True when stderr is a terminal (progress bars may then redraw with \r).

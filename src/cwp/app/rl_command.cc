@@ -11,7 +11,6 @@
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/plot/figure.h"
-#include "cwp/version.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -206,7 +205,7 @@ void WriteRlOutputs(const TrainRlCommand& c, const RlTrainer& t, const Dataset& 
                  {"final_mean_q", t.history().empty() ? 0.0 : t.history().back().mean_q},
                  {"history", history},
                  {"seconds", t.seconds()},
-                 {"provenance", {{"program", kProgram}, {"command", "train-rl"}}}};
+                 {"provenance", ProvenanceJson("train-rl")}};
   if (t.has_critic()) report["q_slices"] = QSlices(t, data, c.out / "q_slices.png", name);
   for (auto it = extra.begin(); it != extra.end(); ++it) report[it.key()] = *it;
   WriteFileAtomic(c.out / "report.json", report.dump(1) + "\n");

@@ -194,6 +194,48 @@ void ErrorSeries(const json& eval, std::vector<double>& t_med, std::vector<doubl
   e_med = med.y;
 }
 
+// The page around the report's body: styles that keep everything within the
+// page width (tables scroll in their own box, long lines wrap), the title, a
+// table of contents, the body, and the configuration in a collapsed block.
+std::string ReportPage(const std::string& body,
+                       const std::vector<std::pair<std::string, std::string>>& contents,
+                       const json& config) {
+  std::ostringstream page;
+  page << "<!DOCTYPE html><html><head><meta charset=\"utf-8\">"
+          "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
+          "<title>cwp run report</title><style>"
+          "body{font-family:sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222;"
+          "overflow-wrap:anywhere}"
+          ".scroll{overflow-x:auto;max-width:100%}"
+          "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px 8px;"
+          "text-align:right;overflow-wrap:normal}"
+          "th{background:#f3f3f3}td:first-child{text-align:left}"
+          "figure{margin:1em 0}img{max-width:100%;height:auto}"
+          "pre{white-space:pre-wrap;word-break:break-all;background:#f8f8f8;padding:.5em}"
+          "nav ol{columns:2}summary{cursor:pointer;font-weight:bold}"
+          "</style></head><body>";
+  page << "<h1 id=\"top\">Control with Patterns: visual servoing from images</h1>";
+  page << "<nav><strong>Contents</strong><ol>";
+  for (const auto& [id, title] : contents)
+    page << "<li><a href=\"#" << id << "\">" << Html(title) << "</a></li>";
+  page << "</ol></nav>";
+  // Tables sit in a box of their own that scrolls when they are wider than the page.
+  std::string wrapped = body;
+  for (size_t pos = 0; (pos = wrapped.find("<table>", pos)) != std::string::npos;) {
+    wrapped.replace(pos, 7, "<div class=\"scroll\"><table>");
+    pos += 26;
+  }
+  for (size_t pos = 0; (pos = wrapped.find("</table>", pos)) != std::string::npos;) {
+    wrapped.replace(pos, 8, "</table></div>");
+    pos += 14;
+  }
+  page << wrapped;
+  page << "<h2 id=\"configuration\">Configuration</h2><details id=\"configuration-block\">"
+          "<summary>The run's configuration (JSON)</summary><pre>"
+       << Html(config.dump(2)) << "</pre></details></body></html>\n";
+  return page.str();
+}
+
 std::uint64_t SeedOf(const json& config) {
   return config.value("dlearning", json::object()).value("seed", 1ULL);
 }
@@ -739,21 +781,21 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   WriteFileAtomic(dir / "metrics.json", metrics.dump(1) + "\n");
 
   // HTML.
+  // The body is written first, its sections registered for the table of contents;
+  // the page is assembled at the end (head, title, contents, body, configuration).
   std::ostringstream h;
-  h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>cwp run report</title><style>"
-       "body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
-       "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px "
-       "8px;text-align:right}"
-       "th{background:#f3f3f3}td:first-child{text-align:left}img{max-width:100%}</style></"
-       "head><body>";
-  h << "<h1>Control with Patterns: visual servoing from images</h1>";
+  std::vector<std::pair<std::string, std::string>> contents;  // (id, title)
+  auto section = [&](const std::string& id, const std::string& title) {
+    contents.emplace_back(id, title);
+    return "<h2 id=\"" + id + "\">" + Html(title) + "</h2>";
+  };
   h << "<p>Learned controller u = c(s(I) - s(I*)) from PBVS flights ("
     << Html(policy.value("mode", std::string("offline"))) << " D-learning in the "
     << encoder.at("options").at("latent_dim").get<int>()
     << "-dimensional latent space of the image encoder), "
     << "compared through the same closed-loop harness with the baselines. Vehicle: "
     << Html(evals.begin()->second.at("vehicle_name").get<std::string>()) << ".</p>";
-  h << "<h2>Closed loop</h2><table><tr><th>controller</th><th>grid converged</th><th>held-out "
+  h << section("closed-loop", "Closed loop") << "<table><tr><th>controller</th><th>grid converged</th><th>held-out "
        "converged</th>"
        "<th>median final error [m]</th><th>mean final error [m]</th><th>median time to converge "
        "[s]</th>"
@@ -781,7 +823,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   h << "<p>Converged: within " << Num(evals.begin()->second["options"]["converge_radius_m"], "%.2f")
     << " m of r* for " << Num(evals.begin()->second["options"]["converge_hold_s"], "%.1f")
     << " s.</p>";
-  h << "<h2>Lyapunov evidence</h2><ul>";
+  h << section("lyapunov", "Lyapunov evidence") << "<ul>";
   auto cert = [&](const json& e) {
     std::ostringstream o;
     o << (e.at("certified").get<bool>() ? "certified" : "NOT certified")
@@ -830,7 +872,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     h << ".</li>";
   }
   h << "</ul>";
-  h << "<h2>Encoder</h2><p>Held-out flights: Pearson "
+  h << section("encoder", "Encoder") << "<p>Held-out flights: Pearson "
     << Num(metrics["encoder"]["pearson_latent_vs_position_distance"]) << ", Spearman "
     << Num(metrics["encoder"]["spearman_latent_vs_position_distance"])
     << " (latent vs position distance); nearest-neighbour retrieval "
@@ -841,6 +883,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     h << "<figure><img alt=\"" << Html(caption) << "\" src=\"data:image/png;base64,"
       << Base64(ReadFile(p)) << "\"><figcaption>" << Html(caption) << "</figcaption></figure>";
   };
+  h << section("figures", "Figures");
   img(dir / "figures" / "servo_error.png",
       "Servo error |r - r*| against time (cf. the paper's figure cwpvsrl b).");
   img(dir / "figures" / "lyapunov_along_runs.png",
@@ -868,10 +911,10 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   img(dir / "encoder" / "training_loss.png", "Encoder training loss.");
   // The tables of `cwp tables metrics.json` (the README's), so that the report and
   // the README show the same numbers from the same code.
-  h << "<h2>Tables (cwp tables metrics.json)</h2>"
+  h << section("tables", "Tables (cwp tables metrics.json)")
     << MarkdownTablesToHtml(ResultTables(metrics, ""));
-  h << "<h2>Configuration</h2><pre>" << Html(config.dump(2)) << "</pre></body></html>\n";
-  WriteFileAtomic(dir / "report.html", h.str());
+  contents.emplace_back("configuration", "Configuration");
+  WriteFileAtomic(dir / "report.html", ReportPage(h.str(), contents, config));
 }
 
 }  // namespace cwp

@@ -1,7 +1,10 @@
 #include "cwp/dlearning/d_learning.h"
 
 #include <gtest/gtest.h>
+#include <torch/csrc/jit/serialization/import.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 
 #include "cwp/core/error.h"
@@ -236,6 +239,27 @@ TEST(DLearningPolicy, SaveLoadRoundTripAndCorruptCheckpoint) {
   const Policy back = Policy::Load(dir);
   const Eigen::MatrixXd x = data.trajectories[1].x;
   EXPECT_EQ(back.ActBatch(x), r.policy.ActBatch(x));
+  // The TorchScript form computes the same actions, for a batch and for one state,
+  // from float64 and float32 input.
+  torch::jit::Module script = torch::jit::load((dir / "policy_torchscript.pt").string());
+  const Eigen::MatrixXd want = r.policy.ActBatch(x);
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> xr = x;
+  const torch::Tensor xt =
+      torch::from_blob(xr.data(), {xr.rows(), xr.cols()}, torch::kFloat64).clone();
+  const torch::Tensor u = script.forward({xt}).toTensor();
+  ASSERT_EQ(u.size(0), want.rows());
+  ASSERT_EQ(u.size(1), want.cols());
+  double worst = 0.0;
+  for (int i = 0; i < want.rows(); ++i)
+    for (int j = 0; j < want.cols(); ++j)
+      worst = std::max(worst, std::abs(u[i][j].item<double>() - want(i, j)));
+  EXPECT_LT(worst, 1e-12);
+  const torch::Tensor u1 = script.forward({xt[2]}).toTensor();
+  ASSERT_EQ(u1.dim(), 1);
+  EXPECT_NEAR(u1[0].item<double>(), want(2, 0), 1e-12);
+  const torch::Tensor u32 = script.forward({xt.to(torch::kFloat32)}).toTensor();
+  EXPECT_EQ(u32.scalar_type(), torch::kFloat64);
+  EXPECT_NEAR(u32[0][0].item<double>(), want(0, 0), 1e-5);
   // A truncated weights file is refused with an error naming it.
   std::filesystem::resize_file(dir / "policy.pt", 100);
   try {

@@ -146,6 +146,8 @@ void Policy::Save(const fs::path& dir) const {
   // policy.pt, then policy.json holding its SHA-256, committed as one set.
   FileSet set;
   const std::string weights_sha256 = SaveModule(impl_->net, dir / "policy.pt", set);
+  const std::string script_sha256 =
+      SavePolicyTorchScript(*impl_, dir / "policy_torchscript.pt", set);
   json j;
   j["format"] = impl_->homogeneous ? "cwp-policy-2" : "cwp-policy-1";
   j["schema_version"] = impl_->homogeneous ? 2 : 1;  // the format name's number (docs/schemas)
@@ -164,7 +166,8 @@ void Policy::Save(const fs::path& dir) const {
           ? "u = u_max * tanh((L x) / u_max + |xs| N(xs / |xs|)), xs = x / x_scale, L = linear (m "
             "x n)"
           : "u = u_max * tanh((L x) / u_max + N(x / x_scale) - N(0)), L = linear (m x n)";
-  j["sha256"] = {{"policy.pt", weights_sha256}};
+  j["torchscript"] = "policy_torchscript.pt: torch.jit.load(path)(x) -> u, the same policy";
+  j["sha256"] = {{"policy.pt", weights_sha256}, {"policy_torchscript.pt", script_sha256}};
   SealJson(j);
   set.Add(dir / "policy.json", j.dump(2) + "\n");
   set.Commit();

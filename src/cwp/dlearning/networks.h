@@ -59,5 +59,10 @@ Eigen::VectorXd RmsPerColumn(const Eigen::MatrixXd& a);
 /// Stages a module for `path` in `set` (torch::save to a unique temporary name,
 /// fsynced; renamed at set.Commit()) and returns the file's SHA-256.
 std::string SaveModule(const Mlp& net, const std::filesystem::path& path, FileSet& set);
+/// Stages `path`, the TorchScript form of `policy` (torch.jit.load(path)(x) -> u
+/// for x of shape (N, n) or (n), any floating dtype; u is float64), in `set`
+/// and returns the file's SHA-256 (torchscript_export.cc).
+std::string SavePolicyTorchScript(const Policy::Impl& policy, const std::filesystem::path& path,
+                                  FileSet& set);
 
 }  // namespace cwp

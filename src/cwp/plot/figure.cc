@@ -41,6 +41,32 @@ std::vector<double> NiceTicks(double lo, double hi, int target) {
   return ticks;
 }
 
+std::vector<double> LogTicks(double lo10, double hi10, int target) {
+  std::vector<double> ticks;
+  if (!(hi10 > lo10) || !std::isfinite(lo10) || !std::isfinite(hi10)) return ticks;
+  const long d0 = static_cast<long>(std::ceil(lo10 - 1e-9));
+  const long d1 = static_cast<long>(std::floor(hi10 + 1e-9));
+  if (d1 - d0 + 1 >= 2) {
+    const long count = d1 - d0 + 1, per = std::max(1, target);
+    const long every = (count + per - 1) / per;  // ceil(count / target)
+    for (long d = d0; d <= d1; ++d)
+      if ((d - d0) % every == 0) ticks.push_back(std::pow(10.0, static_cast<double>(d)));
+    return ticks;
+  }
+  for (const std::vector<double>& mantissas :
+       {std::vector<double>{1, 2, 5}, std::vector<double>{1, 2, 3, 4, 5, 6, 7, 8, 9}}) {
+    ticks.clear();
+    for (long d = d0 - 1; d <= d1; ++d)
+      for (double m : mantissas) {
+        const double v = m * std::pow(10.0, static_cast<double>(d));
+        const double l = std::log10(v);
+        if (l >= lo10 - 1e-9 && l <= hi10 + 1e-9) ticks.push_back(v);
+      }
+    if (ticks.size() >= 2) break;
+  }
+  return ticks;
+}
+
 namespace {
 
 std::string Format(double v) {
@@ -134,7 +160,13 @@ void DrawPanel(cairo_t* cr, const PlotPanel& p, double x0, double y0, double w, 
     cairo_set_source_rgb(cr, 0.2, 0.2, 0.2);
     Text(cr, Format(t), X(t), py + ph + 6, 11, 0.5, 0.0);
   }
-  for (double t : NiceTicks(ry.lo, ry.hi)) {
+  // A log axis is drawn in log10 units; its ticks are labelled with the values.
+  std::vector<double> y_ticks = NiceTicks(ry.lo, ry.hi);
+  if (p.log_y) {
+    y_ticks.clear();
+    for (double v : LogTicks(ry.lo, ry.hi)) y_ticks.push_back(std::log10(v));
+  }
+  for (double t : y_ticks) {
     cairo_set_source_rgb(cr, 0.9, 0.9, 0.9);
     cairo_move_to(cr, px, Y(t));
     cairo_line_to(cr, px + pw, Y(t));

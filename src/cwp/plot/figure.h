@@ -60,5 +60,10 @@ void WriteFigurePng(const std::filesystem::path& path, const std::vector<PlotPan
 
 /// "Nice" tick positions covering [lo, hi] (about `target` of them, steps 1, 2, 5 x 10^k).
 std::vector<double> NiceTicks(double lo, double hi, int target = 6);
+/// Ticks of a logarithmic axis spanning 10^lo10 .. 10^hi10, as values (not
+/// exponents): whole decades (every k-th when there are more than `target`);
+/// 1, 2, 5 times a decade when fewer than two decades fall inside; 1..9 times a
+/// decade when even those give fewer than two.
+std::vector<double> LogTicks(double lo10, double hi10, int target = 6);
 
 }  // namespace cwp

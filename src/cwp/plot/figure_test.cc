@@ -19,6 +19,24 @@ TEST(FigureTest, NiceTicks) {
   EXPECT_TRUE(NiceTicks(1, 1).empty());
 }
 
+TEST(FigureTest, LogTicksAreDecadesOrRoundMantissas) {
+  auto near = [](const std::vector<double>& got, const std::vector<double>& want) {
+    if (got.size() != want.size()) return false;
+    for (size_t i = 0; i < got.size(); ++i)
+      if (std::abs(got[i] - want[i]) > 1e-12 * want[i]) return false;
+    return true;
+  };
+  // 10^-3.2 .. 10^0.4: the whole decades inside.
+  EXPECT_TRUE(near(LogTicks(-3.2, 0.4), {1e-3, 1e-2, 1e-1, 1}));
+  // Thirteen decades: every third one.
+  EXPECT_TRUE(near(LogTicks(-6, 6), {1e-6, 1e-3, 1, 1e3, 1e6}));
+  // Less than a decade (0.003 .. 0.03): 1, 2, 5 times the decades, not 10^-2.5.
+  EXPECT_TRUE(near(LogTicks(std::log10(0.003), std::log10(0.03)), {0.005, 0.01, 0.02}));
+  // 0.3 .. 0.45: 1..9 times the decade.
+  EXPECT_TRUE(near(LogTicks(std::log10(0.3), std::log10(0.45)), {0.3, 0.4}));
+  EXPECT_TRUE(LogTicks(1, 1).empty());
+}
+
 TEST(FigureTest, WritesAPngWithTheDataDrawn) {
   PlotPanel p;
   p.title = "test";
