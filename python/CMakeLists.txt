@@ -3,7 +3,9 @@
 # BUILD/python, which the tests put on PYTHONPATH, and installed into
 # CWP_PYTHON_INSTALL_DIR.
 find_package(pybind11 2.10 CONFIG REQUIRED)
-pybind11_add_module(_cwp cwp_module.cc)
+# NO_EXTRAS: without pybind11's link-time optimization, whose serial LTRANS step
+# prints a warning and adds a minute to the link; the module's symbols stay hidden.
+pybind11_add_module(_cwp NO_EXTRAS cwp_module.cc)
 target_link_libraries(_cwp PRIVATE cwp_cli cwp_dlearning cwp_flightdata cwp_sim cwp_systems)
 set_target_properties(_cwp PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/python/cwp)
 configure_file(cwp/__init__.py ${CMAKE_BINARY_DIR}/python/cwp/__init__.py COPYONLY)
@@ -16,7 +18,7 @@ install(FILES cwp/__init__.py DESTINATION ${CWP_PYTHON_INSTALL_DIR}/cwp)
 if(CWP_BUILD_TESTS)
   # pytest: the module's tests and those of the scripts (scripts/*_test.py).
   add_test(NAME PythonTests
-           COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider
+           COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider --import-mode=importlib
                    ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/scripts)
   set_tests_properties(PythonTests PROPERTIES TIMEOUT 600
                        ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;CWP_BINARY_DIR=${CMAKE_BINARY_DIR};CWP_SOURCE_DIR=${CMAKE_SOURCE_DIR}")

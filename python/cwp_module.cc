@@ -83,8 +83,8 @@ Eigen::MatrixXd Rows(const Eigen::MatrixXd& a, int n, const char* what) {
 py::array_t<std::uint8_t> ImagesArray(const std::vector<GrayImage>& images) {
   if (images.empty()) return py::array_t<std::uint8_t>();
   const auto h = images[0].height, w = images[0].width;
-  py::array_t<std::uint8_t> a({static_cast<py::ssize_t>(images.size()),
-                               static_cast<py::ssize_t>(h), static_cast<py::ssize_t>(w)});
+  py::array_t<std::uint8_t> a({static_cast<py::ssize_t>(images.size()), static_cast<py::ssize_t>(h),
+                               static_cast<py::ssize_t>(w)});
   auto* out = a.mutable_data();
   for (const auto& im : images) {
     std::memcpy(out, im.pixels.data(), im.pixels.size());
@@ -113,7 +113,8 @@ class HoverEnv {
     CWP_THROW_IF(preset != "real" && preset != "sim", "HoverEnv: preset must be 'real' or 'sim', ",
                  "got '", preset, "'");
     options_.vehicle = vehicle;
-    options_.scenario = preset == "sim" ? ScenarioOptions::Simulation() : ScenarioOptions::RealFlight();
+    options_.scenario =
+        preset == "sim" ? ScenarioOptions::Simulation() : ScenarioOptions::RealFlight();
     options_.seed = seed;
     options_.Validate();
     MakeCollectVehicle(options_, 0);  // refuses an unknown vehicle now
@@ -210,8 +211,9 @@ PYBIND11_MODULE(_cwp, m) {
       .def_readonly("has_xdot", &Dataset::has_xdot)
       .def_readonly("trajectories", &Dataset::trajectories)
       .def_property_readonly("num_samples", &Dataset::num_samples)
-      .def("write_csv", [](const Dataset& d, const fs::path& p) { WriteCsv(p, d); },
-           py::arg("path"));
+      .def(
+          "write_csv", [](const Dataset& d, const fs::path& p) { WriteCsv(p, d); },
+          py::arg("path"));
   m.def("sample_linear_trajectories", &SampleLinearTrajectories, py::arg("A"),
         py::arg("num_trajectories"), py::arg("samples"), py::arg("dt"), py::arg("seed") = 1,
         py::arg("with_xdot") = true,
@@ -268,14 +270,16 @@ PYBIND11_MODULE(_cwp, m) {
   py::class_<DFunction>(m, "DFunction", "D(x, u) = x'Qx + 2x'Ru ~ dV/dt for V = x'Px")
       .def_static("load", &DFunction::Load, py::arg("directory"))
       .def_property_readonly("P", &DFunction::P)
-      .def("evaluate", &DFunction::Evaluate, py::arg("x"), py::arg("u"), "x (N, n), u (N, m) -> (N)");
+      .def("evaluate", &DFunction::Evaluate, py::arg("x"), py::arg("u"),
+           "x (N, n), u (N, m) -> (N)");
 
   py::class_<LearnResult>(m, "LearnResult")
       .def_property_readonly("policy", [](const LearnResult& r) { return r.r.policy; })
       .def_property_readonly("initial_policy",
                              [](const LearnResult& r) { return r.r.initial_policy; })
       .def_property_readonly("d_function", [](const LearnResult& r) { return r.r.d_function; })
-      .def_property_readonly("certified", [](const LearnResult& r) { return r.r.evaluation.certified; })
+      .def_property_readonly("certified",
+                             [](const LearnResult& r) { return r.r.evaluation.certified; })
       .def_property_readonly("eta", [](const LearnResult& r) { return r.r.evaluation.eta; })
       .def_property_readonly("evaluation",
                              [](const LearnResult& r) { return ToPython(ToJson(r.r.evaluation)); })
@@ -301,8 +305,8 @@ PYBIND11_MODULE(_cwp, m) {
         o.policy_steps = policy_steps;
         o.bc_steps = bc_steps;
         o.num_threads = threads;
-        CWP_THROW_IF(form != "norm" && form != "rate", "learn: form must be 'norm' or 'rate', got '",
-                     form, "'");
+        CWP_THROW_IF(form != "norm" && form != "rate",
+                     "learn: form must be 'norm' or 'rate', got '", form, "'");
         o.evaluation.form = form == "norm" ? DecreaseForm::kNorm : DecreaseForm::kRate;
         o.Validate();
         py::gil_scoped_release release;
@@ -333,8 +337,10 @@ PYBIND11_MODULE(_cwp, m) {
       .def_readonly("r_star", &FlightDataset::r_star)
       .def_readonly("trajectories", &FlightDataset::trajectories)
       .def_readonly("extra_columns", &FlightDataset::extra_columns)
-      .def_property_readonly(
-          "config", [](const FlightDataset& d) { return py::module_::import("json").attr("loads")(d.config_json); })
+      .def_property_readonly("config",
+                             [](const FlightDataset& d) {
+                               return py::module_::import("json").attr("loads")(d.config_json);
+                             })
       .def_property_readonly("num_frames", &FlightDataset::num_frames)
       .def(
           "to_dataset",

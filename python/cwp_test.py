@@ -105,7 +105,8 @@ def test_policy_save_load_and_torchscript_agree(learned, tmp_path):
     learned.policy.save(tmp_path / "policy")
     back = cwp.Policy.load(tmp_path / "policy")
     x = np.linspace(-1, 1, 11)[:, None]
-    assert np.array_equal(back.act(x), learned.policy.act(x))
+    # policy.json stores L, the network L / u_max: equal to rounding
+    assert np.allclose(back.act(x), learned.policy.act(x), atol=1e-12, rtol=0)
     torch = pytest.importorskip("torch")
     script = torch.jit.load(str(tmp_path / "policy" / "policy_torchscript.pt"))
     u = script(torch.tensor(x)).numpy()
@@ -157,5 +158,5 @@ def test_pbvs_hovers_the_quadrotor_and_seeds_repeat():
         if truncated:
             break
     assert np.linalg.norm(obs) < 0.02
-    with pytest.raises(cwp.Error, match="vehicle must be 'quadrotor' or 'kinematic'"):
+    with pytest.raises(cwp.Error, match="vehicle must be one of 'quadrotor', 'kinematic'"):
         cwp.HoverEnv(vehicle="blimp")

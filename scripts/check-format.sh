@@ -9,7 +9,7 @@ command -v clang-format >/dev/null ||
 if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then
   mapfile -t files < <(git ls-files '*.cc' '*.h' '*.c')
 else
-  mapfile -t files < <(find src bench fuzz cmake -name '*.cc' -o -name '*.h' -o -name '*.c')
+  mapfile -t files < <(find src bench fuzz cmake python -name '*.cc' -o -name '*.h' -o -name '*.c')
 fi
 bad=()
 for f in "${files[@]}"; do

@@ -15,9 +15,9 @@ declare -A flags=(
   [linear]="--exploration held --noise 0.05 --hold 0.2 --grid 27 --horizon 6"
 )
 for system in pendulum linear; do
-  $cwp log "$system" --quiet ${flags[$system]} --out "$out/$system.csv"
+  $cwp log "$system" --quiet ${flags[$system]} --out "$out/$system-log"
   for seed in 1 2 3 4 5; do
-    $cwp learn --quiet --data "$out/$system.csv" --out "$out/$system-learned-$seed" --iterations 8 --seed "$seed"
+    $cwp learn --quiet --data "$out/$system-log/log.csv" --out "$out/$system-learned-$seed" --iterations 8 --seed "$seed"
     $cwp compare "$system" --quiet --policy "$out/$system-learned-$seed" --out "$out/$system-compare-$seed"
   done
   $cwp tables "$out"/"$system"-compare-*/compare.json

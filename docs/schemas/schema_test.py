@@ -52,10 +52,10 @@ def commands(cwp, inp, out):
     libtorch is ten times slower (train-encoder: 2 s on one thread, 27 s on two
     cores shared with a build).
     """
-    log = os.path.join(out, "log", "linear.csv")
+    log = os.path.join(out, "log", "log.csv")
     return [
         ("log", [cwp, "log", "linear", "--quiet", "--grid", "8", "--horizon", "4", "--noise", "0.05",
-                 "--hold", "0.2", "--out", log]),
+                 "--hold", "0.2", "--out", os.path.join(out, "log")]),
         ("lyapunov", [cwp, "lyapunov", "--quiet", "--data", log, "--out", os.path.join(out, "lyapunov")]),
         ("learn", [cwp, "learn", "--quiet", "--data", log, "--out", os.path.join(out, "learn"), "--iterations", "2",
                    "--policy-steps", "50", "--bc-steps", "100", "--hidden", "16", "--threads", "1"]),
@@ -68,7 +68,7 @@ def commands(cwp, inp, out):
         ("evaluate", [cwp, "evaluate", "--vehicle", "kinematic", "--no-grid", "--random-starts", "2", "--threads", "1",
                       "--out", os.path.join(out, "evaluate_pbvs")]),
         ("collect", [cwp, "collect", "--quiet", "--config", os.path.join(inp, "collect.json"),
-                     "--out", os.path.join(inp, "data.h5")]),
+                     "--out", inp]),
         ("train-encoder", [cwp, "train-encoder", "--quiet", "--data", os.path.join(inp, "data.h5"), "--config",
                            os.path.join(inp, "train.json"), "--threads", "1", "--out", os.path.join(out, "encoder")]),
         ("evaluate mlvs", [cwp, "evaluate", "--controller", "mlvs", "--encoder", os.path.join(out, "encoder"),

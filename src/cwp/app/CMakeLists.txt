@@ -8,7 +8,7 @@
 add_library(cwp_cli lyapunov_command.cc tables.cc report.cc)
 target_link_libraries(cwp_cli PUBLIC cwp_lyapunov cwp_systems cwp_core nlohmann_json::nlohmann_json)
 
-add_library(cwp_app progress.cc system_commands.cc tello_commands.cc flight_figure.cc commands.cc rl_command.cc online_command.cc run_evidence.cc sim_commands.cc camera_setup.cc encoder_commands.cc run_command.cc run_report.cc svg_plot.cc)
+add_library(cwp_app progress.cc system_commands.cc config_reference.cc tello_commands.cc flight_figure.cc commands.cc rl_command.cc online_command.cc run_evidence.cc sim_commands.cc camera_setup.cc encoder_commands.cc run_command.cc run_report.cc svg_plot.cc)
 target_link_libraries(cwp_app PUBLIC cwp_cli cwp_tello cwp_pipeline cwp_rl cwp_dlearning cwp_vision cwp_plot cwp_flightdata cwp_evaluation cwp_render cwp_learn nlohmann_json::nlohmann_json)
 
 # The module sits beside the program in the build tree and in LIBDIR/cwp when
@@ -36,6 +36,9 @@ cwp_add_test(progress_test SOURCES progress_test.cc LIBS cwp_app)
 if(CWP_BUILD_TESTS)
   add_dependencies(cli_test cwp)
   # The README's results tables against `cwp tables` on the committed result files.
+  # docs/config-reference.md against `cwp config-reference`.
+  add_test(NAME ConfigReferenceIsCurrent
+           COMMAND bash -c "$<TARGET_FILE:cwp> config-reference | diff -u ${CMAKE_SOURCE_DIR}/docs/config-reference.md -")
   add_test(NAME ReadmeTablesAreCurrent
            COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/readme_tables.sh --check --cwp $<TARGET_FILE:cwp>)
 endif()

@@ -209,12 +209,12 @@ TEST(Cli, LogLearnCompareBeatsC0OnThePendulumAndTheNonNormalLinearSystem) {
        {Case{"pendulum", "--exploration held --noise 0.1 --hold 0.25"},
         Case{"linear", "--exploration held --noise 0.05 --hold 0.2 --grid 27 --horizon 5"}}) {
     SCOPED_TRACE(c.system);
-    const fs::path log = Fresh(c.system + "_log.csv"), dir = Fresh(c.system + "_learned"),
-                   cmp = Fresh(c.system + "_compare");
+    const fs::path log_dir = Fresh(c.system + "_log"), log = log_dir / "log.csv",
+                   dir = Fresh(c.system + "_learned"), cmp = Fresh(c.system + "_compare");
     const RunResult l =
-        RunCwp("log " + c.system + " --quiet " + c.log_flags + " --out " + log.string());
+        RunCwp("log " + c.system + " --quiet " + c.log_flags + " --out " + log_dir.string());
     ASSERT_EQ(l.exit_code, 0) << l.err;
-    EXPECT_EQ(ReadJson(log.string() + ".json")["exploration"], "held");
+    EXPECT_EQ(ReadJson(log_dir / "log.json")["exploration"], "held");
     const RunResult r = RunCwp("learn --quiet --data " + log.string() + " --out " + dir.string() +
                                " --iterations 8 --threads 2");
     ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -269,11 +269,28 @@ TEST(Cli, BadInputGivesOneLineErrorNonZeroExitAndNoOutput) {
 // option and for a missing value (not CLI11's own 105-109); no command at all is
 // a usage error too, --version is 0. The commands run side by side in one shell.
 TEST(Cli, UsageErrorsExitTwoAndHelpExitsZeroForEveryCommand) {
-  const std::vector<std::string> commands = {
-      "lyapunov",       "learn",   "train-rl",      "act",          "example",        "log",
-      "tables",         "compare", "collect",       "export-csv",   "contact-sheet",  "evaluate",
-      "train-encoder",  "run",     "fly",           "collect-real", "tello-emulator", "replay",
-      "recover-flight", "render",  "encode-dataset"};
+  const std::vector<std::string> commands = {"lyapunov",
+                                             "learn",
+                                             "train-rl",
+                                             "act",
+                                             "example",
+                                             "log",
+                                             "tables",
+                                             "compare",
+                                             "collect",
+                                             "export-csv",
+                                             "contact-sheet",
+                                             "evaluate",
+                                             "train-encoder",
+                                             "run",
+                                             "fly",
+                                             "collect-real",
+                                             "tello-emulator",
+                                             "replay",
+                                             "recover-flight",
+                                             "render",
+                                             "encode-dataset",
+                                             "config-reference"};
   const fs::path dir = Fresh("exit_codes");
   fs::create_directories(dir);
   std::string script;
@@ -296,6 +313,40 @@ TEST(Cli, UsageErrorsExitTwoAndHelpExitsZeroForEveryCommand) {
   const RunResult v = RunCwp("--version");
   EXPECT_EQ(v.exit_code, kExitOk);
   EXPECT_EQ(v.out, std::string(kProgram) + "\n");
+}
+
+// The program runs --version, --help, usage errors, lyapunov and tables without
+// the command module (command_table.h); the other commands load it, and without
+// it fail with one line naming the places looked in.
+TEST(Cli, TheProgramStartsWithoutTheCommandModuleAndNamesItWhenNeeded) {
+  const fs::path dir = Fresh("lone_program");
+  fs::create_directories(dir);
+  fs::copy_file(kCwp, dir / "cwp");
+  const std::string lone = (dir / "cwp").string();
+  auto run = [&](const std::string& args) {
+    const fs::path err = dir / "err";
+    const int status = std::system((lone + " " + args + " >/dev/null 2>" + err.string()).c_str());
+    return std::make_pair(WIFEXITED(status) ? WEXITSTATUS(status) : -1, ReadFile(err));
+  };
+  EXPECT_EQ(run("--version").first, kExitOk);
+  EXPECT_EQ(run("learn --help").first, kExitOk);
+  EXPECT_EQ(run("learn --no-such-option").first, kExitUsage);
+  const fs::path data = WriteCopterCsv("lone", 0.0);
+  EXPECT_EQ(
+      run("lyapunov --quiet --data " + data.string() + " --out " + (dir / "v").string()).first,
+      kExitOk);
+  EXPECT_TRUE(fs::exists(dir / "v" / "lyapunov.json"));
+  const auto [code, err] = run("act --policy " + (dir / "none").string());
+  EXPECT_EQ(code, kExitBadInput);
+  EXPECT_THAT(err, HasSubstr("cwp: error: cannot load the command module libcwp_commands.so: "
+                             "tried " +
+                             (dir / "libcwp_commands.so").string() + " (missing)"));
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  // Beside the module (the build tree) the same command reaches the command itself.
+  const RunResult act = RunCwp("act --policy " + (dir / "none").string());
+  EXPECT_EQ(act.exit_code, kExitBadInput);
+  EXPECT_THAT(act.err, HasSubstr("policy.json"));
+  fs::remove_all(dir);
 }
 
 // nlohmann's parser throws out_of_range, not parse_error, for a number such as
@@ -434,22 +485,24 @@ TEST(Cli, CollectContactSheetExportAndEvaluate) {
                 "vehicle": "quadrotor", "seed": 3},
     "camera": {"preset": "tello", "width": 32, "height": 24}
   })");
-  const fs::path h5 = Fresh("collect.h5");
+  const fs::path collected = Fresh("collect"), h5 = collected / "data.h5";
   const RunResult r =
-      RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string());
+      RunCwp("collect --quiet --config " + config.string() + " --out " + collected.string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(fs::exists(h5));
   EXPECT_FALSE(TempLeft(h5));
 
-  const fs::path sheet = Fresh("sheet.png");
+  // Every --out is a directory, holding the command's files under fixed names.
+  const fs::path sheet = Fresh("sheet");
   ASSERT_EQ(
       RunCwp("contact-sheet --data " + h5.string() + " --out " + sheet.string() + " --frames 6")
           .exit_code,
       0);
-  EXPECT_GT(fs::file_size(sheet), 100u);
+  EXPECT_GT(fs::file_size(sheet / "contact_sheet.png"), 100u);
 
-  const fs::path csv = Fresh("collect.csv");
-  ASSERT_EQ(RunCwp("export-csv --data " + h5.string() + " --out " + csv.string()).exit_code, 0);
+  const fs::path exported = Fresh("collect_csv"), csv = exported / "data.csv";
+  ASSERT_EQ(RunCwp("export-csv --data " + h5.string() + " --out " + exported.string()).exit_code,
+            0);
   const Dataset d = ReadCsv(csv);
   EXPECT_EQ(d.trajectories.size(), 5u);
   EXPECT_EQ(d.n, 3);
@@ -472,23 +525,26 @@ TEST(Cli, CollectContactSheetExportAndEvaluate) {
   // Refusals: unknown config key, a truncated dataset, an unreadable scene.
   const fs::path bad = Fresh("bad_collect.json");
   WriteFileAtomic(bad, R"({"collect": {}, "camra": {}})");
-  const RunResult rb =
-      RunCwp("collect --config " + bad.string() + " --out " + Fresh("x.h5").string());
+  const RunResult rb = RunCwp("collect --config " + bad.string() + " --out " + Fresh("x").string());
   EXPECT_EQ(rb.exit_code, 1);
   EXPECT_THAT(rb.err, HasSubstr("unknown key 'camra'"));
   const fs::path cut = Fresh("cut.h5");
   fs::copy_file(h5, cut);
   fs::resize_file(cut, fs::file_size(cut) / 2);
   const RunResult rc =
-      RunCwp("export-csv --data " + cut.string() + " --out " + Fresh("cut.csv").string());
+      RunCwp("export-csv --data " + cut.string() + " --out " + Fresh("cut").string());
   EXPECT_EQ(rc.exit_code, 1);
   EXPECT_THAT(rc.err, HasSubstr(cut.string()));
-  EXPECT_FALSE(fs::exists(cwp::testing_util::TestTempPath("cli_cut.csv")));
+  EXPECT_FALSE(fs::exists(cwp::testing_util::TestTempPath("cli_cut")));
   const RunResult rs = RunCwp("collect --config " + config.string() +
-                              " --scene /nonexistent.png --out " + Fresh("y.h5").string());
+                              " --scene /nonexistent.png --out " + Fresh("y").string());
   EXPECT_EQ(rs.exit_code, 1);
   EXPECT_THAT(rs.err, HasSubstr("/nonexistent.png"));
-  EXPECT_FALSE(fs::exists(cwp::testing_util::TestTempPath("cli_y.h5")));
+  EXPECT_FALSE(fs::exists(cwp::testing_util::TestTempPath("cli_y")));
+  // An --out that is a file is refused before any work.
+  const RunResult rf = RunCwp("export-csv --data " + h5.string() + " --out " + h5.string());
+  EXPECT_EQ(rf.exit_code, 1);
+  EXPECT_THAT(rf.err, HasSubstr(h5.string() + ": exists and is not a directory"));
 }
 
 TEST(Cli, CollectFullResolutionThroughTheCameraStream) {
@@ -499,11 +555,11 @@ TEST(Cli, CollectFullResolutionThroughTheCameraStream) {
     "camera": {"preset": "tello", "width": 32, "height": 24, "store_full_resolution": true,
                "stream": {"latency_s": 0.1, "brightness": 20}}
   })");
-  const fs::path h5 = Fresh("collect_full.h5");
+  const fs::path out = Fresh("collect_full");
   const RunResult r =
-      RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string());
+      RunCwp("collect --quiet --config " + config.string() + " --out " + out.string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  const FlightDataset d = ReadFlightDataset(h5);
+  const FlightDataset d = ReadFlightDataset(out / "data.h5");
   ASSERT_EQ(d.trajectories.size(), 2u);
   const json meta = json::parse(d.config_json);
   EXPECT_EQ(meta["render"]["stream"]["latency_s"], 0.1);
@@ -563,9 +619,10 @@ TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
                 "vehicle": "kinematic", "max_duration_s": 4.0, "seed": 2},
     "camera": {"preset": "tello", "width": 32, "height": 24}
   })");
-  const fs::path h5 = Fresh("enc_data.h5");
-  ASSERT_EQ(
-      RunCwp("collect --quiet --config " + config.string() + " --out " + h5.string()).exit_code, 0);
+  const fs::path collected = Fresh("enc_data"), h5 = collected / "data.h5";
+  ASSERT_EQ(RunCwp("collect --quiet --config " + config.string() + " --out " + collected.string())
+                .exit_code,
+            0);
   const fs::path tconf = Fresh("enc_train.json");
   WriteFileAtomic(tconf,
                   R"({"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
@@ -645,7 +702,7 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   const fs::path scene = fs::path(CWP_SOURCE_DIR) / "assets" / "starry_night.jpg";
   const fs::path dir = Fresh("run_tiny_out");
   const std::string args =
-      "run " + config.string() + " --out " + dir.string() + " --scene " + scene.string();
+      "run --config " + config.string() + " --out " + dir.string() + " --scene " + scene.string();
   // --check validates and plans without running anything.
   const RunResult plan = RunCwp(args + " --check");
   ASSERT_EQ(plan.exit_code, 0) << plan.err;
@@ -780,13 +837,14 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   // loopback, 960x720 H.264 video of the same scene): takeoff, servo, land.
   {
     const int base = 20000 + static_cast<int>(::getpid() % 9000) * 4;
-    const fs::path target = dir / "target.png", flight = Fresh("tiny_flight.h5"),
+    const fs::path target_dir = dir / "target", target = target_dir / "render.png",
+                   flight_dir = Fresh("tiny_flight"), flight = flight_dir / "flight.h5",
                    pid = Fresh("emulator.pid"), tello_cfg = Fresh("tello_test.json"),
                    emu_log = Fresh("emulator.log");
-    fs::remove(fs::path(flight).replace_extension(".png"));
-    ASSERT_EQ(RunCwp("render --encoder " + (dir / "encoder").string() + " --out " + target.string())
-                  .exit_code,
-              0);
+    ASSERT_EQ(
+        RunCwp("render --encoder " + (dir / "encoder").string() + " --out " + target_dir.string())
+            .exit_code,
+        0);
     WriteFileAtomic(
         tello_cfg, "{\"tello\": {\"link\": {\"drone_ip\": \"127.0.0.1\", \"drone_command_port\": " +
                        std::to_string(base) + ", \"local_ip\": \"127.0.0.1\", \"state_port\": " +
@@ -801,10 +859,10 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
                               .c_str()),
               0);
     std::this_thread::sleep_for(std::chrono::seconds(2));
-    const RunResult fly = RunCwp("fly --policy " + (dir / "policy").string() + " --encoder " +
-                                 (dir / "encoder").string() + " --target " + target.string() +
-                                 " --latent " + (dir / "latent.csv").string() + " --config " +
-                                 tello_cfg.string() + " --time-limit 30 --out " + flight.string());
+    const RunResult fly = RunCwp(
+        "fly --policy " + (dir / "policy").string() + " --encoder " + (dir / "encoder").string() +
+        " --target " + target.string() + " --latent " + (dir / "latent.csv").string() +
+        " --config " + tello_cfg.string() + " --time-limit 30 --out " + flight_dir.string());
     const pid_t emu_pid = static_cast<pid_t>(std::stol(ReadFile(pid)));
     ::kill(emu_pid, SIGTERM);
     EXPECT_EQ(fly.exit_code, 0) << fly.err << "\nemulator: " << ReadFile(emu_log);
@@ -827,8 +885,9 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
     const RunResult replay =
         RunCwp("replay --data " + flight.string() + " --policy " + (dir / "policy").string() +
                " --encoder " + (dir / "encoder").string() + " --target " + target.string() +
-               " --out " + Fresh("tiny_replay.csv").string());
+               " --out " + Fresh("tiny_replay").string());
     ASSERT_EQ(replay.exit_code, 0) << replay.err;
+    EXPECT_TRUE(fs::exists(cwp::testing_util::TestTempPath("cli_tiny_replay") / "replay.csv"));
     const size_t at = replay.err.find("largest difference ");
     ASSERT_NE(at, std::string::npos) << replay.err;
     EXPECT_LT(std::stod(replay.err.substr(at + 19)), 1e-4) << replay.err;
@@ -845,8 +904,8 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   online_cfg.replace(online_cfg.find(two_seeds), two_seeds.size(), "\"seeds\": [1]");
   const fs::path config_online = Fresh("run_tiny_online.json");
   WriteFileAtomic(config_online, online_cfg);
-  const RunResult online = RunCwp("run " + config_online.string() + " --out " + dir.string() +
-                                  " --scene " + scene.string());
+  const RunResult online = RunCwp("run --config " + config_online.string() + " --out " +
+                                  dir.string() + " --scene " + scene.string());
   ASSERT_EQ(online.exit_code, 0) << online.err;
   EXPECT_THAT(online.err, HasSubstr("encoder   up to date"));
   EXPECT_THAT(online.err, HasSubstr("[online] flew c_2 from 26 grid starts"));
@@ -867,7 +926,7 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   const fs::path bad = Fresh("run_bad.json");
   WriteFileAtomic(bad, R"({"baselines": {"gamma": 1.5}})");
   const RunResult refused =
-      RunCwp("run " + bad.string() + " --out " + Fresh("run_bad_out").string());
+      RunCwp("run --config " + bad.string() + " --out " + Fresh("run_bad_out").string());
   EXPECT_EQ(refused.exit_code, 1);
   EXPECT_THAT(refused.err, HasSubstr("gamma"));
   EXPECT_FALSE(fs::exists(Fresh("run_bad_out") / "stages"));
@@ -941,7 +1000,7 @@ TEST(Cli, StrictJsonAndSizeCapsRefuseBadConfigs) {
   // The pipeline's config: checked before any stage runs.
   WriteFileAtomic(cfg, R"({"dlearning": {"iterations": 64.7}})");
   const fs::path run_out = Fresh("strict_run_out");
-  const RunResult rr = RunCwp("run " + cfg.string() + " --out " + run_out.string());
+  const RunResult rr = RunCwp("run --config " + cfg.string() + " --out " + run_out.string());
   EXPECT_EQ(rr.exit_code, 1);
   EXPECT_THAT(rr.err,
               HasSubstr(cfg.string() + ": dlearning.iterations must be an integer, got 64.7"));
@@ -960,7 +1019,7 @@ TEST(Cli, StrictJsonAndSizeCapsRefuseBadConfigs) {
 TEST(Cli, CommittedRunConfigsValidate) {
   for (const char* name : {"run_default.json", "run_paper.json"}) {
     const fs::path cfg = fs::path(CWP_SOURCE_DIR) / "configs" / name;
-    const RunResult r = RunCwp("run " + cfg.string() + " --out " +
+    const RunResult r = RunCwp("run --config " + cfg.string() + " --out " +
                                Fresh(std::string("plan_") + name).string() + " --check");
     EXPECT_EQ(r.exit_code, 0) << name << ": " << r.err;
     EXPECT_THAT(r.out, HasSubstr("dlearning would run")) << name;
@@ -975,7 +1034,7 @@ TEST(Cli, RunPipelineEndToEndOnAPhotograph) {
   WriteFileAtomic(config, TinyRunConfig(true));
   const fs::path dir = Fresh("run_rocket_out");
   const RunResult r =
-      RunCwp("run " + config.string() + " --quiet --out " + dir.string() + " --scene " +
+      RunCwp("run --config " + config.string() + " --quiet --out " + dir.string() + " --scene " +
              (fs::path(CWP_SOURCE_DIR) / "assets" / "rocket.jpg").string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json m = ReadJson(dir / "metrics.json");
@@ -1097,7 +1156,7 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
   // Both runs write to the same path (outputs record the paths of their inputs).
   const fs::path dir = Fresh("kill_run_out"), ref = Fresh("kill_run_ref");
   const fs::path log = Fresh("kill_run.log");
-  const RunResult r = RunCwp("run " + config.string() + " --out " + dir.string());
+  const RunResult r = RunCwp("run --config " + config.string() + " --out " + dir.string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   fs::rename(dir, ref);
   const char* const stages[] = {"collect",   "encoder",  "latent", "dlearning",
@@ -1164,7 +1223,7 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
     }
   }
   ASSERT_TRUE(finished) << "no run finished in 40 launches";
-  const RunResult done = RunCwp("run " + config.string() + " --out " + dir.string());
+  const RunResult done = RunCwp("run --config " + config.string() + " --out " + dir.string());
   ASSERT_EQ(done.exit_code, 0) << done.err;
   std::string per_stage;
   for (const auto& [s, n] : kills)
@@ -1225,9 +1284,9 @@ TEST(Cli, FlyEndToEndRecordSurvivesKillNine) {
   WritePngAtomic(target, im);
   const int base = 30000 + static_cast<int>(::getpid() % 9000) * 3;
   const fs::path tello_cfg = Fresh("kill_fly_tello.json"), emu_log = Fresh("kill_fly_emu.log"),
-                 fly_log = Fresh("kill_fly.log"), flight = Fresh("kill_fly.h5");
+                 fly_log = Fresh("kill_fly.log"), flight_dir = Fresh("kill_fly"),
+                 flight = flight_dir / "flight.h5";
   const fs::path journal = FlightJournalPath(flight);
-  fs::remove(journal);
   WriteFileAtomic(tello_cfg,
                   "{\"tello\": {\"link\": {\"drone_ip\": \"127.0.0.1\", "
                   "\"drone_command_port\": " +
@@ -1241,7 +1300,7 @@ TEST(Cli, FlyEndToEndRecordSurvivesKillNine) {
   std::this_thread::sleep_for(std::chrono::seconds(2));
   const pid_t fly = SpawnCwp(
       {"fly", "--policy", pol.string(), "--encoder", enc.string(), "--target", target.string(),
-       "--config", tello_cfg.string(), "--time-limit", "60", "--out", flight.string()},
+       "--config", tello_cfg.string(), "--time-limit", "60", "--out", flight_dir.string()},
       fly_log);
   // Once frames are being journaled (about 30 frames of 64x48), kill at a
   // random moment of the next 1.5 s.
@@ -1280,7 +1339,7 @@ TEST(Cli, FlyEndToEndRecordSurvivesKillNine) {
   // The next flight does not truncate the only copy of this one.
   const RunResult again =
       RunCwp("fly --policy " + pol.string() + " --encoder " + enc.string() + " --target " +
-             target.string() + " --config " + tello_cfg.string() + " --out " + flight.string());
+             target.string() + " --config " + tello_cfg.string() + " --out " + flight_dir.string());
   EXPECT_EQ(again.exit_code, 1);
   EXPECT_THAT(again.err, HasSubstr("the journal of an interrupted recording"));
   const RunResult rec = RunCwp("recover-flight " + flight.string());

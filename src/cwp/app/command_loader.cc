@@ -52,9 +52,9 @@ const CommandTable& LoadTable() {
     const CommandTable* table = entry();
     CWP_THROW_IF(table == nullptr || table->abi != kCommandTableAbi ||
                      std::strcmp(table->version, kVersion) != 0,
-                 path.string(), ": a command module of another build (", table ? table->version : "?",
-                 ", table ", table ? table->abi : 0, "); this program is ", kVersion, ", table ",
-                 kCommandTableAbi);
+                 path.string(), ": a command module of another build (",
+                 table ? table->version : "?", ", table ", table ? table->abi : 0,
+                 "); this program is ", kVersion, ", table ", kCommandTableAbi);
     return *table;  // the module stays loaded until the program exits
   }
   throw Error(internal::Concat("cannot load the command module libcwp_commands.so: tried ", tried));

@@ -56,6 +56,9 @@ CommandTable MakeTable() {
   t.example = [](const ExampleCommand& c) { return Guard([&] { return RunExampleCommand(c); }); };
   t.log = [](const LogCommand& c) { return Guard([&] { return RunLogCommand(c); }); };
   t.compare = [](const CompareCommand& c) { return Guard([&] { return RunCompareCommand(c); }); };
+  t.config_reference = [](std::ostream& out) {
+    return Guard([&] { return RunConfigReferenceCommand(out); });
+  };
   t.collect = [](const CollectCommand& c) { return Guard([&] { return RunCollectCommand(c); }); };
   t.export_csv = [](const std::filesystem::path& data, const std::filesystem::path& out) {
     return Guard([&] { return RunExportCsvCommand(data, out); });
@@ -93,8 +96,7 @@ CommandTable MakeTable() {
 }  // namespace
 }  // namespace cwp
 
-extern "C" __attribute__((visibility("default"))) const cwp::CommandTable*
-cwp_command_table_v1() {
+extern "C" __attribute__((visibility("default"))) const cwp::CommandTable* cwp_command_table_v1() {
   static const cwp::CommandTable table = cwp::MakeTable();
   return &table;
 }

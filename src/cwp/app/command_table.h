@@ -30,8 +30,8 @@ namespace cwp {
 inline constexpr int kCommandTableAbi = 1;
 
 struct CommandTable {
-  int abi = 0;                  ///< kCommandTableAbi of the module's build
-  const char* version = "";     ///< kVersion of the module's build
+  int abi = 0;               ///< kCommandTableAbi of the module's build
+  const char* version = "";  ///< kVersion of the module's build
   int (*learn)(const LearnCommand&) = nullptr;
   /// train-rl: the algorithm's published defaults, then the options given on the
   /// command line (actor_lr_given: --actor-lr was given, else the algorithm's).
@@ -42,6 +42,7 @@ struct CommandTable {
   int (*example)(const ExampleCommand&) = nullptr;
   int (*log)(const LogCommand&) = nullptr;
   int (*compare)(const CompareCommand&) = nullptr;
+  int (*config_reference)(std::ostream& out) = nullptr;
   int (*collect)(const CollectCommand&) = nullptr;
   int (*export_csv)(const std::filesystem::path& data, const std::filesystem::path& out) = nullptr;
   int (*contact_sheet)(const std::filesystem::path& data, const std::filesystem::path& out,

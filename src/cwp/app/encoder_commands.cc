@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cwp/app/camera_setup.h"
+#include "cwp/app/commands.h"
 #include "cwp/app/progress.h"
 #include "cwp/app/report.h"
 #include "cwp/core/error.h"
@@ -324,8 +325,8 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
   return 0;
 }
 
-int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_dir,
-                            const fs::path& out, int stride) {
+void WriteLatentCsv(const fs::path& data_path, const fs::path& encoder_dir, const fs::path& csv,
+                    int stride) {
   CWP_THROW_IF(stride < 1, "--stride must be >= 1, got ", stride);
   const ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
   const FlightDataset data = ReadFlightDataset(data_path, /*load_images=*/true);
@@ -344,7 +345,13 @@ int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_d
   const SceneRenderer renderer(cam.scene, cam.render_camera());
   const Eigen::VectorXd s_star =
       encoder.Encode(DesiredImage(cam, renderer.MakeRenderFn(CameraMount()), *data.r_star));
-  WriteCsv(out, BuildLatentDataset(encoder, data, s_star, stride));
+  WriteCsv(csv, BuildLatentDataset(encoder, data, s_star, stride));
+}
+
+int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_dir,
+                            const fs::path& out, int stride) {
+  CheckOutputDirectory(out);
+  WriteLatentCsv(data_path, encoder_dir, out / "latent.csv", stride);
   return 0;
 }
 

@@ -30,10 +30,14 @@ struct TrainEncoderCommand {
 /// after the current step, keeping the last epoch's checkpoint (`--resume`).
 int RunTrainEncoderCommand(const TrainEncoderCommand& c);
 
-/// `cwp encode-dataset --data DATA.h5 --encoder DIR --out LATENT.csv [--stride N]`:
-/// the latent dataset of the paper's section 4 in the foundation's CSV format:
-/// x = s(I) - s(I*) (latent_dim columns), u = v_cmd, t; I* is rendered at r* with
-/// the dataset's camera and scene. `cwp lyapunov` and `cwp learn` take the file.
+/// The latent dataset of the paper's section 4 in the foundation's CSV format,
+/// written to `csv`: x = s(I) - s(I*) (latent_dim columns), u = v_cmd, t; I* is
+/// rendered at r* with the dataset's camera and scene. `cwp lyapunov` and `cwp
+/// learn` take the file.
+void WriteLatentCsv(const std::filesystem::path& data, const std::filesystem::path& encoder,
+                    const std::filesystem::path& csv, int stride);
+/// `cwp encode-dataset --data DATA.h5 --encoder DIR --out OUT [--stride N]`:
+/// OUT/latent.csv (WriteLatentCsv).
 int RunEncodeDatasetCommand(const std::filesystem::path& data, const std::filesystem::path& encoder,
                             const std::filesystem::path& out, int stride);
 

@@ -15,6 +15,9 @@
 
 namespace {
 
+// --threads means the same for every command: the threads (cores) it may keep busy.
+constexpr const char* kThreadsHelp = "threads the command uses (0: all cores)";
+
 void AddLyapunovFlags(CLI::App* cmd, cwp::LyapunovOptions* o) {
   cmd->add_option("--w", o->w, "weight of the conditioning term sigma against eta/rho")
       ->capture_default_str();
@@ -61,8 +64,7 @@ void AddLearningFlags(CLI::App* cmd, cwp::DLearningOptions* o) {
   cmd->add_option("--holdout-every", o->evaluation.holdout_every,
                   "hold every k-th trajectory out of the fit, as evidence (0: none)")
       ->capture_default_str();
-  cmd->add_option("--threads", o->num_threads, "libtorch threads (0: all cores)")
-      ->capture_default_str();
+  cmd->add_option("--threads", o->num_threads, kThreadsHelp)->capture_default_str();
   AddLyapunovFlags(cmd, &o->evaluation.lyapunov);
 }
 
@@ -132,8 +134,7 @@ int main(int argc, char** argv) {
   c_ddpg->add_option("--hidden", ddpg.options.hidden, "hidden width of actor and critics")
       ->capture_default_str();
   c_ddpg->add_option("--seed", ddpg.options.seed, "seed")->capture_default_str();
-  c_ddpg->add_option("--threads", ddpg.options.num_threads, "libtorch threads (0: all cores)")
-      ->capture_default_str();
+  c_ddpg->add_option("--threads", ddpg.options.num_threads, kThreadsHelp)->capture_default_str();
   c_ddpg->add_flag("--quiet", ddpg.quiet, "no progress on stderr");
 
   std::string policy_dir;
@@ -171,7 +172,7 @@ int main(int argc, char** argv) {
   c_log->add_option("name", log.system, "linear | pendulum | multicopter")
       ->required()
       ->check(CLI::IsMember(cwp::SystemNames()));
-  c_log->add_option("--out", log.out, "output CSV (and OUT.json with the configuration)")
+  c_log->add_option("--out", log.out, "output directory (log.csv, log.json: the configuration)")
       ->required();
   c_log->add_option("--policy", log.policy, "log this learned policy instead of c_0");
   c_log->add_option("--exploration", log.exploration, "proportional | white | held | ou")
@@ -217,12 +218,15 @@ int main(int argc, char** argv) {
   c_tables->add_option("files", table_files, "metrics.json (cwp run) or compare.json (cwp compare)")
       ->required();
 
+  auto* c_config_ref = app.add_subcommand(
+      "config-reference", "print the reference of every configuration key (Markdown)");
+
   cwp::CollectCommand collect;
   auto* c_collect = app.add_subcommand(
       "collect", "fly PBVS from every grid start in the simulator and record an HDF5 dataset");
   c_collect->add_option("--config", collect.config, "JSON config (collect, camera, scene)")
       ->required();
-  c_collect->add_option("--out", collect.out, "output DATA.h5")->required();
+  c_collect->add_option("--out", collect.out, "output directory (data.h5)")->required();
   c_collect->add_option("--scene", collect.scene, "painting image (default assets/klimt.png)");
   c_collect->add_flag("--no-images", collect.no_images, "numeric data only");
   c_collect->add_flag("--quiet", collect.quiet, "no progress on stderr");
@@ -231,14 +235,15 @@ int main(int argc, char** argv) {
   auto* c_export = app.add_subcommand("export-csv",
                                       "write a flight dataset's numeric columns as trajectory CSV");
   c_export->add_option("--data", export_data, "DATA.h5")->required();
-  c_export->add_option("--out", export_out, "output CSV (traj,t,x1..x3,u1..u3)")->required();
+  c_export->add_option("--out", export_out, "output directory (data.csv: traj,t,x1..x3,u1..u3)")
+      ->required();
 
   std::string sheet_data, sheet_out;
   int sheet_traj = 0, sheet_frames = 16;
   auto* c_sheet =
       app.add_subcommand("contact-sheet", "PNG of frames along one trajectory of a dataset");
   c_sheet->add_option("--data", sheet_data, "DATA.h5")->required();
-  c_sheet->add_option("--out", sheet_out, "output PNG")->required();
+  c_sheet->add_option("--out", sheet_out, "output directory (contact_sheet.png)")->required();
   c_sheet->add_option("--traj", sheet_traj, "trajectory index")->capture_default_str();
   c_sheet->add_option("--frames", sheet_frames, "frames on the sheet")->capture_default_str();
 
@@ -280,7 +285,7 @@ int main(int argc, char** argv) {
   c_eval->add_option("--scene", evaluate.scene, "painting image (default assets/klimt.png)");
   c_eval
       ->add_option("--threads", evaluate.threads,
-                   "runs flown in parallel (libtorch then uses one thread per run)")
+                   std::string(kThreadsHelp) + "; runs fly in parallel, one libtorch thread each")
       ->capture_default_str();
   c_eval->add_option("--out", evaluate.out, "output directory")->required();
   c_eval->add_flag("--quiet", evaluate.quiet, "no progress on stderr");
@@ -295,8 +300,7 @@ int main(int argc, char** argv) {
   c_train_enc->add_flag("--resume", train_enc.resume, "continue from DIR's last checkpoint");
   c_train_enc->add_option("--epochs", train_enc.epochs, "epochs (overrides the config)");
   c_train_enc->add_option("--seed", train_enc.seed, "seed (overrides the config)");
-  c_train_enc->add_option("--threads", train_enc.threads, "libtorch threads (0: all cores)")
-      ->capture_default_str();
+  c_train_enc->add_option("--threads", train_enc.threads, kThreadsHelp)->capture_default_str();
   c_train_enc->add_flag("--quiet", train_enc.quiet, "no progress on stderr");
 
   std::string enc_data, enc_encoder, enc_out;
@@ -306,14 +310,14 @@ int main(int argc, char** argv) {
       "latent dataset x = s(I) - s(I*), u = v_cmd as trajectory CSV (for lyapunov / learn)");
   c_encode->add_option("--data", enc_data, "DATA.h5 with images")->required();
   c_encode->add_option("--encoder", enc_encoder, "a `cwp train-encoder` directory")->required();
-  c_encode->add_option("--out", enc_out, "output CSV")->required();
+  c_encode->add_option("--out", enc_out, "output directory (latent.csv)")->required();
   c_encode->add_option("--stride", enc_stride, "use every n-th frame")->capture_default_str();
 
   cwp::RunCommand run;
   auto* c_run = app.add_subcommand("run",
                                    "the paper's visual-servoing experiment end to end: collect, "
                                    "encoder, D-learning, DDPG, evaluation, report");
-  c_run->add_option("config", run.config, "JSON config (configs/run_default.json)")
+  c_run->add_option("--config", run.config, "JSON config (configs/run_default.json)")
       ->required()
       ->check(CLI::ExistingFile);
   c_run->add_option("--out", run.out, "output directory")->required();
@@ -343,7 +347,9 @@ int main(int argc, char** argv) {
                     "out-of-distribution check");
   c_fly->add_option("--config", fly.config, "JSON with a \"tello\" section (configs/tello.json)")
       ->check(CLI::ExistingFile);
-  c_fly->add_option("--out", fly.out, "flight recording FLIGHT.h5 (flight-data format)")
+  c_fly
+      ->add_option("--out", fly.out,
+                   "output directory (flight.h5: the recording, flight-data format)")
       ->required();
   auto* fly_time_opt =
       c_fly->add_option("--time-limit", fly_time, "servo time limit [s] (overrides the config)");
@@ -359,7 +365,7 @@ int main(int argc, char** argv) {
   c_creal->add_option("--config", collect_real.config, "JSON (configs/tello_collect_real.json)")
       ->required()
       ->check(CLI::ExistingFile);
-  c_creal->add_option("--out", collect_real.out, "output DATA.h5")->required();
+  c_creal->add_option("--out", collect_real.out, "output directory (data.h5)")->required();
   c_creal->add_option("--drone", collect_real.drone_ip,
                       "drone IPv4 address (overrides the config)");
   c_creal->add_flag("--quiet", collect_real.quiet, "no progress on stderr");
@@ -406,7 +412,7 @@ int main(int argc, char** argv) {
   c_replay->add_option("--policy", replay.policy, "latent policy directory")->required();
   c_replay->add_option("--encoder", replay.encoder, "encoder directory")->required();
   c_replay->add_option("--target", replay.target, "target image")->required();
-  c_replay->add_option("--out", replay.out, "output CSV")->required();
+  c_replay->add_option("--out", replay.out, "output directory (replay.csv)")->required();
   c_replay->add_flag("--quiet", replay.quiet, "no progress on stderr");
 
   cwp::RecoverFlightCommand recover;
@@ -430,7 +436,7 @@ int main(int argc, char** argv) {
       ->expected(3);
   c_render->add_flag("--full", render.full,
                      "the camera's full resolution (default: the learning resolution)");
-  c_render->add_option("--out", render.out, "output PNG")->required();
+  c_render->add_option("--out", render.out, "output directory (render.png)")->required();
 
   try {
     app.parse(argc, argv);
@@ -457,6 +463,7 @@ int main(int argc, char** argv) {
     if (*c_example) return commands.example(example);
     if (*c_log) return commands.log(log);
     if (*c_compare) return commands.compare(compare);
+    if (*c_config_ref) return commands.config_reference(std::cout);
     if (*c_collect) return commands.collect(collect);
     if (*c_export) return commands.export_csv(export_data, export_out);
     if (*c_sheet) return commands.contact_sheet(sheet_data, sheet_out, sheet_traj, sheet_frames);

@@ -531,7 +531,7 @@ int RunPipelineCommand(const RunCommand& c) {
       WriteFileAtomic(cfg, collect.dump(1) + "\n");
       CollectCommand cc;
       cc.config = cfg;
-      cc.out = data;
+      cc.out = dir;  // writes dir/data.h5
       cc.scene = c.scene;
       cc.quiet = c.quiet;
       RunCollectCommand(cc);
@@ -560,7 +560,7 @@ int RunPipelineCommand(const RunCommand& c) {
       // Every frame encoded once; the stride and the noise floor derived from
       // the encoder's jitter on this data (docs/pipeline.md), unless given.
       const fs::path frames_csv = dir / "latent_frames.csv";
-      RunEncodeDatasetCommand(data, enc_dir, frames_csv, 1);
+      WriteLatentCsv(data, enc_dir, frames_csv, 1);
       const Dataset frames = ReadCsv(frames_csv);
       const double snr = latent.value("snr", 3.0);
       const LatentSampling derived = DeriveLatentSampling(frames, snr);

@@ -795,7 +795,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     << "-dimensional latent space of the image encoder), "
     << "compared through the same closed-loop harness with the baselines. Vehicle: "
     << Html(evals.begin()->second.at("vehicle_name").get<std::string>()) << ".</p>";
-  h << section("closed-loop", "Closed loop") << "<table><tr><th>controller</th><th>grid converged</th><th>held-out "
+  h << section("closed-loop", "Closed loop")
+    << "<table><tr><th>controller</th><th>grid converged</th><th>held-out "
        "converged</th>"
        "<th>median final error [m]</th><th>mean final error [m]</th><th>median time to converge "
        "[s]</th>"

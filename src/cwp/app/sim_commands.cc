@@ -6,8 +6,10 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <thread>
 
 #include "cwp/app/camera_setup.h"
+#include "cwp/app/commands.h"
 #include "cwp/app/progress.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -48,8 +50,8 @@ int RunCollectCommand(const CollectCommand& c) {
   }
   const CameraSetup cam =
       ParseCameraSetup(config, c.config, options.scenario, c.scene, options.seed);
-  CWP_THROW_IF(c.out.empty(), "--out: an output file is required");
-  CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected DATA.h5");
+  CheckOutputDirectory(c.out);
+  const fs::path data_file = c.out / "data.h5";
 
   CollectCameraFactory camera;
   json render_config = nullptr;
@@ -75,7 +77,7 @@ int RunCollectCommand(const CollectCommand& c) {
   g_interrupted = 0;
   auto previous_int = std::signal(SIGINT, OnSignal);
   auto previous_term = std::signal(SIGTERM, OnSignal);
-  FlightDatasetWriter writer(c.out);
+  FlightDatasetWriter writer(data_file);
   CollectSummary s;
   {
     Progress progress("collect", c.quiet);
@@ -93,25 +95,27 @@ int RunCollectCommand(const CollectCommand& c) {
   std::signal(SIGINT, previous_int);
   std::signal(SIGTERM, previous_term);
   CWP_THROW_IF(s.interrupted, "collection interrupted after ", s.trajectories, " trajectories; no ",
-               c.out.string(), " written");
+               data_file.string(), " written");
   writer.Finish();
   if (!c.quiet)
     std::fprintf(stderr,
                  "[collect] %d trajectories, %ld frames, %d converged, max final error %.3f m, "
                  "%.1f s -> %s\n",
                  s.trajectories, s.frames, s.converged, s.max_final_error_m, s.wall_time_s,
-                 c.out.string().c_str());
+                 data_file.string().c_str());
   return 0;
 }
 
 int RunExportCsvCommand(const fs::path& data, const fs::path& out) {
+  CheckOutputDirectory(out);
   const FlightDataset d = ReadFlightDataset(data, /*load_images=*/false);
-  WriteCsv(out, ToTrajectoryDataset(d));
+  WriteCsv(out / "data.csv", ToTrajectoryDataset(d));
   return 0;
 }
 
 int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajectory, int frames) {
   CWP_THROW_IF(frames < 1, "--frames must be >= 1, got ", frames);
+  CheckOutputDirectory(out);
   const FlightDataset d = ReadFlightDataset(data, /*load_images=*/true);
   CWP_THROW_IF(trajectory < 0 || trajectory >= static_cast<int>(d.trajectories.size()), "--traj ",
                trajectory, " out of range: ", data.string(), " has ", d.trajectories.size(),
@@ -124,7 +128,7 @@ int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajec
   const int m = std::min(frames, n);
   for (int k = 0; k < m; ++k)
     picked.push_back(tr.images[m == 1 ? 0 : static_cast<size_t>(k) * (n - 1) / (m - 1)]);
-  WriteContactSheet(out, picked);
+  WriteContactSheet(out / "contact_sheet.png", picked);
   return 0;
 }
 
@@ -158,7 +162,9 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   }
   o.grid_starts = !c.no_grid;
   o.seed = c.seed;
-  o.threads = c.threads;
+  CWP_THROW_IF(c.threads < 0, "--threads must be >= 0 (0: all cores), got ", c.threads);
+  o.threads = c.threads > 0 ? c.threads
+                            : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   o.Validate();
   if (o.threads > 1) ConfigureThreads(1);
   json config = c.config.empty() ? json::object() : ParseConfig(c.config);

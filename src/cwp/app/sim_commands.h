@@ -15,7 +15,7 @@ struct CollectCommand {
   bool no_images = false;  ///< numeric data only
   bool quiet = false;
 };
-/// `cwp collect --config FILE --out DATA.h5`. The config is JSON:
+/// `cwp collect --config FILE --out DIR`: DIR/data.h5. The config is JSON:
 ///   {"collect": {CollectOptions fields, see flightdata/collect.h},
 ///    "camera": {"preset": "tello"|"tello_calibrated"|"paper", "width": 64, "height": 48,
 ///               "store_full_resolution": false,
@@ -31,10 +31,10 @@ struct CollectCommand {
 /// trajectory and leaves no DATA.h5 (the writer removes DATA.h5.part).
 int RunCollectCommand(const CollectCommand& c);
 
-/// `cwp export-csv --data DATA.h5 --out D.csv`: x = p - r*, u = v_cmd.
+/// `cwp export-csv --data DATA.h5 --out DIR`: DIR/data.csv, x = p - r*, u = v_cmd.
 int RunExportCsvCommand(const std::filesystem::path& data, const std::filesystem::path& out);
 
-/// `cwp contact-sheet --data DATA.h5 --out SHEET.png [--traj K] [--frames N]`:
+/// `cwp contact-sheet --data DATA.h5 --out DIR [--traj K] [--frames N]`: DIR/contact_sheet.png,
 /// N frames evenly spaced along trajectory K.
 int RunContactSheetCommand(const std::filesystem::path& data, const std::filesystem::path& out,
                            int trajectory, int frames);
@@ -60,9 +60,9 @@ struct EvaluateCommand {
   unsigned long long seed = 1;
   std::filesystem::path config;  ///< optional JSON with "camera" and "scene" (as for collect)
   std::string scene;             ///< overrides the painting image
-  /// Runs flown in parallel; with more than one, libtorch runs each forward pass on
-  /// one thread (several intra-op pools on two cores slow inference tenfold).
-  /// The results do not depend on it.
+  /// Threads the command uses (0: all cores): runs fly in parallel; with more than one, libtorch
+  /// runs each forward pass on one thread (several intra-op pools on two cores slow inference
+  /// tenfold). The results do not depend on it.
   int threads = 1;
   std::filesystem::path out;
   bool quiet = false;

@@ -28,7 +28,7 @@ json ComparisonJson(const ControllerComparison& c) {
 
 int RunLogCommand(const LogCommand& c) {
   const auto system = MakeSystem(c.system);
-  CWP_THROW_IF(c.out.empty(), "--out: an output CSV is required");
+  CheckOutputDirectory(c.out);
   CWP_THROW_IF(c.grid < 1, "--grid must be >= 1, got ", c.grid);
   RolloutOptions o;
   o.sample_period = c.sample_period_s > 0 ? c.sample_period_s : system->default_sample_period();
@@ -64,12 +64,12 @@ int RunLogCommand(const LogCommand& c) {
                        {"num_trajectories", data.trajectories.size()},
                        {"num_samples", data.num_samples()},
                        {"program", kProgram}};
-  WriteCsv(c.out, data);
-  WriteJson(c.out.string() + ".json", WithFormat(config, "cwp-log", 1));
+  WriteCsv(c.out / "log.csv", data);
+  WriteJson(c.out / "log.json", WithFormat(config, "cwp-log", 1));
   if (!c.quiet)
     std::fprintf(stderr, "[log %s] %zu trajectories, %d samples, %s exploration %.3g; wrote %s\n",
                  c.system.c_str(), data.trajectories.size(), data.num_samples(),
-                 ExplorationKindName(o.exploration), c.noise, c.out.string().c_str());
+                 ExplorationKindName(o.exploration), c.noise, (c.out / "log.csv").string().c_str());
   return 0;
 }
 

@@ -3,13 +3,15 @@
 // learned policy flown beside c_0, its behaviour clone and the LQR optimum.
 #include <cstdint>
 #include <filesystem>
+#include <iosfwd>
 #include <string>
 
 namespace cwp {
 
 struct LogCommand {
-  std::string system;                ///< linear | pendulum | multicopter
-  std::filesystem::path out;         ///< trajectory CSV (and OUT.json: the configuration)
+  std::string system;  ///< linear | pendulum | multicopter
+  std::filesystem::path
+      out;  ///< directory: log.csv (the trajectories), log.json (the configuration)
   std::filesystem::path policy;      ///< log this learned policy instead of c_0 (optional)
   std::string exploration = "held";  ///< proportional | white | held | ou
   double noise = 0.1;                ///< exploration level (relative to the action bound)
@@ -38,5 +40,9 @@ struct CompareCommand {
 /// (J = int |x|^2 + |u|^2 dt on the linearization) from held-out starts inside
 /// the training box and outside it; checks the learned D against the truth.
 int RunCompareCommand(const CompareCommand& c);
+
+/// `cwp config-reference`: the documentation table of every declared
+/// configuration section, as Markdown on `out` (docs/config-reference.md).
+int RunConfigReferenceCommand(std::ostream& out);
 
 }  // namespace cwp

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "cwp/app/camera_setup.h"
+#include "cwp/app/commands.h"
 #include "cwp/app/flight_figure.h"
 #include "cwp/core/dataset.h"
 #include "cwp/core/error.h"
@@ -20,6 +21,7 @@
 #include "cwp/flightdata/collect.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/flightdata/flight_journal.h"
+#include "cwp/pipeline/latent.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/render/image_io.h"
 #include "cwp/render/scene_renderer.h"
@@ -287,41 +289,14 @@ CollectOptions CollectOptionsOf(const json& config, const fs::path& path) {
   }
 }
 
-// The learned image controller of `cwp fly` and `cwp replay`: u = c(psi(I) - s*),
-// I area-resized to the encoder's input.
-class LatentImageController {
- public:
-  LatentImageController(const fs::path& policy_dir, const fs::path& encoder_dir,
-                        const fs::path& target_file)
-      : policy_(Policy::Load(policy_dir)), encoder_(ImageEncoder::Load(encoder_dir)) {
-    const int n = encoder_.options().latent_dim;
-    CWP_THROW_IF(policy_.state_dim() != n, "--policy ", policy_dir.string(), " takes ",
-                 policy_.state_dim(), "-dimensional states but --encoder ", encoder_dir.string(),
-                 " gives ", n);
-    CWP_THROW_IF(policy_.action_dim() != 3, "--policy ", policy_dir.string(), " gives ",
-                 policy_.action_dim(), " actions, a velocity command has 3");
-    s_star_ = encoder_.Encode(Learning(ReadGrayImage(target_file)));
-  }
-  int width() const { return encoder_.options().input_width; }
-  int height() const { return encoder_.options().input_height; }
-  const ImageEncoder& encoder() const { return encoder_; }
-  /// `frame` at the encoder's input size.
-  GrayImage Learning(const GrayImage& frame) const {
-    return frame.width == width() && frame.height == height()
-               ? frame
-               : ResizeArea(frame, width(), height());
-  }
-  /// e = psi(I) - s* of a learning-size image, and the command c(e) [m/s].
-  std::pair<Eigen::VectorXd, Eigen::Vector3d> Act(const GrayImage& learning_image) const {
-    const Eigen::VectorXd e = encoder_.Encode(learning_image) - s_star_;
-    return {e, policy_.Act(e)};
-  }
-
- private:
-  Policy policy_;
-  ImageEncoder encoder_;
-  Eigen::VectorXd s_star_;
-};
+// The learned image controller of `cwp fly` and `cwp replay` (pipeline/latent.h):
+// u = c(psi(I) - s*) with s* the code of the target image.
+LatentImageController LoadLatentController(const fs::path& policy_dir, const fs::path& encoder_dir,
+                                           const fs::path& target_file) {
+  return LatentImageController::WithTarget(
+      ImageEncoder::Load(encoder_dir), Policy::Load(policy_dir), ReadGrayImage(target_file),
+      "--policy " + policy_dir.string() + " with --encoder " + encoder_dir.string());
+}
 
 std::string V3(const Eigen::Vector3d& v) {
   char b[96];
@@ -437,9 +412,9 @@ int RunFlyCommand(const FlyCommand& c) {
   CWP_THROW_IF(c.encoder.empty(),
                "--encoder DIR is required (from `cwp train-encoder` or `cwp run`)");
   CWP_THROW_IF(c.target.empty(), "--target IMAGE is required (the camera's view at the goal)");
-  CWP_THROW_IF(c.out.empty(), "--out FLIGHT.h5 is required");
-  CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected FLIGHT.h5");
-  RefuseCrashedJournal(c.out);
+  CheckOutputDirectory(c.out);
+  const fs::path record_file = c.out / "flight.h5";
+  RefuseCrashedJournal(record_file);
   const json config = LoadConfigOrEmpty(c.config);
   CheckKeys(config, {"tello", "collect"}, "", c.config);
   TelloSettings t = ParseTelloSettings(config, c.config, c.drone_ip);
@@ -448,7 +423,7 @@ int RunFlyCommand(const FlyCommand& c) {
     t.time_limit_s = *c.time_limit_s;
   }
   const Eigen::Vector3d r_star = TargetPosition(CollectOptionsOf(config, c.config).scenario);
-  LatentImageController latent(c.policy, c.encoder, c.target);
+  const LatentImageController latent = LoadLatentController(c.policy, c.encoder, c.target);
   const ImageEncoder& encoder = latent.encoder();
   const int W = latent.width(), H = latent.height();
   const int n = encoder.options().latent_dim;
@@ -513,7 +488,7 @@ int RunFlyCommand(const FlyCommand& c) {
     mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, t.mocap_sender,
                                               [&link] { return link.Now(); });
   // Journaled: a crash of this process keeps every frame (RecoverFlightJournal).
-  FlightDatasetWriter writer(c.out, /*journal=*/true);
+  FlightDatasetWriter writer(record_file, /*journal=*/true);
   writer.SetMetadata(meta.dump(), 0, r_star);
   // The recorder stores the image the controller looked at (ControllerOutput::image),
   // resizing only frames the controller did not see.
@@ -559,8 +534,9 @@ int RunFlyCommand(const FlyCommand& c) {
   writer.SetEvents(events.dump());
   const bool recorded = writer.num_frames() > 0;
   if (recorded) writer.Finish();
-  PrintSummary(s, recorded ? c.out : fs::path("(nothing recorded)"), c.quiet);
-  if (recorded) WriteFigureOf(c.out, "cwp fly: " + seg.end_reason + ", " + s.end_reason, c.quiet);
+  PrintSummary(s, recorded ? record_file : fs::path("(nothing recorded)"), c.quiet);
+  if (recorded)
+    WriteFigureOf(record_file, "cwp fly: " + seg.end_reason + ", " + s.end_reason, c.quiet);
   if (!c.quiet)
     std::fprintf(stderr, "[fly] %s after %.1f s%s\n", seg.converged ? "converged" : "NOT converged",
                  seg.duration_s, seg.converged ? "" : (" (" + seg.end_reason + ")").c_str());
@@ -571,9 +547,9 @@ int RunFlyCommand(const FlyCommand& c) {
 
 int RunCollectRealCommand(const CollectRealCommand& c) {
   CWP_THROW_IF(c.config.empty(), "--config FILE is required (see configs/tello_collect_real.json)");
-  CWP_THROW_IF(c.out.empty(), "--out DATA.h5 is required");
-  CWP_THROW_IF(fs::is_directory(c.out), c.out.string(), ": is a directory, expected DATA.h5");
-  RefuseCrashedJournal(c.out);
+  CheckOutputDirectory(c.out);
+  const fs::path record_file = c.out / "data.h5";
+  RefuseCrashedJournal(record_file);
   const json config = ParseConfig(c.config);
   CheckKeys(config, {"tello", "collect", "collect_real", "camera", "scene"}, "", c.config);
   TelloSettings t = ParseTelloSettings(config, c.config, c.drone_ip);
@@ -618,7 +594,7 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
     mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, t.mocap_sender,
                                               [&link] { return link.Now(); });
   // Journaled: a crash of this process keeps every frame (RecoverFlightJournal).
-  FlightDatasetWriter writer(c.out, /*journal=*/true);
+  FlightDatasetWriter writer(record_file, /*journal=*/true);
   writer.SetMetadata(meta.dump(), o.seed, r_star);
   std::function<GrayImage(const GrayImage&)> learn;
   if (images)
@@ -677,14 +653,14 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   const FlightSummary s = flight.summary();
   writer.SetEvents(FlightSummaryJson(s).dump());
   CWP_THROW_IF(writer.num_frames() == 0, "no trajectory was recorded (", s.end_reason, "); no ",
-               c.out.string(), " written");
+               record_file.string(), " written");
   writer.Finish();
-  PrintSummary(s, c.out, c.quiet);
-  WriteFigureOf(c.out, "cwp collect-real: " + s.end_reason, c.quiet);
+  PrintSummary(s, record_file, c.quiet);
+  WriteFigureOf(record_file, "cwp collect-real: " + s.end_reason, c.quiet);
   if (!c.quiet)
     std::fprintf(stderr,
                  "[collect-real] %d trajectories recorded (%d converged), %ld frames -> %s\n",
-                 recorded, converged, writer.num_frames(), c.out.string().c_str());
+                 recorded, converged, writer.num_frames(), record_file.string().c_str());
   return s.emergency || !s.landed ? 3 : 0;
 }
 
@@ -840,11 +816,12 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
 // ================================================================== replay
 
 int RunReplayCommand(const ReplayCommand& c) {
-  CWP_THROW_IF(c.out.empty(), "--out REPLAY.csv is required");
+  CheckOutputDirectory(c.out);
+  const fs::path replay_csv = c.out / "replay.csv";
   const FlightDataset d = ReadFlightDataset(c.data, /*load_images=*/true);
   CWP_THROW_IF(d.trajectories.empty() || d.trajectories[0].images.empty(), c.data.string(),
                " has no images");
-  LatentImageController latent(c.policy, c.encoder, c.target);
+  const LatentImageController latent = LoadLatentController(c.policy, c.encoder, c.target);
   const auto it = std::find(d.extra_columns.begin(), d.extra_columns.end(), "v_ctrl_x");
   const int c_ctrl =
       it == d.extra_columns.end() ? -1 : static_cast<int>(it - d.extra_columns.begin());
@@ -868,20 +845,21 @@ int RunReplayCommand(const ReplayCommand& c) {
       csv += row;
     }
   }
-  WriteFileAtomic(c.out, csv);
+  WriteFileAtomic(replay_csv, csv);
   if (!c.quiet)
     std::fprintf(
         stderr,
         "[replay] %ld frames of %zu trajectories; %ld with a recorded controller output, largest "
         "difference %.3g m/s -> %s\n",
-        frames, d.trajectories.size(), compared, max_diff, c.out.string().c_str());
+        frames, d.trajectories.size(), compared, max_diff, replay_csv.string().c_str());
   return 0;
 }
 
 // ================================================================== render
 
 int RunRenderCommand(const RenderCommand& c) {
-  CWP_THROW_IF(c.out.empty(), "--out IMAGE.png is required");
+  CheckOutputDirectory(c.out);
+  const fs::path image_file = c.out / "render.png";
   json config = LoadConfigOrEmpty(c.config);
   if (c.config.empty() && !c.encoder.empty()) config = EncoderCameraConfig(c.encoder);
   CheckKeys(config, {"camera", "scene", "collect", "tello", "emulator", "collect_real"}, "",
@@ -897,9 +875,9 @@ int RunRenderCommand(const RenderCommand& c) {
     VehicleState s;
     s.p_WB = c.at_W;
     s.q_WB = Eigen::Quaterniond(Eigen::AngleAxisd(kFacingPaintingYaw, Eigen::Vector3d::UnitZ()));
-    WritePngAtomic(c.out, clean(s));
+    WritePngAtomic(image_file, clean(s));
   } else {
-    WritePngAtomic(c.out, DesiredImage(cam, clean, c.at_W));
+    WritePngAtomic(image_file, DesiredImage(cam, clean, c.at_W));
   }
   return 0;
 }

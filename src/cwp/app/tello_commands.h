@@ -42,7 +42,8 @@ struct FlyCommand {
   bool quiet = false;
 };
 /// Takeoff, servo with the learned image controller until converged or the
-/// time limit, land; everything recorded to --out (HDF5, flight-data format).
+/// time limit, land; everything recorded to OUT/flight.h5 (flight-data format;
+/// OUT/flight.h5.journal while flying, OUT/flight.png after).
 int RunFlyCommand(const FlyCommand& c);
 
 struct CollectRealCommand {
@@ -51,7 +52,7 @@ struct CollectRealCommand {
   bool quiet = false;
 };
 /// PBVS flights from the scenario's grid starts with positions from motion
-/// capture (or mission pads), recorded like simulated data.
+/// capture (or mission pads), recorded like simulated data in OUT/data.h5.
 int RunCollectRealCommand(const CollectRealCommand& c);
 
 struct TelloEmulatorCommand {
@@ -72,7 +73,8 @@ struct ReplayCommand {
 };
 /// Replays a recorded flight's frames through an image controller (the one that
 /// flew, or another) offline: per frame the command it gives, beside what was
-/// recorded, as CSV, and the largest difference to the recorded controller output.
+/// recorded, as OUT/replay.csv, and the largest difference to the recorded
+/// controller output.
 int RunReplayCommand(const ReplayCommand& c);
 
 struct RecoverFlightCommand {
@@ -90,7 +92,8 @@ struct RenderCommand {
   Eigen::Vector3d at_W{1.5, 0.0, 1.5};
   bool full = false;  ///< the camera's full resolution instead of the learning one
 };
-/// Writes the simulated camera's clean frame at `at_W` (facing the painting) as PNG.
+/// Writes the simulated camera's clean frame at `at_W` (facing the painting) as
+/// OUT/render.png.
 int RunRenderCommand(const RenderCommand& c);
 
 }  // namespace cwp

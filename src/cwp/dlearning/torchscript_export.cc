@@ -27,9 +27,11 @@ std::string ForwardSource(int num_linear, bool homogeneous) {
   }
   s << "    return h\n\n";
   s << "def forward(self, x: Tensor) -> Tensor:\n"
-       "    x = x.to(torch.float64)\n"
+       "    x = x.double()\n"
        "    if x.dim() == 1:\n"
-       "        return self.forward(x.unsqueeze(0)).squeeze(0)\n"
+       "        return self.act(x.unsqueeze(0)).squeeze(0)\n"
+       "    return self.act(x)\n\n";
+  s << "def act(self, x: Tensor) -> Tensor:\n"
        "    xs = x / self.x_scale\n";
   if (homogeneous) {
     s << "    r = torch.sqrt((xs * xs).sum(1, keepdim=True))\n"
@@ -52,8 +54,12 @@ std::string SavePolicyTorchScript(const Policy::Impl& policy, const fs::path& pa
   CWP_CHECK(params.size() % 2 == 0 && !params.empty());
   const int num_linear = static_cast<int>(params.size() / 2);
   for (int k = 0; k < num_linear; ++k) {
-    m.register_buffer("w" + std::to_string(k), params[2 * k].detach().clone());
-    m.register_buffer("b" + std::to_string(k), params[2 * k + 1].detach().clone());
+    // Appended, not "w" + std::to_string(k): GCC 12 reports a false -Wrestrict there.
+    std::string weight = "w", bias = "b";
+    weight += std::to_string(k);
+    bias += std::to_string(k);
+    m.register_buffer(weight, params[2 * k].detach().clone());
+    m.register_buffer(bias, params[2 * k + 1].detach().clone());
   }
   m.define(ForwardSource(num_linear, policy.homogeneous));
   return set.AddWith(path, [&](const fs::path& tmp) { m.save(tmp.string()); });

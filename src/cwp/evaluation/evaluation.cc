@@ -32,11 +32,8 @@ int TotalSteps(const EvaluationOptions& o) {
 
 std::unique_ptr<Vehicle> MakeVehicle(const EvaluationOptions& o, std::uint64_t run_seed) {
   // The vehicle faces the painting (the camera looks at it).
-  if (o.vehicle == "kinematic") return std::make_unique<KinematicVehicle>(kFacingPaintingYaw);
-  QuadrotorOptions qo = o.quadrotor_options;
-  qo.yaw_rad = kFacingPaintingYaw;
-  qo.seed = run_seed;
-  return std::make_unique<Quadrotor>(o.quadrotor_params, qo);
+  return MakeVehicle(o.vehicle, o.quadrotor_params, o.quadrotor_options, kFacingPaintingYaw,
+                     run_seed);
 }
 
 double Median(std::vector<double> v) {

@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "cwp/core/options_table.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/sim/scenario.h"
 #include "cwp/sim/vehicle.h"
@@ -54,6 +55,9 @@ struct CollectOptions {
 /// overrides the keys present, rejects unknown keys with cwp::Error naming them,
 /// and validates.
 nlohmann::json CollectOptionsToJson(const CollectOptions& o);
+/// The declaration of every field (core/options_table.h), with the simulator's
+/// tables nested: what CollectOptionsToJson/FromJson and Validate use.
+const OptionsTable<CollectOptions>& CollectOptionsTable();
 CollectOptions CollectOptionsFromJson(const nlohmann::json& j);
 
 struct CollectProgress {

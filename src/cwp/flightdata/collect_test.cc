@@ -217,12 +217,12 @@ std::string CollectConfigError(const char* config) {
 // behaviour and wraps an integer out of range: both are refused, naming the key.
 TEST(CollectOptionsJson, RefusesIntegersOutOfRange) {
   EXPECT_EQ(CollectConfigError(R"({"scenario": {"num_starts": 1e300}})"),
-            "collect config: scenario.num_starts must be an integer, got 1e+300");
+            "collect config: collect.scenario.num_starts must be an integer, got 1e+300");
   EXPECT_EQ(
       CollectConfigError(R"({"scenario": {"num_starts": 4294967297}})"),
-      "collect config: scenario.num_starts must be in [-2147483648, 2147483647], got 4294967297");
+      "collect config: collect.scenario.num_starts must be in [1, 2147483647], got 4294967297");
   EXPECT_EQ(CollectConfigError(R"({"scenario": {"grid_points": [3, -1e20, 3]}})"),
-            "collect config: scenario.grid_points[1] must be an integer, got -1e+20");
+            "collect config: collect.scenario.grid_points[1] must be an integer, got -1e+20");
   EXPECT_EQ(CollectConfigError(R"({"seed": -1})"),
             "collect config: collect.seed must be >= 0, got -1");
   EXPECT_EQ(CollectConfigError(R"({"seed": 2e19})"),

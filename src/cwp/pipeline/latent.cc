@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "cwp/core/error.h"
+#include "cwp/core/image_resize.h"
 
 namespace cwp {
 
@@ -143,23 +144,53 @@ FlightBatch FlightBatchFromEvaluation(const EvaluationSummary& s, int latent_dim
   return b;
 }
 
-ControllerFactory MakeLatentPolicyController(const ImageEncoder& encoder, const Policy& policy,
-                                             const Eigen::VectorXd& s_star) {
-  CWP_THROW_IF(policy.state_dim() != encoder.options().latent_dim,
-               "latent controller: the policy takes ", policy.state_dim(),
-               "-dimensional states, the encoder gives ", encoder.options().latent_dim);
-  CWP_THROW_IF(policy.action_dim() != 3, "latent controller: the policy gives ",
-               policy.action_dim(), " actions, a velocity command has 3");
-  CWP_THROW_IF(s_star.size() != encoder.options().latent_dim,
-               "latent controller: s* has the wrong size");
-  return [encoder, policy, s_star]() -> VelocityController {
-    return [encoder, policy, s_star](const Observation& obs) -> Eigen::Vector3d {
+LatentImageController::LatentImageController(ImageEncoder encoder, Policy policy,
+                                             Eigen::VectorXd s_star, const std::string& what)
+    : encoder_(std::move(encoder)), policy_(std::move(policy)), s_star_(std::move(s_star)) {
+  const int n = encoder_.options().latent_dim;
+  CWP_THROW_IF(policy_.state_dim() != n, what, ": the policy takes ", policy_.state_dim(),
+               "-dimensional states, the encoder gives ", n);
+  CWP_THROW_IF(policy_.action_dim() != 3, what, ": the policy gives ", policy_.action_dim(),
+               " actions, a velocity command has 3");
+  CWP_THROW_IF(s_star_.size() != n, what, ": s* has ", s_star_.size(), " components, the encoder ",
+               "gives ", n);
+}
+
+LatentImageController LatentImageController::WithTarget(ImageEncoder encoder, Policy policy,
+                                                        const GrayImage& target,
+                                                        const std::string& what) {
+  const int w = encoder.options().input_width, h = encoder.options().input_height;
+  Eigen::VectorXd s_star =
+      encoder.Encode(target.width == w && target.height == h ? target : ResizeArea(target, w, h));
+  return LatentImageController(std::move(encoder), std::move(policy), std::move(s_star), what);
+}
+
+GrayImage LatentImageController::Learning(const GrayImage& frame) const {
+  return frame.width == width() && frame.height == height() ? frame
+                                                            : ResizeArea(frame, width(), height());
+}
+
+std::pair<Eigen::VectorXd, Eigen::Vector3d> LatentImageController::Act(
+    const GrayImage& frame) const {
+  const Eigen::VectorXd e = encoder_.Encode(Learning(frame)) - s_star_;
+  return {e, policy_.Act(e)};
+}
+
+ControllerFactory LatentImageController::AsControllerFactory() const {
+  const LatentImageController self = *this;
+  return [self]() -> VelocityController {
+    return [self](const Observation& obs) -> Eigen::Vector3d {
       CWP_THROW_IF(obs.image.empty(), "latent controller: the observation has no image");
-      const Eigen::VectorXd e = encoder.Encode(obs.image) - s_star;
+      auto [e, u] = self.Act(obs.image);
       if (obs.feature) *obs.feature = e;
-      return policy.Act(e);
+      return u;
     };
   };
+}
+
+ControllerFactory MakeLatentPolicyController(const ImageEncoder& encoder, const Policy& policy,
+                                             const Eigen::VectorXd& s_star) {
+  return LatentImageController(encoder, policy, s_star).AsControllerFactory();
 }
 
 }  // namespace cwp

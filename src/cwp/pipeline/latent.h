@@ -4,6 +4,8 @@
 // e = s(I) - s(I*), the difference of the image encoder's codes of the current
 // and the desired frame; its action is the velocity command u [m/s, W].
 #include <Eigen/Core>
+#include <string>
+#include <utility>
 
 #include "cwp/core/dataset.h"
 #include "cwp/core/image.h"
@@ -56,9 +58,39 @@ Dataset SubsampleLatent(const Dataset& frame_rate, int stride);
 /// Throws cwp::Error if a recorded feature is not latent_dim long.
 FlightBatch FlightBatchFromEvaluation(const EvaluationSummary& s, int latent_dim);
 
-/// u = c(psi(I) - s*): a latent-space policy closed through the camera. Reads only
-/// the observation's image. Throws on a policy whose state dimension is not the
-/// encoder's latent dimension, or an observation without an image.
+/// u = c(psi(I) - s*): a latent-space policy closed through the camera, the one
+/// learned image controller of the simulator's evaluation, `cwp fly` and `cwp
+/// replay`. A frame of another size is area-resized to the encoder's input first.
+class LatentImageController {
+ public:
+  /// Throws cwp::Error, prefixed by `what` (e.g. the directories it came from),
+  /// when the policy's state dimension is not the encoder's latent dimension,
+  /// it does not give a 3-D velocity, or s* has the wrong size.
+  LatentImageController(ImageEncoder encoder, Policy policy, Eigen::VectorXd s_star,
+                        const std::string& what = "latent controller");
+  /// s* = psi(target), the code of the desired image.
+  static LatentImageController WithTarget(ImageEncoder encoder, Policy policy,
+                                          const GrayImage& target,
+                                          const std::string& what = "latent controller");
+  int width() const { return encoder_.options().input_width; }
+  int height() const { return encoder_.options().input_height; }
+  const ImageEncoder& encoder() const { return encoder_; }
+  const Eigen::VectorXd& s_star() const { return s_star_; }
+  /// `frame` at the encoder's input size (area resize when it differs).
+  GrayImage Learning(const GrayImage& frame) const;
+  /// e = psi(I) - s* and the command c(e) [m/s, W] of a frame of any size.
+  std::pair<Eigen::VectorXd, Eigen::Vector3d> Act(const GrayImage& frame) const;
+  /// The evaluation harness's form: reads only the observation's image (throws
+  /// without one) and records e in Observation::feature.
+  ControllerFactory AsControllerFactory() const;
+
+ private:
+  ImageEncoder encoder_;
+  Policy policy_;
+  Eigen::VectorXd s_star_;
+};
+
+/// LatentImageController(encoder, policy, s_star).AsControllerFactory().
 ControllerFactory MakeLatentPolicyController(const ImageEncoder& encoder, const Policy& policy,
                                              const Eigen::VectorXd& s_star);
 

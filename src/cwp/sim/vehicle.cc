@@ -79,6 +79,15 @@ void QuadrotorOptions::Validate() const {
                command_latency_s);
 }
 
+std::unique_ptr<Vehicle> MakeVehicle(const std::string& kind, const QuadrotorParams& params,
+                                     QuadrotorOptions options, double yaw_rad, std::uint64_t seed) {
+  if (kind == "kinematic") return std::make_unique<KinematicVehicle>(yaw_rad);
+  CWP_THROW_IF(kind != "quadrotor", "vehicle must be 'quadrotor' or 'kinematic', got '", kind, "'");
+  options.yaw_rad = yaw_rad;
+  options.seed = seed;
+  return std::make_unique<Quadrotor>(params, options);
+}
+
 // ---- Quadrotor ----
 Quadrotor::Quadrotor(QuadrotorParams params, QuadrotorOptions options)
     : params_(std::move(params)), options_(options), rng_(options.seed) {

@@ -23,6 +23,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <memory>
 #include <random>
 #include <string>
 
@@ -146,5 +147,12 @@ class Quadrotor : public Vehicle {
   std::normal_distribution<double> normal_{0.0, 1.0};
   long saturated_steps_ = 0;
 };
+
+/// The one vehicle factory (collection, evaluation, the Python environment):
+/// "kinematic" (a KinematicVehicle) or "quadrotor" (`params` under `options`),
+/// holding the heading `yaw_rad`, with `seed` for the quadrotor's disturbances.
+/// Throws cwp::Error naming `kind` otherwise.
+std::unique_ptr<Vehicle> MakeVehicle(const std::string& kind, const QuadrotorParams& params,
+                                     QuadrotorOptions options, double yaw_rad, std::uint64_t seed);
 
 }  // namespace cwp

@@ -1,0 +1,318 @@
+#pragma once
+// One declaration per Options struct: each field once, with its JSON key, type,
+// allowed range or choices, and documentation. From it the table gives
+//  - Read: the strict reading of a JSON object (core/json_strict.h: types,
+//    ranges, unknown keys refused, every error one line naming FILE: WHERE.KEY),
+//    absent keys keeping the struct's current values;
+//  - Check: the range and choice checks of an already filled struct (the
+//    per-field part of its Validate());
+//  - Write: the JSON of every field (what outputs record as their configuration);
+//  - Markdown: the documentation table (key, type, allowed, default, meaning),
+//    nested tables flattened to dotted keys (docs/config-reference.md).
+// Why a table and not nlohmann's NLOHMANN_DEFINE_TYPE macros: the macros give
+// reading and writing but no ranges, no strict typing (3.7 read into an int is
+// truncated), no unknown-key check and no documentation, which are the parts
+// users meet (docs/architecture.md, "Configuration").
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "cwp/core/error.h"
+#include "cwp/core/json_strict.h"
+
+namespace cwp {
+
+namespace options_internal {
+
+inline std::string FormatNumber(double v) {
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.6g", v);
+  return buf;
+}
+
+/// One row of a documentation table.
+struct DocRow {
+  std::string key, type, allowed, fallback, doc;
+};
+
+}  // namespace options_internal
+
+template <class S>
+class OptionsTable {
+ public:
+  /// `what` names the struct in Check's messages, e.g. "collect".
+  explicit OptionsTable(std::string what) : what_(std::move(what)) {}
+
+  /// A number, integer, unsigned, bool or string field. `range` bounds numbers
+  /// and integers (integers: also the type's own limits).
+  template <class T>
+  OptionsTable& Field(const char* key, T S::*member, const char* doc, JsonRange range = {}) {
+    static_assert(std::is_arithmetic_v<T> || std::is_same_v<T, std::string>,
+                  "OptionsTable::Field: a number, integer, bool or string");
+    Entry e = NewEntry(key, doc);
+    e.type = TypeName<T>();
+    if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+      e.allowed =
+          IntegerAllowed(range.lo, range.hi, static_cast<double>(std::numeric_limits<T>::max()));
+    } else if constexpr (std::is_floating_point_v<T>) {
+      if (std::isfinite(range.lo) || std::isfinite(range.hi)) e.allowed = range.ToString();
+    }
+    e.read = [member, range, key](const JsonObject& o, S* s) {
+      if constexpr (std::is_same_v<T, bool>) {
+        s->*member = o.Bool(key, s->*member);
+      } else if constexpr (std::is_same_v<T, std::string>) {
+        s->*member = o.Str(key, s->*member);
+      } else if constexpr (std::is_floating_point_v<T>) {
+        s->*member = static_cast<T>(o.Num(key, s->*member, range));
+      } else if constexpr (std::is_unsigned_v<T> && sizeof(T) == 8) {
+        const std::uint64_t v = o.Unsigned(key, s->*member);
+        CWP_THROW_IF(!range.Contains(static_cast<double>(v)), o.Name(key), " must be in ",
+                     range.ToString(), ", got ", v);
+        s->*member = static_cast<T>(v);
+      } else {
+        const double lo =
+            std::max<double>(range.lo, static_cast<double>(std::numeric_limits<T>::min()));
+        const double hi =
+            std::min<double>(range.hi, static_cast<double>(std::numeric_limits<T>::max()));
+        const std::int64_t v = o.Int64(key, static_cast<std::int64_t>(s->*member),
+                                       static_cast<std::int64_t>(std::ceil(lo)),
+                                       static_cast<std::int64_t>(std::floor(hi)));
+        CWP_THROW_IF(!range.Contains(static_cast<double>(v)), o.Name(key), " must be in ",
+                     range.ToString(), ", got ", v);
+        s->*member = static_cast<T>(v);
+      }
+    };
+    e.check = [member, range, key, what = what_](const S& s) {
+      if constexpr (std::is_arithmetic_v<T> && !std::is_same_v<T, bool>) {
+        const double v = static_cast<double>(s.*member);
+        CWP_THROW_IF(!range.Contains(v), what, " ", key, " must be in ", range.ToString(), ", got ",
+                     options_internal::FormatNumber(v));
+      }
+    };
+    e.write = [member](const S& s) { return nlohmann::json(s.*member); };
+    entries_.push_back(std::move(e));
+    return *this;
+  }
+
+  /// A string field that must be one of `choices`.
+  OptionsTable& Choice(const char* key, std::string S::*member, std::vector<std::string> choices,
+                       const char* doc) {
+    Entry e = NewEntry(key, doc);
+    e.type = "string";
+    e.allowed = Join(choices);
+    e.read = [member, choices, key](const JsonObject& o, S* s) {
+      s->*member = o.Choice(key, s->*member, choices);
+    };
+    e.check = [member, choices, key, what = what_](const S& s) {
+      for (const auto& c : choices)
+        if (s.*member == c) return;
+      CWP_THROW_IF(true, what, " ", key, " must be one of ", Join(choices), ", got '", s.*member,
+                   "'");
+    };
+    e.write = [member](const S& s) { return nlohmann::json(s.*member); };
+    entries_.push_back(std::move(e));
+    return *this;
+  }
+
+  /// A preset: the string field names a whole struct to start from, applied
+  /// before the other fields are read (they then override it). `make(name, s)`
+  /// replaces *s by the preset `name`, or throws for an unknown one;
+  /// `custom_allowed`: an unknown name is kept as a custom one on the defaults.
+  OptionsTable& Preset(const char* key, std::string S::*member,
+                       std::function<bool(const std::string&, S*)> make,
+                       std::vector<std::string> names, bool custom_allowed, const char* doc) {
+    Entry e = NewEntry(key, doc);
+    e.type = "string";
+    e.allowed = Join(names) + (custom_allowed ? ", or a custom name" : "");
+    e.preset = true;
+    e.read = [member, make, names, custom_allowed, key](const JsonObject& o, S* s) {
+      if (!o.Has(key)) return;
+      const std::string name =
+          custom_allowed ? o.Str(key, s->*member) : o.Choice(key, s->*member, names);
+      if (!make(name, s)) s->*member = name;
+    };
+    e.check = [](const S&) {};
+    e.write = [member](const S& s) { return nlohmann::json(s.*member); };
+    entries_.push_back(std::move(e));
+    return *this;
+  }
+
+  /// A vector of three numbers (ranges per component).
+  OptionsTable& Vector3(const char* key, Eigen::Vector3d S::*member, const char* doc,
+                        JsonRange range = {}) {
+    Entry e = NewEntry(key, doc);
+    e.type = "3 numbers";
+    if (std::isfinite(range.lo) || std::isfinite(range.hi)) e.allowed = range.ToString();
+    e.read = [member, range, key](const JsonObject& o, S* s) {
+      s->*member = o.Vec3(key, s->*member, range);
+    };
+    e.check = [member, range, key, what = what_](const S& s) {
+      for (int i = 0; i < 3; ++i)
+        CWP_THROW_IF(!range.Contains((s.*member)(i)), what, " ", key, "[", i, "] must be in ",
+                     range.ToString(), ", got ", options_internal::FormatNumber((s.*member)(i)));
+    };
+    e.write = [member](const S& s) {
+      const auto& v = s.*member;
+      return nlohmann::json::array({v(0), v(1), v(2)});
+    };
+    entries_.push_back(std::move(e));
+    return *this;
+  }
+
+  /// A vector of three integers in [lo, hi].
+  OptionsTable& Vector3i(const char* key, Eigen::Vector3i S::*member, const char* doc, int lo,
+                         int hi) {
+    Entry e = NewEntry(key, doc);
+    e.type = "3 integers";
+    e.allowed = IntegerAllowed(lo, hi, std::numeric_limits<int>::max());
+    e.read = [member, lo, hi, key](const JsonObject& o, S* s) {
+      s->*member = o.Vec3i(key, s->*member, lo, hi);
+    };
+    e.check = [member, lo, hi, key, what = what_](const S& s) {
+      for (int i = 0; i < 3; ++i)
+        CWP_THROW_IF((s.*member)(i) < lo || (s.*member)(i) > hi, what, " ", key, "[", i,
+                     "] must be in [", lo, ", ", hi, "], got ", (s.*member)(i));
+    };
+    e.write = [member](const S& s) {
+      const auto& v = s.*member;
+      return nlohmann::json::array({v(0), v(1), v(2)});
+    };
+    entries_.push_back(std::move(e));
+    return *this;
+  }
+
+  /// A nested struct with its own table (read from, and written as, a JSON object).
+  template <class T>
+  OptionsTable& Sub(const char* key, T S::*member, const OptionsTable<T>& table, const char* doc) {
+    Entry e = NewEntry(key, doc);
+    e.type = "object";
+    e.sub_rows = [&table](const std::string& prefix, const nlohmann::json& defaults) {
+      return table.RowsWithPrefix(prefix, defaults);
+    };
+    e.read = [member, &table, key](const JsonObject& o, S* s) {
+      table.Read(o.Sub(key), &(s->*member));
+    };
+    e.check = [member, &table](const S& s) { table.Check(s.*member); };
+    e.write = [member, &table](const S& s) { return table.Write(s.*member); };
+    entries_.push_back(std::move(e));
+    return *this;
+  }
+
+  /// Reads `o` into *s: the preset first, then every field present; refuses keys
+  /// the table does not declare.
+  void Read(const JsonObject& o, S* s) const {
+    for (const auto& e : entries_)
+      if (e.preset) e.read(o, s);
+    for (const auto& e : entries_)
+      if (!e.preset) e.read(o, s);
+    o.Finish();
+  }
+  /// Reads `j` (FILE names it in errors; WHERE is the key path of `j` in the file).
+  S Read(const nlohmann::json& j, const std::string& file, const std::string& where,
+         S start = S()) const {
+    Read(JsonObject(j, file, where), &start);
+    return start;
+  }
+  /// The range and choice checks of every field (nested tables included).
+  void Check(const S& s) const {
+    for (const auto& e : entries_) e.check(s);
+  }
+  nlohmann::json Write(const S& s) const {
+    nlohmann::json j = nlohmann::json::object();
+    for (const auto& e : entries_) j[e.key] = e.write(s);
+    return j;
+  }
+  /// The documentation table of every field, defaults from `defaults`.
+  std::string Markdown(const S& defaults = S()) const {
+    std::ostringstream out;
+    out << "| key | type | allowed | default | meaning |\n|---|---|---|---|---|\n";
+    for (const auto& r : RowsWithPrefix("", Write(defaults)))
+      out << "| `" << r.key << "` | " << r.type << " | " << r.allowed << " | " << r.fallback
+          << " | " << r.doc << " |\n";
+    return out.str();
+  }
+  std::vector<options_internal::DocRow> RowsWithPrefix(const std::string& prefix,
+                                                       const nlohmann::json& defaults) const {
+    std::vector<options_internal::DocRow> rows;
+    for (const auto& e : entries_) {
+      const std::string key = prefix.empty() ? e.key : prefix + "." + e.key;
+      const nlohmann::json& d = defaults.at(e.key);
+      if (e.sub_rows) {
+        for (auto& r : e.sub_rows(key, d)) rows.push_back(std::move(r));
+        continue;
+      }
+      std::string fallback =
+          d.is_number_float() ? options_internal::FormatNumber(d.get<double>()) : d.dump();
+      if (d.is_array()) {
+        fallback = "[";
+        for (size_t i = 0; i < d.size(); ++i)
+          fallback += (i ? ", " : "") + (d[i].is_number_float()
+                                             ? options_internal::FormatNumber(d[i].get<double>())
+                                             : d[i].dump());
+        fallback += "]";
+      }
+      rows.push_back({key, e.type, e.allowed, fallback, e.doc});
+    }
+    return rows;
+  }
+
+ private:
+  struct Entry {
+    std::string key, doc, type, allowed;
+    bool preset = false;
+    std::function<void(const JsonObject&, S*)> read;
+    std::function<void(const S&)> check;
+    std::function<nlohmann::json(const S&)> write;
+    std::function<std::vector<options_internal::DocRow>(const std::string&, const nlohmann::json&)>
+        sub_rows;
+  };
+
+  // "[lo, hi]" in whole numbers; an end at the type's own limit prints as inf.
+  static std::string IntegerAllowed(double lo, double hi, double type_max) {
+    const bool no_lo = !std::isfinite(lo) || lo <= -type_max,
+               no_hi = !std::isfinite(hi) || hi >= type_max;
+    if (no_lo && no_hi) return "";
+    char buf[80];
+    std::snprintf(buf, sizeof(buf), "%s%s, %s%s", no_lo ? "(" : "[",
+                  no_lo ? "-inf" : std::to_string(static_cast<long long>(lo)).c_str(),
+                  no_hi ? "inf" : std::to_string(static_cast<long long>(hi)).c_str(),
+                  no_hi ? ")" : "]");
+    return buf;
+  }
+  static Entry NewEntry(const char* key, const char* doc) {
+    Entry e;
+    e.key = key;
+    e.doc = doc;
+    return e;
+  }
+  template <class T>
+  static std::string TypeName() {
+    if constexpr (std::is_same_v<T, bool>) return "bool";
+    if constexpr (std::is_same_v<T, std::string>) return "string";
+    if constexpr (std::is_floating_point_v<T>) return "number";
+    if constexpr (std::is_integral_v<T> && std::is_unsigned_v<T>) return "unsigned integer";
+    return "integer";
+  }
+  static std::string Join(const std::vector<std::string>& names) {
+    std::string out;
+    for (size_t i = 0; i < names.size(); ++i) out += (i ? ", " : "") + ("'" + names[i] + "'");
+    return out;
+  }
+
+  std::string what_;
+  std::vector<Entry> entries_;
+};
+
+}  // namespace cwp

@@ -1,0 +1,137 @@
+#include "cwp/core/options_table.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <string>
+
+namespace cwp {
+namespace {
+
+using ::testing::HasSubstr;
+using json = nlohmann::json;
+
+struct Inner {
+  double gain = 0.6;
+  Eigen::Vector3d box{0.6, 1.6, 0.8};
+};
+struct Outer {
+  std::string preset = "small";
+  int count = 3;
+  std::uint64_t seed = 1;
+  bool verbose = false;
+  std::string mode = "white";
+  Eigen::Vector3i grid{3, 11, 3};
+  Inner inner;
+};
+
+const OptionsTable<Inner>& InnerTable() {
+  static const OptionsTable<Inner> t = [] {
+    OptionsTable<Inner> t("inner");
+    t.Field("gain", &Inner::gain, "proportional gain [1/s]", JsonRange::OpenClosed(0, 10));
+    t.Vector3("box", &Inner::box, "box size [m]", JsonRange::OpenClosed(0, 100));
+    return t;
+  }();
+  return t;
+}
+
+const OptionsTable<Outer>& OuterTable() {
+  static const OptionsTable<Outer> t = [] {
+    OptionsTable<Outer> t("outer");
+    t.Preset(
+        "preset", &Outer::preset,
+        [](const std::string& name, Outer* o) {
+          if (name != "big") return name == "small";
+          *o = Outer();
+          o->preset = "big";
+          o->count = 100;
+          return true;
+        },
+        {"small", "big"}, false, "starting point");
+    t.Field("count", &Outer::count, "how many", JsonRange::Closed(1, 1000));
+    t.Field("seed", &Outer::seed, "seed");
+    t.Field("verbose", &Outer::verbose, "print more");
+    t.Choice("mode", &Outer::mode, {"white", "held"}, "noise kind");
+    t.Vector3i("grid", &Outer::grid, "points per axis", 1, 50);
+    t.Sub("inner", &Outer::inner, InnerTable(), "the inner loop");
+    return t;
+  }();
+  return t;
+}
+
+std::string ErrorOf(const json& j) {
+  try {
+    OuterTable().Read(j, "c.json", "");
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(OptionsTable, AbsentKeysKeepTheDefaultsAndPresentOnesOverride) {
+  const Outer d = OuterTable().Read(json::object(), "c.json", "");
+  EXPECT_EQ(d.count, 3);
+  EXPECT_EQ(d.inner.gain, 0.6);
+  const Outer o = OuterTable().Read(
+      json::parse(R"({"count": 7, "seed": 18446744073709551615, "verbose": true, "mode": "held",
+                      "grid": [1, 2, 3], "inner": {"gain": 2.5, "box": [1, 2, 3]}})"),
+      "c.json", "");
+  EXPECT_EQ(o.count, 7);
+  EXPECT_EQ(o.seed, 18446744073709551615ULL);
+  EXPECT_TRUE(o.verbose);
+  EXPECT_EQ(o.mode, "held");
+  EXPECT_EQ(o.grid, Eigen::Vector3i(1, 2, 3));
+  EXPECT_EQ(o.inner.gain, 2.5);
+  EXPECT_EQ(o.inner.box, Eigen::Vector3d(1, 2, 3));
+}
+
+TEST(OptionsTable, APresetIsAppliedBeforeTheFieldsWhateverTheKeyOrder) {
+  const Outer o = OuterTable().Read(json::parse(R"({"count": 5, "preset": "big"})"), "c.json", "");
+  EXPECT_EQ(o.preset, "big");
+  EXPECT_EQ(o.count, 5);  // the field overrides the preset's 100
+  EXPECT_EQ(OuterTable().Read(json::parse(R"({"preset": "big"})"), "c.json", "").count, 100);
+  EXPECT_THAT(ErrorOf(json::parse(R"({"preset": "huge"})")), HasSubstr("preset"));
+}
+
+TEST(OptionsTable, BadValuesAreRefusedNamingFileAndKeyPath) {
+  EXPECT_THAT(ErrorOf(json::parse(R"({"count": 2.5})")), HasSubstr("c.json: count"));
+  EXPECT_THAT(ErrorOf(json::parse(R"({"count": 0})")), HasSubstr("c.json: count"));
+  EXPECT_THAT(ErrorOf(json::parse(R"({"verbose": 1})")), HasSubstr("c.json: verbose"));
+  EXPECT_THAT(ErrorOf(json::parse(R"({"mode": "pink"})")), HasSubstr("c.json: mode"));
+  EXPECT_THAT(ErrorOf(json::parse(R"({"inner": {"gain": 0}})")),
+              HasSubstr("c.json: inner.gain must be in (0, 10]"));
+  EXPECT_THAT(ErrorOf(json::parse(R"({"inner": {"box": [1, 2]}})")), HasSubstr("inner.box"));
+  EXPECT_THAT(ErrorOf(json::parse(R"({"grid": [1, 2, 99]})")), HasSubstr("grid"));
+  EXPECT_THAT(ErrorOf(json::parse(R"({"inner": {"gian": 1}})")), HasSubstr("inner.gian"));
+  EXPECT_THAT(ErrorOf(json::parse(R"({"cuont": 1})")), HasSubstr("cuont"));
+}
+
+TEST(OptionsTable, WriteThenReadIsTheIdentityAndCheckFindsOutOfRangeFields) {
+  Outer o;
+  o.count = 9;
+  o.mode = "held";
+  o.inner.gain = 1.25;
+  const json j = OuterTable().Write(o);
+  EXPECT_EQ(j["inner"]["box"], json::parse("[0.6, 1.6, 0.8]"));
+  const Outer back = OuterTable().Read(j, "w.json", "");
+  EXPECT_EQ(OuterTable().Write(back), j);
+  EXPECT_NO_THROW(OuterTable().Check(o));
+  o.inner.gain = -1;
+  try {
+    OuterTable().Check(o);
+    FAIL() << "accepted gain -1";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), HasSubstr("inner gain must be in (0, 10], got -1"));
+  }
+}
+
+TEST(OptionsTable, MarkdownListsEveryFieldWithDottedKeysAndDefaults) {
+  const std::string md = OuterTable().Markdown();
+  EXPECT_THAT(md, HasSubstr("| `count` | integer | [1, 1000] | 3 | how many |"));
+  EXPECT_THAT(md, HasSubstr("| `inner.gain` | number | (0, 10] | 0.6 | proportional gain [1/s] |"));
+  EXPECT_THAT(md, HasSubstr("| `mode` | string | 'white', 'held' | \"white\" | noise kind |"));
+  EXPECT_THAT(md, HasSubstr("| `inner.box` | 3 numbers | (0, 100] | [0.6, 1.6, 0.8] |"));
+}
+
+}  // namespace
+}  // namespace cwp
