@@ -5,7 +5,7 @@
 #  - cwp_app: every other command (libtorch, ViSP, ...), and the command module
 #    libcwp_commands.so over it, which the program loads with dlopen;
 #  - the program `cwp`: argument parsing, cwp_cli, and the module's loader.
-add_library(cwp_cli lyapunov_command.cc tables.cc report.cc)
+add_library(cwp_cli lyapunov_command.cc tables.cc report.cc controllers.cc)
 target_link_libraries(cwp_cli PUBLIC cwp_lyapunov cwp_systems cwp_core nlohmann_json::nlohmann_json)
 
 add_library(cwp_app progress.cc system_commands.cc config_reference.cc tello_commands.cc flight_figure.cc commands.cc rl_command.cc online_command.cc run_evidence.cc sim_commands.cc camera_setup.cc encoder_commands.cc run_command.cc run_report.cc svg_plot.cc)
@@ -33,6 +33,7 @@ add_dependencies(cwp cwp_commands)
 
 cwp_add_test(cli_test SOURCES cli_test.cc LIBS cwp_app SERIAL "*EndToEnd*")
 cwp_add_test(progress_test SOURCES progress_test.cc LIBS cwp_app)
+cwp_add_test(controllers_test SOURCES controllers_test.cc LIBS cwp_cli)
 if(CWP_BUILD_TESTS)
   add_dependencies(cli_test cwp)
   # The README's results tables against `cwp tables` on the committed result files.

@@ -1185,7 +1185,7 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
   int total = 0;
   bool finished = false;
   for (int launch = 0; launch < 40 && !finished; ++launch) {
-    const pid_t pid = SpawnCwp({"run", config.string(), "--out", dir.string()}, log);
+    const pid_t pid = SpawnCwp({"run", "--config", config.string(), "--out", dir.string()}, log);
     ASSERT_GT(pid, 0);
     int status = 0;
     while (true) {

@@ -5,6 +5,7 @@
 
 #include "cwp/app/system_commands.h"
 #include "cwp/flightdata/collect.h"
+#include "cwp/vision/encoder.h"
 
 namespace cwp {
 
@@ -18,7 +19,12 @@ int RunConfigReferenceCommand(std::ostream& out) {
          "(3.0 for an integer, \"3\" for a number) and values outside the allowed range are\n"
          "refused with one line naming the key.\n\n"
          "## `collect` (the `collect` section of `cwp collect` and `cwp run` configs)\n\n"
-      << CollectOptionsTable().Markdown();
+      << CollectOptionsTable().Markdown()
+      << "\n## `encoder` (the `encoder` section of a `cwp train-encoder` config, the `encoder` "
+         "section of `cwp run`'s, and the `options` of encoder.json)\n\n"
+      << EncoderOptionsTable().Markdown()
+      << "\n## `training` (the `training` section of a `cwp train-encoder` config)\n\n"
+      << EncoderTrainingTable().Markdown();
   return 0;
 }
 

@@ -30,49 +30,10 @@ namespace {
 volatile std::sig_atomic_t g_stop = 0;
 void OnStop(int) { g_stop = 1; }
 
-template <typename T>
-void Read(const json& j, const char* key, T& out, const std::string& where, const fs::path& file) {
-  out = ConfigValue(j, key, out, where, file);
-}
-
 }  // namespace
 
 EncoderTrainOptions EncoderOptionsFromJson(const json& j, const fs::path& path) {
-  EncoderTrainOptions o;
-  CheckKeys(j, {"encoder", "training"}, "", path);
-  const json e = j.value("encoder", json::object());
-  CheckKeys(e,
-            {"input_width", "input_height", "width_multiplier", "latent_dim", "position_hidden",
-             "position_layers"},
-            "encoder", path);
-  Read(e, "input_width", o.encoder.input_width, "encoder", path);
-  Read(e, "input_height", o.encoder.input_height, "encoder", path);
-  Read(e, "width_multiplier", o.encoder.width_multiplier, "encoder", path);
-  Read(e, "latent_dim", o.encoder.latent_dim, "encoder", path);
-  Read(e, "position_hidden", o.encoder.position_hidden, "encoder", path);
-  Read(e, "position_layers", o.encoder.position_layers, "encoder", path);
-  const json t = j.value("training", json::object());
-  CheckKeys(t,
-            {"epochs", "batch_size", "near_fraction", "near_window_frames", "learning_rate",
-             "weight_decay", "final_learning_rate_fraction", "validation_fraction", "frame_stride",
-             "augment_brightness", "augment_contrast", "augment_noise", "augment_erase_probability",
-             "seed"},
-            "training", path);
-  Read(t, "epochs", o.epochs, "training", path);
-  Read(t, "batch_size", o.batch_size, "training", path);
-  Read(t, "near_fraction", o.near_fraction, "training", path);
-  Read(t, "near_window_frames", o.near_window_frames, "training", path);
-  Read(t, "learning_rate", o.learning_rate, "training", path);
-  Read(t, "weight_decay", o.weight_decay, "training", path);
-  Read(t, "final_learning_rate_fraction", o.final_learning_rate_fraction, "training", path);
-  Read(t, "validation_fraction", o.validation_fraction, "training", path);
-  Read(t, "frame_stride", o.frame_stride, "training", path);
-  Read(t, "augment_brightness", o.augment_brightness, "training", path);
-  Read(t, "augment_contrast", o.augment_contrast, "training", path);
-  Read(t, "augment_noise", o.augment_noise, "training", path);
-  Read(t, "augment_erase_probability", o.augment_erase_probability, "training", path);
-  Read(t, "seed", o.seed, "training", path);
-  return o;
+  return EncoderTrainOptionsFromConfig(j, path.string());
 }
 
 namespace {

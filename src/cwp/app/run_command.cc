@@ -13,6 +13,7 @@
 
 #include "cwp/app/camera_setup.h"
 #include "cwp/app/commands.h"
+#include "cwp/app/controllers.h"
 #include "cwp/app/encoder_commands.h"
 #include "cwp/app/online_command.h"
 #include "cwp/app/report.h"
@@ -37,11 +38,9 @@ namespace {
 constexpr const char* kStages[] = {"collect",   "encoder",  "latent", "dlearning",
                                    "baselines", "evaluate", "report", nullptr};
 constexpr int kVersion = 3;  // bump when a stage's meaning changes
-const std::vector<std::string> kControllers = {"dlearning",   "clone", "bc",         "ddpg",
-                                               "ddpg_online", "td3bc", "iql",        "cql",
-                                               "mlvs",        "pbvs",  "photometric"};
-const std::vector<std::string> kRl = {"bc", "ddpg", "ddpg_online", "td3bc", "iql", "cql"};
-bool IsRl(const std::string& k) { return std::find(kRl.begin(), kRl.end(), k) != kRl.end(); }
+const std::vector<std::string> kControllers = ControllerNames();
+const std::vector<std::string> kRl = ControllerNames([](const ControllerInfo& c) { return c.rl; });
+bool IsRl(const std::string& k) { return IsController(k) && ControllerNamed(k).rl; }
 
 // The options of one baseline: the published defaults of its algorithm, then the
 // section's common keys, then its own object (e.g. "cql": {"cql_samples": 4}).
@@ -264,7 +263,7 @@ fs::path PolicyDir(const fs::path& dir, const std::vector<std::uint64_t>& seeds,
   if (k == "clone") return DLearningSeedDir(dir, seeds, seed) / "initial_policy";
   return dir / "baselines" / k / ("seed" + std::to_string(seed));
 }
-bool IsLearned(const std::string& k) { return k == "dlearning" || k == "clone" || IsRl(k); }
+bool IsLearned(const std::string& k) { return IsController(k) && ControllerNamed(k).learned; }
 
 // The SHA-256 of every regular file under `paths` (files, or directories taken
 // whole; absent ones are skipped), keyed by the path relative to `dir`.
@@ -741,7 +740,7 @@ int RunPipelineCommand(const RunCommand& c) {
       auto command = [&](const std::string& k, const fs::path& policy, const fs::path& cam,
                          bool grid, bool clean, const fs::path& out, bool extrapolate = true) {
         EvaluateCommand ec;
-        ec.controller = k == "clone" ? "dlearning" : IsRl(k) ? "ddpg" : k;
+        ec.controller = ControllerNamed(k).flies_as;
         ec.vehicle = evaluate.value("vehicle", ec.vehicle);
         ec.random_starts =
             clean ? evaluate.value("random_starts", ec.random_starts) : perturbed_starts;

@@ -1,5 +1,5 @@
 #pragma once
-// `cwp run CONFIG --out DIR`: the paper's section-4 system end to end —
+// `cwp run --config CONFIG --out DIR`: the paper's section-4 system end to end —
 // collect (PBVS) -> train the encoder -> latent dataset e = s(I) - s(I*) ->
 // D-learning in the latent space (offline on the dataset, or online: flying each
 // candidate from images, online_command.h) -> the DDPG baseline on the same

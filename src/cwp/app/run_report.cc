@@ -7,6 +7,7 @@
 #include <map>
 #include <sstream>
 
+#include "cwp/app/controllers.h"
 #include "cwp/app/run_evidence.h"
 #include "cwp/app/tables.h"
 #include "cwp/core/error.h"
@@ -118,18 +119,12 @@ std::string Num(const json& v, const char* fmt = "%.3f") {
   return buf;
 }
 
-const std::map<std::string, std::string> kLabels = {
-    {"dlearning", "D-learning (images)"},
-    {"clone", "c_0: behaviour clone of the data (images)"},
-    {"bc", "behaviour cloning (images)"},
-    {"ddpg", "DDPG (images)"},
-    {"ddpg_online", "DDPG, online in the simulator (images)"},
-    {"td3bc", "TD3+BC (images)"},
-    {"iql", "IQL (images)"},
-    {"cql", "CQL (images)"},
-    {"mlvs", "MLVS (images)"},
-    {"pbvs", "PBVS (true position)"},
-    {"photometric", "photometric VS (images)"}};
+// The report's label of each controller, from the registry (controllers.h).
+const std::map<std::string, std::string> kLabels = [] {
+  std::map<std::string, std::string> labels;
+  for (const auto& c : Controllers()) labels[c.name] = c.report_label;
+  return labels;
+}();
 
 Eigen::MatrixXd MatrixFromJson(const json& j) {
   const int n = static_cast<int>(j.size());
@@ -254,8 +249,7 @@ std::vector<std::uint64_t> SeedsBlock(const fs::path& dir,
   else
     seeds.push_back(SeedOf(config));
   const auto learned = [](const std::string& k) {
-    return k == "dlearning" || k == "clone" || k == "bc" || k == "ddpg" || k == "td3bc" ||
-           k == "iql" || k == "cql" || k == "ddpg_online";
+    return IsController(k) && ControllerNamed(k).learned;
   };
   json block = {
       {"seeds", seeds}, {"set", "random (held-out starts)"}, {"controllers", json::object()}};

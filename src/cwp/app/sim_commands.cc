@@ -10,6 +10,7 @@
 
 #include "cwp/app/camera_setup.h"
 #include "cwp/app/commands.h"
+#include "cwp/app/controllers.h"
 #include "cwp/app/progress.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -133,9 +134,7 @@ int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajec
 }
 
 int RunEvaluateCommand(const EvaluateCommand& c) {
-  CWP_THROW_IF(c.controller != "pbvs" && c.controller != "photometric" && c.controller != "mlvs" &&
-                   c.controller != "dlearning" && c.controller != "ddpg",
-               "--controller '", c.controller,
+  CWP_THROW_IF(!IsEvaluateController(c.controller), "--controller '", c.controller,
                "' is not available (available: pbvs, photometric, mlvs, dlearning, ddpg)");
   const bool learned = c.controller == "dlearning" || c.controller == "ddpg";
   const bool latent = c.controller == "mlvs" || learned;

@@ -6,6 +6,7 @@
 #include <ostream>
 #include <vector>
 
+#include "cwp/app/controllers.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/json_strict.h"
@@ -29,18 +30,12 @@ std::string Cm(const json& v) {
   return v.is_number() ? Fmt(json(100 * v.get<double>()), "%.1f cm") : "—";
 }
 
-const std::vector<std::pair<std::string, std::string>> kRunLabels = {
-    {"dlearning", "**D-learning, images only**"},
-    {"clone", "c_0: behaviour clone of the data, images only"},
-    {"bc", "behaviour cloning (BC)"},
-    {"ddpg", "DDPG (offline, same latent data)"},
-    {"ddpg_online", "DDPG (online: the logged data + its own flights)"},
-    {"td3bc", "TD3+BC (alpha 2.5)"},
-    {"iql", "IQL (expectile 0.7, beta 3)"},
-    {"cql", "CQL (alpha 10)"},
-    {"mlvs", "MLVS on the same encoder"},
-    {"pbvs", "PBVS, true position (the logging controller)"},
-    {"photometric", "photometric VS"}};
+// The tables' label of each controller, in the registry's order (controllers.h).
+const std::vector<std::pair<std::string, std::string>> kRunLabels = [] {
+  std::vector<std::pair<std::string, std::string>> labels;
+  for (const auto& c : Controllers()) labels.emplace_back(c.name, c.table_label);
+  return labels;
+}();
 
 // A baseline's help beyond the published method (clipped targets, a warm start),
 // from the run's baselines configuration, for its label.

@@ -293,8 +293,12 @@ CollectOptions CollectOptionsOf(const json& config, const fs::path& path) {
 // u = c(psi(I) - s*) with s* the code of the target image.
 LatentImageController LoadLatentController(const fs::path& policy_dir, const fs::path& encoder_dir,
                                            const fs::path& target_file) {
+  // Loaded in this order, so that the first missing input is the one reported.
+  Policy policy = Policy::Load(policy_dir);
+  ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
+  const GrayImage target = ReadGrayImage(target_file);
   return LatentImageController::WithTarget(
-      ImageEncoder::Load(encoder_dir), Policy::Load(policy_dir), ReadGrayImage(target_file),
+      std::move(encoder), std::move(policy), target,
       "--policy " + policy_dir.string() + " with --encoder " + encoder_dir.string());
 }
 

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "cwp/core/image.h"
+#include "cwp/core/options_table.h"
 #include "cwp/flightdata/flight_dataset.h"
 
 namespace cwp {
@@ -110,6 +111,19 @@ struct EncoderTrainOptions {
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
 };
+
+/// The declarations of the encoder's fields (the "encoder" section of a
+/// train-encoder config and the "options" of encoder.json) and of the training
+/// fields (the "training" section), core/options_table.h; Validate() checks them.
+const OptionsTable<EncoderOptions>& EncoderOptionsTable();
+const OptionsTable<EncoderTrainOptions>& EncoderTrainingTable();
+/// The whole training configuration as outputs record it: {"encoder": {...},
+/// every training field}.
+nlohmann::json EncoderTrainOptionsJson(const EncoderTrainOptions& o);
+/// A train-encoder config {"encoder": {...}, "training": {...}} (each optional);
+/// `file` names it in errors. Does not validate cross-field constraints.
+EncoderTrainOptions EncoderTrainOptionsFromConfig(const nlohmann::json& config,
+                                                  const std::string& file);
 
 /// Latent-geometry quality on held-out images.
 struct EncoderQuality {

@@ -9,23 +9,77 @@
 namespace cwp {
 using json = nlohmann::json;
 
-void EncoderOptions::Validate() const {
-  CWP_THROW_IF(input_width < 16 || input_height < 16 || input_width > 1024 || input_height > 1024,
-               "encoder: input size must be between 16x16 and 1024x1024 px, got ", input_width, "x",
-               input_height);
-  CWP_THROW_IF(!(width_multiplier > 0 && width_multiplier <= 4),
-               "encoder: width_multiplier must be in (0, 4], got ", width_multiplier);
-  CWP_THROW_IF(latent_dim < 1 || latent_dim > 1024,
-               "encoder: latent_dim must be in [1, 1024], got ", latent_dim);
-  // phi is position_layers dense layers of position_hidden units; the caps bound
-  // its weights whatever a file claims (docs/inputs.md).
-  CWP_THROW_IF(position_hidden < 1 || position_hidden > kMaxNetworkWidth,
-               "encoder: position_hidden must be in [1, ", kMaxNetworkWidth, "], got ",
-               position_hidden);
-  CWP_THROW_IF(position_layers < 2 || position_layers > kMaxNetworkLayers,
-               "encoder: position_layers must be in [2, ", kMaxNetworkLayers, "], got ",
-               position_layers);
+const OptionsTable<EncoderOptions>& EncoderOptionsTable() {
+  static const OptionsTable<EncoderOptions> t = [] {
+    OptionsTable<EncoderOptions> t("encoder");
+    t.Field("input_width", &EncoderOptions::input_width, "image width the encoder takes [px]",
+            JsonRange::Closed(16, 1024));
+    t.Field("input_height", &EncoderOptions::input_height, "image height [px]",
+            JsonRange::Closed(16, 1024));
+    t.Field("width_multiplier", &EncoderOptions::width_multiplier,
+            "ResNet-18 channel multiplier (1: the paper's full width)",
+            JsonRange::OpenClosed(0, 4));
+    t.Field("latent_dim", &EncoderOptions::latent_dim, "dimension of the latent code s(I)",
+            JsonRange::Closed(1, 1024));
+    // phi's size is capped whatever a file claims (docs/inputs.md).
+    t.Field("position_hidden", &EncoderOptions::position_hidden, "phi's hidden width",
+            JsonRange::Closed(1, kMaxNetworkWidth));
+    t.Field("position_layers", &EncoderOptions::position_layers, "phi's layers",
+            JsonRange::Closed(2, kMaxNetworkLayers));
+    return t;
+  }();
+  return t;
 }
+
+const OptionsTable<EncoderTrainOptions>& EncoderTrainingTable() {
+  static const OptionsTable<EncoderTrainOptions> t = [] {
+    using O = EncoderTrainOptions;
+    OptionsTable<O> t("encoder training");
+    t.Field("epochs", &O::epochs, "passes over the training frames", JsonRange::Closed(1, 100000));
+    t.Field("batch_size", &O::batch_size, "samples per step", JsonRange::Closed(4, 65536));
+    t.Field("near_fraction", &O::near_fraction, "share of each batch drawn near an anchor in time",
+            JsonRange::ClosedOpen(0, 1));
+    t.Field("near_window_frames", &O::near_window_frames, "how near, in frames",
+            JsonRange::Closed(1, 1000000));
+    t.Field("learning_rate", &O::learning_rate, "Adam's learning rate",
+            JsonRange::OpenClosed(0, 10));
+    t.Field("weight_decay", &O::weight_decay, "Adam's weight decay", JsonRange::Closed(0, 1));
+    t.Field("final_learning_rate_fraction", &O::final_learning_rate_fraction,
+            "cosine decay to this fraction of the learning rate", JsonRange::OpenClosed(0, 1));
+    t.Field("validation_fraction", &O::validation_fraction, "share of the trajectories held out",
+            JsonRange::Open(0, 1));
+    t.Field("frame_stride", &O::frame_stride, "use every k-th frame",
+            JsonRange::Closed(1, 1000000));
+    t.Field("augment_brightness", &O::augment_brightness,
+            "uniform brightness offset in [-b, b] [gray levels]", JsonRange::Closed(0, 255));
+    t.Field("augment_contrast", &O::augment_contrast, "contrast gain in [1 - c, 1 + c]",
+            JsonRange::ClosedOpen(0, 1));
+    t.Field("augment_noise", &O::augment_noise,
+            "Gaussian noise std uniform in [0, n] [gray levels]", JsonRange::Closed(0, 255));
+    t.Field("augment_erase_probability", &O::augment_erase_probability,
+            "probability of one erased rectangle", JsonRange::Closed(0, 1));
+    t.Field("seed", &O::seed, "seed of the initialization, the batches and the augmentations");
+    return t;
+  }();
+  return t;
+}
+
+json EncoderTrainOptionsJson(const EncoderTrainOptions& o) {
+  json j = EncoderTrainingTable().Write(o);
+  j["encoder"] = EncoderOptionsTable().Write(o.encoder);
+  return j;
+}
+
+EncoderTrainOptions EncoderTrainOptionsFromConfig(const json& config, const std::string& file) {
+  EncoderTrainOptions o;
+  const JsonObject top(config, file, "");
+  EncoderOptionsTable().Read(top.Sub("encoder"), &o.encoder);
+  EncoderTrainingTable().Read(top.Sub("training"), &o);
+  top.Finish();
+  return o;
+}
+
+void EncoderOptions::Validate() const { EncoderOptionsTable().Check(*this); }
 
 namespace {
 
@@ -37,13 +91,7 @@ EncoderOptions OptionsFromJson(const json& j, const std::string& file) {
                           "position_hidden", "position_layers"})
     CWP_THROW_IF(!in.Has(key), in.Name(key), " is missing");
   EncoderOptions o;
-  o.input_width = in.Int("input_width", 0, 16, 1024);
-  o.input_height = in.Int("input_height", 0, 16, 1024);
-  o.width_multiplier = in.Num("width_multiplier", 0, JsonRange::OpenClosed(0, 4));
-  o.latent_dim = in.Int("latent_dim", 0, 1, 1024);
-  o.position_hidden = in.Int("position_hidden", 0, 1, kMaxNetworkWidth);
-  o.position_layers = in.Int("position_layers", 0, 2, kMaxNetworkLayers);
-  in.Finish();
+  EncoderOptionsTable().Read(in, &o);
   try {
     o.Validate();
   } catch (const Error& e) {
@@ -73,11 +121,7 @@ EncoderEpochStats EpochFromJson(const JsonObject& j) {
 
 }  // namespace
 
-json EncoderOptionsJsonObject(const EncoderOptions& o) {
-  return {{"input_width", o.input_width},           {"input_height", o.input_height},
-          {"width_multiplier", o.width_multiplier}, {"latent_dim", o.latent_dim},
-          {"position_hidden", o.position_hidden},   {"position_layers", o.position_layers}};
-}
+json EncoderOptionsJsonObject(const EncoderOptions& o) { return EncoderOptionsTable().Write(o); }
 
 std::string EncoderOptionsToJson(const EncoderOptions& o) {
   return EncoderOptionsJsonObject(o).dump();

@@ -25,24 +25,6 @@ using json = nlohmann::json;
 
 namespace {
 
-json TrainOptionsJson(const EncoderTrainOptions& o) {
-  return {{"encoder", json::parse(EncoderOptionsToJson(o.encoder))},
-          {"epochs", o.epochs},
-          {"batch_size", o.batch_size},
-          {"near_fraction", o.near_fraction},
-          {"near_window_frames", o.near_window_frames},
-          {"learning_rate", o.learning_rate},
-          {"weight_decay", o.weight_decay},
-          {"final_learning_rate_fraction", o.final_learning_rate_fraction},
-          {"validation_fraction", o.validation_fraction},
-          {"frame_stride", o.frame_stride},
-          {"augment_brightness", o.augment_brightness},
-          {"augment_contrast", o.augment_contrast},
-          {"augment_noise", o.augment_noise},
-          {"augment_erase_probability", o.augment_erase_probability},
-          {"seed", o.seed}};
-}
-
 json EpochJson(const EncoderEpochStats& e) {
   return {{"epoch", e.epoch},
           {"train_loss", e.train_loss},
@@ -186,38 +168,7 @@ std::string DataFingerprint(const FlightDataset& data) {
 
 void EncoderTrainOptions::Validate() const {
   encoder.Validate();
-  CWP_THROW_IF(epochs < 1 || epochs > 100000,
-               "encoder training: epochs must be in [1, 100000], got ", epochs);
-  CWP_THROW_IF(batch_size < 4 || batch_size > 65536,
-               "encoder training: batch_size must be in [4, 65536], got ", batch_size);
-  CWP_THROW_IF(!(near_fraction >= 0 && near_fraction < 1),
-               "encoder training: near_fraction must be in [0, 1), got ", near_fraction);
-  CWP_THROW_IF(near_window_frames < 1 || near_window_frames > 1000000,
-               "encoder training: near_window_frames must be in [1, 1000000], got ",
-               near_window_frames);
-  CWP_THROW_IF(!(learning_rate > 0 && learning_rate <= 10),
-               "encoder training: learning_rate must be in (0, 10], got ", learning_rate);
-  CWP_THROW_IF(!(weight_decay >= 0 && weight_decay <= 1),
-               "encoder training: weight_decay must be in [0, 1], got ", weight_decay);
-  CWP_THROW_IF(!(final_learning_rate_fraction > 0 && final_learning_rate_fraction <= 1),
-               "encoder training: final_learning_rate_fraction must be in (0, 1], got ",
-               final_learning_rate_fraction);
-  CWP_THROW_IF(!(validation_fraction > 0 && validation_fraction < 1),
-               "encoder training: validation_fraction must be in (0, 1), got ",
-               validation_fraction);
-  CWP_THROW_IF(frame_stride < 1 || frame_stride > 1000000,
-               "encoder training: frame_stride must be in [1, 1000000], got ", frame_stride);
-  // Brightness and noise are in gray levels (0-255).
-  CWP_THROW_IF(!(augment_brightness >= 0 && augment_brightness <= 255),
-               "encoder training: augment_brightness must be in [0, 255], got ",
-               augment_brightness);
-  CWP_THROW_IF(!(augment_contrast >= 0 && augment_contrast < 1),
-               "encoder training: augment_contrast must be in [0, 1), got ", augment_contrast);
-  CWP_THROW_IF(!(augment_noise >= 0 && augment_noise <= 255),
-               "encoder training: augment_noise must be in [0, 255], got ", augment_noise);
-  CWP_THROW_IF(!(augment_erase_probability >= 0 && augment_erase_probability <= 1),
-               "encoder training: augment_erase_probability must be in [0, 1], got ",
-               augment_erase_probability);
+  EncoderTrainingTable().Check(*this);
 }
 
 std::vector<int> ValidationTrajectories(int n, double fraction, std::uint64_t seed) {
@@ -272,7 +223,7 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   torch::optim::Adam adam(params,
                           torch::optim::AdamOptions(o.learning_rate).weight_decay(o.weight_decay));
 
-  const json options_json = TrainOptionsJson(o);
+  const json options_json = EncoderTrainOptionsJson(o);
   const std::string fingerprint = DataFingerprint(data);
   // checkpoint.json names the weights of its epoch (checkpoint-EPOCH.pt) and
   // holds their SHA-256: the weights are written under a new name first, the
