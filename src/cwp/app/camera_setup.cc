@@ -37,30 +37,14 @@ T Get(const json& j, const char* key, T fallback, const std::string& where,
   return ConfigValue(j, key, std::move(fallback), where, config);
 }
 
+// camera.stream: "preset" (none or tello) first, then the declared fields
+// (render/camera_stream.h) override it.
 CameraStreamOptions ParseStream(const json& j, const fs::path& config) {
-  CheckKeys(j,
-            {"preset", "latency_s", "frame_drop_probability", "brightness", "contrast",
-             "noise_sigma", "blur_sigma", "box_blur_radius", "num_patches", "patch_min_frac",
-             "patch_max_frac", "motion_blur_exposure_s"},
-            "camera.stream", config);
-  const std::string w = "camera.stream";
-  const std::string preset = Get<std::string>(j, "preset", "none", w, config);
-  CWP_THROW_IF(preset != "none" && preset != "tello", config.string(), ": camera.stream.preset '",
-               preset, "' is not one of none, tello");
+  const JsonObject in(j, config.string(), "camera.stream");
+  const std::string preset = in.Choice("preset", "none", {"none", "tello"});
   CameraStreamOptions o =
       preset == "tello" ? CameraStreamOptions::TelloLink() : CameraStreamOptions();
-  PerturbationOptions& p = o.perturbation;
-  o.latency_s = Get(j, "latency_s", o.latency_s, w, config);
-  o.frame_drop_probability = Get(j, "frame_drop_probability", o.frame_drop_probability, w, config);
-  p.brightness = Get(j, "brightness", p.brightness, w, config);
-  p.contrast = Get(j, "contrast", p.contrast, w, config);
-  p.noise_sigma = Get(j, "noise_sigma", p.noise_sigma, w, config);
-  p.blur_sigma = Get(j, "blur_sigma", p.blur_sigma, w, config);
-  p.box_blur_radius = Get(j, "box_blur_radius", p.box_blur_radius, w, config);
-  p.num_patches = Get(j, "num_patches", p.num_patches, w, config);
-  p.patch_min_frac = Get(j, "patch_min_frac", p.patch_min_frac, w, config);
-  p.patch_max_frac = Get(j, "patch_max_frac", p.patch_max_frac, w, config);
-  p.motion_blur_exposure_s = Get(j, "motion_blur_exposure_s", p.motion_blur_exposure_s, w, config);
+  CameraStreamOptionsTable().Read(in, &o);
   try {
     o.Validate();
   } catch (const Error& e) {
@@ -69,20 +53,7 @@ CameraStreamOptions ParseStream(const json& j, const fs::path& config) {
   return o;
 }
 
-json StreamToJson(const CameraStreamOptions& o) {
-  const PerturbationOptions& p = o.perturbation;
-  return {{"latency_s", o.latency_s},
-          {"frame_drop_probability", o.frame_drop_probability},
-          {"brightness", p.brightness},
-          {"contrast", p.contrast},
-          {"noise_sigma", p.noise_sigma},
-          {"blur_sigma", p.blur_sigma},
-          {"box_blur_radius", p.box_blur_radius},
-          {"num_patches", p.num_patches},
-          {"patch_min_frac", p.patch_min_frac},
-          {"patch_max_frac", p.patch_max_frac},
-          {"motion_blur_exposure_s", p.motion_blur_exposure_s}};
-}
+json StreamToJson(const CameraStreamOptions& o) { return CameraStreamOptionsTable().Write(o); }
 
 }  // namespace
 

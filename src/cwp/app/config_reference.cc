@@ -5,6 +5,7 @@
 
 #include "cwp/app/system_commands.h"
 #include "cwp/flightdata/collect.h"
+#include "cwp/render/camera_stream.h"
 #include "cwp/vision/encoder.h"
 
 namespace cwp {
@@ -20,6 +21,9 @@ int RunConfigReferenceCommand(std::ostream& out) {
          "refused with one line naming the key.\n\n"
          "## `collect` (the `collect` section of `cwp collect` and `cwp run` configs)\n\n"
       << CollectOptionsTable().Markdown()
+      << "\n## `camera.stream` (what the camera link delivers, in `cwp collect`, `cwp evaluate` "
+         "and `cwp run` configs; `preset`: none or tello, applied first)\n\n"
+      << CameraStreamOptionsTable().Markdown()
       << "\n## `encoder` (the `encoder` section of a `cwp train-encoder` config, the `encoder` "
          "section of `cwp run`'s, and the `options` of encoder.json)\n\n"
       << EncoderOptionsTable().Markdown()

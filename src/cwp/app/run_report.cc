@@ -204,7 +204,7 @@ std::string ReportPage(const std::string& body,
           ".scroll{overflow-x:auto;max-width:100%}"
           "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px 8px;"
           "text-align:right;overflow-wrap:normal}"
-          "th{background:#f3f3f3}td:first-child{text-align:left}"
+          "th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}"
           "figure{margin:1em 0}img{max-width:100%;height:auto}"
           "pre{white-space:pre-wrap;word-break:break-all;background:#f8f8f8;padding:.5em}"
           "nav ol{columns:2}summary{cursor:pointer;font-weight:bold}"

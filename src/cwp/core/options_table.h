@@ -210,6 +210,24 @@ class OptionsTable {
     return *this;
   }
 
+  /// The fields of the member struct `member` (declared by `table`) as fields of
+  /// this object, not a nested one: JSON keys at this level.
+  template <class T>
+  OptionsTable& Inline(T S::*member, const OptionsTable<T>& table) {
+    for (const auto& inner : table.entries_) {
+      Entry e = NewEntry(inner.key.c_str(), inner.doc.c_str());
+      e.type = inner.type;
+      e.allowed = inner.allowed;
+      e.preset = inner.preset;
+      e.read = [member, read = inner.read](const JsonObject& o, S* s) { read(o, &(s->*member)); };
+      e.check = [member, check = inner.check](const S& s) { check(s.*member); };
+      e.write = [member, write = inner.write](const S& s) { return write(s.*member); };
+      e.sub_rows = inner.sub_rows;
+      entries_.push_back(std::move(e));
+    }
+    return *this;
+  }
+
   /// Reads `o` into *s: the preset first, then every field present; refuses keys
   /// the table does not declare.
   void Read(const JsonObject& o, S* s) const {
@@ -269,6 +287,8 @@ class OptionsTable {
   }
 
  private:
+  template <class>
+  friend class OptionsTable;
   struct Entry {
     std::string key, doc, type, allowed;
     bool preset = false;

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <deque>
+#include <limits>
 #include <random>
 #include <utility>
 
@@ -10,13 +11,22 @@
 
 namespace cwp {
 
+const OptionsTable<CameraStreamOptions>& CameraStreamOptionsTable() {
+  static const OptionsTable<CameraStreamOptions> t = [] {
+    OptionsTable<CameraStreamOptions> t("camera stream");
+    t.Field("latency_s", &CameraStreamOptions::latency_s, "capture-to-delivery delay [s]",
+            JsonRange::ClosedOpen(0, std::numeric_limits<double>::infinity()));
+    t.Field("frame_drop_probability", &CameraStreamOptions::frame_drop_probability,
+            "probability that a capture is lost", JsonRange::ClosedOpen(0, 1));
+    t.Inline(&CameraStreamOptions::perturbation, PerturbationOptionsTable());
+    return t;
+  }();
+  return t;
+}
+
 void CameraStreamOptions::Validate() const {
+  CameraStreamOptionsTable().Check(*this);
   perturbation.Validate();
-  CWP_THROW_IF(!(frame_drop_probability >= 0.0 && frame_drop_probability < 1.0),
-               "camera stream: frame_drop_probability must be in [0, 1), got ",
-               frame_drop_probability);
-  CWP_THROW_IF(!(latency_s >= 0.0 && std::isfinite(latency_s)),
-               "camera stream: latency_s must be finite and >= 0, got ", latency_s);
 }
 
 bool CameraStreamOptions::IsIdentity() const {

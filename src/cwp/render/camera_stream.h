@@ -39,6 +39,9 @@ struct CameraStreamOptions {
   /// noise of std 2 gray levels. Use as a stress setting, not as a calibration.
   static CameraStreamOptions TelloLink();
 };
+/// The declaration of every field: the perturbation's and the link's, all keys
+/// of a config's "camera.stream" object (core/options_table.h).
+const OptionsTable<CameraStreamOptions>& CameraStreamOptionsTable();
 
 /// Statistics of one stream (for reports and tests).
 struct CameraStreamStats {

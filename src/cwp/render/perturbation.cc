@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -122,18 +123,35 @@ Eigen::Vector2d MotionBlurDisplacement(const CameraIntrinsics& k, const Eigen::I
                                       k.fy * (-v_C.y() / depth_m + w_C.x()));
 }
 
+const OptionsTable<PerturbationOptions>& PerturbationOptionsTable() {
+  static const OptionsTable<PerturbationOptions> t = [] {
+    using O = PerturbationOptions;
+    constexpr double kInf = std::numeric_limits<double>::infinity();
+    const JsonRange non_negative = JsonRange::ClosedOpen(0, kInf);
+    OptionsTable<O> t("perturbation");
+    t.Field("brightness", &O::brightness, "offset added to every pixel [gray levels]");
+    t.Field("contrast", &O::contrast, "gain about mid-gray", non_negative);
+    t.Field("noise_sigma", &O::noise_sigma, "std of Gaussian pixel noise [gray levels]",
+            non_negative);
+    t.Field("blur_sigma", &O::blur_sigma, "Gaussian blur [px]", non_negative);
+    t.Field("box_blur_radius", &O::box_blur_radius, "box blur [px]", non_negative);
+    t.Field("num_patches", &O::num_patches, "occluding patches per frame", non_negative);
+    t.Field("patch_min_frac", &O::patch_min_frac, "smallest patch side, fraction of the image",
+            JsonRange::OpenClosed(0, 1));
+    t.Field("patch_max_frac", &O::patch_max_frac, "largest patch side, fraction of the image",
+            JsonRange::OpenClosed(0, 1));
+    t.Field("motion_blur_exposure_s", &O::motion_blur_exposure_s,
+            "exposure over which the image moves with the camera [s]", non_negative);
+    return t;
+  }();
+  return t;
+}
+
 void PerturbationOptions::Validate() const {
-  CWP_THROW_IF(!(contrast >= 0 && std::isfinite(contrast)),
-               "perturbation: contrast must be >= 0, got ", contrast);
-  CWP_THROW_IF(!std::isfinite(brightness), "perturbation: non-finite brightness");
-  CWP_THROW_IF(!(noise_sigma >= 0), "perturbation: noise_sigma must be >= 0, got ", noise_sigma);
-  CWP_THROW_IF(!(blur_sigma >= 0), "perturbation: blur_sigma must be >= 0, got ", blur_sigma);
-  CWP_THROW_IF(box_blur_radius < 0, "perturbation: box_blur_radius must be >= 0, got ",
-               box_blur_radius);
-  CWP_THROW_IF(num_patches < 0, "perturbation: num_patches must be >= 0, got ", num_patches);
-  CWP_THROW_IF(!(0 < patch_min_frac && patch_min_frac <= patch_max_frac && patch_max_frac <= 1),
-               "perturbation: need 0 < patch_min_frac <= patch_max_frac <= 1");
-  CWP_THROW_IF(!(motion_blur_exposure_s >= 0), "perturbation: motion_blur_exposure_s must be >= 0");
+  PerturbationOptionsTable().Check(*this);
+  CWP_THROW_IF(!(patch_min_frac <= patch_max_frac),
+               "perturbation: need patch_min_frac <= patch_max_frac, got ", patch_min_frac, " > ",
+               patch_max_frac);
 }
 
 GrayImage Perturb(const GrayImage& in, const PerturbationOptions& o, std::uint64_t seed,

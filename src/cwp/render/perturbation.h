@@ -8,6 +8,7 @@
 #include <cstdint>
 
 #include "cwp/core/image.h"
+#include "cwp/core/options_table.h"
 #include "cwp/render/camera.h"
 
 namespace cwp {
@@ -60,6 +61,9 @@ struct PerturbationOptions {
   /// Throws cwp::Error naming the first invalid field.
   void Validate() const;
 };
+/// The declaration of every field (the keys of a config's "camera.stream"
+/// object, core/options_table.h); PerturbationOptions::Validate checks them.
+const OptionsTable<PerturbationOptions>& PerturbationOptionsTable();
 
 /// Applies `o` to `in`. `motion_px_per_s` [px/s] is the image-centre velocity
 /// (see MotionBlurDisplacement with exposure_s = 1). Seeded: the noise and the
