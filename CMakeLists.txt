@@ -177,7 +177,8 @@ if(CWP_BUILD_TESTS)
   set_tests_properties(FuzzSmoke PROPERTIES TIMEOUT 900)
   # Installs the build into a temporary prefix and builds cmake/install_test
   # against it with find_package(cwp) and with pkg-config.
-  add_test(NAME InstallTree COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/install-test.sh ${CMAKE_BINARY_DIR})
+  add_test(NAME InstallTree COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/install-test.sh ${CMAKE_BINARY_DIR}
+                                    ${Python3_EXECUTABLE})
   set_tests_properties(InstallTree PROPERTIES TIMEOUT 600)
   # Includes and CMake links of every layer against docs/architecture.md's order.
   add_test(NAME LayeringFollowsArchitecture

@@ -87,8 +87,8 @@ CommandTable MakeTable() {
   };
   t.render = [](const RenderCommand& c) { return Guard([&] { return RunRenderCommand(c); }); };
   t.encode_dataset = [](const std::filesystem::path& data, const std::filesystem::path& encoder,
-                        const std::filesystem::path& out, int stride) {
-    return Guard([&] { return RunEncodeDatasetCommand(data, encoder, out, stride); });
+                        const std::filesystem::path& out, int stride, bool quiet) {
+    return Guard([&] { return RunEncodeDatasetCommand(data, encoder, out, stride, quiet); });
   };
   return t;
 }

@@ -57,7 +57,7 @@ struct CommandTable {
   int (*recover_flight)(const RecoverFlightCommand&) = nullptr;
   int (*render)(const RenderCommand&) = nullptr;
   int (*encode_dataset)(const std::filesystem::path& data, const std::filesystem::path& encoder,
-                        const std::filesystem::path& out, int stride) = nullptr;
+                        const std::filesystem::path& out, int stride, bool quiet) = nullptr;
 };
 
 /// The module's table: loads libcwp_commands.so on the first call, from the

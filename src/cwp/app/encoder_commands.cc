@@ -287,7 +287,7 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
 }
 
 void WriteLatentCsv(const fs::path& data_path, const fs::path& encoder_dir, const fs::path& csv,
-                    int stride) {
+                    int stride, bool quiet) {
   CWP_THROW_IF(stride < 1, "--stride must be >= 1, got ", stride);
   const ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
   const FlightDataset data = ReadFlightDataset(data_path, /*load_images=*/true);
@@ -306,13 +306,16 @@ void WriteLatentCsv(const fs::path& data_path, const fs::path& encoder_dir, cons
   const SceneRenderer renderer(cam.scene, cam.render_camera());
   const Eigen::VectorXd s_star =
       encoder.Encode(DesiredImage(cam, renderer.MakeRenderFn(CameraMount()), *data.r_star));
-  WriteCsv(csv, BuildLatentDataset(encoder, data, s_star, stride));
+  Progress progress("latent", quiet);
+  WriteCsv(csv, BuildLatentDataset(encoder, data, s_star, stride, [&](int done, int total) {
+             progress.Update(done, total, "trajectories encoded");
+           }));
 }
 
 int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_dir,
-                            const fs::path& out, int stride) {
+                            const fs::path& out, int stride, bool quiet) {
   CheckOutputDirectory(out);
-  WriteLatentCsv(data_path, encoder_dir, out / "latent.csv", stride);
+  WriteLatentCsv(data_path, encoder_dir, out / "latent.csv", stride, quiet);
   return 0;
 }
 

@@ -35,10 +35,10 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c);
 /// rendered at r* with the dataset's camera and scene. `cwp lyapunov` and `cwp
 /// learn` take the file.
 void WriteLatentCsv(const std::filesystem::path& data, const std::filesystem::path& encoder,
-                    const std::filesystem::path& csv, int stride);
+                    const std::filesystem::path& csv, int stride, bool quiet);
 /// `cwp encode-dataset --data DATA.h5 --encoder DIR --out OUT [--stride N]`:
 /// OUT/latent.csv (WriteLatentCsv).
 int RunEncodeDatasetCommand(const std::filesystem::path& data, const std::filesystem::path& encoder,
-                            const std::filesystem::path& out, int stride);
+                            const std::filesystem::path& out, int stride, bool quiet = false);
 
 }  // namespace cwp

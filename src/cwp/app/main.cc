@@ -380,9 +380,12 @@ void AddEncoderCommands(CLI::App& app, Runner& run) {
   c_encode->add_option("--encoder", *enc_encoder, "a `cwp train-encoder` directory")->required();
   c_encode->add_option("--out", *enc_out, "output directory (latent.csv)")->required();
   c_encode->add_option("--stride", *enc_stride, "use every n-th frame")->capture_default_str();
-  c_encode->callback([&run, enc_data, enc_encoder, enc_out, enc_stride] {
-    run = [enc_data, enc_encoder, enc_out, enc_stride] {
-      return cwp::Commands().encode_dataset(*enc_data, *enc_encoder, *enc_out, *enc_stride);
+  auto enc_quiet = std::make_shared<bool>(false);
+  c_encode->add_flag("--quiet", *enc_quiet, "no progress on stderr");
+  c_encode->callback([&run, enc_data, enc_encoder, enc_out, enc_stride, enc_quiet] {
+    run = [enc_data, enc_encoder, enc_out, enc_stride, enc_quiet] {
+      return cwp::Commands().encode_dataset(*enc_data, *enc_encoder, *enc_out, *enc_stride,
+                                            *enc_quiet);
     };
   });
 }

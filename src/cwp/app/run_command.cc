@@ -559,7 +559,7 @@ int RunPipelineCommand(const RunCommand& c) {
       // Every frame encoded once; the stride and the noise floor derived from
       // the encoder's jitter on this data (docs/pipeline.md), unless given.
       const fs::path frames_csv = dir / "latent_frames.csv";
-      WriteLatentCsv(data, enc_dir, frames_csv, 1);
+      WriteLatentCsv(data, enc_dir, frames_csv, 1, c.quiet);
       const Dataset frames = ReadCsv(frames_csv);
       const double snr = latent.value("snr", 3.0);
       const LatentSampling derived = DeriveLatentSampling(frames, snr);

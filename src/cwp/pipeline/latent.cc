@@ -10,7 +10,8 @@
 namespace cwp {
 
 Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
-                           const Eigen::VectorXd& s_star, int stride) {
+                           const Eigen::VectorXd& s_star, int stride,
+                           const std::function<void(int done, int total)>& progress) {
   const int d = encoder.options().latent_dim;
   CWP_THROW_IF(s_star.size() != d, "latent dataset: s* has ", s_star.size(),
                " entries, the encoder ", d);
@@ -28,7 +29,11 @@ Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& dat
       frames.push_back(tr.images[i]);
       rows.push_back(i);
     }
-    if (rows.size() < 2) continue;
+    const int total = static_cast<int>(data.trajectories.size());
+    if (rows.size() < 2) {
+      if (progress) progress(static_cast<int>(k) + 1, total);
+      continue;
+    }
     const Eigen::MatrixXd s = encoder.EncodeBatch(frames);
     Trajectory t;
     t.label = tr.label;
@@ -40,6 +45,7 @@ Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& dat
       t.u.row(static_cast<Eigen::Index>(j)) = tr.v_cmd.row(rows[j]);
     }
     out.trajectories.push_back(std::move(t));
+    if (progress) progress(static_cast<int>(k) + 1, total);
   }
   out.Validate("latent dataset");
   return out;

@@ -4,6 +4,7 @@
 // e = s(I) - s(I*), the difference of the image encoder's codes of the current
 // and the desired frame; its action is the velocity command u [m/s, W].
 #include <Eigen/Core>
+#include <functional>
 #include <string>
 #include <utility>
 
@@ -19,8 +20,10 @@ namespace cwp {
 /// One trajectory per flight: t_i, x_i = psi(I_i) - s_star (latent_dim), u_i =
 /// v_cmd_i (3). Frames with index % stride != 0 are skipped (stride >= 1).
 /// Throws cwp::Error if the data has no images or s_star has the wrong size.
+/// `progress(done, total)`, when given, is called after each trajectory.
 Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
-                           const Eigen::VectorXd& s_star, int stride = 1);
+                           const Eigen::VectorXd& s_star, int stride = 1,
+                           const std::function<void(int done, int total)>& progress = {});
 
 /// How the latent dataset is sampled, derived from the data instead of set:
 /// the encoder's frame-to-frame jitter sigma (per latent component, from second
