@@ -117,7 +117,6 @@ class HoverEnv {
         preset == "sim" ? ScenarioOptions::Simulation() : ScenarioOptions::RealFlight();
     options_.seed = seed;
     options_.Validate();
-    MakeCollectVehicle(options_, 0);  // refuses an unknown vehicle now
     r_star_ = TargetPosition(options_.scenario);
   }
 

@@ -259,7 +259,7 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                        {"r_star", {(*data.r_star)(0), (*data.r_star)(1), (*data.r_star)(2)}},
                        {"render", RenderSectionOf(data)},
                        {"seed", o.seed},
-                       {"options", json::parse(EncoderOptionsToJson(o.encoder))},
+                       {"options", EncoderOptionsTable().Write(o.encoder)},
                        {"epochs", o.epochs},
                        {"threads", threads},
                        {"train_images", s.train_images},

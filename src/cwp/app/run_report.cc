@@ -67,6 +67,11 @@ std::string Html(const std::string& s) {
   return o;
 }
 
+// Every table of the report sits in a box of its own that scrolls when the table
+// is wider than the page.
+constexpr const char* kTableOpen = "<div class=\"scroll\"><table>";
+constexpr const char* kTableClose = "</table></div>";
+
 // Markdown pipe tables -> HTML tables; other lines become paragraphs. Cells are
 // escaped; the separator row (|---|) is dropped; ** marks bold.
 std::string MarkdownTablesToHtml(const std::string& md) {
@@ -77,7 +82,7 @@ std::string MarkdownTablesToHtml(const std::string& md) {
   while (std::getline(in, line)) {
     if (line.rfind("|", 0) == 0) {
       if (line.rfind("|---", 0) == 0) continue;
-      if (!open) o << "<table>", open = header = true;
+      if (!open) o << kTableOpen, open = header = true;
       o << "<tr>";
       std::vector<std::string> cells(1);
       for (size_t k = 1; k < line.size(); ++k) {
@@ -104,11 +109,11 @@ std::string MarkdownTablesToHtml(const std::string& md) {
       o << "</tr>\n";
       header = false;
     } else {
-      if (open) o << "</table>\n", open = false;
+      if (open) o << kTableClose << "\n", open = false;
       if (!line.empty()) o << "<p>" << Html(line) << "</p>\n";
     }
   }
-  if (open) o << "</table>\n";
+  if (open) o << kTableClose << "\n";
   return o.str();
 }
 
@@ -214,17 +219,7 @@ std::string ReportPage(const std::string& body,
   for (const auto& [id, title] : contents)
     page << "<li><a href=\"#" << id << "\">" << Html(title) << "</a></li>";
   page << "</ol></nav>";
-  // Tables sit in a box of their own that scrolls when they are wider than the page.
-  std::string wrapped = body;
-  for (size_t pos = 0; (pos = wrapped.find("<table>", pos)) != std::string::npos;) {
-    wrapped.replace(pos, 7, "<div class=\"scroll\"><table>");
-    pos += 26;
-  }
-  for (size_t pos = 0; (pos = wrapped.find("</table>", pos)) != std::string::npos;) {
-    wrapped.replace(pos, 8, "</table></div>");
-    pos += 14;
-  }
-  page << wrapped;
+  page << body;
   page << "<h2 id=\"configuration\">Configuration</h2><details id=\"configuration-block\">"
           "<summary>The run's configuration (JSON)</summary><pre>"
        << Html(config.dump(2)) << "</pre></details></body></html>\n";
@@ -789,8 +784,8 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     << "-dimensional latent space of the image encoder), "
     << "compared through the same closed-loop harness with the baselines. Vehicle: "
     << Html(evals.begin()->second.at("vehicle_name").get<std::string>()) << ".</p>";
-  h << section("closed-loop", "Closed loop")
-    << "<table><tr><th>controller</th><th>grid converged</th><th>held-out "
+  h << section("closed-loop", "Closed loop") << kTableOpen
+    << "<tr><th>controller</th><th>grid converged</th><th>held-out "
        "converged</th>"
        "<th>median final error [m]</th><th>mean final error [m]</th><th>median time to converge "
        "[s]</th>"
@@ -811,7 +806,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   for (const auto& [label, e] : extra_rows) row(label, e.at("summary"));
   for (const auto& k : controllers)
     if (perturbed.count(k)) row(kLabels.at(k) + ", perturbed images", perturbed[k].at("summary"));
-  h << "</table>";
+  h << kTableClose;
   if (!perturbed.empty())
     h << "<p>Perturbed images: the camera stream "
       << Html(perturbed.begin()->second.at("camera").dump()) << " (seeded per run).</p>";

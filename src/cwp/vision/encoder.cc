@@ -149,7 +149,7 @@ void ImageEncoder::Save(const fs::path& dir, const std::string& extra_json) cons
   const std::string weights_sha256 = SaveArchive(ar, dir / "encoder.pt", set);
   json j = {{"format", "cwp-encoder"},
             {"schema_version", 2},  // 2: SHA-256 of encoder.pt and of this JSON (1: FNV-1a)
-            {"options", EncoderOptionsJsonObject(impl_->options)},
+            {"options", EncoderOptionsTable().Write(impl_->options)},
             {"position_offset_m", {impl_->offset(0), impl_->offset(1), impl_->offset(2)}},
             {"position_scale_m", {impl_->scale(0), impl_->scale(1), impl_->scale(2)}},
             {"sha256", {{"encoder.pt", weights_sha256}}},

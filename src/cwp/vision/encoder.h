@@ -42,9 +42,6 @@ struct EncoderOptions {
   void Validate() const;
 };
 
-/// The options as a JSON object (text).
-std::string EncoderOptionsToJson(const EncoderOptions& o);
-
 /// psi and phi with their normalization; copies share the networks.
 class ImageEncoder {
  public:

@@ -121,12 +121,6 @@ EncoderEpochStats EpochFromJson(const JsonObject& j) {
 
 }  // namespace
 
-json EncoderOptionsJsonObject(const EncoderOptions& o) { return EncoderOptionsTable().Write(o); }
-
-std::string EncoderOptionsToJson(const EncoderOptions& o) {
-  return EncoderOptionsJsonObject(o).dump();
-}
-
 EncoderMetadata ParseEncoderMetadata(std::string_view text, const std::string& file) {
   const json j = ParseJsonStrict(text, file);
   CWP_THROW_IF(!j.is_object(), file, ": not a cwp encoder (not a JSON object)");

@@ -30,9 +30,6 @@ struct EncoderMetadata {
 /// "cwp-encoder", or an option is missing, of the wrong type or out of range.
 EncoderMetadata ParseEncoderMetadata(std::string_view text, const std::string& file);
 
-/// The "options" object of encoder.json.
-nlohmann::json EncoderOptionsJsonObject(const EncoderOptions& o);
-
 /// checkpoint.json, validated.
 struct EncoderCheckpointMetadata {
   nlohmann::json options;  ///< training options the checkpoint was made with (null when absent)

@@ -62,7 +62,7 @@ std::string CheckpointError(const std::string& text) {
 TEST(EncoderMetadata, ReadsWhatSaveWrites) {
   EncoderOptions o;
   o.latent_dim = 16;
-  const std::string text = Encoder(EncoderOptionsJsonObject(o).dump());
+  const std::string text = Encoder(EncoderOptionsTable().Write(o).dump());
   const EncoderMetadata m = ParseEncoderMetadata(text, "encoder.json");
   EXPECT_EQ(m.options.latent_dim, 16);
   EXPECT_EQ(m.options.input_width, o.input_width);
