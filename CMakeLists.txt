@@ -3,7 +3,8 @@ project(cwp VERSION 0.1.0 LANGUAGES C CXX)
 
 # Control with Patterns (CWP): D-learning of controllers with Lyapunov evidence.
 # Layer order (a lower layer never links a higher one; see docs/architecture.md):
-#   cwp_core -> cwp_systems -> cwp_sim -> cwp_lyapunov -> cwp_learn -> cwp_dlearning -> cwp_app
+#   core, systems, sim, plot, report, lyapunov, learn, evaluation, flightdata, render, tello,
+#   dlearning, rl, vision, pipeline, flight, app (the ```layers block there is checked).
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -104,6 +105,7 @@ add_subdirectory(src/cwp/core)
 add_subdirectory(src/cwp/systems)
 add_subdirectory(src/cwp/sim)
 add_subdirectory(src/cwp/plot)
+add_subdirectory(src/cwp/report)
 add_subdirectory(src/cwp/render)
 add_subdirectory(src/cwp/flightdata)
 add_subdirectory(src/cwp/evaluation)
@@ -114,6 +116,7 @@ add_subdirectory(src/cwp/dlearning)
 add_subdirectory(src/cwp/rl)
 add_subdirectory(src/cwp/vision)
 add_subdirectory(src/cwp/pipeline)
+add_subdirectory(src/cwp/flight)
 add_subdirectory(src/cwp/app)
 if(CWP_BUILD_PYTHON)
   add_subdirectory(python)
@@ -121,12 +124,12 @@ endif()
 
 # Installation: the library layers (static), their headers, the `cwp` program,
 # the assets, cwpConfig.cmake (find_package(cwp) -> cwp::cwp and cwp::<layer>)
-# and cwp.pc. The command-line layer (cwp_app) is the program's, not a library.
+# and cwp.pc. The command-line layer (app) is the program's, not a library.
 include(CMakePackageConfigHelpers)
 set(CWP_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/cwp)
 # Highest layer first: the order a static link line needs.
-set(CWP_LIBRARY_LAYERS pipeline rl vision dlearning learn lyapunov tello evaluation flightdata
-    render plot sim systems core)
+set(CWP_LIBRARY_LAYERS flight pipeline rl vision dlearning learn lyapunov tello evaluation
+    flightdata render report plot sim systems core)
 set(CWP_LIBRARY_TARGETS)
 set(CWP_PC_LIBS)
 foreach(layer ${CWP_LIBRARY_LAYERS})

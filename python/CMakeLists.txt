@@ -6,7 +6,7 @@ find_package(pybind11 2.10 CONFIG REQUIRED)
 # NO_EXTRAS: without pybind11's link-time optimization, whose serial LTRANS step
 # prints a warning and adds a minute to the link; the module's symbols stay hidden.
 pybind11_add_module(_cwp NO_EXTRAS cwp_module.cc)
-target_link_libraries(_cwp PRIVATE cwp_cli cwp_dlearning cwp_flightdata cwp_sim cwp_systems)
+target_link_libraries(_cwp PRIVATE cwp_dlearning cwp_lyapunov cwp_flightdata cwp_sim cwp_systems)
 set_target_properties(_cwp PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/python/cwp)
 configure_file(cwp/__init__.py ${CMAKE_BINARY_DIR}/python/cwp/__init__.py COPYONLY)
 set(CWP_PYTHON_INSTALL_DIR

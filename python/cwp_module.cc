@@ -18,10 +18,10 @@
 #include <string>
 #include <vector>
 
-#include "cwp/app/report.h"
 #include "cwp/core/dataset.h"
 #include "cwp/core/error.h"
 #include "cwp/dlearning/d_learning.h"
+#include "cwp/dlearning/dlearning_json.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/lyapunov/lyapunov_program.h"

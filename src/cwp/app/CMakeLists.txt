@@ -1,20 +1,17 @@
-# The command-line layer, in three parts (command_table.h, docs/architecture.md
-# "Startup"):
-#  - cwp_cli: what the program runs itself: `lyapunov`, `tables`, the report JSON
-#    helpers; links no libtorch, ViSP, HDF5 or libavcodec;
-#  - cwp_app: every other command (libtorch, ViSP, ...), and the command module
-#    libcwp_commands.so over it, which the program loads with dlopen;
+# The command-line layer: argument parsing and the calls into the layers below
+# (command_table.h, docs/architecture.md "Startup"):
+#  - cwp_cli: what the program runs itself (`lyapunov`; `tables` is cwp_report's);
+#    links no libtorch, ViSP, HDF5 or libavcodec;
+#  - the command module libcwp_commands.so over every other command (cwp_flight
+#    and cwp_pipeline: libtorch, ViSP, ...), which the program loads with dlopen;
 #  - the program `cwp`: argument parsing, cwp_cli, and the module's loader.
-add_library(cwp_cli lyapunov_command.cc tables.cc report.cc controllers.cc)
-target_link_libraries(cwp_cli PUBLIC cwp_lyapunov cwp_systems cwp_core nlohmann_json::nlohmann_json)
-
-add_library(cwp_app progress.cc system_commands.cc config_reference.cc tello_commands.cc flight_figure.cc commands.cc rl_command.cc online_command.cc run_evidence.cc sim_commands.cc camera_setup.cc encoder_commands.cc run_command.cc run_report.cc svg_plot.cc)
-target_link_libraries(cwp_app PUBLIC cwp_cli cwp_tello cwp_pipeline cwp_rl cwp_dlearning cwp_vision cwp_plot cwp_flightdata cwp_evaluation cwp_render cwp_learn nlohmann_json::nlohmann_json)
+add_library(cwp_cli lyapunov_command.cc)
+target_link_libraries(cwp_cli PUBLIC cwp_report cwp_lyapunov cwp_systems cwp_core)
 
 # The module sits beside the program in the build tree and in LIBDIR/cwp when
 # installed; the program looks in both (command_loader.cc).
-add_library(cwp_commands MODULE command_module.cc)
-target_link_libraries(cwp_commands PRIVATE cwp_app)
+add_library(cwp_commands MODULE command_module.cc config_reference.cc)
+target_link_libraries(cwp_commands PRIVATE cwp_cli cwp_flight cwp_pipeline)
 # Only cwp_command_table_v1 is exported: the static layers' symbols stay local to
 # the module (--exclude-libs), so they cannot collide with the program's copies.
 target_link_options(cwp_commands PRIVATE -Wl,--exclude-libs,ALL)
@@ -27,13 +24,14 @@ file(RELATIVE_PATH CWP_MODULE_RELATIVE_PATH ${CMAKE_INSTALL_PREFIX}/${CMAKE_INST
 add_executable(cwp main.cc command_loader.cc)
 target_compile_definitions(cwp PRIVATE CWP_MODULE_RELATIVE_PATH="${CWP_MODULE_RELATIVE_PATH}")
 target_link_libraries(cwp PRIVATE cwp_cli CLI11::CLI11 ${CMAKE_DL_LIBS})
+# Only the libraries the program calls are loaded at its start: cwp_report's
+# figures (cairo) stay out of `cwp --version`.
+target_link_options(cwp PRIVATE -Wl,--as-needed)
 set_target_properties(cwp PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 # Building `cwp` builds the module it loads.
 add_dependencies(cwp cwp_commands)
 
-cwp_add_test(cli_test SOURCES cli_test.cc LIBS cwp_app SERIAL "*EndToEnd*")
-cwp_add_test(progress_test SOURCES progress_test.cc LIBS cwp_app)
-cwp_add_test(controllers_test SOURCES controllers_test.cc LIBS cwp_cli)
+cwp_add_test(cli_test SOURCES cli_test.cc LIBS cwp_flight cwp_pipeline SERIAL "*EndToEnd*")
 if(CWP_BUILD_TESTS)
   add_dependencies(cli_test cwp)
   # The README's results tables against `cwp tables` on the committed result files.

@@ -22,7 +22,6 @@
 #include <string>
 #include <thread>
 
-#include "cwp/app/exit_codes.h"
 #include "cwp/core/dataset.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -33,6 +32,7 @@
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/flightdata/flight_journal.h"
 #include "cwp/render/image_io.h"
+#include "cwp/report/exit_codes.h"
 #include "cwp/systems/system.h"
 #include "cwp/version.h"
 #include "cwp/vision/encoder.h"

@@ -6,7 +6,8 @@
 #include <stdexcept>
 
 #include "cwp/app/command_table.h"
-#include "cwp/app/exit_codes.h"
+#include "cwp/app/config_reference.h"
+#include "cwp/report/exit_codes.h"
 #include "cwp/version.h"
 
 namespace cwp {

@@ -16,12 +16,13 @@
 #include <iosfwd>
 #include <string>
 
-#include "cwp/app/commands.h"
-#include "cwp/app/encoder_commands.h"
-#include "cwp/app/run_command.h"
-#include "cwp/app/sim_commands.h"
-#include "cwp/app/system_commands.h"
-#include "cwp/app/tello_commands.h"
+#include "cwp/app/lyapunov_command.h"
+#include "cwp/flight/tello_commands.h"
+#include "cwp/pipeline/commands.h"
+#include "cwp/pipeline/encoder_commands.h"
+#include "cwp/pipeline/run_command.h"
+#include "cwp/pipeline/sim_commands.h"
+#include "cwp/pipeline/system_commands.h"
 
 namespace cwp {
 

@@ -1,9 +1,10 @@
 // `cwp config-reference`: the documentation tables of the configuration
 // sections declared with core/options_table.h (docs/config-reference.md is its
 // output, checked by the test ConfigReferenceIsCurrent).
+#include "cwp/app/config_reference.h"
+
 #include <ostream>
 
-#include "cwp/app/system_commands.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/vision/encoder.h"

@@ -1,23 +1,17 @@
-// `cwp lyapunov` and the output-directory check: part of the program itself
-// (cwp_cli), with no libtorch or ViSP (command_table.h).
+#include "cwp/app/lyapunov_command.h"
+
 #include <cstdio>
 
-#include "cwp/app/commands.h"
-#include "cwp/app/exit_codes.h"
-#include "cwp/app/report.h"
+#include "cwp/core/dataset.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/lyapunov/lyapunov_json.h"
+#include "cwp/report/exit_codes.h"
+#include "cwp/report/report.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-
-void CheckOutputDirectory(const fs::path& out) {
-  CWP_THROW_IF(out.empty(), "--out: an output directory is required");
-  std::error_code ec;
-  CWP_THROW_IF(fs::exists(out, ec) && !fs::is_directory(out, ec), out.string(),
-               ": exists and is not a directory");
-}
 
 int RunLyapunovCommand(const LyapunovCommand& c) {
   c.options.Validate();

@@ -10,9 +10,9 @@
 #include <vector>
 
 #include "cwp/app/command_table.h"
-#include "cwp/app/exit_codes.h"
-#include "cwp/app/tables.h"
 #include "cwp/core/error.h"
+#include "cwp/report/exit_codes.h"
+#include "cwp/report/tables.h"
 #include "cwp/systems/system.h"
 #include "cwp/version.h"
 

@@ -1,8 +1,8 @@
-#include "cwp/app/progress.h"
+#include "cwp/report/progress.h"
 
 #include <cstdio>
 
-#include "cwp/app/report.h"
+#include "cwp/report/report.h"
 
 namespace cwp {
 

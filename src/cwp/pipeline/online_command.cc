@@ -1,4 +1,4 @@
-#include "cwp/app/online_command.h"
+#include "cwp/pipeline/online_command.h"
 
 #include <algorithm>
 #include <atomic>
@@ -7,14 +7,15 @@
 #include <nlohmann/json.hpp>
 #include <random>
 
-#include "cwp/app/camera_setup.h"
-#include "cwp/app/commands.h"
-#include "cwp/app/report.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/dlearning/dlearning_json.h"
 #include "cwp/evaluation/evaluation.h"
 #include "cwp/learn/threads.h"
+#include "cwp/pipeline/camera_setup.h"
+#include "cwp/pipeline/commands.h"
 #include "cwp/pipeline/latent.h"
+#include "cwp/report/report.h"
 #include "cwp/vision/encoder.h"
 
 namespace cwp {

@@ -1,4 +1,4 @@
-#include "cwp/app/sim_commands.h"
+#include "cwp/pipeline/sim_commands.h"
 
 #include <algorithm>
 #include <cmath>
@@ -8,10 +8,6 @@
 #include <optional>
 #include <thread>
 
-#include "cwp/app/camera_setup.h"
-#include "cwp/app/commands.h"
-#include "cwp/app/controllers.h"
-#include "cwp/app/progress.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/image_resize.h"
@@ -20,12 +16,16 @@
 #include "cwp/flightdata/collect.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/learn/threads.h"
+#include "cwp/pipeline/camera_setup.h"
+#include "cwp/pipeline/commands.h"
 #include "cwp/pipeline/latent.h"
 #include "cwp/render/camera.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/render/contact_sheet.h"
 #include "cwp/render/photometric_vs.h"
 #include "cwp/render/scene_renderer.h"
+#include "cwp/report/controllers.h"
+#include "cwp/report/progress.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/mlvs.h"
 

@@ -1,4 +1,4 @@
-#include "cwp/app/encoder_commands.h"
+#include "cwp/pipeline/encoder_commands.h"
 
 #include <Eigen/SVD>
 #include <algorithm>
@@ -8,17 +8,17 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
-#include "cwp/app/camera_setup.h"
-#include "cwp/app/commands.h"
-#include "cwp/app/progress.h"
-#include "cwp/app/report.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/json_strict.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/learn/threads.h"
+#include "cwp/pipeline/camera_setup.h"
+#include "cwp/pipeline/commands.h"
 #include "cwp/pipeline/latent.h"
 #include "cwp/plot/figure.h"
+#include "cwp/report/progress.h"
+#include "cwp/report/report.h"
 #include "cwp/vision/encoder.h"
 
 namespace cwp {

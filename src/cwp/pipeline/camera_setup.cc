@@ -1,4 +1,4 @@
-#include "cwp/app/camera_setup.h"
+#include "cwp/pipeline/camera_setup.h"
 
 #include <algorithm>
 

@@ -5,12 +5,12 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
-#include "cwp/app/commands.h"
-#include "cwp/app/progress.h"
-#include "cwp/app/report.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/pipeline/commands.h"
 #include "cwp/plot/figure.h"
+#include "cwp/report/progress.h"
+#include "cwp/report/report.h"
 
 namespace cwp {
 namespace fs = std::filesystem;

@@ -1,4 +1,4 @@
-#include "cwp/app/flight_figure.h"
+#include "cwp/flight/flight_figure.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,5 +1,6 @@
 #pragma once
-// The cwp subcommands, callable from main() and from tests. Each throws
+// The learning commands (learn, train-rl, act, example), callable from the
+// command module and from tests. Each throws
 // cwp::Error for bad input before writing any output file.
 #include <cstdint>
 #include <filesystem>
@@ -10,18 +11,10 @@
 
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/lyapunov/lyapunov_program.h"
+#include "cwp/report/report.h"
 #include "cwp/rl/offline_rl.h"
 
 namespace cwp {
-
-struct LyapunovCommand {
-  std::filesystem::path data, out;
-  LyapunovOptions options;
-  bool quiet = false;
-};
-/// `cwp lyapunov`: DIR/lyapunov.json and DIR/margins.csv (written certified or
-/// not). Returns kExitOk when certified, kExitNotCertified otherwise.
-int RunLyapunovCommand(const LyapunovCommand& c);
 
 struct LearnCommand {
   std::vector<std::filesystem::path> data;  ///< one CSV per policy (or one CSV of several)
@@ -77,8 +70,5 @@ struct ExampleCommand {
 /// `cwp example NAME`: online D-learning on a built-in system and a closed-loop
 /// comparison of c_0 and the learned policy on held-out starts.
 int RunExampleCommand(const ExampleCommand& c);
-
-/// Fails early (before long work) when `out` exists and is not a directory.
-void CheckOutputDirectory(const std::filesystem::path& out);
 
 }  // namespace cwp

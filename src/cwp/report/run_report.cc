@@ -1,4 +1,4 @@
-#include "cwp/app/run_report.h"
+#include "cwp/report/run_report.h"
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
@@ -7,14 +7,14 @@
 #include <map>
 #include <sstream>
 
-#include "cwp/app/controllers.h"
-#include "cwp/app/run_evidence.h"
-#include "cwp/app/tables.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/json_strict.h"
 #include "cwp/core/statistics.h"
 #include "cwp/plot/figure.h"
+#include "cwp/report/controllers.h"
+#include "cwp/report/run_evidence.h"
+#include "cwp/report/tables.h"
 
 namespace cwp {
 namespace fs = std::filesystem;

@@ -1,4 +1,4 @@
-#include "cwp/app/commands.h"
+#include "cwp/pipeline/commands.h"
 
 #include <chrono>
 #include <cmath>
@@ -6,11 +6,12 @@
 #include <iostream>
 #include <sstream>
 
-#include "cwp/app/exit_codes.h"
-#include "cwp/app/report.h"
-#include "cwp/app/svg_plot.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/dlearning/dlearning_json.h"
+#include "cwp/report/exit_codes.h"
+#include "cwp/report/report.h"
+#include "cwp/report/svg_plot.h"
 
 namespace cwp {
 namespace fs = std::filesystem;

@@ -1,14 +1,15 @@
-#include "cwp/app/system_commands.h"
+#include "cwp/pipeline/system_commands.h"
 
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
-#include "cwp/app/camera_setup.h"
-#include "cwp/app/commands.h"
-#include "cwp/app/report.h"
 #include "cwp/core/error.h"
 #include "cwp/dlearning/d_learning.h"
+#include "cwp/dlearning/dlearning_json.h"
+#include "cwp/pipeline/camera_setup.h"
+#include "cwp/pipeline/commands.h"
+#include "cwp/report/report.h"
 #include "cwp/systems/lqr.h"
 #include "cwp/version.h"
 

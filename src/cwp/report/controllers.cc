@@ -1,4 +1,4 @@
-#include "cwp/app/controllers.h"
+#include "cwp/report/controllers.h"
 
 #include "cwp/core/error.h"
 

@@ -41,8 +41,4 @@ struct CompareCommand {
 /// the training box and outside it; checks the learned D against the truth.
 int RunCompareCommand(const CompareCommand& c);
 
-/// `cwp config-reference`: the documentation table of every declared
-/// configuration section, as Markdown on `out` (docs/config-reference.md).
-int RunConfigReferenceCommand(std::ostream& out);
-
 }  // namespace cwp

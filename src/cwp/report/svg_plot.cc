@@ -1,4 +1,4 @@
-#include "cwp/app/svg_plot.h"
+#include "cwp/report/svg_plot.h"
 
 #include <algorithm>
 #include <cmath>

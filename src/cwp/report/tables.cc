@@ -1,4 +1,4 @@
-#include "cwp/app/tables.h"
+#include "cwp/report/tables.h"
 
 #include <algorithm>
 #include <cmath>
@@ -6,10 +6,10 @@
 #include <ostream>
 #include <vector>
 
-#include "cwp/app/controllers.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/json_strict.h"
+#include "cwp/report/controllers.h"
 
 namespace cwp {
 using json = nlohmann::json;

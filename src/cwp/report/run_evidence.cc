@@ -1,4 +1,4 @@
-#include "cwp/app/run_evidence.h"
+#include "cwp/report/run_evidence.h"
 
 #include <algorithm>
 #include <cmath>

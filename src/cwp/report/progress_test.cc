@@ -1,4 +1,4 @@
-#include "cwp/app/progress.h"
+#include "cwp/report/progress.h"
 
 #include <gtest/gtest.h>
 

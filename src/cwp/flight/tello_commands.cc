@@ -1,4 +1,4 @@
-#include "cwp/app/tello_commands.h"
+#include "cwp/flight/tello_commands.h"
 
 #include <atomic>
 #include <chrono>
@@ -10,17 +10,17 @@
 #include <set>
 #include <thread>
 
-#include "cwp/app/camera_setup.h"
-#include "cwp/app/commands.h"
-#include "cwp/app/flight_figure.h"
 #include "cwp/core/dataset.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/image_resize.h"
 #include "cwp/dlearning/d_learning.h"
+#include "cwp/flight/flight_figure.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/flightdata/flight_journal.h"
+#include "cwp/pipeline/camera_setup.h"
+#include "cwp/pipeline/commands.h"
 #include "cwp/pipeline/latent.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/render/image_io.h"

@@ -1,4 +1,4 @@
-#include "cwp/app/run_command.h"
+#include "cwp/pipeline/run_command.h"
 
 #include <algorithm>
 #include <atomic>
@@ -11,14 +11,6 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
-#include "cwp/app/camera_setup.h"
-#include "cwp/app/commands.h"
-#include "cwp/app/controllers.h"
-#include "cwp/app/encoder_commands.h"
-#include "cwp/app/online_command.h"
-#include "cwp/app/report.h"
-#include "cwp/app/run_report.h"
-#include "cwp/app/sim_commands.h"
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/hash.h"
@@ -27,7 +19,15 @@
 #include "cwp/core/sha256.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/learn/threads.h"
+#include "cwp/pipeline/camera_setup.h"
+#include "cwp/pipeline/commands.h"
+#include "cwp/pipeline/encoder_commands.h"
 #include "cwp/pipeline/latent.h"
+#include "cwp/pipeline/online_command.h"
+#include "cwp/pipeline/sim_commands.h"
+#include "cwp/report/controllers.h"
+#include "cwp/report/report.h"
+#include "cwp/report/run_report.h"
 
 namespace cwp {
 namespace fs = std::filesystem;

@@ -1,0 +1,23 @@
+#pragma once
+// JSON forms of the Lyapunov program's and the policy evaluation's options and
+// summaries (lyapunov.json, the evaluations inside learn.json), and margins.csv.
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "cwp/core/dataset.h"
+#include "cwp/lyapunov/lyapunov_program.h"
+#include "cwp/lyapunov/policy_evaluation.h"
+
+namespace cwp {
+
+nlohmann::json ToJson(const LyapunovOptions& o);
+/// Every field of the summary except the per-sample margins (see WriteMarginsCsv).
+nlohmann::json ToJson(const LyapunovSummary& s);
+nlohmann::json ToJson(const PolicyEvaluationOptions& o);
+/// The joint policy evaluation: P, Q, R, eta, the fit, held-out evidence, violations.
+nlohmann::json ToJson(const PolicyEvaluation& e);
+/// traj,sample,t,rate,margin for every constraint of the solve.
+void WriteMarginsCsv(const std::filesystem::path& path, const Dataset& data,
+                     const LyapunovSummary& s);
+
+}  // namespace cwp
