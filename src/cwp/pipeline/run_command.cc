@@ -314,80 +314,60 @@ void VerifyStageManifest(const fs::path& dir, const json& stamp_json, const fs::
   }
 }
 
-}  // namespace
-
-const char* const* RunStageNames() { return kStages; }
-
-int RunPipelineCommand(const RunCommand& c) {
-  const json config = ParseConfig(c.config);
-  CheckKeys(config, {"seeds", "collect", "encoder", "latent", "dlearning", "baselines", "evaluate"},
-            "", c.config);
-  CheckRunConfig(config, c.config);
-  const json collect = config.value("collect", json::object());
-  const json encoder = config.value("encoder", json::object());
-  const json latent = config.value("latent", json::object());
-  const json dlearn = config.value("dlearning", json::object());
-  const json baselines = config.value("baselines", json::object());
-  const json evaluate = config.value("evaluate", json::object());
-  CheckKeys(latent, {"stride", "min_state_norm", "snr"}, "latent", c.config);
-  for (const char* k : {"stride", "min_state_norm"})
-    CWP_THROW_IF(latent.contains(k) && !latent[k].is_number() && latent[k] != "auto",
-                 c.config.string(), ": latent.", k,
-                 " must be a number or \"auto\" (derived from the data)");
-  CheckKeys(dlearn,
-            {"mode", "iterations", "seed", "hidden", "policy_steps", "trust_region", "threads",
-             "ablation"},
-            "dlearning", c.config);
-  const std::string mode = dlearn.value("mode", "offline");
-  CWP_THROW_IF(mode != "offline" && mode != "online", c.config.string(), ": dlearning.mode '", mode,
-               "' is not one of offline, online");
-  // Seeds of every learned controller (D-learning, its clone and each baseline).
-  std::vector<std::uint64_t> seeds;
-  if (config.contains("seeds")) {
-    CWP_THROW_IF(!config["seeds"].is_array() || config["seeds"].empty(), c.config.string(),
-                 ": seeds must be a non-empty array of positive integers");
-    for (const auto& v : config["seeds"]) {
-      CWP_THROW_IF(!v.is_number_unsigned() || v.get<std::uint64_t>() < 1, c.config.string(),
-                   ": seeds must be a non-empty array of positive integers, got ", v.dump());
-      CWP_THROW_IF(std::find(seeds.begin(), seeds.end(), v.get<std::uint64_t>()) != seeds.end(),
-                   c.config.string(), ": seeds: ", v.dump(), " appears twice");
-      seeds.push_back(v.get<std::uint64_t>());
-    }
-    CWP_THROW_IF(
-        dlearn.contains("seed"), c.config.string(),
-        ": dlearning.seed and seeds are both given; the first of seeds is D-learning's seed");
-  } else {
-    seeds.push_back(dlearn.value("seed", 1ULL));
-  }
-  CWP_THROW_IF(!baselines.is_object(), c.config.string(), ": baselines must be an object");
-  std::vector<std::string> algorithms = kRl;
-  if (baselines.contains("algorithms")) {
-    CWP_THROW_IF(!baselines["algorithms"].is_array(), c.config.string(),
-                 ": baselines.algorithms must be an array");
-    algorithms.clear();
-    for (const auto& a : baselines["algorithms"]) {
-      CWP_THROW_IF(!a.is_string() || !IsRl(a.get<std::string>()), c.config.string(),
-                   ": baselines.algorithms: ", a.dump(),
-                   " is not one of bc, ddpg, ddpg_online, td3bc, iql, cql");
-      algorithms.push_back(a.get<std::string>());
-    }
-  }
+// The run's configuration, read and checked before any stage runs.
+struct RunPlan {
+  json config, collect, encoder, latent, dlearn, baselines, evaluate;
+  std::string mode;                     ///< dlearning.mode: offline | online
+  std::vector<std::uint64_t> seeds;     ///< of every learned controller; the first is D-learning's
+  std::vector<std::string> algorithms;  ///< the RL baselines trained
   std::map<std::string, RlOptions> rl_options;
-  for (const auto& a : algorithms) rl_options[a] = RlOptionsFromJson(baselines, a, c.config);
-  const int workers = baselines.value("workers", 2);
-  CWP_THROW_IF(workers < 1, c.config.string(), ": baselines.workers must be >= 1");
-  // The collection and encoder sections too: a typo fails here, not an hour in.
-  CheckKeys(evaluate,
-            {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed",
-             "perturbed_outside", "horizon_s", "extrapolation_starts", "extrapolation_scale",
-             "threads", "grid_controllers", "perturbed_starts"},
-            "evaluate", c.config);
-  CheckKeys(collect, {"collect", "camera", "scene"}, "collect", c.config);
+  int workers = 2;                       ///< baselines trained at once
+  CollectOptions co;                     ///< the collection's (its scenario is the evaluation's)
+  std::vector<std::string> controllers;  ///< evaluated
+};
+
+// The seeds of every learned controller (D-learning, its clone and each baseline).
+std::vector<std::uint64_t> ReadSeeds(const json& config, const json& dlearn, const fs::path& file) {
+  std::vector<std::uint64_t> seeds;
+  if (!config.contains("seeds")) return {dlearn.value("seed", 1ULL)};
+  CWP_THROW_IF(!config["seeds"].is_array() || config["seeds"].empty(), file.string(),
+               ": seeds must be a non-empty array of positive integers");
+  for (const auto& v : config["seeds"]) {
+    CWP_THROW_IF(!v.is_number_unsigned() || v.get<std::uint64_t>() < 1, file.string(),
+                 ": seeds must be a non-empty array of positive integers, got ", v.dump());
+    CWP_THROW_IF(std::find(seeds.begin(), seeds.end(), v.get<std::uint64_t>()) != seeds.end(),
+                 file.string(), ": seeds: ", v.dump(), " appears twice");
+    seeds.push_back(v.get<std::uint64_t>());
+  }
+  CWP_THROW_IF(
+      dlearn.contains("seed"), file.string(),
+      ": dlearning.seed and seeds are both given; the first of seeds is D-learning's seed");
+  return seeds;
+}
+
+std::vector<std::string> ReadAlgorithms(const json& baselines, const fs::path& file) {
+  CWP_THROW_IF(!baselines.is_object(), file.string(), ": baselines must be an object");
+  if (!baselines.contains("algorithms")) return kRl;
+  CWP_THROW_IF(!baselines["algorithms"].is_array(), file.string(),
+               ": baselines.algorithms must be an array");
+  std::vector<std::string> algorithms;
+  for (const auto& a : baselines["algorithms"]) {
+    CWP_THROW_IF(!a.is_string() || !IsRl(a.get<std::string>()), file.string(),
+                 ": baselines.algorithms: ", a.dump(),
+                 " is not one of bc, ddpg, ddpg_online, td3bc, iql, cql");
+    algorithms.push_back(a.get<std::string>());
+  }
+  return algorithms;
+}
+
+// The collection, camera and encoder sections, and the evaluation's cameras:
+// a typo fails here, not an hour in. Errors name `file`.
+CollectOptions CheckCollectionSections(const RunPlan& p, const RunCommand& c) {
   CollectOptions co;
   try {
-    co = CollectOptionsFromJson(collect.value("collect", json::object()));
-    const CameraSetup cam = ParseCameraSetup(collect, c.config, co.scenario, c.scene, co.seed);
-    const EncoderTrainOptions eo = EncoderOptionsFromJson(encoder, c.config);
+    co = CollectOptionsFromJson(p.collect.value("collect", json::object()));
+    const CameraSetup cam = ParseCameraSetup(p.collect, c.config, co.scenario, c.scene, co.seed);
+    const EncoderTrainOptions eo = EncoderOptionsFromJson(p.encoder, c.config);
     eo.Validate();
     CWP_THROW_IF(
         eo.encoder.input_width != cam.learn.width || eo.encoder.input_height != cam.learn.height,
@@ -395,129 +375,508 @@ int RunPipelineCommand(const RunCommand& c) {
         " differ from the collected frames ", cam.learn.width, "x", cam.learn.height,
         " (collect.camera.width/height)");
     for (const char* key : {"perturbed", "perturbed_outside"}) {
-      if (!evaluate.contains(key)) continue;
-      CWP_THROW_IF(!evaluate[key].is_object(), "evaluate.", key,
+      if (!p.evaluate.contains(key)) continue;
+      CWP_THROW_IF(!p.evaluate[key].is_object(), "evaluate.", key,
                    " must be an object of camera.stream keys");
-      json with_stream = collect;
-      with_stream["camera"]["stream"] = evaluate[key];
+      json with_stream = p.collect;
+      with_stream["camera"]["stream"] = p.evaluate[key];
       ParseCameraSetup(with_stream, c.config.string() + " (evaluate." + key + ")", co.scenario,
                        c.scene, co.seed);
     }
-    CWP_THROW_IF(evaluate.contains("grid_controllers") && !evaluate["grid_controllers"].is_array(),
-                 "evaluate.grid_controllers must be an array of controller names");
-    CWP_THROW_IF(
-        evaluate.contains("perturbed_starts") && !evaluate["perturbed_starts"].is_number_unsigned(),
-        "evaluate.perturbed_starts must be an integer >= 0");
-    CWP_THROW_IF(evaluate.contains("horizon_s") && !(evaluate["horizon_s"].is_number() &&
-                                                     evaluate["horizon_s"].get<double>() >= 0),
-                 "evaluate.horizon_s must be a number >= 0 [s]");
-    CWP_THROW_IF(evaluate.contains("extrapolation_starts") &&
-                     !evaluate["extrapolation_starts"].is_number_unsigned(),
-                 "evaluate.extrapolation_starts must be an integer >= 0");
   } catch (const Error& e) {
     const std::string what = e.what();
     if (what.rfind(c.config.string(), 0) == 0) throw;
     throw Error(c.config.string() + ": " + what);
   }
+  return co;
+}
+
+// The evaluated controllers: every one, or evaluate.controllers (each known,
+// and each RL baseline among them trained).
+std::vector<std::string> ReadControllers(const RunPlan& p, const fs::path& file) {
+  if (!p.evaluate.contains("controllers")) return kControllers;
+  const std::vector<std::string> controllers =
+      p.evaluate["controllers"].get<std::vector<std::string>>();
+  for (const auto& k : controllers) {
+    CWP_THROW_IF(
+        std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(), file.string(),
+        ": evaluate.controllers: '", k,
+        "' is not one of dlearning, clone, bc, ddpg, ddpg_online, td3bc, iql, cql, mlvs, pbvs, "
+        "photometric");
+    CWP_THROW_IF(IsRl(k) && !p.rl_options.count(k), file.string(), ": evaluate.controllers: '", k,
+                 "' is not trained (add it to baselines.algorithms)");
+  }
+  return controllers;
+}
+
+RunPlan ReadRunPlan(const RunCommand& c) {
+  RunPlan p;
+  p.config = ParseConfig(c.config);
+  CheckKeys(p.config,
+            {"seeds", "collect", "encoder", "latent", "dlearning", "baselines", "evaluate"}, "",
+            c.config);
+  CheckRunConfig(p.config, c.config);
+  p.collect = p.config.value("collect", json::object());
+  p.encoder = p.config.value("encoder", json::object());
+  p.latent = p.config.value("latent", json::object());
+  p.dlearn = p.config.value("dlearning", json::object());
+  p.baselines = p.config.value("baselines", json::object());
+  p.evaluate = p.config.value("evaluate", json::object());
+  CheckKeys(p.latent, {"stride", "min_state_norm", "snr"}, "latent", c.config);
+  for (const char* k : {"stride", "min_state_norm"})
+    CWP_THROW_IF(p.latent.contains(k) && !p.latent[k].is_number() && p.latent[k] != "auto",
+                 c.config.string(), ": latent.", k,
+                 " must be a number or \"auto\" (derived from the data)");
+  CheckKeys(p.dlearn,
+            {"mode", "iterations", "seed", "hidden", "policy_steps", "trust_region", "threads",
+             "ablation"},
+            "dlearning", c.config);
+  p.mode = p.dlearn.value("mode", "offline");
+  p.seeds = ReadSeeds(p.config, p.dlearn, c.config);
+  p.algorithms = ReadAlgorithms(p.baselines, c.config);
+  for (const auto& a : p.algorithms) p.rl_options[a] = RlOptionsFromJson(p.baselines, a, c.config);
+  p.workers = p.baselines.value("workers", 2);
+  CheckKeys(p.evaluate,
+            {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed",
+             "perturbed_outside", "horizon_s", "extrapolation_starts", "extrapolation_scale",
+             "threads", "grid_controllers", "perturbed_starts"},
+            "evaluate", c.config);
+  CheckKeys(p.collect, {"collect", "camera", "scene"}, "collect", c.config);
+  p.co = CheckCollectionSections(p, c);
+  p.controllers = ReadControllers(p, c.config);
+  CWP_THROW_IF(p.mode == "online" && p.seeds.size() > 1, c.config.string(),
+               ": several seeds need dlearning.mode offline (online flights per seed are not "
+               "budgeted)");
+  return p;
+}
+
+// Where a run's outputs are.
+struct RunFiles {
+  explicit RunFiles(const fs::path& d)
+      : dir(d),
+        data(d / "data.h5"),
+        encoder(d / "encoder"),
+        latent_csv(d / "latent.csv"),
+        policy(d / "policy"),
+        ablation(d / "policy_no_trust_region"),
+        baselines(d / "baselines"),
+        eval(d / "eval") {}
+  fs::path dir, data, encoder, latent_csv, policy, ablation, baselines, eval;
+  fs::path Config(const std::string& name) const { return dir / "config" / (name + ".json"); }
+  fs::path Stamp(int stage) const {
+    return dir / "stages" / (std::string(kStages[stage]) + ".json");
+  }
+};
+
+// What a stage reads and writes.
+struct StageContext {
+  const RunCommand& c;
+  const RunPlan& p;
+  const RunFiles& f;
+  bool resume = false;  ///< the encoder may resume from its checkpoint
+};
+
+void CollectStage(const StageContext& x) {
+  const fs::path cfg = x.f.Config("collect");
+  WriteFileAtomic(cfg, x.p.collect.dump(1) + "\n");
+  CollectCommand cc;
+  cc.config = cfg;
+  cc.out = x.f.dir;  // writes dir/data.h5
+  cc.scene = x.c.scene;
+  cc.quiet = x.c.quiet;
+  RunCollectCommand(cc);
+}
+
+void EncoderStage(const StageContext& x) {
+  const fs::path cfg = x.f.Config("encoder");
+  WriteFileAtomic(cfg, x.p.encoder.dump(1) + "\n");
+  TrainEncoderCommand tc;
+  tc.data = x.f.data;
+  tc.out = x.f.encoder;
+  tc.config = cfg;
+  tc.quiet = x.c.quiet;
+  tc.resume = x.resume && fs::exists(x.f.encoder / "checkpoint.json");
+  try {
+    RunTrainEncoderCommand(tc);
+  } catch (const Error& e) {
+    if (!tc.resume) throw;
+    // A checkpoint of other options or data: start over.
+    if (!x.c.quiet)
+      std::fprintf(stderr, "[run] encoder: cannot resume (%s); training from scratch\n", e.what());
+    fs::remove_all(x.f.encoder);
+    tc.resume = false;
+    RunTrainEncoderCommand(tc);
+  }
+}
+
+// Every frame encoded once; the stride and the noise floor derived from the
+// encoder's jitter on this data (docs/pipeline.md), unless given.
+void LatentStage(const StageContext& x) {
+  const fs::path frames_csv = x.f.dir / "latent_frames.csv";
+  WriteLatentCsv(x.f.data, x.f.encoder, frames_csv, 1, x.c.quiet);
+  const Dataset frames = ReadCsv(frames_csv);
+  const json& latent = x.p.latent;
+  const double snr = latent.value("snr", 3.0);
+  const LatentSampling derived = DeriveLatentSampling(frames, snr);
+  const bool stride_given = latent.contains("stride") && latent["stride"].is_number();
+  const bool floor_given =
+      latent.contains("min_state_norm") && latent["min_state_norm"].is_number();
+  const int stride = stride_given ? latent["stride"].get<int>() : derived.stride;
+  const double floor = floor_given ? latent["min_state_norm"].get<double>() : derived.floor;
+  WriteCsv(x.f.latent_csv, SubsampleLatent(frames, stride));
+  WriteJson(x.f.dir / "latent_sampling.json",
+            {{"format", "cwp-latent-sampling"},
+             {"schema_version", 1},
+             {"stride", stride},
+             {"floor", floor},
+             {"stride_source", stride_given ? "config" : "derived"},
+             {"floor_source", floor_given ? "config" : "derived"},
+             {"derived_stride", derived.stride},
+             {"derived_floor", derived.floor},
+             {"jitter_sigma", derived.jitter_sigma},
+             {"chord_median", derived.chord_median},
+             {"frame_period_s", derived.frame_period_s},
+             {"snr", snr},
+             {"frames", derived.frames},
+             {"rule",
+              "floor = snr * sigma * sqrt(n); stride = smallest s with median |e(i+s) - e(i)| >= "
+              "snr * sigma * sqrt(2n) above the floor; sigma from second differences at the frame "
+              "rate"}});
+  if (!x.c.quiet)
+    std::fprintf(
+        stderr, "[run] latent: jitter %.3g per component -> noise floor %.3g, stride %d (%.2f s)\n",
+        derived.jitter_sigma, floor, stride, stride * derived.frame_period_s);
+}
+
+void DLearningStage(const StageContext& x) {
+  const json sampling = ParseConfig(x.f.dir / "latent_sampling.json");
+  const DLearningOptions lo =
+      DLearningOptionsFromConfig(x.p.dlearn, sampling, x.p.seeds.front(), x.c.config);
+  fs::remove_all(x.f.policy);    // no mix of an earlier mode's files
+  fs::remove_all(x.f.ablation);  // nor an earlier ablation
+  if (x.p.mode == "online") {
+    OnlineImagesCommand oc;
+    oc.latent_csv = x.f.latent_csv;
+    oc.encoder = x.f.encoder;
+    oc.out = x.f.policy;
+    oc.options = lo;
+    oc.vehicle = x.p.evaluate.value("vehicle", oc.vehicle);
+    oc.scenario = x.p.co.scenario;
+    oc.stride = sampling.at("stride").get<int>();
+    oc.seed = x.p.seeds.front() * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
+    oc.scene = x.c.scene;
+    oc.flight_threads = x.p.evaluate.value("threads", 1);
+    oc.quiet = x.c.quiet;
+    RunOnlineImagesCommand(oc);
+    return;
+  }
+  LearnCommand lc;
+  lc.data = {x.f.latent_csv};
+  lc.out = x.f.policy;
+  lc.quiet = x.c.quiet;
+  lc.options = lo;
+  RunLearnCommand(lc);
+  if (!x.p.dlearn.value("ablation", true)) return;
+  // Ablation: the same learning without the trust region and support band.
+  LearnCommand ab = lc;
+  ab.out = x.f.ablation;
+  ab.options.trust_weight = 0.0;
+  if (!x.c.quiet) std::fprintf(stderr, "[run] dlearning ablation: no trust region\n");
+  RunLearnCommand(ab);
+}
+
+// The job that trains baseline `a` for seed `s`.
+Job BaselineJob(const StageContext& x, const json& sampling, const std::string& a,
+                std::uint64_t s) {
+  const fs::path out = x.f.baselines / a / ("seed" + std::to_string(s));
+  RlOptions ro = x.p.rl_options.at(a);
+  ro.seed = s;
+  ro.num_threads = 1;
+  const std::string name = a + " seed " + std::to_string(s);
+  if (a == "ddpg_online") {
+    const json own = x.p.baselines.value("ddpg_online", json::object());
+    OnlineRlCommand oc;
+    oc.latent_csv = x.f.latent_csv;
+    oc.encoder = x.f.encoder;
+    oc.out = out;
+    oc.options = ro;
+    oc.vehicle = x.p.evaluate.value("vehicle", oc.vehicle);
+    oc.scenario = x.p.co.scenario;
+    oc.stride = sampling.at("stride").get<int>();
+    oc.rounds = own.value("rounds", oc.rounds);
+    oc.flights_per_round = own.value("flights_per_round", oc.flights_per_round);
+    oc.seed = s;
+    oc.scene = x.c.scene;
+    return {name, false, [oc] { RunOnlineRlCommand(oc); }};
+  }
+  TrainRlCommand rc;
+  rc.data = x.f.latent_csv;
+  rc.out = out;
+  rc.options = ro;
+  rc.quiet = true;
+  return {name, false, [rc] { RunTrainRlCommand(rc); }};
+}
+
+// D-learning for the other seeds (worker 0, in order) and every baseline for
+// every seed, `workers` at a time.
+void BaselinesStage(const StageContext& x) {
+  fs::remove_all(x.f.baselines);
+  fs::remove_all(x.f.dir / "seeds");
+  const json sampling = ParseConfig(x.f.dir / "latent_sampling.json");
+  const auto& seeds = x.p.seeds;
+  std::vector<Job> jobs;
+  for (size_t k = 1; k < seeds.size(); ++k) {
+    LearnCommand lc;
+    lc.data = {x.f.latent_csv};
+    lc.out = DLearningSeedDir(x.f.dir, seeds, seeds[k]);
+    lc.quiet = true;
+    lc.options = DLearningOptionsFromConfig(x.p.dlearn, sampling, seeds[k], x.c.config);
+    lc.options.num_threads = 1;
+    jobs.push_back(
+        {"dlearning seed " + std::to_string(seeds[k]), true, [lc] { RunLearnCommand(lc); }});
+  }
+  for (const auto s : seeds)
+    for (const auto& a : x.p.algorithms) jobs.push_back(BaselineJob(x, sampling, a, s));
+  if (!x.c.quiet)
+    std::fprintf(stderr,
+                 "[run] baselines: %zu jobs (%zu algorithms x %zu seeds, D-learning for %zu "
+                 "more seeds) on %d workers\n",
+                 jobs.size(), x.p.algorithms.size(), seeds.size(), seeds.size() - 1, x.p.workers);
+  RunJobs(jobs, x.p.workers, x.c.quiet);
+  json summary = {{"format", "cwp-run-baselines"},
+                  {"schema_version", 1},
+                  {"seeds", seeds},
+                  {"algorithms", json::object()}};
+  for (const auto& a : x.p.algorithms)
+    summary["algorithms"][a] = RlOptionsJson(x.p.rl_options.at(a));
+  WriteJson(x.f.baselines / "summary.json", summary);
+}
+
+// One camera condition of the evaluation: where its results go and the camera
+// configuration it flies with ("" for the encoder's own).
+struct Condition {
+  fs::path out, cam_cfg;
+  bool images_only;  ///< the held-out starts of the image controllers only
+};
+
+// The clean condition (the encoder's camera and scene with evaluate.camera on
+// top) and a perturbed one per evaluate.perturbed (within the encoder's training
+// augmentations) and evaluate.perturbed_outside (outside them).
+std::vector<Condition> EvaluationConditions(const StageContext& x, const fs::path& tmp) {
+  const json rep = ParseConfig(x.f.encoder / "encoder_report.json");
+  json clean_cfg = ConfigFromRenderJson(rep.at("render"));
+  const json camera_override = x.p.evaluate.value("camera", json::object());
+  for (auto it = camera_override.begin(); it != camera_override.end(); ++it)
+    clean_cfg["camera"][it.key()] = *it;
+  fs::path cam_cfg;
+  if (x.p.evaluate.contains("camera")) {
+    cam_cfg = x.f.Config("evaluate_camera");
+    WriteFileAtomic(cam_cfg, clean_cfg.dump(1) + "\n");
+  }
+  std::vector<Condition> conditions = {{tmp, cam_cfg, false}};
+  for (const char* key : {"perturbed", "perturbed_outside"}) {
+    if (!x.p.evaluate.contains(key)) continue;
+    json cfg = clean_cfg;
+    for (const auto& [k, v] : x.p.evaluate[key].items()) cfg["camera"]["stream"][k] = v;
+    const fs::path p = x.f.Config("evaluate_camera_" + std::string(key));
+    WriteFileAtomic(p, cfg.dump(1) + "\n");
+    conditions.push_back({tmp / key, p, true});
+  }
+  return conditions;
+}
+
+// One evaluation of controller `k`: every run to the same horizon, so that final
+// errors compare; the held-out set adds starts outside the training box
+// (extrapolation) on clean images when `extrapolate`.
+void EvaluateController(const StageContext& x, const std::string& k, const fs::path& policy,
+                        const fs::path& cam, bool grid, bool clean, const fs::path& out,
+                        bool extrapolate = true) {
+  const json& ev = x.p.evaluate;
+  EvaluateCommand ec;
+  ec.controller = ControllerNamed(k).flies_as;
+  ec.vehicle = ev.value("vehicle", ec.vehicle);
+  ec.random_starts = clean ? ev.value("random_starts", ec.random_starts)
+                           : ev.value("perturbed_starts", ev.value("random_starts", 20));
+  ec.extrapolation_starts = clean && extrapolate ? ev.value("extrapolation_starts", 10) : 0;
+  ec.extrapolation_scale = ev.value("extrapolation_scale", 1.5);
+  ec.horizon_s = ev.value("horizon_s", 15.0);
+  ec.scenario = x.p.co.scenario;  // the collection's grid and box
+  ec.seed = ev.value("seed", ec.seed);
+  ec.threads = ev.value("threads", ec.threads);
+  ec.no_grid = !grid;
+  ec.encoder = x.f.encoder;
+  ec.policy = policy;
+  ec.scene = x.c.scene;
+  if (k != "pbvs") ec.config = cam;
+  ec.out = out;
+  ec.quiet = x.c.quiet;
+  RunEvaluateCommand(ec);
+}
+
+// D-learning's policy after each iteration whose candidate was kept (the last is
+// the final policy, flown anyway), and the ablation: (results subdirectory, policy).
+std::vector<std::pair<std::string, fs::path>> DLearningVariants(const StageContext& x) {
+  std::vector<std::pair<std::string, fs::path>> variants;
+  const auto& ks = x.p.controllers;
+  if (std::find(ks.begin(), ks.end(), "dlearning") == ks.end()) return variants;
+  const json rep = ParseConfig(x.f.policy / "report.json");
+  const auto& its = rep.at("iterations");
+  for (size_t k = 0; k + 1 < its.size(); ++k)
+    if (its[k].at("policy_accepted").get<bool>())
+      variants.emplace_back("iterations/" + std::to_string(k + 1),
+                            x.f.policy / "iterations" / std::to_string(k + 1));
+  if (fs::exists(x.f.ablation / "policy.json"))
+    variants.emplace_back("no_trust_region", x.f.ablation);
+  return variants;
+}
+
+void EvaluateStage(const StageContext& x) {
+  fs::remove_all(x.f.eval);
+  const fs::path tmp = x.f.dir / "eval.part";
+  fs::remove_all(tmp);
+  const std::vector<Condition> conditions = EvaluationConditions(x, tmp);
+  for (const auto& [sub, pdir] : DLearningVariants(x))
+    EvaluateController(x, "dlearning", pdir, conditions.front().cam_cfg, false, true, tmp / sub,
+                       false);
+  // The training grid is flown by evaluate.grid_controllers only (and never in
+  // the perturbed conditions: it is the training set and would double the
+  // stage's time); every controller flies the held-out starts.
+  const auto grid_controllers =
+      x.p.evaluate.value("grid_controllers", std::vector<std::string>(x.p.controllers));
+  const bool grid = !x.p.evaluate.value("no_grid", false);
+  const auto& seeds = x.p.seeds;
+  for (const auto& cond : conditions) {
+    for (const auto& k : x.p.controllers) {
+      if (cond.images_only && k == "pbvs") continue;  // reads no images
+      const bool on_grid =
+          grid && !cond.images_only &&
+          std::find(grid_controllers.begin(), grid_controllers.end(), k) != grid_controllers.end();
+      EvaluateController(x, k,
+                         IsLearned(k) ? PolicyDir(x.f.dir, seeds, k, seeds.front()) : fs::path(),
+                         cond.cam_cfg, on_grid, !cond.images_only, cond.out / k);
+    }
+    // The other seeds of every learned controller, on the held-out starts.
+    for (size_t si = 1; si < seeds.size(); ++si)
+      for (const auto& k : x.p.controllers)
+        if (IsLearned(k))
+          EvaluateController(x, k, PolicyDir(x.f.dir, seeds, k, seeds[si]), cond.cam_cfg, false,
+                             !cond.images_only, cond.out / "seeds" / std::to_string(seeds[si]) / k);
+  }
+  RenameDurably(tmp, x.f.eval);
+}
+
+void ReportStage(const StageContext& x) { WriteRunReport(x.f.dir, x.p.controllers, x.p.config); }
+
+using StageFn = void (*)(const StageContext&);
+constexpr StageFn kStageFns[] = {CollectStage,   EncoderStage,  LatentStage, DLearningStage,
+                                 BaselinesStage, EvaluateStage, ReportStage};
+static_assert(std::size(kStageFns) + 1 == std::size(kStages));
+
+// The inputs of every stage's cache key: its section of the config, with what
+// else it depends on.
+std::vector<json> StageSections(const RunPlan& p, const RunCommand& c) {
+  return {json{{"collect", p.collect}, {"scene", c.scene}},
+          p.encoder,
+          p.latent,
+          json{{"dlearning", p.dlearn}, {"seed", p.seeds.front()}},
+          json{{"baselines", p.baselines}, {"seeds", p.seeds}, {"dlearning", p.dlearn}},
+          json{{"evaluate", p.evaluate}, {"scene", c.scene}},
+          json::object()};
+}
+
+// What must exist for a stage to be up to date (outputs) and everything it
+// writes (files, or directories taken whole): its manifest, the stamp, lists
+// the SHA-256 of every file under the latter.
+struct StageFiles {
+  std::vector<fs::path> outputs, owned;
+};
+std::vector<StageFiles> StageFileLists(const RunFiles& f) {
+  const fs::path& d = f.dir;
+  return {{{f.data}, {f.data, f.Config("collect")}},
+          {{f.encoder / "encoder.json", f.encoder / "encoder_report.json"},
+           {f.encoder, f.Config("encoder")}},
+          {{f.latent_csv, d / "latent_sampling.json"},
+           {d / "latent_frames.csv", f.latent_csv, d / "latent_sampling.json"}},
+          {{f.policy / "policy.json", f.policy / "report.json"}, {f.policy, f.ablation}},
+          {{f.baselines / "summary.json"}, {f.baselines, d / "seeds"}},
+          {{f.eval},
+           {f.eval, f.Config("evaluate_camera"), f.Config("evaluate_camera_perturbed"),
+            f.Config("evaluate_camera_perturbed_outside")}},
+          {{d / "report.html", d / "metrics.json"},
+           {d / "report.html", d / "metrics.json", d / "figures"}}};
+}
+
+// Whether stage `s` can be skipped: asked for (before --from), its outputs
+// there, its stamp's key `key` and every file of its manifest unchanged. Sets
+// `why_not` when a stamp exists but does not hold.
+bool StageIsFresh(const RunFiles& f, int s, bool before_from, const StageFiles& files,
+                  const std::string& key, std::string& why_not) {
+  const fs::path stamp = f.Stamp(s);
+  bool fresh = before_from && fs::exists(stamp);
+  for (const auto& o : files.outputs) fresh = fresh && fs::exists(o);
+  if (!fresh) return false;
+  try {
+    const json j = ReadJsonFile(stamp);
+    CheckJsonSeal(j, stamp);
+    if (j.value("key", "") != key) return false;
+    VerifyStageManifest(f.dir, j, stamp);
+    return true;
+  } catch (const std::exception& e) {
+    why_not = e.what();
+    return false;
+  }
+}
+
+// The stamp is the stage's manifest, written last: it makes the outputs valid.
+void WriteStageStamp(const RunFiles& f, int s, const std::string& key, double secs,
+                     const StageFiles& files) {
+  json stamp = {{"format", "cwp-run-stage"}, {"schema_version", 2},
+                {"stage", kStages[s]},       {"key", key},
+                {"seconds", secs},           {"sha256", StageManifest(f.dir, files.owned)}};
+  SealJson(stamp);
+  WriteFileAtomic(f.Stamp(s), stamp.dump(1) + "\n");
+}
+
+}  // namespace
+
+const char* const* RunStageNames() { return kStages; }
+
+int RunPipelineCommand(const RunCommand& c) {
+  const RunPlan plan = ReadRunPlan(c);
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
   const int from = c.from.empty() ? static_cast<int>(std::size(kStages)) : StageIndex(c.from);
-  // Validate the evaluation's controller list up front (no partial pipeline on a typo).
-  std::vector<std::string> controllers = kControllers;
-  if (evaluate.contains("controllers")) {
-    CWP_THROW_IF(!evaluate["controllers"].is_array(), c.config.string(),
-                 ": evaluate.controllers must be an array");
-    controllers = evaluate["controllers"].get<std::vector<std::string>>();
-    for (const auto& k : controllers)
-      CWP_THROW_IF(
-          std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(),
-          c.config.string(), ": evaluate.controllers: '", k,
-          "' is not one of dlearning, clone, bc, ddpg, ddpg_online, td3bc, iql, cql, mlvs, pbvs, "
-          "photometric");
-    for (const auto& k : controllers)
-      CWP_THROW_IF(IsRl(k) && !rl_options.count(k), c.config.string(), ": evaluate.controllers: '",
-                   k, "' is not trained (add it to baselines.algorithms)");
-  }
-
-  const fs::path dir = c.out;
+  const RunFiles f(c.out);
   if (!c.check) {
-    EnsureDirectory(dir / "stages");
-    EnsureDirectory(dir / "config");
+    EnsureDirectory(f.dir / "stages");
+    EnsureDirectory(f.dir / "config");
   }
-  const json sections[] = {json{{"collect", collect}, {"scene", c.scene}},
-                           encoder,
-                           latent,
-                           json{{"dlearning", dlearn}, {"seed", seeds.front()}},
-                           json{{"baselines", baselines}, {"seeds", seeds}, {"dlearning", dlearn}},
-                           json{{"evaluate", evaluate}, {"scene", c.scene}},
-                           json::object()};
-  const fs::path data = dir / "data.h5", enc_dir = dir / "encoder", latent_csv = dir / "latent.csv",
-                 policy_dir = dir / "policy", baselines_dir = dir / "baselines",
-                 eval_dir = dir / "eval";
-  const std::vector<fs::path> outputs[] = {
-      {data},
-      {enc_dir / "encoder.json", enc_dir / "encoder_report.json"},
-      {latent_csv, dir / "latent_sampling.json"},
-      {policy_dir / "policy.json", policy_dir / "report.json"},
-      {baselines_dir / "summary.json"},
-      {eval_dir},
-      {dir / "report.html", dir / "metrics.json"}};
-  // Everything each stage writes (files, or directories taken whole): the
-  // stage's manifest, its stamp, lists the SHA-256 of every file under these.
-  const std::vector<fs::path> owned[] = {
-      {data, dir / "config" / "collect.json"},
-      {enc_dir, dir / "config" / "encoder.json"},
-      {dir / "latent_frames.csv", latent_csv, dir / "latent_sampling.json"},
-      {policy_dir, dir / "policy_no_trust_region"},
-      {baselines_dir, dir / "seeds"},
-      {eval_dir, dir / "config" / "evaluate_camera.json",
-       dir / "config" / "evaluate_camera_perturbed.json",
-       dir / "config" / "evaluate_camera_perturbed_outside.json"},
-      {dir / "report.html", dir / "metrics.json", dir / "figures"}};
-  const auto stamp_of = [&](int s) { return dir / "stages" / (std::string(kStages[s]) + ".json"); };
+  const std::vector<json> sections = StageSections(plan, c);
+  const std::vector<StageFiles> files = StageFileLists(f);
   std::string key = Hash("cwp-run v" + std::to_string(kVersion));
   const auto t_all = std::chrono::steady_clock::now();
-  json timings = json::object();
   bool ran_earlier = false;
   for (int s = 0; kStages[s]; ++s) {
     const std::string name = kStages[s];
     key = Hash(key + "|" + name + "|" + sections[s].dump());
-    const fs::path stamp = stamp_of(s);
-    bool fresh = s < from && fs::exists(stamp);
-    for (const auto& o : outputs[s]) fresh = fresh && fs::exists(o);
-    // A stage that reruns invalidates every later one (its outputs are their inputs).
-    fresh = fresh && !ran_earlier;
-    // Up to date only when the stamp's key matches and every file of its
-    // manifest is there with the same SHA-256.
     std::string why_not;
-    if (fresh) {
-      try {
-        const json j = ReadJsonFile(stamp);
-        CheckJsonSeal(j, stamp);
-        fresh = j.value("key", "") == key;
-        if (fresh) VerifyStageManifest(dir, j, stamp);
-      } catch (const std::exception& e) {
-        fresh = false;
-        why_not = e.what();
-      }
-    }
+    // A stage that reruns invalidates every later one (its outputs are their inputs).
+    const bool fresh = !ran_earlier && StageIsFresh(f, s, s < from, files[s], key, why_not);
+    ran_earlier = ran_earlier || !fresh;
     if (c.check) {
       std::printf("%-9s %s\n", name.c_str(), fresh ? "up to date" : "would run");
-      ran_earlier = ran_earlier || !fresh;
       continue;
     }
     if (fresh) {
       if (!c.quiet) std::fprintf(stderr, "[run] %-9s up to date (skipped)\n", name.c_str());
-      timings[name] = "cached";
       continue;
     }
     if (!why_not.empty() && !c.quiet)
       std::fprintf(stderr, "[run] %-9s rerun: %s\n", name.c_str(), why_not.c_str());
-    ran_earlier = true;
     // This stage's stamp and every later one go before any output changes, so a
     // kill from here on can never leave a later stage stamped on outputs that
     // are about to be replaced.
-    for (int later = s; kStages[later]; ++later) RemoveDurably(stamp_of(later));
-    RemoveStaleTemps(owned[s]);
+    for (int later = s; kStages[later]; ++later) RemoveDurably(f.Stamp(later));
+    RemoveStaleTemps(files[s].owned);
     if (!c.quiet) std::fprintf(stderr, "[run] %-9s ...\n", name.c_str());
     // Every stage starts from the same thread settings (libtorch on all cores,
     // OpenBLAS on one), whichever stages ran before it in this process: the
@@ -525,298 +884,17 @@ int RunPipelineCommand(const RunCommand& c) {
     // a run resumed after a kill must give the bytes of an uninterrupted one.
     ConfigureThreads(0);
     const auto t0 = std::chrono::steady_clock::now();
-    if (name == "collect") {
-      const fs::path cfg = dir / "config" / "collect.json";
-      WriteFileAtomic(cfg, collect.dump(1) + "\n");
-      CollectCommand cc;
-      cc.config = cfg;
-      cc.out = dir;  // writes dir/data.h5
-      cc.scene = c.scene;
-      cc.quiet = c.quiet;
-      RunCollectCommand(cc);
-    } else if (name == "encoder") {
-      const fs::path cfg = dir / "config" / "encoder.json";
-      WriteFileAtomic(cfg, encoder.dump(1) + "\n");
-      TrainEncoderCommand tc;
-      tc.data = data;
-      tc.out = enc_dir;
-      tc.config = cfg;
-      tc.quiet = c.quiet;
-      tc.resume = fs::exists(enc_dir / "checkpoint.json") && s < from;
-      try {
-        RunTrainEncoderCommand(tc);
-      } catch (const Error& e) {
-        if (!tc.resume) throw;
-        // A checkpoint of other options or data: start over.
-        if (!c.quiet)
-          std::fprintf(stderr, "[run] encoder: cannot resume (%s); training from scratch\n",
-                       e.what());
-        fs::remove_all(enc_dir);
-        tc.resume = false;
-        RunTrainEncoderCommand(tc);
-      }
-    } else if (name == "latent") {
-      // Every frame encoded once; the stride and the noise floor derived from
-      // the encoder's jitter on this data (docs/pipeline.md), unless given.
-      const fs::path frames_csv = dir / "latent_frames.csv";
-      WriteLatentCsv(data, enc_dir, frames_csv, 1, c.quiet);
-      const Dataset frames = ReadCsv(frames_csv);
-      const double snr = latent.value("snr", 3.0);
-      const LatentSampling derived = DeriveLatentSampling(frames, snr);
-      const bool stride_given = latent.contains("stride") && latent["stride"].is_number();
-      const bool floor_given =
-          latent.contains("min_state_norm") && latent["min_state_norm"].is_number();
-      const int stride = stride_given ? latent["stride"].get<int>() : derived.stride;
-      const double floor = floor_given ? latent["min_state_norm"].get<double>() : derived.floor;
-      WriteCsv(latent_csv, SubsampleLatent(frames, stride));
-      WriteJson(
-          dir / "latent_sampling.json",
-          {{"format", "cwp-latent-sampling"},
-           {"schema_version", 1},
-           {"stride", stride},
-           {"floor", floor},
-           {"stride_source", stride_given ? "config" : "derived"},
-           {"floor_source", floor_given ? "config" : "derived"},
-           {"derived_stride", derived.stride},
-           {"derived_floor", derived.floor},
-           {"jitter_sigma", derived.jitter_sigma},
-           {"chord_median", derived.chord_median},
-           {"frame_period_s", derived.frame_period_s},
-           {"snr", snr},
-           {"frames", derived.frames},
-           {"rule",
-            "floor = snr * sigma * sqrt(n); stride = smallest s with median |e(i+s) - e(i)| >= snr "
-            "* "
-            "sigma * sqrt(2n) above the floor; sigma from second differences at the frame rate"}});
-      if (!c.quiet)
-        std::fprintf(
-            stderr,
-            "[run] latent: jitter %.3g per component -> noise floor %.3g, stride %d (%.2f s)\n",
-            derived.jitter_sigma, floor, stride, stride * derived.frame_period_s);
-    } else if (name == "dlearning") {
-      const json sampling = ParseConfig(dir / "latent_sampling.json");
-      DLearningOptions lo = DLearningOptionsFromConfig(dlearn, sampling, seeds.front(), c.config);
-      fs::remove_all(policy_dir);                      // no mix of an earlier mode's files
-      fs::remove_all(dir / "policy_no_trust_region");  // nor an earlier ablation
-      if (mode == "online") {
-        OnlineImagesCommand oc;
-        oc.latent_csv = latent_csv;
-        oc.encoder = enc_dir;
-        oc.out = policy_dir;
-        oc.options = lo;
-        oc.vehicle = evaluate.value("vehicle", oc.vehicle);
-        oc.scenario = co.scenario;
-        oc.stride = sampling.at("stride").get<int>();
-        oc.seed = seeds.front() * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
-        oc.scene = c.scene;
-        oc.flight_threads = evaluate.value("threads", 1);
-        oc.quiet = c.quiet;
-        RunOnlineImagesCommand(oc);
-      } else {
-        LearnCommand lc;
-        lc.data = {latent_csv};
-        lc.out = policy_dir;
-        lc.quiet = c.quiet;
-        lc.options = lo;
-        RunLearnCommand(lc);
-        // Ablation: the same learning without the trust region and support band.
-        if (dlearn.value("ablation", true)) {
-          LearnCommand ab = lc;
-          ab.out = dir / "policy_no_trust_region";
-          ab.options.trust_weight = 0.0;
-          fs::remove_all(ab.out);
-          if (!c.quiet) std::fprintf(stderr, "[run] dlearning ablation: no trust region\n");
-          RunLearnCommand(ab);
-        }
-      }
-    } else if (name == "baselines") {
-      // D-learning for the other seeds (worker 0, in order) and every baseline
-      // for every seed, two at a time on the two cores.
-      fs::remove_all(baselines_dir);
-      fs::remove_all(dir / "seeds");
-      const json sampling = ParseConfig(dir / "latent_sampling.json");
-      std::vector<Job> jobs;
-      for (size_t k = 1; k < seeds.size(); ++k) {
-        LearnCommand lc;
-        lc.data = {latent_csv};
-        lc.out = DLearningSeedDir(dir, seeds, seeds[k]);
-        lc.quiet = true;
-        lc.options = DLearningOptionsFromConfig(dlearn, sampling, seeds[k], c.config);
-        lc.options.num_threads = 1;
-        CWP_THROW_IF(mode == "online", c.config.string(),
-                     ": several seeds need dlearning.mode offline (online flights per seed are not "
-                     "budgeted)");
-        jobs.push_back(
-            {"dlearning seed " + std::to_string(seeds[k]), true, [lc] { RunLearnCommand(lc); }});
-      }
-      for (const auto s : seeds)
-        for (const auto& a : algorithms) {
-          const fs::path out = baselines_dir / a / ("seed" + std::to_string(s));
-          RlOptions ro = rl_options.at(a);
-          ro.seed = s;
-          ro.num_threads = 1;
-          if (a == "ddpg_online") {
-            const json own = baselines.value("ddpg_online", json::object());
-            OnlineRlCommand oc;
-            oc.latent_csv = latent_csv;
-            oc.encoder = enc_dir;
-            oc.out = out;
-            oc.options = ro;
-            oc.vehicle = evaluate.value("vehicle", oc.vehicle);
-            oc.scenario = co.scenario;
-            oc.stride = sampling.at("stride").get<int>();
-            oc.rounds = own.value("rounds", oc.rounds);
-            oc.flights_per_round = own.value("flights_per_round", oc.flights_per_round);
-            oc.seed = s;
-            oc.scene = c.scene;
-            jobs.push_back(
-                {a + " seed " + std::to_string(s), false, [oc] { RunOnlineRlCommand(oc); }});
-            continue;
-          }
-          TrainRlCommand rc;
-          rc.data = latent_csv;
-          rc.out = out;
-          rc.options = ro;
-          rc.quiet = true;
-          jobs.push_back(
-              {a + " seed " + std::to_string(s), false, [rc] { RunTrainRlCommand(rc); }});
-        }
-      if (!c.quiet)
-        std::fprintf(stderr,
-                     "[run] baselines: %zu jobs (%zu algorithms x %zu seeds, D-learning for %zu "
-                     "more seeds) on %d workers\n",
-                     jobs.size(), algorithms.size(), seeds.size(), seeds.size() - 1, workers);
-      RunJobs(jobs, workers, c.quiet);
-      json summary = {{"format", "cwp-run-baselines"},
-                      {"schema_version", 1},
-                      {"seeds", seeds},
-                      {"algorithms", json::object()}};
-      for (const auto& a : algorithms) summary["algorithms"][a] = RlOptionsJson(rl_options.at(a));
-      WriteJson(baselines_dir / "summary.json", summary);
-    } else if (name == "evaluate") {
-      fs::remove_all(eval_dir);
-      const fs::path tmp = dir / "eval.part";
-      fs::remove_all(tmp);
-      // The encoder's camera and scene, with the configured stream on top; the
-      // perturbed condition adds evaluate.perturbed to that stream.
-      const json rep = ParseConfig(enc_dir / "encoder_report.json");
-      json clean_cfg = ConfigFromRenderJson(rep.at("render"));
-      const json camera_override = evaluate.value("camera", json::object());
-      for (auto it = camera_override.begin(); it != camera_override.end(); ++it)
-        clean_cfg["camera"][it.key()] = *it;
-      struct Condition {
-        fs::path out, cam_cfg;
-        bool images_only;
-      };
-      std::vector<Condition> conditions;
-      fs::path cam_cfg;
-      if (evaluate.contains("camera")) {
-        cam_cfg = dir / "config" / "evaluate_camera.json";
-        WriteFileAtomic(cam_cfg, clean_cfg.dump(1) + "\n");
-      }
-      conditions.push_back({tmp, cam_cfg, false});
-      // Perturbations within the encoder's training augmentations (perturbed) and
-      // outside them (perturbed_outside), each a second camera for the image
-      // controllers from the held-out starts.
-      for (const char* key : {"perturbed", "perturbed_outside"}) {
-        if (!evaluate.contains(key)) continue;
-        json cfg = clean_cfg;
-        for (const auto& [k, v] : evaluate[key].items()) cfg["camera"]["stream"][k] = v;
-        const fs::path p = dir / "config" / ("evaluate_camera_" + std::string(key) + ".json");
-        WriteFileAtomic(p, cfg.dump(1) + "\n");
-        conditions.push_back({tmp / key, p, true});
-      }
-      // Every run to the same horizon, so that final errors compare; the held-out
-      // set adds starts outside the training box (extrapolation) on clean images.
-      const double horizon_s = evaluate.value("horizon_s", 15.0);
-      const int extrapolation = evaluate.value("extrapolation_starts", 10);
-      const double extrapolation_scale = evaluate.value("extrapolation_scale", 1.5);
-      // The training grid (97 starts at the horizon) is flown by these only; every
-      // controller flies the held-out starts.
-      const std::vector<std::string> grid_controllers =
-          evaluate.value("grid_controllers", std::vector<std::string>(controllers));
-      const int perturbed_starts =
-          evaluate.value("perturbed_starts", evaluate.value("random_starts", 20));
-      auto command = [&](const std::string& k, const fs::path& policy, const fs::path& cam,
-                         bool grid, bool clean, const fs::path& out, bool extrapolate = true) {
-        EvaluateCommand ec;
-        ec.controller = ControllerNamed(k).flies_as;
-        ec.vehicle = evaluate.value("vehicle", ec.vehicle);
-        ec.random_starts =
-            clean ? evaluate.value("random_starts", ec.random_starts) : perturbed_starts;
-        ec.extrapolation_starts = clean && extrapolate ? extrapolation : 0;
-        ec.extrapolation_scale = extrapolation_scale;
-        ec.horizon_s = horizon_s;
-        ec.scenario = co.scenario;  // the collection's grid and box
-        ec.seed = evaluate.value("seed", ec.seed);
-        ec.threads = evaluate.value("threads", ec.threads);
-        ec.no_grid = !grid;
-        ec.encoder = enc_dir;
-        ec.policy = policy;
-        ec.scene = c.scene;
-        if (k != "pbvs") ec.config = cam;
-        ec.out = out;
-        ec.quiet = c.quiet;
-        RunEvaluateCommand(ec);
-      };
-      // D-learning after each iteration, and the ablation, on the held-out starts.
-      std::vector<std::pair<std::string, fs::path>> extra;
-      if (std::find(controllers.begin(), controllers.end(), "dlearning") != controllers.end()) {
-        // Iterations whose candidate was rejected keep the previous policy, and the
-        // last one is the final policy: those are not flown twice.
-        const json rep = ParseConfig(policy_dir / "report.json");
-        const auto& its = rep.at("iterations");
-        for (size_t k = 0; k + 1 < its.size(); ++k)
-          if (its[k].at("policy_accepted").get<bool>())
-            extra.emplace_back("iterations/" + std::to_string(k + 1),
-                               policy_dir / "iterations" / std::to_string(k + 1));
-        if (fs::exists(dir / "policy_no_trust_region" / "policy.json"))
-          extra.emplace_back("no_trust_region", dir / "policy_no_trust_region");
-      }
-      for (const auto& [sub, pdir] : extra)
-        command("dlearning", pdir, conditions.front().cam_cfg, false, true, tmp / sub, false);
-      for (const auto& cond : conditions) {
-        // The perturbed conditions fly the held-out starts only (the grid is the
-        // training set; it would double the stage's time).
-        for (const auto& k : controllers) {
-          if (cond.images_only && k == "pbvs") continue;  // reads no images
-          command(k, IsLearned(k) ? PolicyDir(dir, seeds, k, seeds.front()) : fs::path(),
-                  cond.cam_cfg,
-                  !evaluate.value("no_grid", false) && !cond.images_only &&
-                      std::find(grid_controllers.begin(), grid_controllers.end(), k) !=
-                          grid_controllers.end(),
-                  !cond.images_only, cond.out / k);
-        }
-        // The other seeds of every learned controller, on the held-out starts.
-        for (size_t si = 1; si < seeds.size(); ++si)
-          for (const auto& k : controllers)
-            if (IsLearned(k))
-              command(k, PolicyDir(dir, seeds, k, seeds[si]), cond.cam_cfg, false,
-                      !cond.images_only, cond.out / "seeds" / std::to_string(seeds[si]) / k);
-      }
-      RenameDurably(tmp, eval_dir);
-    } else if (name == "report") {
-      WriteRunReport(dir, controllers, config);
-    }
+    kStageFns[s](StageContext{c, plan, f, s < from});
     const double secs =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    timings[name] = secs;
-    // The stamp is the stage's manifest, written last: it makes the outputs valid.
-    json stamp_json = {{"format", "cwp-run-stage"},
-                       {"schema_version", 2},
-                       {"stage", name},
-                       {"key", key},
-                       {"seconds", secs},
-                       {"sha256", StageManifest(dir, owned[s])}};
-    SealJson(stamp_json);
-    WriteFileAtomic(stamp, stamp_json.dump(1) + "\n");
+    WriteStageStamp(f, s, key, secs, files[s]);
     if (!c.quiet) std::fprintf(stderr, "[run] %-9s done in %.1f s\n", name.c_str(), secs);
   }
   if (c.check) return 0;
   if (!c.quiet)
     std::fprintf(stderr, "[run] finished in %.1f s -> %s/report.html\n",
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t_all).count(),
-                 dir.string().c_str());
+                 f.dir.string().c_str());
   return 0;
 }
 
