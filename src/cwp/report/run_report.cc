@@ -230,200 +230,125 @@ std::uint64_t SeedOf(const json& config) {
   return config.value("dlearning", json::object()).value("seed", 1ULL);
 }
 
-// Per seed, for every learned controller: its held-out results (clean and
-// perturbed), their mean and standard deviation across seeds, Welch's test of
-// D-learning against each other controller, and the paper's claims.
-std::vector<std::uint64_t> SeedsBlock(const fs::path& dir,
-                                      const std::vector<std::string>& controllers,
-                                      const json& config, const std::map<std::string, json>& evals,
-                                      const std::map<std::string, json>& perturbed,
-                                      const std::map<std::string, json>& outside, json& metrics) {
-  std::vector<std::uint64_t> seeds;
-  if (config.contains("seeds"))
-    seeds = config["seeds"].get<std::vector<std::uint64_t>>();
-  else
-    seeds.push_back(SeedOf(config));
-  const auto learned = [](const std::string& k) {
-    return IsController(k) && ControllerNamed(k).learned;
-  };
-  json block = {
-      {"seeds", seeds}, {"set", "random (held-out starts)"}, {"controllers", json::object()}};
-  std::map<std::string, std::map<std::string, std::vector<double>>>
-      values;  // k -> metric -> per seed
-  for (const auto& k : controllers) {
-    if (!learned(k)) continue;
-    json per_seed = json::array();
-    for (size_t i = 0; i < seeds.size(); ++i) {
-      json clean, pert, outs, extra;
-      if (i == 0) {
-        clean = evals.at(k).at("summary").at("random");
-        extra = evals.at(k).at("summary").value("extrapolation", json());
-        if (perturbed.count(k)) pert = perturbed.at(k).at("summary").at("random");
-        if (outside.count(k)) outs = outside.at(k).at("summary").at("random");
-      } else {
-        const fs::path sd = fs::path("seeds") / std::to_string(seeds[i]) / k / "evaluation.json";
-        const fs::path pc = dir / "eval" / sd, pp = dir / "eval" / "perturbed" / sd,
-                       po = dir / "eval" / "perturbed_outside" / sd;
-        CWP_THROW_IF(!fs::exists(pc), pc.string(), ": missing (run the evaluate stage)");
-        const json cs = ReadJsonFile(pc).at("summary");
-        clean = cs.at("random");
-        extra = cs.value("extrapolation", json());
-        if (fs::exists(pp)) pert = ReadJsonFile(pp).at("summary").at("random");
-        if (fs::exists(po)) outs = ReadJsonFile(po).at("summary").at("random");
-      }
-      if (extra.is_object() && extra.value("runs", 0) == 0) extra = json();
-      json row = {{"seed", seeds[i]}, {"random", clean}};
-      if (!pert.is_null()) row["perturbed_random"] = pert;
-      if (!outs.is_null()) row["perturbed_outside_random"] = outs;
-      if (!extra.is_null()) row["extrapolation"] = extra;
-      per_seed.push_back(row);
-      auto num = [](const json& j, const char* key) {
-        return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
-      };
-      values[k]["convergence_rate"].push_back(num(clean, "convergence_rate"));
-      values[k]["median_final_error_m"].push_back(num(clean, "median_final_error_m"));
-      values[k]["median_time_to_converge_s"].push_back(num(clean, "median_time_to_converge_s"));
-      values[k]["relative_convergence_rate"].push_back(num(clean, "relative_convergence_rate"));
-      values[k]["extrapolation_convergence_rate"].push_back(num(extra, "convergence_rate"));
-      values[k]["extrapolation_median_final_error_m"].push_back(num(extra, "median_final_error_m"));
-      values[k]["outside_convergence_rate"].push_back(num(outs, "convergence_rate"));
-      values[k]["outside_median_final_error_m"].push_back(num(outs, "median_final_error_m"));
-      values[k]["perturbed_convergence_rate"].push_back(num(pert, "convergence_rate"));
-      values[k]["perturbed_median_final_error_m"].push_back(num(pert, "median_final_error_m"));
-    }
-    json stats = json::object();
-    for (const auto& [metric, v] : values[k]) {
-      const MeanSd ms = ComputeMeanSd(v);
-      stats[metric] = {{"mean", ms.mean}, {"sd", ms.sd}, {"n", ms.n}, {"values", v}};
-      if (k != "dlearning" && values.count("dlearning")) {
-        const WelchTest w = ComputeWelchTest(values["dlearning"][metric], v);
-        stats[metric]["welch_vs_dlearning"] = {{"t", w.t}, {"dof", w.dof}, {"p", w.p}};
-      }
-    }
-    block["controllers"][k] = {{"per_seed", per_seed}, {"statistics", stats}};
-  }
-  block["test"] =
-      "Welch's two-sided t-test across seeds, D-learning against the controller (p < 0.05: "
-      "differs)";
-  metrics["seeds"] = block;
+// Everything a run's report reads, loaded once: the evaluation.json of every
+// controller (clean, perturbed within the encoder's augmentations and outside
+// them), D-learning's report.json, the encoder's report and the latent sampling
+// ({} when absent).
+struct RunResults {
+  fs::path dir;
+  std::vector<std::string> controllers;
+  json config;
+  std::map<std::string, json> evals, perturbed, outside;
+  json policy, encoder, sampling;
+};
 
-  // The paper's claims (section 4), measured.
-  json claims = json::array();
-  if (values.count("dlearning") && values.count("ddpg")) {
-    const MeanSd d = ComputeMeanSd(values["dlearning"]["median_final_error_m"]);
-    const MeanSd r = ComputeMeanSd(values["ddpg"]["median_final_error_m"]);
-    const MeanSd dc = ComputeMeanSd(values["dlearning"]["convergence_rate"]);
-    const MeanSd rc = ComputeMeanSd(values["ddpg"]["convergence_rate"]);
-    const WelchTest w = ComputeWelchTest(values["dlearning"]["median_final_error_m"],
-                                         values["ddpg"]["median_final_error_m"]);
-    char buf[320];
-    std::snprintf(buf, sizeof(buf),
-                  "held-out median final error %.1f +- %.1f cm (D-learning) vs %.1f +- %.1f cm "
-                  "(DDPG); converged "
-                  "%.0f%% vs %.0f%%; Welch p = %.2g",
-                  100 * d.mean, 100 * d.sd, 100 * r.mean, 100 * r.sd, 100 * dc.mean, 100 * rc.mean,
-                  w.p);
-    const bool holds = d.mean < r.mean && dc.mean >= rc.mean && !(w.p >= 0.05);
-    claims.push_back(
-        {{"claim", "D-learning converges, with a smaller error than DDPG"},
-         {"paper", "DDPG converged with a larger error (section 4, figure cwpvsrl)"},
-         {"measured", buf},
-         {"holds", holds},
-         {"note", rc.mean > 0 ? "" : "our DDPG does not converge at all, unlike the paper's"},
-         {"seeds", seeds}});
-  }
-  if (metrics.contains("closed_loop_lyapunov") &&
-      metrics["closed_loop_lyapunov"].contains("dlearning") &&
-      metrics["closed_loop_lyapunov"].contains("ddpg")) {
-    const json& a = metrics["closed_loop_lyapunov"]["dlearning"]["random"];
-    const json& b = metrics["closed_loop_lyapunov"]["ddpg"]["random"];
-    auto num = [](const json& j, const char* key) {
-      return j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
-    };
-    const double fa = num(a, "decreasing_fraction"), fb = num(b, "decreasing_fraction");
-    const double ra = num(a, "median_final_over_initial_V"),
-                 rb = num(b, "median_final_over_initial_V");
-    char buf[320];
-    std::snprintf(buf, sizeof(buf),
-                  "pairs with V decreasing along the held-out flights %.3f (D-learning) vs %.3f "
-                  "(DDPG); median "
-                  "V(end)/V(start) %.3g vs %.3g",
-                  fa, fb, ra, rb);
-    claims.push_back(
-        {{"claim", "V keeps decreasing under D-learning and not under DDPG"},
-         {"paper", "figure cwpvsrl c: V decreases along the D-learning flights, not along DDPG's"},
-         {"measured", buf},
-         {"holds", ra < 1.0 && !(rb < 1.0) && fa > fb},
-         {"seeds", json::array({seeds.front()})}});
-  }
-  metrics["paper_claims"] = claims;
-  return seeds;
-}
-
-}  // namespace
-
-void WriteRunReport(const fs::path& dir, const std::vector<std::string>& controllers,
-                    const json& config) {
-  std::map<std::string, json> evals;
+RunResults LoadRunResults(const fs::path& dir, const std::vector<std::string>& controllers,
+                          const json& config) {
+  RunResults r{dir, controllers, config, {}, {}, {}, {}, {}, {}};
+  auto& [_dir, _controllers, _config, evals, perturbed, outside, policy, encoder, sampling] = r;
   for (const auto& k : controllers) {
     const fs::path p = dir / "eval" / k / "evaluation.json";
     CWP_THROW_IF(!fs::exists(p), p.string(), ": missing (run the evaluate stage)");
     evals[k] = ReadJsonFile(p);
   }
-  std::map<std::string, json> perturbed, outside;
   for (const auto& k : controllers) {
     const fs::path p = dir / "eval" / "perturbed" / k / "evaluation.json";
     if (fs::exists(p)) perturbed[k] = ReadJsonFile(p);
     const fs::path q = dir / "eval" / "perturbed_outside" / k / "evaluation.json";
     if (fs::exists(q)) outside[k] = ReadJsonFile(q);
   }
-  const json policy = ReadJsonFile(dir / "policy" / "report.json");
-  const json encoder = ReadJsonFile(dir / "encoder" / "encoder_report.json");
+  policy = ReadJsonFile(dir / "policy" / "report.json");
+  encoder = ReadJsonFile(dir / "encoder" / "encoder_report.json");
 
+  const fs::path sampling_path = dir / "latent_sampling.json";
+  sampling = fs::exists(sampling_path) ? ReadJsonFile(sampling_path) : json::object();
+  return r;
+}
+
+// The evidence of one policy evaluation (policy/report.json) for metrics.json.
+json EvaluationMetrics(const json& e) {
+  return json{{"certified", e.at("certified")},
+              {"form", e.at("form")},
+              {"eta_per_s", e.at("eta")},
+              {"eta_norm_per_s", e.at("eta_norm")},
+              {"eta_rate_per_s", e.at("eta_rate")},
+              {"alpha", e.at("alpha")},
+              {"lambda_per_s", e.at("lambda")},
+              {"settling_bound_s", e.at("settling_bound_s")},
+              {"k1", e.at("k1")},
+              {"states_decreasing_fraction", e.at("satisfied_fraction")},
+              {"violations", e.at("num_violations")},
+              {"region_fraction", e.at("region").at("fraction")},
+              {"heldout_states_decreasing_fraction", e.at("heldout_satisfied_fraction")},
+              {"d_fit_rms_per_s", e.at("b_rms")},
+              {"d_fit_rms_heldout_per_s", e.at("b_rms_heldout")},
+              {"vdot_rms_per_s", e.at("vdot_rms")},
+              {"d_fit_max_per_s", e.at("b")},
+              {"pairs", e.at("num_pairs")},
+              {"heldout_pairs", e.at("num_heldout_pairs")},
+              {"pairs_excluded", e.at("num_excluded")},
+              {"noise_floor", e.at("state_norm_floor")},
+              {"ridge", e.at("ridge")},
+              {"action_excitation", e.at("action_excitation")}};
+}
+
+// metrics.json's results of every controller in every condition, and the rules
+// the evaluation judged them by.
+json ControllerMetrics(const RunResults& r) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
   json metrics = {{"format", "cwp-run-metrics"},
                   {"schema_version", 1},
                   {"config", config},
                   {"controllers", json::object()}};
   for (const auto& k : controllers) {
-    const json& s = evals[k].at("summary");
+    const json& s = evals.at(k).at("summary");
     metrics["controllers"][k] = {{"grid", s.at("grid")},
                                  {"random", s.at("random")},
                                  {"overall", s.at("overall")},
-                                 {"seed", evals[k].at("seed")},
-                                 {"vehicle", evals[k].at("vehicle_name")}};
+                                 {"seed", evals.at(k).at("seed")},
+                                 {"vehicle", evals.at(k).at("vehicle_name")}};
     if (s.contains("extrapolation") && s["extrapolation"].value("runs", 0) > 0)
       metrics["controllers"][k]["extrapolation"] = s["extrapolation"];
   }
+  for (const auto& [k, e] : perturbed) {
+    const json& s = e.at("summary");
+    metrics["perturbed"][k] = {{"grid", s.at("grid")},
+                               {"random", s.at("random")},
+                               {"overall", s.at("overall")},
+                               {"camera", e.at("camera")}};
+  }
+  for (const auto& [k, e] : outside) {
+    const json& s = e.at("summary");
+    metrics["perturbed_outside"][k] = {
+        {"random", s.at("random")}, {"overall", s.at("overall")}, {"camera", e.at("camera")}};
+  }
+  if (!evals.empty()) {
+    const json& o = evals.begin()->second.at("options");
+    metrics["evaluation_rules"] = {
+        {"horizon_s", o.value("stop_on_converge", true) ? json(nullptr) : o.at("time_limit_s")},
+        {"stop_on_converge", o.value("stop_on_converge", true)},
+        {"converged", "within converge_radius_m of r* for converge_hold_s, before the horizon"},
+        {"converge_radius_m", o.at("converge_radius_m")},
+        {"converge_hold_s", o.at("converge_hold_s")},
+        {"converged_relative",
+         "final error at the horizon <= max(relative_fraction |start - r*|, relative_floor_m)"},
+        {"relative_fraction", o.value("relative_fraction", 0.1)},
+        {"relative_floor_m", o.value("relative_floor_m", 0.01)},
+        {"extrapolation_starts", o.value("extrapolation_starts", 0)},
+        {"extrapolation_scale", o.value("extrapolation_scale", 1.5)}};
+  }
+  return metrics;
+}
+
+// metrics.json's evidence of D-learning: the final policy's and c_0's
+// evaluations, the data's own certificate, the iterations and the sampling.
+void PolicyMetrics(const RunResults& r, json& metrics) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
   const json& ly = policy.at("evaluation");
-  auto evaluation_metrics = [](const json& e) {
-    return json{{"certified", e.at("certified")},
-                {"form", e.at("form")},
-                {"eta_per_s", e.at("eta")},
-                {"eta_norm_per_s", e.at("eta_norm")},
-                {"eta_rate_per_s", e.at("eta_rate")},
-                {"alpha", e.at("alpha")},
-                {"lambda_per_s", e.at("lambda")},
-                {"settling_bound_s", e.at("settling_bound_s")},
-                {"k1", e.at("k1")},
-                {"states_decreasing_fraction", e.at("satisfied_fraction")},
-                {"violations", e.at("num_violations")},
-                {"region_fraction", e.at("region").at("fraction")},
-                {"heldout_states_decreasing_fraction", e.at("heldout_satisfied_fraction")},
-                {"d_fit_rms_per_s", e.at("b_rms")},
-                {"d_fit_rms_heldout_per_s", e.at("b_rms_heldout")},
-                {"vdot_rms_per_s", e.at("vdot_rms")},
-                {"d_fit_max_per_s", e.at("b")},
-                {"pairs", e.at("num_pairs")},
-                {"heldout_pairs", e.at("num_heldout_pairs")},
-                {"pairs_excluded", e.at("num_excluded")},
-                {"noise_floor", e.at("state_norm_floor")},
-                {"ridge", e.at("ridge")},
-                {"action_excitation", e.at("action_excitation")}};
-  };
-  metrics["evaluation"] = evaluation_metrics(ly);
+  metrics["evaluation"] = EvaluationMetrics(ly);
   metrics["evaluation"]["what"] =
       "the final policy: D fitted to every pair, decrease at its own actions";
-  metrics["initial_evaluation"] = evaluation_metrics(policy.at("initial_evaluation"));
+  metrics["initial_evaluation"] = EvaluationMetrics(policy.at("initial_evaluation"));
   metrics["initial_evaluation"]["what"] = "c_0, the behaviour clone, on the same data";
   if (policy.contains("data_certificate")) {
     const json& dc = policy["data_certificate"];
@@ -454,38 +379,164 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
          {"num_trajectories", it.at("num_trajectories")},
          {"candidate_eta_per_s", it.at("candidate_eta")},
          {"accepted", it.at("policy_accepted")}});
-  const fs::path sampling_path = dir / "latent_sampling.json";
-  const json sampling = fs::exists(sampling_path) ? ReadJsonFile(sampling_path) : json::object();
   if (!sampling.empty()) metrics["latent_sampling"] = sampling;
-  for (const auto& [k, e] : perturbed) {
-    const json& s = e.at("summary");
-    metrics["perturbed"][k] = {{"grid", s.at("grid")},
-                               {"random", s.at("random")},
-                               {"overall", s.at("overall")},
-                               {"camera", e.at("camera")}};
+}
+
+// One learned controller's held-out results for one seed: clean, perturbed
+// within and outside the encoder's augmentations, and outside the training box
+// (null where not flown).
+struct SeedResults {
+  json clean, perturbed, outside, extrapolation;
+};
+SeedResults ReadSeedResults(const RunResults& r, const std::string& k,
+                            const std::vector<std::uint64_t>& seeds, size_t i) {
+  SeedResults s;
+  if (i == 0) {
+    s.clean = r.evals.at(k).at("summary").at("random");
+    s.extrapolation = r.evals.at(k).at("summary").value("extrapolation", json());
+    if (r.perturbed.count(k)) s.perturbed = r.perturbed.at(k).at("summary").at("random");
+    if (r.outside.count(k)) s.outside = r.outside.at(k).at("summary").at("random");
+  } else {
+    const fs::path sd = fs::path("seeds") / std::to_string(seeds[i]) / k / "evaluation.json";
+    const fs::path pc = r.dir / "eval" / sd, pp = r.dir / "eval" / "perturbed" / sd,
+                   po = r.dir / "eval" / "perturbed_outside" / sd;
+    CWP_THROW_IF(!fs::exists(pc), pc.string(), ": missing (run the evaluate stage)");
+    const json cs = ReadJsonFile(pc).at("summary");
+    s.clean = cs.at("random");
+    s.extrapolation = cs.value("extrapolation", json());
+    if (fs::exists(pp)) s.perturbed = ReadJsonFile(pp).at("summary").at("random");
+    if (fs::exists(po)) s.outside = ReadJsonFile(po).at("summary").at("random");
   }
-  for (const auto& [k, e] : outside) {
-    const json& s = e.at("summary");
-    metrics["perturbed_outside"][k] = {
-        {"random", s.at("random")}, {"overall", s.at("overall")}, {"camera", e.at("camera")}};
+  if (s.extrapolation.is_object() && s.extrapolation.value("runs", 0) == 0)
+    s.extrapolation = json();
+  return s;
+}
+
+double NumberOr(const json& j, const char* key, double fallback) {
+  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : fallback;
+}
+
+// controller -> metric -> value per seed
+using SeedValues = std::map<std::string, std::map<std::string, std::vector<double>>>;
+
+// The paper's claims (section 4), measured.
+json PaperClaims(SeedValues& values, const json& metrics, const std::vector<std::uint64_t>& seeds) {
+  json claims = json::array();
+  if (values.count("dlearning") && values.count("ddpg")) {
+    const MeanSd d = ComputeMeanSd(values["dlearning"]["median_final_error_m"]);
+    const MeanSd r = ComputeMeanSd(values["ddpg"]["median_final_error_m"]);
+    const MeanSd dc = ComputeMeanSd(values["dlearning"]["convergence_rate"]);
+    const MeanSd rc = ComputeMeanSd(values["ddpg"]["convergence_rate"]);
+    const WelchTest w = ComputeWelchTest(values["dlearning"]["median_final_error_m"],
+                                         values["ddpg"]["median_final_error_m"]);
+    char buf[320];
+    std::snprintf(buf, sizeof(buf),
+                  "held-out median final error %.1f +- %.1f cm (D-learning) vs %.1f +- %.1f cm "
+                  "(DDPG); converged %.0f%% vs %.0f%%; Welch p = %.2g",
+                  100 * d.mean, 100 * d.sd, 100 * r.mean, 100 * r.sd, 100 * dc.mean, 100 * rc.mean,
+                  w.p);
+    const bool holds = d.mean < r.mean && dc.mean >= rc.mean && !(w.p >= 0.05);
+    claims.push_back(
+        {{"claim", "D-learning converges, with a smaller error than DDPG"},
+         {"paper", "DDPG converged with a larger error (section 4, figure cwpvsrl)"},
+         {"measured", buf},
+         {"holds", holds},
+         {"note", rc.mean > 0 ? "" : "our DDPG does not converge at all, unlike the paper's"},
+         {"seeds", seeds}});
   }
-  if (!evals.empty()) {
-    const json& o = evals.begin()->second.at("options");
-    metrics["evaluation_rules"] = {
-        {"horizon_s", o.value("stop_on_converge", true) ? json(nullptr) : o.at("time_limit_s")},
-        {"stop_on_converge", o.value("stop_on_converge", true)},
-        {"converged", "within converge_radius_m of r* for converge_hold_s, before the horizon"},
-        {"converge_radius_m", o.at("converge_radius_m")},
-        {"converge_hold_s", o.at("converge_hold_s")},
-        {"converged_relative",
-         "final error at the horizon <= max(relative_fraction |start - r*|, relative_floor_m)"},
-        {"relative_fraction", o.value("relative_fraction", 0.1)},
-        {"relative_floor_m", o.value("relative_floor_m", 0.01)},
-        {"extrapolation_starts", o.value("extrapolation_starts", 0)},
-        {"extrapolation_scale", o.value("extrapolation_scale", 1.5)}};
+  const json cl = metrics.value("closed_loop_lyapunov", json::object());
+  if (cl.contains("dlearning") && cl.contains("ddpg")) {
+    const json& a = cl["dlearning"]["random"];
+    const json& b = cl["ddpg"]["random"];
+    const double fa = NumberOr(a, "decreasing_fraction", NAN),
+                 fb = NumberOr(b, "decreasing_fraction", NAN);
+    const double ra = NumberOr(a, "median_final_over_initial_V", NAN),
+                 rb = NumberOr(b, "median_final_over_initial_V", NAN);
+    char buf[320];
+    std::snprintf(buf, sizeof(buf),
+                  "pairs with V decreasing along the held-out flights %.3f (D-learning) vs %.3f "
+                  "(DDPG); median V(end)/V(start) %.3g vs %.3g",
+                  fa, fb, ra, rb);
+    claims.push_back(
+        {{"claim", "V keeps decreasing under D-learning and not under DDPG"},
+         {"paper", "figure cwpvsrl c: V decreases along the D-learning flights, not along DDPG's"},
+         {"measured", buf},
+         {"holds", ra < 1.0 && !(rb < 1.0) && fa > fb},
+         {"seeds", json::array({seeds.front()})}});
   }
+  return claims;
+}
+
+// Per seed, for every learned controller: its held-out results (clean and
+// perturbed), their mean and standard deviation across seeds, Welch's test of
+// D-learning against each other controller (metrics.json "seeds"), and the
+// paper's claims ("paper_claims"). Returns the seeds.
+std::vector<std::uint64_t> SeedsMetrics(const RunResults& r, json& metrics) {
+  std::vector<std::uint64_t> seeds;
+  if (r.config.contains("seeds"))
+    seeds = r.config["seeds"].get<std::vector<std::uint64_t>>();
+  else
+    seeds.push_back(SeedOf(r.config));
+  json block = {
+      {"seeds", seeds}, {"set", "random (held-out starts)"}, {"controllers", json::object()}};
+  SeedValues values;
+  for (const auto& k : r.controllers) {
+    if (!IsController(k) || !ControllerNamed(k).learned) continue;
+    json per_seed = json::array();
+    for (size_t i = 0; i < seeds.size(); ++i) {
+      const SeedResults s = ReadSeedResults(r, k, seeds, i);
+      json row = {{"seed", seeds[i]}, {"random", s.clean}};
+      if (!s.perturbed.is_null()) row["perturbed_random"] = s.perturbed;
+      if (!s.outside.is_null()) row["perturbed_outside_random"] = s.outside;
+      if (!s.extrapolation.is_null()) row["extrapolation"] = s.extrapolation;
+      per_seed.push_back(row);
+      const std::pair<const char*, const json*> sets[] = {{"", &s.clean},
+                                                          {"extrapolation_", &s.extrapolation},
+                                                          {"outside_", &s.outside},
+                                                          {"perturbed_", &s.perturbed}};
+      for (const auto& [prefix, set] : sets)
+        for (const char* m : {"convergence_rate", "median_final_error_m"})
+          values[k][prefix + std::string(m)].push_back(NumberOr(*set, m, NAN));
+      for (const char* m : {"median_time_to_converge_s", "relative_convergence_rate"})
+        values[k][m].push_back(NumberOr(s.clean, m, NAN));
+    }
+    json stats = json::object();
+    for (const auto& [metric, v] : values[k]) {
+      const MeanSd ms = ComputeMeanSd(v);
+      stats[metric] = {{"mean", ms.mean}, {"sd", ms.sd}, {"n", ms.n}, {"values", v}};
+      if (k != "dlearning" && values.count("dlearning")) {
+        const WelchTest w = ComputeWelchTest(values["dlearning"][metric], v);
+        stats[metric]["welch_vs_dlearning"] = {{"t", w.t}, {"dof", w.dof}, {"p", w.p}};
+      }
+    }
+    block["controllers"][k] = {{"per_seed", per_seed}, {"statistics", stats}};
+  }
+  block["test"] =
+      "Welch's two-sided t-test across seeds, D-learning against the controller (p < 0.05: "
+      "differs)";
+  metrics["seeds"] = block;
+  metrics["paper_claims"] = PaperClaims(values, metrics, seeds);
+  return seeds;
+}
+
+// What the report derives from the results besides metrics.json: V's matrix,
+// the latent closed-loop runs, the extra rows of the closed-loop table (D-learning
+// after each iteration, the ablation) and the seeds.
+struct Derived {
+  Eigen::MatrixXd P;
+  std::map<std::string, std::vector<LatentRun>> latent_runs;
+  std::vector<std::pair<std::string, json>> extra_rows;
+  std::vector<std::uint64_t> seeds;
+};
+
+// V(e) = e'Pe along the latent controllers' closed-loop runs (metrics.json
+// "closed_loop_lyapunov").
+void ClosedLoopLyapunovMetrics(const RunResults& r, json& metrics, Derived& d) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
+  const json& ly = policy.at("evaluation");
   // V(e(t)) along the closed-loop runs of the latent controllers.
-  const Eigen::MatrixXd P = MatrixFromJson(ly.at("P"));
+  d.P = MatrixFromJson(ly.at("P"));
+  const Eigen::MatrixXd& P = d.P;
   // The along-the-flight check is D's condition in the norm form, (V(e_{k+1}) -
   // V(e_k)) / dt <= -eta |e_k|^2, at the norm-form rate of the certified V.
   const double eta = ly.at("eta_norm").is_number() ? ly.at("eta_norm").get<double>() : 0.0;
@@ -494,22 +545,26 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       sampling.contains("stride")
           ? sampling["stride"].get<int>() * sampling["frame_period_s"].get<double>()
           : config.value("latent", json::object()).value("stride", 15) / 30.0;
-  std::map<std::string, std::vector<LatentRun>> latent_runs;
+  auto& latent_runs = d.latent_runs;
   for (const auto& k : controllers) {
-    std::vector<LatentRun> runs = LatentRuns(evals[k]);
+    std::vector<LatentRun> runs = LatentRuns(evals.at(k));
     if (runs.empty()) continue;
     json j = {{"pair_spacing_s", spacing_s}, {"noise_floor", floor}, {"eta_per_s", eta}};
     for (const char* set : {"grid", "random"})
       j[set] = MeasureDecrease(runs, P, eta, floor, spacing_s, set).ToJson();
     if (perturbed.count(k)) {
-      const auto pr = LatentRuns(perturbed[k]);
+      const auto pr = LatentRuns(perturbed.at(k));
       j["perturbed_random"] = MeasureDecrease(pr, P, eta, floor, spacing_s, "random").ToJson();
     }
     metrics["closed_loop_lyapunov"][k] = j;
     latent_runs[k] = std::move(runs);
   }
-  // D-learning after each iteration and without the trust region, held-out starts.
-  std::vector<std::pair<std::string, json>> extra_rows;
+}
+
+// D-learning after each iteration and without the trust region, on the held-out starts.
+void ExtraRows(const RunResults& r, json& metrics, Derived& d) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
+  auto& extra_rows = d.extra_rows;
   for (const auto& it : policy.at("iterations")) {
     const int k = it.at("k").get<int>();
     const fs::path p = dir / "eval" / "iterations" / std::to_string(k + 1) / "evaluation.json";
@@ -529,7 +584,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     if (fs::exists(rp)) {
       const json ablation = ReadJsonFile(rp);
       json& a = metrics["ablation_no_trust_region"];
-      a["evaluation"] = evaluation_metrics(ablation.at("evaluation"));
+      a["evaluation"] = EvaluationMetrics(ablation.at("evaluation"));
       int accepted = 0;
       for (const json& it : ablation.at("iterations"))
         accepted += it.at("policy_accepted").get<bool>() ? 1 : 0;
@@ -537,12 +592,11 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       a["stop_reason"] = ablation.value("stop_reason", "");
     }
   }
-  metrics["encoder"] = encoder.at("quality_held_out");
-  metrics["encoder"]["encode_latency_ms_median"] = encoder.at("encode_latency_ms_median");
-  const std::vector<std::uint64_t> seed_list =
-      SeedsBlock(dir, controllers, config, evals, perturbed, outside, metrics);
+}
 
-  // Figures.
+// figures/servo_error.png: |r - r*| of every run and the median, per controller.
+void ServoErrorFigure(const RunResults& r) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
   EnsureDirectory(dir / "figures");
   PlotPanel err;
   err.title = "servo error, every start (thin) and median (thick)";
@@ -553,7 +607,7 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     std::vector<double> tm, em;
     std::vector<PlotLine> runs;
     const Rgb color = PaletteColor(ci++);
-    ErrorSeries(evals[k], tm, em, runs, color, 30);
+    ErrorSeries(evals.at(k), tm, em, runs, color, 30);
     for (auto& l : runs) err.lines.push_back(l);
     PlotLine med;
     med.x = tm;
@@ -565,7 +619,10 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   }
   WriteFigurePng(dir / "figures" / "servo_error.png", {err},
                  {.title = "", .columns = 1, .panel_width_px = 900, .panel_height_px = 500});
+}
 
+void TrajectoriesFigure(const RunResults& r) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
   // Trajectories of the held-out random starts: y-z (facing the painting) and x-y (from above).
   std::vector<PlotPanel> views(2);
   views[0].title = "held-out flights, seen from the painting";
@@ -575,12 +632,12 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   views[1].xlabel = "y [m]";
   views[1].ylabel = "x [m] (distance to the wall)";
   views[0].equal_aspect = views[1].equal_aspect = true;
-  ci = 0;
+  int ci = 0;
   for (const auto& k : controllers) {
     const Rgb color = PaletteColor(ci++);
     if (k != "dlearning" && k != "pbvs") continue;
     bool first = true;
-    for (const auto& r : evals[k].at("runs")) {
+    for (const auto& r : evals.at(k).at("runs")) {
       if (r.at("start_set") != "random") continue;
       PlotLine a, b;
       for (const auto& p : r.at("trajectory").at("p")) {
@@ -600,7 +657,36 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   if (!views[0].lines.empty())
     WriteFigurePng(dir / "figures" / "trajectories.png", views,
                    {.title = "", .columns = 2, .panel_width_px = 560, .panel_height_px = 480});
+}
 
+// Six level sets {z'Qz = v_max 0.3^l} of V restricted to a plane (Q's
+// eigendecomposition `es`), dashed, drawn into `panel` when Q is positive definite.
+void AddLevelSets(const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>& es, double v_max,
+                  PlotPanel& panel) {
+  if (es.eigenvalues().minCoeff() <= 0 || v_max <= 0) return;
+  for (int level = 0; level < 6; ++level) {
+    const double c = v_max * std::pow(0.3, level);
+    PlotLine l;
+    for (int a = 0; a <= 120; ++a) {
+      const double th = 2 * M_PI * a / 120;
+      const Eigen::Vector2d u(std::cos(th) * std::sqrt(c / es.eigenvalues()(0)),
+                              std::sin(th) * std::sqrt(c / es.eigenvalues()(1)));
+      const Eigen::Vector2d z = es.eigenvectors() * u;
+      l.x.push_back(z(0));
+      l.y.push_back(z(1));
+    }
+    l.color = Rgb{0.55, 0.55, 0.55};
+    l.dashed = true;
+    l.width_px = 1.0;
+    if (level == 0) l.label = "level sets of V (factor 0.3)";
+    panel.lines.push_back(l);
+  }
+}
+
+void LyapunovAlongRunsFigure(const RunResults& r, const Derived& d) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
+  const Eigen::MatrixXd& P = d.P;
+  const auto& latent_runs = d.latent_runs;
   // V(e(t)) / V(e(0)) along the held-out runs: D-learning against DDPG (and MLVS).
   {
     PlotPanel panel;
@@ -608,12 +694,12 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     panel.xlabel = "t [s]";
     panel.ylabel = "V(e(t)) / V(e(0))";
     panel.log_y = true;
-    ci = 0;
+    int ci = 0;
     for (const auto& k : controllers) {
       const Rgb color = PaletteColor(ci++);
       if (!latent_runs.count(k) || k == "mlvs") continue;
       std::vector<std::pair<std::vector<double>, std::vector<double>>> series;
-      for (const auto& r : latent_runs[k]) {
+      for (const auto& r : latent_runs.at(k)) {
         if (r.set != "random") continue;
         PlotLine l;
         const double v0 = QuadraticV(P, r.e.front());
@@ -637,13 +723,19 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       WriteFigurePng(dir / "figures" / "lyapunov_along_runs.png", {panel},
                      {.title = "", .columns = 1, .panel_width_px = 900, .panel_height_px = 500});
   }
+}
+
+void VPcaFigure(const RunResults& r, const Derived& d) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
+  const Eigen::MatrixXd& P = d.P;
+  const auto& latent_runs = d.latent_runs;
   // The learned V on the PCA plane of the closed-loop latent errors, with the
   // held-out flights of D-learning and DDPG (cf. cwpvsrl c).
   if (latent_runs.count("dlearning")) {
     // The plane and the view are those of the D-learning flights; a DDPG flight
     // that leaves them is clipped at the frame.
     std::vector<Eigen::VectorXd> pts;
-    for (const auto& r : latent_runs["dlearning"])
+    for (const auto& r : latent_runs.at("dlearning"))
       if (r.set == "random") pts.insert(pts.end(), r.e.begin(), r.e.end());
     if (pts.size() >= 3) {
       Eigen::MatrixXd A(static_cast<Eigen::Index>(pts.size()), P.rows());
@@ -669,32 +761,14 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
         panel.xlim = std::make_pair(-1.3 * extent, 1.3 * extent);
         panel.ylim = std::make_pair(-1.3 * extent, 1.3 * extent);
       }
-      if (es.eigenvalues().minCoeff() > 0 && v_max > 0) {
-        for (int level = 0; level < 6; ++level) {
-          const double c = v_max * std::pow(0.3, level);
-          PlotLine l;
-          for (int a = 0; a <= 120; ++a) {
-            const double th = 2 * M_PI * a / 120;
-            const Eigen::Vector2d u(std::cos(th) * std::sqrt(c / es.eigenvalues()(0)),
-                                    std::sin(th) * std::sqrt(c / es.eigenvalues()(1)));
-            const Eigen::Vector2d z = es.eigenvectors() * u;
-            l.x.push_back(z(0));
-            l.y.push_back(z(1));
-          }
-          l.color = Rgb{0.55, 0.55, 0.55};
-          l.dashed = true;
-          l.width_px = 1.0;
-          if (level == 0) l.label = "level sets of V (factor 0.3)";
-          panel.lines.push_back(l);
-        }
-      }
-      ci = 0;
+      AddLevelSets(es, v_max, panel);
+      int ci = 0;
       for (const auto& k : controllers) {
         const Rgb color = PaletteColor(ci++);
         if (k != "dlearning" && k != "ddpg") continue;
         if (!latent_runs.count(k)) continue;
         bool first = true;
-        for (const auto& r : latent_runs[k]) {
+        for (const auto& r : latent_runs.at(k)) {
           if (r.set != "random") continue;
           PlotLine l;
           for (const auto& e : r.e) {
@@ -713,17 +787,24 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
                      {.title = "", .columns = 1, .panel_width_px = 760, .panel_height_px = 620});
     }
   }
+}
+
+void OneFlightFigure(const RunResults& r, const Derived& d) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
+  const Eigen::MatrixXd& P = d.P;
+  const auto& latent_runs = d.latent_runs;
   // One flight of the D-learning controller (cf. RealResult a): position error,
   // latent error and commanded velocity against time.
   if (latent_runs.count("dlearning")) {
     const LatentRun* run = nullptr;
-    for (const auto& r : latent_runs["dlearning"])
+    for (const auto& r : latent_runs.at("dlearning"))
       if (r.set == "random") {
         run = &r;
         break;
       }
     if (run) {
-      const std::vector<double> r_star = evals["dlearning"].at("r_star").get<std::vector<double>>();
+      const std::vector<double> r_star =
+          evals.at("dlearning").at("r_star").get<std::vector<double>>();
       std::vector<PlotPanel> panels(3);
       panels[0].title = "position error r - r*";
       panels[0].ylabel = "[m]";
@@ -766,18 +847,26 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
                      {.title = title, .columns = 3, .panel_width_px = 420, .panel_height_px = 340});
     }
   }
+}
 
-  WriteFileAtomic(dir / "metrics.json", metrics.dump(1) + "\n");
-
-  // HTML.
-  // The body is written first, its sections registered for the table of contents;
-  // the page is assembled at the end (head, title, contents, body, configuration).
+// The report's body, its sections registered for the table of contents.
+struct HtmlBody {
   std::ostringstream h;
   std::vector<std::pair<std::string, std::string>> contents;  // (id, title)
-  auto section = [&](const std::string& id, const std::string& title) {
+  std::string Section(const std::string& id, const std::string& title) {
     contents.emplace_back(id, title);
     return "<h2 id=\"" + id + "\">" + Html(title) + "</h2>";
+  }
+};
+
+// The opening paragraph and the closed-loop table.
+void ClosedLoopHtml(const RunResults& r, const Derived& d, HtmlBody& b) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
+  std::ostringstream& h = b.h;
+  const auto section = [&b](const std::string& id, const std::string& title) {
+    return b.Section(id, title);
   };
+  const auto& extra_rows = d.extra_rows;
   h << "<p>Learned controller u = c(s(I) - s(I*)) from PBVS flights ("
     << Html(policy.value("mode", std::string("offline"))) << " D-learning in the "
     << encoder.at("options").at("latent_dim").get<int>()
@@ -802,10 +891,11 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
       << Num(s["overall"]["median_time_to_converge_s"], "%.2f") << "</td><td>"
       << Num(s["overall"]["median_path_ratio"], "%.2f") << "</td></tr>";
   };
-  for (const auto& k : controllers) row(kLabels.at(k), evals[k].at("summary"));
+  for (const auto& k : controllers) row(kLabels.at(k), evals.at(k).at("summary"));
   for (const auto& [label, e] : extra_rows) row(label, e.at("summary"));
   for (const auto& k : controllers)
-    if (perturbed.count(k)) row(kLabels.at(k) + ", perturbed images", perturbed[k].at("summary"));
+    if (perturbed.count(k))
+      row(kLabels.at(k) + ", perturbed images", perturbed.at(k).at("summary"));
   h << kTableClose;
   if (!perturbed.empty())
     h << "<p>Perturbed images: the camera stream "
@@ -813,6 +903,15 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   h << "<p>Converged: within " << Num(evals.begin()->second["options"]["converge_radius_m"], "%.2f")
     << " m of r* for " << Num(evals.begin()->second["options"]["converge_hold_s"], "%.1f")
     << " s.</p>";
+}
+
+void LyapunovHtml(const RunResults& r, const json& metrics, HtmlBody& b) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
+  std::ostringstream& h = b.h;
+  const auto section = [&b](const std::string& id, const std::string& title) {
+    return b.Section(id, title);
+  };
+  const json& ly = policy.at("evaluation");
   h << section("lyapunov", "Lyapunov evidence") << "<ul>";
   auto cert = [&](const json& e) {
     std::ostringstream o;
@@ -862,6 +961,16 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
     h << ".</li>";
   }
   h << "</ul>";
+}
+
+void EncoderAndFiguresHtml(const RunResults& r, const json& metrics, const Derived& d,
+                           HtmlBody& b) {
+  const auto& [dir, controllers, config, evals, perturbed, outside, policy, encoder, sampling] = r;
+  std::ostringstream& h = b.h;
+  const auto section = [&b](const std::string& id, const std::string& title) {
+    return b.Section(id, title);
+  };
+  const auto& seed_list = d.seeds;
   h << section("encoder", "Encoder") << "<p>Held-out flights: Pearson "
     << Num(metrics["encoder"]["pearson_latent_vs_position_distance"]) << ", Spearman "
     << Num(metrics["encoder"]["spearman_latent_vs_position_distance"])
@@ -899,12 +1008,40 @@ void WriteRunReport(const fs::path& dir, const std::vector<std::string>& control
   img(dir / "encoder" / "latent_pca.png",
       "Latent trajectories of planar motions (cf. MetricLearning b).");
   img(dir / "encoder" / "training_loss.png", "Encoder training loss.");
+}
+
+}  // namespace
+
+void WriteRunReport(const fs::path& dir, const std::vector<std::string>& controllers,
+                    const json& config) {
+  const RunResults r = LoadRunResults(dir, controllers, config);
+  json metrics = ControllerMetrics(r);
+  PolicyMetrics(r, metrics);
+  Derived d;
+  ClosedLoopLyapunovMetrics(r, metrics, d);
+  ExtraRows(r, metrics, d);
+  metrics["encoder"] = r.encoder.at("quality_held_out");
+  metrics["encoder"]["encode_latency_ms_median"] = r.encoder.at("encode_latency_ms_median");
+  d.seeds = SeedsMetrics(r, metrics);
+
+  EnsureDirectory(dir / "figures");
+  ServoErrorFigure(r);
+  TrajectoriesFigure(r);
+  LyapunovAlongRunsFigure(r, d);
+  VPcaFigure(r, d);
+  OneFlightFigure(r, d);
+  WriteFileAtomic(dir / "metrics.json", metrics.dump(1) + "\n");
+
+  HtmlBody b;
+  ClosedLoopHtml(r, d, b);
+  LyapunovHtml(r, metrics, b);
+  EncoderAndFiguresHtml(r, metrics, d, b);
   // The tables of `cwp tables metrics.json` (the README's), so that the report and
   // the README show the same numbers from the same code.
-  h << section("tables", "Tables (cwp tables metrics.json)")
-    << MarkdownTablesToHtml(ResultTables(metrics, ""));
-  contents.emplace_back("configuration", "Configuration");
-  WriteFileAtomic(dir / "report.html", ReportPage(h.str(), contents, config));
+  b.h << b.Section("tables", "Tables (cwp tables metrics.json)")
+      << MarkdownTablesToHtml(ResultTables(metrics, ""));
+  b.contents.emplace_back("configuration", "Configuration");
+  WriteFileAtomic(dir / "report.html", ReportPage(b.h.str(), b.contents, config));
 }
 
 }  // namespace cwp
