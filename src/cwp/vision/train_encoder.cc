@@ -183,6 +183,195 @@ std::vector<int> ValidationTrajectories(int n, double fraction, std::uint64_t se
   return val;
 }
 
+namespace {
+
+// Restores the weights and the optimiser of checkpoint.json in `dir` after
+// checking that it was made with these options from this data, that its seal
+// holds and that the weights file matches its SHA-256. Returns its epoch;
+// `history` gets its epochs' statistics.
+int ResumeFromCheckpoint(const fs::path& dir, const EncoderTrainOptions& o,
+                         const json& options_json, const std::string& fingerprint,
+                         ImageEncoder::Impl& m, torch::optim::Adam& adam,
+                         std::vector<EncoderEpochStats>& history) {
+  const fs::path ckpt_meta = dir / "checkpoint.json";
+  CWP_THROW_IF(!fs::exists(ckpt_meta), ckpt_meta.string(), ": no checkpoint to resume from");
+  const EncoderCheckpointMetadata meta =
+      ParseEncoderCheckpointMetadata(ReadJsonText(ckpt_meta), ckpt_meta.string(), o.epochs);
+  CWP_THROW_IF(
+      meta.options != options_json, ckpt_meta.string(),
+      ": made with other training options; rerun without --resume or with the same options");
+  CWP_THROW_IF(meta.data != fingerprint, ckpt_meta.string(), ": made from other data (", meta.data,
+               "; now ", fingerprint, ")");
+  history = meta.history;
+  // The weights file it names, checked against its SHA-256 (and the JSON's seal).
+  const json j = ReadJsonFile(ckpt_meta);
+  CheckJsonSeal(j, ckpt_meta);
+  const JsonObject top(j, ckpt_meta.string(), "");
+  const std::string weights = top.Str("weights", "");
+  CWP_THROW_IF(weights.empty() || weights.find('/') != std::string::npos, ckpt_meta.string(),
+               ": no weights file named");
+  const fs::path ckpt = dir / weights;
+  CheckFileSha256(ckpt, top.Str("sha256", ""), ckpt_meta);
+  torch::serialize::InputArchive ar;
+  LoadArchive(ar, ckpt);
+  try {
+    m.Read(ar);
+    torch::serialize::InputArchive opt_ar;
+    ar.read("optimizer", opt_ar);
+    adam.load(opt_ar);
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    throw Error(ckpt.string() + ": cannot restore the checkpoint (" +
+                what.substr(0, what.find('\n')) + ")");
+  }
+  return meta.epoch;
+}
+
+// Writes checkpoint.json and the weights of `epoch`. checkpoint.json names the
+// weights of its epoch (checkpoint-EPOCH.pt) and holds their SHA-256: the weights
+// are written under a new name first, the JSON replaces the old one, then the
+// old weights are removed, so at every moment the JSON on disk names a complete
+// file that matches it.
+void WriteCheckpoint(const fs::path& dir, int epoch, ImageEncoder::Impl& m,
+                     torch::optim::Adam& adam, const json& options_json,
+                     const std::string& fingerprint,
+                     const std::vector<EncoderEpochStats>& history) {
+  torch::serialize::OutputArchive ar, opt_ar;
+  m.Write(ar);
+  adam.save(opt_ar);
+  ar.write("optimizer", opt_ar);
+  const std::string weights = "checkpoint-" + std::to_string(epoch) + ".pt";
+  FileSet set;
+  const std::string weights_sha256 = SaveArchive(ar, dir / weights, set);
+  json history_json = json::array();
+  for (const auto& e : history) history_json.push_back(EpochJson(e));
+  json meta = {{"format", "cwp-encoder-checkpoint"},
+               {"schema_version", 2},
+               {"epoch", epoch},
+               {"options", options_json},
+               {"data", fingerprint},
+               {"weights", weights},
+               {"sha256", weights_sha256},
+               {"history", history_json}};
+  SealJson(meta);
+  set.Add(dir / "checkpoint.json", meta.dump(1) + "\n");
+  set.Commit();
+  // Earlier epochs' weights (and any left by a killed run) are no longer named.
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (name != weights && name.rfind("checkpoint", 0) == 0 &&
+        (entry.path().extension() == ".pt" || IsAtomicTemp(entry.path())))
+      fs::remove(entry.path());
+  }
+}
+
+// Positions are normalised by the training frames' mean and standard deviation
+// per axis (at least 1 cm).
+void NormalizePositionsByData(ImageEncoder& encoder, const std::vector<Eigen::Vector3d>& r) {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero(), var = Eigen::Vector3d::Zero();
+  for (const auto& x : r) mean += x;
+  mean /= static_cast<double>(r.size());
+  for (const auto& x : r) var += (x - mean).cwiseAbs2();
+  var /= static_cast<double>(r.size());
+  Eigen::Vector3d scale = var.cwiseSqrt();
+  for (int k = 0; k < 3; ++k) scale(k) = std::max(scale(k), 1e-2);
+  encoder.SetPositionNormalization(mean, scale);
+}
+
+// The cosine schedule from learning_rate to final_learning_rate_fraction of it.
+double EpochLearningRate(const EncoderTrainOptions& o, int epoch) {
+  const double progress_frac = o.epochs > 1 ? (epoch - 1.0) / (o.epochs - 1.0) : 1.0;
+  return o.learning_rate *
+         (o.final_learning_rate_fraction +
+          (1 - o.final_learning_rate_fraction) * 0.5 * (1 + std::cos(M_PI * progress_frac)));
+}
+
+// The steps of every epoch: `anchors` frames per batch, the rest near them.
+struct EpochPlan {
+  int anchors, steps, window, total_steps;
+  std::chrono::steady_clock::time_point wall0;
+  int done_steps = 0;
+};
+
+// One epoch of Adam on the metric loss. Returns the summed loss terms over its
+// steps; sets `interrupted` when `progress` asks to stop (the partial epoch is
+// then discarded).
+Terms TrainEpoch(const EncoderTrainOptions& o, int epoch, const FrameSet& train,
+                 ImageEncoder::Impl& m, torch::optim::Adam& adam, EpochPlan& plan,
+                 const EncoderProgressFn& progress, bool& interrupted) {
+  std::mt19937_64 rng(MixSeed(o.seed, static_cast<std::uint64_t>(epoch)));
+  torch::manual_seed(MixSeed(o.seed ^ 0xA5A5, static_cast<std::uint64_t>(epoch)));
+  std::vector<int> perm(train.images.size());
+  std::iota(perm.begin(), perm.end(), 0);
+  std::shuffle(perm.begin(), perm.end(), rng);
+  m.psi->train();
+  m.phi->train();
+  Terms sum;
+  size_t cursor = 0;
+  for (int step = 0; step < plan.steps; ++step) {
+    std::vector<long> idx =
+        StepBatch(train, perm, cursor, plan.anchors, o.batch_size, plan.window, rng);
+    const torch::Tensor it =
+        torch::from_blob(idx.data(), {static_cast<long>(idx.size())}, torch::kLong);
+    const torch::Tensor x = NormalizeImages(Augment(train.x_unit.index_select(0, it), o, rng));
+    std::vector<Eigen::Vector3d> rr;
+    for (long i : idx) rr.push_back(train.r[i]);
+    const torch::Tensor r = train.r_m.index_select(0, it);
+    adam.zero_grad();
+    const MetricLossTerms l =
+        MetricLoss(m.psi->forward(x), m.phi->forward(m.NormalizePositions(rr)), r);
+    const torch::Tensor loss = l.total();
+    loss.backward();
+    adam.step();
+    sum.loss += loss.item<double>();
+    sum.phi += l.phi.item<double>();
+    sum.psi += l.psi.item<double>();
+    sum.cross += l.cross.item<double>();
+    ++plan.done_steps;
+    if (!progress) continue;
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - plan.wall0).count();
+    const EncoderTrainProgress p{epoch,
+                                 o.epochs,
+                                 step + 1,
+                                 plan.steps,
+                                 sum.loss / (step + 1),
+                                 elapsed,
+                                 elapsed / plan.done_steps * (plan.total_steps - plan.done_steps)};
+    if (!progress(p)) {
+      interrupted = true;
+      break;
+    }
+  }
+  return sum;
+}
+
+// The held-out quality of the trained encoder (against at most 4000 training
+// frames as the retrieval reference), then encoder.pt and encoder.json.
+void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const FrameSet& train,
+                        const FrameSet& val, const EncoderTrainOptions& o, const json& options_json,
+                        const std::string& fingerprint, EncoderTrainSummary& summary) {
+  std::vector<GrayImage> ref;
+  std::vector<Eigen::Vector3d> ref_r;
+  const size_t ref_stride = std::max<size_t>(1, train.images.size() / 4000);
+  for (size_t i = 0; i < train.images.size(); i += ref_stride) {
+    ref.push_back(train.images[i]);
+    ref_r.push_back(train.r[i]);
+  }
+  summary.quality = MeasureEncoderQuality(encoder, val.images, val.r, ref, ref_r, o.seed);
+  json history = json::array();
+  for (const auto& e : summary.history) history.push_back(EpochJson(e));
+  encoder.Save(dir, json{{"training", options_json},
+                         {"data", fingerprint},
+                         {"val_trajectories", summary.val_trajectories},
+                         {"history", history}}
+                        .dump());
+}
+
+}  // namespace
+
 EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDataset& data,
                                  const fs::path& dir, bool resume,
                                  const EncoderProgressFn& progress) {
@@ -208,16 +397,7 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
 
   ImageEncoder encoder(o.encoder, o.seed);
   ImageEncoder::Impl& m = *encoder.impl();
-  {
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero(), var = Eigen::Vector3d::Zero();
-    for (const auto& r : train.r) mean += r;
-    mean /= static_cast<double>(train.r.size());
-    for (const auto& r : train.r) var += (r - mean).cwiseAbs2();
-    var /= static_cast<double>(train.r.size());
-    Eigen::Vector3d scale = var.cwiseSqrt();
-    for (int k = 0; k < 3; ++k) scale(k) = std::max(scale(k), 1e-2);
-    encoder.SetPositionNormalization(mean, scale);
-  }
+  NormalizePositionsByData(encoder, train.r);
   std::vector<torch::Tensor> params = m.psi->parameters();
   for (const auto& p : m.phi->parameters()) params.push_back(p);
   torch::optim::Adam adam(params,
@@ -225,115 +405,31 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
 
   const json options_json = EncoderTrainOptionsJson(o);
   const std::string fingerprint = DataFingerprint(data);
-  // checkpoint.json names the weights of its epoch (checkpoint-EPOCH.pt) and
-  // holds their SHA-256: the weights are written under a new name first, the
-  // JSON replaces the old one, then the old weights are removed, so at every
-  // moment the JSON on disk names a complete file that matches it.
-  const fs::path ckpt_meta = dir / "checkpoint.json";
   int start_epoch = 0;
   if (resume) {
-    CWP_THROW_IF(!fs::exists(ckpt_meta), ckpt_meta.string(), ": no checkpoint to resume from");
-    const EncoderCheckpointMetadata meta =
-        ParseEncoderCheckpointMetadata(ReadJsonText(ckpt_meta), ckpt_meta.string(), o.epochs);
-    CWP_THROW_IF(
-        meta.options != options_json, ckpt_meta.string(),
-        ": made with other training options; rerun without --resume or with the same options");
-    CWP_THROW_IF(meta.data != fingerprint, ckpt_meta.string(), ": made from other data (",
-                 meta.data, "; now ", fingerprint, ")");
-    start_epoch = meta.epoch;
-    summary.history = meta.history;
-    // The weights file it names, checked against its SHA-256 (and the JSON's seal).
-    const json j = ReadJsonFile(ckpt_meta);
-    CheckJsonSeal(j, ckpt_meta);
-    const JsonObject top(j, ckpt_meta.string(), "");
-    const std::string weights = top.Str("weights", "");
-    CWP_THROW_IF(weights.empty() || weights.find('/') != std::string::npos, ckpt_meta.string(),
-                 ": no weights file named");
-    const fs::path ckpt = dir / weights;
-    CheckFileSha256(ckpt, top.Str("sha256", ""), ckpt_meta);
-    torch::serialize::InputArchive ar;
-    LoadArchive(ar, ckpt);
-    try {
-      m.Read(ar);
-      torch::serialize::InputArchive opt_ar;
-      ar.read("optimizer", opt_ar);
-      adam.load(opt_ar);
-    } catch (const Error&) {
-      throw;
-    } catch (const std::exception& e) {
-      std::string what = e.what();
-      throw Error(ckpt.string() + ": cannot restore the checkpoint (" +
-                  what.substr(0, what.find('\n')) + ")");
-    }
+    start_epoch = ResumeFromCheckpoint(dir, o, options_json, fingerprint, m, adam, summary.history);
     summary.resumed_from_epoch = start_epoch;
   }
 
-  const int anchors =
-      std::max(1, static_cast<int>(std::lround(o.batch_size * (1 - o.near_fraction))));
-  const int steps = static_cast<int>((train.images.size() + anchors - 1) / anchors);
-  const int window = std::max(1, o.near_window_frames / o.frame_stride);
-  const int total_steps = (o.epochs - start_epoch) * steps;
-  int done_steps = 0;
-  for (int epoch = start_epoch + 1; epoch <= o.epochs && !summary.interrupted; ++epoch) {
+  EpochPlan plan;
+  plan.anchors = std::max(1, static_cast<int>(std::lround(o.batch_size * (1 - o.near_fraction))));
+  plan.steps = static_cast<int>((train.images.size() + plan.anchors - 1) / plan.anchors);
+  plan.window = std::max(1, o.near_window_frames / o.frame_stride);
+  plan.total_steps = (o.epochs - start_epoch) * plan.steps;
+  plan.wall0 = wall0;
+  for (int epoch = start_epoch + 1; epoch <= o.epochs; ++epoch) {
     const auto e0 = std::chrono::steady_clock::now();
-    const double progress_frac = o.epochs > 1 ? (epoch - 1.0) / (o.epochs - 1.0) : 1.0;
-    const double lr = o.learning_rate *
-                      (o.final_learning_rate_fraction + (1 - o.final_learning_rate_fraction) * 0.5 *
-                                                            (1 + std::cos(M_PI * progress_frac)));
+    const double lr = EpochLearningRate(o, epoch);
     for (auto& group : adam.param_groups())
       static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
-    std::mt19937_64 rng(MixSeed(o.seed, static_cast<std::uint64_t>(epoch)));
-    torch::manual_seed(MixSeed(o.seed ^ 0xA5A5, static_cast<std::uint64_t>(epoch)));
-    std::vector<int> perm(train.images.size());
-    std::iota(perm.begin(), perm.end(), 0);
-    std::shuffle(perm.begin(), perm.end(), rng);
-    m.psi->train();
-    m.phi->train();
-    Terms sum;
-    size_t cursor = 0;
-    int step = 0;
-    for (; step < steps; ++step) {
-      std::vector<long> idx = StepBatch(train, perm, cursor, anchors, o.batch_size, window, rng);
-      const torch::Tensor it =
-          torch::from_blob(idx.data(), {static_cast<long>(idx.size())}, torch::kLong);
-      const torch::Tensor x = NormalizeImages(Augment(train.x_unit.index_select(0, it), o, rng));
-      std::vector<Eigen::Vector3d> rr;
-      for (long i : idx) rr.push_back(train.r[i]);
-      const torch::Tensor r = train.r_m.index_select(0, it);
-      adam.zero_grad();
-      const MetricLossTerms l =
-          MetricLoss(m.psi->forward(x), m.phi->forward(m.NormalizePositions(rr)), r);
-      const torch::Tensor loss = l.total();
-      loss.backward();
-      adam.step();
-      sum.loss += loss.item<double>();
-      sum.phi += l.phi.item<double>();
-      sum.psi += l.psi.item<double>();
-      sum.cross += l.cross.item<double>();
-      ++done_steps;
-      if (progress) {
-        const double elapsed =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-        EncoderTrainProgress p{epoch,
-                               o.epochs,
-                               step + 1,
-                               steps,
-                               sum.loss / (step + 1),
-                               elapsed,
-                               elapsed / done_steps * (total_steps - done_steps)};
-        if (!progress(p)) {
-          summary.interrupted = true;
-          break;
-        }
-      }
-    }
+    const Terms sum = TrainEpoch(o, epoch, train, m, adam, plan, progress, summary.interrupted);
     if (summary.interrupted) break;  // the partial epoch is discarded; the last checkpoint stays
     EncoderEpochStats st;
     st.epoch = epoch;
-    st.train_loss = sum.loss / steps;
-    st.train_phi = sum.phi / steps;
-    st.train_psi = sum.psi / steps;
-    st.train_cross = sum.cross / steps;
+    st.train_loss = sum.loss / plan.steps;
+    st.train_phi = sum.phi / plan.steps;
+    st.train_psi = sum.psi / plan.steps;
+    st.train_cross = sum.cross / plan.steps;
     const Terms v = ValidationLoss(m, val, o.batch_size, o.seed);
     st.val_loss = v.loss;
     st.val_phi = v.phi;
@@ -342,54 +438,12 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
     st.learning_rate = lr;
     st.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - e0).count();
     summary.history.push_back(st);
-
-    torch::serialize::OutputArchive ar, opt_ar;
-    m.Write(ar);
-    adam.save(opt_ar);
-    ar.write("optimizer", opt_ar);
-    const std::string weights = "checkpoint-" + std::to_string(epoch) + ".pt";
-    FileSet set;
-    const std::string weights_sha256 = SaveArchive(ar, dir / weights, set);
-    json history = json::array();
-    for (const auto& e : summary.history) history.push_back(EpochJson(e));
-    json meta = {{"format", "cwp-encoder-checkpoint"},
-                 {"schema_version", 2},
-                 {"epoch", epoch},
-                 {"options", options_json},
-                 {"data", fingerprint},
-                 {"weights", weights},
-                 {"sha256", weights_sha256},
-                 {"history", history}};
-    SealJson(meta);
-    set.Add(ckpt_meta, meta.dump(1) + "\n");
-    set.Commit();
-    // Earlier epochs' weights (and any left by a killed run) are no longer named.
-    for (const auto& entry : fs::directory_iterator(dir)) {
-      const std::string name = entry.path().filename().string();
-      if (name != weights && name.rfind("checkpoint", 0) == 0 &&
-          (entry.path().extension() == ".pt" || IsAtomicTemp(entry.path())))
-        fs::remove(entry.path());
-    }
+    WriteCheckpoint(dir, epoch, m, adam, options_json, fingerprint, summary.history);
   }
   m.psi->eval();
   m.phi->eval();
-  if (!summary.interrupted) {
-    std::vector<GrayImage> ref;
-    std::vector<Eigen::Vector3d> ref_r;
-    const size_t ref_stride = std::max<size_t>(1, train.images.size() / 4000);
-    for (size_t i = 0; i < train.images.size(); i += ref_stride) {
-      ref.push_back(train.images[i]);
-      ref_r.push_back(train.r[i]);
-    }
-    summary.quality = MeasureEncoderQuality(encoder, val.images, val.r, ref, ref_r, o.seed);
-    json history = json::array();
-    for (const auto& e : summary.history) history.push_back(EpochJson(e));
-    encoder.Save(dir, json{{"training", options_json},
-                           {"data", fingerprint},
-                           {"val_trajectories", summary.val_trajectories},
-                           {"history", history}}
-                          .dump());
-  }
+  if (!summary.interrupted)
+    SaveTrainedEncoder(dir, encoder, train, val, o, options_json, fingerprint, summary);
   summary.wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return summary;
