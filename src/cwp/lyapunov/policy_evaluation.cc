@@ -342,6 +342,172 @@ void PolicyEvaluator::Residuals(const PairSet& p, const Eigen::MatrixXd& P, doub
   if (vdot_rms) *vdot_rms = std::sqrt(vs / N);
 }
 
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// The program's decrease rows at the policy's actions, on scaled states:
+// a_j'p = -D_P(x_j, u_j) / |x_j|^2 / rho and g_j'p = V(x_j) / |x_j|^2.
+struct DecreaseRows {
+  Eigen::MatrixXd A, G;
+  int n = 0;
+  const PolicyEvaluationOptions* o = nullptr;
+  double rho = 0.0;
+};
+
+// The rate form: the largest eta' with a_j'p - eta' g_j'p >= 0 feasible for some
+// sigma I <= P <= I, sigma > sigma_tolerance, by bisection, each step one
+// program with margin t. Feasibility needs no more accuracy than 1e-6 (the kept
+// P's rates are recomputed exactly afterwards). The bracket's lower end is
+// negative for a policy D says does not decrease V everywhere: P is then the V
+// it grows slowest in. Of the feasible solutions with eta' > 0 the one kept is
+// the one whose bound guarantees 2% soonest, ln(sqrt(k2/k1) / 0.02) / (eta / 2):
+// the largest eta often comes with a nearly singular P.
+internal::ProgramSolution BisectRate(const DecreaseRows& d, const Eigen::MatrixXd& As,
+                                     const Eigen::MatrixXd& Gs, int* solves) {
+  const PolicyEvaluationOptions& o = *d.o;
+  LyapunovOptions bisect = o.lyapunov;
+  bisect.sdpa_epsilon = std::max(bisect.sdpa_epsilon, 1e-6);
+  auto feasible = [&](double eta_s, internal::ProgramSolution* s) {
+    *s = internal::SolveProgram(internal::DenseRows(d.n, As - eta_s * Gs), bisect);
+    ++*solves;
+    return s->usable && s->eta_scaled > -o.lyapunov.generation_tolerance &&
+           MinEigenvalue(s->P) > o.lyapunov.sigma_tolerance;
+  };
+  internal::ProgramSolution sol, trial, best;
+  double best_time = kInf;
+  auto consider = [&](double eta_s, const internal::ProgramSolution& cand) {
+    sol = cand;  // the largest feasible eta' so far
+    if (!(eta_s > 0.0)) return;
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(0.5 * (cand.P + cand.P.transpose()),
+                                                     Eigen::EigenvaluesOnly);
+    const double k1 = e.eigenvalues().minCoeff(), k2 = e.eigenvalues().maxCoeff();
+    if (!(k1 > 0.0)) return;
+    const double time = std::log(std::sqrt(k2 / k1) / 0.02) / (0.5 * eta_s * d.rho);
+    if (time < best_time) {
+      best_time = time;
+      best = cand;
+    }
+  };
+  double lo = 0.0, hi = 0.0;
+  if (feasible(0.0, &trial)) {
+    sol = trial;
+    hi = 1.0;
+    while (hi < 1e6 && feasible(hi, &trial)) {
+      lo = hi;
+      consider(hi, trial);
+      hi *= 4.0;
+    }
+  } else {
+    sol = trial;
+    lo = -1.0;
+    while (lo > -1e6 && !feasible(lo, &trial)) {
+      hi = lo;
+      lo *= 4.0;
+    }
+    if (lo > -1e6) sol = trial;
+  }
+  for (int step = 0;
+       step < o.bisection_steps && hi - lo > 1e-4 * std::max(std::abs(hi), std::abs(lo)); ++step) {
+    const double mid = 0.5 * (lo + hi);
+    if (feasible(mid, &trial)) {
+      lo = mid;
+      consider(mid, trial);
+    } else {
+      hi = mid;
+    }
+  }
+  if (std::isfinite(best_time)) sol = best;
+  return sol;
+}
+
+// Solves the program on the decrease rows `rows` (all states, or a sublevel set).
+internal::ProgramSolution SolveRows(const DecreaseRows& d, const std::vector<int>& rows,
+                                    int* solves) {
+  const int np = static_cast<int>(d.A.cols());
+  Eigen::MatrixXd As(rows.size(), np), Gs(rows.size(), np);
+  for (size_t k = 0; k < rows.size(); ++k) {
+    As.row(k) = d.A.row(rows[k]);
+    Gs.row(k) = d.G.row(rows[k]);
+  }
+  if (d.o->form == DecreaseForm::kNorm) {
+    ++*solves;
+    return internal::SolveProgram(internal::DenseRows(d.n, As), d.o->lyapunov);
+  }
+  return BisectRate(d, As, Gs, solves);
+}
+
+// P symmetrised (zero when not finite) and scaled to a largest eigenvalue <= 1.
+Eigen::MatrixXd NormalizeP(const Eigen::MatrixXd& Pin) {
+  Eigen::MatrixXd Pn = 0.5 * (Pin + Pin.transpose());
+  if (!Pn.allFinite()) Pn.setZero(Pin.rows(), Pin.cols());
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(Pn, Eigen::EigenvaluesOnly);
+  const double top = e.eigenvalues().maxCoeff();
+  if (top > 1.0) Pn /= top;
+  return Pn;
+}
+
+// The time the exponential bound of (P, eta) takes to guarantee 2%; infinite
+// when eta or P's smallest eigenvalue is not above its tolerance.
+double SettlingBound(const Eigen::MatrixXd& P, double eta, double rate_floor,
+                     const PolicyEvaluationOptions& o) {
+  const double k1 = MinEigenvalue(P);
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(P, Eigen::EigenvaluesOnly);
+  const double k2 = e.eigenvalues().maxCoeff();
+  if (!(eta > rate_floor) || !(k1 > o.lyapunov.sigma_tolerance)) return kInf;
+  const double lambda = o.form == DecreaseForm::kNorm ? eta / (2.0 * k2) : 0.5 * eta;
+  return std::log(std::sqrt(k2 / k1) / 0.02) / lambda;
+}
+
+// The largest sublevel set {V_r < c} of the states on which D certifies the
+// decrease (c: the smallest V_r of a failing state), for the V of all states
+// and once more for the V refitted on that set; the larger set is kept in
+// out.region_*.
+void FindCertifiedRegion(const DecreaseRows& d, const PolicyEvaluator& ev, const Eigen::MatrixXd& U,
+                         double rate_floor, PolicyEvaluation& out) {
+  const Eigen::MatrixXd& x = ev.states();
+  const int J = static_cast<int>(x.rows());
+  out.region_settling_bound_s = kInf;
+  Eigen::MatrixXd Pr = out.P;
+  QuadraticDFunction dr = out.d;
+  for (int round = 0; round < 2; ++round) {
+    const Eigen::VectorXd Dr = dr.Evaluate(x, U);
+    const Eigen::VectorXd Vr = EvaluateV(Pr, x);
+    Eigen::VectorXd r(J);
+    for (int j = 0; j < J; ++j) {
+      const double den = d.o->form == DecreaseForm::kNorm ? x.row(j).squaredNorm() : Vr(j);
+      r(j) = den > 0.0 ? -Dr(j) / den : -kInf;
+    }
+    double c = kInf;
+    for (int j = 0; j < J; ++j)
+      if (!(r(j) > rate_floor)) c = std::min(c, Vr(j));
+    std::vector<int> inside;
+    double eta_in = kInf;
+    for (int j = 0; j < J; ++j)
+      if (Vr(j) < c) {
+        inside.push_back(j);
+        eta_in = std::min(eta_in, r(j));
+      }
+    if (static_cast<int>(inside.size()) < d.n + 1) break;
+    const double fraction = static_cast<double>(inside.size()) / J;
+    if (fraction > out.region_fraction) {
+      out.region_fraction = fraction;
+      out.region_level = c / std::max(Vr.maxCoeff(), 1e-300);
+      out.region_eta = eta_in;
+      out.region_settling_bound_s = SettlingBound(Pr, eta_in, rate_floor, *d.o);
+      out.region_P = Pr;
+      out.region_d = dr;
+      out.region_states = inside;
+    }
+    const internal::ProgramSolution sr = SolveRows(d, inside, &out.solves);
+    if (!sr.usable) break;
+    Pr = NormalizeP(sr.P);
+    dr = ev.DFor(Pr);
+  }
+}
+
+}  // namespace
+
 PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
   const auto t0 = Clock::now();
   CWP_THROW_IF(!policy, "policy evaluation: no policy to evaluate");
@@ -351,244 +517,60 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
                "x", U.cols(), " actions for ", J, " states, expected ", J, "x", m_);
   CWP_THROW_IF(!U.allFinite(), "policy evaluation: the policy returned a non-finite action");
   // Row j: -D_P(x_j, u_j) / |x_j|^2 / rho = a_j' p, with D_P = phi_s(x_j, u_j)' T p (scaled).
-  const Eigen::MatrixXd phi = Features(states_x_, U);
-  Eigen::MatrixXd A = phi * T_;
-  Eigen::MatrixXd G(J, np);  // g_j' p = V(x_j) / |x_j|^2
+  DecreaseRows rows;
+  rows.A = Features(states_x_, U) * T_;
+  rows.G.resize(J, np);  // g_j' p = V(x_j) / |x_j|^2
+  rows.n = n_;
+  rows.o = &o_;
+  rows.rho = rho_;
   for (int j = 0; j < J; ++j) {
     const Eigen::VectorXd xs = states_x_.row(j).transpose() / x_scale_;
     const double n2 = xs.squaredNorm();
-    A.row(j) *= -1.0 / (n2 * rho_);
-    G.row(j) = SvecBilinear(xs, xs).transpose() / n2;
+    rows.A.row(j) *= -1.0 / (n2 * rho_);
+    rows.G.row(j) = SvecBilinear(xs, xs).transpose() / n2;
   }
   PolicyEvaluation out;
   out.form = o_.form;
   out.rho = rho_;
-  // Solves the program on the decrease rows `rows` (all states, or a sublevel set).
-  auto solve_rows = [&](const std::vector<int>& rows) {
-    Eigen::MatrixXd As(rows.size(), np), Gs(rows.size(), np);
-    for (size_t k = 0; k < rows.size(); ++k) {
-      As.row(k) = A.row(rows[k]);
-      Gs.row(k) = G.row(rows[k]);
-    }
-    internal::ProgramSolution sol;
-    if (o_.form == DecreaseForm::kNorm) {
-      sol = internal::SolveProgram(internal::DenseRows(n_, As), o_.lyapunov);
-      ++out.solves;
-      return sol;
-    }
-    // Largest eta' with  a_j'p - eta' g_j'p >= 0  feasible for some sigma I <= P <= I,
-    // sigma > sigma_tolerance: bisection, each step one program with margin t.
-    // Feasibility needs no more accuracy than 1e-6 (the kept P's rates are
-    // recomputed exactly afterwards).
-    LyapunovOptions bisect = o_.lyapunov;
-    bisect.sdpa_epsilon = std::max(bisect.sdpa_epsilon, 1e-6);
-    auto feasible = [&](double eta_s, internal::ProgramSolution* s) {
-      *s = internal::SolveProgram(internal::DenseRows(n_, As - eta_s * Gs), bisect);
-      ++out.solves;
-      return s->usable && s->eta_scaled > -o_.lyapunov.generation_tolerance &&
-             MinEigenvalue(s->P) > o_.lyapunov.sigma_tolerance;
-    };
-    // Bracket the largest feasible eta' (negative for a policy D says does not
-    // decrease V everywhere: then P is the V it grows slowest in), then bisect.
-    // Of the feasible solutions with eta' > 0 the one kept is the one whose bound
-    // guarantees 2% soonest, ln(sqrt(k2/k1) / 0.02) / (eta / 2): the largest eta
-    // often comes with a nearly singular P.
-    internal::ProgramSolution trial, best;
-    double best_time = std::numeric_limits<double>::infinity();
-    auto consider = [&](double eta_s, const internal::ProgramSolution& cand) {
-      sol = cand;  // the largest feasible eta' so far
-      if (!(eta_s > 0.0)) return;
-      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(0.5 * (cand.P + cand.P.transpose()),
-                                                       Eigen::EigenvaluesOnly);
-      const double k1 = e.eigenvalues().minCoeff(), k2 = e.eigenvalues().maxCoeff();
-      if (!(k1 > 0.0)) return;
-      const double time = std::log(std::sqrt(k2 / k1) / 0.02) / (0.5 * eta_s * rho_);
-      if (time < best_time) {
-        best_time = time;
-        best = cand;
-      }
-    };
-    double lo = 0.0, hi = 0.0;
-    if (feasible(0.0, &trial)) {
-      sol = trial;
-      hi = 1.0;
-      while (hi < 1e6 && feasible(hi, &trial)) {
-        lo = hi;
-        consider(hi, trial);
-        hi *= 4.0;
-      }
-    } else {
-      sol = trial;
-      lo = -1.0;
-      while (lo > -1e6 && !feasible(lo, &trial)) {
-        hi = lo;
-        lo *= 4.0;
-      }
-      if (lo > -1e6) sol = trial;
-    }
-    for (int step = 0;
-         step < o_.bisection_steps && hi - lo > 1e-4 * std::max(std::abs(hi), std::abs(lo));
-         ++step) {
-      const double mid = 0.5 * (lo + hi);
-      if (feasible(mid, &trial)) {
-        lo = mid;
-        consider(mid, trial);
-      } else {
-        hi = mid;
-      }
-    }
-    if (std::isfinite(best_time)) sol = best;
-    return sol;
-  };
   std::vector<int> all(J);
   std::iota(all.begin(), all.end(), 0);
-  internal::ProgramSolution sol = solve_rows(all);
+  const internal::ProgramSolution sol = SolveRows(rows, all, &out.solves);
   out.solver_status = sol.status;
   out.rounds = sol.rounds;
   out.iterations = sol.iterations;
   out.fallbacks = sol.fallbacks;
   out.sigma = sol.sigma;
-
-  Eigen::MatrixXd P = 0.5 * (sol.P + sol.P.transpose());
-  if (!P.allFinite()) P.setZero(n_, n_);
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(P, Eigen::EigenvaluesOnly);
-  double k2 = eig.eigenvalues().maxCoeff();
-  if (k2 > 1.0) {
-    P /= k2;
-    k2 = 1.0;
+  // P scaled to a largest eigenvalue of at most 1 (exactly 1 when scaled).
+  out.P = 0.5 * (sol.P + sol.P.transpose());
+  if (!out.P.allFinite()) out.P.setZero(n_, n_);
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(out.P, Eigen::EigenvaluesOnly);
+  out.k2 = eig.eigenvalues().maxCoeff();
+  if (out.k2 > 1.0) {
+    out.P /= out.k2;
+    out.k2 = 1.0;
   }
-  out.P = P;
-  out.k1 = MinEigenvalue(P);
-  out.k2 = k2;
-  out.d = DFor(P);
-
-  // Exact rates from the fitted D on every state.
-  const Eigen::VectorXd D = out.d.Evaluate(states_x_, U);
-  const Eigen::VectorXd V = EvaluateV(P, states_x_);
-  const Eigen::VectorXd n2 = states_x_.rowwise().squaredNorm();
-  const Eigen::VectorXd rate_norm = -D.cwiseQuotient(n2);
-  Eigen::VectorXd rate_v(J);
-  for (int j = 0; j < J; ++j)
-    rate_v(j) = V(j) > 0.0 ? -D(j) / V(j) : -std::numeric_limits<double>::infinity();
-  out.eta_norm = rate_norm.minCoeff();
-  out.eta_rate = rate_v.minCoeff();
-  const Eigen::VectorXd& rate = o_.form == DecreaseForm::kNorm ? rate_norm : rate_v;
-  out.eta = o_.form == DecreaseForm::kNorm ? out.eta_norm : out.eta_rate;
-  out.median_rate = Median(std::vector<double>(rate.data(), rate.data() + J));
+  out.k1 = MinEigenvalue(out.P);
+  out.d = DFor(out.P);
   const double rate_floor = o_.lyapunov.eta_tolerance * rho_;
-  int satisfied = 0;
-  for (int j = 0; j < J; ++j)
-    if (rate(j) > rate_floor) ++satisfied;
-  out.num_states = J;
-  out.satisfied_fraction = static_cast<double>(satisfied) / J;
-  out.num_violations = J - satisfied;
-  {
-    std::vector<int> order(J);
-    std::iota(order.begin(), order.end(), 0);
-    const int k = std::min(J, 10);
-    std::partial_sort(order.begin(), order.begin() + k, order.end(),
-                      [&](int a, int b) { return rate(a) < rate(b); });
-    for (int i = 0; i < k; ++i)
-      out.worst.push_back(
-          {state_traj_[order[i]], state_sample_[order[i]], state_t_[order[i]], rate(order[i])});
-  }
-  out.certified =
-      sol.usable && out.eta > rate_floor && out.k1 > o_.lyapunov.sigma_tolerance && satisfied == J;
+  const Eigen::VectorXd rate = MeasureRates(U, rate_floor, out);
+  out.certified = sol.usable && out.eta > rate_floor && out.k1 > o_.lyapunov.sigma_tolerance &&
+                  out.num_violations == 0;
   if (out.certified) {
     out.alpha = std::sqrt(out.k2 / out.k1);
     out.lambda = o_.form == DecreaseForm::kNorm ? out.eta / (2.0 * out.k2) : 0.5 * out.eta;
     out.settling_bound_s = std::log(out.alpha / 0.02) / out.lambda;
-  } else {
-    out.settling_bound_s = std::numeric_limits<double>::infinity();
-  }
-
-  // The certified sublevel set, when some states fail.
-  auto normalize = [&](const Eigen::MatrixXd& Pin) {
-    Eigen::MatrixXd Pn = 0.5 * (Pin + Pin.transpose());
-    if (!Pn.allFinite()) Pn.setZero(n_, n_);
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(Pn, Eigen::EigenvaluesOnly);
-    const double top = e.eigenvalues().maxCoeff();
-    if (top > 1.0) Pn /= top;
-    return Pn;
-  };
-  auto rates_of = [&](const Eigen::MatrixXd& Pr, const QuadraticDFunction& dr) {
-    const Eigen::VectorXd Dr = dr.Evaluate(states_x_, U);
-    const Eigen::VectorXd Vr = EvaluateV(Pr, states_x_);
-    Eigen::VectorXd r(J);
-    for (int j = 0; j < J; ++j) {
-      const double den = o_.form == DecreaseForm::kNorm ? n2(j) : Vr(j);
-      r(j) = den > 0.0 ? -Dr(j) / den : -std::numeric_limits<double>::infinity();
-    }
-    return std::make_pair(r, Vr);
-  };
-  auto bound_of = [&](const Eigen::MatrixXd& Pr, double eta_r) {
-    const double k1r = MinEigenvalue(Pr);
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(Pr, Eigen::EigenvaluesOnly);
-    const double k2r = e.eigenvalues().maxCoeff();
-    if (!(eta_r > rate_floor) || !(k1r > o_.lyapunov.sigma_tolerance))
-      return std::numeric_limits<double>::infinity();
-    const double lam = o_.form == DecreaseForm::kNorm ? eta_r / (2.0 * k2r) : 0.5 * eta_r;
-    return std::log(std::sqrt(k2r / k1r) / 0.02) / lam;
-  };
-  if (out.certified) {
     out.region_fraction = 1.0;
     out.region_level = 1.0;
     out.region_eta = out.eta;
     out.region_settling_bound_s = out.settling_bound_s;
-    out.region_P = P;
+    out.region_P = out.P;
     out.region_d = out.d;
     out.region_states = all;
   } else {
-    out.region_settling_bound_s = std::numeric_limits<double>::infinity();
-    Eigen::MatrixXd Pr = P;
-    QuadraticDFunction dr = out.d;
-    for (int round = 0; round < 2; ++round) {
-      const auto [r, Vr] = rates_of(Pr, dr);
-      double c = std::numeric_limits<double>::infinity();
-      for (int j = 0; j < J; ++j)
-        if (!(r(j) > rate_floor)) c = std::min(c, Vr(j));
-      std::vector<int> inside;
-      double eta_in = std::numeric_limits<double>::infinity();
-      for (int j = 0; j < J; ++j)
-        if (Vr(j) < c) {
-          inside.push_back(j);
-          eta_in = std::min(eta_in, r(j));
-        }
-      if (static_cast<int>(inside.size()) < n_ + 1) break;
-      const double fraction = static_cast<double>(inside.size()) / J;
-      if (fraction > out.region_fraction) {
-        out.region_fraction = fraction;
-        out.region_level = c / std::max(Vr.maxCoeff(), 1e-300);
-        out.region_eta = eta_in;
-        out.region_settling_bound_s = bound_of(Pr, eta_in);
-        out.region_P = Pr;
-        out.region_d = dr;
-        out.region_states = inside;
-      }
-      const internal::ProgramSolution sr = solve_rows(inside);
-      if (!sr.usable) break;
-      Pr = normalize(sr.P);
-      dr = DFor(Pr);
-    }
+    out.settling_bound_s = kInf;
+    FindCertifiedRegion(rows, *this, U, rate_floor, out);
   }
-
-  Residuals(fit_, P, &out.b, &out.b_rms, &out.vdot_rms);
-  out.num_pairs = static_cast<int>(fit_.mid.rows());
-  out.num_heldout_pairs = static_cast<int>(held_.mid.rows());
-  if (out.num_heldout_pairs > 0) {
-    Residuals(held_, P, &out.b_heldout, &out.b_rms_heldout, nullptr);
-    const Eigen::MatrixXd Uh = policy(heldout_x_);
-    const Eigen::VectorXd Dh = out.d.Evaluate(heldout_x_, Uh);
-    const Eigen::VectorXd Vh = EvaluateV(P, heldout_x_);
-    const double threshold = std::max(out.eta, rate_floor);
-    int ok = 0;
-    for (int j = 0; j < heldout_x_.rows(); ++j) {
-      const double denom = o_.form == DecreaseForm::kNorm ? heldout_x_.row(j).squaredNorm() : Vh(j);
-      if (denom > 0.0 && -Dh(j) / denom >= threshold) ++ok;
-    }
-    out.num_heldout_states = static_cast<int>(heldout_x_.rows());
-    out.heldout_satisfied_fraction = static_cast<double>(ok) / out.num_heldout_states;
-  }
+  HeldOutEvidence(policy, rate_floor, out);
   out.num_excluded = num_excluded_;
   out.state_norm_floor = floor_;
   out.ridge = ridge_;
@@ -596,6 +578,57 @@ PolicyEvaluation PolicyEvaluator::Evaluate(const PolicyFunction& policy) const {
   out.action_excitation = excitation_;
   out.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return out;
+}
+
+Eigen::VectorXd PolicyEvaluator::MeasureRates(const Eigen::MatrixXd& U, double rate_floor,
+                                              PolicyEvaluation& out) const {
+  const int J = static_cast<int>(states_x_.rows());
+  const Eigen::VectorXd D = out.d.Evaluate(states_x_, U);
+  const Eigen::VectorXd V = EvaluateV(out.P, states_x_);
+  const Eigen::VectorXd n2 = states_x_.rowwise().squaredNorm();
+  const Eigen::VectorXd rate_norm = -D.cwiseQuotient(n2);
+  Eigen::VectorXd rate_v(J);
+  for (int j = 0; j < J; ++j) rate_v(j) = V(j) > 0.0 ? -D(j) / V(j) : -kInf;
+  out.eta_norm = rate_norm.minCoeff();
+  out.eta_rate = rate_v.minCoeff();
+  const Eigen::VectorXd rate = o_.form == DecreaseForm::kNorm ? rate_norm : rate_v;
+  out.eta = o_.form == DecreaseForm::kNorm ? out.eta_norm : out.eta_rate;
+  out.median_rate = Median(std::vector<double>(rate.data(), rate.data() + J));
+  int satisfied = 0;
+  for (int j = 0; j < J; ++j)
+    if (rate(j) > rate_floor) ++satisfied;
+  out.num_states = J;
+  out.satisfied_fraction = static_cast<double>(satisfied) / J;
+  out.num_violations = J - satisfied;
+  std::vector<int> order(J);
+  std::iota(order.begin(), order.end(), 0);
+  const int k = std::min(J, 10);
+  std::partial_sort(order.begin(), order.begin() + k, order.end(),
+                    [&](int a, int b) { return rate(a) < rate(b); });
+  for (int i = 0; i < k; ++i)
+    out.worst.push_back(
+        {state_traj_[order[i]], state_sample_[order[i]], state_t_[order[i]], rate(order[i])});
+  return rate;
+}
+
+void PolicyEvaluator::HeldOutEvidence(const PolicyFunction& policy, double rate_floor,
+                                      PolicyEvaluation& out) const {
+  Residuals(fit_, out.P, &out.b, &out.b_rms, &out.vdot_rms);
+  out.num_pairs = static_cast<int>(fit_.mid.rows());
+  out.num_heldout_pairs = static_cast<int>(held_.mid.rows());
+  if (out.num_heldout_pairs == 0) return;
+  Residuals(held_, out.P, &out.b_heldout, &out.b_rms_heldout, nullptr);
+  const Eigen::MatrixXd Uh = policy(heldout_x_);
+  const Eigen::VectorXd Dh = out.d.Evaluate(heldout_x_, Uh);
+  const Eigen::VectorXd Vh = EvaluateV(out.P, heldout_x_);
+  const double threshold = std::max(out.eta, rate_floor);
+  int ok = 0;
+  for (int j = 0; j < heldout_x_.rows(); ++j) {
+    const double denom = o_.form == DecreaseForm::kNorm ? heldout_x_.row(j).squaredNorm() : Vh(j);
+    if (denom > 0.0 && -Dh(j) / denom >= threshold) ++ok;
+  }
+  out.num_heldout_states = static_cast<int>(heldout_x_.rows());
+  out.heldout_satisfied_fraction = static_cast<double>(ok) / out.num_heldout_states;
 }
 
 PolicyEvaluation EvaluatePolicy(const Dataset& data, const PolicyFunction& policy,

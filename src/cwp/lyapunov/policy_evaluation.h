@@ -176,6 +176,13 @@ class PolicyEvaluator {
   Eigen::MatrixXd VdotFeatures(const PairSet& p) const;  // rows: psi_i with psi_i'p = Vdot_i
   void Residuals(const PairSet& p, const Eigen::MatrixXd& P, double* max_rel, double* rms_rel,
                  double* vdot_rms) const;
+  // Evaluate's parts: the rates at every state under out.P and out.d (eta,
+  // violations, the worst states; returns the rate of each state), and the fit's
+  // residuals with the held-out pairs' and states' evidence.
+  Eigen::VectorXd MeasureRates(const Eigen::MatrixXd& U, double rate_floor,
+                               PolicyEvaluation& out) const;
+  void HeldOutEvidence(const PolicyFunction& policy, double rate_floor,
+                       PolicyEvaluation& out) const;
 
   PolicyEvaluationOptions o_;
   int n_ = 0, m_ = 0, holdout_every_ = 0;
