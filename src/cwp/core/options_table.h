@@ -52,13 +52,19 @@ struct DocRow {
 template <class S>
 class OptionsTable {
  public:
+  /// The type of the field `member` (a data member pointer or an accessor) names.
+  template <class M>
+  using Field_t = std::remove_cv_t<std::remove_reference_t<std::invoke_result_t<M, S&>>>;
+
   /// `what` names the struct in Check's messages, e.g. "collect".
   explicit OptionsTable(std::string what) : what_(std::move(what)) {}
 
   /// A number, integer, unsigned, bool or string field. `range` bounds numbers
-  /// and integers (integers: also the type's own limits).
-  template <class T>
-  OptionsTable& Field(const char* key, T S::*member, const char* doc, JsonRange range = {}) {
+  /// and integers (integers: also the type's own limits). `member` is a pointer
+  /// to a data member or a callable `(auto& s) -> auto&` giving the field (a
+  /// JSON key whose field lives in a member struct).
+  template <class M, class T = Field_t<M>>
+  OptionsTable& Field(const char* key, M member, const char* doc, JsonRange range = {}) {
     static_assert(std::is_arithmetic_v<T> || std::is_same_v<T, std::string>,
                   "OptionsTable::Field: a number, integer, bool or string");
     Entry e = NewEntry(key, doc);
@@ -71,57 +77,58 @@ class OptionsTable {
     }
     e.read = [member, range, key](const JsonObject& o, S* s) {
       if constexpr (std::is_same_v<T, bool>) {
-        s->*member = o.Bool(key, s->*member);
+        std::invoke(member, *s) = o.Bool(key, std::invoke(member, *s));
       } else if constexpr (std::is_same_v<T, std::string>) {
-        s->*member = o.Str(key, s->*member);
+        std::invoke(member, *s) = o.Str(key, std::invoke(member, *s));
       } else if constexpr (std::is_floating_point_v<T>) {
-        s->*member = static_cast<T>(o.Num(key, s->*member, range));
+        std::invoke(member, *s) = static_cast<T>(o.Num(key, std::invoke(member, *s), range));
       } else if constexpr (std::is_unsigned_v<T> && sizeof(T) == 8) {
-        const std::uint64_t v = o.Unsigned(key, s->*member);
+        const std::uint64_t v = o.Unsigned(key, std::invoke(member, *s));
         CWP_THROW_IF(!range.Contains(static_cast<double>(v)), o.Name(key), " must be in ",
                      range.ToString(), ", got ", v);
-        s->*member = static_cast<T>(v);
+        std::invoke(member, *s) = static_cast<T>(v);
       } else {
         const double lo =
             std::max<double>(range.lo, static_cast<double>(std::numeric_limits<T>::min()));
         const double hi =
             std::min<double>(range.hi, static_cast<double>(std::numeric_limits<T>::max()));
-        const std::int64_t v = o.Int64(key, static_cast<std::int64_t>(s->*member),
+        const std::int64_t v = o.Int64(key, static_cast<std::int64_t>(std::invoke(member, *s)),
                                        static_cast<std::int64_t>(std::ceil(lo)),
                                        static_cast<std::int64_t>(std::floor(hi)));
         CWP_THROW_IF(!range.Contains(static_cast<double>(v)), o.Name(key), " must be in ",
                      range.ToString(), ", got ", v);
-        s->*member = static_cast<T>(v);
+        std::invoke(member, *s) = static_cast<T>(v);
       }
     };
     e.check = [member, range, key, what = what_](const S& s) {
       if constexpr (std::is_arithmetic_v<T> && !std::is_same_v<T, bool>) {
-        const double v = static_cast<double>(s.*member);
+        const double v = static_cast<double>(std::invoke(member, s));
         CWP_THROW_IF(!range.Contains(v), what, " ", key, " must be in ", range.ToString(), ", got ",
                      options_internal::FormatNumber(v));
       }
     };
-    e.write = [member](const S& s) { return nlohmann::json(s.*member); };
+    e.write = [member](const S& s) { return nlohmann::json(std::invoke(member, s)); };
     entries_.push_back(std::move(e));
     return *this;
   }
 
   /// A string field that must be one of `choices`.
-  OptionsTable& Choice(const char* key, std::string S::*member, std::vector<std::string> choices,
+  template <class M>
+  OptionsTable& Choice(const char* key, M member, std::vector<std::string> choices,
                        const char* doc) {
     Entry e = NewEntry(key, doc);
     e.type = "string";
     e.allowed = Join(choices);
     e.read = [member, choices, key](const JsonObject& o, S* s) {
-      s->*member = o.Choice(key, s->*member, choices);
+      std::invoke(member, *s) = o.Choice(key, std::invoke(member, *s), choices);
     };
     e.check = [member, choices, key, what = what_](const S& s) {
       for (const auto& c : choices)
-        if (s.*member == c) return;
-      CWP_THROW_IF(true, what, " ", key, " must be one of ", Join(choices), ", got '", s.*member,
-                   "'");
+        if (std::invoke(member, s) == c) return;
+      CWP_THROW_IF(true, what, " ", key, " must be one of ", Join(choices), ", got '",
+                   std::invoke(member, s), "'");
     };
-    e.write = [member](const S& s) { return nlohmann::json(s.*member); };
+    e.write = [member](const S& s) { return nlohmann::json(std::invoke(member, s)); };
     entries_.push_back(std::move(e));
     return *this;
   }
@@ -130,8 +137,8 @@ class OptionsTable {
   /// before the other fields are read (they then override it). `make(name, s)`
   /// replaces *s by the preset `name`, or throws for an unknown one;
   /// `custom_allowed`: an unknown name is kept as a custom one on the defaults.
-  OptionsTable& Preset(const char* key, std::string S::*member,
-                       std::function<bool(const std::string&, S*)> make,
+  template <class M>
+  OptionsTable& Preset(const char* key, M member, std::function<bool(const std::string&, S*)> make,
                        std::vector<std::string> names, bool custom_allowed, const char* doc) {
     Entry e = NewEntry(key, doc);
     e.type = "string";
@@ -139,32 +146,33 @@ class OptionsTable {
     e.preset = true;
     e.read = [member, make, names, custom_allowed, key](const JsonObject& o, S* s) {
       if (!o.Has(key)) return;
-      const std::string name =
-          custom_allowed ? o.Str(key, s->*member) : o.Choice(key, s->*member, names);
-      if (!make(name, s)) s->*member = name;
+      const std::string name = custom_allowed ? o.Str(key, std::invoke(member, *s))
+                                              : o.Choice(key, std::invoke(member, *s), names);
+      if (!make(name, s)) std::invoke(member, *s) = name;
     };
     e.check = [](const S&) {};
-    e.write = [member](const S& s) { return nlohmann::json(s.*member); };
+    e.write = [member](const S& s) { return nlohmann::json(std::invoke(member, s)); };
     entries_.push_back(std::move(e));
     return *this;
   }
 
   /// A vector of three numbers (ranges per component).
-  OptionsTable& Vector3(const char* key, Eigen::Vector3d S::*member, const char* doc,
-                        JsonRange range = {}) {
+  template <class M>
+  OptionsTable& Vector3(const char* key, M member, const char* doc, JsonRange range = {}) {
     Entry e = NewEntry(key, doc);
     e.type = "3 numbers";
     if (std::isfinite(range.lo) || std::isfinite(range.hi)) e.allowed = range.ToString();
     e.read = [member, range, key](const JsonObject& o, S* s) {
-      s->*member = o.Vec3(key, s->*member, range);
+      std::invoke(member, *s) = o.Vec3(key, std::invoke(member, *s), range);
     };
     e.check = [member, range, key, what = what_](const S& s) {
       for (int i = 0; i < 3; ++i)
-        CWP_THROW_IF(!range.Contains((s.*member)(i)), what, " ", key, "[", i, "] must be in ",
-                     range.ToString(), ", got ", options_internal::FormatNumber((s.*member)(i)));
+        CWP_THROW_IF(!range.Contains(std::invoke(member, s)(i)), what, " ", key, "[", i,
+                     "] must be in ", range.ToString(), ", got ",
+                     options_internal::FormatNumber(std::invoke(member, s)(i)));
     };
     e.write = [member](const S& s) {
-      const auto& v = s.*member;
+      const auto& v = std::invoke(member, s);
       return nlohmann::json::array({v(0), v(1), v(2)});
     };
     entries_.push_back(std::move(e));
@@ -172,21 +180,22 @@ class OptionsTable {
   }
 
   /// A vector of three integers in [lo, hi].
-  OptionsTable& Vector3i(const char* key, Eigen::Vector3i S::*member, const char* doc, int lo,
-                         int hi) {
+  template <class M>
+  OptionsTable& Vector3i(const char* key, M member, const char* doc, int lo, int hi) {
     Entry e = NewEntry(key, doc);
     e.type = "3 integers";
     e.allowed = IntegerAllowed(lo, hi, std::numeric_limits<int>::max());
     e.read = [member, lo, hi, key](const JsonObject& o, S* s) {
-      s->*member = o.Vec3i(key, s->*member, lo, hi);
+      std::invoke(member, *s) = o.Vec3i(key, std::invoke(member, *s), lo, hi);
     };
     e.check = [member, lo, hi, key, what = what_](const S& s) {
       for (int i = 0; i < 3; ++i)
-        CWP_THROW_IF((s.*member)(i) < lo || (s.*member)(i) > hi, what, " ", key, "[", i,
-                     "] must be in [", lo, ", ", hi, "], got ", (s.*member)(i));
+        CWP_THROW_IF(std::invoke(member, s)(i) < lo || std::invoke(member, s)(i) > hi, what, " ",
+                     key, "[", i, "] must be in [", lo, ", ", hi, "], got ",
+                     std::invoke(member, s)(i));
     };
     e.write = [member](const S& s) {
-      const auto& v = s.*member;
+      const auto& v = std::invoke(member, s);
       return nlohmann::json::array({v(0), v(1), v(2)});
     };
     entries_.push_back(std::move(e));
@@ -194,34 +203,36 @@ class OptionsTable {
   }
 
   /// A nested struct with its own table (read from, and written as, a JSON object).
-  template <class T>
-  OptionsTable& Sub(const char* key, T S::*member, const OptionsTable<T>& table, const char* doc) {
+  template <class M, class T = Field_t<M>>
+  OptionsTable& Sub(const char* key, M member, const OptionsTable<T>& table, const char* doc) {
     Entry e = NewEntry(key, doc);
     e.type = "object";
     e.sub_rows = [&table](const std::string& prefix, const nlohmann::json& defaults) {
       return table.RowsWithPrefix(prefix, defaults);
     };
     e.read = [member, &table, key](const JsonObject& o, S* s) {
-      table.Read(o.Sub(key), &(s->*member));
+      table.Read(o.Sub(key), &std::invoke(member, *s));
     };
-    e.check = [member, &table](const S& s) { table.Check(s.*member); };
-    e.write = [member, &table](const S& s) { return table.Write(s.*member); };
+    e.check = [member, &table](const S& s) { table.Check(std::invoke(member, s)); };
+    e.write = [member, &table](const S& s) { return table.Write(std::invoke(member, s)); };
     entries_.push_back(std::move(e));
     return *this;
   }
 
   /// The fields of the member struct `member` (declared by `table`) as fields of
   /// this object, not a nested one: JSON keys at this level.
-  template <class T>
-  OptionsTable& Inline(T S::*member, const OptionsTable<T>& table) {
+  template <class M, class T = Field_t<M>>
+  OptionsTable& Inline(M member, const OptionsTable<T>& table) {
     for (const auto& inner : table.entries_) {
       Entry e = NewEntry(inner.key.c_str(), inner.doc.c_str());
       e.type = inner.type;
       e.allowed = inner.allowed;
       e.preset = inner.preset;
-      e.read = [member, read = inner.read](const JsonObject& o, S* s) { read(o, &(s->*member)); };
-      e.check = [member, check = inner.check](const S& s) { check(s.*member); };
-      e.write = [member, write = inner.write](const S& s) { return write(s.*member); };
+      e.read = [member, read = inner.read](const JsonObject& o, S* s) {
+        read(o, &std::invoke(member, *s));
+      };
+      e.check = [member, check = inner.check](const S& s) { check(std::invoke(member, s)); };
+      e.write = [member, write = inner.write](const S& s) { return write(std::invoke(member, s)); };
       e.sub_rows = inner.sub_rows;
       entries_.push_back(std::move(e));
     }

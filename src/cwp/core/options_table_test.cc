@@ -133,5 +133,50 @@ TEST(OptionsTable, MarkdownListsEveryFieldWithDottedKeysAndDefaults) {
   EXPECT_THAT(md, HasSubstr("| `inner.box` | 3 numbers | (0, 100] | [0.6, 1.6, 0.8] |"));
 }
 
+// A JSON layout that differs from the struct's: "limits" holds a field of the
+// struct itself and one of its member, named by accessors.
+struct Split {
+  double time_limit_s = 30;
+  Inner inner;
+};
+const OptionsTable<Split>& SplitLimitsTable() {
+  static const OptionsTable<Split> t = [] {
+    OptionsTable<Split> t("limits");
+    t.Field("time_limit_s", &Split::time_limit_s, "flight time [s]", JsonRange::OpenClosed(0, 60));
+    t.Field(
+        "gain", [](auto& s) -> auto& { return s.inner.gain; }, "gain [1/s]",
+        JsonRange::OpenClosed(0, 10));
+    return t;
+  }();
+  return t;
+}
+
+TEST(OptionsTable, AccessorsReadAndWriteFieldsOfMemberStructsUnderAnotherLayout) {
+  OptionsTable<Split> t("split");
+  t.Sub(
+      "limits", [](auto& s) -> auto& { return s; }, SplitLimitsTable(), "limits");
+  t.Vector3(
+      "box", [](auto& s) -> auto& { return s.inner.box; }, "box [m]",
+      JsonRange::OpenClosed(0, 100));
+  const Split s = t.Read(json::parse(R"({"limits": {"time_limit_s": 12, "gain": 2.5},
+                                          "box": [1, 2, 3]})"),
+                         "f.json", "");
+  EXPECT_EQ(s.time_limit_s, 12);
+  EXPECT_EQ(s.inner.gain, 2.5);
+  EXPECT_EQ(s.inner.box, Eigen::Vector3d(1, 2, 3));
+  EXPECT_EQ(t.Write(s), json::parse(R"({"limits": {"time_limit_s": 12.0, "gain": 2.5},
+                                        "box": [1.0, 2.0, 3.0]})"));
+  try {
+    t.Read(json::parse(R"({"limits": {"gain": 20}})"), "f.json", "");
+    FAIL() << "gain 20 was accepted";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), HasSubstr("f.json: limits.gain"));
+  }
+  Split bad;
+  bad.inner.gain = -1;
+  EXPECT_THROW(t.Check(bad), Error);
+  EXPECT_THAT(t.Markdown(), HasSubstr("| `limits.gain` | number | (0, 10] | 0.6 | gain [1/s] |"));
+}
+
 }  // namespace
 }  // namespace cwp
