@@ -5,6 +5,7 @@
 
 #include <ostream>
 
+#include "cwp/flight/tello_settings.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/vision/encoder.h"
@@ -29,7 +30,14 @@ int RunConfigReferenceCommand(std::ostream& out) {
          "section of `cwp run`'s, and the `options` of encoder.json)\n\n"
       << EncoderOptionsTable().Markdown()
       << "\n## `training` (the `training` section of a `cwp train-encoder` config)\n\n"
-      << EncoderTrainingTable().Markdown();
+      << EncoderTrainingTable().Markdown()
+      << "\n## `tello` (the drone, its link and its safety layer, in `cwp fly`, "
+         "`cwp collect-real` and `cwp tello-emulator` configs)\n\n"
+      << TelloSettingsTable().Markdown()
+      << "\n## `collect_real` (the flights of `cwp collect-real`)\n\n"
+      << CollectRealSettingsTable().Markdown()
+      << "\n## `emulator` (the emulated drone of `cwp tello-emulator`)\n\n"
+      << EmulatorSettingsTable().Markdown();
   return 0;
 }
 

@@ -16,6 +16,7 @@
 #include "cwp/core/image_resize.h"
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/flight/flight_figure.h"
+#include "cwp/flight/tello_settings.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/flightdata/flight_journal.h"
@@ -65,229 +66,6 @@ class AbortSignals {
   struct sigaction old_int_ {
   }, old_term_{};
 };
-
-// ------------------------------------------------------------ config reading
-
-// One section of a flight config, read by the strict rules of json_strict.h:
-// every number has a range (physical bounds from the Tello SDK 2.0 where it
-// gives them) and the error names the file and key.
-class Section {
- public:
-  Section(const json& parent, const char* key, std::string where, const fs::path& file)
-      : j_(parent.is_object() && parent.contains(key) ? parent.at(key) : json()),
-        obj_(j_, file.string(), std::move(where)) {}
-  void Keys(const std::vector<std::string>& allowed) const { obj_.Keys(allowed); }
-  double Num(const char* k, double d, const JsonRange& range) const {
-    return obj_.Num(k, d, range);
-  }
-  std::string Str(const char* k, const std::string& d) const { return obj_.Str(k, d); }
-  bool Bool(const char* k, bool d) const { return obj_.Bool(k, d); }
-  std::uint64_t Unsigned(const char* k, std::uint64_t d) const { return obj_.Unsigned(k, d); }
-  int Int(const char* k, int d, int lo, int hi) const { return obj_.Int(k, d, lo, hi); }
-  Eigen::Vector3d Vec(const char* k, const Eigen::Vector3d& d, const JsonRange& range) const {
-    return obj_.Vec3(k, d, range);
-  }
-  const json& raw() const { return obj_.object(); }
-
- private:
-  json j_;  // before obj_, which points into it
-  JsonObject obj_;
-};
-
-struct TelloSettings {
-  TelloLinkOptions link;
-  FlightOptions flight;  // with safety and rc
-  double time_limit_s = 30.0;
-  double converge_radius_m = 0.05;
-  std::string pose_source = "none";
-  std::string mocap_ip = "0.0.0.0";
-  int mocap_port = 9091;
-  SenderFilter mocap_sender{"127.0.0.1",
-                            0};  ///< the mocap bridge (poses from anyone else are dropped)
-  json ToJson() const;
-};
-
-json TelloSettings::ToJson() const {
-  const SafetyOptions& s = flight.safety;
-  const RcMapping& r = flight.rc;
-  return {{"link",
-           {{"drone_ip", link.drone_ip},
-            {"drone_command_port", link.drone_command_port},
-            {"local_ip", link.local_ip},
-            {"local_command_port", link.local_command_port},
-            {"state_port", link.state_port},
-            {"video_port", link.video_port},
-            {"reply_timeout_s", link.reply_timeout_s},
-            {"motion_timeout_s", link.motion_timeout_s},
-            {"keepalive_s", link.keepalive_s},
-            {"state_source_port", link.state_source_port},
-            {"video_source_port", link.video_source_port},
-            {"late_reply_s", link.late_reply_s},
-            {"duplicate_window_s", link.duplicate_window_s}}},
-          {"rc",
-           {{"rc_per_m_s_xy", r.rc_per_m_s_xy},
-            {"rc_per_m_s_z", r.rc_per_m_s_z},
-            {"heading_rad", r.heading_rad}}},
-          {"safety",
-           {{"geofence_half_size_m",
-             {s.geofence_half_size_m.x(), s.geofence_half_size_m.y(), s.geofence_half_size_m.z()}},
-            {"geofence_margin_m", s.geofence_margin_m},
-            {"max_speed_m_s", s.max_speed_m_s},
-            {"max_output_m_s", s.max_output_m_s},
-            {"stale_output_s", s.stale_output_s},
-            {"lost_hover_s", s.lost_hover_s},
-            {"lost_land_s", s.lost_land_s},
-            {"min_battery_pct", s.min_battery_pct},
-            {"ood_threshold", s.ood_threshold},
-            {"max_hover_s", s.max_hover_s}}},
-          {"flight",
-           {{"control_rate_hz", flight.control_rate_hz},
-            {"time_limit_s", time_limit_s},
-            {"converge_hold_s", flight.converge_hold_s},
-            {"converge_radius_m", converge_radius_m},
-            {"first_frame_timeout_s", flight.first_frame_timeout_s},
-            {"frozen_frame_mad", flight.frozen_frame_mad},
-            {"watchdog_rate_hz", flight.watchdog_rate_hz},
-            {"emergency_attempts", flight.emergency_attempts},
-            {"emergency_reply_s", flight.emergency_reply_s}}},
-          {"pose",
-           {{"source", pose_source},
-            {"mocap_ip", mocap_ip},
-            {"mocap_port", mocap_port},
-            {"mocap_sender_ip", mocap_sender.ip},
-            {"mocap_sender_port", mocap_sender.port},
-            {"pad_origin_W",
-             {flight.pad.origin_W.x(), flight.pad.origin_W.y(), flight.pad.origin_W.z()}},
-            {"pad_yaw_rad", flight.pad.yaw_rad}}}};
-}
-
-// `drone_ip` (--drone), when not empty, replaces tello.link.drone_ip.
-TelloSettings ParseTelloSettings(const json& config, const fs::path& path,
-                                 const std::string& drone_ip = "") {
-  TelloSettings t;
-  const Section tello(config, "tello", "tello", path);
-  tello.Keys({"link", "rc", "safety", "flight", "pose"});
-  {
-    const Section l(tello.raw(), "link", "tello.link", path);
-    l.Keys({"drone_ip", "drone_command_port", "local_ip", "local_command_port", "state_port",
-            "video_port", "reply_timeout_s", "motion_timeout_s", "keepalive_s", "state_source_port",
-            "video_source_port", "late_reply_s", "duplicate_window_s"});
-    t.link.drone_ip = l.Str("drone_ip", t.link.drone_ip);
-    if (!drone_ip.empty()) {
-      ValidateEndpoint("--drone", drone_ip, 0);
-      t.link.drone_ip = drone_ip;
-    }
-    t.link.drone_command_port = l.Int("drone_command_port", t.link.drone_command_port, 1, 65535);
-    t.link.local_ip = l.Str("local_ip", t.link.local_ip);
-    t.link.local_command_port = l.Int("local_command_port", t.link.local_command_port, 0, 65535);
-    t.link.state_port = l.Int("state_port", t.link.state_port, 0, 65535);
-    t.link.video_port = l.Int("video_port", t.link.video_port, 0, 65535);
-    t.link.reply_timeout_s =
-        l.Num("reply_timeout_s", t.link.reply_timeout_s, JsonRange::OpenClosed(0, 60));
-    t.link.motion_timeout_s =
-        l.Num("motion_timeout_s", t.link.motion_timeout_s, JsonRange::OpenClosed(0, 120));
-    t.link.keepalive_s = l.Num("keepalive_s", t.link.keepalive_s, JsonRange::Open(0, 15));
-    t.link.state_source_port = l.Int("state_source_port", t.link.state_source_port, 0, 65535);
-    t.link.video_source_port = l.Int("video_source_port", t.link.video_source_port, 0, 65535);
-    t.link.late_reply_s = l.Num("late_reply_s", t.link.late_reply_s, JsonRange::Closed(0, 30));
-    t.link.duplicate_window_s =
-        l.Num("duplicate_window_s", t.link.duplicate_window_s, JsonRange::Closed(0, 1));
-  }
-  {
-    const Section r(tello.raw(), "rc", "tello.rc", path);
-    r.Keys({"rc_per_m_s_xy", "rc_per_m_s_z", "heading_rad"});
-    RcMapping& m = t.flight.rc;
-    m.rc_per_m_s_xy = r.Num("rc_per_m_s_xy", m.rc_per_m_s_xy, JsonRange::OpenClosed(0, 1000));
-    m.rc_per_m_s_z = r.Num("rc_per_m_s_z", m.rc_per_m_s_z, JsonRange::OpenClosed(0, 1000));
-    m.heading_rad = r.Num("heading_rad", m.heading_rad, JsonRange::Closed(-2 * M_PI, 2 * M_PI));
-  }
-  {
-    const Section s(tello.raw(), "safety", "tello.safety", path);
-    s.Keys({"geofence_half_size_m", "geofence_margin_m", "max_speed_m_s", "max_output_m_s",
-            "stale_output_s", "lost_hover_s", "lost_land_s", "min_battery_pct", "ood_threshold",
-            "max_hover_s"});
-    SafetyOptions& o = t.flight.safety;
-    o.geofence_half_size_m =
-        s.Vec("geofence_half_size_m", o.geofence_half_size_m, JsonRange::OpenClosed(0, 50));
-    o.geofence_margin_m = s.Num("geofence_margin_m", o.geofence_margin_m, JsonRange::Closed(0, 10));
-    o.max_speed_m_s = s.Num("max_speed_m_s", o.max_speed_m_s, JsonRange::OpenClosed(0, 5));
-    o.max_output_m_s = s.Num("max_output_m_s", o.max_output_m_s, JsonRange::OpenClosed(0, 100));
-    o.stale_output_s = s.Num("stale_output_s", o.stale_output_s, JsonRange::OpenClosed(0, 10));
-    o.lost_hover_s = s.Num("lost_hover_s", o.lost_hover_s, JsonRange::OpenClosed(0, 10));
-    o.lost_land_s = s.Num("lost_land_s", o.lost_land_s, JsonRange::Open(0, 15));
-    o.min_battery_pct = s.Num("min_battery_pct", o.min_battery_pct, JsonRange::ClosedOpen(0, 100));
-    o.ood_threshold = s.Num("ood_threshold", o.ood_threshold, JsonRange::OpenClosed(0, 1e6));
-    o.max_hover_s = s.Num("max_hover_s", o.max_hover_s, JsonRange::Open(0, 15));
-  }
-  {
-    const Section f(tello.raw(), "flight", "tello.flight", path);
-    f.Keys({"control_rate_hz", "time_limit_s", "converge_hold_s", "converge_radius_m",
-            "first_frame_timeout_s", "frozen_frame_mad", "watchdog_rate_hz", "emergency_attempts",
-            "emergency_reply_s"});
-    t.flight.control_rate_hz =
-        f.Num("control_rate_hz", t.flight.control_rate_hz, JsonRange::OpenClosed(0, 100));
-    t.time_limit_s = f.Num("time_limit_s", t.time_limit_s, JsonRange::OpenClosed(0, 1800));
-    t.flight.converge_hold_s =
-        f.Num("converge_hold_s", t.flight.converge_hold_s, JsonRange::Closed(0, 600));
-    t.converge_radius_m =
-        f.Num("converge_radius_m", t.converge_radius_m, JsonRange::OpenClosed(0, 10));
-    t.flight.first_frame_timeout_s = f.Num("first_frame_timeout_s", t.flight.first_frame_timeout_s,
-                                           JsonRange::OpenClosed(0, 120));
-    t.flight.frozen_frame_mad =
-        f.Num("frozen_frame_mad", t.flight.frozen_frame_mad, JsonRange::Closed(0, 255));
-    t.flight.watchdog_rate_hz =
-        f.Num("watchdog_rate_hz", t.flight.watchdog_rate_hz, JsonRange::Closed(5, 100));
-    t.flight.emergency_attempts = f.Int("emergency_attempts", t.flight.emergency_attempts, 1, 100);
-    t.flight.emergency_reply_s =
-        f.Num("emergency_reply_s", t.flight.emergency_reply_s, JsonRange::OpenClosed(0, 2));
-  }
-  {
-    const Section p(tello.raw(), "pose", "tello.pose", path);
-    p.Keys({"source", "mocap_ip", "mocap_port", "mocap_sender_ip", "mocap_sender_port",
-            "pad_origin_W", "pad_yaw_rad"});
-    t.pose_source = p.Str("source", t.pose_source);
-    CWP_THROW_IF(
-        t.pose_source != "mocap" && t.pose_source != "mission_pad" && t.pose_source != "none",
-        path.string(), ": tello.pose.source must be mocap, mission_pad or none, got '",
-        t.pose_source, "'");
-    t.mocap_ip = p.Str("mocap_ip", t.mocap_ip);
-    t.mocap_port = p.Int("mocap_port", t.mocap_port, 1, 65535);
-    t.mocap_sender.ip = p.Str("mocap_sender_ip", t.mocap_sender.ip);
-    t.mocap_sender.port = p.Int("mocap_sender_port", t.mocap_sender.port, 0, 65535);
-    t.flight.pad.origin_W =
-        p.Vec("pad_origin_W", t.flight.pad.origin_W, JsonRange::Closed(-100, 100));
-    t.flight.pad.yaw_rad =
-        p.Num("pad_yaw_rad", t.flight.pad.yaw_rad, JsonRange::Closed(-2 * M_PI, 2 * M_PI));
-  }
-  try {
-    t.link.Validate();
-    t.flight.Validate();
-    CWP_THROW_IF(!(t.time_limit_s > 0), "tello.flight.time_limit_s must be > 0, got ",
-                 t.time_limit_s);
-    CWP_THROW_IF(!(t.converge_radius_m > 0), "tello.flight.converge_radius_m must be > 0");
-    if (t.pose_source == "mocap") {
-      ValidateEndpoint("tello.pose.mocap", t.mocap_ip, t.mocap_port);
-      ValidateEndpoint("tello.pose.mocap_sender", t.mocap_sender.ip, t.mocap_sender.port);
-    }
-  } catch (const Error& e) {
-    throw Error((path.empty() ? std::string("config") : path.string()) + ": " + e.what());
-  }
-  return t;
-}
-
-json LoadConfigOrEmpty(const fs::path& path) {
-  return path.empty() ? json::object() : ParseConfig(path);
-}
-
-// The "collect" section (scenario, PBVS) of a flight config; defaults when absent.
-CollectOptions CollectOptionsOf(const json& config, const fs::path& path) {
-  if (!config.contains("collect")) return {};
-  try {
-    return CollectOptionsFromJson(config["collect"]);
-  } catch (const Error& e) {
-    throw Error((path.empty() ? std::string("config") : path.string()) + ": " + e.what());
-  }
-}
 
 // The learned image controller of `cwp fly` and `cwp replay` (pipeline/latent.h):
 // u = c(psi(I) - s*) with s* the code of the target image.
@@ -560,37 +338,25 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   CWP_THROW_IF(t.pose_source == "none", c.config.string(),
                ": tello.pose.source must be mocap or mission_pad: PBVS needs positions");
   const CollectOptions o = CollectOptionsOf(config, c.config);
-  const Section cr(config, "collect_real", "collect_real", c.config);
-  cr.Keys({"max_starts", "reposition_radius_m", "reposition_time_s", "store_full_resolution",
-           "images"});
-  const int max_starts = cr.Int("max_starts", 0, 0, kMaxGridPoints);
-  const double repos_radius = cr.Num("reposition_radius_m", 0.1, JsonRange::OpenClosed(0, 10));
-  const double repos_time = cr.Num("reposition_time_s", 15.0, JsonRange::OpenClosed(0, 600));
-  const bool images = cr.Bool("images", true);
-  const bool store_full = cr.Bool("store_full_resolution", false);
-  CWP_THROW_IF(
-      max_starts < 0 || !(repos_radius > 0) || !(repos_time > 0), c.config.string(),
-      ": collect_real.max_starts must be >= 0, reposition_radius_m and reposition_time_s > 0");
+  const CollectRealSettings cr = CollectRealSettingsTable().Read(
+      config.value("collect_real", json::object()), c.config.string(), "collect_real");
   const CameraSetup cam = ParseCameraSetup(config, c.config, o.scenario, "", o.seed);
   const Eigen::Vector3d r_star = TargetPosition(o.scenario);
   std::vector<Eigen::Vector3d> starts = GridStarts(o.scenario);
-  if (max_starts > 0 && static_cast<int>(starts.size()) > max_starts) starts.resize(max_starts);
-  t.flight.need_video = images || store_full;
+  if (cr.max_starts > 0 && static_cast<int>(starts.size()) > cr.max_starts)
+    starts.resize(cr.max_starts);
+  t.flight.need_video = cr.images || cr.store_full_resolution;
   t.flight.converge_hold_s = o.converge_hold_s;
 
   json render = cam.ToJson();
-  render["store_full_resolution"] = store_full;
+  render["store_full_resolution"] = cr.store_full_resolution;
   const json meta = {{"format", "cwp-flightdata"},
                      {"source", "tello"},
                      {"command", "collect-real"},
                      {"collect", CollectOptionsToJson(o)},
-                     {"render", images ? render : json(nullptr)},
+                     {"render", cr.images ? render : json(nullptr)},
                      {"tello", t.ToJson()},
-                     {"collect_real",
-                      {{"max_starts", max_starts},
-                       {"reposition_radius_m", repos_radius},
-                       {"reposition_time_s", repos_time},
-                       {"images", images}}}};
+                     {"collect_real", CollectRealSettingsTable().Write(cr)}};
   AbortSignals signals;
   TelloLink link(t.link);
   std::unique_ptr<MocapPoseSource> mocap;
@@ -601,11 +367,11 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   FlightDatasetWriter writer(record_file, /*journal=*/true);
   writer.SetMetadata(meta.dump(), o.seed, r_star);
   std::function<GrayImage(const GrayImage&)> learn;
-  if (images)
+  if (cr.images)
     learn = [w = cam.learn.width, h = cam.learn.height](const GrayImage& f) {
       return ResizeArea(f, w, h);
     };
-  FlightRecorder rec(&writer, learn, store_full, t.flight.rc.heading_rad);
+  FlightRecorder rec(&writer, learn, cr.store_full_resolution, t.flight.rc.heading_rad);
   TelloFlight flight(link, t.flight, mocap.get(), &g_aborts);
   FlightLog log(c.quiet, &flight);
   auto pbvs_to = [&](const Eigen::Vector3d& goal, double radius) -> FlightController {
@@ -630,15 +396,15 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
     flight.Takeoff();
     for (size_t k = 0; k < starts.size() && flight.can_continue(); ++k) {
       const std::string label = "real" + std::to_string(k);
-      const SegmentResult go =
-          flight.Servo("reposition " + std::to_string(k), pbvs_to(starts[k], repos_radius),
-                       repos_time, [&](const FlightTick& tk) { log.Tick(tk, "to start"); });
+      const SegmentResult go = flight.Servo(
+          "reposition " + std::to_string(k), pbvs_to(starts[k], cr.reposition_radius_m),
+          cr.reposition_time_s, [&](const FlightTick& tk) { log.Tick(tk, "to start"); });
       if (!flight.can_continue()) break;
       if (!go.converged && !c.quiet)
         std::fprintf(
             stderr,
             "[collect-real] start %zu not reached within %.0f s; recording from where it is\n", k,
-            repos_time);
+            cr.reposition_time_s);
       rec.Begin(label, flight.last_position().value_or(starts[k]));
       const SegmentResult seg = flight.Servo(label, pbvs_to(r_star, o.converge_radius_m),
                                              o.max_duration_s, [&](const FlightTick& tk) {
@@ -695,54 +461,21 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
   const TelloSettings t = ParseTelloSettings(config, c.config);
   const CameraSetup cam =
       ParseCameraSetup(config, c.config, CollectOptionsOf(config, c.config).scenario, c.scene, 1);
-  const Section e(config, "emulator", "emulator", c.config);
-  e.Keys({"ground_W", "takeoff_height_m", "video_fps", "video_bitrate_kbps", "gop", "noise_sigma",
-          "render_scale", "auto_land_s", "battery_pct", "mission_pad", "pad_W", "seed", "faults"});
-  const double render_scale = e.Num("render_scale", 0.5, JsonRange::OpenClosed(0.05, 1));
-  CWP_THROW_IF(!(render_scale > 0.05 && render_scale <= 1), c.config.string(),
-               ": emulator.render_scale must be in (0.05, 1], got ", render_scale);
-  TelloEmulatorOptions o;
+  EmulatorSettings es;
+  es.emulator.rc = t.flight.rc;
+  es = EmulatorSettingsTable().Read(config.value("emulator", json::object()), c.config.string(),
+                                    "emulator", es);
+  TelloEmulatorOptions& o = es.emulator;
   o.ip = c.ip;
   o.client_ip = o.mocap_ip = c.client_ip;
   o.command_port = c.command_port;
   o.state_port = c.state_port;
   o.video_port = c.video_port;
   o.mocap_port = c.mocap_port;
-  o.rc = t.flight.rc;
-  o.ground_W = c.ground_W.value_or(e.Vec("ground_W", o.ground_W, JsonRange::Closed(-100, 100)));
-  o.takeoff_height_m = e.Num("takeoff_height_m", o.takeoff_height_m, JsonRange::OpenClosed(0, 10));
+  if (c.ground_W) o.ground_W = *c.ground_W;
   o.video.width = cam.full.width;
   o.video.height = cam.full.height;
-  o.video.fps = e.Num("video_fps", o.video.fps, JsonRange::OpenClosed(0, 120));
-  o.video.bitrate_kbps = e.Int("video_bitrate_kbps", o.video.bitrate_kbps, 1, 100000);
-  o.video.gop = e.Int("gop", o.video.gop, 1, 10000);
-  const double noise = e.Num("noise_sigma", 2.0, JsonRange::ClosedOpen(0, 50));
-  o.auto_land_s = e.Num("auto_land_s", o.auto_land_s, JsonRange::OpenClosed(0, 3600));
-  o.battery_pct = e.Num("battery_pct", o.battery_pct, JsonRange::Closed(0, 100));
-  o.mission_pad = e.Bool("mission_pad", o.mission_pad);
-  o.pad_W = e.Vec("pad_W", o.pad_W, JsonRange::Closed(-100, 100));
-  o.seed = e.Unsigned("seed", 1);
-  {
-    const Section f(e.raw(), "faults", "emulator.faults", c.config);
-    f.Keys({"state_loss", "video_loss", "delay_s", "state_silent", "video_silent", "frozen_frame",
-            "battery_pct", "ignore_commands", "reply_delay_s", "duplicate_replies",
-            "drop_emergencies", "mocap_silent", "mocap_frozen"});
-    o.faults.state_loss = f.Num("state_loss", 0, JsonRange::Closed(0, 1));
-    o.faults.video_loss = f.Num("video_loss", 0, JsonRange::Closed(0, 1));
-    o.faults.delay_s = f.Num("delay_s", 0, JsonRange::Closed(0, 10));
-    o.faults.state_silent = f.Bool("state_silent", false);
-    o.faults.video_silent = f.Bool("video_silent", false);
-    o.faults.frozen_frame = f.Bool("frozen_frame", false);
-    o.faults.battery_pct = f.Num("battery_pct", kNaN, JsonRange::Closed(0, 100));
-    o.faults.ignore_commands = f.Bool("ignore_commands", false);
-    o.faults.reply_delay_s = f.Num("reply_delay_s", 0, JsonRange::Closed(0, 30));
-    o.faults.duplicate_replies = f.Bool("duplicate_replies", false);
-    o.faults.drop_emergencies = f.Int("drop_emergencies", 0, 0, 1000000);
-    o.faults.mocap_silent = f.Bool("mocap_silent", false);
-    o.faults.mocap_frozen = f.Bool("mocap_frozen", false);
-  }
-  CWP_THROW_IF(!(noise >= 0 && noise < 50), c.config.string(),
-               ": emulator.noise_sigma must be in [0, 50)");
+  const double render_scale = es.render_scale, noise = es.noise_sigma;
   CWP_THROW_IF(!(c.duration_s >= 0), "--duration must be >= 0");
   try {
     o.Validate();
