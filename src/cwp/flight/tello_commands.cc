@@ -184,19 +184,82 @@ void FlyGuarded(TelloFlight& flight, FlightDatasetWriter& writer, FlightRecorder
   }
 }
 
+// The out-of-distribution score's scale: R_j = max |x_j| of the latent training
+// data in `latent_csv` (the score max_j |e_j| / R_j is 1 at the edge of the
+// data); NaN (no check) without it.
+Eigen::VectorXd LatentRange(const fs::path& latent_csv, int n) {
+  Eigen::VectorXd range = Eigen::VectorXd::Constant(n, kNaN);
+  if (latent_csv.empty()) return range;
+  const Dataset d = ReadCsv(latent_csv);
+  CWP_THROW_IF(d.n != n, "--latent ", latent_csv.string(), " has ", d.n,
+               "-dimensional states, the encoder ", n);
+  range.setZero();
+  for (const auto& tr : d.trajectories)
+    range = range.cwiseMax(tr.x.cwiseAbs().colwise().maxCoeff().transpose());
+  CWP_THROW_IF(!(range.minCoeff() > 0), "--latent ", latent_csv.string(),
+               ": a latent coordinate is always 0");
+  return range;
+}
+
+// Image-only convergence: |e| within the latent image of a ball of `radius_m`
+// around r* (phi, the encoder's position branch): the median of the six axis
+// points' distances.
+double LatentConvergeRadius(const ImageEncoder& encoder, const Eigen::Vector3d& r_star,
+                            double radius_m) {
+  const Eigen::VectorXd phi0 = encoder.EmbedPosition(r_star);
+  std::vector<double> d;
+  for (int k = 0; k < 3; ++k)
+    for (double sgn : {-1.0, 1.0}) {
+      Eigen::Vector3d p = r_star;
+      p[k] += sgn * radius_m;
+      d.push_back((encoder.EmbedPosition(p) - phi0).norm());
+    }
+  std::sort(d.begin(), d.end());
+  return 0.5 * (d[2] + d[3]);
+}
+
+// Motion capture when the config asks for it (poses timestamped on the link's clock).
+std::unique_ptr<MocapPoseSource> MakeMocap(const TelloSettings& t, const TelloLink& link) {
+  if (t.pose_source != "mocap") return nullptr;
+  return std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, t.mocap_sender,
+                                           [&link] { return link.Now(); });
+}
+
+// After a flight: the events into the record, which is finished when it holds
+// frames, the summary printed and the flight figure written. Returns whether
+// anything was recorded.
+bool FinishRecord(FlightDatasetWriter& writer, const FlightSummary& s, const fs::path& record,
+                  const std::string& title, bool quiet) {
+  writer.SetEvents(FlightSummaryJson(s).dump());
+  const bool recorded = writer.num_frames() > 0;
+  if (recorded) writer.Finish();
+  PrintSummary(s, recorded ? record : fs::path("(nothing recorded)"), quiet);
+  if (recorded) WriteFigureOf(record, title + s.end_reason, quiet);
+  return recorded;
+}
+
 }  // namespace
 
 // ================================================================== fly
 
-int RunFlyCommand(const FlyCommand& c) {
-  // Everything is read and checked before the drone is contacted.
+namespace {
+
+// Everything `cwp fly` reads and checks before the drone is contacted.
+struct FlyPlan {
+  TelloSettings t;
+  Eigen::Vector3d r_star;
+  LatentImageController latent;
+  Eigen::VectorXd range;  ///< LatentRange
+  double latent_radius;   ///< LatentConvergeRadius
+};
+
+FlyPlan ReadFlyPlan(const FlyCommand& c) {
   CWP_THROW_IF(c.policy.empty(), "--policy DIR is required (from `cwp learn` or `cwp run`)");
   CWP_THROW_IF(c.encoder.empty(),
                "--encoder DIR is required (from `cwp train-encoder` or `cwp run`)");
   CWP_THROW_IF(c.target.empty(), "--target IMAGE is required (the camera's view at the goal)");
   CheckOutputDirectory(c.out);
-  const fs::path record_file = c.out / "flight.h5";
-  RefuseCrashedJournal(record_file);
+  RefuseCrashedJournal(c.out / "flight.h5");
   const json config = LoadConfigOrEmpty(c.config);
   CheckKeys(config, {"tello", "collect"}, "", c.config);
   TelloSettings t = ParseTelloSettings(config, c.config, c.drone_ip);
@@ -205,96 +268,80 @@ int RunFlyCommand(const FlyCommand& c) {
     t.time_limit_s = *c.time_limit_s;
   }
   const Eigen::Vector3d r_star = TargetPosition(CollectOptionsOf(config, c.config).scenario);
-  const LatentImageController latent = LoadLatentController(c.policy, c.encoder, c.target);
-  const ImageEncoder& encoder = latent.encoder();
-  const int W = latent.width(), H = latent.height();
-  const int n = encoder.options().latent_dim;
-  // Out-of-distribution score: max_j |e_j| / R_j, R_j = max |x_j| of the latent
-  // training data (1 = the edge of the data); off without --latent.
-  Eigen::VectorXd range = Eigen::VectorXd::Constant(n, kNaN);
-  if (!c.latent.empty()) {
-    const Dataset d = ReadCsv(c.latent);
-    CWP_THROW_IF(d.n != n, "--latent ", c.latent.string(), " has ", d.n,
-                 "-dimensional states, the encoder ", n);
-    range.setZero();
-    for (const auto& tr : d.trajectories)
-      range = range.cwiseMax(tr.x.cwiseAbs().colwise().maxCoeff().transpose());
-    CWP_THROW_IF(!(range.minCoeff() > 0), "--latent ", c.latent.string(),
-                 ": a latent coordinate is always 0");
-  }
-  // Image-only convergence: |e| within the latent image of a ball of
-  // converge_radius_m around r* (phi, the encoder's position branch).
-  double latent_radius = 0;
-  {
-    const Eigen::VectorXd phi0 = encoder.EmbedPosition(r_star);
-    std::vector<double> d;
-    for (int k = 0; k < 3; ++k)
-      for (double sgn : {-1.0, 1.0}) {
-        Eigen::Vector3d p = r_star;
-        p[k] += sgn * t.converge_radius_m;
-        d.push_back((encoder.EmbedPosition(p) - phi0).norm());
-      }
-    std::sort(d.begin(), d.end());
-    latent_radius = 0.5 * (d[2] + d[3]);
-  }
-  const bool use_mocap = t.pose_source == "mocap";
+  LatentImageController latent = LoadLatentController(c.policy, c.encoder, c.target);
+  Eigen::VectorXd range = LatentRange(c.latent, latent.encoder().options().latent_dim);
+  const double radius = LatentConvergeRadius(latent.encoder(), r_star, t.converge_radius_m);
+  return {t, r_star, std::move(latent), std::move(range), radius};
+}
+
+json FlyMetadata(const FlyCommand& c, const FlyPlan& p) {
+  return {{"format", "cwp-flightdata"},
+          {"source", "tello"},
+          {"command", "fly"},
+          {"policy", c.policy.string()},
+          {"encoder", c.encoder.string()},
+          {"target", c.target.string()},
+          {"latent", c.latent.string()},
+          {"latent_radius", p.latent_radius},
+          {"tello", p.t.ToJson()},
+          {"render",
+           {{"camera_preset", "tello"},
+            {"width", p.latent.width()},
+            {"height", p.latent.height()},
+            {"store_full_resolution", c.store_full}}}};
+}
+
+// u = c(psi(I) - s*) on every frame, with the out-of-distribution score;
+// converged by motion capture when it gives the position, else in the latent
+// space. `*last_e` is |e| of the latest frame.
+FlightController LatentFlightController(const FlyPlan& p, double* last_e) {
+  return [&p, last_e](const FlightObservation& o) -> std::optional<ControllerOutput> {
+    if (!o.frame) return std::nullopt;
+    ControllerOutput out;
+    out.image = p.latent.Learning(*o.frame);
+    const auto [e, u] = p.latent.Act(out.image);
+    out.v_W = u;
+    out.ood_score = (e.cwiseAbs().array() / p.range.array()).maxCoeff();
+    *last_e = e.norm();
+    out.metric = *last_e;
+    out.converged = o.position_source == PositionSource::kMocap
+                        ? (*o.position_W - p.r_star).norm() < p.t.converge_radius_m
+                        : e.norm() < p.latent_radius;
+    return out;
+  };
+}
+
+}  // namespace
+
+int RunFlyCommand(const FlyCommand& c) {
+  const FlyPlan p = ReadFlyPlan(c);
+  const TelloSettings& t = p.t;
+  const fs::path record_file = c.out / "flight.h5";
   if (!c.quiet)
     std::fprintf(stderr,
                  "[fly] policy %s, encoder %s (%dx%d -> %d), target %s; converge at |e| < %.3g "
-                 "(%.0f cm at r*)%s; "
-                 "out-of-distribution check %s; drone %s:%d\n",
-                 c.policy.string().c_str(), c.encoder.string().c_str(), W, H, n,
-                 c.target.string().c_str(), latent_radius, 100 * t.converge_radius_m,
-                 use_mocap ? " or by motion capture" : "",
+                 "(%.0f cm at r*)%s; out-of-distribution check %s; drone %s:%d\n",
+                 c.policy.string().c_str(), c.encoder.string().c_str(), p.latent.width(),
+                 p.latent.height(), p.latent.encoder().options().latent_dim,
+                 c.target.string().c_str(), p.latent_radius, 100 * t.converge_radius_m,
+                 t.pose_source == "mocap" ? " or by motion capture" : "",
                  c.latent.empty() ? "OFF (no --latent)" : "on", t.link.drone_ip.c_str(),
                  t.link.drone_command_port);
-
-  json meta = {{"format", "cwp-flightdata"},
-               {"source", "tello"},
-               {"command", "fly"},
-               {"policy", c.policy.string()},
-               {"encoder", c.encoder.string()},
-               {"target", c.target.string()},
-               {"latent", c.latent.string()},
-               {"latent_radius", latent_radius},
-               {"tello", t.ToJson()},
-               {"render",
-                {{"camera_preset", "tello"},
-                 {"width", W},
-                 {"height", H},
-                 {"store_full_resolution", c.store_full}}}};
   AbortSignals signals;
   TelloLink link(t.link);
-  std::unique_ptr<MocapPoseSource> mocap;
-  if (use_mocap)
-    mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, t.mocap_sender,
-                                              [&link] { return link.Now(); });
+  const std::unique_ptr<MocapPoseSource> mocap = MakeMocap(t, link);
   // Journaled: a crash of this process keeps every frame (RecoverFlightJournal).
   FlightDatasetWriter writer(record_file, /*journal=*/true);
-  writer.SetMetadata(meta.dump(), 0, r_star);
+  writer.SetMetadata(FlyMetadata(c, p).dump(), 0, p.r_star);
   // The recorder stores the image the controller looked at (ControllerOutput::image),
   // resizing only frames the controller did not see.
   FlightRecorder rec(
-      &writer, [&latent](const GrayImage& f) { return latent.Learning(f); }, c.store_full,
+      &writer, [&p](const GrayImage& f) { return p.latent.Learning(f); }, c.store_full,
       t.flight.rc.heading_rad);
   TelloFlight flight(link, t.flight, mocap.get(), &g_aborts);
   FlightLog log(c.quiet, &flight);
   double last_e = kNaN;
-  const FlightController controller =
-      [&](const FlightObservation& o) -> std::optional<ControllerOutput> {
-    if (!o.frame) return std::nullopt;
-    ControllerOutput out;
-    out.image = latent.Learning(*o.frame);
-    const auto [e, u] = latent.Act(out.image);
-    out.v_W = u;
-    out.ood_score = (e.cwiseAbs().array() / range.array()).maxCoeff();
-    last_e = e.norm();
-    out.metric = last_e;
-    out.converged = o.position_source == PositionSource::kMocap
-                        ? (*o.position_W - r_star).norm() < t.converge_radius_m
-                        : e.norm() < latent_radius;
-    return out;
-  };
+  const FlightController controller = LatentFlightController(p, &last_e);
   flight.Connect();  // throws before anything flies
   if (!c.quiet)
     std::fprintf(stderr, "[fly] connected; taking off (Ctrl-C: land; twice: stop the motors)\n");
@@ -312,13 +359,7 @@ int RunFlyCommand(const FlyCommand& c) {
     rec.End();
   });
   const FlightSummary s = flight.summary();
-  json events = FlightSummaryJson(s);
-  writer.SetEvents(events.dump());
-  const bool recorded = writer.num_frames() > 0;
-  if (recorded) writer.Finish();
-  PrintSummary(s, recorded ? record_file : fs::path("(nothing recorded)"), c.quiet);
-  if (recorded)
-    WriteFigureOf(record_file, "cwp fly: " + seg.end_reason + ", " + s.end_reason, c.quiet);
+  FinishRecord(writer, s, record_file, "cwp fly: " + seg.end_reason + ", ", c.quiet);
   if (!c.quiet)
     std::fprintf(stderr, "[fly] %s after %.1f s%s\n", seg.converged ? "converged" : "NOT converged",
                  seg.duration_s, seg.converged ? "" : (" (" + seg.end_reason + ")").c_str());
@@ -326,6 +367,58 @@ int RunFlyCommand(const FlyCommand& c) {
 }
 
 // ================================================================== collect-real
+
+namespace {
+
+// A PBVS controller to `goal` on the measured positions (never the estimate),
+// converged within `radius` [m].
+FlightController PbvsTo(const Eigen::Vector3d& goal, double radius, const PbvsOptions& pbvs) {
+  return [goal, radius, pbvs](const FlightObservation& ob) -> std::optional<ControllerOutput> {
+    if (!ob.position_W || ob.position_source == PositionSource::kEstimate) return std::nullopt;
+    ControllerOutput out;
+    out.v_W = PbvsCommand(*ob.position_W, goal, pbvs);
+    out.metric = (*ob.position_W - goal).norm();
+    out.converged = out.metric < radius;
+    return out;
+  };
+}
+
+// The flights of `cwp collect-real` after takeoff: to each start, then by PBVS
+// to r*, recorded; until the starts end or the flight cannot continue. Returns
+// (recorded, converged) trajectories.
+std::pair<int, int> FlyCollection(TelloFlight& flight, FlightRecorder& rec, FlightLog& log,
+                                  const std::vector<Eigen::Vector3d>& starts,
+                                  const Eigen::Vector3d& r_star, const CollectOptions& o,
+                                  const CollectRealSettings& cr, bool quiet) {
+  int recorded = 0, converged = 0;
+  for (size_t k = 0; k < starts.size() && flight.can_continue(); ++k) {
+    const std::string label = "real" + std::to_string(k);
+    const SegmentResult go = flight.Servo(
+        "reposition " + std::to_string(k), PbvsTo(starts[k], cr.reposition_radius_m, o.pbvs),
+        cr.reposition_time_s, [&](const FlightTick& tk) { log.Tick(tk, "to start"); });
+    if (!flight.can_continue()) break;
+    if (!go.converged && !quiet)
+      std::fprintf(stderr,
+                   "[collect-real] start %zu not reached within %.0f s; recording from where it "
+                   "is\n",
+                   k, cr.reposition_time_s);
+    rec.Begin(label, flight.last_position().value_or(starts[k]));
+    const SegmentResult seg = flight.Servo(label, PbvsTo(r_star, o.converge_radius_m, o.pbvs),
+                                           o.max_duration_s, [&](const FlightTick& tk) {
+                                             rec.Record(tk);
+                                             log.Tick(tk, "to r*");
+                                           });
+    if (rec.End() > 0) ++recorded;
+    converged += seg.converged ? 1 : 0;
+    if (!quiet)
+      std::fprintf(stderr, "[collect-real] trajectory %zu/%zu: %s after %.1f s\n", k + 1,
+                   starts.size(), seg.converged ? "converged" : seg.end_reason.c_str(),
+                   seg.duration_s);
+  }
+  return {recorded, converged};
+}
+
+}  // namespace
 
 int RunCollectRealCommand(const CollectRealCommand& c) {
   CWP_THROW_IF(c.config.empty(), "--config FILE is required (see configs/tello_collect_real.json)");
@@ -359,10 +452,7 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
                      {"collect_real", CollectRealSettingsTable().Write(cr)}};
   AbortSignals signals;
   TelloLink link(t.link);
-  std::unique_ptr<MocapPoseSource> mocap;
-  if (t.pose_source == "mocap")
-    mocap = std::make_unique<MocapPoseSource>(t.mocap_ip, t.mocap_port, t.mocap_sender,
-                                              [&link] { return link.Now(); });
+  const std::unique_ptr<MocapPoseSource> mocap = MakeMocap(t, link);
   // Journaled: a crash of this process keeps every frame (RecoverFlightJournal).
   FlightDatasetWriter writer(record_file, /*journal=*/true);
   writer.SetMetadata(meta.dump(), o.seed, r_star);
@@ -374,16 +464,6 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   FlightRecorder rec(&writer, learn, cr.store_full_resolution, t.flight.rc.heading_rad);
   TelloFlight flight(link, t.flight, mocap.get(), &g_aborts);
   FlightLog log(c.quiet, &flight);
-  auto pbvs_to = [&](const Eigen::Vector3d& goal, double radius) -> FlightController {
-    return [&, goal, radius](const FlightObservation& ob) -> std::optional<ControllerOutput> {
-      if (!ob.position_W || ob.position_source == PositionSource::kEstimate) return std::nullopt;
-      ControllerOutput out;
-      out.v_W = PbvsCommand(*ob.position_W, goal, o.pbvs);
-      out.metric = (*ob.position_W - goal).norm();
-      out.converged = out.metric < radius;
-      return out;
-    };
-  };
   flight.Connect();
   if (!c.quiet)
     std::fprintf(
@@ -394,30 +474,7 @@ int RunCollectRealCommand(const CollectRealCommand& c) {
   int recorded = 0, converged = 0;
   FlyGuarded(flight, writer, rec, [&] {
     flight.Takeoff();
-    for (size_t k = 0; k < starts.size() && flight.can_continue(); ++k) {
-      const std::string label = "real" + std::to_string(k);
-      const SegmentResult go = flight.Servo(
-          "reposition " + std::to_string(k), pbvs_to(starts[k], cr.reposition_radius_m),
-          cr.reposition_time_s, [&](const FlightTick& tk) { log.Tick(tk, "to start"); });
-      if (!flight.can_continue()) break;
-      if (!go.converged && !c.quiet)
-        std::fprintf(
-            stderr,
-            "[collect-real] start %zu not reached within %.0f s; recording from where it is\n", k,
-            cr.reposition_time_s);
-      rec.Begin(label, flight.last_position().value_or(starts[k]));
-      const SegmentResult seg = flight.Servo(label, pbvs_to(r_star, o.converge_radius_m),
-                                             o.max_duration_s, [&](const FlightTick& tk) {
-                                               rec.Record(tk);
-                                               log.Tick(tk, "to r*");
-                                             });
-      if (rec.End() > 0) ++recorded;
-      converged += seg.converged ? 1 : 0;
-      if (!c.quiet)
-        std::fprintf(stderr, "[collect-real] trajectory %zu/%zu: %s after %.1f s\n", k + 1,
-                     starts.size(), seg.converged ? "converged" : seg.end_reason.c_str(),
-                     seg.duration_s);
-    }
+    std::tie(recorded, converged) = FlyCollection(flight, rec, log, starts, r_star, o, cr, c.quiet);
     flight.Land();
   });
   const FlightSummary s = flight.summary();
@@ -449,6 +506,66 @@ int RunRecoverFlightCommand(const RecoverFlightCommand& c) {
 
 // ================================================================== emulator
 
+namespace {
+
+// The emulator's camera: the scene rendered at render_scale of the video size
+// and enlarged to it, with sensor noise.
+RenderFn EmulatorCamera(const CameraSetup& cam, const EmulatorSettings& es) {
+  const TelloEmulatorOptions& o = es.emulator;
+  const double render_scale = es.render_scale, noise = es.noise_sigma;
+  // ViSP renders 960x720 in ~93 ms here (10 fps); by default the scene is
+  // rendered at half resolution and enlarged (area weights) to the video size,
+  // which keeps the 30 fps stream on two cores and gives the controller, which
+  // area-averages down to 64x48, the same picture.
+  const CameraIntrinsics render_cam =
+      cam.full.Scaled(std::max(16, static_cast<int>(std::lround(cam.full.width * render_scale))),
+                      std::max(16, static_cast<int>(std::lround(cam.full.height * render_scale))));
+  const SceneRenderer renderer(cam.scene, render_cam);
+  RenderFn camera = renderer.MakeRenderFn(CameraMount());
+  if (noise > 0) {
+    CameraStreamOptions so;
+    so.perturbation.noise_sigma = noise;  // sensor noise: a live camera never repeats a frame
+    camera = MakeCameraStream(camera, render_cam, CameraMount(), so, o.seed);
+  }
+  if (render_cam.width != o.video.width || render_cam.height != o.video.height) {
+    const int k = o.video.width / render_cam.width;
+    if (k * render_cam.width == o.video.width && k * render_cam.height == o.video.height)
+      camera = [camera, k](const VehicleState& s) { return UpscaleInteger(camera(s), k); };
+    else
+      camera = [camera, w = o.video.width, h = o.video.height](const VehicleState& s) {
+        return ResizeArea(camera(s), w, h);
+      };
+  }
+  return camera;
+}
+
+// Reports the emulator's phase until SIGINT/SIGTERM or `duration_s` (> 0).
+void WatchEmulator(const TelloEmulator& emu, double duration_s, bool quiet) {
+  const auto t0 = std::chrono::steady_clock::now();
+  EmulatorPhase last = EmulatorPhase::kLanded;
+  double last_print = 0;
+  while (g_aborts.load() == 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (duration_s > 0 && t >= duration_s) break;
+    const EmulatorSnapshot s = emu.Snapshot();
+    if (!quiet && (s.phase != last || t - last_print > 5)) {
+      std::fprintf(
+          stderr,
+          "[tello-emulator] t %6.1f s  %-14s p %s  battery %.0f%%  frames %ld  state %ld%s%s\n", t,
+          EmulatorPhaseName(s.phase), V3(s.vehicle.p_WB).c_str(), s.battery_pct, s.frames_sent,
+          s.state_sent,
+          s.phase == EmulatorPhase::kLanded && !s.last_landing_reason.empty() ? "  last landing: "
+                                                                              : "",
+          s.phase == EmulatorPhase::kLanded ? s.last_landing_reason.c_str() : "");
+      last = s.phase;
+      last_print = t;
+    }
+  }
+}
+
+}  // namespace
+
 int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
   json config = LoadConfigOrEmpty(c.config);
   CheckKeys(config, {"tello", "emulator", "camera", "scene", "collect", "collect_real"}, "",
@@ -475,7 +592,6 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
   if (c.ground_W) o.ground_W = *c.ground_W;
   o.video.width = cam.full.width;
   o.video.height = cam.full.height;
-  const double render_scale = es.render_scale, noise = es.noise_sigma;
   CWP_THROW_IF(!(c.duration_s >= 0), "--duration must be >= 0");
   try {
     o.Validate();
@@ -483,29 +599,7 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
     throw Error((c.config.empty() ? std::string("emulator") : c.config.string()) + ": " +
                 err.what());
   }
-  // ViSP renders 960x720 in ~93 ms here (10 fps); by default the scene is
-  // rendered at half resolution and enlarged (area weights) to the video size,
-  // which keeps the 30 fps stream on two cores and gives the controller, which
-  // area-averages down to 64x48, the same picture.
-  const CameraIntrinsics render_cam =
-      cam.full.Scaled(std::max(16, static_cast<int>(std::lround(cam.full.width * render_scale))),
-                      std::max(16, static_cast<int>(std::lround(cam.full.height * render_scale))));
-  const SceneRenderer renderer(cam.scene, render_cam);
-  RenderFn camera = renderer.MakeRenderFn(CameraMount());
-  if (noise > 0) {
-    CameraStreamOptions so;
-    so.perturbation.noise_sigma = noise;  // sensor noise: a live camera never repeats a frame
-    camera = MakeCameraStream(camera, render_cam, CameraMount(), so, o.seed);
-  }
-  if (render_cam.width != o.video.width || render_cam.height != o.video.height) {
-    const int k = o.video.width / render_cam.width;
-    if (k * render_cam.width == o.video.width && k * render_cam.height == o.video.height)
-      camera = [camera, k](const VehicleState& s) { return UpscaleInteger(camera(s), k); };
-    else
-      camera = [camera, w = o.video.width, h = o.video.height](const VehicleState& s) {
-        return ResizeArea(camera(s), w, h);
-      };
-  }
+  const RenderFn camera = EmulatorCamera(cam, es);
   TelloEmulator emu(o, camera);
   AbortSignals signals;
   emu.Start();
@@ -518,27 +612,7 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
         o.video.height, o.client_ip.c_str(), o.video_port,
         o.mocap_port > 0 ? (", mocap -> port " + std::to_string(o.mocap_port)).c_str() : "",
         V3(o.ground_W).c_str(), o.takeoff_height_m, cam.scene.texture_path.c_str());
-  const auto t0 = std::chrono::steady_clock::now();
-  EmulatorPhase last = EmulatorPhase::kLanded;
-  double last_print = 0;
-  while (g_aborts.load() == 0) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (c.duration_s > 0 && t >= c.duration_s) break;
-    const EmulatorSnapshot s = emu.Snapshot();
-    if (!c.quiet && (s.phase != last || t - last_print > 5)) {
-      std::fprintf(
-          stderr,
-          "[tello-emulator] t %6.1f s  %-14s p %s  battery %.0f%%  frames %ld  state %ld%s%s\n", t,
-          EmulatorPhaseName(s.phase), V3(s.vehicle.p_WB).c_str(), s.battery_pct, s.frames_sent,
-          s.state_sent,
-          s.phase == EmulatorPhase::kLanded && !s.last_landing_reason.empty() ? "  last landing: "
-                                                                              : "",
-          s.phase == EmulatorPhase::kLanded ? s.last_landing_reason.c_str() : "");
-      last = s.phase;
-      last_print = t;
-    }
-  }
+  WatchEmulator(emu, c.duration_s, c.quiet);
   emu.Stop();
   const EmulatorSnapshot s = emu.Snapshot();
   if (!c.quiet)
