@@ -113,18 +113,30 @@ struct Range {
   }
 };
 
-void DrawPanel(cairo_t* cr, const PlotPanel& p, double x0, double y0, double w, double h) {
-  const double left = 70, right = 16, top = p.title.empty() ? 14 : 34, bottom = 52;
-  double px = x0 + left, py = y0 + top, pw = w - left - right, ph = h - top - bottom;
-  auto ty = [&](double v) { return p.log_y ? (v > 0 ? std::log10(v) : NAN) : v; };
+// Where a panel's plot area is on the page [px] and the data ranges it shows (y
+// in log10 units for a log axis).
+struct PanelFrame {
+  double px, py, pw, ph;
   Range rx, ry;
+  bool log_y;
+  double ty(double v) const { return log_y ? (v > 0 ? std::log10(v) : NAN) : v; }
+  double X(double v) const { return px + (v - rx.lo) / (rx.hi - rx.lo) * pw; }
+  double Y(double v) const { return py + ph - (v - ry.lo) / (ry.hi - ry.lo) * ph; }
+};
+
+// The plot area inside the panel's margins and the ranges of its lines and
+// circles (or its limits), widened on the tighter axis for an equal aspect.
+PanelFrame FramePanel(const PlotPanel& p, double x0, double y0, double w, double h) {
+  const double left = 70, right = 16, top = p.title.empty() ? 14 : 34, bottom = 52;
+  PanelFrame f{x0 + left, y0 + top, w - left - right, h - top - bottom, {}, {}, p.log_y};
+  Range &rx = f.rx, &ry = f.ry;
   for (const auto& l : p.lines) {
     CWP_THROW_IF(l.x.size() != l.y.size(), "figure: line '", l.label, "' has ", l.x.size(),
                  " x and ", l.y.size(), " y values");
     for (size_t i = 0; i < l.x.size(); ++i)
-      if (std::isfinite(l.x[i]) && std::isfinite(ty(l.y[i]))) {
+      if (std::isfinite(l.x[i]) && std::isfinite(f.ty(l.y[i]))) {
         rx.Add(l.x[i]);
-        ry.Add(ty(l.y[i]));
+        ry.Add(f.ty(l.y[i]));
       }
   }
   for (const auto& c : p.circles) {
@@ -136,21 +148,27 @@ void DrawPanel(cairo_t* cr, const PlotPanel& p, double x0, double y0, double w, 
   rx.Finish();
   ry.Finish();
   if (p.xlim) rx.lo = p.xlim->first, rx.hi = p.xlim->second;
-  if (p.ylim) ry.lo = ty(p.ylim->first), ry.hi = ty(p.ylim->second);
+  if (p.ylim) ry.lo = f.ty(p.ylim->first), ry.hi = f.ty(p.ylim->second);
   if (p.equal_aspect) {  // widen the tighter axis so units match
-    const double sx = pw / (rx.hi - rx.lo), sy = ph / (ry.hi - ry.lo);
+    const double sx = f.pw / (rx.hi - rx.lo), sy = f.ph / (ry.hi - ry.lo);
     if (sx > sy) {
-      const double c = 0.5 * (rx.lo + rx.hi), half = 0.5 * pw / sy;
+      const double c = 0.5 * (rx.lo + rx.hi), half = 0.5 * f.pw / sy;
       rx.lo = c - half, rx.hi = c + half;
     } else {
-      const double c = 0.5 * (ry.lo + ry.hi), half = 0.5 * ph / sx;
+      const double c = 0.5 * (ry.lo + ry.hi), half = 0.5 * f.ph / sx;
       ry.lo = c - half, ry.hi = c + half;
     }
   }
-  auto X = [&](double v) { return px + (v - rx.lo) / (rx.hi - rx.lo) * pw; };
-  auto Y = [&](double v) { return py + ph - (v - ry.lo) / (ry.hi - ry.lo) * ph; };
+  return f;
+}
 
-  // Frame, grid, ticks.
+// Frame, grid, ticks, title and axis labels.
+void DrawAxes(cairo_t* cr, const PlotPanel& p, const PanelFrame& f, double x0, double y0,
+              double h) {
+  const double px = f.px, py = f.py, pw = f.pw, ph = f.ph;
+  const Range &rx = f.rx, &ry = f.ry;
+  const auto X = [&f](double v) { return f.X(v); };
+  const auto Y = [&f](double v) { return f.Y(v); };
   cairo_set_line_width(cr, 1.0);
   for (double t : NiceTicks(rx.lo, rx.hi)) {
     cairo_set_source_rgb(cr, 0.9, 0.9, 0.9);
@@ -181,8 +199,15 @@ void DrawPanel(cairo_t* cr, const PlotPanel& p, double x0, double y0, double w, 
   if (!p.title.empty()) Text(cr, p.title, px + pw / 2, y0 + 10, 14, 0.5, 0.0, true);
   if (!p.xlabel.empty()) Text(cr, p.xlabel, px + pw / 2, y0 + h - 8, 12, 0.5, 1.0);
   if (!p.ylabel.empty()) Text(cr, p.ylabel, x0 + 12, py + ph / 2, 12, 0.5, 0.0, false, true);
+}
 
-  // Data, clipped to the plot area.
+// The circles and lines, clipped to the plot area.
+void DrawData(cairo_t* cr, const PlotPanel& p, const PanelFrame& f) {
+  const double px = f.px, py = f.py, pw = f.pw, ph = f.ph;
+  const Range &rx = f.rx, &ry = f.ry;
+  const auto X = [&f](double v) { return f.X(v); };
+  const auto Y = [&f](double v) { return f.Y(v); };
+  const auto ty = [&f](double v) { return f.ty(v); };
   cairo_save(cr);
   cairo_rectangle(cr, px, py, pw, ph);
   cairo_clip(cr);
@@ -229,9 +254,12 @@ void DrawPanel(cairo_t* cr, const PlotPanel& p, double x0, double y0, double w, 
   }
   cairo_set_dash(cr, dash, 0, 0);
   cairo_restore(cr);
+}
 
-  // Legend (top right).
-  if (!p.legend) return;
+// The legend (top right) of the labelled lines and circles.
+void DrawLegend(cairo_t* cr, const PlotPanel& p, const PanelFrame& f) {
+  const double px = f.px, py = f.py, pw = f.pw;
+  const double dash[] = {5.0, 3.0};
   std::vector<std::pair<std::string, Rgb>> entries;
   std::vector<bool> dashed;
   for (const auto& l : p.lines)
@@ -267,6 +295,13 @@ void DrawPanel(cairo_t* cr, const PlotPanel& p, double x0, double y0, double w, 
     cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
     Text(cr, entries[i].first, bx + 34, yy, 11, 0.0, 0.5);
   }
+}
+
+void DrawPanel(cairo_t* cr, const PlotPanel& p, double x0, double y0, double w, double h) {
+  const PanelFrame f = FramePanel(p, x0, y0, w, h);
+  DrawAxes(cr, p, f, x0, y0, h);
+  DrawData(cr, p, f);
+  if (p.legend) DrawLegend(cr, p, f);
 }
 
 }  // namespace
