@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <set>
+#include <string>
 
 #include "cwp/core/error.h"
 
@@ -48,6 +50,111 @@ bool ParseInt(std::string_view s, int* out) {
 
 }  // namespace
 
+namespace {
+
+// A numeric field of the state packet: its key, its plausible range (see the
+// header: a value outside is not a Tello's) and where it goes. "mid" (an
+// integer) and "mpry" (three numbers) are read apart.
+struct StateField {
+  const char* key;
+  double lo, hi;
+  double& (*slot)(TelloState&);
+};
+constexpr StateField kStateFields[] = {
+    {"x", -1000, 1000, [](TelloState& s) -> double& { return s.pad_xyz_cm.x(); }},
+    {"y", -1000, 1000, [](TelloState& s) -> double& { return s.pad_xyz_cm.y(); }},
+    {"z", -1000, 1000, [](TelloState& s) -> double& { return s.pad_xyz_cm.z(); }},
+    {"pitch", -180, 180, [](TelloState& s) -> double& { return s.pitch_deg; }},
+    {"roll", -180, 180, [](TelloState& s) -> double& { return s.roll_deg; }},
+    {"yaw", -180, 180, [](TelloState& s) -> double& { return s.yaw_deg; }},
+    {"vgx", -100, 100, [](TelloState& s) -> double& { return s.vg_dm_s.x(); }},
+    {"vgy", -100, 100, [](TelloState& s) -> double& { return s.vg_dm_s.y(); }},
+    {"vgz", -100, 100, [](TelloState& s) -> double& { return s.vg_dm_s.z(); }},
+    {"templ", -40, 150, [](TelloState& s) -> double& { return s.templ_c; }},
+    {"temph", -40, 150, [](TelloState& s) -> double& { return s.temph_c; }},
+    {"tof", 0, 10000, [](TelloState& s) -> double& { return s.tof_cm; }},
+    {"h", -500, 3000, [](TelloState& s) -> double& { return s.h_cm; }},
+    {"bat", 0, 100, [](TelloState& s) -> double& { return s.battery_pct; }},
+    {"baro", -1000, 9000, [](TelloState& s) -> double& { return s.baro_m; }},
+    {"time", 0, 36000, [](TelloState& s) -> double& { return s.motor_time_s; }},
+    {"agx", -16000, 16000, [](TelloState& s) -> double& { return s.accel_mg.x(); }},
+    {"agy", -16000, 16000, [](TelloState& s) -> double& { return s.accel_mg.y(); }},
+    {"agz", -16000, 16000, [](TelloState& s) -> double& { return s.accel_mg.z(); }},
+};
+constexpr double kMidRange[2] = {-2, 8}, kMpryRange[2] = {-180, 180};
+// Keys every state packet carries.
+constexpr const char* kRequiredKeys[] = {"pitch", "roll", "yaw", "h", "bat"};
+
+// "" when the packet is short enough and printable ASCII (line ends aside), else why not.
+std::string PacketBytesError(std::string_view packet) {
+  if (packet.size() > kMaxStatePacket)
+    return "packet of " + std::to_string(packet.size()) + " bytes (more than 2048)";
+  for (std::size_t i = 0; i < packet.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(packet[i]);
+    if (c == '\r' || c == '\n' || (c >= 0x20 && c <= 0x7e)) continue;
+    char b[80];
+    std::snprintf(b, sizeof b, "byte %zu is not printable ASCII (0x%02x)", i, c);
+    return b;
+  }
+  return "";
+}
+
+// Three comma-separated numbers in the plausible range of mpry, or "" and why not.
+std::string ParseMpry(std::string_view value, Eigen::Vector3d* mpry) {
+  std::string_view rest = value;
+  for (int k = 0; k < 3; ++k) {
+    const std::size_t comma = rest.find(',');
+    const std::string_view item = k < 2 ? rest.substr(0, comma) : rest;
+    double a = 0;
+    if ((k < 2 && comma == std::string_view::npos) || !ParseFiniteNumber(item, &a))
+      return "mpry '" + std::string(value.substr(0, 40)) + "' is not three numbers";
+    if (a < kMpryRange[0] || a > kMpryRange[1])
+      return "mpry '" + std::string(value.substr(0, 40)) +
+             "' outside its plausible range [-180, 180]";
+    (*mpry)(k) = a;
+    if (k < 2) rest = rest.substr(comma + 1);
+  }
+  return "";
+}
+
+// One "key:value" pair into `s`; "" or why it is refused. Unknown keys count.
+std::string ParseStatePair(std::string_view pair, std::set<std::string, std::less<>>& seen,
+                           TelloStateParse& r) {
+  const std::size_t colon = pair.find(':');
+  if (colon == std::string_view::npos)
+    return "pair '" + std::string(pair.substr(0, 40)) + "' has no ':'";
+  const std::string_view key = Trim(pair.substr(0, colon));
+  const std::string_view value = pair.substr(colon + 1);
+  if (key.empty()) return "empty key";
+  const StateField* field = nullptr;
+  for (const auto& f : kStateFields)
+    if (key == f.key) field = &f;
+  if (!field && key != "mid" && key != "mpry") {
+    ++r.unknown_keys;
+    return "";
+  }
+  if (!seen.emplace(key).second) return "key '" + std::string(key) + "' appears twice";
+  if (key == "mpry") return ParseMpry(value, &r.state.mpry_deg);
+  double v = 0;
+  if (!ParseFiniteNumber(value, &v))
+    return "value of '" + std::string(key) + "' is not a finite number: '" +
+           std::string(Trim(value).substr(0, 40)) + "'";
+  const double lo = field ? field->lo : kMidRange[0], hi = field ? field->hi : kMidRange[1];
+  if (v < lo || v > hi) {
+    char b[160];
+    std::snprintf(b, sizeof b, "value of '%s' %g outside its plausible range [%g, %g]",
+                  std::string(key).c_str(), v, lo, hi);
+    return b;
+  }
+  if (field)
+    field->slot(r.state) = v;
+  else
+    r.state.mid = static_cast<int>(v);
+  return "";
+}
+
+}  // namespace
+
 TelloStateParse ParseTelloState(std::string_view packet) {
   TelloStateParse r;
   auto fail = [&](std::string why) {
@@ -55,62 +162,12 @@ TelloStateParse ParseTelloState(std::string_view packet) {
     r.error = std::move(why);
     return r;
   };
-  if (packet.size() > kMaxStatePacket)
-    return fail("packet of " + std::to_string(packet.size()) + " bytes (more than 2048)");
-  for (std::size_t i = 0; i < packet.size(); ++i) {
-    const unsigned char c = static_cast<unsigned char>(packet[i]);
-    if (c != '\r' && c != '\n' && (c < 0x20 || c > 0x7e))
-      return fail("byte " + std::to_string(i) + " is not printable ASCII (0x" + [](unsigned v) {
-        char b[4];
-        std::snprintf(b, sizeof b, "%02x", v);
-        return std::string(b);
-      }(c) + ")");
-  }
+  if (std::string why = PacketBytesError(packet); !why.empty()) return fail(why);
   while (!packet.empty() && (packet.back() == '\r' || packet.back() == '\n'))
     packet.remove_suffix(1);
   if (packet.find_first_of("\r\n") != std::string_view::npos)
     return fail("line break inside the packet");
-
-  // Fields, by key: 0 = seen flags.
-  enum Field {
-    kMid,
-    kX,
-    kY,
-    kZ,
-    kMpry,
-    kPitch,
-    kRoll,
-    kYaw,
-    kVgx,
-    kVgy,
-    kVgz,
-    kTempl,
-    kTemph,
-    kTof,
-    kH,
-    kBat,
-    kBaro,
-    kTime,
-    kAgx,
-    kAgy,
-    kAgz,
-    kNumFields
-  };
-  static constexpr const char* kNames[kNumFields] = {
-      "mid",   "x",     "y",   "z", "mpry", "pitch", "roll", "yaw", "vgx", "vgy", "vgz",
-      "templ", "temph", "tof", "h", "bat",  "baro",  "time", "agx", "agy", "agz"};
-  // Plausible ranges (see the header): a value outside is not a Tello's.
-  static constexpr double kPlausible[kNumFields][2] = {
-      {-2, 8},         {-1000, 1000},   {-1000, 1000},
-      {-1000, 1000},   {-180, 180},                   // mid x y z mpry
-      {-180, 180},     {-180, 180},     {-180, 180},  // pitch roll yaw
-      {-100, 100},     {-100, 100},     {-100, 100},  // vgx vgy vgz
-      {-40, 150},      {-40, 150},                    // templ temph
-      {0, 10000},      {-500, 3000},    {0, 100},
-      {-1000, 9000},   {0, 36000},                         // tof h bat baro time
-      {-16000, 16000}, {-16000, 16000}, {-16000, 16000}};  // agx agy agz
-  bool seen[kNumFields] = {};
-  TelloState& s = r.state;
+  std::set<std::string, std::less<>> seen;
   std::size_t pos = 0;
   while (pos < packet.size()) {
     std::size_t end = packet.find(';', pos);
@@ -118,115 +175,11 @@ TelloStateParse ParseTelloState(std::string_view packet) {
     const std::string_view pair = Trim(packet.substr(pos, end - pos));
     pos = end + 1;
     if (pair.empty()) continue;  // ";;" or the trailing ';'
-    const std::size_t colon = pair.find(':');
-    if (colon == std::string_view::npos)
-      return fail("pair '" + std::string(pair.substr(0, 40)) + "' has no ':'");
-    const std::string_view key = Trim(pair.substr(0, colon));
-    const std::string_view value = pair.substr(colon + 1);
-    if (key.empty()) return fail("empty key");
-    int f = -1;
-    for (int k = 0; k < kNumFields; ++k)
-      if (key == kNames[k]) f = k;
-    if (f < 0) {
-      ++r.unknown_keys;
-      continue;
-    }
-    if (seen[f]) return fail("key '" + std::string(key) + "' appears twice");
-    seen[f] = true;
-    if (f == kMpry) {
-      double a[3];
-      std::string_view rest = value;
-      for (int k = 0; k < 3; ++k) {
-        const std::size_t comma = rest.find(',');
-        const std::string_view item = k < 2 ? rest.substr(0, comma) : rest;
-        if ((k < 2 && comma == std::string_view::npos) || !ParseFiniteNumber(item, &a[k]))
-          return fail("mpry '" + std::string(value.substr(0, 40)) + "' is not three numbers");
-        if (a[k] < kPlausible[kMpry][0] || a[k] > kPlausible[kMpry][1])
-          return fail("mpry '" + std::string(value.substr(0, 40)) +
-                      "' outside its plausible range [-180, 180]");
-        if (k < 2) rest = rest.substr(comma + 1);
-      }
-      s.mpry_deg = Eigen::Vector3d(a[0], a[1], a[2]);
-      continue;
-    }
-    double v = 0;
-    if (!ParseFiniteNumber(value, &v))
-      return fail("value of '" + std::string(key) + "' is not a finite number: '" +
-                  std::string(Trim(value).substr(0, 40)) + "'");
-    if (v < kPlausible[f][0] || v > kPlausible[f][1]) {
-      char b[160];
-      std::snprintf(b, sizeof b, "value of '%s' %g outside its plausible range [%g, %g]", kNames[f],
-                    v, kPlausible[f][0], kPlausible[f][1]);
-      return fail(b);
-    }
-    switch (f) {
-      case kMid:
-        s.mid = static_cast<int>(std::clamp(v, -1e6, 1e6));
-        break;
-      case kX:
-        s.pad_xyz_cm.x() = v;
-        break;
-      case kY:
-        s.pad_xyz_cm.y() = v;
-        break;
-      case kZ:
-        s.pad_xyz_cm.z() = v;
-        break;
-      case kPitch:
-        s.pitch_deg = v;
-        break;
-      case kRoll:
-        s.roll_deg = v;
-        break;
-      case kYaw:
-        s.yaw_deg = v;
-        break;
-      case kVgx:
-        s.vg_dm_s.x() = v;
-        break;
-      case kVgy:
-        s.vg_dm_s.y() = v;
-        break;
-      case kVgz:
-        s.vg_dm_s.z() = v;
-        break;
-      case kTempl:
-        s.templ_c = v;
-        break;
-      case kTemph:
-        s.temph_c = v;
-        break;
-      case kTof:
-        s.tof_cm = v;
-        break;
-      case kH:
-        s.h_cm = v;
-        break;
-      case kBat:
-        s.battery_pct = v;
-        break;
-      case kBaro:
-        s.baro_m = v;
-        break;
-      case kTime:
-        s.motor_time_s = v;
-        break;
-      case kAgx:
-        s.accel_mg.x() = v;
-        break;
-      case kAgy:
-        s.accel_mg.y() = v;
-        break;
-      case kAgz:
-        s.accel_mg.z() = v;
-        break;
-      default:
-        break;
-    }
+    if (std::string why = ParseStatePair(pair, seen, r); !why.empty()) return fail(why);
   }
-  for (int k : {kPitch, kRoll, kYaw, kH, kBat})
-    if (!seen[k]) return fail(std::string("missing key '") + kNames[k] + "'");
-  s.has_mission_pad = seen[kMid];
+  for (const char* k : kRequiredKeys)
+    if (!seen.count(k)) return fail(std::string("missing key '") + k + "'");
+  r.state.has_mission_pad = seen.count("mid") > 0;
   r.ok = true;
   return r;
 }
