@@ -229,6 +229,17 @@ struct RlTrainer::Impl {
     }
   }
   void Step(double& critic_loss, double& mean_q, double& actor_loss);
+  // One update of each algorithm on the batch (x, a, r, x1); Step picks it.
+  struct Batch {
+    torch::Tensor x, x1, a, r;
+  };
+  struct Losses {
+    double critic = 0.0, mean_q = 0.0, actor = 0.0;
+  };
+  Losses StepBc(const Batch& b);
+  Losses StepIql(const Batch& b);
+  Losses StepCql(const Batch& b);
+  Losses StepDdpg(const Batch& b);  ///< DDPG and TD3+BC
 };
 
 RlTrainer::RlTrainer(const Dataset& data, const RlOptions& options)
@@ -323,107 +334,140 @@ void RlTrainer::Impl::Step(double& critic_loss, double& mean_q, double& actor_lo
   std::vector<int64_t> idx(static_cast<size_t>(B));
   for (auto& i : idx) i = pick(rng);
   const auto ib = torch::from_blob(idx.data(), {B}, torch::kInt64);
-  const auto x = X.index_select(0, ib), x1 = X1.index_select(0, ib), a = A.index_select(0, ib),
-             r = R.index_select(0, ib);
+  const Batch b{X.index_select(0, ib), X1.index_select(0, ib), A.index_select(0, ib),
+                R.index_select(0, ib)};
+  Losses l;
+  switch (o.algorithm) {
+    case RlAlgorithm::kBc:
+      l = StepBc(b);
+      break;
+    case RlAlgorithm::kIql:
+      l = StepIql(b);
+      break;
+    case RlAlgorithm::kCql:
+      l = StepCql(b);
+      break;
+    default:
+      l = StepDdpg(b);
+  }
+  critic_loss = l.critic;
+  mean_q = l.mean_q;
+  actor_loss = l.actor;
+}
+
+RlTrainer::Impl::Losses RlTrainer::Impl::StepBc(const Batch& b) {
+  const auto& [x, x1, a, r] = b;
+  Losses out;
   const auto sq = [](const torch::Tensor& e) { return (e * e).sum(1); };
-  critic_loss = mean_q = actor_loss = 0.0;
+  const auto loss = sq(Act(*actor, x) - a).mean();
+  actor_opt->zero_grad();
+  loss.backward();
+  actor_opt->step();
+  out.critic = out.actor = loss.item<double>();
+  return out;
+}
 
-  if (o.algorithm == RlAlgorithm::kBc) {
-    const auto loss = sq(Act(*actor, x) - a).mean();
-    actor_opt->zero_grad();
-    loss.backward();
-    actor_opt->step();
-    critic_loss = actor_loss = loss.item<double>();
-    return;
+// IQL: the value by expectile regression on the target critics, the critics by
+// TD to it, the actor by advantage-weighted cloning.
+RlTrainer::Impl::Losses RlTrainer::Impl::StepIql(const Batch& b) {
+  const auto& [x, x1, a, r] = b;
+  Losses out;
+  const auto sq = [](const torch::Tensor& e) { return (e * e).sum(1); };
+  torch::Tensor q_t;
+  {
+    torch::NoGradGuard ng;
+    q_t = MinQ(q_target, x, a);
   }
-
-  if (o.algorithm == RlAlgorithm::kIql) {
-    torch::Tensor q_t;
-    {
-      torch::NoGradGuard ng;
-      q_t = MinQ(q_target, x, a);
-    }
-    const auto vx = v->forward(x / actor->x_scale_t).squeeze(1);
-    const auto v_loss = rl::ExpectileLoss(q_t - vx, o.iql_expectile);
-    v_opt->zero_grad();
-    v_loss.backward();
-    v_opt->step();
-    torch::Tensor y;
-    {
-      torch::NoGradGuard ng;
-      y = rl::TdTarget(r, o.gamma, v->forward(x1 / actor->x_scale_t).squeeze(1));
-    }
-    torch::Tensor loss = torch::zeros({}, torch::kFloat64);
-    for (const auto& net : q) loss = loss + (Qnet(net, x, a) - y).pow(2).mean();
-    critic_opt->zero_grad();
-    loss.backward();
-    critic_opt->step();
-    const auto w = rl::AdvantageWeights(q_t - vx.detach(), o.iql_beta, o.iql_max_weight);
-    const auto actor_l = (w * sq(Act(*actor, x) - a)).mean();
-    actor_opt->zero_grad();
-    actor_l.backward();
-    actor_opt->step();
-    for (size_t i = 0; i < q.size(); ++i) SoftUpdate(q_target[i], q[i], o.tau);
-    critic_loss = loss.item<double>();
-    mean_q = q_t.mean().item<double>();
-    actor_loss = actor_l.item<double>();
-    return;
+  const auto vx = v->forward(x / actor->x_scale_t).squeeze(1);
+  const auto v_loss = rl::ExpectileLoss(q_t - vx, o.iql_expectile);
+  v_opt->zero_grad();
+  v_loss.backward();
+  v_opt->step();
+  torch::Tensor y;
+  {
+    torch::NoGradGuard ng;
+    y = rl::TdTarget(r, o.gamma, v->forward(x1 / actor->x_scale_t).squeeze(1));
   }
+  torch::Tensor loss = torch::zeros({}, torch::kFloat64);
+  for (const auto& net : q) loss = loss + (Qnet(net, x, a) - y).pow(2).mean();
+  critic_opt->zero_grad();
+  loss.backward();
+  critic_opt->step();
+  const auto w = rl::AdvantageWeights(q_t - vx.detach(), o.iql_beta, o.iql_max_weight);
+  const auto actor_l = (w * sq(Act(*actor, x) - a)).mean();
+  actor_opt->zero_grad();
+  actor_l.backward();
+  actor_opt->step();
+  for (size_t i = 0; i < q.size(); ++i) SoftUpdate(q_target[i], q[i], o.tau);
+  out.critic = loss.item<double>();
+  out.mean_q = q_t.mean().item<double>();
+  out.actor = actor_l.item<double>();
+  return out;
+}
 
-  if (o.algorithm == RlAlgorithm::kCql) {
-    torch::Tensor y;
-    {
-      torch::NoGradGuard ng;
-      const auto [a1, logp1] = Sample(x1, 1);
-      (void)logp1;  // deterministic backup: no entropy term in the target
-      y = rl::TdTarget(r, o.gamma, MinQ(q_target, x1, a1));
-    }
-    const int K = o.cql_samples;
-    torch::Tensor a_rand, a_cur, lp_cur, a_next, lp_next;
-    {
-      torch::NoGradGuard ng;
-      a_rand = torch::rand({B * K, m}, gen, torch::kFloat64) * 2.0 - 1.0;
-      std::tie(a_cur, lp_cur) = Sample(x, K);
-      std::tie(a_next, lp_next) = Sample(x1, K);
-    }
-    const auto xr = Repeat(x, K);
-    const double log_uniform = m * std::log(0.5);
-    torch::Tensor loss = torch::zeros({}, torch::kFloat64);
-    for (const auto& net : q) {
-      const auto q_data = Qnet(net, x, a);
-      const auto ood = torch::cat({Qnet(net, xr, a_rand).view({B, K}) - log_uniform,
-                                   Qnet(net, xr, a_cur).view({B, K}) - lp_cur,
-                                   Qnet(net, xr, a_next).view({B, K}) - lp_next},
-                                  1);
-      loss = loss + (q_data - y).pow(2).mean() +
-             o.cql_alpha * rl::CqlPenalty(ood, q_data, o.cql_temperature);
-    }
-    critic_opt->zero_grad();
-    loss.backward();
-    critic_opt->step();
-    // Actor and entropy temperature (SAC), critics frozen.
-    SetRequiresGrad(q, false);
-    const auto [a_pi, lp_pi] = Sample(x, 1);
-    const auto lp = lp_pi.squeeze(1);
-    const auto alpha = torch::exp(log_alpha).detach();
-    const auto q_pi = MinQ(q, x, a_pi);
-    const auto actor_l = (alpha * lp - q_pi).mean();
-    actor_opt->zero_grad();
-    actor_l.backward();
-    actor_opt->step();
-    SetRequiresGrad(q, true);
-    const auto alpha_l = -(log_alpha * (lp.detach() - static_cast<double>(m))).mean();
-    alpha_opt->zero_grad();
-    alpha_l.backward();
-    alpha_opt->step();
-    for (size_t i = 0; i < q.size(); ++i) SoftUpdate(q_target[i], q[i], o.tau);
-    critic_loss = loss.item<double>();
-    mean_q = q_pi.mean().item<double>();
-    actor_loss = actor_l.item<double>();
-    return;
+// CQL(SAC): the critics by TD plus the conservative penalty on random, current
+// and next-state actions; the actor and the entropy temperature as in SAC.
+RlTrainer::Impl::Losses RlTrainer::Impl::StepCql(const Batch& b) {
+  const auto& [x, x1, a, r] = b;
+  const int B = o.batch_size;
+  Losses out;
+  torch::Tensor y;
+  {
+    torch::NoGradGuard ng;
+    const auto [a1, logp1] = Sample(x1, 1);
+    (void)logp1;  // deterministic backup: no entropy term in the target
+    y = rl::TdTarget(r, o.gamma, MinQ(q_target, x1, a1));
   }
+  const int K = o.cql_samples;
+  torch::Tensor a_rand, a_cur, lp_cur, a_next, lp_next;
+  {
+    torch::NoGradGuard ng;
+    a_rand = torch::rand({B * K, m}, gen, torch::kFloat64) * 2.0 - 1.0;
+    std::tie(a_cur, lp_cur) = Sample(x, K);
+    std::tie(a_next, lp_next) = Sample(x1, K);
+  }
+  const auto xr = Repeat(x, K);
+  const double log_uniform = m * std::log(0.5);
+  torch::Tensor loss = torch::zeros({}, torch::kFloat64);
+  for (const auto& net : q) {
+    const auto q_data = Qnet(net, x, a);
+    const auto ood = torch::cat(
+        {Qnet(net, xr, a_rand).view({B, K}) - log_uniform,
+         Qnet(net, xr, a_cur).view({B, K}) - lp_cur, Qnet(net, xr, a_next).view({B, K}) - lp_next},
+        1);
+    loss = loss + (q_data - y).pow(2).mean() +
+           o.cql_alpha * rl::CqlPenalty(ood, q_data, o.cql_temperature);
+  }
+  critic_opt->zero_grad();
+  loss.backward();
+  critic_opt->step();
+  // Actor and entropy temperature (SAC), critics frozen.
+  SetRequiresGrad(q, false);
+  const auto [a_pi, lp_pi] = Sample(x, 1);
+  const auto lp = lp_pi.squeeze(1);
+  const auto alpha = torch::exp(log_alpha).detach();
+  const auto q_pi = MinQ(q, x, a_pi);
+  const auto actor_l = (alpha * lp - q_pi).mean();
+  actor_opt->zero_grad();
+  actor_l.backward();
+  actor_opt->step();
+  SetRequiresGrad(q, true);
+  const auto alpha_l = -(log_alpha * (lp.detach() - static_cast<double>(m))).mean();
+  alpha_opt->zero_grad();
+  alpha_l.backward();
+  alpha_opt->step();
+  for (size_t i = 0; i < q.size(); ++i) SoftUpdate(q_target[i], q[i], o.tau);
+  out.critic = loss.item<double>();
+  out.mean_q = q_pi.mean().item<double>();
+  out.actor = actor_l.item<double>();
+  return out;
+}
 
-  // DDPG and TD3+BC.
+// DDPG and TD3+BC (smoothed target actions, delayed actor, the BC term).
+RlTrainer::Impl::Losses RlTrainer::Impl::StepDdpg(const Batch& b) {
+  const auto& [x, x1, a, r] = b;
+  const int B = o.batch_size;
+  Losses out;
   const bool td3 = o.algorithm == RlAlgorithm::kTd3Bc;
   torch::Tensor y;
   {
@@ -440,7 +484,7 @@ void RlTrainer::Impl::Step(double& critic_loss, double& mean_q, double& actor_lo
   critic_opt->zero_grad();
   loss.backward();
   critic_opt->step();
-  critic_loss = loss.item<double>();
+  out.critic = loss.item<double>();
   if (!td3 || step % o.policy_delay == 0) {
     SetRequiresGrad(q, false);
     const auto pi = Act(*actor, x);
@@ -458,12 +502,13 @@ void RlTrainer::Impl::Step(double& critic_loss, double& mean_q, double& actor_lo
     SetRequiresGrad(q, true);
     for (size_t i = 0; i < q.size(); ++i) SoftUpdate(q_target[i], q[i], o.tau);
     SoftUpdate(actor_target->net, actor->net, o.tau);
-    mean_q = q_pi.mean().item<double>();
-    actor_loss = actor_l.item<double>();
+    out.mean_q = q_pi.mean().item<double>();
+    out.actor = actor_l.item<double>();
   } else {
     torch::NoGradGuard ng;
-    mean_q = Qnet(q[0], x, Act(*actor, x)).mean().item<double>();
+    out.mean_q = Qnet(q[0], x, Act(*actor, x)).mean().item<double>();
   }
+  return out;
 }
 
 void RlTrainer::Train(int steps, const RlProgressCallback& progress) {
