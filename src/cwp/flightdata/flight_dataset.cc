@@ -712,7 +712,11 @@ void WriteFlightDataset(const std::filesystem::path& path, const FlightDataset& 
 
 // ================================================================ reader
 
-FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_images) {
+namespace {
+
+// Opens `path` after checking it is a complete cwp flight dataset of this
+// format version.
+H5Id OpenFlightFile(const std::filesystem::path& path) {
   SilenceHdf5();
   const std::string file = path.string();
   std::error_code ec;
@@ -730,8 +734,17 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
   if (version != kFlightDataFormatVersion)
     Fail(file, "unsupported format version " + std::to_string(version) + " (this build reads " +
                    std::to_string(kFlightDataFormatVersion) + ")");
+  return h5;
+}
 
-  FlightDataset data;
+// The file's counts and image sizes, each checked against the input limits.
+struct FlightHeader {
+  std::int64_t T = 0, N = 0, iw = 0, ih = 0, fw = 0, fh = 0;
+};
+
+// The root attributes: config (a JSON object), seed, r_star into `data`; the
+// counts and image sizes returned.
+FlightHeader ReadFlightHeader(hid_t f, const std::string& file, FlightDataset& data) {
   data.config_json = ReadStringAttr(f, "config", file);
   // Readers of the dataset parse this again; check it once, strictly, here.
   if (!ParseJsonStrict(data.config_json, file + ": attribute config").is_object())
@@ -746,17 +759,18 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
     if (r.size() != 3) Fail(file, "attribute r_star does not have 3 values");
     data.r_star = Eigen::Vector3d(r[0], r[1], r[2]);
   }
-  const std::int64_t T = ReadInt64Attr(f, "num_trajectories", file);
-  const std::int64_t N = ReadInt64Attr(f, "num_frames", file);
+  FlightHeader h;
+  const std::int64_t T = h.T = ReadInt64Attr(f, "num_trajectories", file);
+  const std::int64_t N = h.N = ReadInt64Attr(f, "num_frames", file);
   if (T < 0 || N < 0) Fail(file, "inconsistent lengths: negative trajectory or frame count");
   if (N > kMaxFrames || T > kMaxTrajectories)
     Fail(file, "num_frames " + std::to_string(N) + " or num_trajectories " + std::to_string(T) +
                    " exceeds the limit of " + std::to_string(kMaxFrames) + " frames and " +
                    std::to_string(kMaxTrajectories) + " trajectories");
-  const std::int64_t iw = ReadInt64Attr(f, "image_width", file);
-  const std::int64_t ih = ReadInt64Attr(f, "image_height", file);
-  const std::int64_t fw = ReadInt64Attr(f, "full_image_width", file);
-  const std::int64_t fh = ReadInt64Attr(f, "full_image_height", file);
+  const std::int64_t iw = h.iw = ReadInt64Attr(f, "image_width", file);
+  const std::int64_t ih = h.ih = ReadInt64Attr(f, "image_height", file);
+  const std::int64_t fw = h.fw = ReadInt64Attr(f, "full_image_width", file);
+  const std::int64_t fh = h.fh = ReadInt64Attr(f, "full_image_height", file);
   if (iw < 0 || ih < 0 || fw < 0 || fh < 0 || (iw == 0) != (ih == 0) || (fw == 0) != (fh == 0))
     Fail(file, "inconsistent image size attributes");
   for (const std::int64_t side : {iw, ih, fw, fh})
@@ -765,6 +779,11 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
                      std::to_string(fw) + "x" + std::to_string(fh) + " exceeds the limit of " +
                      std::to_string(kMaxImageSide) + " px a side");
 
+  return h;
+}
+
+// /trajectories' labels (a JSON string array), one per trajectory.
+std::vector<std::string> ReadTrajectoryLabels(hid_t f, const std::string& file, std::int64_t T) {
   std::vector<std::string> labels;
   {
     H5Id g(H5Gopen2(f, "/trajectories", H5P_DEFAULT));
@@ -781,22 +800,13 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
   if (static_cast<std::int64_t>(labels.size()) != T)
     Fail(file, "inconsistent lengths: " + std::to_string(labels.size()) + " labels for " +
                    std::to_string(T) + " trajectories");
-  const hsize_t n = static_cast<hsize_t>(N), t = static_cast<hsize_t>(T);
-  const auto offsets =
-      ReadDataset<std::int64_t>(f, "/trajectories/offset", H5T_NATIVE_INT64, {t + 1}, file);
-  const auto starts =
-      ReadDataset<double>(f, "/trajectories/start", H5T_NATIVE_DOUBLE, {t, 3}, file);
-  if (offsets[0] != 0 || offsets[T] != N)
-    Fail(file, "inconsistent lengths: trajectory offsets do not span the " + std::to_string(N) +
-                   " frames");
-  for (std::int64_t k = 0; k < T; ++k)
-    if (offsets[k + 1] <= offsets[k])
-      Fail(file, "inconsistent lengths: trajectory " + std::to_string(k) + " has no frames");
-  const auto tt = ReadDataset<double>(f, "/frames/t", H5T_NATIVE_DOUBLE, {n}, file);
-  const auto p = ReadDataset<double>(f, "/frames/p_WB", H5T_NATIVE_DOUBLE, {n, 3}, file);
-  const auto v = ReadDataset<double>(f, "/frames/v_WB", H5T_NATIVE_DOUBLE, {n, 3}, file);
-  const auto q = ReadDataset<double>(f, "/frames/q_WB", H5T_NATIVE_DOUBLE, {n, 4}, file);
-  const auto c = ReadDataset<double>(f, "/frames/v_cmd", H5T_NATIVE_DOUBLE, {n, 3}, file);
+  return labels;
+}
+
+// /frames/extra (N x columns) and its column names into data.extra_columns;
+// empty when the file has none.
+std::vector<double> ReadExtraColumns(hid_t f, const std::string& file, hsize_t n,
+                                     FlightDataset& data) {
   std::vector<double> extra;
   if (H5Lexists(f, "/frames/extra", H5P_DEFAULT) > 0) {
     H5Id ds(H5Dopen2(f, "/frames/extra", H5P_DEFAULT));
@@ -817,15 +827,36 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
     extra = ReadDataset<double>(f, "/frames/extra", H5T_NATIVE_DOUBLE,
                                 {n, static_cast<hsize_t>(data.extra_columns.size())}, file);
   }
-  if (HasAttr(f, "events")) data.events_json = ReadStringAttr(f, "events", file);
-  std::vector<std::uint8_t> img, full;
-  if (load_images && iw > 0)
-    img = ReadDataset<std::uint8_t>(f, "/frames/image", H5T_NATIVE_UINT8,
-                                    {n, static_cast<hsize_t>(ih), static_cast<hsize_t>(iw)}, file);
-  if (load_images && fw > 0)
-    full = ReadDataset<std::uint8_t>(f, "/frames/image_full", H5T_NATIVE_UINT8,
-                                     {n, static_cast<hsize_t>(fh), static_cast<hsize_t>(fw)}, file);
+  return extra;
+}
 
+// The frames of the file, cut into trajectories at `offsets`.
+struct FlightFrames {
+  std::vector<std::int64_t> offsets;
+  std::vector<double> starts, tt, p, v, q, c, extra;
+  std::vector<std::uint8_t> img, full;
+};
+
+// Rows [r0, r0 + len) of `all` (w x h bytes each) as images into `out`.
+void SliceImages(const std::vector<std::uint8_t>& all, std::int64_t w, std::int64_t h, long r0,
+                 long len, std::vector<GrayImage>& out) {
+  if (all.empty()) return;
+  const size_t bytes = static_cast<size_t>(w * h);
+  out.reserve(len);
+  for (long i = 0; i < len; ++i) {
+    GrayImage im;
+    im.width = static_cast<int>(w);
+    im.height = static_cast<int>(h);
+    const auto* b = all.data() + (r0 + i) * bytes;
+    im.pixels.assign(b, b + bytes);
+    out.push_back(std::move(im));
+  }
+}
+
+void AssembleTrajectories(const FlightHeader& hd, const std::vector<std::string>& labels,
+                          const FlightFrames& fr, FlightDataset& data) {
+  const std::int64_t T = hd.T;
+  const auto& [offsets, starts, tt, p, v, q, c, extra, img, full] = fr;
   data.trajectories.resize(static_cast<size_t>(T));
   for (std::int64_t k = 0; k < T; ++k) {
     FlightTrajectory& tr = data.trajectories[k];
@@ -839,23 +870,48 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
     tr.v_cmd = RowsToMatrix(c, r0, len, 3);
     if (!extra.empty())
       tr.extra = RowsToMatrix(extra, r0, len, static_cast<int>(data.extra_columns.size()));
-    auto slice = [&](const std::vector<std::uint8_t>& all, std::int64_t w, std::int64_t h,
-                     std::vector<GrayImage>& out) {
-      if (all.empty()) return;
-      const size_t bytes = static_cast<size_t>(w * h);
-      out.reserve(len);
-      for (long i = 0; i < len; ++i) {
-        GrayImage im;
-        im.width = static_cast<int>(w);
-        im.height = static_cast<int>(h);
-        const auto* b = all.data() + (r0 + i) * bytes;
-        im.pixels.assign(b, b + bytes);
-        out.push_back(std::move(im));
-      }
-    };
-    slice(img, iw, ih, tr.images);
-    slice(full, fw, fh, tr.images_full);
+    SliceImages(img, hd.iw, hd.ih, r0, len, tr.images);
+    SliceImages(full, hd.fw, hd.fh, r0, len, tr.images_full);
   }
+}
+
+}  // namespace
+
+FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_images) {
+  const H5Id h5 = OpenFlightFile(path);
+  const hid_t f = h5.get();
+  const std::string file = path.string();
+  FlightDataset data;
+  const FlightHeader hd = ReadFlightHeader(f, file, data);
+  const std::int64_t T = hd.T, N = hd.N;
+  const std::vector<std::string> labels = ReadTrajectoryLabels(f, file, T);
+  const hsize_t n = static_cast<hsize_t>(N), t = static_cast<hsize_t>(T);
+  FlightFrames fr;
+  fr.offsets =
+      ReadDataset<std::int64_t>(f, "/trajectories/offset", H5T_NATIVE_INT64, {t + 1}, file);
+  fr.starts = ReadDataset<double>(f, "/trajectories/start", H5T_NATIVE_DOUBLE, {t, 3}, file);
+  const auto& offsets = fr.offsets;
+  if (offsets[0] != 0 || offsets[T] != N)
+    Fail(file, "inconsistent lengths: trajectory offsets do not span the " + std::to_string(N) +
+                   " frames");
+  for (std::int64_t k = 0; k < T; ++k)
+    if (offsets[k + 1] <= offsets[k])
+      Fail(file, "inconsistent lengths: trajectory " + std::to_string(k) + " has no frames");
+  fr.tt = ReadDataset<double>(f, "/frames/t", H5T_NATIVE_DOUBLE, {n}, file);
+  fr.p = ReadDataset<double>(f, "/frames/p_WB", H5T_NATIVE_DOUBLE, {n, 3}, file);
+  fr.v = ReadDataset<double>(f, "/frames/v_WB", H5T_NATIVE_DOUBLE, {n, 3}, file);
+  fr.q = ReadDataset<double>(f, "/frames/q_WB", H5T_NATIVE_DOUBLE, {n, 4}, file);
+  fr.c = ReadDataset<double>(f, "/frames/v_cmd", H5T_NATIVE_DOUBLE, {n, 3}, file);
+  fr.extra = ReadExtraColumns(f, file, n, data);
+  if (HasAttr(f, "events")) data.events_json = ReadStringAttr(f, "events", file);
+  const hsize_t ih = static_cast<hsize_t>(hd.ih), iw = static_cast<hsize_t>(hd.iw),
+                fh = static_cast<hsize_t>(hd.fh), fw = static_cast<hsize_t>(hd.fw);
+  if (load_images && iw > 0)
+    fr.img = ReadDataset<std::uint8_t>(f, "/frames/image", H5T_NATIVE_UINT8, {n, ih, iw}, file);
+  if (load_images && fw > 0)
+    fr.full =
+        ReadDataset<std::uint8_t>(f, "/frames/image_full", H5T_NATIVE_UINT8, {n, fh, fw}, file);
+  AssembleTrajectories(hd, labels, fr, data);
   data.Validate(file);
   return data;
 }
