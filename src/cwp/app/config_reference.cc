@@ -8,6 +8,7 @@
 #include "cwp/flight/tello_settings.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/render/camera_stream.h"
+#include "cwp/rl/offline_rl.h"
 #include "cwp/vision/encoder.h"
 
 namespace cwp {
@@ -31,6 +32,10 @@ int RunConfigReferenceCommand(std::ostream& out) {
       << EncoderOptionsTable().Markdown()
       << "\n## `training` (the `training` section of a `cwp train-encoder` config)\n\n"
       << EncoderTrainingTable().Markdown()
+      << "\n## `baselines` (the options of the RL baselines in a `cwp run` config's `baselines` "
+         "section, and in each algorithm's own object there, which overrides them; defaults "
+         "are the published ones of each algorithm, DDPG's shown)\n\n"
+      << RlOptionsTable().Markdown(RlOptions::Defaults(RlAlgorithm::kDdpg))
       << "\n## `tello` (the drone, its link and its safety layer, in `cwp fly`, "
          "`cwp collect-real` and `cwp tello-emulator` configs)\n\n"
       << TelloSettingsTable().Markdown()

@@ -49,8 +49,6 @@ struct TrainRlCommand {
 /// DIR/{policy.pt, policy.json (the actor, usable wherever a learned policy is),
 /// critic*.pt, report.json, training.png, q_slices.png (critics only)}.
 int RunTrainRlCommand(const TrainRlCommand& c);
-/// The RL report's JSON of the options (every hyper-parameter and the help given).
-nlohmann::json RlOptionsJson(const RlOptions& o);
 /// Writes c.out from a trained learner (report, figures, networks); `extra` is
 /// merged into report.json.
 void WriteRlOutputs(const TrainRlCommand& c, const RlTrainer& t, const Dataset& data,

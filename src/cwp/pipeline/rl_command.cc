@@ -16,50 +16,6 @@ namespace cwp {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-json RlOptionsJson(const RlOptions& o) {
-  json j = {{"algorithm", ToString(o.algorithm)},
-            {"hidden", o.hidden},
-            {"layers", o.layers},
-            {"steps", o.steps},
-            {"batch_size", o.batch_size},
-            {"actor_learning_rate", o.actor_learning_rate},
-            {"critic_learning_rate", o.critic_learning_rate},
-            {"tau", o.tau},
-            {"gamma", o.gamma},
-            {"action_weight", o.action_weight},
-            {"seed", o.seed},
-            {"num_threads", o.num_threads},
-            {"help", o.Help()}};
-  switch (o.algorithm) {
-    case RlAlgorithm::kDdpg:
-      j["clip_targets"] = o.clip_targets;
-      j["behaviour_clone_steps"] = o.behaviour_clone_steps;
-      j["exploration_sigma"] = o.exploration_sigma;
-      break;
-    case RlAlgorithm::kTd3Bc:
-      j["td3_alpha"] = o.td3_alpha;
-      j["policy_noise"] = o.policy_noise;
-      j["noise_clip"] = o.noise_clip;
-      j["policy_delay"] = o.policy_delay;
-      break;
-    case RlAlgorithm::kIql:
-      j["iql_expectile"] = o.iql_expectile;
-      j["iql_beta"] = o.iql_beta;
-      j["iql_max_weight"] = o.iql_max_weight;
-      break;
-    case RlAlgorithm::kCql:
-      j["cql_alpha"] = o.cql_alpha;
-      j["cql_samples"] = o.cql_samples;
-      j["cql_temperature"] = o.cql_temperature;
-      j["backup"] = "deterministic";
-      j["target_entropy"] = "-m";
-      break;
-    case RlAlgorithm::kBc:
-      break;
-  }
-  return j;
-}
-
 namespace {
 
 // Q along each action component at a few states of the data: where the critic

@@ -43,87 +43,21 @@ const std::vector<std::string> kRl = ControllerNames([](const ControllerInfo& c)
 bool IsRl(const std::string& k) { return IsController(k) && ControllerNamed(k).rl; }
 
 // The options of one baseline: the published defaults of its algorithm, then the
-// section's common keys, then its own object (e.g. "cql": {"cql_samples": 4}).
+// section's common keys, then its own object (e.g. "cql": {"cql_samples": 4}),
+// both read by RlOptionsTable; the section's other keys (the algorithm list, the
+// workers, each algorithm's object, ddpg_online's rounds) are read elsewhere.
 RlOptions RlOptionsFromJson(const json& section, const std::string& algo, const fs::path& file) {
-  const std::vector<std::string> keys = {"steps",
-                                         "seed",
-                                         "hidden",
-                                         "batch_size",
-                                         "actor_learning_rate",
-                                         "critic_learning_rate",
-                                         "tau",
-                                         "gamma",
-                                         "action_weight",
-                                         "clip_targets",
-                                         "behaviour_clone_steps",
-                                         "td3_alpha",
-                                         "policy_noise",
-                                         "noise_clip",
-                                         "policy_delay",
-                                         "iql_expectile",
-                                         "iql_beta",
-                                         "iql_max_weight",
-                                         "cql_alpha",
-                                         "cql_samples",
-                                         "cql_temperature",
-                                         "threads",
-                                         "exploration_sigma",
-                                         "rounds",
-                                         "flights_per_round"};
-  RlOptions o = RlOptions::Defaults(ParseRlAlgorithm(algo == "ddpg_online" ? "ddpg" : algo));
-  auto apply = [&](const json& j, const std::string& where) {
-    for (auto it = j.begin(); it != j.end(); ++it) {
-      const std::string& k = it.key();
-      if (k == "algorithms" || k == "workers" || IsRl(k)) continue;
-      CWP_THROW_IF(std::find(keys.begin(), keys.end(), k) == keys.end(), file.string(), ": ", where,
-                   ".", k, " is not a baseline option");
-      const json& v = *it;
-      const bool integer = k == "steps" || k == "seed" || k == "hidden" || k == "batch_size" ||
-                           k == "rounds" || k == "flights_per_round" ||
-                           k == "behaviour_clone_steps" || k == "policy_delay" ||
-                           k == "cql_samples" || k == "threads";
-      CWP_THROW_IF(k == "clip_targets" ? !v.is_boolean()
-                   : integer           ? !v.is_number_integer()
-                                       : !v.is_number(),
-                   file.string(), ": ", where, ".", k, " must be ",
-                   k == "clip_targets" ? "true or false"
-                   : integer           ? "an integer"
-                                       : "a number");
-      const std::string name = file.string() + ": " + where + "." + k;
-      if (k == "steps") o.steps = JsonAs<decltype(o.steps)>(v, name);
-      if (k == "seed") o.seed = JsonAs<decltype(o.seed)>(v, name);
-      if (k == "hidden") o.hidden = JsonAs<decltype(o.hidden)>(v, name);
-      if (k == "batch_size") o.batch_size = JsonAs<decltype(o.batch_size)>(v, name);
-      if (k == "actor_learning_rate")
-        o.actor_learning_rate = JsonAs<decltype(o.actor_learning_rate)>(v, name);
-      if (k == "critic_learning_rate")
-        o.critic_learning_rate = JsonAs<decltype(o.critic_learning_rate)>(v, name);
-      if (k == "tau") o.tau = JsonAs<decltype(o.tau)>(v, name);
-      if (k == "gamma") o.gamma = JsonAs<decltype(o.gamma)>(v, name);
-      if (k == "action_weight") o.action_weight = JsonAs<decltype(o.action_weight)>(v, name);
-      if (k == "clip_targets") o.clip_targets = JsonAs<decltype(o.clip_targets)>(v, name);
-      if (k == "behaviour_clone_steps")
-        o.behaviour_clone_steps = JsonAs<decltype(o.behaviour_clone_steps)>(v, name);
-      if (k == "td3_alpha") o.td3_alpha = JsonAs<decltype(o.td3_alpha)>(v, name);
-      if (k == "policy_noise") o.policy_noise = JsonAs<decltype(o.policy_noise)>(v, name);
-      if (k == "noise_clip") o.noise_clip = JsonAs<decltype(o.noise_clip)>(v, name);
-      if (k == "policy_delay") o.policy_delay = JsonAs<decltype(o.policy_delay)>(v, name);
-      if (k == "iql_expectile") o.iql_expectile = JsonAs<decltype(o.iql_expectile)>(v, name);
-      if (k == "iql_beta") o.iql_beta = JsonAs<decltype(o.iql_beta)>(v, name);
-      if (k == "iql_max_weight") o.iql_max_weight = JsonAs<decltype(o.iql_max_weight)>(v, name);
-      if (k == "cql_alpha") o.cql_alpha = JsonAs<decltype(o.cql_alpha)>(v, name);
-      if (k == "cql_samples") o.cql_samples = JsonAs<decltype(o.cql_samples)>(v, name);
-      if (k == "cql_temperature") o.cql_temperature = JsonAs<decltype(o.cql_temperature)>(v, name);
-      if (k == "threads") o.num_threads = JsonAs<decltype(o.num_threads)>(v, name);
-      if (k == "exploration_sigma")
-        o.exploration_sigma = JsonAs<decltype(o.exploration_sigma)>(v, name);
-    }
+  const auto options_only = [](json j) {
+    for (const char* k : {"algorithms", "workers", "rounds", "flights_per_round"}) j.erase(k);
+    for (const auto& a : kRl) j.erase(a);
+    return j;
   };
-  apply(section, "baselines");
+  RlOptions o = RlOptions::Defaults(ParseRlAlgorithm(algo == "ddpg_online" ? "ddpg" : algo));
+  o = RlOptionsTable().Read(options_only(section), file.string(), "baselines", o);
   if (section.contains(algo)) {
     CWP_THROW_IF(!section[algo].is_object(), file.string(), ": baselines.", algo,
                  " must be an object");
-    apply(section[algo], "baselines." + algo);
+    o = RlOptionsTable().Read(options_only(section[algo]), file.string(), "baselines." + algo, o);
   }
   try {
     o.Validate();

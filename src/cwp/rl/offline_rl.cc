@@ -124,6 +124,75 @@ void RlOptions::Validate() const {
                "history_points must be in [1, 1000000], got ", history_points);
 }
 
+const OptionsTable<RlOptions>& RlOptionsTable() {
+  static const OptionsTable<RlOptions> t = [] {
+    using O = RlOptions;
+    using R = JsonRange;
+    OptionsTable<O> t("rl");
+    t.Field("steps", &O::steps, "gradient steps (one critic update each)", R::Closed(1, 1e8));
+    t.Field("seed", &O::seed, "network initialization, minibatches, noise");
+    t.Field("hidden", &O::hidden, "hidden width of actor and critics",
+            R::Closed(1, kMaxNetworkWidth));
+    t.Field("batch_size", &O::batch_size, "transitions per minibatch", R::Closed(1, 1e6));
+    t.Field("actor_learning_rate", &O::actor_learning_rate, "Adam step of the actor",
+            R::OpenClosed(0, 10));
+    t.Field("critic_learning_rate", &O::critic_learning_rate, "Adam step of the critics",
+            R::OpenClosed(0, 10));
+    t.Field("tau", &O::tau, "soft target update rate", R::OpenClosed(0, 1));
+    t.Field("gamma", &O::gamma, "discount per transition", R::ClosedOpen(0, 1));
+    t.Field("action_weight", &O::action_weight, "rho in the reward -(|x|^2 + rho |u|^2)",
+            R{.lo = 0});
+    t.Field("clip_targets", &O::clip_targets,
+            "DDPG: clip TD targets to the return range (help beyond the method)");
+    t.Field("behaviour_clone_steps", &O::behaviour_clone_steps,
+            "DDPG: behaviour-cloning warm start steps (help beyond the method)", R::Closed(0, 1e8));
+    t.Field("td3_alpha", &O::td3_alpha, "TD3+BC: weight of the Q term",
+            R{.lo = 0, .lo_open = true});
+    t.Field("policy_noise", &O::policy_noise, "TD3+BC: target smoothing noise [u_max]", R{.lo = 0});
+    t.Field("noise_clip", &O::noise_clip, "TD3+BC: its clip [u_max]", R{.lo = 0});
+    t.Field("policy_delay", &O::policy_delay, "TD3+BC: critic updates per actor update",
+            R::Closed(1, 1000));
+    t.Field("iql_expectile", &O::iql_expectile, "IQL: expectile of the value", R::Open(0, 1));
+    t.Field("iql_beta", &O::iql_beta, "IQL: inverse temperature of the advantage weights",
+            R{.lo = 0});
+    t.Field("iql_max_weight", &O::iql_max_weight, "IQL: cap of the advantage weights",
+            R{.lo = 0, .lo_open = true});
+    t.Field("cql_alpha", &O::cql_alpha, "CQL: weight of the conservative penalty", R{.lo = 0});
+    t.Field("cql_samples", &O::cql_samples, "CQL: actions sampled per state for the logsumexp",
+            R::Closed(1, 1024));
+    t.Field("cql_temperature", &O::cql_temperature, "CQL: temperature of the logsumexp",
+            R{.lo = 0, .lo_open = true});
+    t.Field("exploration_sigma", &O::exploration_sigma,
+            "online DDPG: Gaussian exploration noise [u_max]", R{.lo = 0});
+    t.Field("threads", &O::num_threads, "libtorch threads (0: all cores)", R::Closed(0, 1024));
+    return t;
+  }();
+  return t;
+}
+
+nlohmann::json RlOptionsJson(const RlOptions& o) {
+  // The keys only one algorithm reads.
+  static const std::pair<RlAlgorithm, std::vector<std::string>> kOwn[] = {
+      {RlAlgorithm::kDdpg, {"clip_targets", "behaviour_clone_steps", "exploration_sigma"}},
+      {RlAlgorithm::kTd3Bc, {"td3_alpha", "policy_noise", "noise_clip", "policy_delay"}},
+      {RlAlgorithm::kIql, {"iql_expectile", "iql_beta", "iql_max_weight"}},
+      {RlAlgorithm::kCql, {"cql_alpha", "cql_samples", "cql_temperature"}}};
+  nlohmann::json j = RlOptionsTable().Write(o);
+  for (const auto& [a, keys] : kOwn)
+    if (a != o.algorithm)
+      for (const auto& k : keys) j.erase(k);
+  j.erase("threads");
+  j["num_threads"] = o.num_threads;
+  j["algorithm"] = ToString(o.algorithm);
+  j["layers"] = o.layers;
+  j["help"] = o.Help();
+  if (o.algorithm == RlAlgorithm::kCql) {
+    j["backup"] = "deterministic";
+    j["target_entropy"] = "-m";
+  }
+  return j;
+}
+
 std::vector<std::string> RlOptions::Help() const {
   std::vector<std::string> h;
   if (clip_targets) h.push_back("TD targets clipped to the return range");

@@ -43,6 +43,7 @@
 #include <vector>
 
 #include "cwp/core/dataset.h"
+#include "cwp/core/options_table.h"
 #include "cwp/dlearning/d_learning.h"
 
 namespace cwp {
@@ -95,6 +96,13 @@ struct RlOptions {
   /// targets", "behaviour-cloning warm start (N steps)"); empty for none.
   std::vector<std::string> Help() const;
 };
+
+/// The configuration keys of RlOptions (the `baselines` section of `cwp run`,
+/// `cwp train-rl --config`), each with its range; the algorithm is chosen apart.
+const OptionsTable<RlOptions>& RlOptionsTable();
+/// The options as outputs record them: the algorithm, the shared fields, the
+/// algorithm's own (the other algorithms' are left out), layers and the help.
+nlohmann::json RlOptionsJson(const RlOptions& o);
 
 /// Training curve, one entry every steps / history_points steps.
 struct RlProgress {

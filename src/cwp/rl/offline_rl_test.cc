@@ -276,5 +276,34 @@ TEST(OfflineRl, RefusesBadOptionsAndDataAndNamesHelp) {
   EXPECT_THROW(RlTrainer(d, SmallOptions()), Error);
 }
 
+TEST(RlOptionsTable, ReadsTheConfigKeysAndRecordsOnlyTheAlgorithmsOwn) {
+  RlOptions o = RlOptions::Defaults(RlAlgorithm::kCql);
+  o = RlOptionsTable().Read(nlohmann::json::parse(R"({"steps": 500, "cql_samples": 4,
+                                                      "threads": 1})"),
+                            "run.json", "baselines", o);
+  EXPECT_EQ(o.steps, 500);
+  EXPECT_EQ(o.cql_samples, 4);
+  EXPECT_EQ(o.num_threads, 1);
+  EXPECT_EQ(o.actor_learning_rate, 1e-4);  // CQL's published default stays
+  const nlohmann::json j = RlOptionsJson(o);
+  EXPECT_EQ(j["algorithm"], "cql");
+  EXPECT_EQ(j["cql_samples"], 4);
+  EXPECT_EQ(j["num_threads"], 1);
+  EXPECT_FALSE(j.contains("td3_alpha"));  // another algorithm's
+  EXPECT_FALSE(j.contains("threads"));
+  for (const char* bad :
+       {R"({"stesp": 5})", R"({"steps": 2.5})", R"({"tau": 2})", R"({"clip_targets": 1})"}) {
+    SCOPED_TRACE(bad);
+    try {
+      RlOptionsTable().Read(nlohmann::json::parse(bad), "run.json", "baselines");
+      ADD_FAILURE() << "accepted";
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      EXPECT_EQ(what.rfind("run.json: ", 0), 0u) << what;
+      EXPECT_NE(what.find("baselines."), std::string::npos) << what;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace cwp
