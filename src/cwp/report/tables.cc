@@ -123,7 +123,15 @@ std::string SeedTables(const json& m) {
   return o;
 }
 
-std::string RunTables(const json& m) {
+// Whether the ablation without the trust region accepted no candidate: its policy is then c_0.
+bool AblationIsC0(const json& m) {
+  return m.contains("ablation_no_trust_region") &&
+         m["ablation_no_trust_region"].value("accepted_candidates", -1) == 0;
+}
+
+// The closed-loop table: every controller, D-learning after each iteration, the
+// ablation, and the perturbed condition.
+std::string ClosedLoopTable(const json& m) {
   std::string o;
   // The medians are over the held-out starts, which every row has (the grid is flown
   // only by the final controllers), so that the rows compare.
@@ -148,8 +156,7 @@ std::string RunTables(const json& m) {
          "previous policy)* "
          "| | | | | |\n";
   // Without the trust region every candidate may be rejected: the ablation is then c_0.
-  const bool ablation_is_c0 = m.contains("ablation_no_trust_region") &&
-                              m["ablation_no_trust_region"].value("accepted_candidates", -1) == 0;
+  const bool ablation_is_c0 = AblationIsC0(m);
   const std::string ablation_label = std::string("D-learning without trust region (ablation") +
                                      (ablation_is_c0 ? "; no candidate accepted: c_0)" : ")");
   if (m.contains("ablation_no_trust_region")) row(ablation_label, m["ablation_no_trust_region"]);
@@ -158,6 +165,13 @@ std::string RunTables(const json& m) {
     for (const auto& [k, label] : kRunLabels)
       if (m["perturbed"].contains(k)) row(label, m["perturbed"][k]);
   }
+  return o;
+}
+
+// The Lyapunov evidence table: the final policy, c_0, the ablation, the data.
+std::string EvidenceTable(const json& m) {
+  std::string o;
+  const bool ablation_is_c0 = AblationIsC0(m);
   o += "\n| evidence | certified | eta [1/s] | states decreasing | held-out states | D fit rms / "
        "dV/dt rms | "
        "guaranteed 2% time |\n|---|---|---|---|---|---|---|\n";
@@ -182,8 +196,13 @@ std::string RunTables(const json& m) {
          Fmt(d["eta_per_s"], "%.3g") + " | " + Fmt(d["pairs_decreasing_fraction"], "%.3f") +
          " (pairs) | — | — | — |\n";
   }
-  // Policy evaluation of each c_k (the joint program on the data so far): eta, the
-  // fit's residual b and the decrease on training and held-out states.
+  return o;
+}
+
+// The policy evaluation of each c_k (the joint program on the data so far): eta,
+// the fit's residual b and the decrease on training and held-out states.
+std::string IterationTable(const json& m) {
+  std::string o;
   if (m.contains("dlearning") && m["dlearning"].contains("iterations") &&
       !m["dlearning"]["iterations"].empty() &&
       m["dlearning"]["iterations"][0].contains("b_max_per_s")) {
@@ -203,6 +222,12 @@ std::string RunTables(const json& m) {
            (it.at("accepted").get<bool>() ? "yes" : "no") + " |\n";
     }
   }
+  return o;
+}
+
+// The latent sampling line and the table of V along the held-out flights.
+std::string LatentTables(const json& m) {
+  std::string o;
   if (m.contains("latent_sampling")) {
     const json& s = m["latent_sampling"];
     o += "\nLatent sampling (derived from the data): jitter " + Fmt(s["jitter_sigma"], "%.3g") +
@@ -227,6 +252,11 @@ std::string RunTables(const json& m) {
            Fmt(r["median_final_over_initial_V"], "%.3g") + " |\n";
     }
   }
+  return o;
+}
+
+std::string RunTables(const json& m) {
+  std::string o = ClosedLoopTable(m) + EvidenceTable(m) + IterationTable(m) + LatentTables(m);
   if (m.contains("seeds")) o += SeedTables(m);
   return o;
 }
