@@ -130,17 +130,18 @@ void Dataset::Append(const Dataset& other) {
     for (auto& tr : trajectories) tr.xdot.resize(0, 0);
 }
 
-Dataset ParseCsv(const std::string& text, const std::string& name) {
-  CWP_THROW_IF(text.find_first_not_of(" \t\r\n") == std::string::npos, name,
-               ":1:1: empty file, expected a header traj,t,x1,...,xn,u1,...,um");
-  std::istringstream in(text);
-  std::string line;
-  int line_no = 0;
+namespace {
 
-  // Header.
-  std::getline(in, line);
-  ++line_no;
-  const Location header_loc{name, line_no};
+// The columns of a trajectory CSV: n states, nd state derivatives (0 or n), m actions.
+struct CsvColumns {
+  int n = 0, nd = 0, m = 0;
+  std::vector<std::string> names;  ///< traj, t, x1.., dx1.., u1..
+  size_t width() const { return 2 + n + nd + m; }
+};
+
+// The header line (line 1 of `name`): traj,t,x1..xn[,dx1..dxn][,u1..um].
+CsvColumns ParseCsvHeader(const std::string& line, const std::string& name) {
+  const Location header_loc{name, 1};
   // The header's own length bounds the columns, and every row must match it, so
   // nothing is allocated from a number the file merely claims.
   CWP_THROW_IF(std::count(line.begin(), line.end(), ',') >= kMaxCsvColumns, header_loc.Where(1),
@@ -151,7 +152,8 @@ Dataset ParseCsv(const std::string& text, const std::string& name) {
                line.substr(0, 80), "'");
   CWP_THROW_IF(Trim(header[1]) != "t", header_loc.Where(2),
                "second header column must be 't', got '", Trim(header[1]), "'");
-  int n = 0, nd = 0, m = 0;
+  CsvColumns cols;
+  int &n = cols.n, &nd = cols.nd, &m = cols.m;
   for (size_t c = 2; c < header.size(); ++c) {
     const std::string_view cell = Trim(header[c]);
     int k = 0;
@@ -177,27 +179,31 @@ Dataset ParseCsv(const std::string& text, const std::string& name) {
   CWP_THROW_IF(n == 0, header_loc.Where(3), "header has no state columns x1,...,xn");
   CWP_THROW_IF(nd != 0 && nd != n, header_loc.Where(3 + n), "header has ", nd,
                " dx columns, expected 0 or n=", n);
-  const size_t width = 2 + n + nd + m;
 
-  Dataset data;
-  data.n = n;
-  data.m = m;
-  data.has_xdot = nd == n;
-  // Rows are collected per trajectory, then copied into Eigen matrices.
-  struct Rows {
-    std::vector<double> t, x, u, xdot;
-    int first_line = 0;
-  };
-  std::vector<Rows> rows;
-  std::vector<std::string> labels;
+  cols.names = {"traj", "t"};
+  for (int k = 1; k <= n; ++k) cols.names.push_back(std::string("x").append(std::to_string(k)));
+  for (int k = 1; k <= nd; ++k) cols.names.push_back(std::string("dx").append(std::to_string(k)));
+  for (int k = 1; k <= m; ++k) cols.names.push_back(std::string("u").append(std::to_string(k)));
+  return cols;
+}
+
+// The rows of one trajectory, collected before they are copied into Eigen matrices.
+struct CsvRows {
+  std::vector<double> t, x, u, xdot;
+  int first_line = 0;
+  std::string label;
+};
+
+// Every data row after the header, per trajectory (contiguous, times increasing).
+std::vector<CsvRows> ParseCsvRows(std::istream& in, const std::string& name,
+                                  const CsvColumns& cols) {
+  const int n = cols.n, nd = cols.nd, m = cols.m;
+  const size_t width = cols.width();
+  const auto& column_names = cols.names;
+  std::vector<CsvRows> rows;
   std::unordered_map<std::string, int> first_line_of;
-  std::vector<std::string> column_names;
-  column_names.push_back("traj");
-  column_names.push_back("t");
-  for (int k = 1; k <= n; ++k) column_names.push_back(std::string("x").append(std::to_string(k)));
-  for (int k = 1; k <= nd; ++k) column_names.push_back(std::string("dx").append(std::to_string(k)));
-  for (int k = 1; k <= m; ++k) column_names.push_back(std::string("u").append(std::to_string(k)));
-
+  std::string line;
+  int line_no = 1;
   while (std::getline(in, line)) {
     ++line_no;
     const Location loc{name, line_no};
@@ -208,17 +214,17 @@ Dataset ParseCsv(const std::string& text, const std::string& name) {
                  cells.size(), " cells, header has ", width);
     const std::string label(Trim(cells[0]));
     CWP_THROW_IF(label.empty(), loc.Where(1), "empty trajectory label in column traj");
-    if (labels.empty() || labels.back() != label) {
+    if (rows.empty() || rows.back().label != label) {
       const auto seen = first_line_of.find(label);
       CWP_THROW_IF(seen != first_line_of.end(), loc.Where(1), "trajectory '", label,
                    "' resumes after other rows (first seen on line ", seen->second,
                    "): rows of one trajectory must be contiguous");
       first_line_of.emplace(label, line_no);
-      labels.push_back(label);
       rows.emplace_back();
       rows.back().first_line = line_no;
+      rows.back().label = label;
     }
-    Rows& r = rows.back();
+    CsvRows& r = rows.back();
     const double t = ParseNumber(cells[1], loc, 2, "t");
     CWP_THROW_IF(!r.t.empty() && !(t > r.t.back()), loc.Where(2), "time ", cells[1],
                  " does not increase within trajectory '", label, "' (previous ", r.t.back(), ")");
@@ -231,15 +237,32 @@ Dataset ParseCsv(const std::string& text, const std::string& name) {
     for (int k = 0; k < m; ++k, ++c)
       r.u.push_back(ParseNumber(cells[c], loc, static_cast<int>(c) + 1, column_names[c]));
   }
-  CWP_THROW_IF(rows.empty(), name, ":2:1: no data rows after the header");
+  return rows;
+}
 
+}  // namespace
+
+Dataset ParseCsv(const std::string& text, const std::string& name) {
+  CWP_THROW_IF(text.find_first_not_of(" \t\r\n") == std::string::npos, name,
+               ":1:1: empty file, expected a header traj,t,x1,...,xn,u1,...,um");
+  std::istringstream in(text);
+  std::string line;
+  std::getline(in, line);
+  const CsvColumns cols = ParseCsvHeader(line, name);
+  const int n = cols.n, m = cols.m;
+  Dataset data;
+  data.n = n;
+  data.m = m;
+  data.has_xdot = cols.nd == n;
+  const std::vector<CsvRows> rows = ParseCsvRows(in, name, cols);
+  CWP_THROW_IF(rows.empty(), name, ":2:1: no data rows after the header");
   for (size_t j = 0; j < rows.size(); ++j) {
-    const Rows& r = rows[j];
+    const CsvRows& r = rows[j];
     const int N = static_cast<int>(r.t.size());
-    CWP_THROW_IF(N < 2, name, ":", r.first_line, ":1: trajectory '", labels[j],
+    CWP_THROW_IF(N < 2, name, ":", r.first_line, ":1: trajectory '", r.label,
                  "' has only one sample, needs at least 2");
     Trajectory tr;
-    tr.label = labels[j];
+    tr.label = r.label;
     tr.t = Eigen::Map<const Eigen::VectorXd>(r.t.data(), N);
     using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
     tr.x = Eigen::Map<const RowMajor>(r.x.data(), N, n);
