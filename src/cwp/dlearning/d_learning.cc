@@ -509,6 +509,66 @@ void OnlineOptions::Validate() const {
   rollout.Validate();
 }
 
+namespace {
+
+// Under colored exploration the instrumental-variables clone is a second
+// candidate for c_0; D, the data's own model, picks the one it rates better (it
+// cannot be the logging controller exactly: least squares is biased, and the
+// instrumental-variables clone is linear). learner.policy becomes the pick and
+// `clone` records both; returns the pick's evaluation.
+PolicyEvaluation PickClone(const Dataset& data, const PolicyEvaluator& evaluator, Learner& learner,
+                           BehaviourCloneSummary& clone) {
+  PolicyEvaluation ev = evaluator.Evaluate(AsPolicyFunction(learner.policy));
+  auto iv = learner.policy->Clone();
+  BehaviourCloneSummary iv_summary = clone;
+  DebiasForColoredExploration(data, evaluator.state_norm_floor(), *iv, &iv_summary);
+  clone.residual_autocorrelation = iv_summary.residual_autocorrelation;
+  if (iv_summary.method == clone.method) return ev;
+  const PolicyEvaluation ev_iv = evaluator.Evaluate(AsPolicyFunction(iv));
+  clone.alternative_eta = ev_iv.eta;
+  clone.alternative = iv_summary.method;
+  if (!Better(ev_iv, ev)) return ev;
+  clone.alternative = clone.method;
+  clone.alternative_eta = ev.eta;
+  clone.method = iv_summary.method;
+  clone.instrument_lag = iv_summary.instrument_lag;
+  learner.policy = iv;
+  return ev_iv;
+}
+
+// The trajectories of `ex` cut where |x| first exceeds `radius` (those left with
+// fewer than 2 samples dropped).
+Dataset CutBeyond(Dataset ex, double radius) {
+  Dataset kept;
+  kept.n = ex.n;
+  kept.m = ex.m;
+  kept.has_xdot = ex.has_xdot;
+  for (auto& tr : ex.trajectories) {
+    int N = 0;
+    while (N < tr.size() && tr.x.row(N).norm() <= radius) ++N;
+    if (N < 2) continue;
+    tr.t.conservativeResize(N);
+    tr.x.conservativeResize(N, Eigen::NoChange);
+    tr.u.conservativeResize(N, Eigen::NoChange);
+    if (tr.xdot.rows() > 0) tr.xdot.conservativeResize(N, Eigen::NoChange);
+    kept.trajectories.push_back(std::move(tr));
+  }
+  return kept;
+}
+
+// Action bound: the actuator limit, or where that is unbounded, the data's own
+// range with a 25% margin (the D-function has seen nothing beyond it).
+Eigen::VectorXd OnlineActionBound(const System& system, const Dataset& data) {
+  Eigen::VectorXd u_max = system.action_bound();
+  const Eigen::VectorXd data_bound = ActionBoundFromData(data);
+  for (int j = 0; j < u_max.size(); ++j)
+    if (!std::isfinite(u_max(j)) || u_max(j) > 1.25 * data_bound(j))
+      u_max(j) = 1.25 * data_bound(j);
+  return u_max;
+}
+
+}  // namespace
+
 DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
                            const ProgressCallback& progress) {
   options.Validate();
@@ -530,39 +590,14 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
                              options.seed);
   result.clone = CloneBehaviour(*learner.policy, evaluator.pair_states(), evaluator.pair_actions(),
                                 options, learner.rng());
-  // Under colored exploration the instrumental-variables clone is a second
-  // candidate for c_0; D, the data's own model, picks the one it rates better
-  // (it cannot be the logging controller exactly: least squares is biased, and
-  // the instrumental-variables clone is linear).
-  PolicyEvaluation ev = evaluator.Evaluate(AsPolicyFunction(learner.policy));
-  {
-    auto iv = learner.policy->Clone();
-    BehaviourCloneSummary iv_summary = result.clone;
-    DebiasForColoredExploration(data, evaluator.state_norm_floor(), *iv, &iv_summary);
-    result.clone.residual_autocorrelation = iv_summary.residual_autocorrelation;
-    if (iv_summary.method != result.clone.method) {
-      const PolicyEvaluation ev_iv = evaluator.Evaluate(AsPolicyFunction(iv));
-      result.clone.alternative_eta = ev_iv.eta;
-      result.clone.alternative = iv_summary.method;
-      if (Better(ev_iv, ev)) {
-        result.clone.alternative = result.clone.method;
-        result.clone.alternative_eta = ev.eta;
-        result.clone.method = iv_summary.method;
-        result.clone.instrument_lag = iv_summary.instrument_lag;
-        learner.policy = iv;
-        ev = ev_iv;
-      }
-    }
-  }
+  PolicyEvaluation ev = PickClone(data, evaluator, learner, result.clone);
   learner.c0 = learner.policy->Clone();
   result.initial_policy = Wrap(learner.c0);
   const Eigen::MatrixXd u_clone = Wrap(learner.c0).ActBatch(evaluator.pair_states());
-  double trust = options.trust_region;
-  if (trust < 0)
-    trust = DerivedTrustRegion(evaluator.pair_states(), evaluator.pair_actions(), u_clone, u_max,
-                               learner.c0->x_scale, 0.5);
+  // The support band, and the trust region unless given: the logged actions' spread around c_0.
   const double support = DerivedTrustRegion(evaluator.pair_states(), evaluator.pair_actions(),
                                             u_clone, u_max, learner.c0->x_scale, 0.5);
+  double trust = options.trust_region < 0 ? support : options.trust_region;
   result.trust_region = trust;
   result.support = support;
 
@@ -614,6 +649,10 @@ DLearningResult RunOffline(const Dataset& data, const DLearningOptions& options,
   return result;
 }
 
+// Long: the online loop of Algorithm 1 (fly c_k from every start with and
+// without exploration, fit D on all flights so far, improve, fly the candidate,
+// accept it on the closed loop and the certificate); its steps share the growing
+// data set, the trust region and the seed stream of the flights.
 DLearningResult RunOnline(const System& system, const OnlineOptions& online,
                           const DLearningOptions& options, const ProgressCallback& progress) {
   options.Validate();
@@ -642,20 +681,7 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
       // Exploration can push the plant out of the region the policies fly in (the
       // pendulum falls over); D is needed there only, so an exploratory
       // trajectory is cut where |x| first exceeds 1.5x the largest start.
-      Dataset kept;
-      kept.n = ex.n;
-      kept.m = ex.m;
-      kept.has_xdot = ex.has_xdot;
-      for (auto& tr : ex.trajectories) {
-        int N = 0;
-        while (N < tr.size() && tr.x.row(N).norm() <= 1.5 * start_radius) ++N;
-        if (N < 2) continue;
-        tr.t.conservativeResize(N);
-        tr.x.conservativeResize(N, Eigen::NoChange);
-        tr.u.conservativeResize(N, Eigen::NoChange);
-        if (tr.xdot.rows() > 0) tr.xdot.conservativeResize(N, Eigen::NoChange);
-        kept.trajectories.push_back(std::move(tr));
-      }
+      const Dataset kept = CutBeyond(std::move(ex), 1.5 * start_radius);
       if (!kept.trajectories.empty()) d_out->Append(kept);
     }
     return cl;
@@ -666,13 +692,7 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
   Dataset d_data;
   Dataset latest_clean = fly(nominal, 0, &d_data);
 
-  // Action bound: the actuator limit, or where that is unbounded, the data's own
-  // range with a 25% margin (the D-function has seen nothing beyond it).
-  Eigen::VectorXd u_max = system.action_bound();
-  const Eigen::VectorXd data_bound = ActionBoundFromData(d_data);
-  for (int j = 0; j < m; ++j)
-    if (!std::isfinite(u_max(j)) || u_max(j) > 1.25 * data_bound(j))
-      u_max(j) = 1.25 * data_bound(j);
+  const Eigen::VectorXd u_max = OnlineActionBound(system, d_data);
 
   Eigen::MatrixXd xs, us;
   SamplesAboveFloor(d_data, std::max(StateNormFloor(d_data, options.evaluation.lyapunov), 1e-300),
@@ -754,6 +774,8 @@ DLearningResult RunOnline(const System& system, const OnlineOptions& online,
   return result;
 }
 
+// Long: RunOnline's loop with the flights flown by the caller (images, a
+// simulated or real drone); the same steps in the same order.
 DLearningResult RunOnlineWithFlights(const FlightBatch& initial, const FlyFunction& fly,
                                      const DLearningOptions& options, bool require_no_slower,
                                      const ProgressCallback& progress) {
