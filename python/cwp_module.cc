@@ -186,6 +186,8 @@ class HoverEnv {
 }  // namespace
 }  // namespace cwp
 
+// Long: the module's declarations, one statement per exposed class, method and
+// function with its docstring: the Python API read in one place.
 PYBIND11_MODULE(_cwp, m) {
   using namespace cwp;
   m.doc() = "cwp: Control with Patterns (D-learning), C++ core";

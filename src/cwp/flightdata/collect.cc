@@ -90,6 +90,8 @@ CollectSummary Collect(const CollectOptions& options, const RenderFn& render,
   return CollectWithCameras(options, camera, out, progress, render_config);
 }
 
+// Long: the collection loop (per start: vehicle, camera, PBVS to r*, record,
+// stop tests, progress), whose order fixes the seeded streams of every dataset.
 CollectSummary CollectWithCameras(const CollectOptions& options, const CollectCameraFactory& camera,
                                   FlightDatasetWriter& out, const CollectProgressFn& progress,
                                   const nlohmann::json& render_config) {

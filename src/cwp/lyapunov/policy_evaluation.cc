@@ -174,6 +174,10 @@ Eigen::MatrixXd PolicyEvaluator::VdotFeatures(const PairSet& p) const {
   return psi;
 }
 
+// Long: the evaluator's fixed part, built once for the data in dependency order
+// (pairs above the noise floor, the held-out split, scales, the weighted least
+// squares of D with its ridge cross-validated over trajectories, the action
+// excitation); each step reads the members the previous ones set.
 PolicyEvaluator::PolicyEvaluator(const Dataset& data, const PolicyEvaluationOptions& options)
     : o_(options) {
   options.Validate();

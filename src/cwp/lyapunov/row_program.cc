@@ -81,6 +81,8 @@ struct SolveResult {
 };
 
 // Solves the program on the rows A (W x n(n+1)/2) with SDPA.
+// Long: SDPA's C++ interface in its required order (sizes, block structure,
+// constraint matrices entry by entry, solve, status), one block per matrix.
 SolveResult SolveWorkingSetSdpa(int n, const Eigen::MatrixXd& A, const LyapunovOptions& options) {
   const int np = n * (n + 1) / 2;
   const int m = np + 2;                      // P entries, eta', sigma
@@ -265,6 +267,9 @@ class DenseIpm {
   }
 
   // Returns y; fills status / iterations.
+  // Long: the interior-point iteration (HKM direction, Mehrotra predictor-
+  // corrector, step lengths to the cone boundaries, stopping tests) written as
+  // the textbook method, whose state lives across its steps.
   Eigen::VectorXd Solve(double eps, int max_iter, std::string* status, int* iterations,
                         bool* usable) const {
     const int N = 2 * n_ + W_ + 1;

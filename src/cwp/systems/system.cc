@@ -135,6 +135,8 @@ void RolloutOptions::Validate() const {
                "RolloutOptions.exploration_tau_s must be finite and > 0, got ", exploration_tau_s);
 }
 
+// Long: the integration loop with the exploration laws of RolloutOptions, drawn
+// in the one seeded order every log depends on.
 Trajectory Rollout(const System& system, const Controller& controller, const Eigen::VectorXd& x0,
                    const RolloutOptions& options, std::mt19937_64* rng) {
   options.Validate();

@@ -186,6 +186,8 @@ void TelloEmulator::SendDueReplies() {
   }
 }
 
+// Long: the SDK 2.0 command dispatcher, one branch per command, so each reply
+// reads beside the SDK's text.
 void TelloEmulator::CommandLoop() {
   std::vector<std::uint8_t> buf;
   UdpEndpoint from;
@@ -343,6 +345,9 @@ TelloState TelloEmulator::StateNow() const {
   return s;
 }
 
+// Long: the real-time loop's tick (rc to velocity, the quadrotor step, auto-land
+// and battery, the state and motion-capture datagrams with their injected
+// faults and delays), whose steps share the tick's time and random draws.
 void TelloEmulator::PhysicsLoop() {
   std::deque<Delayed> queue;
   std::uniform_real_distribution<double> uni(0.0, 1.0);

@@ -313,6 +313,9 @@ void TelloFlight::WatchdogTick() {
   }
 }
 
+// Long: one control loop tick by tick (observation, controller, safety, command,
+// record, convergence and end tests) with its timing; the tick's steps share
+// the segment's state.
 SegmentResult TelloFlight::Servo(const std::string& label, const FlightController& controller,
                                  double time_limit_s, const TickRecorder& recorder) {
   SegmentResult res;

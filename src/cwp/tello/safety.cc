@@ -88,6 +88,8 @@ SafetyDecision SafetyMonitor::Make(double t, SafetyAction a, std::string reason,
   return d;
 }
 
+// Long: the safety policy as one ordered list of rules, most severe first; the
+// first that applies decides, so their precedence is read top to bottom here.
 SafetyDecision SafetyMonitor::Decide(const SafetyInputs& in) {
   const double t = in.t_s;
   const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
