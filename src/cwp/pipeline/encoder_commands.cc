@@ -20,6 +20,7 @@
 #include "cwp/report/progress.h"
 #include "cwp/report/report.h"
 #include "cwp/vision/encoder.h"
+#include "cwp/vision/encoder_metadata.h"
 
 namespace cwp {
 namespace fs = std::filesystem;
@@ -186,20 +187,12 @@ void WriteLossFigure(const fs::path& png, const EncoderTrainSummary& s) {
 
 }  // namespace
 
-int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
-  EncoderTrainOptions o = OptionsFromConfig(c.config);
-  if (c.epochs > 0) o.epochs = c.epochs;
-  if (c.seed >= 0) o.seed = static_cast<std::uint64_t>(c.seed);
-  o.Validate();
-  CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
-  const FlightDataset data = ReadFlightDataset(c.data, /*load_images=*/true);
-  CWP_THROW_IF(!data.r_star, c.data.string(),
-               ": the dataset has no r* (not made by `cwp collect`?)");
-  CWP_THROW_IF(data.trajectories.empty() || data.trajectories[0].images.empty(), c.data.string(),
-               ": no images (collected with --no-images?)");
-  const int threads = ConfigureThreads(c.threads);
-  EnsureDirectory(c.out);
+namespace {
 
+// TrainEncoder with progress, SIGINT/SIGTERM ending the epoch early (the
+// checkpoint stays; --resume continues).
+EncoderTrainSummary TrainWithProgress(const EncoderTrainOptions& o, const FlightDataset& data,
+                                      const TrainEncoderCommand& c) {
   g_stop = 0;
   auto prev_int = std::signal(SIGINT, OnStop);
   auto prev_term = std::signal(SIGTERM, OnStop);
@@ -221,14 +214,12 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
   }
   std::signal(SIGINT, prev_int);
   std::signal(SIGTERM, prev_term);
-  if (!c.quiet) std::fprintf(stderr, "\n");
-  CWP_THROW_IF(s.interrupted, "training interrupted; ", s.history.size(),
-               " epoch(s) checkpointed in ", c.out.string(), ": rerun with --resume to continue");
+  return s;
+}
 
-  const ImageEncoder encoder = ImageEncoder::Load(c.out);
-  // Latency of the control loop's case: one frame, batch 1.
+// The control loop's case, one frame at batch 1: the median of 30 encodes [ms].
+double MedianEncodeLatencyMs(const ImageEncoder& encoder, const GrayImage& probe) {
   std::vector<double> ms;
-  const GrayImage& probe = data.trajectories[0].images[0];
   for (int i = 0; i < 30; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
     (void)encoder.Encode(probe);
@@ -236,22 +227,33 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
   std::sort(ms.begin(), ms.end());
+  return ms[ms.size() / 2];
+}
+
+}  // namespace
+
+int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
+  EncoderTrainOptions o = OptionsFromConfig(c.config);
+  if (c.epochs > 0) o.epochs = c.epochs;
+  if (c.seed >= 0) o.seed = static_cast<std::uint64_t>(c.seed);
+  o.Validate();
+  CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
+  const FlightDataset data = ReadFlightDataset(c.data, /*load_images=*/true);
+  CWP_THROW_IF(!data.r_star, c.data.string(),
+               ": the dataset has no r* (not made by `cwp collect`?)");
+  CWP_THROW_IF(data.trajectories.empty() || data.trajectories[0].images.empty(), c.data.string(),
+               ": no images (collected with --no-images?)");
+  const int threads = ConfigureThreads(c.threads);
+  EnsureDirectory(c.out);
+  const EncoderTrainSummary s = TrainWithProgress(o, data, c);
+  if (!c.quiet) std::fprintf(stderr, "\n");
+  CWP_THROW_IF(s.interrupted, "training interrupted; ", s.history.size(),
+               " epoch(s) checkpointed in ", c.out.string(), ": rerun with --resume to continue");
+
+  const ImageEncoder encoder = ImageEncoder::Load(c.out);
+  const double latency_ms = MedianEncodeLatencyMs(encoder, data.trajectories[0].images[0]);
   const json pca = WriteLatentPca(c.out / "latent_pca.png", encoder, data);
   WriteLossFigure(c.out / "training_loss.png", s);
-
-  json history = json::array();
-  for (const auto& e : s.history)
-    history.push_back({{"epoch", e.epoch},
-                       {"train_loss", e.train_loss},
-                       {"train_phi", e.train_phi},
-                       {"train_psi", e.train_psi},
-                       {"train_cross", e.train_cross},
-                       {"val_loss", e.val_loss},
-                       {"val_phi", e.val_phi},
-                       {"val_psi", e.val_psi},
-                       {"val_cross", e.val_cross},
-                       {"learning_rate", e.learning_rate},
-                       {"wall_s", e.wall_s}});
   const json report = {{"format", "cwp-encoder-report"},
                        {"schema_version", 1},
                        {"data", c.data.string()},
@@ -269,8 +271,8 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                        {"wall_time_s", s.wall_time_s},
                        {"image_parameters", encoder.num_image_parameters()},
                        {"position_parameters", encoder.num_position_parameters()},
-                       {"encode_latency_ms_median", ms[ms.size() / 2]},
-                       {"history", history},
+                       {"encode_latency_ms_median", latency_ms},
+                       {"history", EncoderHistoryJson(s.history)},
                        {"quality_held_out", QualityJson(s.quality)},
                        {"latent_pca", pca},
                        {"figures", {"latent_pca.png", "training_loss.png"}}};
@@ -281,8 +283,8 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
         "[train-encoder] %zu epochs, %.0f s; held-out: Pearson %.3f, Spearman %.3f, NN retrieval "
         "%.1f cm median (data spacing %.1f cm), |psi - phi| %.3f; encode %.2f ms -> %s\n",
         s.history.size(), s.wall_time_s, s.quality.pearson, s.quality.spearman,
-        s.quality.nn_median_cm, s.quality.nn_floor_median_cm, s.quality.match_median,
-        ms[ms.size() / 2], c.out.string().c_str());
+        s.quality.nn_median_cm, s.quality.nn_floor_median_cm, s.quality.match_median, latency_ms,
+        c.out.string().c_str());
   return 0;
 }
 

@@ -133,17 +133,10 @@ int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajec
   return 0;
 }
 
-int RunEvaluateCommand(const EvaluateCommand& c) {
-  CWP_THROW_IF(!IsEvaluateController(c.controller), "--controller '", c.controller,
-               "' is not available (available: pbvs, photometric, mlvs, dlearning, ddpg)");
-  const bool learned = c.controller == "dlearning" || c.controller == "ddpg";
-  const bool latent = c.controller == "mlvs" || learned;
-  CWP_THROW_IF(latent && c.encoder.empty(), "--controller ", c.controller,
-               " needs --encoder DIR (from `cwp train-encoder`)");
-  CWP_THROW_IF(learned && c.policy.empty(), "--controller ", c.controller,
-               " needs --policy DIR (from `cwp ", c.controller == "ddpg" ? "train-ddpg" : "learn",
-               "` on `cwp encode-dataset` data)");
-  CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
+namespace {
+
+// The evaluation's options from the command: scenario, starts, horizon, seed, threads.
+EvaluationOptions EvaluationOptionsOf(const EvaluateCommand& c) {
   EvaluationOptions o;
   CWP_THROW_IF(c.preset != "real" && c.preset != "sim", "--preset must be real or sim, got '",
                c.preset, "'");
@@ -165,6 +158,69 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
   o.threads = c.threads > 0 ? c.threads
                             : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   o.Validate();
+  return o;
+}
+
+// What flies: the controller of every run and, for the image controllers, the
+// camera of every run (direct visual servoing and the latent controllers see the
+// learning-resolution frames; I* is the clean frame at r*, the depth the
+// distance to the painting).
+struct EvaluatedController {
+  ControllerFactory factory;
+  CameraFactory cameras;
+};
+EvaluatedController MakeEvaluatedController(const EvaluateCommand& c, const EvaluationOptions& o,
+                                            const CameraSetup& cam,
+                                            const std::optional<ImageEncoder>& encoder,
+                                            const std::optional<Policy>& policy) {
+  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  if (c.controller == "pbvs") return {MakePbvsController(r_star), {}};
+  const ImageLoop loop = MakeImageLoop(cam, r_star);
+  if (c.controller == "photometric") {
+    PhotometricVsOptions po;
+    po.depth_m = o.scenario.target_distance_m;
+    return {MakePhotometricVsController(loop.desired, cam.learn, CameraMount(), po), loop.cameras};
+  }
+  CWP_THROW_IF(cam.learn.width != encoder->options().input_width ||
+                   cam.learn.height != encoder->options().input_height,
+               "--encoder ", c.encoder.string(), " takes ", encoder->options().input_width, "x",
+               encoder->options().input_height, " frames but the camera gives ", cam.learn.width,
+               "x", cam.learn.height);
+  if (c.controller == "mlvs")
+    return {MakeMlvsController(*encoder, loop.desired, r_star), loop.cameras};
+  return {MakeLatentPolicyController(*encoder, *policy, encoder->Encode(loop.desired)),
+          loop.cameras};
+}
+
+void PrintEvaluation(const EvaluateCommand& c, const EvaluationSummary& s) {
+  std::fprintf(stderr,
+               "[evaluate %s] %s: grid %d/%d converged, random %d/%d converged, median final "
+               "error %.3f m, median time to converge %.2f s%s -> %s\n",
+               c.controller.c_str(), s.vehicle_name.c_str(), s.grid.converged, s.grid.runs,
+               s.random.converged, s.random.runs, s.overall.median_final_error_m,
+               s.overall.median_time_to_converge_s,
+               s.extrapolation.runs > 0
+                   ? (", extrapolation " + std::to_string(s.extrapolation.converged) + "/" +
+                      std::to_string(s.extrapolation.runs) + " converged")
+                         .c_str()
+                   : "",
+               c.out.string().c_str());
+}
+
+}  // namespace
+
+int RunEvaluateCommand(const EvaluateCommand& c) {
+  CWP_THROW_IF(!IsEvaluateController(c.controller), "--controller '", c.controller,
+               "' is not available (available: pbvs, photometric, mlvs, dlearning, ddpg)");
+  const bool learned = c.controller == "dlearning" || c.controller == "ddpg";
+  const bool latent = c.controller == "mlvs" || learned;
+  CWP_THROW_IF(latent && c.encoder.empty(), "--controller ", c.controller,
+               " needs --encoder DIR (from `cwp train-encoder`)");
+  CWP_THROW_IF(learned && c.policy.empty(), "--controller ", c.controller,
+               " needs --policy DIR (from `cwp ", c.controller == "ddpg" ? "train-ddpg" : "learn",
+               "` on `cwp encode-dataset` data)");
+  CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
+  const EvaluationOptions o = EvaluationOptionsOf(c);
   if (o.threads > 1) ConfigureThreads(1);
   json config = c.config.empty() ? json::object() : ParseConfig(c.config);
   std::optional<ImageEncoder> encoder;
@@ -182,49 +238,15 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
                c.config.string(),
                ": camera.stream perturbs images, but --controller pbvs reads "
                "the true position and no images");
-  ControllerFactory factory = MakePbvsController(TargetPosition(o.scenario));
-  CameraFactory cameras;
-  if (c.controller == "photometric" || latent) {
-    // Direct visual servoing on the learning-resolution frames: I* is the clean
-    // frame at r*, the depth the distance to the painting.
-    const ImageLoop loop = MakeImageLoop(cam, TargetPosition(o.scenario));
-    PhotometricVsOptions po;
-    po.depth_m = o.scenario.target_distance_m;
-    if (c.controller == "photometric") {
-      factory = MakePhotometricVsController(loop.desired, cam.learn, CameraMount(), po);
-    } else {
-      CWP_THROW_IF(cam.learn.width != encoder->options().input_width ||
-                       cam.learn.height != encoder->options().input_height,
-                   "--encoder ", c.encoder.string(), " takes ", encoder->options().input_width, "x",
-                   encoder->options().input_height, " frames but the camera gives ",
-                   cam.learn.width, "x", cam.learn.height);
-      if (c.controller == "mlvs")
-        factory = MakeMlvsController(*encoder, loop.desired, TargetPosition(o.scenario));
-      else
-        factory = MakeLatentPolicyController(*encoder, *policy, encoder->Encode(loop.desired));
-    }
-    cameras = loop.cameras;
-  }
+  const EvaluatedController ec = MakeEvaluatedController(c, o, cam, encoder, policy);
   Progress progress("evaluate " + c.controller, c.quiet);
   EvaluationSummary s =
-      EvaluateWithCameras(o, factory, cameras, c.controller,
+      EvaluateWithCameras(o, ec.factory, ec.cameras, c.controller,
                           [&](int done, int total) { progress.Update(done, total, "runs"); });
-  if (cameras) s.camera_json = cam.ToJson().dump();
+  if (ec.cameras) s.camera_json = cam.ToJson().dump();
   WriteEvaluationCsv(c.out / "evaluation.csv", s);
   WriteEvaluationJson(c.out / "evaluation.json", s);
-  if (!c.quiet)
-    std::fprintf(stderr,
-                 "[evaluate %s] %s: grid %d/%d converged, random %d/%d converged, median final "
-                 "error %.3f m, median time to converge %.2f s%s -> %s\n",
-                 c.controller.c_str(), s.vehicle_name.c_str(), s.grid.converged, s.grid.runs,
-                 s.random.converged, s.random.runs, s.overall.median_final_error_m,
-                 s.overall.median_time_to_converge_s,
-                 s.extrapolation.runs > 0
-                     ? (", extrapolation " + std::to_string(s.extrapolation.converged) + "/" +
-                        std::to_string(s.extrapolation.runs) + " converged")
-                           .c_str()
-                     : "",
-                 c.out.string().c_str());
+  if (!c.quiet) PrintEvaluation(c, s);
   return 0;
 }
 

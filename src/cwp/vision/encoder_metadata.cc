@@ -165,4 +165,21 @@ EncoderCheckpointMetadata ParseEncoderCheckpointMetadata(std::string_view text,
   return m;
 }
 
+nlohmann::json EncoderHistoryJson(const std::vector<EncoderEpochStats>& history) {
+  nlohmann::json j = nlohmann::json::array();
+  for (const auto& e : history)
+    j.push_back({{"epoch", e.epoch},
+                 {"train_loss", e.train_loss},
+                 {"train_phi", e.train_phi},
+                 {"train_psi", e.train_psi},
+                 {"train_cross", e.train_cross},
+                 {"val_loss", e.val_loss},
+                 {"val_phi", e.val_phi},
+                 {"val_psi", e.val_psi},
+                 {"val_cross", e.val_cross},
+                 {"learning_rate", e.learning_rate},
+                 {"wall_s", e.wall_s}});
+  return j;
+}
+
 }  // namespace cwp

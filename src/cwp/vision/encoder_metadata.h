@@ -44,6 +44,11 @@ struct EncoderCheckpointMetadata {
 /// "cwp-encoder-checkpoint" ("not an encoder checkpoint"), or its epoch (in
 /// [0, max_epoch]: the epochs configured) or history are missing, of the wrong
 /// type, or disagree (E records numbered 1..E for epoch E).
+/// The training history as the checkpoint and encoder_report.json record it
+/// (one object per epoch: losses, learning rate, wall time), read back by
+/// ParseEncoderCheckpointMetadata.
+nlohmann::json EncoderHistoryJson(const std::vector<EncoderEpochStats>& history);
+
 EncoderCheckpointMetadata ParseEncoderCheckpointMetadata(std::string_view text,
                                                          const std::string& file, int max_epoch);
 

@@ -25,19 +25,6 @@ using json = nlohmann::json;
 
 namespace {
 
-json EpochJson(const EncoderEpochStats& e) {
-  return {{"epoch", e.epoch},
-          {"train_loss", e.train_loss},
-          {"train_phi", e.train_phi},
-          {"train_psi", e.train_psi},
-          {"train_cross", e.train_cross},
-          {"val_loss", e.val_loss},
-          {"val_phi", e.val_phi},
-          {"val_psi", e.val_psi},
-          {"val_cross", e.val_cross},
-          {"learning_rate", e.learning_rate},
-          {"wall_s", e.wall_s}};
-}
 // The frames used for training or validation.
 struct FrameSet {
   std::vector<int> traj, frame;           // origin of each sample
@@ -245,8 +232,7 @@ void WriteCheckpoint(const fs::path& dir, int epoch, ImageEncoder::Impl& m,
   const std::string weights = "checkpoint-" + std::to_string(epoch) + ".pt";
   FileSet set;
   const std::string weights_sha256 = SaveArchive(ar, dir / weights, set);
-  json history_json = json::array();
-  for (const auto& e : history) history_json.push_back(EpochJson(e));
+  const json history_json = EncoderHistoryJson(history);
   json meta = {{"format", "cwp-encoder-checkpoint"},
                {"schema_version", 2},
                {"epoch", epoch},
@@ -361,8 +347,7 @@ void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const 
     ref_r.push_back(train.r[i]);
   }
   summary.quality = MeasureEncoderQuality(encoder, val.images, val.r, ref, ref_r, o.seed);
-  json history = json::array();
-  for (const auto& e : summary.history) history.push_back(EpochJson(e));
+  const json history = EncoderHistoryJson(summary.history);
   encoder.Save(dir, json{{"training", options_json},
                          {"data", fingerprint},
                          {"val_trajectories", summary.val_trajectories},
