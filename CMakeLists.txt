@@ -187,6 +187,10 @@ if(CWP_BUILD_TESTS)
   add_test(NAME LayeringFollowsArchitecture
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_SOURCE_DIR}/scripts/check-layers.py
                    --root ${CMAKE_SOURCE_DIR})
+  # No library function over 80 lines without a "// Long:" reason (universal-ctags).
+  add_test(NAME FunctionsAreShortOrSayWhy
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_SOURCE_DIR}/scripts/check-function-length.py
+                   --root ${CMAKE_SOURCE_DIR})
 endif()
 if(CWP_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)

@@ -28,6 +28,7 @@ packages=(
   chromium              # the report's browser test (headless, driven by playwright-core)
   clang                 # the fuzz build (fuzz/, scripts/fuzz.sh, the test FuzzSmoke): clang 14
   clang-format          # the format check of the CI (scripts/check-format.sh; .clang-format)
+  universal-ctags       # the function-length check (scripts/check-function-length.py)
   libclang-rt-14-dev    # libFuzzer's runtime (libclang_rt.fuzzer-x86_64.a) and ASan/UBSan's
 )
 

@@ -193,6 +193,26 @@ int RunActCommand(const fs::path& policy_dir, std::istream& in, std::ostream& ou
   return 0;
 }
 
+namespace {
+
+ClosedLoopSummary SummarizeClosedLoop(const Dataset& flights) {
+  std::vector<ClosedLoopMetrics> metrics;
+  for (const auto& tr : flights.trajectories) metrics.push_back(EvaluateTrajectory(tr));
+  return Summarize(metrics);
+}
+
+json OnlineOptionsJson(const OnlineOptions& o, std::uint64_t eval_seed) {
+  return {{"grid_starts", o.grid_starts},
+          {"eval_starts", o.eval_starts},
+          {"exploration_noise", o.exploration_noise},
+          {"exploratory_per_start", o.exploratory_per_start},
+          {"sample_period", o.rollout.sample_period},
+          {"horizon", o.rollout.horizon},
+          {"eval_seed", eval_seed}};
+}
+
+}  // namespace
+
 int RunExampleCommand(const ExampleCommand& c) {
   const auto system = MakeSystem(c.system);
   // A sample period or horizon of 0 means the system's own default.
@@ -221,10 +241,7 @@ int RunExampleCommand(const ExampleCommand& c) {
   const Dataset base = RolloutMany(*system, nominal, starts, eval, eval_seed, "c0_");
   const Dataset learned =
       RolloutMany(*system, r.policy.AsController(), starts, eval, eval_seed, "learned_");
-  std::vector<ClosedLoopMetrics> mb, ml;
-  for (const auto& tr : base.trajectories) mb.push_back(EvaluateTrajectory(tr));
-  for (const auto& tr : learned.trajectories) ml.push_back(EvaluateTrajectory(tr));
-  const ClosedLoopSummary sb = Summarize(mb), sl = Summarize(ml);
+  const ClosedLoopSummary sb = SummarizeClosedLoop(base), sl = SummarizeClosedLoop(learned);
   // Certificate of the learned closed loop on the held-out starts: the strict
   // program on its own clean trajectories (V decreasing along every pair).
   const LyapunovSummary held_out = SolveLyapunov(learned, cfg.options.evaluation.lyapunov);
@@ -245,14 +262,7 @@ int RunExampleCommand(const ExampleCommand& c) {
                  {"system", c.system},
                  {"seed", cfg.options.seed},
                  {"options", ToJson(cfg.options)},
-                 {"online",
-                  {{"grid_starts", cfg.online.grid_starts},
-                   {"eval_starts", cfg.online.eval_starts},
-                   {"exploration_noise", cfg.online.exploration_noise},
-                   {"exploratory_per_start", cfg.online.exploratory_per_start},
-                   {"sample_period", cfg.online.rollout.sample_period},
-                   {"horizon", cfg.online.rollout.horizon},
-                   {"eval_seed", eval_seed}}},
+                 {"online", OnlineOptionsJson(cfg.online, eval_seed)},
                  {"iterations", IterationsJson(r)},
                  {"stop_reason", r.stop_reason},
                  {"initial_evaluation", ToJson(r.initial_evaluation)},

@@ -64,6 +64,47 @@ json RenderSectionOf(const FlightDataset& data) {
   return ParseJsonStrict(data.config_json, "the dataset's config").value("render", json());
 }
 
+// The panel of WriteLatentPca: each direction's latent path and its position
+// embedding projected on `axes`, and circles of radius |r - r*| = radius/3..radius.
+PlotPanel LatentPcaPanel(const std::vector<Eigen::MatrixXd>& latent,
+                         const std::vector<Eigen::MatrixXd>& embed, const Eigen::MatrixXd& axes,
+                         double radius) {
+  const int kDirections = static_cast<int>(latent.size());
+  PlotPanel p;
+  p.title = "latent s(I) - s(I*) along planar motions (PCA)";
+  p.xlabel = "PC 1 [latent ~ m]";
+  p.ylabel = "PC 2 [latent ~ m]";
+  p.equal_aspect = true;
+  for (int d = 0; d < kDirections; ++d) {
+    const Eigen::MatrixXd proj = latent[d] * axes, pe = embed[d] * axes;
+    PlotLine l, e;
+    for (int k = 0; k < proj.rows(); ++k) {
+      l.x.push_back(proj(k, 0));
+      l.y.push_back(proj(k, 1));
+      e.x.push_back(pe(k, 0));
+      e.y.push_back(pe(k, 1));
+    }
+    l.color = e.color = PaletteColor(d);
+    l.markers = true;
+    l.width_px = 1.4;
+    e.dashed = true;
+    e.width_px = 1.0;
+    if (d == 0) {
+      l.label = "psi(I) - psi(I*), 8 directions";
+      e.label = "phi(r) - phi(r*)";
+    }
+    p.lines.push_back(l);
+    p.lines.push_back(e);
+  }
+  for (int c = 1; c <= 3; ++c) {
+    const double dist = radius * c / 3.0;
+    char label[64];
+    std::snprintf(label, sizeof(label), "|r - r*| = %.2f m", dist);
+    p.circles.push_back({0, 0, dist, {0.35, 0.35, 0.35}, 1.0, true, c == 3 ? label : ""});
+  }
+  return p;
+}
+
 // The paper's MetricLearning panel b: latent trajectories s(I) - s(I*) of planar
 // motions (straight lines to r* from a ring in the y-z plane), projected on their
 // two principal directions, and circles of radius d: the latent distance the
@@ -113,38 +154,7 @@ json WriteLatentPca(const fs::path& png, const ImageEncoder& encoder, const Flig
   const Eigen::MatrixXd axes = svd.matrixV().leftCols(2);
   const Eigen::VectorXd sv = svd.singularValues();
   const double explained = (sv(0) * sv(0) + sv(1) * sv(1)) / sv.squaredNorm();
-  PlotPanel p;
-  p.title = "latent s(I) - s(I*) along planar motions (PCA)";
-  p.xlabel = "PC 1 [latent ~ m]";
-  p.ylabel = "PC 2 [latent ~ m]";
-  p.equal_aspect = true;
-  for (int d = 0; d < kDirections; ++d) {
-    const Eigen::MatrixXd proj = latent[d] * axes, pe = embed[d] * axes;
-    PlotLine l, e;
-    for (int k = 0; k < kSamples; ++k) {
-      l.x.push_back(proj(k, 0));
-      l.y.push_back(proj(k, 1));
-      e.x.push_back(pe(k, 0));
-      e.y.push_back(pe(k, 1));
-    }
-    l.color = e.color = PaletteColor(d);
-    l.markers = true;
-    l.width_px = 1.4;
-    e.dashed = true;
-    e.width_px = 1.0;
-    if (d == 0) {
-      l.label = "psi(I) - psi(I*), 8 directions";
-      e.label = "phi(r) - phi(r*)";
-    }
-    p.lines.push_back(l);
-    p.lines.push_back(e);
-  }
-  for (int c = 1; c <= 3; ++c) {
-    const double dist = radius * c / 3.0;
-    char label[64];
-    std::snprintf(label, sizeof(label), "|r - r*| = %.2f m", dist);
-    p.circles.push_back({0, 0, dist, {0.35, 0.35, 0.35}, 1.0, true, c == 3 ? label : ""});
-  }
+  const PlotPanel p = LatentPcaPanel(latent, embed, axes, radius);
   WriteFigurePng(png, {p},
                  {.title = "", .columns = 1, .panel_width_px = 720, .panel_height_px = 620});
   // The latent distance per metre along the rings (ideal 1).

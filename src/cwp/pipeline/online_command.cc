@@ -48,10 +48,11 @@ LatentFlights LoadLatentFlights(const fs::path& latent_csv, const fs::path& enco
 
 }  // namespace
 
-int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
-  c.options.Validate();
-  CheckOutputDirectory(c.out);
-  CWP_THROW_IF(c.stride < 1, "online: stride must be >= 1, got ", c.stride);
+namespace {
+
+// The flights of the online mode: every start of the scenario's training grid,
+// recorded every `stride`-th frame.
+EvaluationOptions GridFlights(const OnlineImagesCommand& c) {
   EvaluationOptions o;
   o.scenario = c.scenario;
   o.vehicle = c.vehicle;
@@ -60,21 +61,34 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   o.seed = c.seed;
   o.trajectory_stride = c.stride;
   o.Validate();
-  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  return o;
+}
+
+// c_0 = PBVS: its closed loop from the grid (true position), its flights `data`.
+FlightBatch PbvsBatch(const EvaluationOptions& o, const Dataset& data) {
+  FlightBatch initial;
+  initial.data = data;
+  const EvaluationSummary s =
+      Evaluate(o, MakePbvsController(TargetPosition(o.scenario)), RenderFn(), "pbvs");
+  initial.converged_fraction = s.overall.convergence_rate;
+  initial.median_settling_time_s = s.overall.median_time_to_converge_s;
+  return initial;
+}
+
+}  // namespace
+
+int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
+  c.options.Validate();
+  CheckOutputDirectory(c.out);
+  CWP_THROW_IF(c.stride < 1, "online: stride must be >= 1, got ", c.stride);
+  EvaluationOptions o = GridFlights(c);
   const LatentFlights f = LoadLatentFlights(c.latent_csv, c.encoder, o.scenario, c.scene, o.seed);
   const Dataset& data = f.data;
   const ImageEncoder& encoder = f.encoder;
   const ImageLoop& loop = f.loop;
   const Eigen::VectorXd& s_star = f.s_star;
 
-  // c_0 = PBVS: its closed loop from the grid (true position), its flights the data.
-  FlightBatch initial;
-  initial.data = data;
-  {
-    const EvaluationSummary s = Evaluate(o, MakePbvsController(r_star), RenderFn(), "pbvs");
-    initial.converged_fraction = s.overall.convergence_rate;
-    initial.median_settling_time_s = s.overall.median_time_to_converge_s;
-  }
+  const FlightBatch initial = PbvsBatch(o, data);
   EnsureDirectory(c.out / "online");
   json flights = json::array();
   const auto t0 = std::chrono::steady_clock::now();

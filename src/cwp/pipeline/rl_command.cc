@@ -18,12 +18,8 @@ using json = nlohmann::json;
 
 namespace {
 
-// Q along each action component at a few states of the data: where the critic
-// is defined (the data's action, marked) and where the actor looks (its action).
-// An offline critic that rises away from the data's actions is the failure the
-// actor then follows (extrapolation error).
-json QSlices(const RlTrainer& t, const Dataset& data, const fs::path& png,
-             const std::string& title) {
+// The (x, u) pairs of the data at the 20th, 50th, 80th and 95th percentiles of |x|.
+std::vector<std::pair<Eigen::VectorXd, Eigen::VectorXd>> PercentileStates(const Dataset& data) {
   std::vector<std::pair<Eigen::VectorXd, Eigen::VectorXd>> picks;  // (x, u)
   std::vector<double> norms;
   std::vector<std::pair<int, int>> where;
@@ -35,12 +31,21 @@ json QSlices(const RlTrainer& t, const Dataset& data, const fs::path& png,
   std::vector<int> order(norms.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
   std::sort(order.begin(), order.end(), [&](int a, int b) { return norms[a] < norms[b]; });
-  // States at the 20th, 50th, 80th and 95th percentiles of |x|.
   for (double q : {0.2, 0.5, 0.8, 0.95}) {
     const auto [j, i] = where[order[static_cast<size_t>(q * (order.size() - 1))]];
     picks.emplace_back(data.trajectories[j].x.row(i).transpose(),
                        data.trajectories[j].u.row(i).transpose());
   }
+  return picks;
+}
+
+// Q along each action component at a few states of the data: where the critic
+// is defined (the data's action, marked) and where the actor looks (its action).
+// An offline critic that rises away from the data's actions is the failure the
+// actor then follows (extrapolation error).
+json QSlices(const RlTrainer& t, const Dataset& data, const fs::path& png,
+             const std::string& title) {
+  const auto picks = PercentileStates(data);
   const Policy actor = t.actor();
   const Eigen::VectorXd u_max = actor.action_bound();
   const int K = 41, m = data.m;

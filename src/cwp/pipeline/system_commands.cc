@@ -74,6 +74,41 @@ int RunLogCommand(const LogCommand& c) {
   return 0;
 }
 
+namespace {
+
+// The LQR optimum of J = int |x|^2 + |u|^2 dt on the linearization (solved from
+// c_0's gain), clamped to the action bound, with its A, B and K for the report.
+struct Lqr {
+  Eigen::MatrixXd A, B, K;
+  Controller controller;
+};
+Lqr MakeLqr(const System& system, const Controller& nominal) {
+  const int n = system.state_dim(), m = system.action_dim();
+  Lqr l;
+  Linearize(system, &l.A, &l.B);
+  const Eigen::MatrixXd K0 = -LinearizeController(nominal, n);
+  l.K = SolveLqr(l.A, l.B, Eigen::MatrixXd::Identity(n, n), Eigen::MatrixXd::Identity(m, m), K0);
+  l.controller = [K = l.K, bound = system.action_bound()](const Eigen::VectorXd& x) {
+    Eigen::VectorXd u = -K * x;
+    for (int j = 0; j < u.size(); ++j) u(j) = std::clamp(u(j), -bound(j), bound(j));
+    return u;
+  };
+  return l;
+}
+
+// The learned D against the system's true derivative of V on held-out states and actions.
+json DCheckJson(const System& system, const CompareCommand& c, const Eigen::VectorXd& u_max) {
+  const DFunction d = DFunction::Load(c.policy);
+  const DTruthCheck check = CheckDAgainstTruth(system, d, u_max, c.starts, c.seed + 2);
+  return {{"samples", check.samples},
+          {"d_relative_rms", check.d_relative_rms},
+          {"grad_u_relative_rms", check.grad_relative_rms},
+          {"d_true_rms_over_norm2", check.d_true_rms},
+          {"truth", "D_true(x,u) = 2x'P f(x,u) with the learned P; held-out states and actions"}};
+}
+
+}  // namespace
+
 int RunCompareCommand(const CompareCommand& c) {
   const auto system = MakeSystem(c.system);
   CheckOutputDirectory(c.out);
@@ -89,18 +124,8 @@ int RunCompareCommand(const CompareCommand& c) {
   if (fs::exists(c.policy / "initial_policy" / "policy.json"))
     controllers.emplace_back("clone", Policy::Load(c.policy / "initial_policy").AsController());
   controllers.emplace_back("learned", learned.AsController());
-  // LQR of J = int |x|^2 + |u|^2 dt on the linearization, from c_0's gain.
-  Eigen::MatrixXd A, B;
-  Linearize(*system, &A, &B);
-  const Eigen::MatrixXd K0 = -LinearizeController(nominal, n);
-  const Eigen::MatrixXd K =
-      SolveLqr(A, B, Eigen::MatrixXd::Identity(n, n), Eigen::MatrixXd::Identity(m, m), K0);
-  const Eigen::VectorXd bound = system->action_bound();
-  controllers.emplace_back("lqr", [K, bound](const Eigen::VectorXd& x) {
-    Eigen::VectorXd u = -K * x;
-    for (int j = 0; j < u.size(); ++j) u(j) = std::clamp(u(j), -bound(j), bound(j));
-    return u;
-  });
+  const Lqr lqr = MakeLqr(*system, nominal);
+  controllers.emplace_back("lqr", lqr.controller);
 
   RolloutOptions rollout;
   rollout.sample_period = system->default_sample_period();
@@ -125,22 +150,13 @@ int RunCompareCommand(const CompareCommand& c) {
                  {"lqr",
                   {{"Q", "I"},
                    {"R", "I"},
-                   {"K", MatrixToJson(K)},
-                   {"A", MatrixToJson(A)},
-                   {"B", MatrixToJson(B)}}},
+                   {"K", MatrixToJson(lqr.K)},
+                   {"A", MatrixToJson(lqr.A)},
+                   {"B", MatrixToJson(lqr.B)}}},
                  {"controllers", rows},
                  {"program", kProgram}};
-  if (fs::exists(c.policy / "dfunction.json")) {
-    const DFunction d = DFunction::Load(c.policy);
-    const DTruthCheck check =
-        CheckDAgainstTruth(*system, d, learned.action_bound(), c.starts, c.seed + 2);
-    report["d_check"] = {
-        {"samples", check.samples},
-        {"d_relative_rms", check.d_relative_rms},
-        {"grad_u_relative_rms", check.grad_relative_rms},
-        {"d_true_rms_over_norm2", check.d_true_rms},
-        {"truth", "D_true(x,u) = 2x'P f(x,u) with the learned P; held-out states and actions"}};
-  }
+  if (fs::exists(c.policy / "dfunction.json"))
+    report["d_check"] = DCheckJson(*system, c, learned.action_bound());
   // The learned policy's seed and options, so that the comparison names what it compared.
   if (fs::exists(c.policy / "report.json")) {
     const json learn = ParseConfig(c.policy / "report.json");
