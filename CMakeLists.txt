@@ -78,6 +78,18 @@ if(CWP_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
 endif()
+# A layer's private headers live in src/cwp/<layer>/private/cwp/<layer>/ and are
+# included as "cwp/<layer>/X.h" from that root, which is on the include path of
+# the layer itself and of the layers docs/architecture.md lets read them (its
+# `internal` lines), and of the tests and benchmarks; for every other layer the
+# include does not compile.
+file(GLOB CWP_PRIVATE_INCLUDE_DIRS LIST_DIRECTORIES true ${PROJECT_SOURCE_DIR}/src/cwp/*/private)
+function(cwp_private_headers target)
+  foreach(layer ${ARGN})
+    target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR}/src/cwp/${layer}/private)
+  endforeach()
+endfunction()
+
 function(cwp_add_test name)
   if(NOT CWP_BUILD_TESTS)
     return()
@@ -88,6 +100,7 @@ function(cwp_add_test name)
   cmake_parse_arguments(ARG "" "SERIAL" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${CWP_PRIVATE_INCLUDE_DIRS})
   target_compile_definitions(${name} PRIVATE
     CWP_BINARY_DIR="${CMAKE_BINARY_DIR}" CWP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   if(ARG_SERIAL)
@@ -146,7 +159,8 @@ install(TARGETS ${CWP_LIBRARY_TARGETS} cwp_hdf5 cwp_all EXPORT cwpTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS cwp RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY src/cwp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
-        FILES_MATCHING PATTERN "*.h" PATTERN "test_*.h" EXCLUDE PATTERN "app" EXCLUDE)
+        FILES_MATCHING PATTERN "*.h" PATTERN "test_*.h" EXCLUDE PATTERN "app" EXCLUDE
+        PATTERN "private" EXCLUDE)
 install(FILES ${CWP_GENERATED_DIR}/cwp/version.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/cwp)
 install(DIRECTORY assets/ DESTINATION ${CMAKE_INSTALL_DATADIR}/cwp/assets)
 install(EXPORT cwpTargets NAMESPACE cwp:: DESTINATION ${CWP_INSTALL_CMAKEDIR})

@@ -73,7 +73,9 @@ def main() -> int:
     for layer in present:
         if layer not in direct:
             continue
-        for path in sorted((src / layer).iterdir()):
+        private = src / layer / "private" / "cwp" / layer
+        files = list((src / layer).iterdir()) + (list(private.iterdir()) if private.is_dir() else [])
+        for path in sorted(files):
             if path.suffix not in (".h", ".cc"):
                 continue
             is_test = path.name.endswith("_test.cc") or path.name.startswith("test_")

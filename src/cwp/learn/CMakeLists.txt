@@ -1,5 +1,6 @@
 # cwp_learn: libtorch networks and training utilities. Torch stays in this
 # layer's .cc files and internal headers (mlp.h); threads.h is torch-free.
 add_library(cwp_learn threads.cc mlp.cc)
+cwp_private_headers(cwp_learn learn)
 target_link_libraries(cwp_learn PUBLIC cwp_core "${TORCH_LIBRARIES}" PRIVATE ${CMAKE_DL_LIBS})
 cwp_add_test(mlp_test SOURCES mlp_test.cc LIBS cwp_learn)
