@@ -26,13 +26,6 @@ namespace cwp {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-namespace {
-
-volatile std::sig_atomic_t g_stop = 0;
-void OnStop(int) { g_stop = 1; }
-
-}  // namespace
-
 EncoderTrainOptions EncoderOptionsFromJson(const json& j, const fs::path& path) {
   return EncoderTrainOptionsFromConfig(j, path.string());
 }
@@ -203,28 +196,16 @@ namespace {
 // checkpoint stays; --resume continues).
 EncoderTrainSummary TrainWithProgress(const EncoderTrainOptions& o, const FlightDataset& data,
                                       const TrainEncoderCommand& c) {
-  g_stop = 0;
-  auto prev_int = std::signal(SIGINT, OnStop);
-  auto prev_term = std::signal(SIGTERM, OnStop);
-  EncoderTrainSummary s;
+  const StopSignals stop;
   Progress progress("train-encoder", c.quiet);
-  try {
-    s = TrainEncoder(o, data, c.out, c.resume, [&](const EncoderTrainProgress& p) {
-      char detail[64];
-      std::snprintf(detail, sizeof detail, "steps (epoch %d/%d)  loss %.4f", p.epoch, p.epochs,
-                    p.loss);
-      progress.Update(static_cast<long>(p.epoch - 1) * p.steps + p.step,
-                      static_cast<long>(p.epochs) * p.steps, detail, p.eta_s);
-      return g_stop == 0;
-    });
-  } catch (...) {
-    std::signal(SIGINT, prev_int);
-    std::signal(SIGTERM, prev_term);
-    throw;
-  }
-  std::signal(SIGINT, prev_int);
-  std::signal(SIGTERM, prev_term);
-  return s;
+  return TrainEncoder(o, data, c.out, c.resume, [&](const EncoderTrainProgress& p) {
+    char detail[64];
+    std::snprintf(detail, sizeof detail, "steps (epoch %d/%d)  loss %.4f", p.epoch, p.epochs,
+                  p.loss);
+    progress.Update(static_cast<long>(p.epoch - 1) * p.steps + p.step,
+                    static_cast<long>(p.epochs) * p.steps, detail, p.eta_s);
+    return !stop.requested();
+  });
 }
 
 // The control loop's case, one frame at batch 1: the median of 30 encodes [ms].

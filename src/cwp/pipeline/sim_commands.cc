@@ -33,13 +33,6 @@ namespace cwp {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-namespace {
-
-volatile std::sig_atomic_t g_interrupted = 0;
-void OnSignal(int) { g_interrupted = 1; }
-
-}  // namespace
-
 int RunCollectCommand(const CollectCommand& c) {
   const json config = ParseConfig(c.config);
   CheckKeys(config, {"collect", "camera", "scene"}, "", c.config);
@@ -75,12 +68,10 @@ int RunCollectCommand(const CollectCommand& c) {
     render_config = cam.ToJson();
   }
 
-  g_interrupted = 0;
-  auto previous_int = std::signal(SIGINT, OnSignal);
-  auto previous_term = std::signal(SIGTERM, OnSignal);
   FlightDatasetWriter writer(data_file);
   CollectSummary s;
   {
+    const StopSignals stop;
     Progress progress("collect", c.quiet);
     s = CollectWithCameras(
         options, camera, writer,
@@ -89,12 +80,10 @@ int RunCollectCommand(const CollectCommand& c) {
           std::snprintf(detail, sizeof detail, "trajectories  frames %ld  final error %.3f m %s",
                         p.frames, p.final_error_m, p.converged ? "converged" : "NOT converged");
           progress.Update(p.trajectory + 1, p.total, detail);
-          return g_interrupted == 0;
+          return !stop.requested();
         },
         render_config);
   }
-  std::signal(SIGINT, previous_int);
-  std::signal(SIGTERM, previous_term);
   CWP_THROW_IF(s.interrupted, "collection interrupted after ", s.trajectories, " trajectories; no ",
                data_file.string(), " written");
   writer.Finish();

@@ -1,5 +1,6 @@
 #include "cwp/report/progress.h"
 
+#include <csignal>
 #include <cstdio>
 
 #include "cwp/report/report.h"
@@ -48,5 +49,23 @@ void Progress::Update(long done, long total, const std::string& detail, double e
   }
   std::fflush(stderr);
 }
+
+namespace {
+volatile std::sig_atomic_t g_stop_requested = 0;
+extern "C" void OnStopSignal(int) { g_stop_requested = 1; }
+}  // namespace
+
+StopSignals::StopSignals() {
+  g_stop_requested = 0;
+  previous_int_ = std::signal(SIGINT, OnStopSignal);
+  previous_term_ = std::signal(SIGTERM, OnStopSignal);
+}
+
+StopSignals::~StopSignals() {
+  std::signal(SIGINT, previous_int_);
+  std::signal(SIGTERM, previous_term_);
+}
+
+bool StopSignals::requested() const { return g_stop_requested != 0; }
 
 }  // namespace cwp

@@ -34,4 +34,22 @@ class Progress {
   bool printed_ = false;
 };
 
+/// While alive, SIGINT and SIGTERM set a flag instead of ending the process, so
+/// that a long operation (collect, train-encoder) stops at a point where what it
+/// made stays valid; the previous handlers come back on destruction, exceptions
+/// included. One at a time.
+class StopSignals {
+ public:
+  StopSignals();
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+  ~StopSignals();
+  /// True once SIGINT or SIGTERM arrived.
+  bool requested() const;
+
+ private:
+  void (*previous_int_)(int);
+  void (*previous_term_)(int);
+};
+
 }  // namespace cwp

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <csignal>
 #include <string>
 
 namespace cwp {
@@ -40,6 +41,23 @@ TEST(Progress, QuietPrintsNothing) {
     p.Update(1, 1);
   }
   EXPECT_EQ(testing::internal::GetCapturedStderr(), "");
+}
+
+volatile std::sig_atomic_t g_outer = 0;
+extern "C" void OuterHandler(int) { g_outer = g_outer + 1; }
+
+TEST(StopSignals, SigintSetsTheFlagWhileAliveAndThePreviousHandlerReturns) {
+  std::signal(SIGINT, OuterHandler);
+  {
+    const StopSignals stop;
+    EXPECT_FALSE(stop.requested());
+    std::raise(SIGINT);
+    EXPECT_TRUE(stop.requested());
+    EXPECT_EQ(g_outer, 0);
+  }
+  std::raise(SIGINT);
+  EXPECT_EQ(g_outer, 1);
+  std::signal(SIGINT, SIG_DFL);
 }
 
 }  // namespace
