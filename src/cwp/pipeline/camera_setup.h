@@ -34,21 +34,8 @@ T ConfigValue(const nlohmann::json& j, const char* key, T fallback, const std::s
   if (!j.contains(key)) return fallback;
   return JsonAs<T>(j.at(key), config.string() + ": " + (where.empty() ? "" : where + ".") + key);
 }
-/// ConfigValue of a number that must lie in `range`.
-inline double ConfigNumber(const nlohmann::json& j, const char* key, double fallback,
-                           const JsonRange& range, const std::string& where,
-                           const std::filesystem::path& config) {
-  if (!j.contains(key)) return fallback;
-  return JsonNumber(j.at(key), config.string() + ": " + (where.empty() ? "" : where + ".") + key,
-                    range);
-}
-/// ConfigValue of an integer that must lie in [lo, hi].
-inline int ConfigInt(const nlohmann::json& j, const char* key, int fallback, int lo, int hi,
-                     const std::string& where, const std::filesystem::path& config) {
-  if (!j.contains(key)) return fallback;
-  return static_cast<int>(JsonInteger(
-      j.at(key), config.string() + ": " + (where.empty() ? "" : where + ".") + key, lo, hi));
-}
+
+/// The camera preset `name` (errors name `config`).
 CameraIntrinsics CameraPreset(const std::string& name, const std::filesystem::path& config);
 
 struct CameraSetup {
