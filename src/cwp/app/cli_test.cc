@@ -681,7 +681,7 @@ std::string TinyRunConfig(bool ablation) {
                              "seed": 2}},
     "latent": {"stride": "auto", "min_state_norm": "auto"},
     "seeds": [1, 2],
-    "dlearning": {"iterations": 2, "policy_steps": 200, "ablation": )") +
+    "dlearning": {"max_iterations": 2, "policy_steps": 200, "ablation": )") +
          (ablation ? "true" : "false") + R"(},
     "baselines": {"algorithms": ["bc", "ddpg", "ddpg_online", "td3bc"], "steps": 300, "hidden": 32,
                   "ddpg_online": {"rounds": 2, "flights_per_round": 2}},
@@ -904,8 +904,8 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   // Online mode on the same data: collect, encoder and latent stay cached; every
   // iteration flies its candidate from the 26 training starts, from images.
   std::string online_cfg = ReadFile(config);
-  online_cfg.replace(online_cfg.find("\"iterations\": 2"), 15,
-                     "\"mode\": \"online\", \"iterations\": 2");
+  online_cfg.replace(online_cfg.find("\"max_iterations\": 2"), 19,
+                     "\"mode\": \"online\", \"max_iterations\": 2");
   // Online flights are budgeted for one seed.
   const std::string two_seeds = "\"seeds\": [1, 2]";
   online_cfg.replace(online_cfg.find(two_seeds), two_seeds.size(), "\"seeds\": [1]");
@@ -1005,12 +1005,12 @@ TEST(Cli, StrictJsonAndSizeCapsRefuseBadConfigs) {
     EXPECT_FALSE(fs::exists(out.string() + ".part")) << text;
   }
   // The pipeline's config: checked before any stage runs.
-  WriteFileAtomic(cfg, R"({"dlearning": {"iterations": 64.7}})");
+  WriteFileAtomic(cfg, R"({"dlearning": {"max_iterations": 64.7}})");
   const fs::path run_out = Fresh("strict_run_out");
   const RunResult rr = RunCwp("run --config " + cfg.string() + " --out " + run_out.string());
   EXPECT_EQ(rr.exit_code, 1);
   EXPECT_THAT(rr.err,
-              HasSubstr(cfg.string() + ": dlearning.iterations must be an integer, got 64.7"));
+              HasSubstr(cfg.string() + ": dlearning.max_iterations must be an integer, got 64.7"));
   EXPECT_EQ(std::count(rr.err.begin(), rr.err.end(), '\n'), 1) << rr.err;
   EXPECT_FALSE(fs::exists(run_out / "stages"));
   // The simulator's collection: a grid too large, before any frame is rendered.
@@ -1105,7 +1105,7 @@ std::string KillTestConfig() {
                              "seed": 2}},
     "latent": {"stride": "auto", "min_state_norm": "auto"},
     "seeds": [1],
-    "dlearning": {"iterations": 1, "policy_steps": 50, "hidden": 16, "ablation": false},
+    "dlearning": {"max_iterations": 1, "policy_steps": 50, "hidden": 16, "ablation": false},
     "baselines": {"algorithms": ["bc", "ddpg"], "steps": 50, "hidden": 16, "workers": 1},
     "evaluate": {"vehicle": "kinematic", "random_starts": 2, "no_grid": true, "seed": 5, "threads": 1,
                  "horizon_s": 3, "extrapolation_starts": 0,

@@ -5,8 +5,12 @@
 
 #include <ostream>
 
+#include "cwp/core/options_table.h"
+#include "cwp/dlearning/dlearning_json.h"
+#include "cwp/evaluation/evaluation.h"
 #include "cwp/flight/tello_settings.h"
 #include "cwp/flightdata/collect.h"
+#include "cwp/pipeline/run_config.h"
 #include "cwp/render/camera_stream.h"
 #include "cwp/rl/offline_rl.h"
 #include "cwp/vision/encoder.h"
@@ -36,6 +40,20 @@ int RunConfigReferenceCommand(std::ostream& out) {
          "section, and in each algorithm's own object there, which overrides them; defaults "
          "are the published ones of each algorithm, DDPG's shown)\n\n"
       << RlOptionsTable().Markdown(RlOptions::Defaults(RlAlgorithm::kDdpg))
+      << "\n## `latent` (how `cwp run` samples the encoded frames)\n\n"
+      << RunLatentTable().Markdown()
+      << "\n## `dlearning` (D-learning in a `cwp run` config; the same keys as the "
+         "`options` policy.json records, with `evaluation.lyapunov.min_state_norm` the latent "
+         "stage's)\n\n"
+      << RunDLearningTable().Markdown()
+      << "\n## `evaluate` (the closed-loop evaluation of a `cwp run` config)\n\n"
+      << RunEvaluateTable().Markdown()
+      << "\n## `online` (the online experiment of `cwp example`, as example.json records "
+         "it)\n\n"
+      << OnlineOptionsTable().Markdown()
+      << "\n## `evaluation` (the `options` of evaluation.json: what `cwp evaluate` "
+         "flew)\n\n"
+      << EvaluationOptionsTable().Markdown()
       << "\n## `tello` (the drone, its link and its safety layer, in `cwp fly`, "
          "`cwp collect-real` and `cwp tello-emulator` configs)\n\n"
       << TelloSettingsTable().Markdown()

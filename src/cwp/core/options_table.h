@@ -42,6 +42,16 @@ inline std::string FormatNumber(double v) {
   return buf;
 }
 
+/// `text` with every '|' escaped, so that it stays inside one Markdown table cell.
+inline std::string EscapePipes(const std::string& text) {
+  std::string out;
+  for (const char c : text) {
+    if (c == '|') out += '\\';
+    out += c;
+  }
+  return out;
+}
+
 /// One row of a documentation table.
 struct DocRow {
   std::string key, type, allowed, fallback, doc;
@@ -129,6 +139,124 @@ class OptionsTable {
                    std::invoke(member, s), "'");
     };
     e.write = [member](const S& s) { return nlohmann::json(std::invoke(member, s)); };
+    entries_.push_back(std::move(e));
+    return *this;
+  }
+
+  /// A number or integer field that also takes the string `word` (e.g. "auto"),
+  /// which stands for a value below `range`: reading the word stores
+  /// `sentinel` (below range.lo), and any value below range.lo is written as
+  /// the word. Values inside `range` read and check as Field's.
+  template <class M, class T = Field_t<M>>
+  OptionsTable& FieldOrWord(const char* key, M member, const char* word, T sentinel,
+                            const char* doc, JsonRange range) {
+    static_assert(std::is_arithmetic_v<T> && !std::is_same_v<T, bool>,
+                  "OptionsTable::FieldOrWord: a number or an integer");
+    CWP_THROW_IF(!(static_cast<double>(sentinel) < range.lo), "OptionsTable ", what_, ".", key,
+                 ": the sentinel of '", word, "' must lie below the range");
+    Field(key, member, doc, range);
+    Entry& e = entries_.back();
+    e.type += std::string(" or '") + word + "'";
+    if (e.allowed.empty()) e.allowed = range.ToString();
+    e.allowed += std::string(" or '") + word + "'";
+    e.read = [member, word = std::string(word), sentinel, range, key, read = e.read](
+                 const JsonObject& o, S* s) {
+      const nlohmann::json& v = o.Raw(key);
+      if (v.is_null()) return;  // absent: the current value, perhaps the word's
+      if (!v.is_string()) return read(o, s);
+      CWP_THROW_IF(v.get<std::string>() != word, o.Name(key), " must be a number in ",
+                   range.ToString(), " or \"", word, "\", got ", v.dump());
+      std::invoke(member, *s) = sentinel;
+    };
+    e.check = [member, range, check = e.check](const S& s) {
+      if (static_cast<double>(std::invoke(member, s)) < range.lo) return;
+      check(s);
+    };
+    e.write = [member, word = std::string(word), range](const S& s) {
+      const T v = std::invoke(member, s);
+      return static_cast<double>(v) < range.lo ? nlohmann::json(word) : nlohmann::json(v);
+    };
+    return *this;
+  }
+
+  /// An enum field, written and read as one of the names in `names`.
+  template <class M, class E = Field_t<M>>
+  OptionsTable& Enum(const char* key, M member, std::vector<std::pair<std::string, E>> names,
+                     const char* doc) {
+    static_assert(std::is_enum_v<E>, "OptionsTable::Enum: an enum field");
+    std::vector<std::string> choices;
+    for (const auto& [name, value] : names) choices.push_back(name);
+    auto name_of = [names](E v) {
+      for (const auto& [name, value] : names)
+        if (value == v) return name;
+      return std::string();
+    };
+    Entry e = NewEntry(key, doc);
+    e.type = "string";
+    e.allowed = Join(choices);
+    e.read = [member, names, choices, name_of, key](const JsonObject& o, S* s) {
+      const std::string name = o.Choice(key, name_of(std::invoke(member, *s)), choices);
+      for (const auto& [n, value] : names)
+        if (n == name) std::invoke(member, *s) = value;
+    };
+    e.check = [member, name_of, choices, key, what = what_](const S& s) {
+      CWP_THROW_IF(name_of(std::invoke(member, s)).empty(), what, " ", key, " must be one of ",
+                   Join(choices), ", got the value ",
+                   static_cast<long long>(std::invoke(member, s)));
+    };
+    e.write = [member, name_of](const S& s) {
+      return nlohmann::json(name_of(std::invoke(member, s)));
+    };
+    entries_.push_back(std::move(e));
+    return *this;
+  }
+
+  /// A list of strings; when `choices` is not empty, each must be one of them.
+  template <class M>
+  OptionsTable& Strings(const char* key, M member, const char* doc,
+                        std::vector<std::string> choices = {}) {
+    Entry e = NewEntry(key, doc);
+    e.type = "array of strings";
+    e.allowed = choices.empty() ? "" : "each one of " + Join(choices);
+    auto check_one = [choices](const std::string& name, const std::string& where) {
+      if (choices.empty()) return;
+      for (const auto& c : choices)
+        if (name == c) return;
+      throw Error(where + ": '" + name + "' is not one of " + Join(choices));
+    };
+    e.read = [member, check_one, key](const JsonObject& o, S* s) {
+      const nlohmann::json& v = o.Raw(key);
+      if (v.is_null()) return;
+      CWP_THROW_IF(!v.is_array(), o.Name(key), " must be an array of strings, got ", v.dump());
+      std::vector<std::string> out;
+      for (std::size_t i = 0; i < v.size(); ++i) {
+        const std::string where = o.Name(key) + "[" + std::to_string(i) + "]";
+        out.push_back(JsonString(v[i], where));
+        check_one(out.back(), where);
+      }
+      std::invoke(member, *s) = std::move(out);
+    };
+    e.check = [member, check_one, key, what = what_](const S& s) {
+      for (const auto& name : std::invoke(member, s)) check_one(name, what + " " + key);
+    };
+    e.write = [member](const S& s) { return nlohmann::json(std::invoke(member, s)); };
+    entries_.push_back(std::move(e));
+    return *this;
+  }
+
+  /// A JSON object kept as it is, for a reader elsewhere (`doc` says which).
+  template <class M>
+  OptionsTable& Object(const char* key, M member, const char* doc) {
+    Entry e = NewEntry(key, doc);
+    e.type = "object";
+    e.read = [member, key](const JsonObject& o, S* s) {
+      const nlohmann::json& v = o.Raw(key);
+      if (v.is_null()) return;
+      CWP_THROW_IF(!v.is_object(), o.Name(key), " must be an object, got ", v.dump());
+      std::invoke(member, *s) = v;
+    };
+    e.check = [](const S&) {};
+    e.write = [member](const S& s) { return std::invoke(member, s); };
     entries_.push_back(std::move(e));
     return *this;
   }
@@ -269,7 +397,7 @@ class OptionsTable {
     out << "| key | type | allowed | default | meaning |\n|---|---|---|---|---|\n";
     for (const auto& r : RowsWithPrefix("", Write(defaults)))
       out << "| `" << r.key << "` | " << r.type << " | " << r.allowed << " | " << r.fallback
-          << " | " << r.doc << " |\n";
+          << " | " << options_internal::EscapePipes(r.doc) << " |\n";
     return out.str();
   }
   std::vector<options_internal::DocRow> RowsWithPrefix(const std::string& prefix,

@@ -178,5 +178,80 @@ TEST(OptionsTable, AccessorsReadAndWriteFieldsOfMemberStructsUnderAnotherLayout)
   EXPECT_THAT(t.Markdown(), HasSubstr("| `limits.gain` | number | (0, 10] | 0.6 | gain [1/s] |"));
 }
 
+enum class Solver { kDense, kSdpa };
+struct Kinds {
+  double ridge = -1.0;  // < 0: "cross-validated"
+  int stride = 0;       // 0: "auto"
+  Solver solver = Solver::kDense;
+  std::vector<std::string> names{"a", "b"};
+  json extra = json::object();
+};
+
+const OptionsTable<Kinds>& KindsTable() {
+  static const OptionsTable<Kinds> t = [] {
+    OptionsTable<Kinds> t("kinds");
+    t.FieldOrWord("ridge", &Kinds::ridge, "cross-validated", -1.0, "ridge | or chosen",
+                  JsonRange::ClosedOpen(0, 1e9));
+    t.FieldOrWord("stride", &Kinds::stride, "auto", 0, "stride", JsonRange::Closed(1, 100));
+    t.Enum("solver", &Kinds::solver, {{"dense", Solver::kDense}, {"sdpa", Solver::kSdpa}},
+           "solver");
+    t.Strings("names", &Kinds::names, "names", {"a", "b", "c"});
+    t.Object("extra", &Kinds::extra, "read elsewhere");
+    return t;
+  }();
+  return t;
+}
+
+std::string KindsError(const char* text) {
+  try {
+    KindsTable().Read(json::parse(text), "k.json", "");
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(OptionsTable, WordsEnumsListsAndObjectsReadWriteAndRefuseByName) {
+  const Kinds d = KindsTable().Read(json::object(), "k.json", "");
+  EXPECT_EQ(KindsTable().Write(d),
+            json::parse(R"({"ridge": "cross-validated", "stride": "auto", "solver": "dense",
+                            "names": ["a", "b"], "extra": {}})"));
+  const Kinds k =
+      KindsTable().Read(json::parse(R"({"ridge": 0.5, "stride": 7, "solver": "sdpa", "names": ["c"],
+                      "extra": {"x": 1}})"),
+                        "k.json", "");
+  EXPECT_EQ(k.ridge, 0.5);
+  EXPECT_EQ(k.stride, 7);
+  EXPECT_EQ(k.solver, Solver::kSdpa);
+  EXPECT_EQ(k.names, std::vector<std::string>{"c"});
+  EXPECT_EQ(k.extra, json::parse(R"({"x": 1})"));
+  // Write then read is the identity, words included.
+  const Kinds w = KindsTable().Read(KindsTable().Write(d), "k.json", "");
+  EXPECT_EQ(w.ridge, -1.0);
+  EXPECT_EQ(w.stride, 0);
+  EXPECT_THAT(KindsError(R"({"stride": "automatic"})"),
+              HasSubstr("k.json: stride must be a number in [1, 100] or \"auto\""));
+  EXPECT_THAT(KindsError(R"({"stride": 0})"), HasSubstr("k.json: stride must be in [1, 100]"));
+  EXPECT_THAT(KindsError(R"({"ridge": -2})"), HasSubstr("k.json: ridge must be in [0, 1e+09)"));
+  EXPECT_THAT(KindsError(R"({"solver": "cvx"})"), HasSubstr("k.json: solver"));
+  EXPECT_THAT(KindsError(R"({"names": ["a", "d"]})"),
+              HasSubstr("k.json: names[1]: 'd' is not one of 'a', 'b', 'c'"));
+  EXPECT_THAT(KindsError(R"({"names": "a"})"), HasSubstr("k.json: names must be an array"));
+  EXPECT_THAT(KindsError(R"({"extra": 3})"), HasSubstr("k.json: extra must be an object"));
+  // Check: below the range is the word; inside it the range holds.
+  Kinds c;
+  c.ridge = -0.5;
+  EXPECT_NO_THROW(KindsTable().Check(c));
+  c.stride = 101;
+  EXPECT_THROW(KindsTable().Check(c), Error);
+  c = Kinds();
+  c.names = {"z"};
+  EXPECT_THROW(KindsTable().Check(c), Error);
+  // The documentation: the word beside the range, pipes escaped inside a cell.
+  const std::string md = KindsTable().Markdown();
+  EXPECT_THAT(md, HasSubstr("| `stride` | integer or 'auto' | [1, 100] or 'auto' | \"auto\" |"));
+  EXPECT_THAT(md, HasSubstr("| ridge \\| or chosen |"));
+}
+
 }  // namespace
 }  // namespace cwp

@@ -13,6 +13,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/input_limits.h"
+#include "cwp/dlearning/dlearning_json.h"
 #include "cwp/dlearning/networks.h"
 #include "cwp/learn/threads.h"
 
@@ -471,41 +472,12 @@ bool Converged(const std::vector<IterationRecord>& its, double tol) {
 }  // namespace
 
 void DLearningOptions::Validate() const {
+  DLearningOptionsTable().Check(*this);
   evaluation.Validate();
-  CWP_THROW_IF(hidden < 1 || hidden > kMaxNetworkWidth, "hidden must be in [1, ", kMaxNetworkWidth,
-               "], got ", hidden);
-  CWP_THROW_IF(layers < 2 || layers > kMaxNetworkLayers, "layers must be in [2, ",
-               kMaxNetworkLayers, "], got ", layers);
-  CWP_THROW_IF(policy_steps < 0 || policy_steps > 10'000'000,
-               "policy_steps must be in [0, 10000000], got ", policy_steps);
-  CWP_THROW_IF(bc_steps < 1 || bc_steps > 10'000'000, "bc_steps must be in [1, 10000000], got ",
-               bc_steps);
-  CWP_THROW_IF(!(policy_learning_rate > 0 && policy_learning_rate <= 10) ||
-                   !(bc_learning_rate > 0 && bc_learning_rate <= 10),
-               "learning rates must be in (0, 10], got policy_learning_rate=", policy_learning_rate,
-               " and bc_learning_rate=", bc_learning_rate);
-  CWP_THROW_IF(!std::isfinite(trust_region) || trust_region == 0.0 || trust_region > 1.0,
-               "trust_region must be in (0, 1], or < 0 to derive it from the data, got ",
-               trust_region);
-  CWP_THROW_IF(!(trust_weight >= 0) || !(mean_weight >= 0),
-               "trust_weight and mean_weight must be >= 0");
-  CWP_THROW_IF(!(target_quantile >= 0 && target_quantile <= 1),
-               "target_quantile must be in [0, 1], got ", target_quantile);
-  CWP_THROW_IF(!(softmin_temperature > 0), "softmin_temperature must be > 0, got ",
-               softmin_temperature);
-  CWP_THROW_IF(batch_size < 1 || batch_size > 1'000'000, "batch_size must be in [1, 1000000], got ",
-               batch_size);
-  CWP_THROW_IF(max_iterations < 1 || max_iterations > 10000,
-               "max_iterations must be in [1, 10000], got ", max_iterations);
-  CWP_THROW_IF(!(stop_tolerance >= 0), "stop_tolerance must be >= 0, got ", stop_tolerance);
 }
 
 void OnlineOptions::Validate() const {
-  CWP_THROW_IF(grid_starts < 1, "grid_starts must be >= 1, got ", grid_starts);
-  CWP_THROW_IF(eval_starts < 0, "eval_starts must be >= 0, got ", eval_starts);
-  CWP_THROW_IF(!(exploration_noise >= 0), "exploration_noise must be >= 0, got ",
-               exploration_noise);
-  CWP_THROW_IF(exploratory_per_start < 0, "exploratory_per_start must be >= 0");
+  OnlineOptionsTable().Check(*this);
   rollout.Validate();
 }
 

@@ -1,12 +1,18 @@
 #include "cwp/dlearning/dlearning_json.h"
 
 #include <cstdio>
+#include <limits>
 
+#include "cwp/core/input_limits.h"
 #include "cwp/core/json_write.h"
 #include "cwp/lyapunov/lyapunov_json.h"
 
 namespace cwp {
 using json = nlohmann::json;
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+}  // namespace
 
 json ToJson(const IterationRecord& r) {
   json j = {{"k", r.k},
@@ -45,24 +51,77 @@ json ToJson(const IterationRecord& r) {
   return j;
 }
 
-json ToJson(const DLearningOptions& o) {
-  return {
-      {"hidden", o.hidden},
-      {"layers", o.layers},
-      {"evaluation", ToJson(o.evaluation)},
-      {"policy_steps", o.policy_steps},
-      {"policy_learning_rate", o.policy_learning_rate},
-      {"trust_region", o.trust_region < 0 ? json("derived from the data") : json(o.trust_region)},
-      {"trust_weight", o.trust_weight},
-      {"mean_weight", o.mean_weight},
-      {"target_quantile", o.target_quantile},
-      {"softmin_temperature", o.softmin_temperature},
-      {"bc_steps", o.bc_steps},
-      {"batch_size", o.batch_size},
-      {"max_iterations", o.max_iterations},
-      {"stop_tolerance", o.stop_tolerance},
-      {"seed", o.seed}};
+const OptionsTable<DLearningOptions>& DLearningOptionsTable() {
+  static const OptionsTable<DLearningOptions> t = [] {
+    using O = DLearningOptions;
+    const JsonRange learning_rate = JsonRange::OpenClosed(0, 10);
+    const JsonRange non_negative = JsonRange::ClosedOpen(0, kInf);
+    OptionsTable<O> t("dlearning");
+    t.Field("hidden", &O::hidden, "width of the hidden layers of the policy network N_c",
+            JsonRange::Closed(1, kMaxNetworkWidth));
+    t.Field("layers", &O::layers, "perceptron layers of N_c (the paper: 4)",
+            JsonRange::Closed(2, kMaxNetworkLayers));
+    t.Sub("evaluation", &O::evaluation, PolicyEvaluationOptionsTable(),
+          "the joint policy evaluation (Lyapunov program and D-function fit)");
+    t.Field("policy_steps", &O::policy_steps, "Adam steps of policy improvement per iteration",
+            JsonRange::Closed(0, 10'000'000));
+    t.Field("policy_learning_rate", &O::policy_learning_rate, "Adam step of policy improvement",
+            learning_rate);
+    t.FieldOrWord("trust_region", &O::trust_region, "derived from the data", -1.0,
+                  "delta: allowed |c - c_ref| / u_max per iteration at |x| >= median |x|, or the "
+                  "median spread of the logged actions around c_0 there",
+                  JsonRange::OpenClosed(0, 1));
+    t.Field("trust_weight", &O::trust_weight, "mu, the trust region's weight; 0: none",
+            non_negative);
+    t.Field("mean_weight", &O::mean_weight, "nu, the mean decrease's weight beside the softmin",
+            non_negative);
+    t.Field("target_quantile", &O::target_quantile, "q_target: this quantile of q under c_ref",
+            JsonRange::Closed(0, 1));
+    t.Field("softmin_temperature", &O::softmin_temperature,
+            "tau, relative to the median q of c_ref", JsonRange::Open(0, kInf));
+    t.Field("bc_steps", &O::bc_steps, "Adam steps of the behaviour clone c_0",
+            JsonRange::Closed(1, 10'000'000));
+    t.Field("bc_learning_rate", &O::bc_learning_rate, "Adam step of the behaviour clone",
+            learning_rate);
+    t.Field("batch_size", &O::batch_size, "minibatch of the behaviour clone",
+            JsonRange::Closed(1, 1'000'000));
+    t.Field("max_iterations", &O::max_iterations, "iterations of Algorithm 1 at most",
+            JsonRange::Closed(1, 10000));
+    t.Field("stop_tolerance", &O::stop_tolerance,
+            "stop when the certified eta changed less than this (relative)", non_negative);
+    t.Field("seed", &O::seed, "every generator of the fit derives from it");
+    t.Field("num_threads", &O::num_threads, "libtorch threads; 0: all cores",
+            JsonRange::Closed(0, 1024));
+    return t;
+  }();
+  return t;
 }
+
+const OptionsTable<OnlineOptions>& OnlineOptionsTable() {
+  static const OptionsTable<OnlineOptions> t = [] {
+    using O = OnlineOptions;
+    OptionsTable<O> t("online");
+    t.Field("grid_starts", &O::grid_starts, "training start states (the system's grid)",
+            JsonRange::Closed(1, 1'000'000));
+    t.Field("eval_starts", &O::eval_starts, "held-out starts of the closed-loop evaluation",
+            JsonRange::Closed(0, 1'000'000));
+    t.Field("exploration_noise", &O::exploration_noise,
+            "sigma of the exploratory rollouts, relative to the action bound",
+            JsonRange::ClosedOpen(0, kInf));
+    t.Field("exploratory_per_start", &O::exploratory_per_start,
+            "noisy rollouts per start and iteration", JsonRange::Closed(0, 1'000'000));
+    t.Field(
+        "sample_period", [](auto& o) -> auto& { return o.rollout.sample_period; },
+        "time between recorded samples [s]", JsonRange::Open(0, kInf));
+    t.Field(
+        "horizon", [](auto& o) -> auto& { return o.rollout.horizon; },
+        "duration of each rollout [s]", JsonRange::Open(0, kInf));
+    return t;
+  }();
+  return t;
+}
+
+json ToJson(const DLearningOptions& o) { return DLearningOptionsTable().Write(o); }
 
 json ToJson(const ClosedLoopSummary& s) {
   return {{"count", s.count},

@@ -16,6 +16,7 @@
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/hash.h"
+#include "cwp/core/options_table.h"
 #include "cwp/sim/sim_json.h"
 
 namespace cwp {
@@ -25,6 +26,7 @@ using json = nlohmann::json;
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
 
 int TotalSteps(const EvaluationOptions& o) {
   return std::max(1, static_cast<int>(std::llround(o.time_limit_s * o.control_rate_hz)));
@@ -45,32 +47,20 @@ double Median(std::vector<double> v) {
 
 json Vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 
+// The options that made the results: the quadrotor's only when it flew (not its
+// seed, replaced per run by RunSeed, nor its heading: it faces the painting), and
+// not the thread count, which changes no result.
 json OptionsJson(const EvaluationOptions& o) {
-  json j;
-  j["scenario"] = ToJson(o.scenario);
-  j["vehicle"] = o.vehicle;
-  if (o.vehicle == "quadrotor") {
-    j["quadrotor_params"] = ToJson(o.quadrotor_params);
-    j["quadrotor_options"] = ToJson(o.quadrotor_options);
-    j["quadrotor_options"].erase("seed");     // replaced per run (RunSeed)
-    j["quadrotor_options"].erase("yaw_rad");  // the vehicle faces the painting
+  json j = EvaluationOptionsTable().Write(o);
+  j.erase("threads");
+  if (o.vehicle != "quadrotor") {
+    j.erase("quadrotor_params");
+    j.erase("quadrotor_options");
+  } else {
+    j["quadrotor_options"].erase("seed");
+    j["quadrotor_options"].erase("yaw_rad");
   }
-  j["control_rate_hz"] = o.control_rate_hz;
-  j["time_limit_s"] = o.time_limit_s;
-  j["converge_radius_m"] = o.converge_radius_m;
-  j["converge_hold_s"] = o.converge_hold_s;
-  j["grid_starts"] = o.grid_starts;
-  j["random_starts"] = o.random_starts;
-  j["extrapolation_starts"] = o.extrapolation_starts;
-  j["extrapolation_scale"] = o.extrapolation_scale;
-  j["relative_fraction"] = o.relative_fraction;
-  j["relative_floor_m"] = o.relative_floor_m;
-  j["seed"] = o.seed;
-  j["stop_on_converge"] = o.stop_on_converge;
-  j["divergence_factor"] = o.divergence_factor;
-  j["divergence_min_m"] = o.divergence_min_m;
-  j["trajectory_stride"] = o.trajectory_stride;
-  return j;  // threads is left out: it does not change the results
+  return j;
 }
 
 json SetJson(const SetSummary& s) {
@@ -124,42 +114,62 @@ json RunJson(const RunResult& r) {
 
 }  // namespace
 
+const OptionsTable<EvaluationOptions>& EvaluationOptionsTable() {
+  static const OptionsTable<EvaluationOptions> t = [] {
+    using O = EvaluationOptions;
+    const JsonRange positive = JsonRange::Open(0, kInf);
+    const JsonRange non_negative = JsonRange::ClosedOpen(0, kInf);
+    const JsonRange count = JsonRange::Closed(0, 10'000'000);
+    OptionsTable<O> t("evaluation");
+    t.Sub("scenario", &O::scenario, ScenarioOptionsTable(), "r*, the start box and its grid");
+    t.Choice("vehicle", &O::vehicle, {"kinematic", "quadrotor"},
+             "kinematic: the commanded velocity is flown; quadrotor: the rigid body and autopilot");
+    t.Sub("quadrotor_params", &O::quadrotor_params, QuadrotorParamsTable(),
+          "the airframe (vehicle quadrotor)");
+    t.Sub("quadrotor_options", &O::quadrotor_options, QuadrotorOptionsTable(),
+          "the autopilot and disturbances (vehicle quadrotor; the seed is replaced per run)");
+    t.Field("control_rate_hz", &O::control_rate_hz, "controller and camera rate [Hz]", positive);
+    t.Field("time_limit_s", &O::time_limit_s, "longest run [s]", positive);
+    t.Field("converge_radius_m", &O::converge_radius_m, "converged within this of r* [m]",
+            positive);
+    t.Field("converge_hold_s", &O::converge_hold_s, "for this long [s]", non_negative);
+    t.Field("grid_starts", &O::grid_starts, "fly the scenario's training grid");
+    t.Field("random_starts", &O::random_starts, "held-out starts in the box", count);
+    t.Field("extrapolation_starts", &O::extrapolation_starts,
+            "starts outside the box, inside the box scaled by extrapolation_scale", count);
+    t.Field("extrapolation_scale", &O::extrapolation_scale, "see extrapolation_starts",
+            JsonRange::Open(1, kInf));
+    t.Field("relative_fraction", &O::relative_fraction,
+            "converged_relative: final error <= this fraction of the start's distance",
+            non_negative);
+    t.Field("relative_floor_m", &O::relative_floor_m, "or this distance [m]", non_negative);
+    t.Field("seed", &O::seed, "every run's seed derives from it");
+    t.Field("stop_on_converge", &O::stop_on_converge, "end a run once it has converged");
+    t.Field("divergence_factor", &O::divergence_factor,
+            "diverged: farther than this times the start's distance; 0: no check", non_negative);
+    t.Field("divergence_min_m", &O::divergence_min_m, "and farther than this [m]", non_negative);
+    t.Field("trajectory_stride", &O::trajectory_stride,
+            "record every n-th step (0: none; the last state always)", count);
+    t.Field("threads", &O::threads, "runs in parallel", JsonRange::Closed(1, 1024));
+    return t;
+  }();
+  return t;
+}
+
+// The ranges are the table's; what is left relates fields to each other.
 void EvaluationOptions::Validate() const {
+  EvaluationOptionsTable().Check(*this);
   scenario.Validate();
-  CWP_THROW_IF(vehicle != "kinematic" && vehicle != "quadrotor",
-               "evaluation vehicle must be \"kinematic\" or \"quadrotor\", got \"", vehicle, "\"");
   if (vehicle == "quadrotor") {
     quadrotor_params.Validate();
     quadrotor_options.Validate();
   }
-  CWP_THROW_IF(!(control_rate_hz > 0) || !std::isfinite(control_rate_hz),
-               "evaluation control_rate_hz must be > 0, got ", control_rate_hz);
-  CWP_THROW_IF(!(time_limit_s > 0) || !std::isfinite(time_limit_s),
-               "evaluation time_limit_s must be > 0, got ", time_limit_s);
   CWP_THROW_IF(!(time_limit_s * control_rate_hz >= 1), "evaluation time_limit_s=", time_limit_s,
                " s is shorter than one control period (", 1.0 / control_rate_hz, " s)");
-  CWP_THROW_IF(!(converge_radius_m > 0), "evaluation converge_radius_m must be > 0, got ",
-               converge_radius_m);
-  CWP_THROW_IF(!(converge_hold_s >= 0), "evaluation converge_hold_s must be >= 0, got ",
-               converge_hold_s);
   CWP_THROW_IF(!(converge_hold_s < time_limit_s), "evaluation converge_hold_s=", converge_hold_s,
                " s must be < time_limit_s=", time_limit_s, " s");
-  CWP_THROW_IF(random_starts < 0, "evaluation random_starts must be >= 0, got ", random_starts);
-  CWP_THROW_IF(extrapolation_starts < 0, "evaluation extrapolation_starts must be >= 0, got ",
-               extrapolation_starts);
-  CWP_THROW_IF(!(extrapolation_scale > 1.0) || !std::isfinite(extrapolation_scale),
-               "evaluation extrapolation_scale must be > 1, got ", extrapolation_scale);
-  CWP_THROW_IF(!(relative_fraction >= 0) || !(relative_floor_m >= 0) ||
-                   !std::isfinite(relative_fraction) || !std::isfinite(relative_floor_m),
-               "evaluation relative_fraction and relative_floor_m must be >= 0");
   CWP_THROW_IF(!grid_starts && random_starts == 0 && extrapolation_starts == 0,
                "evaluation: no starts (grid_starts is off and random_starts is 0)");
-  CWP_THROW_IF(!(divergence_factor >= 0) || !(divergence_min_m >= 0),
-               "evaluation divergence_factor and divergence_min_m must be >= 0, got ",
-               divergence_factor, " and ", divergence_min_m);
-  CWP_THROW_IF(trajectory_stride < 0, "evaluation trajectory_stride must be >= 0, got ",
-               trajectory_stride);
-  CWP_THROW_IF(threads < 1, "evaluation threads must be >= 1, got ", threads);
 }
 
 std::uint64_t RunSeed(std::uint64_t seed, int run_index) {

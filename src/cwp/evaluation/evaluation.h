@@ -91,6 +91,12 @@ struct EvaluationOptions {
   void Validate() const;
 };
 
+template <class S>
+class OptionsTable;  // core/options_table.h
+/// Every field of EvaluationOptions, declared once: the range checks of
+/// Validate, the "options" block of evaluation.json and docs/config-reference.md.
+const OptionsTable<EvaluationOptions>& EvaluationOptionsTable();
+
 struct TrajectorySample {
   double t = 0.0;                               ///< [s]
   Eigen::Vector3d p = Eigen::Vector3d::Zero();  ///< position at t [m]

@@ -1,6 +1,7 @@
 #include "cwp/lyapunov/lyapunov_json.h"
 
 #include <cstdio>
+#include <limits>
 
 #include "cwp/core/file_util.h"
 #include "cwp/core/json_write.h"
@@ -9,24 +10,74 @@ namespace cwp {
 using json = nlohmann::json;
 
 namespace {
-const char* FormName(LyapunovForm f) {
-  return f == LyapunovForm::kDifference ? "difference" : "derivative";
-}
+constexpr double kInf = std::numeric_limits<double>::infinity();
 }  // namespace
 
-json ToJson(const LyapunovOptions& o) {
-  return {{"form", FormName(o.form)},
-          {"solver", o.solver == LyapunovSolver::kSdpa ? "sdpa" : "dense"},
-          {"w", o.w},
-          {"eta_tolerance", o.eta_tolerance},
-          {"sigma_tolerance", o.sigma_tolerance},
-          {"sdpa_epsilon", o.sdpa_epsilon},
-          {"sdpa_max_iterations", o.sdpa_max_iterations},
-          {"initial_working_set", o.initial_working_set},
-          {"max_rounds", o.max_rounds},
-          {"min_state_norm", o.min_state_norm},
-          {"min_state_norm_relative", o.min_state_norm_relative}};
+const OptionsTable<LyapunovOptions>& LyapunovOptionsTable() {
+  static const OptionsTable<LyapunovOptions> t = [] {
+    using O = LyapunovOptions;
+    OptionsTable<O> t("lyapunov");
+    t.Enum("form", &O::form,
+           {{"difference", LyapunovForm::kDifference}, {"derivative", LyapunovForm::kDerivative}},
+           "difference: V(x_i+1) - V(x_i) of consecutive samples (Algorithm 1); derivative: "
+           "2 x'P xdot of measured derivatives");
+    t.Enum("solver", &O::solver,
+           {{"dense", LyapunovSolver::kDenseIpm}, {"sdpa", LyapunovSolver::kSdpa}},
+           "the SDP solver of each working set: the built-in dense interior-point method or SDPA");
+    t.Field("w", &O::w, "weight of sigma against eta/rho in the objective (dimensionless)",
+            JsonRange::ClosedOpen(0, kInf));
+    t.Field("eta_tolerance", &O::eta_tolerance, "certification margin on eta/rho (dimensionless)",
+            JsonRange::Open(0, kInf));
+    t.Field("sigma_tolerance", &O::sigma_tolerance,
+            "margin on lambda_min(P) for positive definiteness", JsonRange::ClosedOpen(0, 1));
+    t.Field("sdpa_epsilon", &O::sdpa_epsilon,
+            "SDPA's epsilonStar and epsilonDash; the dense method's gap and feasibility",
+            JsonRange::Open(0, 1e-2));
+    t.Field("sdpa_max_iterations", &O::sdpa_max_iterations,
+            "solver iterations per working-set solve", JsonRange::Closed(1, 100000));
+    t.Field("initial_working_set", &O::initial_working_set,
+            "constraints in the first solve; 0: automatic", JsonRange::Closed(0, 10'000'000));
+    t.Field("max_rounds", &O::max_rounds, "constraint-generation rounds",
+            JsonRange::Closed(1, 10000));
+    t.Field("generation_tolerance", &O::generation_tolerance,
+            "largest violation of rate_i/rho constraint generation leaves",
+            JsonRange::Open(0, kInf));
+    t.Field("min_state_norm", &O::min_state_norm,
+            "samples with |x| below this are excluded (the noise floor, state units)",
+            JsonRange::ClosedOpen(0, kInf));
+    t.Field("min_state_norm_relative", &O::min_state_norm_relative,
+            "samples with |x| below this fraction of the largest |x| are excluded",
+            JsonRange::ClosedOpen(0, 1));
+    t.Field("num_threads", &O::num_threads, "SDPA threads (sdpa only); 0: all cores",
+            JsonRange::Closed(0, 1024));
+    return t;
+  }();
+  return t;
 }
+
+const OptionsTable<PolicyEvaluationOptions>& PolicyEvaluationOptionsTable() {
+  static const OptionsTable<PolicyEvaluationOptions> t = [] {
+    using O = PolicyEvaluationOptions;
+    OptionsTable<O> t("policy evaluation");
+    t.Sub("lyapunov", &O::lyapunov, LyapunovOptionsTable(), "the Lyapunov program of V = x'Px");
+    t.Enum("form", &O::form, {{"norm", DecreaseForm::kNorm}, {"rate", DecreaseForm::kRate}},
+           "the decrease certified: norm D <= -eta |x|^2, rate D <= -eta V");
+    t.FieldOrWord("ridge", &O::ridge, "cross-validated", -1.0,
+                  "ridge of the D-function's least squares, or chosen by cross-validation",
+                  JsonRange::ClosedOpen(0, kInf));
+    t.Field("cv_folds", &O::cv_folds, "folds of the ridge's cross-validation",
+            JsonRange::Closed(2, 1000));
+    t.Field("holdout_every", &O::holdout_every,
+            "every n-th trajectory held out of the fit (0: none; 1 is refused by Validate)",
+            JsonRange::Closed(0, 1'000'000));
+    t.Field("bisection_steps", &O::bisection_steps, "rate form: bisection steps on eta",
+            JsonRange::Closed(1, 60));
+    return t;
+  }();
+  return t;
+}
+
+json ToJson(const LyapunovOptions& o) { return LyapunovOptionsTable().Write(o); }
 
 json ToJson(const LyapunovSummary& s) {
   return {
@@ -62,14 +113,7 @@ json ToJson(const LyapunovSummary& s) {
       {"bound", "|x(t)| <= alpha |x(0)| exp(-lambda t) on the data (Theorem 1)"}};
 }
 
-json ToJson(const PolicyEvaluationOptions& o) {
-  return {{"lyapunov", ToJson(o.lyapunov)},
-          {"form", DecreaseFormName(o.form)},
-          {"ridge", o.ridge < 0 ? json("cross-validated") : json(o.ridge)},
-          {"cv_folds", o.cv_folds},
-          {"holdout_every", o.holdout_every},
-          {"bisection_steps", o.bisection_steps}};
-}
+json ToJson(const PolicyEvaluationOptions& o) { return PolicyEvaluationOptionsTable().Write(o); }
 
 json ToJson(const PolicyEvaluation& e) {
   json worst = json::array();

@@ -15,38 +15,12 @@
 #include <thread>
 
 #include "cwp/core/error.h"
+#include "cwp/lyapunov/lyapunov_json.h"
 #include "cwp/lyapunov/row_program.h"
 
 namespace cwp {
 
-void LyapunovOptions::Validate() const {
-  CWP_THROW_IF(!(std::isfinite(w) && w >= 0.0), "lyapunov option w must be finite and >= 0, got ",
-               w);
-  CWP_THROW_IF(!(std::isfinite(eta_tolerance) && eta_tolerance > 0.0),
-               "lyapunov option eta_tolerance must be finite and > 0, got ", eta_tolerance);
-  CWP_THROW_IF(!(std::isfinite(sigma_tolerance) && sigma_tolerance >= 0.0 && sigma_tolerance < 1.0),
-               "lyapunov option sigma_tolerance must be in [0, 1), got ", sigma_tolerance);
-  CWP_THROW_IF(!(std::isfinite(sdpa_epsilon) && sdpa_epsilon > 0.0 && sdpa_epsilon < 1e-2),
-               "lyapunov option sdpa_epsilon must be in (0, 1e-2), got ", sdpa_epsilon);
-  CWP_THROW_IF(sdpa_max_iterations < 1 || sdpa_max_iterations > 100000,
-               "lyapunov option sdpa_max_iterations must be in [1, 100000], got ",
-               sdpa_max_iterations);
-  CWP_THROW_IF(initial_working_set < 0 || initial_working_set > 10'000'000,
-               "lyapunov option initial_working_set must be in [0, 10000000], got ",
-               initial_working_set);
-  CWP_THROW_IF(max_rounds < 1 || max_rounds > 10000,
-               "lyapunov option max_rounds must be in [1, 10000], got ", max_rounds);
-  CWP_THROW_IF(!(std::isfinite(generation_tolerance) && generation_tolerance > 0.0),
-               "lyapunov option generation_tolerance must be finite and > 0, got ",
-               generation_tolerance);
-  CWP_THROW_IF(!(min_state_norm_relative >= 0.0 && min_state_norm_relative < 1.0),
-               "lyapunov option min_state_norm_relative must be in [0, 1), got ",
-               min_state_norm_relative);
-  CWP_THROW_IF(!(std::isfinite(min_state_norm) && min_state_norm >= 0.0),
-               "lyapunov option min_state_norm must be finite and >= 0, got ", min_state_norm);
-  CWP_THROW_IF(num_threads < 0 || num_threads > 1024,
-               "lyapunov option num_threads must be in [0, 1024], got ", num_threads);
-}
+void LyapunovOptions::Validate() const { LyapunovOptionsTable().Check(*this); }
 
 std::string LyapunovSummary::BriefReport() const {
   char buf[512];

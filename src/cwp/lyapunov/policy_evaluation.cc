@@ -12,6 +12,7 @@
 #include <numeric>
 
 #include "cwp/core/error.h"
+#include "cwp/lyapunov/lyapunov_json.h"
 #include "cwp/lyapunov/row_program.h"
 
 namespace cwp {
@@ -57,13 +58,10 @@ DecreaseForm ParseDecreaseForm(const std::string& name) {
 }
 
 void PolicyEvaluationOptions::Validate() const {
-  lyapunov.Validate();
-  CWP_THROW_IF(!(std::isfinite(ridge)), "policy evaluation ridge must be finite, got ", ridge);
-  CWP_THROW_IF(cv_folds < 2, "policy evaluation cv_folds must be >= 2, got ", cv_folds);
-  CWP_THROW_IF(holdout_every < 0 || holdout_every == 1,
-               "policy evaluation holdout_every must be 0 (none) or >= 2, got ", holdout_every);
-  CWP_THROW_IF(bisection_steps < 1 || bisection_steps > 60,
-               "policy evaluation bisection_steps must be in [1, 60], got ", bisection_steps);
+  PolicyEvaluationOptionsTable().Check(*this);  // the Lyapunov options' too
+  CWP_THROW_IF(holdout_every == 1,
+               "policy evaluation holdout_every must be 0 (none) or >= 2, got 1 (every "
+               "trajectory held out)");
 }
 
 Eigen::VectorXd QuadraticDFunction::Evaluate(const Eigen::MatrixXd& x,

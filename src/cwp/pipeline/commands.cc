@@ -202,13 +202,9 @@ ClosedLoopSummary SummarizeClosedLoop(const Dataset& flights) {
 }
 
 json OnlineOptionsJson(const OnlineOptions& o, std::uint64_t eval_seed) {
-  return {{"grid_starts", o.grid_starts},
-          {"eval_starts", o.eval_starts},
-          {"exploration_noise", o.exploration_noise},
-          {"exploratory_per_start", o.exploratory_per_start},
-          {"sample_period", o.rollout.sample_period},
-          {"horizon", o.rollout.horizon},
-          {"eval_seed", eval_seed}};
+  json j = OnlineOptionsTable().Write(o);
+  j["eval_seed"] = eval_seed;
+  return j;
 }
 
 }  // namespace

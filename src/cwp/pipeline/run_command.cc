@@ -24,6 +24,7 @@
 #include "cwp/pipeline/encoder_commands.h"
 #include "cwp/pipeline/latent.h"
 #include "cwp/pipeline/online_command.h"
+#include "cwp/pipeline/run_config.h"
 #include "cwp/pipeline/sim_commands.h"
 #include "cwp/report/controllers.h"
 #include "cwp/report/report.h"
@@ -131,58 +132,15 @@ int StageIndex(const std::string& name) {
   throw Error("--from '" + name + "' is not a stage (stages: " + all + ")");
 }
 
-// D-learning's options for one seed: the dlearning section, with the noise floor
-// derived (or given) in latent_sampling.json.
-DLearningOptions DLearningOptionsFromConfig(const json& dlearn, const json& sampling,
-                                            std::uint64_t seed, const fs::path& file) {
-  const JsonObject d(dlearn, file.string(), "dlearning");
-  DLearningOptions lo;
-  lo.max_iterations = d.Int("iterations", lo.max_iterations, 1, 10000);
+// D-learning's options for one seed: the dlearning section's, with the noise
+// floor derived (or given) in latent_sampling.json.
+DLearningOptions DLearningForSeed(const RunDLearningSection& d, const json& sampling,
+                                  std::uint64_t seed) {
+  DLearningOptions lo = d.options;
   lo.seed = seed;
-  lo.hidden = d.Int("hidden", lo.hidden, 1, kMaxNetworkWidth);
-  lo.policy_steps = d.Int("policy_steps", lo.policy_steps, 0, 10'000'000);
-  lo.trust_region = d.Num("trust_region", lo.trust_region, JsonRange{.hi = 1.0});
-  lo.num_threads = d.Int("threads", lo.num_threads, 0, 1024);
   lo.evaluation.lyapunov.min_state_norm =
       JsonNumber(sampling.at("floor"), "latent_sampling.json: floor", JsonRange::Closed(0, 1e6));
   return lo;
-}
-
-// Every scalar of a run config, by the strict rules of json_strict.h, checked
-// before any stage runs (the stages then read values known to be valid).
-void CheckRunConfig(const json& config, const fs::path& file) {
-  const JsonObject top(config, file.string(), "");
-  const JsonObject d = top.Sub("dlearning");
-  DLearningOptionsFromConfig(config.value("dlearning", json::object()), json{{"floor", 0}}, 1,
-                             file);
-  d.Choice("mode", "offline", {"offline", "online"});
-  d.Unsigned("seed", 1);
-  d.Bool("ablation", true);
-  const JsonObject l = top.Sub("latent");
-  l.Num("snr", 3.0, JsonRange::OpenClosed(0, 1e6));
-  if (l.Has("stride") && l.Raw("stride") != "auto") l.Int("stride", 1, 1, 1'000'000);
-  if (l.Has("min_state_norm") && l.Raw("min_state_norm") != "auto")
-    l.Num("min_state_norm", 0, JsonRange::Closed(0, 1e6));
-  const JsonObject b = top.Sub("baselines");
-  b.Int("workers", 2, 1, 256);
-  const JsonObject e = top.Sub("evaluate");
-  e.Str("vehicle", "");
-  e.Int("random_starts", 0, 0, 100'000);
-  e.Int("perturbed_starts", 0, 0, 100'000);
-  e.Unsigned("seed", 1);
-  e.Bool("no_grid", false);
-  e.Num("horizon_s", 15.0, JsonRange::OpenClosed(0, 3600));
-  e.Int("extrapolation_starts", 10, 0, 100'000);
-  e.Num("extrapolation_scale", 1.5, JsonRange::OpenClosed(0, 100));
-  e.Int("threads", 1, 1, 1024);
-  for (const char* key : {"controllers", "grid_controllers"}) {
-    const json& names = e.Raw(key);
-    if (names.is_null()) continue;
-    CWP_THROW_IF(!names.is_array(), e.Name(key), " must be an array of controller names, got ",
-                 names.dump());
-    for (std::size_t i = 0; i < names.size(); ++i)
-      JsonString(names[i], e.Name(key) + "[" + std::to_string(i) + "]");
-  }
 }
 
 // Where the policy of a learned controller for one seed lives.
@@ -250,14 +208,15 @@ void VerifyStageManifest(const fs::path& dir, const json& stamp_json, const fs::
 
 // The run's configuration, read and checked before any stage runs.
 struct RunPlan {
-  json config, collect, encoder, latent, dlearn, baselines, evaluate;
-  std::string mode;                     ///< dlearning.mode: offline | online
+  json config, collect, encoder, latent, dlearn, baselines, evaluate;  ///< as written
+  RunLatentSection latent_s;
+  RunDLearningSection dlearn_s;
+  RunEvaluateSection evaluate_s;
   std::vector<std::uint64_t> seeds;     ///< of every learned controller; the first is D-learning's
   std::vector<std::string> algorithms;  ///< the RL baselines trained
   std::map<std::string, RlOptions> rl_options;
-  int workers = 2;                       ///< baselines trained at once
-  CollectOptions co;                     ///< the collection's (its scenario is the evaluation's)
-  std::vector<std::string> controllers;  ///< evaluated
+  int workers = 2;    ///< baselines trained at once
+  CollectOptions co;  ///< the collection's (its scenario is the evaluation's)
 };
 
 // The seeds of every learned controller (D-learning, its clone and each baseline).
@@ -294,6 +253,15 @@ std::vector<std::string> ReadAlgorithms(const json& baselines, const fs::path& f
   return algorithms;
 }
 
+// The perturbed camera conditions the evaluate section asks for: (key, its
+// camera.stream keys), those given and not empty.
+std::vector<std::pair<const char*, const json*>> PerturbedConditions(const RunEvaluateSection& e) {
+  std::vector<std::pair<const char*, const json*>> out;
+  if (!e.perturbed.empty()) out.emplace_back("perturbed", &e.perturbed);
+  if (!e.perturbed_outside.empty()) out.emplace_back("perturbed_outside", &e.perturbed_outside);
+  return out;
+}
+
 // The collection, camera and encoder sections, and the evaluation's cameras:
 // a typo fails here, not an hour in. Errors name `file`.
 CollectOptions CheckCollectionSections(const RunPlan& p, const RunCommand& c) {
@@ -308,12 +276,9 @@ CollectOptions CheckCollectionSections(const RunPlan& p, const RunCommand& c) {
         "encoder.encoder.input_width/height ", eo.encoder.input_width, "x", eo.encoder.input_height,
         " differ from the collected frames ", cam.learn.width, "x", cam.learn.height,
         " (collect.camera.width/height)");
-    for (const char* key : {"perturbed", "perturbed_outside"}) {
-      if (!p.evaluate.contains(key)) continue;
-      CWP_THROW_IF(!p.evaluate[key].is_object(), "evaluate.", key,
-                   " must be an object of camera.stream keys");
+    for (const auto& [key, stream] : PerturbedConditions(p.evaluate_s)) {
       json with_stream = p.collect;
-      with_stream["camera"]["stream"] = p.evaluate[key];
+      with_stream["camera"]["stream"] = *stream;
       ParseCameraSetup(with_stream, c.config.string() + " (evaluate." + key + ")", co.scenario,
                        c.scene, co.seed);
     }
@@ -325,22 +290,11 @@ CollectOptions CheckCollectionSections(const RunPlan& p, const RunCommand& c) {
   return co;
 }
 
-// The evaluated controllers: every one, or evaluate.controllers (each known,
-// and each RL baseline among them trained).
-std::vector<std::string> ReadControllers(const RunPlan& p, const fs::path& file) {
-  if (!p.evaluate.contains("controllers")) return kControllers;
-  const std::vector<std::string> controllers =
-      p.evaluate["controllers"].get<std::vector<std::string>>();
-  for (const auto& k : controllers) {
-    CWP_THROW_IF(
-        std::find(kControllers.begin(), kControllers.end(), k) == kControllers.end(), file.string(),
-        ": evaluate.controllers: '", k,
-        "' is not one of dlearning, clone, bc, ddpg, ddpg_online, td3bc, iql, cql, mlvs, pbvs, "
-        "photometric");
+// Every RL baseline evaluate.controllers names must be trained.
+void CheckControllersTrained(const RunPlan& p, const fs::path& file) {
+  for (const auto& k : p.evaluate_s.controllers)
     CWP_THROW_IF(IsRl(k) && !p.rl_options.count(k), file.string(), ": evaluate.controllers: '", k,
                  "' is not trained (add it to baselines.algorithms)");
-  }
-  return controllers;
 }
 
 RunPlan ReadRunPlan(const RunCommand& c) {
@@ -349,36 +303,24 @@ RunPlan ReadRunPlan(const RunCommand& c) {
   CheckKeys(p.config,
             {"seeds", "collect", "encoder", "latent", "dlearning", "baselines", "evaluate"}, "",
             c.config);
-  CheckRunConfig(p.config, c.config);
   p.collect = p.config.value("collect", json::object());
   p.encoder = p.config.value("encoder", json::object());
   p.latent = p.config.value("latent", json::object());
   p.dlearn = p.config.value("dlearning", json::object());
   p.baselines = p.config.value("baselines", json::object());
   p.evaluate = p.config.value("evaluate", json::object());
-  CheckKeys(p.latent, {"stride", "min_state_norm", "snr"}, "latent", c.config);
-  for (const char* k : {"stride", "min_state_norm"})
-    CWP_THROW_IF(p.latent.contains(k) && !p.latent[k].is_number() && p.latent[k] != "auto",
-                 c.config.string(), ": latent.", k,
-                 " must be a number or \"auto\" (derived from the data)");
-  CheckKeys(p.dlearn,
-            {"mode", "iterations", "seed", "hidden", "policy_steps", "trust_region", "threads",
-             "ablation"},
-            "dlearning", c.config);
-  p.mode = p.dlearn.value("mode", "offline");
+  p.latent_s = RunLatentTable().Read(p.latent, c.config.string(), "latent");
+  p.dlearn_s = ReadRunDLearning(p.dlearn, c.config.string());
+  p.evaluate_s = RunEvaluateTable().Read(p.evaluate, c.config.string(), "evaluate");
   p.seeds = ReadSeeds(p.config, p.dlearn, c.config);
   p.algorithms = ReadAlgorithms(p.baselines, c.config);
   for (const auto& a : p.algorithms) p.rl_options[a] = RlOptionsFromJson(p.baselines, a, c.config);
+  JsonObject(p.baselines, c.config.string(), "baselines").Int("workers", 2, 1, 256);
   p.workers = p.baselines.value("workers", 2);
-  CheckKeys(p.evaluate,
-            {"vehicle", "random_starts", "seed", "controllers", "no_grid", "camera", "perturbed",
-             "perturbed_outside", "horizon_s", "extrapolation_starts", "extrapolation_scale",
-             "threads", "grid_controllers", "perturbed_starts"},
-            "evaluate", c.config);
   CheckKeys(p.collect, {"collect", "camera", "scene"}, "collect", c.config);
   p.co = CheckCollectionSections(p, c);
-  p.controllers = ReadControllers(p, c.config);
-  CWP_THROW_IF(p.mode == "online" && p.seeds.size() > 1, c.config.string(),
+  CheckControllersTrained(p, c.config);
+  CWP_THROW_IF(p.dlearn_s.mode == "online" && p.seeds.size() > 1, c.config.string(),
                ": several seeds need dlearning.mode offline (online flights per seed are not "
                "budgeted)");
   return p;
@@ -449,14 +391,13 @@ void LatentStage(const StageContext& x) {
   const fs::path frames_csv = x.f.dir / "latent_frames.csv";
   WriteLatentCsv(x.f.data, x.f.encoder, frames_csv, 1, x.c.quiet);
   const Dataset frames = ReadCsv(frames_csv);
-  const json& latent = x.p.latent;
-  const double snr = latent.value("snr", 3.0);
+  const RunLatentSection& latent = x.p.latent_s;
+  const double snr = latent.snr;
   const LatentSampling derived = DeriveLatentSampling(frames, snr);
-  const bool stride_given = latent.contains("stride") && latent["stride"].is_number();
-  const bool floor_given =
-      latent.contains("min_state_norm") && latent["min_state_norm"].is_number();
-  const int stride = stride_given ? latent["stride"].get<int>() : derived.stride;
-  const double floor = floor_given ? latent["min_state_norm"].get<double>() : derived.floor;
+  const bool stride_given = latent.stride > 0;
+  const bool floor_given = latent.min_state_norm >= 0;
+  const int stride = stride_given ? latent.stride : derived.stride;
+  const double floor = floor_given ? latent.min_state_norm : derived.floor;
   WriteCsv(x.f.latent_csv, SubsampleLatent(frames, stride));
   WriteJson(x.f.dir / "latent_sampling.json",
             {{"format", "cwp-latent-sampling"},
@@ -484,22 +425,21 @@ void LatentStage(const StageContext& x) {
 
 void DLearningStage(const StageContext& x) {
   const json sampling = ParseConfig(x.f.dir / "latent_sampling.json");
-  const DLearningOptions lo =
-      DLearningOptionsFromConfig(x.p.dlearn, sampling, x.p.seeds.front(), x.c.config);
+  const DLearningOptions lo = DLearningForSeed(x.p.dlearn_s, sampling, x.p.seeds.front());
   fs::remove_all(x.f.policy);    // no mix of an earlier mode's files
   fs::remove_all(x.f.ablation);  // nor an earlier ablation
-  if (x.p.mode == "online") {
+  if (x.p.dlearn_s.mode == "online") {
     OnlineImagesCommand oc;
     oc.latent_csv = x.f.latent_csv;
     oc.encoder = x.f.encoder;
     oc.out = x.f.policy;
     oc.options = lo;
-    oc.vehicle = x.p.evaluate.value("vehicle", oc.vehicle);
+    oc.vehicle = x.p.evaluate_s.vehicle;
     oc.scenario = x.p.co.scenario;
     oc.stride = sampling.at("stride").get<int>();
     oc.seed = x.p.seeds.front() * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
     oc.scene = x.c.scene;
-    oc.flight_threads = x.p.evaluate.value("threads", 1);
+    oc.flight_threads = x.p.evaluate_s.threads;
     oc.quiet = x.c.quiet;
     RunOnlineImagesCommand(oc);
     return;
@@ -510,7 +450,7 @@ void DLearningStage(const StageContext& x) {
   lc.quiet = x.c.quiet;
   lc.options = lo;
   RunLearnCommand(lc);
-  if (!x.p.dlearn.value("ablation", true)) return;
+  if (!x.p.dlearn_s.ablation) return;
   // Ablation: the same learning without the trust region and support band.
   LearnCommand ab = lc;
   ab.out = x.f.ablation;
@@ -534,7 +474,7 @@ Job BaselineJob(const StageContext& x, const json& sampling, const std::string& 
     oc.encoder = x.f.encoder;
     oc.out = out;
     oc.options = ro;
-    oc.vehicle = x.p.evaluate.value("vehicle", oc.vehicle);
+    oc.vehicle = x.p.evaluate_s.vehicle;
     oc.scenario = x.p.co.scenario;
     oc.stride = sampling.at("stride").get<int>();
     oc.rounds = own.value("rounds", oc.rounds);
@@ -564,7 +504,7 @@ void BaselinesStage(const StageContext& x) {
     lc.data = {x.f.latent_csv};
     lc.out = DLearningSeedDir(x.f.dir, seeds, seeds[k]);
     lc.quiet = true;
-    lc.options = DLearningOptionsFromConfig(x.p.dlearn, sampling, seeds[k], x.c.config);
+    lc.options = DLearningForSeed(x.p.dlearn_s, sampling, seeds[k]);
     lc.options.num_threads = 1;
     jobs.push_back(
         {"dlearning seed " + std::to_string(seeds[k]), true, [lc] { RunLearnCommand(lc); }});
@@ -599,19 +539,18 @@ struct Condition {
 std::vector<Condition> EvaluationConditions(const StageContext& x, const fs::path& tmp) {
   const json rep = ParseConfig(x.f.encoder / "encoder_report.json");
   json clean_cfg = ConfigFromRenderJson(rep.at("render"));
-  const json camera_override = x.p.evaluate.value("camera", json::object());
+  const json& camera_override = x.p.evaluate_s.camera;
   for (auto it = camera_override.begin(); it != camera_override.end(); ++it)
     clean_cfg["camera"][it.key()] = *it;
   fs::path cam_cfg;
-  if (x.p.evaluate.contains("camera")) {
+  if (!camera_override.empty()) {
     cam_cfg = x.f.Config("evaluate_camera");
     WriteFileAtomic(cam_cfg, clean_cfg.dump(1) + "\n");
   }
   std::vector<Condition> conditions = {{tmp, cam_cfg, false}};
-  for (const char* key : {"perturbed", "perturbed_outside"}) {
-    if (!x.p.evaluate.contains(key)) continue;
+  for (const auto& [key, stream] : PerturbedConditions(x.p.evaluate_s)) {
     json cfg = clean_cfg;
-    for (const auto& [k, v] : x.p.evaluate[key].items()) cfg["camera"]["stream"][k] = v;
+    for (const auto& [k, v] : stream->items()) cfg["camera"]["stream"][k] = v;
     const fs::path p = x.f.Config("evaluate_camera_" + std::string(key));
     WriteFileAtomic(p, cfg.dump(1) + "\n");
     conditions.push_back({tmp / key, p, true});
@@ -625,18 +564,17 @@ std::vector<Condition> EvaluationConditions(const StageContext& x, const fs::pat
 void EvaluateController(const StageContext& x, const std::string& k, const fs::path& policy,
                         const fs::path& cam, bool grid, bool clean, const fs::path& out,
                         bool extrapolate = true) {
-  const json& ev = x.p.evaluate;
+  const RunEvaluateSection& ev = x.p.evaluate_s;
   EvaluateCommand ec;
   ec.controller = ControllerNamed(k).flies_as;
-  ec.vehicle = ev.value("vehicle", ec.vehicle);
-  ec.random_starts = clean ? ev.value("random_starts", ec.random_starts)
-                           : ev.value("perturbed_starts", ev.value("random_starts", 20));
-  ec.extrapolation_starts = clean && extrapolate ? ev.value("extrapolation_starts", 10) : 0;
-  ec.extrapolation_scale = ev.value("extrapolation_scale", 1.5);
-  ec.horizon_s = ev.value("horizon_s", 15.0);
+  ec.vehicle = ev.vehicle;
+  ec.random_starts = clean || ev.perturbed_starts < 0 ? ev.random_starts : ev.perturbed_starts;
+  ec.extrapolation_starts = clean && extrapolate ? ev.extrapolation_starts : 0;
+  ec.extrapolation_scale = ev.extrapolation_scale;
+  ec.horizon_s = ev.horizon_s;
   ec.scenario = x.p.co.scenario;  // the collection's grid and box
-  ec.seed = ev.value("seed", ec.seed);
-  ec.threads = ev.value("threads", ec.threads);
+  ec.seed = ev.seed;
+  ec.threads = ev.threads;
   ec.no_grid = !grid;
   ec.encoder = x.f.encoder;
   ec.policy = policy;
@@ -651,7 +589,7 @@ void EvaluateController(const StageContext& x, const std::string& k, const fs::p
 // the final policy, flown anyway), and the ablation: (results subdirectory, policy).
 std::vector<std::pair<std::string, fs::path>> DLearningVariants(const StageContext& x) {
   std::vector<std::pair<std::string, fs::path>> variants;
-  const auto& ks = x.p.controllers;
+  const auto& ks = x.p.evaluate_s.controllers;
   if (std::find(ks.begin(), ks.end(), "dlearning") == ks.end()) return variants;
   const json rep = ParseConfig(x.f.policy / "report.json");
   const auto& its = rep.at("iterations");
@@ -675,12 +613,11 @@ void EvaluateStage(const StageContext& x) {
   // The training grid is flown by evaluate.grid_controllers only (and never in
   // the perturbed conditions: it is the training set and would double the
   // stage's time); every controller flies the held-out starts.
-  const auto grid_controllers =
-      x.p.evaluate.value("grid_controllers", std::vector<std::string>(x.p.controllers));
-  const bool grid = !x.p.evaluate.value("no_grid", false);
+  const auto& grid_controllers = x.p.evaluate_s.grid_controllers;
+  const bool grid = !x.p.evaluate_s.no_grid;
   const auto& seeds = x.p.seeds;
   for (const auto& cond : conditions) {
-    for (const auto& k : x.p.controllers) {
+    for (const auto& k : x.p.evaluate_s.controllers) {
       if (cond.images_only && k == "pbvs") continue;  // reads no images
       const bool on_grid =
           grid && !cond.images_only &&
@@ -691,7 +628,7 @@ void EvaluateStage(const StageContext& x) {
     }
     // The other seeds of every learned controller, on the held-out starts.
     for (size_t si = 1; si < seeds.size(); ++si)
-      for (const auto& k : x.p.controllers)
+      for (const auto& k : x.p.evaluate_s.controllers)
         if (IsLearned(k))
           EvaluateController(x, k, PolicyDir(x.f.dir, seeds, k, seeds[si]), cond.cam_cfg, false,
                              !cond.images_only, cond.out / "seeds" / std::to_string(seeds[si]) / k);
@@ -699,7 +636,9 @@ void EvaluateStage(const StageContext& x) {
   RenameDurably(tmp, x.f.eval);
 }
 
-void ReportStage(const StageContext& x) { WriteRunReport(x.f.dir, x.p.controllers, x.p.config); }
+void ReportStage(const StageContext& x) {
+  WriteRunReport(x.f.dir, x.p.evaluate_s.controllers, x.p.config);
+}
 
 using StageFn = void (*)(const StageContext&);
 constexpr StageFn kStageFns[] = {CollectStage,   EncoderStage,  LatentStage, DLearningStage,
