@@ -1013,6 +1013,24 @@ TEST(Cli, StrictJsonAndSizeCapsRefuseBadConfigs) {
               HasSubstr(cfg.string() + ": dlearning.max_iterations must be an integer, got 64.7"));
   EXPECT_EQ(std::count(rr.err.begin(), rr.err.end(), '\n'), 1) << rr.err;
   EXPECT_FALSE(fs::exists(run_out / "stages"));
+  // The run's sections are tables too: a renamed key, a word that is not the
+  // section's, an unknown controller, each one line naming the key.
+  for (const auto& [text, expected] : std::vector<std::pair<std::string, std::string>>{
+           {R"({"dlearning": {"iterations": 5}})", "dlearning.iterations is named max_iterations"},
+           {R"({"latent": {"stride": "derived"}})",
+            "latent.stride must be a number in [1, 1e+06] or \"auto\""},
+           {R"({"dlearning": {"evaluation": {"ridge": "none"}}})",
+            "dlearning.evaluation.ridge must be a number in [0, inf) or \"cross-validated\""},
+           {R"({"evaluate": {"controllers": ["dlearning", "lqr"]}})",
+            "evaluate.controllers[1]: 'lqr' is not one of"},
+           {R"({"evaluate": {"vehicle": "plane"}})", "evaluate.vehicle"}}) {
+    WriteFileAtomic(cfg, text);
+    const RunResult bad = RunCwp("run --config " + cfg.string() + " --out " + run_out.string());
+    EXPECT_EQ(bad.exit_code, 1) << text;
+    EXPECT_THAT(bad.err, HasSubstr(cfg.string() + ": " + expected)) << bad.err;
+    EXPECT_EQ(std::count(bad.err.begin(), bad.err.end(), '\n'), 1) << bad.err;
+    EXPECT_FALSE(fs::exists(run_out / "stages")) << text;
+  }
   // The simulator's collection: a grid too large, before any frame is rendered.
   WriteFileAtomic(cfg, R"({"collect": {"scenario": {"grid_points": [65537, 65536, 1]}}})");
   const RunResult r = RunCwp("collect --config " + cfg.string() + " --out " + out.string());
