@@ -90,27 +90,58 @@ function(cwp_private_headers target)
   endforeach()
 endfunction()
 
+# Test scheduling. ctest -j runs more tests at once than there are cores, and the
+# cores are budgeted instead: every test holds one slot of ctest's "cpus"
+# resource (ctest-resources.json: one slot per core, passed by scripts/test.sh)
+# and may keep one thread busy (CWP_MAX_THREADS=1, core/thread_budget.h), so no
+# two compute-bound tests share a core.
+#   REALTIME: a gtest filter of tests that mostly wait on the clock (flights
+#     against the emulator in real time use about a tenth of a core): they hold
+#     no slot and run beside the others.
+#   LONG: a gtest filter of the long tests, started first (COST) so that the
+#     suite does not end waiting on one of them.
+set(CWP_TEST_ENVIRONMENT "CWP_MAX_THREADS=1")
 function(cwp_add_test name)
   if(NOT CWP_BUILD_TESTS)
     return()
   endif()
-  # SERIAL: a gtest filter (e.g. "*EndToEnd*"; "*" for all) of tests that must run
-  # alone: real-time flights against the emulator and the long end-to-end run,
-  # whose timing a concurrent libtorch test would distort.
-  cmake_parse_arguments(ARG "" "SERIAL" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "" "REALTIME;LONG" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gmock GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${CWP_PRIVATE_INCLUDE_DIRS})
   target_compile_definitions(${name} PRIVATE
     CWP_BINARY_DIR="${CMAKE_BINARY_DIR}" CWP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-  if(ARG_SERIAL)
-    if(NOT ARG_SERIAL STREQUAL "*")
-      gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 TEST_FILTER "-${ARG_SERIAL}" PROPERTIES TIMEOUT 900)
+  set(others "")
+  foreach(kind REALTIME LONG)
+    if(ARG_${kind})
+      list(APPEND others ${ARG_${kind}})
     endif()
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 TEST_FILTER "${ARG_SERIAL}"
-                         PROPERTIES TIMEOUT 1800 RUN_SERIAL TRUE)
-  else()
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
+  endforeach()
+  list(JOIN others ":" others)
+  if(NOT ARG_REALTIME STREQUAL "*")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 TEST_FILTER "*-${others}"
+                         PROPERTIES TIMEOUT 900 RESOURCE_GROUPS "cpus:1"
+                                    ENVIRONMENT "${CWP_TEST_ENVIRONMENT}")
+  endif()
+  if(ARG_REALTIME)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 TEST_FILTER "${ARG_REALTIME}"
+                         PROPERTIES TIMEOUT 900 ENVIRONMENT "${CWP_TEST_ENVIRONMENT}")
+  endif()
+  if(ARG_LONG)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 TEST_FILTER "${ARG_LONG}"
+                         PROPERTIES TIMEOUT 1800 COST 10000 RESOURCE_GROUPS "cpus:1"
+                                    ENVIRONMENT "${CWP_TEST_ENVIRONMENT}")
+  endif()
+endfunction()
+
+# The tests add_test has added so far in the calling directory hold one core
+# each, as cwp_add_test's (set_tests_properties reaches only the directory's own
+# tests; call it at the end of each CMakeLists.txt with add_test calls).
+function(cwp_tests_hold_one_core)
+  get_property(tests DIRECTORY PROPERTY TESTS)
+  if(tests)
+    set_tests_properties(${tests} PROPERTIES RESOURCE_GROUPS "cpus:1")
+    set_property(TEST ${tests} APPEND PROPERTY ENVIRONMENT "${CWP_TEST_ENVIRONMENT}")
   endif()
 endfunction()
 
@@ -209,4 +240,13 @@ endif()
 if(CWP_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
+endif()
+if(CWP_BUILD_TESTS)
+  cwp_tests_hold_one_core()
+  # ctest's resource spec: one "cpus" slot per core of this machine.
+  cmake_host_system_information(RESULT CWP_CORES QUERY NUMBER_OF_LOGICAL_CORES)
+  file(WRITE ${PROJECT_BINARY_DIR}/ctest-resources.json
+       "{\"version\": {\"major\": 1, \"minor\": 0},\n"
+       " \"local\": [{\"cpus\": [{\"id\": \"0\", \"slots\": ${CWP_CORES}}]}]}\n")
+  set(CTEST_RESOURCE_SPEC_FILE ${PROJECT_BINARY_DIR}/ctest-resources.json)
 endif()

@@ -23,3 +23,4 @@ if(CWP_BUILD_TESTS)
   set_tests_properties(PythonTests PROPERTIES TIMEOUT 600
                        ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;CWP_BINARY_DIR=${CMAKE_BINARY_DIR};CWP_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
 endif()
+cwp_tests_hold_one_core()

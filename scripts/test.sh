@@ -10,4 +10,9 @@ bash scripts/check-format.sh
 jobs=$(nproc 2>/dev/null || echo 2)
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$jobs"
-ctest --test-dir build --output-on-failure -j"$jobs"
+# More tests at once than cores: each compute-bound test holds one of the
+# cores ctest-resources.json lists (one slot per core) and one thread
+# (CWP_MAX_THREADS=1); the real-time flight tests, mostly waiting, hold none and
+# run beside them (CMakeLists.txt, "Test scheduling").
+ctest --test-dir build --output-on-failure -j"$((jobs + 4))" \
+  --resource-spec-file build/ctest-resources.json

@@ -17,3 +17,4 @@ add_test(NAME JsonOutputsMatchSchemas
                  --results ${CMAKE_SOURCE_DIR}/docs/results)
 # About 15 s on 2 cores; the timeout leaves room for a loaded machine.
 set_tests_properties(JsonOutputsMatchSchemas PROPERTIES TIMEOUT 120)
+cwp_tests_hold_one_core()

@@ -31,7 +31,7 @@ set_target_properties(cwp PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR
 # Building `cwp` builds the module it loads.
 add_dependencies(cwp cwp_commands)
 
-cwp_add_test(cli_test SOURCES cli_test.cc LIBS cwp_flight cwp_pipeline SERIAL "*EndToEnd*")
+cwp_add_test(cli_test SOURCES cli_test.cc LIBS cwp_flight cwp_pipeline LONG "*EndToEnd*")
 if(CWP_BUILD_TESTS)
   add_dependencies(cli_test cwp)
   # The README's results tables against `cwp tables` on the committed result files.
@@ -41,3 +41,4 @@ if(CWP_BUILD_TESTS)
   add_test(NAME ReadmeTablesAreCurrent
            COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/readme_tables.sh --check --cwp $<TARGET_FILE:cwp>)
 endif()
+cwp_tests_hold_one_core()

@@ -1,7 +1,12 @@
 #include "cwp/learn/mlp.h"
 
 #include <gtest/gtest.h>
+#include <stdlib.h>
 #include <torch/autograd.h>
+
+#include <cstdlib>
+#include <string>
+#include <thread>
 
 #include "cwp/learn/threads.h"
 
@@ -70,7 +75,21 @@ TEST(Mlp, AutogradMatchesCentralFiniteDifferences) {
   }
 }
 
-TEST(Threads, ConfigureSetsTorchThreads) { EXPECT_EQ(ConfigureThreads(2), 2); }
+// ConfigureThreads sets libtorch's pool within the budget (core/thread_budget.h):
+// what is asked for when the budget allows it, the budget when it does not.
+TEST(Threads, ConfigureSetsTorchThreadsWithinTheBudget) {
+  const char* saved = std::getenv("CWP_MAX_THREADS");
+  const std::string keep = saved ? saved : "";
+  setenv("CWP_MAX_THREADS", "1", 1);
+  EXPECT_EQ(ConfigureThreads(2), 1);
+  EXPECT_EQ(ConfigureThreads(0), 1);
+  unsetenv("CWP_MAX_THREADS");
+  if (std::thread::hardware_concurrency() >= 2) {
+    EXPECT_EQ(ConfigureThreads(2), 2);
+  }
+  if (saved) setenv("CWP_MAX_THREADS", keep.c_str(), 1);
+  ConfigureThreads(1);
+}
 
 }  // namespace
 }  // namespace cwp

@@ -5,11 +5,11 @@
 
 #include <thread>
 
+#include "cwp/core/thread_budget.h"
 namespace cwp {
 
 int ConfigureThreads(int num_threads) {
-  if (num_threads <= 0) num_threads = static_cast<int>(std::thread::hardware_concurrency());
-  if (num_threads <= 0) num_threads = 1;
+  num_threads = BudgetedThreads(num_threads);  // 0: the whole budget (core/thread_budget.h)
   // OpenBLAS is loaded as a shared library by libtorch; look the setter up at run
   // time so that a BLAS without it (reference BLAS) still works.
   using SetThreads = void (*)(int);

@@ -12,9 +12,9 @@
 #include <limits>
 #include <numeric>
 #include <sstream>
-#include <thread>
 
 #include "cwp/core/error.h"
+#include "cwp/core/thread_budget.h"
 
 namespace cwp::internal {
 
@@ -97,9 +97,7 @@ SolveResult SolveWorkingSetSdpa(int n, const Eigen::MatrixXd& A, const LyapunovO
   sdpa.setParameterEpsilonStar(options.sdpa_epsilon);
   sdpa.setParameterEpsilonDash(options.sdpa_epsilon);
   sdpa.setParameterMaxIteration(options.sdpa_max_iterations);
-  int threads = options.num_threads;
-  if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
-  sdpa.setNumThreads(threads);
+  sdpa.setNumThreads(BudgetedThreads(options.num_threads));
 
   sdpa.inputConstraintNumber(m);
   sdpa.inputBlockNumber(3);

@@ -9,6 +9,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/thread_budget.h"
 #include "cwp/dlearning/dlearning_json.h"
 #include "cwp/evaluation/evaluation.h"
 #include "cwp/learn/threads.h"
@@ -92,7 +93,7 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   EnsureDirectory(c.out / "online");
   json flights = json::array();
   const auto t0 = std::chrono::steady_clock::now();
-  o.threads = std::max(1, c.flight_threads);
+  o.threads = BudgetedThreads(std::max(1, c.flight_threads));
   const FlyFunction fly = [&](const Policy& p, int k) {
     // One libtorch thread per flight while several fly; the learner's own after.
     if (o.threads > 1) ConfigureThreads(1);

@@ -17,6 +17,7 @@
 #include "cwp/core/json_seal.h"
 #include "cwp/core/json_strict.h"
 #include "cwp/core/sha256.h"
+#include "cwp/core/thread_budget.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/learn/threads.h"
 #include "cwp/pipeline/camera_setup.h"
@@ -116,7 +117,7 @@ void RunJobs(const std::vector<Job>& jobs, int workers, bool quiet) {
     for (size_t i = next++; i < shared.size(); i = next++) guarded(*shared[i]);
   };
   std::vector<std::thread> threads;
-  for (int w = 1; w < std::max(1, workers); ++w) threads.emplace_back(work, w);
+  for (int w = 1; w < BudgetedThreads(std::max(1, workers)); ++w) threads.emplace_back(work, w);
   work(0);
   for (auto& t : threads) t.join();
   if (!error.empty()) throw Error(error);

@@ -6,11 +6,11 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <optional>
-#include <thread>
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/image_resize.h"
+#include "cwp/core/thread_budget.h"
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/evaluation/evaluation.h"
 #include "cwp/flightdata/collect.h"
@@ -144,8 +144,7 @@ EvaluationOptions EvaluationOptionsOf(const EvaluateCommand& c) {
   o.grid_starts = !c.no_grid;
   o.seed = c.seed;
   CWP_THROW_IF(c.threads < 0, "--threads must be >= 0 (0: all cores), got ", c.threads);
-  o.threads = c.threads > 0 ? c.threads
-                            : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  o.threads = BudgetedThreads(c.threads);
   o.Validate();
   return o;
 }
