@@ -25,6 +25,7 @@ packages=(
   python3-dev pybind11-dev  # the Python module cwp (python/)
   python3-numpy python3-pytest  # its arrays and its tests (ctest PythonTests)
   python3-torch         # PyTorch: the tests load exported policies (policy_torchscript.pt)
+  python3-cvxopt        # the Lyapunov program's peer (bench/peers/lyapunov_peer.py) and its test
   chromium              # the report's browser test (headless, driven by playwright-core)
   clang                 # the fuzz build (fuzz/, scripts/fuzz.sh, the test FuzzSmoke): clang 14
   clang-format          # the format check of the CI (scripts/check-format.sh; .clang-format)

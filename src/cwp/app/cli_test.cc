@@ -950,6 +950,20 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_FALSE(fs::exists(Fresh("run_bad_out") / "stages"));
 }
 
+// A benchmark's table (format cwp-bench-table, bench/peers/): caption, header and
+// rows, integers as they are and other numbers to 3 digits.
+TEST(Cli, TablesPrintABenchmarkTable) {
+  const fs::path f = Fresh("bench_table.json");
+  WriteFileAtomic(f, R"({"format": "cwp-bench-table", "schema_version": 1, "title": "T",
+                         "machine": "M", "command": "C", "header": ["n", "time [s]", "note"],
+                         "rows": [[4, 0.123456, "ok"], [32, 2.0, "fine"]]})");
+  const RunResult r = RunCwp("tables " + f.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out,
+            "**T** (M; `C`)\n\n| n | time [s] | note |\n|---|---|---|\n| 4 | 0.123 | ok |\n"
+            "| 32 | 2 | fine |\n");
+}
+
 // The flight commands check everything before contacting a drone: bad input
 // gets one line naming what is wrong, exit 1, and no output file.
 TEST(Cli, FlightCommandsRefuseBadInputBeforeContactingTheDrone) {

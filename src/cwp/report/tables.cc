@@ -321,16 +321,50 @@ std::string CompareSeedsTable(const std::vector<json>& all) {
   return o;
 }
 
+// A benchmark's table (format cwp-bench-table, written by the scripts of
+// bench/peers/): its title and machine, then the rows, numbers to 3 digits.
+std::string BenchTable(const json& j) {
+  // Appends, not "literal" + std::string: GCC 12 reports a false -Wrestrict on those.
+  std::string o = "**";
+  o += j.at("title").get<std::string>();
+  o += "** (";
+  o += j.at("machine").get<std::string>();
+  o += "; `";
+  o += j.at("command").get<std::string>();
+  o += "`)\n\n|";
+  std::string rule = "|";
+  for (const auto& h : j.at("header")) {
+    o += ' ';
+    o += h.get<std::string>();
+    o += " |";
+    rule += "---|";
+  }
+  o += '\n';
+  o += rule;
+  o += '\n';
+  for (const auto& row : j.at("rows")) {
+    o += '|';
+    for (const auto& v : row) {
+      o += ' ';
+      o += v.is_string() ? v.get<std::string>() : v.is_number_integer() ? v.dump() : Fmt(v, "%.3g");
+      o += " |";
+    }
+    o += '\n';
+  }
+  return o;
+}
+
 }  // namespace
 
 std::string ResultTables(const json& j, const std::string& name) {
   try {
     if (j.contains("controllers") && j.contains("system")) return CompareSeedsTable({j});
     if (j.value("format", "") == "cwp-run-metrics") return RunTables(j);
+    if (j.value("format", "") == "cwp-bench-table") return BenchTable(j);
   } catch (const json::exception& e) {
     throw Error(name + ": not a complete metrics or compare file (" + e.what() + ")");
   }
-  throw Error(name + ": neither a run's metrics.json nor a compare.json");
+  throw Error(name + ": neither a run's metrics.json, a compare.json nor a benchmark table");
 }
 
 int RunTablesCommand(const std::vector<std::filesystem::path>& files, std::ostream& out) {
