@@ -15,4 +15,4 @@ cmake --build build -j"$jobs"
 # (CWP_MAX_THREADS=1); the real-time flight tests, mostly waiting, hold none and
 # run beside them (CMakeLists.txt, "Test scheduling").
 ctest --test-dir build --output-on-failure -j"$((jobs + 4))" \
-  --resource-spec-file build/ctest-resources.json
+  --resource-spec-file "$PWD/build/ctest-resources.json"
