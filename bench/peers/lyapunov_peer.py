@@ -179,13 +179,14 @@ def solve_cvxopt(path):
     p[jj, kk] = z[:m]
     p[kk, jj] = z[:m]
     values = -s * (2.0 * ((x @ p) * d).sum(axis=1) + ((d @ p) * d).sum(axis=1))
+    eigenvalues = np.linalg.eigvalsh(p)
     return {
         "status": sol["status"],
         "eta": float(values.min() * rho),
         "eta_solver": float(z[m] * rho),
         "rho": float(rho),
-        "lambda_min_P": float(np.linalg.eigvalsh(p).min()),
-        "lambda_max_P": float(np.linalg.eigvalsh(p).max()),
+        "lambda_min_P": float(eigenvalues.min()),
+        "lambda_max_P": float(eigenvalues.max()),
         "pairs": int(rows),
         "solve_s": solve_s,
     }

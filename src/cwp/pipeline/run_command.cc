@@ -117,7 +117,7 @@ void RunJobs(const std::vector<Job>& jobs, int workers, bool quiet) {
     for (size_t i = next++; i < shared.size(); i = next++) guarded(*shared[i]);
   };
   std::vector<std::thread> threads;
-  for (int w = 1; w < BudgetedThreads(std::max(1, workers)); ++w) threads.emplace_back(work, w);
+  for (int w = 1; w < std::max(1, workers); ++w) threads.emplace_back(work, w);
   work(0);
   for (auto& t : threads) t.join();
   if (!error.empty()) throw Error(error);
@@ -216,7 +216,7 @@ struct RunPlan {
   std::vector<std::uint64_t> seeds;     ///< of every learned controller; the first is D-learning's
   std::vector<std::string> algorithms;  ///< the RL baselines trained
   std::map<std::string, RlOptions> rl_options;
-  int workers = 2;    ///< baselines trained at once
+  int workers = 2;    ///< baselines trained at once (within the thread budget)
   CollectOptions co;  ///< the collection's (its scenario is the evaluation's)
 };
 
@@ -316,8 +316,9 @@ RunPlan ReadRunPlan(const RunCommand& c) {
   p.seeds = ReadSeeds(p.config, p.dlearn, c.config);
   p.algorithms = ReadAlgorithms(p.baselines, c.config);
   for (const auto& a : p.algorithms) p.rl_options[a] = RlOptionsFromJson(p.baselines, a, c.config);
-  JsonObject(p.baselines, c.config.string(), "baselines").Int("workers", 2, 1, 256);
-  p.workers = p.baselines.value("workers", 2);
+  // Within the thread budget, so that the stage's progress line says what runs.
+  p.workers = BudgetedThreads(
+      JsonObject(p.baselines, c.config.string(), "baselines").Int("workers", 2, 1, 256));
   CheckKeys(p.collect, {"collect", "camera", "scene"}, "collect", c.config);
   p.co = CheckCollectionSections(p, c);
   CheckControllersTrained(p, c.config);
