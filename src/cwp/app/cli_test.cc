@@ -1223,8 +1223,8 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
   // checkpoint) is shorter than in the uninterrupted run.
   std::uniform_real_distribution<double> uniform(0.0, 0.7);
   // Each launch is followed through its stages (the first it starts is the
-  // first incomplete one); within a stage killed fewer than 3 times (and tried
-  // fewer than 6) it is killed after a random fraction of the stage's duration
+  // first incomplete one); within a stage killed fewer than 4 times (and tried
+  // fewer than 8) it is killed after a random fraction of the stage's duration
   // in the uninterrupted run, else it is left to finish the stage.
   const auto stage_now = [&](const std::string& err) {
     std::string in;
@@ -1249,8 +1249,11 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
         break;
       }
       const std::string cur = stage_now(ReadFile(log));
-      // One more for the encoder, whose resumed runs are shorter (a margin on 20).
-      if (!cur.empty() && kills[cur] < (cur == "encoder" ? 4 : 3) && attempts[cur] < 6) {
+      // Up to 4 kills a stage (28 possible for the 20 asked): a resumed stage is
+      // shorter than in the uninterrupted run, so a drawn moment can fall after
+      // its end, and on a loaded machine (tests beside it) that happened to one
+      // try of the collection and one of the encoder in the same run (19 kills).
+      if (!cur.empty() && kills[cur] < 4 && attempts[cur] < 8) {
         ++attempts[cur];
         // Killed at the drawn moment unless the stage ends first (then this
         // launch goes on to the next stage).
