@@ -37,6 +37,11 @@ find_package(nlohmann_json 3.11 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Torch REQUIRED)
 find_package(SDPA REQUIRED)
+# oneDNN (Debian's libdnnl-dev, the library libtorch's CPU convolutions use): the
+# fused inference chain of the image encoder. Found by hand: Debian's
+# dnnl-config.cmake requires OpenCL (its GPU runtime), which cwp does not use.
+find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp REQUIRED)
+find_library(DNNL_LIBRARY dnnl REQUIRED)
 find_package(Threads REQUIRED)
 # Python: the interpreter of the Python tests and the schema test, and the headers
 # of the module `cwp` (python/). Debian's interpreter is the one
@@ -206,7 +211,7 @@ install(FILES ${PROJECT_BINARY_DIR}/cwpConfig.cmake ${PROJECT_BINARY_DIR}/cwpCon
 get_filename_component(CWP_TORCH_LIBDIR ${TORCH_LIBRARY} DIRECTORY)
 list(JOIN TORCH_INCLUDE_DIRS " -I" CWP_PC_CFLAGS)
 set(CWP_PC_CFLAGS "-I${CWP_PC_CFLAGS}")
-set(CWP_PC_LIBS_PRIVATE "-L${CWP_TORCH_LIBDIR} -ltorch -ltorch_cpu -lc10")
+set(CWP_PC_LIBS_PRIVATE "-L${CWP_TORCH_LIBDIR} -ltorch -ltorch_cpu -lc10 ${DNNL_LIBRARY}")
 foreach(lib ${SDPA_LIBRARY} ${SDPA_DMUMPS} ${SDPA_MUMPS_COMMON} ${SDPA_MPISEQ} ${SDPA_PORD}
             ${SDPA_ESMUMPS} ${SDPA_SCOTCH} ${LAPACK_LIBRARIES})
   string(APPEND CWP_PC_LIBS_PRIVATE " ${lib}")

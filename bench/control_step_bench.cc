@@ -45,7 +45,26 @@ void BM_ControlStep960x720(benchmark::State& state) {
   state.counters["threads"] = threads;
 }
 
+// The same step with the encoder's fused oneDNN chain (FusedEncoder), what the
+// latent image controller runs in flight.
+void BM_ControlStep960x720Fused(benchmark::State& state) {
+  const int threads = cwp::ConfigureThreads(static_cast<int>(state.range(0)));
+  const cwp::ImageEncoder encoder(cwp::EncoderOptions{}, 1);
+  const cwp::FusedEncoder fused = encoder.MakeFused();
+  const cwp::Policy& policy = cwp::bench::LatentPolicy();
+  const cwp::GrayImage frame = TelloFrame();
+  const Eigen::VectorXd s_star = fused.Encode(frame);
+  for (auto _ : state) {
+    const Eigen::VectorXd u = policy.Act(fused.Encode(frame) - s_star);
+    benchmark::DoNotOptimize(u.data());
+  }
+  state.counters["Hz"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["threads"] = threads;
+}
+
 }  // namespace
 
 BENCHMARK(BM_Resize960x720To64x48)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ControlStep960x720)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_ControlStep960x720Fused)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -8,6 +8,7 @@ packages=(
   ccache                # compiler cache (used by the build when present)
   libtorch-dev          # PyTorch C++ API (CPU, 1.13): networks and autograd
   libeigen3-dev         # linear algebra
+  libdnnl-dev           # oneDNN: the image encoder's fused inference chain (the control step)
   libboost-math-dev     # Student's t distribution (Welch's test across seeds)
   libsdpa-dev           # SDPA semidefinite-program solver (static lib + MUMPS)
   libcli11-dev          # command-line parsing
@@ -26,6 +27,7 @@ packages=(
   python3-numpy python3-pytest  # its arrays and its tests (ctest PythonTests)
   python3-torch         # PyTorch: the tests load exported policies (policy_torchscript.pt)
   python3-cvxopt        # the Lyapunov program's peer (bench/peers/lyapunov_peer.py) and its test
+  python3-opencv        # INTER_AREA resize of the control step's peer (bench/peers/control_step_peer.py)
   chromium              # the report's browser test (headless, driven by playwright-core)
   clang                 # the fuzz build (fuzz/, scripts/fuzz.sh, the test FuzzSmoke): clang 14
   clang-format          # the format check of the CI (scripts/check-format.sh; .clang-format)

@@ -181,6 +181,11 @@ Eigen::VectorXd ImageEncoder::Encode(const GrayImage& image) const {
   return EncodeBatch({image}, 1).row(0).transpose();
 }
 
+FusedEncoder ImageEncoder::MakeFused() const {
+  return FusedEncoder(
+      impl_->psi->FoldedLayers(impl_->options.input_width, impl_->options.input_height));
+}
+
 Eigen::MatrixXd ImageEncoder::EmbedPositions(const std::vector<Eigen::Vector3d>& r_W) const {
   torch::NoGradGuard no_grad;
   const torch::Tensor y =

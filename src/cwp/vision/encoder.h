@@ -25,6 +25,7 @@
 #include "cwp/core/image.h"
 #include "cwp/core/options_table.h"
 #include "cwp/flightdata/flight_dataset.h"
+#include "cwp/vision/fused_encoder.h"
 
 namespace cwp {
 
@@ -56,6 +57,9 @@ class ImageEncoder {
 
   /// s(I) = psi(I): (d). Thread-safe.
   Eigen::VectorXd Encode(const GrayImage& image) const;
+  /// psi as one fused oneDNN chain for frames one at a time (the control step):
+  /// the same network, equal to Encode to float rounding. Built in ~10 ms.
+  FusedEncoder MakeFused() const;
   /// Rows psi(I_i): (N x d), evaluated in batches of `batch`.
   Eigen::MatrixXd EncodeBatch(const std::vector<GrayImage>& images, int batch = 256) const;
   /// phi(r) for r in W [m]: (d).

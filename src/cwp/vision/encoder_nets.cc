@@ -59,6 +59,33 @@ void BasicBlockImpl::FuseBatchNorm() {
             std::dynamic_pointer_cast<torch::nn::BatchNorm2dImpl>(downsample_->ptr(1))));
 }
 
+namespace {
+FoldedConv ToFoldedConv(const torch::nn::Conv2d& conv, const torch::nn::BatchNorm2d& bn) {
+  auto [w, b] = Fold(conv, bn);
+  w = w.to(torch::kFloat32).contiguous();
+  b = b.to(torch::kFloat32).contiguous();
+  FoldedConv f;
+  f.out_channels = static_cast<int>(w.size(0));
+  f.in_channels = static_cast<int>(w.size(1));
+  f.kernel = static_cast<int>(w.size(2));
+  f.stride = static_cast<int>(conv->options.stride()->at(0));
+  f.padding = f.kernel / 2;
+  f.weight.assign(w.data_ptr<float>(), w.data_ptr<float>() + w.numel());
+  f.bias.assign(b.data_ptr<float>(), b.data_ptr<float>() + b.numel());
+  return f;
+}
+}  // namespace
+
+FoldedResNet::Block BasicBlockImpl::FoldedLayers() const {
+  FoldedResNet::Block b{ToFoldedConv(conv1_, bn1_), ToFoldedConv(conv2_, bn2_), std::nullopt};
+  if (downsample_)
+    b.downsample = ToFoldedConv(
+        torch::nn::Conv2d(std::dynamic_pointer_cast<torch::nn::Conv2dImpl>(downsample_->ptr(0))),
+        torch::nn::BatchNorm2d(
+            std::dynamic_pointer_cast<torch::nn::BatchNorm2dImpl>(downsample_->ptr(1))));
+  return b;
+}
+
 torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
   if (!folded_.empty()) {
     auto conv = [](const torch::Tensor& in, const Folded& f) {
@@ -100,6 +127,23 @@ ResNetEncoderImpl::ResNetEncoderImpl(double width_multiplier, int latent_dim) {
 void ResNetEncoderImpl::FuseBatchNorm() {
   std::tie(stem_w_, stem_b_) = Fold(stem_, stem_bn_);
   for (size_t i = 0; i < stages_->size(); ++i) stages_->ptr<BasicBlockImpl>(i)->FuseBatchNorm();
+}
+
+FoldedResNet ResNetEncoderImpl::FoldedLayers(int input_width, int input_height) const {
+  torch::NoGradGuard no_grad;
+  FoldedResNet net;
+  net.input_width = input_width;
+  net.input_height = input_height;
+  net.stem = ToFoldedConv(stem_, stem_bn_);
+  for (size_t i = 0; i < stages_->size(); ++i)
+    net.blocks.push_back(stages_->ptr<BasicBlockImpl>(i)->FoldedLayers());
+  const torch::Tensor w = head_->weight.to(torch::kFloat32).contiguous();
+  const torch::Tensor b = head_->bias.to(torch::kFloat32).contiguous();
+  net.head_weight =
+      Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+          w.data_ptr<float>(), w.size(0), w.size(1));
+  net.head_bias = Eigen::Map<const Eigen::VectorXf>(b.data_ptr<float>(), b.size(0));
+  return net;
 }
 
 torch::Tensor ResNetEncoderImpl::forward(const torch::Tensor& x) {

@@ -20,6 +20,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "cwp/vision/fused_encoder.h"
+
 namespace cwp {
 
 class BasicBlockImpl : public torch::nn::Module {
@@ -30,6 +32,8 @@ class BasicBlockImpl : public torch::nn::Module {
   /// skips the BatchNorm layers. For inference only (training would not update
   /// the folded copies).
   void FuseBatchNorm();
+  /// conv1, conv2 and the downsample with their BatchNorms folded (plain floats).
+  FoldedResNet::Block FoldedLayers() const;
 
  private:
   struct Folded {
@@ -51,6 +55,9 @@ class ResNetEncoderImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x);
   /// BasicBlockImpl::FuseBatchNorm for the stem and every block (inference only).
   void FuseBatchNorm();
+  /// The network with every BatchNorm folded (running statistics), for
+  /// FusedEncoder; input_width x input_height [px] is the frame it will take.
+  FoldedResNet FoldedLayers(int input_width, int input_height) const;
 
  private:
   torch::Tensor stem_w_, stem_b_;  // folded stem, when fused
