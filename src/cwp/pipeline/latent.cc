@@ -152,7 +152,10 @@ FlightBatch FlightBatchFromEvaluation(const EvaluationSummary& s, int latent_dim
 
 LatentImageController::LatentImageController(ImageEncoder encoder, Policy policy,
                                              Eigen::VectorXd s_star, const std::string& what)
-    : encoder_(std::move(encoder)), policy_(std::move(policy)), s_star_(std::move(s_star)) {
+    : encoder_(std::move(encoder)),
+      fused_(std::make_shared<const FusedEncoder>(encoder_.MakeFused())),
+      policy_(std::move(policy)),
+      s_star_(std::move(s_star)) {
   const int n = encoder_.options().latent_dim;
   CWP_THROW_IF(policy_.state_dim() != n, what, ": the policy takes ", policy_.state_dim(),
                "-dimensional states, the encoder gives ", n);
@@ -178,16 +181,22 @@ GrayImage LatentImageController::Learning(const GrayImage& frame) const {
 
 std::pair<Eigen::VectorXd, Eigen::Vector3d> LatentImageController::Act(
     const GrayImage& frame) const {
-  const Eigen::VectorXd e = encoder_.Encode(Learning(frame)) - s_star_;
+  return Act(frame, *fused_);
+}
+
+std::pair<Eigen::VectorXd, Eigen::Vector3d> LatentImageController::Act(
+    const GrayImage& frame, const FusedEncoder& psi) const {
+  const Eigen::VectorXd e = psi.Encode(frame) - s_star_;
   return {e, policy_.Act(e)};
 }
 
 ControllerFactory LatentImageController::AsControllerFactory() const {
   const LatentImageController self = *this;
   return [self]() -> VelocityController {
-    return [self](const Observation& obs) -> Eigen::Vector3d {
+    auto psi = std::make_shared<const FusedEncoder>(self.encoder_.MakeFused());
+    return [self, psi](const Observation& obs) -> Eigen::Vector3d {
       CWP_THROW_IF(obs.image.empty(), "latent controller: the observation has no image");
-      auto [e, u] = self.Act(obs.image);
+      auto [e, u] = self.Act(obs.image, *psi);
       if (obs.feature) *obs.feature = e;
       return u;
     };

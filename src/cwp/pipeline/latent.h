@@ -64,6 +64,9 @@ FlightBatch FlightBatchFromEvaluation(const EvaluationSummary& s, int latent_dim
 /// u = c(psi(I) - s*): a latent-space policy closed through the camera, the one
 /// learned image controller of the simulator's evaluation, `cwp fly` and `cwp
 /// replay`. A frame of another size is area-resized to the encoder's input first.
+/// psi runs as the encoder's fused oneDNN chain (ImageEncoder::MakeFused), equal
+/// to ImageEncoder::Encode to float rounding: one chain for Act, one more for each
+/// controller AsControllerFactory makes (flights in parallel do not share one).
 class LatentImageController {
  public:
   /// Throws cwp::Error, prefixed by `what` (e.g. the directories it came from),
@@ -88,7 +91,11 @@ class LatentImageController {
   ControllerFactory AsControllerFactory() const;
 
  private:
+  std::pair<Eigen::VectorXd, Eigen::Vector3d> Act(const GrayImage& frame,
+                                                  const FusedEncoder& psi) const;
+
   ImageEncoder encoder_;
+  std::shared_ptr<const FusedEncoder> fused_;
   Policy policy_;
   Eigen::VectorXd s_star_;
 };

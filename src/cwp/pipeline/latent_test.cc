@@ -116,8 +116,11 @@ TEST(LatentTest, PolicyClosesTheLoopThroughTheImage) {
   Eigen::VectorXd recorded;
   obs.feature = &recorded;  // the controller reports its latent error
   const Eigen::Vector3d u = c(obs);
-  EXPECT_LT((u - r.policy.Act(enc.Encode(obs.image) - s_star)).norm(), 1e-9);
-  EXPECT_LT((recorded - (enc.Encode(obs.image) - s_star)).norm(), 1e-12);
+  // psi runs as the fused chain: libtorch's Encode to float rounding.
+  const Eigen::VectorXd e_torch = enc.Encode(obs.image) - s_star;
+  EXPECT_LT((recorded - e_torch).norm(), 1e-4 * (1 + e_torch.norm()));
+  EXPECT_LT((u - r.policy.Act(recorded)).norm(), 1e-12);
+  EXPECT_LT((u - r.policy.Act(e_torch)).norm(), 1e-3 * (1 + u.norm()));
   obs.feature = nullptr;
 
   // Through the harness: the recorded latent errors become a FlightBatch.
