@@ -31,6 +31,9 @@ import time
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from peer_common import machine  # noqa: E402
+
 W = 0.1  # LyapunovOptions::w, the default of `cwp lyapunov`
 SAMPLES_PER_TRAJECTORY = 20
 DT_S = 0.05
@@ -38,25 +41,6 @@ DT_S = 0.05
 
 HEADER = ["n", "pairs", "cwp [s]", "CVXOPT [s]", "CVXOPT / cwp", "eta cwp [1/s]", "eta CVXOPT [1/s]",
           "eta relative difference", "objective relative difference"]
-
-
-def machine():
-    """'MODEL, N cores, M GiB, OS' of this machine, for the table's caption."""
-    model = "unknown CPU"
-    with open("/proc/cpuinfo") as f:
-        for line in f:
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    with open("/proc/meminfo") as f:
-        kib = int(f.readline().split()[1])
-    system = "Linux"
-    if os.path.exists("/etc/os-release"):
-        with open("/etc/os-release") as f:
-            for line in f:
-                if line.startswith("PRETTY_NAME="):
-                    system = line.split("=", 1)[1].strip().strip('"')
-    return f"{model}, {os.cpu_count()} cores, {kib / 2**20:.0f} GiB, {system}"
 
 
 def expm(a):

@@ -37,22 +37,23 @@ GrayImage ResizeArea(const GrayImage& in, int width, int height) {
   if (width == in.width && height == in.height) return in;
   if (in.width % width == 0 && in.height % height == 0) {
     // Integer factors (960x720 -> 64x48 is 15x15): exact block means in integers.
+    // The fy rows of a block are summed column by column first (a contiguous,
+    // vectorized add over the whole row), then each run of fx columns.
     const int fx = in.width / width, fy = in.height / height;
     const unsigned n = static_cast<unsigned>(fx * fy);
-    std::vector<unsigned> sums(static_cast<size_t>(width), 0);
+    std::vector<unsigned> columns(static_cast<size_t>(in.width));
     GrayImage out(width, height);
     for (int v = 0; v < height; ++v) {
-      std::fill(sums.begin(), sums.end(), 0u);
+      std::fill(columns.begin(), columns.end(), 0u);
       for (int r = 0; r < fy; ++r) {
         const std::uint8_t* src = &in.pixels[static_cast<size_t>(v * fy + r) * in.width];
-        for (int u = 0; u < width; ++u) {
-          unsigned acc = 0;
-          for (int c = 0; c < fx; ++c) acc += src[u * fx + c];
-          sums[u] += acc;
-        }
+        for (int x = 0; x < in.width; ++x) columns[x] += src[x];
       }
-      for (int u = 0; u < width; ++u)
-        out.at(u, v) = static_cast<std::uint8_t>((sums[u] + n / 2) / n);
+      for (int u = 0; u < width; ++u) {
+        unsigned sum = 0;
+        for (int c = 0; c < fx; ++c) sum += columns[u * fx + c];
+        out.at(u, v) = static_cast<std::uint8_t>((sum + n / 2) / n);
+      }
     }
     return out;
   }

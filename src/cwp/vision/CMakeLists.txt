@@ -2,8 +2,8 @@
 # phi, the paper's L_S loss), latent-space visual servoing (MLVS). libtorch in
 # .cc files and internal headers (encoder_nets.h, encoder_impl.h) only; oneDNN
 # in fused_encoder.cc only.
-add_library(cwp_vision encoder_metadata.cc encoder_nets.cc encoder.cc fused_encoder.cc
-                       train_encoder.cc mlvs.cc)
+add_library(cwp_vision encoder_metadata.cc encoder_nets.cc encoder.cc encoder_torchscript.cc
+                       fused_encoder.cc train_encoder.cc mlvs.cc)
 cwp_private_headers(cwp_vision learn vision)
 target_link_libraries(cwp_vision PUBLIC cwp_flightdata cwp_evaluation cwp_core
                                  PRIVATE cwp_learn nlohmann_json::nlohmann_json "${TORCH_LIBRARIES}"

@@ -60,6 +60,10 @@ class ImageEncoder {
   /// psi as one fused oneDNN chain for frames one at a time (the control step):
   /// the same network, equal to Encode to float rounding. Built in ~10 ms.
   FusedEncoder MakeFused() const;
+  /// Writes psi as TorchScript to `path` (atomically): forward(x) maps gray levels
+  /// x (N, 1, H, W) in [0, 255] at the input size to (N, d), the folded network of
+  /// MakeFused, so that PyTorch (torch.jit.load) encodes frames without cwp.
+  void SaveTorchScript(const std::filesystem::path& path) const;
   /// Rows psi(I_i): (N x d), evaluated in batches of `batch`.
   Eigen::MatrixXd EncodeBatch(const std::vector<GrayImage>& images, int batch = 256) const;
   /// phi(r) for r in W [m]: (d).

@@ -1,0 +1,21 @@
+"""What the peer scripts share: the machine line written beside every figure."""
+import os
+
+
+def machine():
+    """'MODEL, N cores, M GiB, OS' of this machine, for the table's caption."""
+    model = "unknown CPU"
+    with open("/proc/cpuinfo") as f:
+        for line in f:
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    with open("/proc/meminfo") as f:
+        kib = int(f.readline().split()[1])
+    system = "Linux"
+    if os.path.exists("/etc/os-release"):
+        with open("/etc/os-release") as f:
+            for line in f:
+                if line.startswith("PRETTY_NAME="):
+                    system = line.split("=", 1)[1].strip().strip('"')
+    return f"{model}, {os.cpu_count()} cores, {kib / 2**20:.0f} GiB, {system}"
