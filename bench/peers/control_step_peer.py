@@ -98,7 +98,8 @@ def run_bench(bench, threads, repetitions):
         sys.exit(f"control_step_peer: {bench} failed ({done.returncode}): {done.stderr.strip()}")
     out = {}
     for b in json.loads(done.stdout)["benchmarks"]:
-        if b.get("aggregate_name") == "median":
+        # One repetition reports the run itself, several their median.
+        if b.get("aggregate_name") == "median" or (repetitions == 1 and b["run_type"] == "iteration"):
             assert b["time_unit"] == "ms", b
             out["fused" if "Fused" in b["run_name"] else "libtorch"] = b["real_time"]
     return out
