@@ -20,20 +20,26 @@ cwp::Dataset CopterData(int starts) {
   return cwp::RolloutMany(copter, c0, copter.GridStarts(starts), o, 11);
 }
 
-// One offline iteration with the default options (500 D steps, 500 policy steps,
-// batch 512), after the behaviour clone; the argument is the number of starts.
+// One offline iteration with the default options (the evaluations' programs, 500
+// policy steps at batch 512), after the behaviour clone; the argument is the
+// number of starts.
 void BM_DLearningIteration(benchmark::State& state) {
   const cwp::Dataset data = CopterData(static_cast<int>(state.range(0)));
   cwp::DLearningOptions o;
   o.max_iterations = 1;
-  double iteration_s = 0.0;
+  cwp::IterationRecord it;
   for (auto _ : state) {
     const cwp::DLearningResult r = cwp::RunOffline(data, o);
-    iteration_s = r.iterations[0].seconds;
+    it = r.iterations[0];
     benchmark::DoNotOptimize(r.policy.impl_.get());
   }
   state.counters["samples"] = data.num_samples();
-  state.counters["iteration_s"] = iteration_s;
+  state.counters["iteration_s"] = it.seconds;
+  // The libtorch part, what bench/peers/dlearning_peer.py's PyTorch twin repeats.
+  state.counters["improvement_s"] = it.improvement_seconds;
+  state.counters["improvement_states"] = it.improvement_states;
+  state.counters["state_dim"] = data.n;
+  state.counters["action_dim"] = data.m;
 }
 BENCHMARK(BM_DLearningIteration)->Arg(27)->Arg(125)->Unit(benchmark::kSecond)->Iterations(1);
 

@@ -1185,8 +1185,9 @@ Compare HowToCompare(const std::string& rel) {
 }
 json WithoutTimes(json j) {
   if (j.is_object()) {
-    for (const char* k : {"seconds", "wall_s", "wall_time_s", "solve_seconds",
-                          "encode_latency_ms_median", "resumed_from_epoch", "content_sha256"})
+    for (const char* k :
+         {"seconds", "wall_s", "wall_time_s", "solve_seconds", "improvement_seconds",
+          "encode_latency_ms_median", "resumed_from_epoch", "content_sha256"})
       j.erase(k);
     if (j.value("format", "") == "cwp-encoder-checkpoint") j.erase("sha256");
     for (auto& [k, v] : j.items()) v = WithoutTimes(v);

@@ -449,7 +449,8 @@ class Learner {
     rec->eta_policy = imp.eta_predicted;
     rec->policy_satisfied_fraction = imp.satisfied_predicted;
     rec->drift = imp.drift;
-    rec->seconds += SecondsSince(t0);
+    rec->improvement_seconds = SecondsSince(t0);
+    rec->improvement_states = static_cast<int>(x.rows());
     return candidate;
   }
 

@@ -164,6 +164,11 @@ struct IterationRecord {
   bool candidate_certified = false;
   bool policy_accepted = true;  ///< false when c_{k+1} was rejected and c_k kept
   double seconds = 0.0;
+  /// The policy improvement's share of `seconds` (its Adam steps: the libtorch
+  /// part of an iteration; the rest is the evaluations' programs) and the states
+  /// it trained on.
+  double improvement_seconds = 0.0;
+  int improvement_states = 0;
   // Online mode only: closed loop of the candidate and of the kept policy.
   double closed_loop_converged_fraction = -1.0;
   double closed_loop_median_settling_time = -1.0;

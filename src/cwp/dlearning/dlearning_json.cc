@@ -41,7 +41,9 @@ json ToJson(const IterationRecord& r) {
             {"candidate_eta", JsonFinite(r.candidate_eta)},
             {"candidate_certified", r.candidate_certified},
             {"policy_accepted", r.policy_accepted},
-            {"seconds", r.seconds}};
+            {"seconds", r.seconds},
+            {"improvement_seconds", r.improvement_seconds},
+            {"improvement_states", r.improvement_states}};
   if (r.closed_loop_converged_fraction >= 0) {
     j["closed_loop_converged_fraction"] = r.closed_loop_converged_fraction;
     j["closed_loop_median_settling_time"] = JsonFinite(r.closed_loop_median_settling_time);
