@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from peer_common import machine  # noqa: E402
+from peer_common import machine, twin_environment  # noqa: E402
 
 HEADER = ["threads", "path", "median [ms]", "PyTorch twin / path"]
 
@@ -156,6 +156,8 @@ def main():
     p.add_argument("--repetitions", type=int, default=7)
     p.add_argument("--json", help="also write the rows to this file (format cwp-bench-table)")
     a = p.parse_args()
+    # OpenBLAS at one thread as cwp has it: set before torch loads it.
+    os.environ.update({k: v for k, v in twin_environment(1).items() if k == "OPENBLAS_NUM_THREADS"})
     results, rows = [], []
     print("| " + " | ".join(HEADER) + " |")
     print("|" + "---|" * len(HEADER))

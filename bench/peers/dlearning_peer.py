@@ -10,13 +10,14 @@ benchmark's data, nearly all of the iteration's time. The script
   1. runs `dlearning_bench --benchmark_filter=BM_DLearningIteration/27/`, which
      reports the iteration's time, the improvement's time and its shapes (states,
      state and action dimensions);
-  2. runs the improvement's twin in PyTorch with those shapes and the default
+  2. runs the improvement's twin in PyTorch, in its own process with OpenBLAS at
+     one thread as cwp has it, with those shapes and the default
      options: the policy u = u_max tanh(x L + r N_c(xs / r)) (homogeneous
      residual, N_c 4 layers of 64, float64), D(x, u) = x'Qx + 2 x'R u, the loss
      (shortfall to the target quantile, softmin, mean decrease, trust region and
      support penalties), 500 Adam steps on minibatches of 512 from a seeded
      permutation, the last 10% of the losses read back (as cwp does);
-  3. prints the ratio twin / cwp for the improvement and the whole iteration.
+  3. repeats both, alternately, and prints the medians' ratio twin / cwp.
 
     python3 bench/peers/dlearning_peer.py --bench build/bench/dlearning_bench
 """
@@ -30,7 +31,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from peer_common import machine  # noqa: E402
+from peer_common import machine, twin_environment  # noqa: E402
 
 HEADER = ["threads", "states", "Adam steps", "cwp improvement [s]", "PyTorch twin [s]",
           "twin / cwp", "cwp iteration [s]"]
@@ -120,29 +121,49 @@ def twin_improvement(states, n, m, threads, seed=11):
     return time.perf_counter() - t0
 
 
-def compare(bench, threads):
-    b = run_bench(bench, threads)
-    states, n, m = int(b["improvement_states"]), int(b["state_dim"]), int(b["action_dim"])
-    twin_s = twin_improvement(states, n, m, threads)
+def compare(bench, threads, repetitions):
+    """Medians over `repetitions` of cwp's iteration and the twin, run alternately
+    (the machine's load drifts; alternating gives both the same drift)."""
+    cwp_improvement, cwp_iteration, twin = [], [], []
+    for _ in range(repetitions):
+        b = run_bench(bench, threads)
+        states, n, m = int(b["improvement_states"]), int(b["state_dim"]), int(b["action_dim"])
+        cwp_improvement.append(b["improvement_s"])
+        cwp_iteration.append(b["iteration_s"])
+        done = subprocess.run([sys.executable, os.path.abspath(__file__), "--twin",
+                               f"{states},{n},{m},{threads}"], capture_output=True, text=True,
+                              env=twin_environment(threads))
+        if done.returncode != 0:
+            sys.exit(f"dlearning_peer: the twin failed ({done.returncode}): {done.stderr.strip()}")
+        twin.append(float(done.stdout))
+    ours, peer = float(np.median(cwp_improvement)), float(np.median(twin))
     return {"threads": threads, "states": states, "state_dim": n, "action_dim": m,
-            "steps": STEPS, "batch": BATCH, "cwp_improvement_s": b["improvement_s"],
-            "cwp_iteration_s": b["iteration_s"], "twin_improvement_s": twin_s,
-            "speedup_improvement": twin_s / b["improvement_s"]}
+            "steps": STEPS, "batch": BATCH, "repetitions": repetitions,
+            "cwp_improvement_s": ours, "cwp_iteration_s": float(np.median(cwp_iteration)),
+            "twin_improvement_s": peer, "speedup_improvement": peer / ours,
+            "cwp_improvement_runs_s": cwp_improvement, "twin_improvement_runs_s": twin}
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--bench", required=True, help="the dlearning_bench program")
+    p.add_argument("--bench", help="the dlearning_bench program")
+    p.add_argument("--twin", metavar="STATES,N,M,THREADS", help=argparse.SUPPRESS)  # the twin process
     p.add_argument("--threads", type=int, nargs="*", default=[1, os.cpu_count()])
+    p.add_argument("--repetitions", type=int, default=3, help="runs of each side (medians)")
     p.add_argument("--json", help="also write the rows to this file (format cwp-bench-table)")
     a = p.parse_args()
+    if a.twin:
+        print(twin_improvement(*[int(v) for v in a.twin.split(",")]))
+        return
+    if not a.bench:
+        p.error("--bench is required")
     import torch
 
     results, rows = [], []
     print("| " + " | ".join(HEADER) + " |")
     print("|" + "---|" * len(HEADER))
     for threads in a.threads:
-        r = compare(a.bench, threads)
+        r = compare(a.bench, threads, a.repetitions)
         results.append(r)
         row = [threads, r["states"], STEPS, round(r["cwp_improvement_s"], 3),
                round(r["twin_improvement_s"], 3), round(r["speedup_improvement"], 2),
@@ -157,7 +178,7 @@ def main():
             "title": "One D-learning iteration's policy improvement, cwp against its PyTorch twin",
             "machine": machine(),
             "command": "python3 bench/peers/dlearning_peer.py --bench build/bench/dlearning_bench --json FILE",
-            "config": {"threads": a.threads, "hidden": HIDDEN, "layers": LAYERS, "steps": STEPS,
+            "config": {"threads": a.threads, "repetitions": a.repetitions, "hidden": HIDDEN, "layers": LAYERS, "steps": STEPS,
                        "batch": BATCH, "torch_version": torch.__version__,
                        "data": "BM_DLearningIteration/27: the multicopter, 27 grid starts, seed 11"},
             "header": HEADER,

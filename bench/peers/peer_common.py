@@ -19,3 +19,13 @@ def machine():
                 if line.startswith("PRETTY_NAME="):
                     system = line.split("=", 1)[1].strip().strip('"')
     return f"{model}, {os.cpu_count()} cores, {kib / 2**20:.0f} GiB, {system}"
+
+
+def twin_environment(threads):
+    """The environment of a PyTorch twin process with `threads` threads: OpenBLAS
+    at one thread, as cwp sets it (ConfigureThreads, src/cwp/learn/threads.cc;
+    OpenBLAS's own pool would otherwise run beside libtorch's, which
+    torch.set_num_threads does not reach), OpenMP at `threads`."""
+    env = dict(os.environ)
+    env.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS=str(threads))
+    return env
