@@ -7,6 +7,7 @@ packages=(
   build-essential cmake pkg-config
   ccache                # compiler cache (used by the build when present)
   libtorch-dev          # PyTorch C++ API (CPU, 1.13): networks and autograd
+  libgloo-dev           # Gloo's headers, for libtorch's c10d process groups (data-parallel training)
   libeigen3-dev         # linear algebra
   libdnnl-dev           # oneDNN: the image encoder's fused inference chain (the control step)
   libboost-math-dev     # Student's t distribution (Welch's test across seeds)

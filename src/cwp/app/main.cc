@@ -366,6 +366,12 @@ void AddEncoderCommands(CLI::App& app, Runner& run) {
   c_train_enc->add_option("--seed", train_enc->seed, "seed (overrides the config)");
   c_train_enc->add_option("--threads", train_enc->threads, kThreadsHelp)->capture_default_str();
   c_train_enc->add_flag("--quiet", train_enc->quiet, "no progress on stderr");
+  c_train_enc->add_option("--world-size", train_enc->world_size,
+                          "data-parallel processes (default: WORLD_SIZE, else 1)");
+  c_train_enc->add_option("--rank", train_enc->rank, "this process in [0, world size)")
+      ->capture_default_str();
+  c_train_enc->add_option("--master", train_enc->master,
+                          "ADDR:PORT of rank 0 (default: MASTER_ADDR:MASTER_PORT)");
   c_train_enc->callback([&run, train_enc] {
     run = [train_enc] { return cwp::Commands().train_encoder(*train_enc); };
   });

@@ -1,7 +1,7 @@
 # OpenSSL's libcrypto: SHA-256 content hashes of artefacts (sha256.h).
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 add_library(cwp_core dataset.cc file_util.cc image_resize.cc json_strict.cc sha256.cc statistics.cc
-            thread_budget.cc)
+            thread_budget.cc distributed_options.cc)
 target_include_directories(cwp_core PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src>
                            $<BUILD_INTERFACE:${CWP_GENERATED_DIR}>
                            $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)

@@ -195,17 +195,32 @@ namespace {
 // TrainEncoder with progress, SIGINT/SIGTERM ending the epoch early (the
 // checkpoint stays; --resume continues).
 EncoderTrainSummary TrainWithProgress(const EncoderTrainOptions& o, const FlightDataset& data,
-                                      const TrainEncoderCommand& c) {
+                                      const TrainEncoderCommand& c,
+                                      const DistributedOptions& distributed) {
   const StopSignals stop;
-  Progress progress("train-encoder", c.quiet);
-  return TrainEncoder(o, data, c.out, c.resume, [&](const EncoderTrainProgress& p) {
+  Progress progress("train-encoder", c.quiet || distributed.rank > 0);
+  return TrainEncoder(
+      o, data, c.out, c.resume,
+      [&](const EncoderTrainProgress& p) {
     char detail[64];
     std::snprintf(detail, sizeof detail, "steps (epoch %d/%d)  loss %.4f", p.epoch, p.epochs,
                   p.loss);
     progress.Update(static_cast<long>(p.epoch - 1) * p.steps + p.step,
                     static_cast<long>(p.epochs) * p.steps, detail, p.eta_s);
     return !stop.requested();
-  });
+      },
+      distributed);
+}
+
+// --world-size/--rank/--master, or the launcher's environment when not given.
+DistributedOptions DistributedOf(const TrainEncoderCommand& c) {
+  if (c.world_size == 0) return DistributedOptions::FromEnvironment();
+  DistributedOptions d;
+  d.world_size = c.world_size;
+  d.rank = c.rank;
+  d.master = c.master;
+  d.Validate();
+  return d;
 }
 
 // The control loop's case, one frame at batch 1: the median of 30 encodes [ms].
@@ -234,10 +249,17 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                ": the dataset has no r* (not made by `cwp collect`?)");
   CWP_THROW_IF(data.trajectories.empty() || data.trajectories[0].images.empty(), c.data.string(),
                ": no images (collected with --no-images?)");
+  const DistributedOptions distributed = DistributedOf(c);
   const int threads = ConfigureThreads(c.threads);
-  EnsureDirectory(c.out);
-  const EncoderTrainSummary s = TrainWithProgress(o, data, c);
-  if (!c.quiet) std::fprintf(stderr, "\n");
+  if (distributed.rank == 0) EnsureDirectory(c.out);
+  const EncoderTrainSummary s = TrainWithProgress(o, data, c, distributed);
+  if (!c.quiet && distributed.rank == 0) std::fprintf(stderr, "\n");
+  if (distributed.rank > 0) {  // rank 0 writes the outputs
+    if (!c.quiet)
+      std::fprintf(stderr, "[train-encoder] rank %d of %d: %zu epochs, %.0f s\n", distributed.rank,
+                   distributed.world_size, s.history.size(), s.wall_time_s);
+    return 0;
+  }
   CWP_THROW_IF(s.interrupted, "training interrupted; ", s.history.size(),
                " epoch(s) checkpointed in ", c.out.string(), ": rerun with --resume to continue");
 
@@ -255,6 +277,7 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                        {"options", EncoderOptionsTable().Write(o.encoder)},
                        {"epochs", o.epochs},
                        {"threads", threads},
+                       {"data_parallel_processes", distributed.world_size},
                        {"train_images", s.train_images},
                        {"val_images", s.val_images},
                        {"val_trajectories", s.val_trajectories},

@@ -22,6 +22,11 @@ struct TrainEncoderCommand {
   long long seed = -1;  ///< >= 0 overrides the config
   int threads = 0;      ///< libtorch threads (0: all cores)
   bool quiet = false;
+  /// Data-parallel training (docs/distributed.md): world_size 0 takes the job
+  /// from WORLD_SIZE, RANK, MASTER_ADDR and MASTER_PORT (one process when unset).
+  int world_size = 0;
+  int rank = 0;
+  std::string master;  ///< ADDR:PORT of rank 0
 };
 /// Writes DIR/checkpoint.{pt,json} every epoch, then DIR/encoder.{pt,json},
 /// DIR/encoder_report.json (options, seed, data, per-epoch losses, held-out

@@ -22,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "cwp/core/distributed_options.h"
 #include "cwp/core/image.h"
 #include "cwp/core/options_table.h"
 #include "cwp/flightdata/flight_dataset.h"
@@ -180,9 +181,19 @@ struct EncoderTrainSummary {
 /// from DIR's checkpoint (refused with cwp::Error if it is missing, corrupted, or
 /// made with other options or data); every epoch's randomness derives from
 /// (seed, epoch), so an interrupted and resumed run equals an uninterrupted one.
+///
+/// With `distributed` of several processes, each process runs this with the same
+/// data and options: every step's batch is drawn alike on all of them, each runs
+/// psi on its shard of the batch, the loss is computed on every row (the shards'
+/// codes are exchanged) and psi's gradients are summed before each Adam step, so
+/// the processes hold the same networks throughout (docs/distributed.md).
+/// BatchNorm normalizes over each shard; its running statistics are averaged
+/// over the processes after every epoch. Rank 0 alone validates and writes DIR;
+/// `resume` is refused.
 EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& options, const FlightDataset& data,
                                  const std::filesystem::path& dir, bool resume,
-                                 const EncoderProgressFn& progress = {});
+                                 const EncoderProgressFn& progress = {},
+                                 const DistributedOptions& distributed = {});
 
 /// Quality of `encoder` with `query` images/positions against the `reference`
 /// set (retrieval); correlations over up to max_pairs random query pairs (seeded).

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <numeric>
 #include <random>
@@ -15,6 +16,7 @@
 #include "cwp/core/hash.h"
 #include "cwp/core/json_seal.h"
 #include "cwp/core/json_strict.h"
+#include "cwp/learn/data_parallel.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/encoder_impl.h"
 #include "cwp/vision/encoder_metadata.h"
@@ -279,6 +281,7 @@ struct EpochPlan {
   int anchors, steps, window, total_steps;
   std::chrono::steady_clock::time_point wall0;
   int done_steps = 0;
+  const DataParallelGroup* group = nullptr;  // several processes: this one's group
 };
 
 // One epoch of Adam on the metric loss. Returns the summed loss terms over its
@@ -306,10 +309,17 @@ Terms TrainEpoch(const EncoderTrainOptions& o, int epoch, const FrameSet& train,
     for (long i : idx) rr.push_back(train.r[i]);
     const torch::Tensor r = train.r_m.index_select(0, it);
     adam.zero_grad();
-    const MetricLossTerms l =
-        MetricLoss(m.psi->forward(x), m.phi->forward(m.NormalizePositions(rr)), r);
+    torch::Tensor psi_x;
+    if (plan.group) {  // psi on this process's rows, the loss on all of them
+      const auto [b, e] = plan.group->Shard(x.size(0));
+      psi_x = plan.group->GatherRows(m.psi->forward(x.narrow(0, b, e - b)), x.size(0));
+    } else {
+      psi_x = m.psi->forward(x);
+    }
+    const MetricLossTerms l = MetricLoss(psi_x, m.phi->forward(m.NormalizePositions(rr)), r);
     const torch::Tensor loss = l.total();
     loss.backward();
+    if (plan.group) plan.group->SumGradients(m.psi->parameters());
     adam.step();
     sum.loss += loss.item<double>();
     sum.phi += l.phi.item<double>();
@@ -338,7 +348,8 @@ Terms TrainEpoch(const EncoderTrainOptions& o, int epoch, const FrameSet& train,
 // frames as the retrieval reference), then encoder.pt and encoder.json.
 void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const FrameSet& train,
                         const FrameSet& val, const EncoderTrainOptions& o, const json& options_json,
-                        const std::string& fingerprint, EncoderTrainSummary& summary) {
+                        const std::string& fingerprint, EncoderTrainSummary& summary,
+                        int processes) {
   std::vector<GrayImage> ref;
   std::vector<Eigen::Vector3d> ref_r;
   const size_t ref_stride = std::max<size_t>(1, train.images.size() / 4000);
@@ -351,6 +362,7 @@ void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const 
   encoder.Save(dir, json{{"training", options_json},
                          {"data", fingerprint},
                          {"val_trajectories", summary.val_trajectories},
+                         {"data_parallel_processes", processes},
                          {"history", history}}
                         .dump());
 }
@@ -359,8 +371,13 @@ void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const 
 
 EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDataset& data,
                                  const fs::path& dir, bool resume,
-                                 const EncoderProgressFn& progress) {
+                                 const EncoderProgressFn& progress,
+                                 const DistributedOptions& distributed) {
   o.Validate();
+  distributed.Validate();
+  CWP_THROW_IF(resume && distributed.enabled(),
+               "encoder training: --resume is for one process (rerun the job from the start)");
+  const bool writer = distributed.rank == 0;
   const auto wall0 = std::chrono::steady_clock::now();
   for (size_t t = 0; t < data.trajectories.size(); ++t)
     CWP_THROW_IF(data.trajectories[t].images.empty() && data.trajectories[t].size() > 0,
@@ -402,11 +419,13 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   plan.window = std::max(1, o.near_window_frames / o.frame_stride);
   plan.total_steps = (o.epochs - start_epoch) * plan.steps;
   plan.wall0 = wall0;
+  std::unique_ptr<DataParallelGroup> group;
+  if (distributed.enabled()) group = std::make_unique<DataParallelGroup>(distributed);
+  plan.group = group.get();
   for (int epoch = start_epoch + 1; epoch <= o.epochs; ++epoch) {
     const auto e0 = std::chrono::steady_clock::now();
     const double lr = EpochLearningRate(o, epoch);
-    for (auto& group : adam.param_groups())
-      static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+    for (auto& g : adam.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
     const Terms sum = TrainEpoch(o, epoch, train, m, adam, plan, progress, summary.interrupted);
     if (summary.interrupted) break;  // the partial epoch is discarded; the last checkpoint stays
     EncoderEpochStats st;
@@ -415,20 +434,24 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
     st.train_phi = sum.phi / plan.steps;
     st.train_psi = sum.psi / plan.steps;
     st.train_cross = sum.cross / plan.steps;
-    const Terms v = ValidationLoss(m, val, o.batch_size, o.seed);
-    st.val_loss = v.loss;
-    st.val_phi = v.phi;
-    st.val_psi = v.psi;
-    st.val_cross = v.cross;
     st.learning_rate = lr;
+    if (group) group->Average(m.psi->buffers());  // BatchNorm's statistics of every shard
+    if (writer) {  // rank 0 alone validates and writes
+      const Terms v = ValidationLoss(m, val, o.batch_size, o.seed);
+      st.val_loss = v.loss;
+      st.val_phi = v.phi;
+      st.val_psi = v.psi;
+      st.val_cross = v.cross;
+    }
     st.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - e0).count();
     summary.history.push_back(st);
-    WriteCheckpoint(dir, epoch, m, adam, options_json, fingerprint, summary.history);
+    if (writer) WriteCheckpoint(dir, epoch, m, adam, options_json, fingerprint, summary.history);
   }
   m.psi->eval();
   m.phi->eval();
-  if (!summary.interrupted)
-    SaveTrainedEncoder(dir, encoder, train, val, o, options_json, fingerprint, summary);
+  if (!summary.interrupted && writer)
+    SaveTrainedEncoder(dir, encoder, train, val, o, options_json, fingerprint, summary,
+                       distributed.world_size);
   summary.wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return summary;

@@ -1,0 +1,30 @@
+#pragma once
+// Where one process of a data-parallel job stands: how many processes, which one
+// this is, and the rendezvous of rank 0 (libtorch's c10d: a TCPStore at
+// MASTER_ADDR:MASTER_PORT, collectives over Gloo). The names are torchrun's, so a
+// launcher that sets WORLD_SIZE, RANK, MASTER_ADDR and MASTER_PORT (torchrun,
+// Slurm through a wrapper, plain SSH) starts cwp as it starts PyTorch; see
+// docs/distributed.md.
+#include <string>
+
+namespace cwp {
+
+struct DistributedOptions {
+  int world_size = 1;  ///< processes in the job; 1: no process group at all
+  int rank = 0;        ///< this process, in [0, world_size); rank 0 writes the outputs
+  std::string master;  ///< "ADDR:PORT" of rank 0's store (rank 0 listens on PORT)
+  double timeout_s = 600.0;  ///< rendezvous and every collective wait at most this [s]
+
+  bool enabled() const { return world_size > 1; }
+  /// Throws cwp::Error naming the first invalid field (rank outside the world, a
+  /// world of several processes without a master, a master without a port).
+  void Validate() const;
+  /// The master's host and port (Validate first).
+  std::string host() const;
+  int port() const;
+  /// WORLD_SIZE, RANK, MASTER_ADDR and MASTER_PORT when WORLD_SIZE is set (each
+  /// checked: a bad value throws cwp::Error naming the variable), else one process.
+  static DistributedOptions FromEnvironment();
+};
+
+}  // namespace cwp
