@@ -41,8 +41,7 @@ void DistributedOptions::Validate() const {
 std::string DistributedOptions::host() const { return master.substr(0, master.rfind(':')); }
 
 int DistributedOptions::port() const {
-  return ParseInt(master.substr(master.rfind(':') + 1), "distributed: the master's port", 1,
-                  65535);
+  return ParseInt(master.substr(master.rfind(':') + 1), "distributed: the master's port", 1, 65535);
 }
 
 DistributedOptions DistributedOptions::FromEnvironment() {

@@ -10,9 +10,9 @@
 namespace cwp {
 
 struct DistributedOptions {
-  int world_size = 1;  ///< processes in the job; 1: no process group at all
-  int rank = 0;        ///< this process, in [0, world_size); rank 0 writes the outputs
-  std::string master;  ///< "ADDR:PORT" of rank 0's store (rank 0 listens on PORT)
+  int world_size = 1;        ///< processes in the job; 1: no process group at all
+  int rank = 0;              ///< this process, in [0, world_size); rank 0 writes the outputs
+  std::string master;        ///< "ADDR:PORT" of rank 0's store (rank 0 listens on PORT)
   double timeout_s = 600.0;  ///< rendezvous and every collective wait at most this [s]
 
   bool enabled() const { return world_size > 1; }

@@ -1,10 +1,11 @@
 #include "cwp/learn/data_parallel.h"
 
-#include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
-#include <torch/csrc/distributed/c10d/TCPStore.hpp>
+#include <torch/autograd.h>
 
 #include <chrono>
 #include <string>
+#include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
+#include <torch/csrc/distributed/c10d/TCPStore.hpp>
 
 #include "cwp/core/error.h"
 
@@ -97,6 +98,19 @@ void DataParallelGroup::AllReduceSum(torch::Tensor& flat) const {
   group_->allreduce(t, opts)->wait();
 }
 
+void DataParallelGroup::SumInPlace(const std::vector<torch::Tensor>& tensors) const {
+  std::vector<torch::Tensor> parts;
+  for (const torch::Tensor& t : tensors) parts.push_back(t.reshape({-1}));
+  torch::Tensor flat = torch::cat(parts);
+  AllReduceSum(flat);
+  long offset = 0;
+  for (const torch::Tensor& t : tensors) {
+    const long n = t.numel();
+    const_cast<torch::Tensor&>(t).copy_(flat.narrow(0, offset, n).view_as(t));
+    offset += n;
+  }
+}
+
 void DataParallelGroup::SumGradients(const std::vector<torch::Tensor>& params) const {
   torch::NoGradGuard no_grad;
   std::vector<torch::Tensor> grads;
@@ -132,5 +146,82 @@ void DataParallelGroup::Average(const std::vector<torch::Tensor>& tensors) const
 }
 
 void DataParallelGroup::Barrier() const { group_->barrier()->wait(); }
+
+}  // namespace cwp
+
+namespace cwp {
+namespace {
+
+// y = (x - mu) / sqrt(var + eps) * w + b with mu, var over the whole batch.
+// Saved: xhat, 1 / sqrt(var + eps), w, the batch's element count per channel.
+struct SyncBatchNormFunction : public torch::autograd::Function<SyncBatchNormFunction> {
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x,
+                               const torch::Tensor& weight, const torch::Tensor& bias,
+                               const torch::Tensor& mean, const torch::Tensor& invstd, double count,
+                               const DataParallelGroup* group) {
+    const auto shape = std::vector<int64_t>{1, x.size(1), 1, 1};
+    const torch::Tensor xhat = (x - mean.view(shape)) * invstd.view(shape);
+    ctx->save_for_backward({xhat, invstd, weight});
+    ctx->saved_data["count"] = count;
+    ctx->saved_data["group"] = reinterpret_cast<int64_t>(group);
+    return xhat * weight.view(shape) + bias.view(shape);
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor& xhat = saved[0];
+    const torch::Tensor& invstd = saved[1];
+    const torch::Tensor& weight = saved[2];
+    const double count = ctx->saved_data["count"].toDouble();
+    const auto* group =
+        reinterpret_cast<const DataParallelGroup*>(ctx->saved_data["group"].toInt());
+    const torch::Tensor dy = grads[0];
+    // This shard's sums: the parameters' gradients (summed over the processes
+    // with the others, SumGradients), and with every shard's, dx's terms.
+    const torch::Tensor db = dy.sum({0, 2, 3});
+    const torch::Tensor dw = (dy * xhat).sum({0, 2, 3});
+    torch::Tensor sum_dy = db.clone(), sum_dy_xhat = dw.clone();
+    group->SumInPlace({sum_dy, sum_dy_xhat});
+    const auto shape = std::vector<int64_t>{1, xhat.size(1), 1, 1};
+    const torch::Tensor dx =
+        (weight * invstd).view(shape) *
+        (dy - (sum_dy / count).view(shape) - xhat * (sum_dy_xhat / count).view(shape));
+    return {dx, dw, db, torch::Tensor(), torch::Tensor(), torch::Tensor(), torch::Tensor()};
+  }
+};
+
+}  // namespace
+
+torch::Tensor SyncBatchNorm(const torch::Tensor& x, torch::nn::BatchNorm2dImpl& bn,
+                            const DataParallelGroup& group) {
+  CWP_THROW_IF(x.dim() != 4, "sync batch norm: input must be (N, C, H, W)");
+  torch::Tensor mean, var;
+  double count = 0;
+  {
+    torch::NoGradGuard no_grad;
+    // Sums per channel over this shard, then over every shard (in double: the
+    // variance as E[x^2] - E[x]^2 cancels).
+    const torch::Tensor xd = x.detach().to(torch::kFloat64);
+    torch::Tensor sums =
+        torch::cat({xd.sum({0, 2, 3}), (xd * xd).sum({0, 2, 3}),
+                    torch::full({1}, static_cast<double>(x.numel() / x.size(1)), torch::kFloat64)});
+    group.SumInPlace({sums});
+    const long c = x.size(1);
+    count = sums[2 * c].item<double>();
+    const torch::Tensor m = sums.narrow(0, 0, c) / count;
+    const torch::Tensor v = (sums.narrow(0, c, c) / count - m * m).clamp_min(0.0);
+    // Running statistics as BatchNorm keeps them (unbiased variance).
+    const double momentum = bn.options.momentum().value_or(0.1);
+    bn.running_mean.mul_(1 - momentum).add_(m.to(bn.running_mean.dtype()), momentum);
+    bn.running_var.mul_(1 - momentum)
+        .add_((v * (count / std::max(count - 1, 1.0))).to(bn.running_var.dtype()), momentum);
+    bn.num_batches_tracked.add_(1);
+    mean = m.to(x.dtype());
+    var = v.to(x.dtype());
+  }
+  const torch::Tensor invstd = torch::rsqrt(var + bn.options.eps());
+  return SyncBatchNormFunction::apply(x, bn.weight, bn.bias, mean, invstd, count, &group);
+}
 
 }  // namespace cwp

@@ -202,12 +202,12 @@ EncoderTrainSummary TrainWithProgress(const EncoderTrainOptions& o, const Flight
   return TrainEncoder(
       o, data, c.out, c.resume,
       [&](const EncoderTrainProgress& p) {
-    char detail[64];
-    std::snprintf(detail, sizeof detail, "steps (epoch %d/%d)  loss %.4f", p.epoch, p.epochs,
-                  p.loss);
-    progress.Update(static_cast<long>(p.epoch - 1) * p.steps + p.step,
-                    static_cast<long>(p.epochs) * p.steps, detail, p.eta_s);
-    return !stop.requested();
+        char detail[64];
+        std::snprintf(detail, sizeof detail, "steps (epoch %d/%d)  loss %.4f", p.epoch, p.epochs,
+                      p.loss);
+        progress.Update(static_cast<long>(p.epoch - 1) * p.steps + p.step,
+                        static_cast<long>(p.epochs) * p.steps, detail, p.eta_s);
+        return !stop.requested();
       },
       distributed);
 }

@@ -186,9 +186,9 @@ struct EncoderTrainSummary {
 /// data and options: every step's batch is drawn alike on all of them, each runs
 /// psi on its shard of the batch, the loss is computed on every row (the shards'
 /// codes are exchanged) and psi's gradients are summed before each Adam step, so
-/// the processes hold the same networks throughout (docs/distributed.md).
-/// BatchNorm normalizes over each shard; its running statistics are averaged
-/// over the processes after every epoch. Rank 0 alone validates and writes DIR;
+/// the processes hold the same networks throughout; BatchNorm normalizes over the
+/// whole batch (SyncBatchNorm), so the result is the one-process run's to float
+/// rounding (docs/distributed.md). Rank 0 alone validates and writes DIR;
 /// `resume` is refused.
 EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& options, const FlightDataset& data,
                                  const std::filesystem::path& dir, bool resume,

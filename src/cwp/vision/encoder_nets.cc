@@ -10,6 +10,7 @@
 #include <variant>
 
 #include "cwp/core/error.h"
+#include "cwp/learn/data_parallel.h"
 
 namespace cwp {
 namespace F = torch::nn::functional;
@@ -95,9 +96,16 @@ torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
     y = conv(y, folded_[1]);
     return torch::relu(y + (folded_.size() > 2 ? conv(x, folded_[2]) : x));
   }
-  torch::Tensor y = torch::relu(bn1_->forward(conv1_->forward(x)));
-  y = bn2_->forward(conv2_->forward(y));
-  const torch::Tensor shortcut = downsample_ ? downsample_->forward(x) : x;
+  auto bn = [&](torch::nn::BatchNorm2dImpl& b, const torch::Tensor& in) {
+    return group_ && is_training() ? SyncBatchNorm(in, b, *group_) : b.forward(in);
+  };
+  torch::Tensor y = torch::relu(bn(*bn1_, conv1_->forward(x)));
+  y = bn(*bn2_, conv2_->forward(y));
+  torch::Tensor shortcut = x;
+  if (downsample_)
+    shortcut =
+        bn(*std::dynamic_pointer_cast<torch::nn::BatchNorm2dImpl>(downsample_->ptr(1)),
+           std::dynamic_pointer_cast<torch::nn::Conv2dImpl>(downsample_->ptr(0))->forward(x));
   return torch::relu(y + shortcut);
 }
 
@@ -146,9 +154,20 @@ FoldedResNet ResNetEncoderImpl::FoldedLayers(int input_width, int input_height) 
   return net;
 }
 
+void ResNetEncoderImpl::SetBatchNormGroup(const DataParallelGroup* group) {
+  group_ = group;
+  for (size_t i = 0; i < stages_->size(); ++i)
+    stages_->ptr<BasicBlockImpl>(i)->SetBatchNormGroup(group);
+}
+
 torch::Tensor ResNetEncoderImpl::forward(const torch::Tensor& x) {
-  torch::Tensor y = stem_w_.defined() ? torch::relu(torch::conv2d(x, stem_w_, stem_b_, 2, 3))
-                                      : torch::relu(stem_bn_->forward(stem_->forward(x)));
+  torch::Tensor y;
+  if (stem_w_.defined())
+    y = torch::relu(torch::conv2d(x, stem_w_, stem_b_, 2, 3));
+  else if (group_ && is_training())
+    y = torch::relu(SyncBatchNorm(stem_->forward(x), *stem_bn_, *group_));
+  else
+    y = torch::relu(stem_bn_->forward(stem_->forward(x)));
   y = F::max_pool2d(y, F::MaxPool2dFuncOptions(3).stride(2).padding(1));
   y = stages_->forward(y);
   y = y.mean({2, 3});  // global average pooling

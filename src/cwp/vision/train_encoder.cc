@@ -344,6 +344,30 @@ Terms TrainEpoch(const EncoderTrainOptions& o, int epoch, const FrameSet& train,
   return sum;
 }
 
+// The epoch's record: its mean training terms and, on the process that writes
+// (rank 0), the held-out loss.
+EncoderEpochStats RecordEpoch(int epoch, double lr, const Terms& sum, int steps,
+                              ImageEncoder::Impl& m, const FrameSet& val,
+                              const EncoderTrainOptions& o, bool writer,
+                              std::chrono::steady_clock::time_point e0) {
+  EncoderEpochStats st;
+  st.epoch = epoch;
+  st.train_loss = sum.loss / steps;
+  st.train_phi = sum.phi / steps;
+  st.train_psi = sum.psi / steps;
+  st.train_cross = sum.cross / steps;
+  st.learning_rate = lr;
+  if (writer) {
+    const Terms v = ValidationLoss(m, val, o.batch_size, o.seed);
+    st.val_loss = v.loss;
+    st.val_phi = v.phi;
+    st.val_psi = v.psi;
+    st.val_cross = v.cross;
+  }
+  st.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - e0).count();
+  return st;
+}
+
 // The held-out quality of the trained encoder (against at most 4000 training
 // frames as the retrieval reference), then encoder.pt and encoder.json.
 void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const FrameSet& train,
@@ -422,31 +446,17 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   std::unique_ptr<DataParallelGroup> group;
   if (distributed.enabled()) group = std::make_unique<DataParallelGroup>(distributed);
   plan.group = group.get();
+  m.psi->SetBatchNormGroup(plan.group);
   for (int epoch = start_epoch + 1; epoch <= o.epochs; ++epoch) {
     const auto e0 = std::chrono::steady_clock::now();
     const double lr = EpochLearningRate(o, epoch);
     for (auto& g : adam.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
     const Terms sum = TrainEpoch(o, epoch, train, m, adam, plan, progress, summary.interrupted);
     if (summary.interrupted) break;  // the partial epoch is discarded; the last checkpoint stays
-    EncoderEpochStats st;
-    st.epoch = epoch;
-    st.train_loss = sum.loss / plan.steps;
-    st.train_phi = sum.phi / plan.steps;
-    st.train_psi = sum.psi / plan.steps;
-    st.train_cross = sum.cross / plan.steps;
-    st.learning_rate = lr;
-    if (group) group->Average(m.psi->buffers());  // BatchNorm's statistics of every shard
-    if (writer) {  // rank 0 alone validates and writes
-      const Terms v = ValidationLoss(m, val, o.batch_size, o.seed);
-      st.val_loss = v.loss;
-      st.val_phi = v.phi;
-      st.val_psi = v.psi;
-      st.val_cross = v.cross;
-    }
-    st.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - e0).count();
-    summary.history.push_back(st);
+    summary.history.push_back(RecordEpoch(epoch, lr, sum, plan.steps, m, val, o, writer, e0));
     if (writer) WriteCheckpoint(dir, epoch, m, adam, options_json, fingerprint, summary.history);
   }
+  m.psi->SetBatchNormGroup(nullptr);
   m.psi->eval();
   m.phi->eval();
   if (!summary.interrupted && writer)

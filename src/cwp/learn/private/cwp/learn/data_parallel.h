@@ -9,14 +9,16 @@
 //   y = group.GatherRows(y_local, B)        every row; gradients flow to the local ones
 //   loss(y).backward()                      the gradient of the shard's rows
 //   group.SumGradients(net->parameters())   the batch's gradient, on every process
-// so each step's gradient is the single-process one wherever the network's rows do
-// not interact in the forward (BatchNorm in training mode normalizes over the
-// shard instead: docs/distributed.md).
-#include <torch/csrc/distributed/c10d/ProcessGroup.hpp>
-#include <torch/csrc/distributed/c10d/Store.hpp>
+// so each step's gradient is the single-process one. Rows interact in the forward
+// only through BatchNorm's batch statistics: SyncBatchNorm computes them over the
+// whole batch (every shard), so the networks and gradients stay the
+// single-process ones to float rounding (docs/distributed.md).
+#include <torch/nn/modules/batchnorm.h>
 #include <torch/types.h>
 
 #include <memory>
+#include <torch/csrc/distributed/c10d/ProcessGroup.hpp>
+#include <torch/csrc/distributed/c10d/Store.hpp>
 #include <utility>
 #include <vector>
 
@@ -52,6 +54,8 @@ class DataParallelGroup {
   /// running statistics before rank 0 saves them).
   void Average(const std::vector<torch::Tensor>& tensors) const;
   void Barrier() const;
+  /// Sums each tensor over the processes in place (one collective).
+  void SumInPlace(const std::vector<torch::Tensor>& tensors) const;
 
  private:
   void AllReduceSum(torch::Tensor& flat) const;
@@ -59,5 +63,13 @@ class DataParallelGroup {
   c10::intrusive_ptr<c10d::ProcessGroup> group_;
   c10::intrusive_ptr<c10d::Store> store_;
 };
+
+/// `bn`'s training-mode forward with the batch statistics of every process's
+/// shard (mean and variance per channel over the whole batch), its gradient
+/// likewise (the sums over the batch its backward needs are exchanged), and its
+/// running statistics updated with the whole batch's, as one process with the
+/// whole batch would. x: (N, C, H, W), this process's rows.
+torch::Tensor SyncBatchNorm(const torch::Tensor& x, torch::nn::BatchNorm2dImpl& bn,
+                            const DataParallelGroup& group);
 
 }  // namespace cwp

@@ -24,6 +24,8 @@
 
 namespace cwp {
 
+class DataParallelGroup;
+
 class BasicBlockImpl : public torch::nn::Module {
  public:
   BasicBlockImpl(int in_channels, int out_channels, int stride);
@@ -34,6 +36,9 @@ class BasicBlockImpl : public torch::nn::Module {
   void FuseBatchNorm();
   /// conv1, conv2 and the downsample with their BatchNorms folded (plain floats).
   FoldedResNet::Block FoldedLayers() const;
+  /// In training mode, BatchNorm over the whole batch of `group`'s processes
+  /// (SyncBatchNorm, learn/data_parallel.h); nullptr: over this process's input.
+  void SetBatchNormGroup(const DataParallelGroup* group) { group_ = group; }
 
  private:
   struct Folded {
@@ -41,6 +46,7 @@ class BasicBlockImpl : public torch::nn::Module {
     int64_t stride = 1, padding = 0;
   };
   std::vector<Folded> folded_;  // conv1, conv2[, downsample]; empty when not fused
+  const DataParallelGroup* group_ = nullptr;
   torch::nn::Conv2d conv1_{nullptr}, conv2_{nullptr};
   torch::nn::BatchNorm2d bn1_{nullptr}, bn2_{nullptr};
   torch::nn::Sequential downsample_{nullptr};  // 1x1 conv + BN when the shape changes
@@ -58,9 +64,12 @@ class ResNetEncoderImpl : public torch::nn::Module {
   /// The network with every BatchNorm folded (running statistics), for
   /// FusedEncoder; input_width x input_height [px] is the frame it will take.
   FoldedResNet FoldedLayers(int input_width, int input_height) const;
+  /// BasicBlockImpl::SetBatchNormGroup for the stem and every block.
+  void SetBatchNormGroup(const DataParallelGroup* group);
 
  private:
   torch::Tensor stem_w_, stem_b_;  // folded stem, when fused
+  const DataParallelGroup* group_ = nullptr;
   torch::nn::Conv2d stem_{nullptr};
   torch::nn::BatchNorm2d stem_bn_{nullptr};
   torch::nn::Sequential stages_{nullptr};
