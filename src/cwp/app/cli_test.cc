@@ -3,6 +3,8 @@
 #include <fcntl.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -610,6 +612,100 @@ TEST(Cli, EvaluateWithAPerturbedCameraAndItsRefusals) {
   EXPECT_EQ(p.exit_code, 1);
   EXPECT_THAT(p.err, HasSubstr("no images"));
   EXPECT_FALSE(fs::exists(bad_out));
+}
+
+// A TCP port nothing listens on now (the kernel's pick for port 0).
+int FreeTcpPort() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof a;
+  const bool ok = fd >= 0 && ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
+                  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0;
+  if (fd >= 0) ::close(fd);
+  return ok ? ntohs(a.sin_port) : 29500;
+}
+
+// `cwp ARGS --world-size W --rank R --master 127.0.0.1:PORT` for every rank at
+// once; each rank's exit code and stderr.
+std::vector<RunResult> RunRanks(const std::string& args, int world) {
+  const int port = FreeTcpPort();
+  const fs::path dir = cwp::testing_util::TestTempPath("ranks_" + std::to_string(port));
+  fs::create_directories(dir);
+  std::string cmd;
+  for (int r = world - 1; r >= 0; --r) {
+    const std::string rs = std::to_string(r);
+    cmd += "( " + kCwp + " " + args + " --world-size " + std::to_string(world) + " --rank " + rs +
+           " --master 127.0.0.1:" + std::to_string(port) + " 2>" + (dir / ("err" + rs)).string() +
+           "; echo $? >" + (dir / ("rc" + rs)).string() + " ) " + (r > 0 ? "& " : "; ");
+  }
+  cmd += "wait";
+  EXPECT_EQ(std::system(cmd.c_str()), 0);
+  std::vector<RunResult> out;
+  for (int r = 0; r < world; ++r) {
+    const std::string rc = ReadFile(dir / ("rc" + std::to_string(r)));
+    out.push_back(
+        {rc.empty() ? -1 : std::stoi(rc), "", ReadFile(dir / ("err" + std::to_string(r)))});
+  }
+  return out;
+}
+
+// Data-parallel encoder training with 2 and 4 processes against one process on
+// the same data and options. The first step's gradient is the one-process
+// gradient to float rounding (DataParallelEncoder.ShardedStepEqualsTheOneProcessStep);
+// over an epoch the rounding differences grow through Adam, so the epoch's mean
+// training loss is compared to 1% (measured: 0.06% with 2 processes, 0.19% with 4).
+TEST(Cli, TrainEncoderDataParallelWithTwoAndFourProcessesEndToEnd) {
+  const fs::path config = Fresh("dp_collect.json");
+  WriteFileAtomic(config, R"({
+    "collect": {"scenario": {"preset": "real", "grid_points": [2, 3, 3], "num_starts": 12},
+                "vehicle": "kinematic", "max_duration_s": 4.0, "seed": 2},
+    "camera": {"preset": "tello", "width": 32, "height": 24}
+  })");
+  const fs::path collected = Fresh("dp_data"), h5 = collected / "data.h5";
+  ASSERT_EQ(RunCwp("collect --quiet --config " + config.string() + " --out " + collected.string())
+                .exit_code,
+            0);
+  const fs::path tconf = Fresh("dp_train.json");
+  WriteFileAtomic(tconf,
+                  R"({"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
+                      "training": {"epochs": 2, "batch_size": 32, "frame_stride": 2,
+                                   "validation_fraction": 0.25, "seed": 4}})");
+  const std::string common =
+      "train-encoder --quiet --threads 1 --data " + h5.string() + " --config " + tconf.string();
+  const fs::path one = Fresh("dp_one");
+  ASSERT_EQ(RunCwp(common + " --out " + one.string()).exit_code, 0);
+  const json ref = ReadJson(one / "encoder_report.json");
+  for (int world : {2, 4}) {
+    SCOPED_TRACE(testing::Message() << world << " processes");
+    const fs::path out = Fresh("dp_" + std::to_string(world));
+    const std::vector<RunResult> ranks = RunRanks(common + " --out " + out.string(), world);
+    for (int r = 0; r < world; ++r)
+      EXPECT_EQ(ranks[r].exit_code, 0) << "rank " << r << ": " << ranks[r].err;
+    const json rep = ReadJson(out / "encoder_report.json");
+    EXPECT_EQ(rep["data_parallel_processes"], world);
+    EXPECT_EQ(ReadJson(out / "encoder.json")["extra"]["data_parallel_processes"], world);
+    EXPECT_EQ(rep["data_parallel_batchnorm"], "whole batch");
+    ASSERT_EQ(rep["history"].size(), ref["history"].size());
+    const double want = ref["history"][0]["train_loss"].get<double>();
+    EXPECT_NEAR(rep["history"][0]["train_loss"].get<double>(), want, 0.01 * want);
+    EXPECT_GT(rep["quality_held_out"]["spearman_latent_vs_position_distance"].get<double>(), 0.5);
+  }
+  // Refused in one line before any training: a rank outside the world, a world
+  // without a master, --resume across processes.
+  const fs::path bad = Fresh("dp_bad");
+  const RunResult r1 = RunCwp(common + " --out " + bad.string() + " --world-size 2 --rank 2");
+  EXPECT_EQ(r1.exit_code, 1);
+  EXPECT_THAT(r1.err, HasSubstr("rank must be in [0, 2), got 2"));
+  const RunResult r2 = RunCwp(common + " --out " + bad.string() + " --world-size 2 --rank 1");
+  EXPECT_EQ(r2.exit_code, 1);
+  EXPECT_THAT(r2.err, HasSubstr("needs the master's ADDR:PORT"));
+  const RunResult r3 = RunCwp(common + " --resume --out " + one.string() +
+                              " --world-size 2 --rank 0 --master 127.0.0.1:1");
+  EXPECT_EQ(r3.exit_code, 1);
+  EXPECT_THAT(r3.err, HasSubstr("--resume is for one process"));
+  EXPECT_FALSE(fs::exists(bad));
 }
 
 TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {

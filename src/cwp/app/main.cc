@@ -372,6 +372,9 @@ void AddEncoderCommands(CLI::App& app, Runner& run) {
       ->capture_default_str();
   c_train_enc->add_option("--master", train_enc->master,
                           "ADDR:PORT of rank 0 (default: MASTER_ADDR:MASTER_PORT)");
+  c_train_enc->add_flag(
+      "--shard-batchnorm", train_enc->shard_batchnorm,
+      "BatchNorm over each process's shard (fewer collectives, another objective)");
   c_train_enc->callback([&run, train_enc] {
     run = [train_enc] { return cwp::Commands().train_encoder(*train_enc); };
   });

@@ -14,8 +14,17 @@ struct DistributedOptions {
   int rank = 0;              ///< this process, in [0, world_size); rank 0 writes the outputs
   std::string master;        ///< "ADDR:PORT" of rank 0's store (rank 0 listens on PORT)
   double timeout_s = 600.0;  ///< rendezvous and every collective wait at most this [s]
+  /// BatchNorm's batch statistics over the whole batch (every process's shard),
+  /// so the job computes what one process would; false: over each process's
+  /// shard (two collectives a step instead of two per BatchNorm layer, and a
+  /// different objective: docs/distributed.md).
+  bool sync_batchnorm = true;
 
   bool enabled() const { return world_size > 1; }
+  /// "whole batch" or "per shard" (one process: "whole batch"), as outputs record it.
+  const char* BatchNormName() const {
+    return sync_batchnorm || !enabled() ? "whole batch" : "per shard";
+  }
   /// Throws cwp::Error naming the first invalid field (rank outside the world, a
   /// world of several processes without a master, a master without a port).
   void Validate() const;

@@ -214,11 +214,13 @@ EncoderTrainSummary TrainWithProgress(const EncoderTrainOptions& o, const Flight
 
 // --world-size/--rank/--master, or the launcher's environment when not given.
 DistributedOptions DistributedOf(const TrainEncoderCommand& c) {
-  if (c.world_size == 0) return DistributedOptions::FromEnvironment();
-  DistributedOptions d;
-  d.world_size = c.world_size;
-  d.rank = c.rank;
-  d.master = c.master;
+  DistributedOptions d = DistributedOptions::FromEnvironment();
+  if (c.world_size > 0) {
+    d.world_size = c.world_size;
+    d.rank = c.rank;
+    d.master = c.master;
+  }
+  d.sync_batchnorm = !c.shard_batchnorm;
   d.Validate();
   return d;
 }
@@ -278,6 +280,7 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                        {"epochs", o.epochs},
                        {"threads", threads},
                        {"data_parallel_processes", distributed.world_size},
+                       {"data_parallel_batchnorm", distributed.BatchNormName()},
                        {"train_images", s.train_images},
                        {"val_images", s.val_images},
                        {"val_trajectories", s.val_trajectories},

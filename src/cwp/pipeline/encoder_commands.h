@@ -26,7 +26,8 @@ struct TrainEncoderCommand {
   /// from WORLD_SIZE, RANK, MASTER_ADDR and MASTER_PORT (one process when unset).
   int world_size = 0;
   int rank = 0;
-  std::string master;  ///< ADDR:PORT of rank 0
+  std::string master;            ///< ADDR:PORT of rank 0
+  bool shard_batchnorm = false;  ///< BatchNorm over each process's shard (see DistributedOptions)
 };
 /// Writes DIR/checkpoint.{pt,json} every epoch, then DIR/encoder.{pt,json},
 /// DIR/encoder_report.json (options, seed, data, per-epoch losses, held-out

@@ -373,7 +373,7 @@ EncoderEpochStats RecordEpoch(int epoch, double lr, const Terms& sum, int steps,
 void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const FrameSet& train,
                         const FrameSet& val, const EncoderTrainOptions& o, const json& options_json,
                         const std::string& fingerprint, EncoderTrainSummary& summary,
-                        int processes) {
+                        const DistributedOptions& distributed) {
   std::vector<GrayImage> ref;
   std::vector<Eigen::Vector3d> ref_r;
   const size_t ref_stride = std::max<size_t>(1, train.images.size() / 4000);
@@ -386,7 +386,8 @@ void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const 
   encoder.Save(dir, json{{"training", options_json},
                          {"data", fingerprint},
                          {"val_trajectories", summary.val_trajectories},
-                         {"data_parallel_processes", processes},
+                         {"data_parallel_processes", distributed.world_size},
+                         {"data_parallel_batchnorm", distributed.BatchNormName()},
                          {"history", history}}
                         .dump());
 }
@@ -446,7 +447,7 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   std::unique_ptr<DataParallelGroup> group;
   if (distributed.enabled()) group = std::make_unique<DataParallelGroup>(distributed);
   plan.group = group.get();
-  m.psi->SetBatchNormGroup(plan.group);
+  if (distributed.sync_batchnorm) m.psi->SetBatchNormGroup(plan.group);
   for (int epoch = start_epoch + 1; epoch <= o.epochs; ++epoch) {
     const auto e0 = std::chrono::steady_clock::now();
     const double lr = EpochLearningRate(o, epoch);
@@ -461,7 +462,7 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   m.phi->eval();
   if (!summary.interrupted && writer)
     SaveTrainedEncoder(dir, encoder, train, val, o, options_json, fingerprint, summary,
-                       distributed.world_size);
+                       distributed);
   summary.wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return summary;
