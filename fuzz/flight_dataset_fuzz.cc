@@ -44,7 +44,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (size > 0 && std::fwrite(data, 1, size, f) != size) std::abort();
   std::fclose(f);
   try {
-    const cwp::FlightDataset d = cwp::ReadFlightDataset(path);
+    const cwp::FlightDataset d = cwp::ReadFlightDataset(path, cwp::FrameImages::kAll);
     d.Validate(path);  // what the reader returns is valid
   } catch (const cwp::Error&) {
   }

@@ -351,11 +351,13 @@ PYBIND11_MODULE(_cwp, m) {
           py::arg("r_star") = py::none(), "x = p_WB - r*, u = v_cmd (as `cwp export-csv`)");
   m.def(
       "read_flight_dataset",
-      [](const fs::path& path, bool images) {
+      [](const fs::path& path, bool images, bool full_resolution) {
         py::gil_scoped_release release;
-        return ReadFlightDataset(path, images);
+        return ReadFlightDataset(path, !images           ? FrameImages::kNone
+                                       : full_resolution ? FrameImages::kAll
+                                                         : FrameImages::kLearning);
       },
-      py::arg("path"), py::arg("images") = true);
+      py::arg("path"), py::arg("images") = true, py::arg("full_resolution") = false);
 
   py::class_<HoverEnv>(m, "HoverEnv",
                        "Gymnasium-style environment: hover at r* in front of the painting")

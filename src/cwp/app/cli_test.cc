@@ -561,7 +561,7 @@ TEST(Cli, CollectFullResolutionThroughTheCameraStream) {
   const RunResult r =
       RunCwp("collect --quiet --config " + config.string() + " --out " + out.string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  const FlightDataset d = ReadFlightDataset(out / "data.h5");
+  const FlightDataset d = ReadFlightDataset(out / "data.h5", FrameImages::kAll);
   ASSERT_EQ(d.trajectories.size(), 2u);
   const json meta = json::parse(d.config_json);
   EXPECT_EQ(meta["render"]["stream"]["latency_s"], 0.1);

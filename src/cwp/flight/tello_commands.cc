@@ -133,7 +133,7 @@ void WriteFigureOf(const fs::path& h5, const std::string& title, bool quiet) {
   fs::path png = h5;
   png.replace_extension(".png");
   try {
-    WriteFlightFigure(png, ReadFlightDataset(h5, /*load_images=*/false), title);
+    WriteFlightFigure(png, ReadFlightDataset(h5, FrameImages::kNone), title);
     if (!quiet) std::fprintf(stderr, "[flight] figure -> %s\n", png.string().c_str());
   } catch (const Error& e) {
     std::fprintf(stderr, "[flight] warning: no figure: %s\n", e.what());
@@ -629,7 +629,7 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
 int RunReplayCommand(const ReplayCommand& c) {
   CheckOutputDirectory(c.out);
   const fs::path replay_csv = c.out / "replay.csv";
-  const FlightDataset d = ReadFlightDataset(c.data, /*load_images=*/true);
+  const FlightDataset d = ReadFlightDataset(c.data, FrameImages::kLearning);
   CWP_THROW_IF(d.trajectories.empty() || d.trajectories[0].images.empty(), c.data.string(),
                " has no images");
   const LatentImageController latent = LoadLatentController(c.policy, c.encoder, c.target);

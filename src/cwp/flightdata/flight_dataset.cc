@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <system_error>
 
@@ -229,10 +230,11 @@ std::int64_t ReadInt64Attr(hid_t loc, const char* name, const std::string& file)
   return v[0];
 }
 
-/// Reads a whole dataset whose shape must be `expected`.
+/// Opens dataset `name`, whose shape must be `expected`, after checking that its
+/// layout and claimed size are what the file can hold (elements of T).
 template <typename T>
-std::vector<T> ReadDataset(hid_t file_id, const std::string& name, hid_t mem_type,
-                           const std::vector<hsize_t>& expected, const std::string& file) {
+H5Id OpenCheckedDataset(hid_t file_id, const std::string& name,
+                        const std::vector<hsize_t>& expected, const std::string& file) {
   if (H5Lexists(file_id, name.c_str(), H5P_DEFAULT) <= 0) {
     // H5Lexists on "/a/b" fails when "/a" is missing; report either as missing.
     Fail(file, "missing dataset " + name);
@@ -301,11 +303,51 @@ std::vector<T> ReadDataset(hid_t file_id, const std::string& name, hid_t mem_typ
     Fail(file, "dataset " + name + " claims " + std::to_string(bytes) + " bytes but stores " +
                    std::to_string(stored) + " (the file has " + std::to_string(file_bytes) +
                    "): truncated or corrupt");
-  const size_t total = static_cast<size_t>(bytes) / sizeof(T);
+  return ds;
+}
+
+/// Reads a whole dataset whose shape must be `expected`.
+template <typename T>
+std::vector<T> ReadDataset(hid_t file_id, const std::string& name, hid_t mem_type,
+                           const std::vector<hsize_t>& expected, const std::string& file) {
+  const H5Id ds = OpenCheckedDataset<T>(file_id, name, expected, file);
+  size_t total = 1;
+  for (hsize_t d : expected) total *= static_cast<size_t>(d);
   std::vector<T> out(total);
   if (total > 0 && H5Dread(ds.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0)
     Fail(file, "checksum failure or corrupt data in dataset " + name);
   return out;
+}
+
+/// The (N, h, w) image dataset `name` read one trajectory at a time (rows
+/// [offsets[k], offsets[k+1]) into `images`(k)), so reading holds the frames once
+/// plus one trajectory's rows, not twice.
+void ReadImagesByTrajectory(hid_t file_id, const std::string& name, hsize_t h, hsize_t w,
+                            const std::vector<std::int64_t>& offsets, const std::string& file,
+                            const std::function<std::vector<GrayImage>&(size_t)>& images) {
+  const hsize_t n = static_cast<hsize_t>(offsets.back());
+  const H5Id ds = OpenCheckedDataset<std::uint8_t>(file_id, name, {n, h, w}, file);
+  const H5Id space(H5Dget_space(ds.get()));
+  std::vector<std::uint8_t> rows;
+  for (size_t k = 0; k + 1 < offsets.size(); ++k) {
+    const hsize_t len = static_cast<hsize_t>(offsets[k + 1] - offsets[k]);
+    const hsize_t start[3] = {static_cast<hsize_t>(offsets[k]), 0, 0}, count[3] = {len, h, w};
+    const hsize_t mem_dims[1] = {len * h * w};
+    const H5Id mem(H5Screate_simple(1, mem_dims, nullptr));
+    rows.resize(static_cast<size_t>(len * h * w));
+    if (!mem.ok() ||
+        H5Sselect_hyperslab(space.get(), H5S_SELECT_SET, start, nullptr, count, nullptr) < 0 ||
+        H5Dread(ds.get(), H5T_NATIVE_UINT8, mem.get(), space.get(), H5P_DEFAULT, rows.data()) < 0)
+      Fail(file, "checksum failure or corrupt data in dataset " + name);
+    std::vector<GrayImage>& out = images(k);
+    out.reserve(static_cast<size_t>(len));
+    const size_t bytes = static_cast<size_t>(h * w);
+    for (hsize_t i = 0; i < len; ++i) {
+      GrayImage g(static_cast<int>(w), static_cast<int>(h));
+      std::copy_n(rows.data() + i * bytes, bytes, g.pixels.data());
+      out.push_back(std::move(g));
+    }
+  }
 }
 
 Eigen::MatrixXd RowsToMatrix(const std::vector<double>& v, long row0, long n, int cols) {
@@ -834,29 +876,12 @@ std::vector<double> ReadExtraColumns(hid_t f, const std::string& file, hsize_t n
 struct FlightFrames {
   std::vector<std::int64_t> offsets;
   std::vector<double> starts, tt, p, v, q, c, extra;
-  std::vector<std::uint8_t> img, full;
 };
-
-// Rows [r0, r0 + len) of `all` (w x h bytes each) as images into `out`.
-void SliceImages(const std::vector<std::uint8_t>& all, std::int64_t w, std::int64_t h, long r0,
-                 long len, std::vector<GrayImage>& out) {
-  if (all.empty()) return;
-  const size_t bytes = static_cast<size_t>(w * h);
-  out.reserve(len);
-  for (long i = 0; i < len; ++i) {
-    GrayImage im;
-    im.width = static_cast<int>(w);
-    im.height = static_cast<int>(h);
-    const auto* b = all.data() + (r0 + i) * bytes;
-    im.pixels.assign(b, b + bytes);
-    out.push_back(std::move(im));
-  }
-}
 
 void AssembleTrajectories(const FlightHeader& hd, const std::vector<std::string>& labels,
                           const FlightFrames& fr, FlightDataset& data) {
   const std::int64_t T = hd.T;
-  const auto& [offsets, starts, tt, p, v, q, c, extra, img, full] = fr;
+  const auto& [offsets, starts, tt, p, v, q, c, extra] = fr;
   data.trajectories.resize(static_cast<size_t>(T));
   for (std::int64_t k = 0; k < T; ++k) {
     FlightTrajectory& tr = data.trajectories[k];
@@ -870,14 +895,12 @@ void AssembleTrajectories(const FlightHeader& hd, const std::vector<std::string>
     tr.v_cmd = RowsToMatrix(c, r0, len, 3);
     if (!extra.empty())
       tr.extra = RowsToMatrix(extra, r0, len, static_cast<int>(data.extra_columns.size()));
-    SliceImages(img, hd.iw, hd.ih, r0, len, tr.images);
-    SliceImages(full, hd.fw, hd.fh, r0, len, tr.images_full);
   }
 }
 
 }  // namespace
 
-FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_images) {
+FlightDataset ReadFlightDataset(const std::filesystem::path& path, FrameImages images) {
   const H5Id h5 = OpenFlightFile(path);
   const hid_t f = h5.get();
   const std::string file = path.string();
@@ -906,12 +929,15 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_ima
   if (HasAttr(f, "events")) data.events_json = ReadStringAttr(f, "events", file);
   const hsize_t ih = static_cast<hsize_t>(hd.ih), iw = static_cast<hsize_t>(hd.iw),
                 fh = static_cast<hsize_t>(hd.fh), fw = static_cast<hsize_t>(hd.fw);
-  if (load_images && iw > 0)
-    fr.img = ReadDataset<std::uint8_t>(f, "/frames/image", H5T_NATIVE_UINT8, {n, ih, iw}, file);
-  if (load_images && fw > 0)
-    fr.full =
-        ReadDataset<std::uint8_t>(f, "/frames/image_full", H5T_NATIVE_UINT8, {n, fh, fw}, file);
   AssembleTrajectories(hd, labels, fr, data);
+  if (images != FrameImages::kNone && iw > 0)
+    ReadImagesByTrajectory(
+        f, "/frames/image", ih, iw, fr.offsets, file,
+        [&](size_t k) -> std::vector<GrayImage>& { return data.trajectories[k].images; });
+  if (images == FrameImages::kAll && fw > 0)
+    ReadImagesByTrajectory(
+        f, "/frames/image_full", fh, fw, fr.offsets, file,
+        [&](size_t k) -> std::vector<GrayImage>& { return data.trajectories[k].images_full; });
   data.Validate(file);
   return data;
 }

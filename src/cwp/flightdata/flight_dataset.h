@@ -158,8 +158,14 @@ void WriteFlightDataset(const std::filesystem::path& path, const FlightDataset& 
 /// Reads a flight dataset. Throws a one-line cwp::Error naming the file when it is
 /// missing, not HDF5, truncated, incomplete (no `complete` attribute), of another
 /// format version, fails a checksum, or has inconsistent lengths.
-/// `load_images` = false skips the image datasets (numeric data only).
-FlightDataset ReadFlightDataset(const std::filesystem::path& path, bool load_images = true);
+/// Which frames ReadFlightDataset reads: none (numeric data only), those at the
+/// learning resolution (what training and encoding use), or the full-resolution
+/// ones too (stored with camera.store_full_resolution: ~100 times the bytes).
+enum class FrameImages { kNone, kLearning, kAll };
+/// Images are read one trajectory at a time into the trajectories (peak memory:
+/// the frames read plus one trajectory's rows).
+FlightDataset ReadFlightDataset(const std::filesystem::path& path,
+                                FrameImages images = FrameImages::kLearning);
 
 /// The foundation's trajectory dataset: x = p_WB - r* (n = 3), u = v_cmd (m = 3),
 /// one Trajectory per flight (label kept). Uses `r_star` when given, else

@@ -97,7 +97,7 @@ void ExpectSame(const FlightDataset& a, const FlightDataset& b) {
 
 std::string ReadError(const fs::path& p) {
   try {
-    ReadFlightDataset(p);
+    ReadFlightDataset(p, FrameImages::kAll);
   } catch (const Error& e) {
     return e.what();
   }
@@ -127,23 +127,32 @@ TEST_F(FlightDatasetTest, RoundTripIsExactWithImages) {
   WriteFlightDataset(p, d);
   EXPECT_TRUE(fs::exists(p));
   EXPECT_FALSE(TempLeft(p));
-  const FlightDataset r = ReadFlightDataset(p);
+  const FlightDataset r = ReadFlightDataset(p, FrameImages::kAll);
   ExpectSame(d, r);
   EXPECT_EQ(r.num_frames(), 175);
   // Numeric-only reading skips the images.
-  const FlightDataset n = ReadFlightDataset(p, false);
+  const FlightDataset n = ReadFlightDataset(p, FrameImages::kNone);
   EXPECT_TRUE(n.trajectories[0].images.empty());
   EXPECT_EQ(n.trajectories[2].p_WB, d.trajectories[2].p_WB);
+  // The default reads the learning-resolution frames, not the full-resolution ones.
+  const FlightDataset l = ReadFlightDataset(p);
+  for (size_t k = 0; k < d.trajectories.size(); ++k) {
+    ASSERT_EQ(l.trajectories[k].images.size(), d.trajectories[k].images.size());
+    for (size_t i = 0; i < l.trajectories[k].images.size(); ++i)
+      EXPECT_EQ(l.trajectories[k].images[i].pixels, d.trajectories[k].images[i].pixels);
+    EXPECT_TRUE(l.trajectories[k].images_full.empty());
+  }
+  EXPECT_FALSE(d.trajectories[0].images_full.empty());
 }
 
 TEST_F(FlightDatasetTest, RoundTripWithoutImagesAndEmpty) {
   FlightDataset d = MakeData(false);
   d.r_star.reset();
   WriteFlightDataset(dir_ / "a.h5", d);
-  ExpectSame(d, ReadFlightDataset(dir_ / "a.h5"));
+  ExpectSame(d, ReadFlightDataset(dir_ / "a.h5", FrameImages::kAll));
   FlightDataset empty;
   WriteFlightDataset(dir_ / "e.h5", empty);
-  ExpectSame(empty, ReadFlightDataset(dir_ / "e.h5"));
+  ExpectSame(empty, ReadFlightDataset(dir_ / "e.h5", FrameImages::kAll));
 }
 
 TEST_F(FlightDatasetTest, StreamingWriterMatchesWholeWriter) {
@@ -164,7 +173,7 @@ TEST_F(FlightDatasetTest, StreamingWriterMatchesWholeWriter) {
     EXPECT_EQ(w.num_frames(), 175);
     w.Finish();
   }
-  ExpectSame(d, ReadFlightDataset(p));
+  ExpectSame(d, ReadFlightDataset(p, FrameImages::kAll));
 }
 
 TEST_F(FlightDatasetTest, WriterRejectsInconsistentFrames) {
@@ -273,7 +282,7 @@ TEST_F(FlightDatasetTest, FlippedByteInImageDataFailsTheChecksum) {
   EXPECT_EQ(ReadError(p),
             p.string() + ": checksum failure or corrupt data in dataset /frames/image");
   // The numeric data alone is still readable.
-  EXPECT_NO_THROW(ReadFlightDataset(p, false));
+  EXPECT_NO_THROW(ReadFlightDataset(p, FrameImages::kNone));
 }
 
 TEST_F(FlightDatasetTest, OtherBadFilesAreRefusedWithOneLine) {

@@ -98,6 +98,19 @@ void DataParallelGroup::AllReduceSum(torch::Tensor& flat) const {
   group_->allreduce(t, opts)->wait();
 }
 
+void DataParallelGroup::CheckSameAsRankZero(const std::string& what,
+                                            const std::string& value) const {
+  std::string key = "cwp/same/";
+  key += what;
+  if (rank_ == 0) {
+    store_->set(key, std::vector<uint8_t>(value.begin(), value.end()));
+    return;
+  }
+  const std::vector<uint8_t> zero = store_->get(key);
+  CWP_THROW_IF(std::string(zero.begin(), zero.end()) != value, "data parallel: rank ", rank_, "'s ",
+               what, " differs from rank 0's (every process must train on the same)");
+}
+
 void DataParallelGroup::SumInPlace(const std::vector<torch::Tensor>& tensors) const {
   std::vector<torch::Tensor> parts;
   for (const torch::Tensor& t : tensors) parts.push_back(t.reshape({-1}));

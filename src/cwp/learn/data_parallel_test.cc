@@ -106,6 +106,30 @@ TEST(DataParallel, AverageAndRefusals) {
   });
 }
 
+// Inputs that differ from rank 0's stop the other ranks, naming what differs.
+TEST(DataParallel, ARankWithOtherInputsIsStopped) {
+  auto store = c10::make_intrusive<c10d::HashStore>();
+  std::string error;
+  std::thread one([&] {
+    const DataParallelGroup g(store, 1, 2, 60.0);
+    g.CheckSameAsRankZero("options", "{\"epochs\": 12}");  // the same: passes
+    try {
+      g.CheckSameAsRankZero("data", "sha256 of another file");
+    } catch (const Error& e) {
+      error = e.what();
+    }
+  });
+  {
+    const DataParallelGroup g(store, 0, 2, 60.0);
+    g.CheckSameAsRankZero("options", "{\"epochs\": 12}");
+    g.CheckSameAsRankZero("data", "sha256 of the file");
+  }
+  one.join();
+  EXPECT_EQ(error,
+            "data parallel: rank 1's data differs from rank 0's (every process must train "
+            "on the same)");
+}
+
 TEST(DistributedOptions, ValidatesAndReadsTheLaunchersEnvironment) {
   DistributedOptions o;
   EXPECT_NO_THROW(o.Validate());

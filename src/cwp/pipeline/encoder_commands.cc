@@ -246,7 +246,7 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
   if (c.seed >= 0) o.seed = static_cast<std::uint64_t>(c.seed);
   o.Validate();
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
-  const FlightDataset data = ReadFlightDataset(c.data, /*load_images=*/true);
+  const FlightDataset data = ReadFlightDataset(c.data, FrameImages::kLearning);
   CWP_THROW_IF(!data.r_star, c.data.string(),
                ": the dataset has no r* (not made by `cwp collect`?)");
   CWP_THROW_IF(data.trajectories.empty() || data.trajectories[0].images.empty(), c.data.string(),
@@ -309,7 +309,7 @@ void WriteLatentCsv(const fs::path& data_path, const fs::path& encoder_dir, cons
                     int stride, bool quiet) {
   CWP_THROW_IF(stride < 1, "--stride must be >= 1, got ", stride);
   const ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
-  const FlightDataset data = ReadFlightDataset(data_path, /*load_images=*/true);
+  const FlightDataset data = ReadFlightDataset(data_path, FrameImages::kLearning);
   CWP_THROW_IF(!data.r_star, data_path.string(), ": the dataset has no r*");
   const json render = RenderSectionOf(data);
   CameraSetup cam =

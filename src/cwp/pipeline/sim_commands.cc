@@ -98,7 +98,7 @@ int RunCollectCommand(const CollectCommand& c) {
 
 int RunExportCsvCommand(const fs::path& data, const fs::path& out) {
   CheckOutputDirectory(out);
-  const FlightDataset d = ReadFlightDataset(data, /*load_images=*/false);
+  const FlightDataset d = ReadFlightDataset(data, FrameImages::kNone);
   WriteCsv(out / "data.csv", ToTrajectoryDataset(d));
   return 0;
 }
@@ -106,7 +106,7 @@ int RunExportCsvCommand(const fs::path& data, const fs::path& out) {
 int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajectory, int frames) {
   CWP_THROW_IF(frames < 1, "--frames must be >= 1, got ", frames);
   CheckOutputDirectory(out);
-  const FlightDataset d = ReadFlightDataset(data, /*load_images=*/true);
+  const FlightDataset d = ReadFlightDataset(data, FrameImages::kLearning);
   CWP_THROW_IF(trajectory < 0 || trajectory >= static_cast<int>(d.trajectories.size()), "--traj ",
                trajectory, " out of range: ", data.string(), " has ", d.trajectories.size(),
                " trajectories");

@@ -445,7 +445,11 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   plan.total_steps = (o.epochs - start_epoch) * plan.steps;
   plan.wall0 = wall0;
   std::unique_ptr<DataParallelGroup> group;
-  if (distributed.enabled()) group = std::make_unique<DataParallelGroup>(distributed);
+  if (distributed.enabled()) {
+    group = std::make_unique<DataParallelGroup>(distributed);
+    group->CheckSameAsRankZero("data", fingerprint);
+    group->CheckSameAsRankZero("options", options_json.dump());
+  }
   plan.group = group.get();
   if (distributed.sync_batchnorm) m.psi->SetBatchNormGroup(plan.group);
   for (int epoch = start_epoch + 1; epoch <= o.epochs; ++epoch) {

@@ -17,6 +17,7 @@
 #include <torch/types.h>
 
 #include <memory>
+#include <string>
 #include <torch/csrc/distributed/c10d/ProcessGroup.hpp>
 #include <torch/csrc/distributed/c10d/Store.hpp>
 #include <utility>
@@ -54,6 +55,10 @@ class DataParallelGroup {
   /// running statistics before rank 0 saves them).
   void Average(const std::vector<torch::Tensor>& tensors) const;
   void Barrier() const;
+  /// Throws cwp::Error on every rank but 0 whose `value` differs from rank 0's
+  /// (`what` names it: the data, the options), so processes that would train on
+  /// different inputs stop before the first step instead of mixing them.
+  void CheckSameAsRankZero(const std::string& what, const std::string& value) const;
   /// Sums each tensor over the processes in place (one collective).
   void SumInPlace(const std::vector<torch::Tensor>& tensors) const;
 
