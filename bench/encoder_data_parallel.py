@@ -23,7 +23,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "pee
 from peer_common import machine  # noqa: E402
 
 HEADER = ["processes", "threads each", "BatchNorm", "epoch [s]", "samples/s", "vs 1 process, 1 thread",
-          "training loss", "held-out Spearman"]
+          "training loss", "loss vs 1 process (relative)", "held-out Spearman"]
 
 
 def free_port():
@@ -79,10 +79,13 @@ def main():
         print("|" + "---|" * len(HEADER))
         for k, (processes, threads, shard) in enumerate(cases):
             r = train(a.cwp, data, config, os.path.join(work, f"out{k}"), processes, threads, shard)
-            r["speedup"] = r["samples_per_s"] / (results[0]["samples_per_s"] if results else r["samples_per_s"])
+            first = results[0] if results else r
+            r["speedup"] = r["samples_per_s"] / first["samples_per_s"]
+            r["loss_relative_difference"] = (r["train_loss"] - first["train_loss"]) / first["train_loss"]
             results.append(r)
             row = [processes, threads, r["batchnorm"], round(r["epoch_s"], 1), round(r["samples_per_s"], 1),
-                   round(r["speedup"], 2), round(r["train_loss"], 6), round(r["spearman"], 4)]
+                   round(r["speedup"], 2), round(r["train_loss"], 6),
+                   float(f"{r['loss_relative_difference']:.2g}"), round(r["spearman"], 4)]
             rows.append(row)
             print("| " + " | ".join(str(v) for v in row) + " |", flush=True)
     if a.json:
