@@ -20,7 +20,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers"))
-from peer_common import machine  # noqa: E402
+from peer_common import write_bench_table  # noqa: E402
 
 HEADER = ["processes", "threads each", "BatchNorm", "epoch [s]", "samples/s", "vs 1 process, 1 thread",
           "training loss", "loss vs 1 process (relative)", "held-out Spearman"]
@@ -89,15 +89,10 @@ def main():
             rows.append(row)
             print("| " + " | ".join(str(v) for v in row) + " |", flush=True)
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump({"format": "cwp-bench-table", "schema_version": 1,
-                       "title": "Data-parallel encoder training on one machine: one epoch of the default encoder",
-                       "machine": machine(),
-                       "command": "python3 bench/encoder_data_parallel.py --cwp build/cwp --json FILE",
-                       "config": {"data": a.data or "cwp collect, real-flight preset, quadrotor, seed 1",
-                                  "training": {"epochs": 1, "seed": 1}},
-                       "header": HEADER, "rows": rows, "results": results}, f, indent=1)
-            f.write("\n")
+        write_bench_table(a.json, "Data-parallel encoder training on one machine: one epoch of the default encoder",
+                          "python3 bench/encoder_data_parallel.py --cwp build/cwp --json FILE",
+                          {"data": a.data or "cwp collect, real-flight preset, quadrotor, seed 1",
+                                  "training": {"epochs": 1, "seed": 1}}, HEADER, rows, results)
 
 
 if __name__ == "__main__":

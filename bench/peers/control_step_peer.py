@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from peer_common import machine, twin_environment  # noqa: E402
+from peer_common import twin_environment, write_bench_table  # noqa: E402
 
 HEADER = ["threads", "path", "median [ms]", "PyTorch twin / path"]
 
@@ -174,22 +174,11 @@ def main():
             print(f"| {row[0]} | {row[1]} | {row[2]:.3f} | {row[3]:.2f}x |", flush=True)
     print("agreement with cwp:", json.dumps([r["agreement"] for r in results]))
     if a.json:
-        table = {
-            "format": "cwp-bench-table",
-            "schema_version": 1,
-            "title": "The control step (960x720 frame to velocity), cwp against its PyTorch twin",
-            "machine": machine(),
-            "command": "python3 bench/peers/control_step_peer.py --bench build/bench/control_step_bench --json FILE",
-            "config": {"threads": a.threads, "steps": a.steps, "repetitions": a.repetitions,
+        write_bench_table(a.json, "The control step (960x720 frame to velocity), cwp against its PyTorch twin",
+                          "python3 bench/peers/control_step_peer.py --bench build/bench/control_step_bench --json FILE",
+                          {"threads": a.threads, "steps": a.steps, "repetitions": a.repetitions,
                        "encoder": "EncoderOptions{} (64x48, width 0.375), seed 1",
-                       "policy": "bench/latent_policy.h (32 -> 3)"},
-            "header": HEADER,
-            "rows": rows,
-            "results": results,
-        }
-        with open(a.json, "w") as f:
-            json.dump(table, f, indent=1)
-            f.write("\n")
+                       "policy": "bench/latent_policy.h (32 -> 3)"}, HEADER, rows, results)
 
 
 if __name__ == "__main__":

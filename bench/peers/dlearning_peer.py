@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from peer_common import machine, twin_environment  # noqa: E402
+from peer_common import twin_environment, write_bench_table  # noqa: E402
 
 HEADER = ["threads", "states", "Adam steps", "cwp improvement [s]", "PyTorch twin [s]",
           "twin / cwp", "cwp iteration [s]"]
@@ -172,22 +172,11 @@ def main():
         print(f"| {row[0]} | {row[1]} | {row[2]} | {row[3]:.3f} | {row[4]:.3f} | {row[5]:.2f}x | "
               f"{row[6]:.3f} |", flush=True)
     if a.json:
-        table = {
-            "format": "cwp-bench-table",
-            "schema_version": 1,
-            "title": "One D-learning iteration's policy improvement, cwp against its PyTorch twin",
-            "machine": machine(),
-            "command": "python3 bench/peers/dlearning_peer.py --bench build/bench/dlearning_bench --json FILE",
-            "config": {"threads": a.threads, "repetitions": a.repetitions, "hidden": HIDDEN, "layers": LAYERS, "steps": STEPS,
+        write_bench_table(a.json, "One D-learning iteration's policy improvement, cwp against its PyTorch twin",
+                          "python3 bench/peers/dlearning_peer.py --bench build/bench/dlearning_bench --json FILE",
+                          {"threads": a.threads, "repetitions": a.repetitions, "hidden": HIDDEN, "layers": LAYERS, "steps": STEPS,
                        "batch": BATCH, "torch_version": torch.__version__,
-                       "data": "BM_DLearningIteration/27: the multicopter, 27 grid starts, seed 11"},
-            "header": HEADER,
-            "rows": rows,
-            "results": results,
-        }
-        with open(a.json, "w") as f:
-            json.dump(table, f, indent=1)
-            f.write("\n")
+                       "data": "BM_DLearningIteration/27: the multicopter, 27 grid starts, seed 11"}, HEADER, rows, results)
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from peer_common import machine  # noqa: E402
+from peer_common import write_bench_table  # noqa: E402
 
 W = 0.1  # LyapunovOptions::w, the default of `cwp lyapunov`
 SAMPLES_PER_TRAJECTORY = 20
@@ -242,24 +242,13 @@ def main():
                 flush=True,
             )
     if a.json:
-        table = {
-            "format": "cwp-bench-table",
-            "schema_version": 1,
-            "title": "The Lyapunov program, cwp against CVXOPT, process against process",
-            "machine": machine(),
-            "command": "python3 bench/peers/lyapunov_peer.py --cwp build/cwp --json FILE",
-            "config": {"seed": a.seed, "w": W, "pairs": a.pairs, "n": a.n},
-            "header": HEADER,
-            "rows": [
+        write_bench_table(a.json, "The Lyapunov program, cwp against CVXOPT, process against process",
+                          "python3 bench/peers/lyapunov_peer.py --cwp build/cwp --json FILE",
+                          {"seed": a.seed, "w": W, "pairs": a.pairs, "n": a.n}, HEADER, [
                 [r["n"], r["pairs"], r["cwp_s"], r["cvxopt_s"], r["speedup"], r["eta_cwp"],
                  r["eta_cvxopt"], r["eta_relative_difference"], r["objective_relative_difference"]]
                 for r in rows
-            ],
-            "results": rows,
-        }
-        with open(a.json, "w") as f:
-            json.dump(table, f, indent=1)
-            f.write("\n")
+            ], rows)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,6 @@
-"""What the peer scripts share: the machine line written beside every figure."""
+"""What the benchmark scripts share: the machine line written beside every figure
+and the cwp-bench-table file (docs/schemas/cwp-bench-table.schema.json)."""
+import json
 import os
 
 
@@ -29,3 +31,13 @@ def twin_environment(threads):
     env = dict(os.environ)
     env.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS=str(threads))
     return env
+
+
+def write_bench_table(path, title, command, config, header, rows, results):
+    """Writes a cwp-bench-table (what `cwp tables` prints) with this machine."""
+    table = {"format": "cwp-bench-table", "schema_version": 1, "title": title,
+             "machine": machine(), "command": command, "config": config,
+             "header": header, "rows": rows, "results": results}
+    with open(path, "w") as f:
+        json.dump(table, f, indent=1)
+        f.write("\n")

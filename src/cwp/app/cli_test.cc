@@ -614,6 +614,27 @@ TEST(Cli, EvaluateWithAPerturbedCameraAndItsRefusals) {
   EXPECT_FALSE(fs::exists(bad_out));
 }
 
+// The encoder tests' data: 12 kinematic flights with 32x24 frames and a 2-epoch
+// config of a tiny encoder; {PREFIX_data/data.h5, PREFIX_train.json}.
+std::pair<fs::path, fs::path> TinyEncoderData(const std::string& prefix) {
+  const fs::path config = Fresh(prefix + "_collect.json");
+  WriteFileAtomic(config, R"({
+    "collect": {"scenario": {"preset": "real", "grid_points": [2, 3, 3], "num_starts": 12},
+                "vehicle": "kinematic", "max_duration_s": 4.0, "seed": 2},
+    "camera": {"preset": "tello", "width": 32, "height": 24}
+  })");
+  const fs::path collected = Fresh(prefix + "_data");
+  EXPECT_EQ(RunCwp("collect --quiet --config " + config.string() + " --out " + collected.string())
+                .exit_code,
+            0);
+  const fs::path tconf = Fresh(prefix + "_train.json");
+  WriteFileAtomic(tconf,
+                  R"({"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
+                      "training": {"epochs": 2, "batch_size": 32, "frame_stride": 2,
+                                   "validation_fraction": 0.25, "seed": 4}})");
+  return {collected / "data.h5", tconf};
+}
+
 // A TCP port nothing listens on now (the kernel's pick for port 0).
 int FreeTcpPort() {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
@@ -657,21 +678,7 @@ std::vector<RunResult> RunRanks(const std::string& args, int world) {
 // over an epoch the rounding differences grow through Adam, so the epoch's mean
 // training loss is compared to 1% (measured: 0.06% with 2 processes, 0.19% with 4).
 TEST(Cli, TrainEncoderDataParallelWithTwoAndFourProcessesEndToEnd) {
-  const fs::path config = Fresh("dp_collect.json");
-  WriteFileAtomic(config, R"({
-    "collect": {"scenario": {"preset": "real", "grid_points": [2, 3, 3], "num_starts": 12},
-                "vehicle": "kinematic", "max_duration_s": 4.0, "seed": 2},
-    "camera": {"preset": "tello", "width": 32, "height": 24}
-  })");
-  const fs::path collected = Fresh("dp_data"), h5 = collected / "data.h5";
-  ASSERT_EQ(RunCwp("collect --quiet --config " + config.string() + " --out " + collected.string())
-                .exit_code,
-            0);
-  const fs::path tconf = Fresh("dp_train.json");
-  WriteFileAtomic(tconf,
-                  R"({"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
-                      "training": {"epochs": 2, "batch_size": 32, "frame_stride": 2,
-                                   "validation_fraction": 0.25, "seed": 4}})");
+  const auto [h5, tconf] = TinyEncoderData("dp");
   const std::string common =
       "train-encoder --quiet --threads 1 --data " + h5.string() + " --config " + tconf.string();
   const fs::path one = Fresh("dp_one");
@@ -709,21 +716,7 @@ TEST(Cli, TrainEncoderDataParallelWithTwoAndFourProcessesEndToEnd) {
 }
 
 TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
-  const fs::path config = Fresh("enc_collect.json");
-  WriteFileAtomic(config, R"({
-    "collect": {"scenario": {"preset": "real", "grid_points": [2, 3, 3], "num_starts": 12},
-                "vehicle": "kinematic", "max_duration_s": 4.0, "seed": 2},
-    "camera": {"preset": "tello", "width": 32, "height": 24}
-  })");
-  const fs::path collected = Fresh("enc_data"), h5 = collected / "data.h5";
-  ASSERT_EQ(RunCwp("collect --quiet --config " + config.string() + " --out " + collected.string())
-                .exit_code,
-            0);
-  const fs::path tconf = Fresh("enc_train.json");
-  WriteFileAtomic(tconf,
-                  R"({"encoder": {"input_width": 32, "input_height": 24, "width_multiplier": 0.25},
-                             "training": {"epochs": 2, "batch_size": 32, "frame_stride": 2,
-                                          "validation_fraction": 0.25, "seed": 4}})");
+  const auto [h5, tconf] = TinyEncoderData("enc");
   const fs::path dir = Fresh("enc_out");
   // --resume without a checkpoint: refused, nothing written.
   const RunResult nr = RunCwp("train-encoder --resume --data " + h5.string() + " --config " +
