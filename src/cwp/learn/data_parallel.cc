@@ -112,6 +112,7 @@ void DataParallelGroup::CheckSameAsRankZero(const std::string& what,
 }
 
 void DataParallelGroup::SumInPlace(const std::vector<torch::Tensor>& tensors) const {
+  torch::NoGradGuard no_grad;
   std::vector<torch::Tensor> parts;
   for (const torch::Tensor& t : tensors) parts.push_back(t.reshape({-1}));
   torch::Tensor flat = torch::cat(parts);
@@ -129,33 +130,9 @@ void DataParallelGroup::SumGradients(const std::vector<torch::Tensor>& params) c
   std::vector<torch::Tensor> grads;
   for (const torch::Tensor& p : params) {
     if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
-    grads.push_back(p.grad().reshape({-1}));
+    grads.push_back(p.grad());
   }
-  if (grads.empty()) return;
-  torch::Tensor flat = torch::cat(grads);
-  AllReduceSum(flat);
-  long offset = 0;
-  for (const torch::Tensor& p : params) {
-    const long n = p.numel();
-    p.mutable_grad().copy_(flat.narrow(0, offset, n).view_as(p));
-    offset += n;
-  }
-}
-
-void DataParallelGroup::Average(const std::vector<torch::Tensor>& tensors) const {
-  torch::NoGradGuard no_grad;
-  std::vector<torch::Tensor> parts;
-  for (const torch::Tensor& t : tensors) parts.push_back(t.to(torch::kFloat64).reshape({-1}));
-  if (parts.empty()) return;
-  torch::Tensor flat = torch::cat(parts);
-  AllReduceSum(flat);
-  flat /= static_cast<double>(size_);
-  long offset = 0;
-  for (const torch::Tensor& t : tensors) {
-    const long n = t.numel();
-    const_cast<torch::Tensor&>(t).copy_(flat.narrow(0, offset, n).view_as(t).to(t.dtype()));
-    offset += n;
-  }
+  if (!grads.empty()) SumInPlace(grads);
 }
 
 void DataParallelGroup::Barrier() const { group_->barrier()->wait(); }

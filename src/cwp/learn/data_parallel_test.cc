@@ -93,13 +93,13 @@ TEST(DataParallel, ShardedGradientsSumToTheOneProcessGradient) {
   }
 }
 
-TEST(DataParallel, AverageAndRefusals) {
+TEST(DataParallel, SumInPlaceAndRefusals) {
   OnRanks(2, [](const DataParallelGroup& g) {
     torch::Tensor a = torch::full({3}, static_cast<double>(g.rank() + 1), torch::kFloat64);
-    torch::Tensor n = torch::full({1}, 4 * g.rank(), torch::kInt64);
-    g.Average({a, n});
-    EXPECT_NEAR(a[0].item<double>(), 1.5, 1e-12);
-    EXPECT_EQ(n[0].item<long>(), 2);
+    torch::Tensor b = torch::full({2}, 4.0 * g.rank(), torch::kFloat64);
+    g.SumInPlace({a, b});  // one collective over both
+    EXPECT_NEAR(a[0].item<double>(), 3.0, 1e-12);
+    EXPECT_NEAR(b[1].item<double>(), 4.0, 1e-12);
     // A shard of the wrong size is refused by name, before any collective.
     EXPECT_THROW(g.GatherRows(torch::zeros({5, 2}), 6), Error);
     g.Barrier();

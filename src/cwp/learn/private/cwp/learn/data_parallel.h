@@ -51,9 +51,6 @@ class DataParallelGroup {
   /// Sums each parameter's gradient over the processes (one collective over
   /// their concatenation); a parameter without a gradient counts as zeros.
   void SumGradients(const std::vector<torch::Tensor>& params) const;
-  /// Replaces each tensor by its mean over the processes (e.g. BatchNorm's
-  /// running statistics before rank 0 saves them).
-  void Average(const std::vector<torch::Tensor>& tensors) const;
   void Barrier() const;
   /// Throws cwp::Error on every rank but 0 whose `value` differs from rank 0's
   /// (`what` names it: the data, the options), so processes that would train on
