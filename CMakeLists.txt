@@ -42,6 +42,11 @@ find_package(SDPA REQUIRED)
 # dnnl-config.cmake requires OpenCL (its GPU runtime), which cwp does not use.
 find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp REQUIRED)
 find_library(DNNL_LIBRARY dnnl REQUIRED)
+# OpenBLAS (Debian's libopenblas-pthread-dev, the BLAS libtorch itself loads):
+# the products of the policy improvement's hand-written loss and gradient.
+find_path(OPENBLAS_INCLUDE_DIR cblas.h PATH_SUFFIXES openblas-pthread REQUIRED
+          PATHS /usr/include/${CMAKE_LIBRARY_ARCHITECTURE} NO_DEFAULT_PATH)
+find_library(OPENBLAS_LIBRARY openblas REQUIRED)
 find_package(Threads REQUIRED)
 # Python: the interpreter of the Python tests and the schema test, and the headers
 # of the module `cwp` (python/). Debian's interpreter is the one
@@ -211,7 +216,8 @@ install(FILES ${PROJECT_BINARY_DIR}/cwpConfig.cmake ${PROJECT_BINARY_DIR}/cwpCon
 get_filename_component(CWP_TORCH_LIBDIR ${TORCH_LIBRARY} DIRECTORY)
 list(JOIN TORCH_INCLUDE_DIRS " -I" CWP_PC_CFLAGS)
 set(CWP_PC_CFLAGS "-I${CWP_PC_CFLAGS}")
-set(CWP_PC_LIBS_PRIVATE "-L${CWP_TORCH_LIBDIR} -ltorch -ltorch_cpu -lc10 ${DNNL_LIBRARY}")
+set(CWP_PC_LIBS_PRIVATE
+    "-L${CWP_TORCH_LIBDIR} -ltorch -ltorch_cpu -lc10 ${DNNL_LIBRARY} ${OPENBLAS_LIBRARY}")
 foreach(lib ${SDPA_LIBRARY} ${SDPA_DMUMPS} ${SDPA_MUMPS_COMMON} ${SDPA_MPISEQ} ${SDPA_PORD}
             ${SDPA_ESMUMPS} ${SDPA_SCOTCH} ${LAPACK_LIBRARIES})
   string(APPEND CWP_PC_LIBS_PRIVATE " ${lib}")

@@ -10,6 +10,7 @@ packages=(
   libgloo-dev           # Gloo's headers, for libtorch's c10d process groups (data-parallel training)
   libeigen3-dev         # linear algebra
   libdnnl-dev           # oneDNN: the image encoder's fused inference chain (the control step)
+  libopenblas-pthread-dev  # OpenBLAS (libtorch's BLAS): the policy improvement's hand-written gradient
   libboost-math-dev     # Student's t distribution (Welch's test across seeds)
   libsdpa-dev           # SDPA semidefinite-program solver (static lib + MUMPS)
   libcli11-dev          # command-line parsing

@@ -15,6 +15,7 @@
 #include "cwp/core/input_limits.h"
 #include "cwp/dlearning/dlearning_json.h"
 #include "cwp/dlearning/networks.h"
+#include "cwp/dlearning/policy_improvement.h"
 #include "cwp/learn/threads.h"
 
 namespace cwp {
@@ -33,16 +34,21 @@ class BatchSampler {
     std::iota(idx_.begin(), idx_.end(), 0);
     pos_ = N;
   }
-  torch::Tensor Next() {
+  /// The next batch's indices: a view valid until the following call.
+  std::pair<const int64_t*, int> NextIndices() {
     const int N = static_cast<int>(idx_.size());
     if (pos_ >= N) {
       std::shuffle(idx_.begin(), idx_.end(), rng_);
       pos_ = 0;
     }
     const int len = std::min(batch_, N - pos_);
-    auto out = torch::from_blob(idx_.data() + pos_, {len}, torch::kInt64).clone();
+    const int64_t* first = idx_.data() + pos_;
     pos_ += len;
-    return out;
+    return {first, len};
+  }
+  torch::Tensor Next() {
+    const auto [first, len] = NextIndices();
+    return torch::from_blob(const_cast<int64_t*>(first), {len}, torch::kInt64).clone();
   }
 
  private:
@@ -50,30 +56,6 @@ class BatchSampler {
   int batch_, pos_;
   std::mt19937_64& rng_;
 };
-
-// Runs `steps` Adam steps of `loss_fn(batch indices)`; returns the mean loss
-// over the last 10% of the steps.
-template <typename LossFn>
-double Train(std::vector<torch::Tensor> params, double learning_rate, int steps, int N, int batch,
-             std::mt19937_64& rng, LossFn loss_fn) {
-  torch::optim::Adam opt(std::move(params), torch::optim::AdamOptions(learning_rate));
-  BatchSampler sampler(N, batch, rng);
-  const int tail = std::max(1, steps / 10);
-  double sum = 0.0;
-  for (int step = 0; step < steps; ++step) {
-    const auto loss = loss_fn(sampler.Next());
-    opt.zero_grad();
-    loss.backward();
-    opt.step();
-    if (step >= steps - tail) sum += loss.template item<double>();
-  }
-  return sum / tail;
-}
-
-// Smooth maximum of v (1-D) at temperature tau: tau log mean exp(v / tau), <= max(v).
-torch::Tensor SoftMax(const torch::Tensor& v, double tau) {
-  return tau * (torch::logsumexp(v / tau, 0) - std::log(static_cast<double>(v.size(0))));
-}
 
 std::shared_ptr<Policy::Impl> NewPolicy(int n, int m, const Eigen::VectorXd& x_scale,
                                         const Eigen::VectorXd& u_max, const DLearningOptions& o,
@@ -309,7 +291,6 @@ Improvement ImprovePolicy(Policy::Impl& policy, const DFunction::Impl& d,
   const auto u_ref = EigenToTensor(u_ref_e);
   const auto u_c0 = EigenToTensor(u_c0_e);
   const auto den = d.Denominator(x).clamp_min(1e-300);
-  const auto radius = EigenToTensor(RadiusProfile(states, policy.x_scale)).squeeze(1).unsqueeze(1);
   double q_scale = 1.0, q_target = 0.0;
   {
     torch::NoGradGuard no_grad;
@@ -318,33 +299,37 @@ Improvement ImprovePolicy(Policy::Impl& policy, const DFunction::Impl& d,
     q_target = torch::quantile(q_ref, o.target_quantile).item<double>() / q_scale;
   }
   Improvement out;
-  // The linear feedback is trained with the perceptron: a gain change is one step.
-  policy.linear_t = policy.linear_t.detach().clone().set_requires_grad(true);
-  auto params = policy.net->parameters();
-  params.push_back(policy.linear_t);
-  out.loss = Train(
-      params, o.policy_learning_rate, o.policy_steps, static_cast<int>(states.rows()), o.batch_size,
-      rng, [&](const torch::Tensor& idx) {
-        const auto xb = x.index_select(0, idx);
-        const auto u = policy.Forward(xb);
-        const auto q = -d.Forward(xb, u) / den.index_select(0, idx) / q_scale;
-        const auto shortfall = torch::relu(q_target - q);
-        auto loss = (shortfall * shortfall).mean() + SoftMax(-q, o.softmin_temperature) -
-                    o.mean_weight * q.mean();
-        if (o.trust_weight > 0) {
-          const auto rb = radius.index_select(0, idx);
-          const auto tr = torch::relu((u - u_ref.index_select(0, idx)).abs() / policy.u_max_t -
-                                      trust_region * rb);
-          loss = loss + o.trust_weight * (tr * tr).mean();
-          if (support > 0) {
-            const auto sp =
-                torch::relu((u - u_c0.index_select(0, idx)).abs() / policy.u_max_t - support * rb);
-            loss = loss + o.trust_weight * (sp * sp).mean();
-          }
-        }
-        return loss;
-      });
-  policy.linear_t = policy.linear_t.detach();
+  // The linear feedback is trained with the perceptron: a gain change is one
+  // step. Adam on the hand-written loss and gradient (policy_improvement.h).
+  ImprovementData data;
+  data.x = states;
+  data.u_ref = u_ref_e;
+  data.u_c0 = u_c0_e;
+  data.den = TensorToEigen(den.unsqueeze(1)).col(0);
+  data.radius = RadiusProfile(states, policy.x_scale);
+  data.Q = d.d.Q;
+  data.R = d.d.R;
+  data.q_scale = q_scale;
+  data.q_target = q_target;
+  data.trust_region = trust_region;
+  data.support = support;
+  data.trust_weight = o.trust_weight;
+  data.mean_weight = o.mean_weight;
+  data.softmin_temperature = o.softmin_temperature;
+  ImprovementLoss loss(policy, std::move(data));
+  Eigen::VectorXd theta = ImprovementLoss::Flatten(policy), grad;
+  FlatAdam adam(loss.num_parameters(), o.policy_learning_rate);
+  BatchSampler sampler(static_cast<int>(states.rows()), o.batch_size, rng);
+  const int tail = std::max(1, o.policy_steps / 10);
+  double tail_sum = 0.0;
+  for (int step = 0; step < o.policy_steps; ++step) {
+    const auto [idx, len] = sampler.NextIndices();
+    const double value = loss.Evaluate(theta, idx, len, &grad);
+    adam.Step(grad, &theta);
+    if (step >= o.policy_steps - tail) tail_sum += value;
+  }
+  out.loss = tail_sum / tail;
+  ImprovementLoss::Unflatten(theta, &policy);
   policy.SyncLinear();
   torch::NoGradGuard no_grad;
   const auto u = policy.Forward(x);
