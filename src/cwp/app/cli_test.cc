@@ -3,8 +3,6 @@
 #include <fcntl.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -635,31 +633,21 @@ std::pair<fs::path, fs::path> TinyEncoderData(const std::string& prefix) {
   return {collected / "data.h5", tconf};
 }
 
-// A TCP port nothing listens on now (the kernel's pick for port 0).
-int FreeTcpPort() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof a;
-  const bool ok = fd >= 0 && ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
-                  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0;
-  if (fd >= 0) ::close(fd);
-  return ok ? ntohs(a.sin_port) : 29500;
-}
-
 // `cwp ARGS --world-size W --rank R --master 127.0.0.1:PORT` for every rank at
-// once; each rank's exit code and stderr.
-std::vector<RunResult> RunRanks(const std::string& args, int world) {
-  const int port = FreeTcpPort();
+// once (rank R's arguments followed by extra[R] when given); each rank's exit
+// code and stderr.
+std::vector<RunResult> RunRanks(const std::string& args, int world,
+                                const std::vector<std::string>& extra = {}) {
+  const int port = cwp::testing_util::FreeTcpPort();
   const fs::path dir = cwp::testing_util::TestTempPath("ranks_" + std::to_string(port));
   fs::create_directories(dir);
   std::string cmd;
   for (int r = world - 1; r >= 0; --r) {
     const std::string rs = std::to_string(r);
-    cmd += "( " + kCwp + " " + args + " --world-size " + std::to_string(world) + " --rank " + rs +
-           " --master 127.0.0.1:" + std::to_string(port) + " 2>" + (dir / ("err" + rs)).string() +
-           "; echo $? >" + (dir / ("rc" + rs)).string() + " ) " + (r > 0 ? "& " : "; ");
+    cmd += "( " + kCwp + " " + args + (extra.empty() ? "" : " " + extra[r]) + " --world-size " +
+           std::to_string(world) + " --rank " + rs + " --master 127.0.0.1:" + std::to_string(port) +
+           " 2>" + (dir / ("err" + rs)).string() + "; echo $? >" + (dir / ("rc" + rs)).string() +
+           " ) " + (r > 0 ? "& " : "; ");
   }
   cmd += "wait";
   EXPECT_EQ(std::system(cmd.c_str()), 0);
@@ -715,6 +703,37 @@ TEST(Cli, TrainEncoderDataParallelWithTwoAndFourProcessesEndToEnd) {
   EXPECT_FALSE(fs::exists(bad));
 }
 
+// The MLVS evaluation on `encoder` split across 2 and 3 processes: every run is
+// seeded by its index alone, so rank 0's files equal one process's byte for
+// byte (the latent features of every trajectory sample included).
+void ExpectEvaluationSplitsAcrossProcesses(const fs::path& encoder) {
+  const std::string common =
+      "evaluate --quiet --controller mlvs --encoder " + encoder.string() +
+      " --vehicle kinematic --no-grid --random-starts 4 --extrapolation-starts 1";
+  const fs::path one = Fresh("enc_mlvs_one");
+  ASSERT_EQ(RunCwp(common + " --out " + one.string()).exit_code, 0);
+  for (int world : {2, 3}) {
+    SCOPED_TRACE(testing::Message() << world << " processes");
+    const fs::path out = Fresh("enc_mlvs_" + std::to_string(world));
+    const std::vector<RunResult> ranks = RunRanks(common + " --out " + out.string(), world);
+    for (int r = 0; r < world; ++r)
+      EXPECT_EQ(ranks[r].exit_code, 0) << "rank " << r << ": " << ranks[r].err;
+    EXPECT_EQ(ReadFile(out / "evaluation.json"), ReadFile(one / "evaluation.json"));
+    EXPECT_EQ(ReadFile(out / "evaluation.csv"), ReadFile(one / "evaluation.csv"));
+  }
+  EXPECT_GT(ReadJson(one / "evaluation.json")["runs"][0]["trajectory"]["feature"].size(), 0u);
+  // A process with other options stops the job on every process before any
+  // run flies: rank 0 names the rank, nothing is written.
+  const fs::path mixed = Fresh("enc_mlvs_mixed");
+  const std::vector<RunResult> ranks =
+      RunRanks(common + " --out " + mixed.string(), 2, {"", "--seed 2"});
+  EXPECT_EQ(ranks[0].exit_code, 1);
+  EXPECT_EQ(ranks[1].exit_code, 1);
+  EXPECT_THAT(ranks[0].err,
+              HasSubstr("rank 1's evaluation (controller, options, camera, networks) differs"));
+  EXPECT_FALSE(fs::exists(mixed));
+}
+
 TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
   const auto [h5, tconf] = TinyEncoderData("enc");
   const fs::path dir = Fresh("enc_out");
@@ -753,6 +772,8 @@ TEST(Cli, TrainEncoderThenMlvsThroughTheHarness) {
   const RunResult m = RunCwp("evaluate --controller mlvs --out " + Fresh("enc_mlvs2").string());
   EXPECT_EQ(m.exit_code, 1);
   EXPECT_THAT(m.err, HasSubstr("--encoder"));
+
+  ExpectEvaluationSplitsAcrossProcesses(dir);
 }
 
 // D-learning's image controller closes the loop on the held-out starts of the run

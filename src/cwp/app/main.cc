@@ -303,6 +303,15 @@ void AddDatasetCommands(CLI::App& app, Runner& run) {
   });
 }
 
+// --world-size, --rank, --master of a command that runs as one process of a
+// distributed job (docs/distributed.md); unset, the launcher's environment.
+void AddJobFlags(CLI::App& c, const std::string& what, int& world_size, int& rank,
+                 std::string& master) {
+  c.add_option("--world-size", world_size, what + " (default: WORLD_SIZE, else 1)");
+  c.add_option("--rank", rank, "this process in [0, world size)")->capture_default_str();
+  c.add_option("--master", master, "ADDR:PORT of rank 0 (default: MASTER_ADDR:MASTER_PORT)");
+}
+
 // The closed-loop evaluation harness.
 void AddEvaluate(CLI::App& app, Runner& run) {
   auto evaluate = std::make_shared<cwp::EvaluateCommand>();
@@ -346,8 +355,10 @@ void AddEvaluate(CLI::App& app, Runner& run) {
       ->add_option("--threads", evaluate->threads,
                    std::string(kThreadsHelp) + "; runs fly in parallel, one libtorch thread each")
       ->capture_default_str();
-  c_eval->add_option("--out", evaluate->out, "output directory")->required();
+  c_eval->add_option("--out", evaluate->out, "output directory (rank 0 writes it)")->required();
   c_eval->add_flag("--quiet", evaluate->quiet, "no progress on stderr");
+  AddJobFlags(*c_eval, "processes the runs are split across", evaluate->world_size, evaluate->rank,
+              evaluate->master);
   c_eval->callback(
       [&run, evaluate] { run = [evaluate] { return cwp::Commands().evaluate(*evaluate); }; });
 }
@@ -366,12 +377,8 @@ void AddEncoderCommands(CLI::App& app, Runner& run) {
   c_train_enc->add_option("--seed", train_enc->seed, "seed (overrides the config)");
   c_train_enc->add_option("--threads", train_enc->threads, kThreadsHelp)->capture_default_str();
   c_train_enc->add_flag("--quiet", train_enc->quiet, "no progress on stderr");
-  c_train_enc->add_option("--world-size", train_enc->world_size,
-                          "data-parallel processes (default: WORLD_SIZE, else 1)");
-  c_train_enc->add_option("--rank", train_enc->rank, "this process in [0, world size)")
-      ->capture_default_str();
-  c_train_enc->add_option("--master", train_enc->master,
-                          "ADDR:PORT of rank 0 (default: MASTER_ADDR:MASTER_PORT)");
+  AddJobFlags(*c_train_enc, "data-parallel processes", train_enc->world_size, train_enc->rank,
+              train_enc->master);
   c_train_enc->add_flag(
       "--shard-batchnorm", train_enc->shard_batchnorm,
       "BatchNorm over each process's shard (fewer collectives, another objective)");

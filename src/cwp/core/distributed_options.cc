@@ -65,4 +65,16 @@ DistributedOptions DistributedOptions::FromEnvironment() {
   return o;
 }
 
+DistributedOptions DistributedOptions::FromFlagsOrEnvironment(int world_size, int rank,
+                                                              const std::string& master) {
+  DistributedOptions d = FromEnvironment();
+  if (world_size > 0) {
+    d.world_size = world_size;
+    d.rank = rank;
+    d.master = master;
+  }
+  d.Validate();
+  return d;
+}
+
 }  // namespace cwp

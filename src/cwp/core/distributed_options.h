@@ -34,6 +34,10 @@ struct DistributedOptions {
   /// WORLD_SIZE, RANK, MASTER_ADDR and MASTER_PORT when WORLD_SIZE is set (each
   /// checked: a bad value throws cwp::Error naming the variable), else one process.
   static DistributedOptions FromEnvironment();
+  /// The commands' --world-size/--rank/--master when world_size > 0, else
+  /// FromEnvironment(); validated.
+  static DistributedOptions FromFlagsOrEnvironment(int world_size, int rank,
+                                                   const std::string& master);
 };
 
 }  // namespace cwp

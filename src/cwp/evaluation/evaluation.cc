@@ -112,6 +112,95 @@ json RunJson(const RunResult& r) {
           {"trajectory", std::move(traj)}};
 }
 
+double NumberOrNaN(const json& j) { return j.is_null() ? kNaN : j.get<double>(); }
+
+Eigen::Vector3d Vec3(const json& j) {
+  CWP_THROW_IF(!j.is_array() || j.size() != 3, "a 3-vector is ", j.dump());
+  return {NumberOrNaN(j[0]), NumberOrNaN(j[1]), NumberOrNaN(j[2])};
+}
+
+// RunJson's inverse.
+RunResult RunFromJson(const json& j) {
+  RunResult r;
+  r.index = j.at("index").get<int>();
+  r.start_set = j.at("start_set").get<std::string>();
+  r.start_index = j.at("start_index").get<int>();
+  r.start = Vec3(j.at("start"));
+  r.final_error_m = NumberOrNaN(j.at("final_error_m"));
+  r.converged = j.at("converged").get<bool>();
+  r.converged_relative = j.at("converged_relative").get<bool>();
+  r.time_to_converge_s = r.converged ? NumberOrNaN(j.at("time_to_converge_s")) : -1.0;
+  r.duration_s = NumberOrNaN(j.at("duration_s"));
+  r.path_length_m = NumberOrNaN(j.at("path_length_m"));
+  r.straight_line_m = NumberOrNaN(j.at("straight_line_m"));
+  r.path_ratio = NumberOrNaN(j.at("path_ratio"));
+  r.max_command_m_s = NumberOrNaN(j.at("max_command_m_s"));
+  r.steps = j.at("steps").get<int>();
+  r.diverged = j.at("diverged").get<bool>();
+  const json& traj = j.at("trajectory");
+  const json& t = traj.at("t");
+  const json* feature = traj.contains("feature") ? &traj.at("feature") : nullptr;
+  CWP_THROW_IF(traj.at("p").size() != t.size() || traj.at("v_cmd").size() != t.size() ||
+                   (feature && feature->size() != t.size()),
+               "run ", r.index, "'s trajectory has columns of different lengths");
+  r.trajectory.resize(t.size());
+  for (size_t k = 0; k < t.size(); ++k) {
+    TrajectorySample& s = r.trajectory[k];
+    s.t = t[k].get<double>();
+    s.p = Vec3(traj.at("p")[k]);
+    s.v_cmd = Vec3(traj.at("v_cmd")[k]);
+    if (feature) {
+      const auto e = (*feature)[k].get<std::vector<double>>();
+      s.feature = Eigen::Map<const Eigen::VectorXd>(e.data(), static_cast<Eigen::Index>(e.size()));
+    }
+  }
+  return r;
+}
+
+// The runs of `options` before they fly: the grid's starts, then the random
+// and the extrapolation starts, each with its index and set.
+std::vector<RunResult> PlannedRuns(const EvaluationOptions& options) {
+  const auto grid =
+      options.grid_starts ? GridStarts(options.scenario) : std::vector<Eigen::Vector3d>();
+  const auto random = RandomStarts(options.scenario, options.random_starts, options.seed);
+  const auto extra = ExtrapolationStarts(options.scenario, options.extrapolation_starts,
+                                         options.seed, options.extrapolation_scale);
+  std::vector<RunResult> runs(grid.size() + random.size() + extra.size());
+  const size_t g_end = grid.size(), r_end = grid.size() + random.size();
+  for (size_t i = 0; i < runs.size(); ++i) {
+    runs[i].index = static_cast<int>(i);
+    runs[i].start_set = i < g_end ? "grid" : i < r_end ? "random" : "extrapolation";
+    runs[i].start_index = static_cast<int>(i < g_end ? i : i < r_end ? i - g_end : i - r_end);
+    runs[i].start = i < g_end ? grid[i] : i < r_end ? random[i - g_end] : extra[i - r_end];
+  }
+  return runs;
+}
+
+// fn(0), ..., fn(count - 1) on `threads` threads; the exception of the lowest
+// index is rethrown, as a serial loop would throw it.
+void ForEachInParallel(int threads, size_t count, const std::function<void(size_t)>& fn) {
+  if (threads <= 1) {
+    for (size_t k = 0; k < count; ++k) fn(k);
+    return;
+  }
+  std::atomic<size_t> next{0};
+  std::vector<std::exception_ptr> errors(count);
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t)
+    pool.emplace_back([&] {
+      for (size_t k; (k = next.fetch_add(1)) < count;) {
+        try {
+          fn(k);
+        } catch (...) {
+          errors[k] = std::current_exception();
+        }
+      }
+    });
+  for (auto& th : pool) th.join();
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
 }  // namespace
 
 const OptionsTable<EvaluationOptions>& EvaluationOptionsTable() {
@@ -291,8 +380,11 @@ EvaluationSummary Evaluate(const EvaluationOptions& options,
 EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
                                       const ControllerFactory& controller_factory,
                                       const CameraFactory& camera_factory, const std::string& name,
-                                      const EvaluationProgress& progress) {
+                                      const EvaluationProgress& progress,
+                                      const EvaluationShard& shard) {
   options.Validate();
+  CWP_THROW_IF(shard.size < 1 || shard.rank < 0 || shard.rank >= shard.size, "evaluation: rank ",
+               shard.rank, " is outside a job of ", shard.size, " processes");
   CWP_THROW_IF(!controller_factory, "evaluation: empty controller factory for \"", name, "\"");
 
   EvaluationSummary summary;
@@ -301,20 +393,10 @@ EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
   summary.r_star = TargetPosition(options.scenario);
   summary.vehicle_name = MakeVehicle(options, options.seed)->name();
 
-  const auto grid =
-      options.grid_starts ? GridStarts(options.scenario) : std::vector<Eigen::Vector3d>();
-  const auto random = RandomStarts(options.scenario, options.random_starts, options.seed);
-  const auto extra = ExtrapolationStarts(options.scenario, options.extrapolation_starts,
-                                         options.seed, options.extrapolation_scale);
-  std::vector<RunResult> runs(grid.size() + random.size() + extra.size());
-  const size_t g_end = grid.size(), r_end = grid.size() + random.size();
-  for (size_t i = 0; i < runs.size(); ++i) {
-    runs[i].index = static_cast<int>(i);
-    runs[i].start_set = i < g_end ? "grid" : i < r_end ? "random" : "extrapolation";
-    runs[i].start_index = static_cast<int>(i < g_end ? i : i < r_end ? i - g_end : i - r_end);
-    runs[i].start = i < g_end ? grid[i] : i < r_end ? random[i - g_end] : extra[i - r_end];
-  }
-
+  std::vector<RunResult> runs = PlannedRuns(options);
+  std::vector<size_t> mine;  // the runs this process flies
+  for (size_t i = 0; i < runs.size(); ++i)
+    if (shard.Owns(static_cast<int>(i))) mine.push_back(i);
   std::mutex progress_mutex;
   int done = 0;
   auto run_one = [&](size_t i) {
@@ -329,41 +411,61 @@ EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
     runs[i] = std::move(r);
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
-      progress(++done, static_cast<int>(runs.size()));
+      progress(++done, static_cast<int>(mine.size()));
     }
   };
 
-  const int threads = std::min<int>(options.threads, std::max<size_t>(1, runs.size()));
-  if (threads <= 1) {
-    for (size_t i = 0; i < runs.size(); ++i) run_one(i);
-  } else {
-    std::atomic<size_t> next{0};
-    std::vector<std::exception_ptr> errors(runs.size());
-    std::vector<std::thread> pool;
-    for (int t = 0; t < threads; ++t)
-      pool.emplace_back([&] {
-        for (size_t i; (i = next.fetch_add(1)) < runs.size();) {
-          try {
-            run_one(i);
-          } catch (...) {
-            errors[i] = std::current_exception();
-          }
-        }
-      });
-    for (auto& th : pool) th.join();
-    for (const auto& e : errors)
-      if (e) std::rethrow_exception(e);  // the lowest run index, as a serial run would
-  }
-
-  std::vector<RunResult> g(runs.begin(), runs.begin() + g_end);
-  std::vector<RunResult> rnd(runs.begin() + g_end, runs.begin() + r_end);
-  std::vector<RunResult> ext(runs.begin() + r_end, runs.end());
-  summary.grid = Summarize(g, "grid");
-  summary.random = Summarize(rnd, "random");
-  summary.extrapolation = Summarize(ext, "extrapolation");
-  summary.overall = Summarize(runs, "overall");
+  ForEachInParallel(std::min<int>(options.threads, std::max<size_t>(1, mine.size())), mine.size(),
+                    [&](size_t k) { run_one(mine[k]); });
   summary.runs = std::move(runs);
+  if (shard.size == 1) {
+    SummarizeSets(&summary);
+  } else {  // the set summaries of the flown runs only
+    EvaluationSummary flown;
+    for (size_t i : mine) flown.runs.push_back(summary.runs[i]);
+    SummarizeSets(&flown);
+    summary.grid = flown.grid;
+    summary.random = flown.random;
+    summary.extrapolation = flown.extrapolation;
+    summary.overall = flown.overall;
+  }
   return summary;
+}
+
+void SummarizeSets(EvaluationSummary* summary) {
+  std::vector<RunResult> grid, random, extrapolation;
+  for (const RunResult& r : summary->runs)
+    (r.start_set == "grid" ? grid : r.start_set == "random" ? random : extrapolation).push_back(r);
+  summary->grid = Summarize(grid, "grid");
+  summary->random = Summarize(random, "random");
+  summary->extrapolation = Summarize(extrapolation, "extrapolation");
+  summary->overall = Summarize(summary->runs, "overall");
+}
+
+std::string ShardRunsJsonString(const EvaluationSummary& summary, const EvaluationShard& shard) {
+  json runs = json::array();
+  for (const RunResult& r : summary.runs)
+    if (shard.Owns(r.index)) runs.push_back(RunJson(r));
+  return runs.dump();
+}
+
+void MergeShardRuns(const std::string& text, const EvaluationShard& shard, const std::string& what,
+                    EvaluationSummary* summary) {
+  json runs;
+  try {
+    runs = json::parse(text);
+    CWP_THROW_IF(!runs.is_array(), "not an array of runs");
+    for (const json& j : runs) {
+      RunResult r = RunFromJson(j);
+      CWP_THROW_IF(
+          r.index < 0 || r.index >= static_cast<int>(summary->runs.size()) || !shard.Owns(r.index),
+          "run ", r.index, " is not one of its runs");
+      summary->runs[static_cast<size_t>(r.index)] = std::move(r);
+    }
+  } catch (const std::exception& e) {
+    throw Error(what + ": " + e.what());
+  }
+  SummarizeSets(summary);
 }
 
 std::string EvaluationJsonString(const EvaluationSummary& s) {

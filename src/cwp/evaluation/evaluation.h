@@ -168,18 +168,41 @@ using CameraFactory = std::function<RenderFn(int run_index, std::uint64_t run_se
 /// thread at a time, in completion order).
 using EvaluationProgress = std::function<void(int done, int total)>;
 
+/// The runs one process of a distributed evaluation flies: run i when
+/// i % size == rank (round robin, so every process gets grid, random and
+/// extrapolation starts alike). One process: every run.
+struct EvaluationShard {
+  int rank = 0, size = 1;
+  bool Owns(int run_index) const { return run_index % size == rank; }
+};
+
 /// Runs the training grid and the held-out random starts; see the header comment.
 EvaluationSummary Evaluate(const EvaluationOptions& options,
                            const ControllerFactory& controller_factory, const RenderFn& render_fn,
                            const std::string& name, const EvaluationProgress& progress = {});
 /// The same with one camera per run from `camera_factory` (empty: no camera).
+/// With a `shard` of several processes only its runs are flown: the others keep
+/// their start (index, start_set, start_index, start) and 0 steps, and the set
+/// summaries cover the flown runs; MergeShards joins the processes' results.
 EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
                                       const ControllerFactory& controller_factory,
                                       const CameraFactory& camera_factory, const std::string& name,
-                                      const EvaluationProgress& progress = {});
+                                      const EvaluationProgress& progress = {},
+                                      const EvaluationShard& shard = {});
 
 /// Aggregates runs (any subset) under the label `set`.
 SetSummary Summarize(const std::vector<RunResult>& runs, const std::string& set);
+/// Sets grid, random, extrapolation and overall from summary->runs.
+void SummarizeSets(EvaluationSummary* summary);
+
+/// The runs of `shard` as JSON text (every field, trajectories included; doubles
+/// round-trip exactly): what a process of a distributed evaluation sends rank 0.
+std::string ShardRunsJsonString(const EvaluationSummary& summary, const EvaluationShard& shard);
+/// Puts the runs of ShardRunsJsonString(_, shard) text into summary->runs (each
+/// at its index) and recomputes the set summaries. Throws cwp::Error naming
+/// `what` when the text is not such runs or a run is not shard's or out of range.
+void MergeShardRuns(const std::string& text, const EvaluationShard& shard, const std::string& what,
+                    EvaluationSummary* summary);
 
 /// The per-run seed of run i: a SplitMix64 mix of (seed, i).
 std::uint64_t RunSeed(std::uint64_t seed, int run_index);

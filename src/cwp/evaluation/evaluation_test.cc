@@ -316,6 +316,54 @@ TEST(Evaluation, ControllerFeaturesAreRecordedWithTheTrajectory) {
   EXPECT_FALSE(plain["runs"][0]["trajectory"].contains("feature"));
 }
 
+// A distributed evaluation: each of 3 shards flies its runs (one in three, the
+// held-out and extrapolation starts included), rank 0 merges the others' JSON;
+// the merged files equal one process's byte for byte, features, unconverged
+// runs (null time to converge) and all.
+TEST(Evaluation, ShardsMergeIntoTheOneProcessEvaluation) {
+  EvaluationOptions o = Small("kinematic");
+  o.extrapolation_starts = 2;
+  o.trajectory_stride = 3;
+  o.time_limit_s = 3.0;  // some runs end unconverged
+  const Eigen::Vector3d r_star = TargetPosition(o.scenario);
+  const ControllerFactory pbvs = MakePbvsController(r_star);
+  const ControllerFactory reporting = [pbvs, r_star] {
+    VelocityController inner = pbvs();
+    return [inner, r_star](const Observation& obs) {
+      if (obs.feature) *obs.feature = (obs.true_state.p_WB - r_star) / 3.0;
+      return inner(obs);
+    };
+  };
+  const EvaluationSummary one = Evaluate(o, reporting, RenderFn(), "sharded");
+  ASSERT_GT(one.overall.runs - one.overall.converged, 0);
+  CameraFactory none;
+  std::vector<EvaluationSummary> shards;
+  for (int r = 0; r < 3; ++r)
+    shards.push_back(EvaluateWithCameras(o, reporting, none, "sharded", {}, {r, 3}));
+  int flown = 0;
+  for (const RunResult& run : shards[1].runs) flown += run.steps > 0;
+  EXPECT_EQ(flown, (one.overall.runs + 1) / 3);  // runs 1, 4, 7, ...
+  EvaluationSummary merged = shards[0];
+  for (int r = 1; r < 3; ++r)
+    MergeShardRuns(ShardRunsJsonString(shards[r], {r, 3}), {r, 3}, "rank", &merged);
+  EXPECT_EQ(EvaluationJsonString(merged), EvaluationJsonString(one));
+  EXPECT_EQ(EvaluationCsvString(merged), EvaluationCsvString(one));
+  // Runs that are not the shard's, or text that is not runs: refused by name.
+  EvaluationSummary other = shards[0];
+  const std::string rank1 = ShardRunsJsonString(shards[1], {1, 3});
+  try {
+    MergeShardRuns(rank1, {2, 3}, "rank 2's runs", &other);
+    ADD_FAILURE() << "rank 1's runs were taken as rank 2's";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("rank 2's runs: run 1 is not one of its runs"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(MergeShardRuns("[{\"index\": 1}]", {1, 3}, "rank 1's runs", &other), Error);
+  EXPECT_THROW(MergeShardRuns("{", {1, 3}, "rank 1's runs", &other), Error);
+  EXPECT_THROW(EvaluateWithCameras(o, reporting, none, "sharded", {}, {3, 3}), Error);
+}
+
 TEST(Evaluation, OptionsValidation) {
   auto expect_error = [](auto mutate, const std::string& field) {
     EvaluationOptions o;

@@ -1,7 +1,8 @@
 # cwp_learn: libtorch networks and training utilities. Torch stays in this
 # layer's .cc files and internal headers (mlp.h); threads.h is torch-free.
-add_library(cwp_learn threads.cc mlp.cc data_parallel.cc)
+add_library(cwp_learn threads.cc mlp.cc data_parallel.cc job_channel.cc)
 cwp_private_headers(cwp_learn learn)
 target_link_libraries(cwp_learn PUBLIC cwp_core "${TORCH_LIBRARIES}" PRIVATE ${CMAKE_DL_LIBS})
 cwp_add_test(mlp_test SOURCES mlp_test.cc LIBS cwp_learn)
 cwp_add_test(data_parallel_test SOURCES data_parallel_test.cc LIBS cwp_learn)
+cwp_add_test(job_channel_test SOURCES job_channel_test.cc LIBS cwp_learn)

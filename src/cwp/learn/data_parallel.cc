@@ -111,6 +111,23 @@ void DataParallelGroup::CheckSameAsRankZero(const std::string& what,
                what, " differs from rank 0's (every process must train on the same)");
 }
 
+void DataParallelGroup::Post(const std::string& key, const std::string& value) const {
+  store_->set(key, std::vector<uint8_t>(value.begin(), value.end()));
+}
+
+std::string DataParallelGroup::Await(const std::string& key, double timeout_s) const {
+  try {
+    store_->wait({key}, Millis(timeout_s));
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    throw Error("data parallel: rank " + std::to_string(rank_) + " waited " +
+                std::to_string(static_cast<long>(timeout_s)) + " s for '" + key +
+                "' from the job (" + what.substr(0, what.find('\n')) + ")");
+  }
+  const std::vector<uint8_t> v = store_->get(key);
+  return std::string(v.begin(), v.end());
+}
+
 void DataParallelGroup::SumInPlace(const std::vector<torch::Tensor>& tensors) const {
   torch::NoGradGuard no_grad;
   std::vector<torch::Tensor> parts;

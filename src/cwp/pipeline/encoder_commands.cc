@@ -214,14 +214,8 @@ EncoderTrainSummary TrainWithProgress(const EncoderTrainOptions& o, const Flight
 
 // --world-size/--rank/--master, or the launcher's environment when not given.
 DistributedOptions DistributedOf(const TrainEncoderCommand& c) {
-  DistributedOptions d = DistributedOptions::FromEnvironment();
-  if (c.world_size > 0) {
-    d.world_size = c.world_size;
-    d.rank = c.rank;
-    d.master = c.master;
-  }
+  DistributedOptions d = DistributedOptions::FromFlagsOrEnvironment(c.world_size, c.rank, c.master);
   d.sync_batchnorm = !c.shard_batchnorm;
-  d.Validate();
   return d;
 }
 

@@ -15,6 +15,7 @@
 #include "cwp/evaluation/evaluation.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/flightdata/flight_dataset.h"
+#include "cwp/learn/job_channel.h"
 #include "cwp/learn/threads.h"
 #include "cwp/pipeline/camera_setup.h"
 #include "cwp/pipeline/commands.h"
@@ -195,6 +196,51 @@ void PrintEvaluation(const EvaluateCommand& c, const EvaluationSummary& s) {
                c.out.string().c_str());
 }
 
+// What every process of a distributed evaluation must share: the controller,
+// the options, the camera and the networks' manifests (which hold their
+// weights' SHA-256).
+std::string Fingerprint(const EvaluateCommand& c, const EvaluationOptions& o,
+                        const CameraSetup& cam) {
+  std::string f = c.controller;
+  f += '\n';
+  f += EvaluationOptionsTable().Write(o).dump();
+  f += '\n';
+  f += cam.ToJson().dump();
+  for (const fs::path& manifest : {c.encoder / "encoder.json", c.policy / "policy.json"})
+    if (!manifest.parent_path().empty() && fs::exists(manifest)) f += ReadFile(manifest);
+  return f;
+}
+
+// This process's share of the runs (EvaluationShard); rank 0 gets every other
+// process's and returns the whole summary. A failure in any process fails the
+// job on all of them (JobChannel::Step).
+EvaluationSummary EvaluateAcrossJob(const EvaluateCommand& c, const EvaluationOptions& o,
+                                    const EvaluatedController& ec, const std::string& fingerprint,
+                                    JobChannel& job) {
+  const EvaluationShard shard{job.rank(), job.size()};
+  job.Agree("evaluation (controller, options, camera, networks)", fingerprint);
+  EvaluationSummary s;
+  job.Step(
+      [&] {
+        Progress progress("evaluate " + c.controller + " (rank " + std::to_string(shard.rank) +
+                              " of " + std::to_string(shard.size) + ")",
+                          c.quiet);
+        s = EvaluateWithCameras(
+            o, ec.factory, ec.cameras, c.controller,
+            [&](int done, int total) { progress.Update(done, total, "runs"); }, shard);
+        return ShardRunsJsonString(s, shard);
+      },
+      [&](const std::vector<std::string>& all) {
+        for (int r = 1; r < shard.size; ++r)
+          MergeShardRuns(all[static_cast<size_t>(r)], {r, shard.size},
+                         "distributed evaluation: rank " + std::to_string(r) + "'s runs", &s);
+      });
+  if (shard.rank != 0 && !c.quiet)
+    std::fprintf(stderr, "[evaluate %s] rank %d of %d: flew its runs; rank 0 writes the results\n",
+                 c.controller.c_str(), shard.rank, shard.size);
+  return s;
+}
+
 }  // namespace
 
 int RunEvaluateCommand(const EvaluateCommand& c) {
@@ -227,10 +273,22 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
                ": camera.stream perturbs images, but --controller pbvs reads "
                "the true position and no images");
   const EvaluatedController ec = MakeEvaluatedController(c, o, cam, encoder, policy);
-  Progress progress("evaluate " + c.controller, c.quiet);
-  EvaluationSummary s =
-      EvaluateWithCameras(o, ec.factory, ec.cameras, c.controller,
-                          [&](int done, int total) { progress.Update(done, total, "runs"); });
+  std::unique_ptr<JobChannel> own_job;
+  JobChannel* job = c.job;
+  if (!job) {
+    const DistributedOptions d =
+        DistributedOptions::FromFlagsOrEnvironment(c.world_size, c.rank, c.master);
+    if (d.enabled()) job = (own_job = std::make_unique<JobChannel>(d)).get();
+  }
+  EvaluationSummary s;
+  if (job) {
+    s = EvaluateAcrossJob(c, o, ec, Fingerprint(c, o, cam), *job);
+    if (job->rank() != 0) return 0;
+  } else {
+    Progress progress("evaluate " + c.controller, c.quiet);
+    s = EvaluateWithCameras(o, ec.factory, ec.cameras, c.controller,
+                            [&](int done, int total) { progress.Update(done, total, "runs"); });
+  }
   if (ec.cameras) s.camera_json = cam.ToJson().dump();
   WriteEvaluationCsv(c.out / "evaluation.csv", s);
   WriteEvaluationJson(c.out / "evaluation.json", s);

@@ -9,6 +9,8 @@
 
 namespace cwp {
 
+class JobChannel;  // cwp/learn/job_channel.h
+
 struct CollectCommand {
   std::filesystem::path config, out;
   std::string scene;       ///< overrides the painting image (--scene FILE)
@@ -66,11 +68,20 @@ struct EvaluateCommand {
   int threads = 1;
   std::filesystem::path out;
   bool quiet = false;
+  /// Rollouts split across processes (docs/distributed.md): world_size 0 takes
+  /// the job from WORLD_SIZE, RANK, MASTER_ADDR and MASTER_PORT (one process
+  /// when unset); `job`, when set (cwp run's), replaces the three.
+  int world_size = 0;
+  int rank = 0;
+  std::string master;  ///< ADDR:PORT of rank 0
+  JobChannel* job = nullptr;
 };
 /// `cwp evaluate --controller pbvs --out DIR`: the harness on the training grid and
 /// held-out random starts; DIR/evaluation.json and DIR/evaluation.csv. With
 /// --config, image controllers see the configured camera and stream (seeded per
-/// run from --seed).
+/// run from --seed). In a job of several processes each flies the runs i with
+/// i % processes == rank and rank 0 gathers them and writes DIR: the files equal
+/// one process's byte for byte (every run is seeded by its index alone).
 int RunEvaluateCommand(const EvaluateCommand& c);
 
 }  // namespace cwp

@@ -58,6 +58,10 @@ class DataParallelGroup {
   void CheckSameAsRankZero(const std::string& what, const std::string& value) const;
   /// Sums each tensor over the processes in place (one collective).
   void SumInPlace(const std::vector<torch::Tensor>& tensors) const;
+  /// The job's key-value store (rank 0's TCPStore): sets `key`, and gets it,
+  /// waiting at most `timeout_s` for some process to set it (cwp::Error then).
+  void Post(const std::string& key, const std::string& value) const;
+  std::string Await(const std::string& key, double timeout_s) const;
 
  private:
   void AllReduceSum(torch::Tensor& flat) const;

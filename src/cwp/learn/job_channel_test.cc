@@ -1,0 +1,95 @@
+#include "cwp/learn/job_channel.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <functional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "cwp/core/error.h"
+#include "cwp/core/test_temp.h"
+
+namespace cwp {
+namespace {
+
+using ::testing::HasSubstr;
+
+// Runs body(channel) on `world` threads, each one process of a job over a real
+// TCPStore on the loopback; returns each rank's error message ("" if none).
+std::vector<std::string> RunJob(int world, const std::function<void(JobChannel&)>& body) {
+  const std::string master = "127.0.0.1:" + std::to_string(testing_util::FreeTcpPort());
+  std::vector<std::string> errors(world);
+  std::vector<std::thread> ranks;
+  for (int r = 0; r < world; ++r)
+    ranks.emplace_back([&, r] {
+      try {
+        DistributedOptions o;
+        o.world_size = world;
+        o.rank = r;
+        o.master = master;
+        o.timeout_s = 60;
+        JobChannel job(o);
+        body(job);
+      } catch (const std::exception& e) {
+        errors[r] = e.what();
+      }
+    });
+  for (auto& t : ranks) t.join();
+  return errors;
+}
+
+TEST(JobChannel, StepGathersEveryPartAtRankZeroInRankOrder) {
+  std::vector<std::string> merged;
+  const auto errors = RunJob(3, [&](JobChannel& job) {
+    for (int step = 0; step < 2; ++step)
+      job.Step(
+          [&] { return "rank " + std::to_string(job.rank()) + " step " + std::to_string(step); },
+          [&](const std::vector<std::string>& all) {
+            EXPECT_EQ(job.rank(), 0);
+            merged.insert(merged.end(), all.begin(), all.end());
+          });
+  });
+  EXPECT_THAT(errors, ::testing::Each(""));
+  EXPECT_EQ(merged, (std::vector<std::string>{"rank 0 step 0", "rank 1 step 0", "rank 2 step 0",
+                                              "rank 0 step 1", "rank 1 step 1", "rank 2 step 1"}));
+}
+
+TEST(JobChannel, AFailureInAnyProcessFailsTheStepEverywhere) {
+  // A worker's part throws: rank 0 fails naming it, the third process fails
+  // with rank 0's outcome; none waits for the timeout.
+  auto errors = RunJob(3, [](JobChannel& job) {
+    job.Step(
+        [&] {
+          if (job.rank() == 1) throw Error("the camera file is missing");
+          return std::string("ok");
+        },
+        [](const std::vector<std::string>&) {});
+  });
+  EXPECT_EQ(errors[1], "the camera file is missing");
+  EXPECT_THAT(errors[0], HasSubstr("rank 1 failed: the camera file is missing"));
+  EXPECT_THAT(errors[2], HasSubstr("rank 0 failed: "));
+  // Rank 0's merge throws: every worker learns it.
+  errors = RunJob(2, [](JobChannel& job) {
+    job.Step([] { return std::string("{"); },
+             [](const std::vector<std::string>&) { throw Error("rank 1's runs are not JSON"); });
+  });
+  EXPECT_EQ(errors[0], "rank 1's runs are not JSON");
+  EXPECT_THAT(errors[1], HasSubstr("rank 0 failed: rank 1's runs are not JSON"));
+}
+
+TEST(JobChannel, AgreeStopsEveryProcessWhenOneDiffers) {
+  const auto same = RunJob(2, [](JobChannel& job) { job.Agree("options", "a"); });
+  EXPECT_THAT(same, ::testing::Each(""));
+  const auto errors = RunJob(3, [](JobChannel& job) {
+    job.Agree("options", job.rank() == 2 ? "b" : "a");
+    ADD_FAILURE() << "rank " << job.rank() << " went on";
+  });
+  EXPECT_THAT(errors[2], HasSubstr("rank 2's options differs from rank 0's"));
+  EXPECT_THAT(errors[0], HasSubstr("rank 2 failed"));
+  EXPECT_THAT(errors[1], HasSubstr("rank 0 failed"));
+}
+
+}  // namespace
+}  // namespace cwp
