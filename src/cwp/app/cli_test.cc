@@ -824,6 +824,53 @@ std::string TinyRunConfig(bool ablation) {
   })";
 }
 
+// `cwp run` as a job of 2 processes sharing --out: rank 0 runs the stages and
+// writes, rank 1 joins the encoder's training and the evaluation's rollouts.
+// The evaluation then equals one process's on the same inputs byte for byte
+// (the same directory copied and its evaluation rerun by one process); the
+// encoder's data-parallel training is compared with one process's in
+// Cli.TrainEncoderDataParallelWithTwoAndFourProcessesEndToEnd. Processes that
+// disagree on the run stop before anything is written.
+TEST(Cli, RunPipelineEndToEndAsAJobOfTwoProcesses) {
+  json cfg = json::parse(TinyRunConfig(false));
+  cfg["encoder"]["training"]["epochs"] = 1;
+  cfg["seeds"] = {1};
+  cfg["baselines"] = {{"algorithms", {"bc"}}, {"steps", 300}, {"hidden", 32}};
+  cfg["evaluate"]["controllers"] = {"dlearning", "clone", "bc", "pbvs"};
+  cfg["evaluate"]["threads"] = 1;
+  cfg["evaluate"].erase("perturbed_outside");
+  const fs::path config = Fresh("run_job.json");
+  WriteFileAtomic(config, cfg.dump());
+  const fs::path two = Fresh("run_job_two");
+  const std::string run = "run --quiet --config " + config.string();
+  const std::vector<RunResult> ranks = RunRanks(run + " --out " + two.string(), 2);
+  for (int r = 0; r < 2; ++r)
+    ASSERT_EQ(ranks[r].exit_code, 0) << "rank " << r << ": " << ranks[r].err;
+  EXPECT_EQ(ReadJson(two / "encoder" / "encoder_report.json")["data_parallel_processes"], 2);
+  EXPECT_TRUE(fs::exists(two / "report.html"));
+  EXPECT_FALSE(fs::exists(two / "stages" / "job_token"));
+
+  const fs::path one = Fresh("run_job_one");
+  fs::copy(two, one, fs::copy_options::recursive);
+  ASSERT_EQ(RunCwp(run + " --out " + one.string() + " --from evaluate").exit_code, 0);
+  int compared = 0;
+  for (const auto& e : fs::recursive_directory_iterator(two / "eval")) {
+    if (e.path().filename() != "evaluation.json") continue;
+    const fs::path mine = one / fs::relative(e.path(), two);
+    EXPECT_EQ(ReadFile(mine), ReadFile(e.path())) << mine;
+    ++compared;
+  }
+  EXPECT_GE(compared, 5);  // 4 controllers clean, the image ones perturbed
+
+  const fs::path mixed = Fresh("run_job_mixed");
+  const std::vector<RunResult> bad =
+      RunRanks(run + " --out " + mixed.string(), 2, {"", "--from report"});
+  EXPECT_EQ(bad[0].exit_code, 1);
+  EXPECT_EQ(bad[1].exit_code, 1);
+  EXPECT_THAT(bad[0].err, HasSubstr("rank 1's run (config, --scene, --from, --out) differs"));
+  EXPECT_FALSE(fs::exists(mixed));
+}
+
 // The whole pipeline on another painting, van Gogh's "The Starry Night"
 // (assets/starry_night.jpg), with caching, resume, --from, and a flight of the
 // emulated Tello.

@@ -1,5 +1,6 @@
 # cwp_learn: libtorch networks and training utilities. Torch stays in this
-# layer's .cc files and internal headers (mlp.h); threads.h is torch-free.
+# layer's .cc files and internal headers (mlp.h, data_parallel.h); threads.h and
+# job_channel.h are torch-free.
 add_library(cwp_learn threads.cc mlp.cc data_parallel.cc job_channel.cc)
 cwp_private_headers(cwp_learn learn)
 target_link_libraries(cwp_learn PUBLIC cwp_core "${TORCH_LIBRARIES}" PRIVATE ${CMAKE_DL_LIBS})

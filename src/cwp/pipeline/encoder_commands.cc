@@ -12,6 +12,7 @@
 #include "cwp/core/file_util.h"
 #include "cwp/core/json_strict.h"
 #include "cwp/flightdata/flight_dataset.h"
+#include "cwp/learn/job_channel.h"
 #include "cwp/learn/threads.h"
 #include "cwp/pipeline/camera_setup.h"
 #include "cwp/pipeline/commands.h"
@@ -209,12 +210,14 @@ EncoderTrainSummary TrainWithProgress(const EncoderTrainOptions& o, const Flight
                         static_cast<long>(p.epochs) * p.steps, detail, p.eta_s);
         return !stop.requested();
       },
-      distributed);
+      distributed, c.job);
 }
 
 // --world-size/--rank/--master, or the launcher's environment when not given.
 DistributedOptions DistributedOf(const TrainEncoderCommand& c) {
-  DistributedOptions d = DistributedOptions::FromFlagsOrEnvironment(c.world_size, c.rank, c.master);
+  DistributedOptions d =
+      c.job ? c.job->options()
+            : DistributedOptions::FromFlagsOrEnvironment(c.world_size, c.rank, c.master);
   d.sync_batchnorm = !c.shard_batchnorm;
   return d;
 }

@@ -9,6 +9,8 @@
 
 namespace cwp {
 
+class JobChannel;  // cwp/learn/job_channel.h
+
 /// The options of a train-encoder config {"encoder": {...}, "training": {...}}
 /// (unknown keys and wrong types refused, naming `path`).
 EncoderTrainOptions EncoderOptionsFromJson(const nlohmann::json& config,
@@ -28,6 +30,7 @@ struct TrainEncoderCommand {
   int rank = 0;
   std::string master;            ///< ADDR:PORT of rank 0
   bool shard_batchnorm = false;  ///< BatchNorm over each process's shard (see DistributedOptions)
+  const JobChannel* job = nullptr;  ///< cwp run's job, when set: replaces the three above
 };
 /// Writes DIR/checkpoint.{pt,json} every epoch, then DIR/encoder.{pt,json},
 /// DIR/encoder_report.json (options, seed, data, per-epoch losses, held-out

@@ -1,5 +1,7 @@
 #include "cwp/pipeline/run_command.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -19,6 +21,7 @@
 #include "cwp/core/sha256.h"
 #include "cwp/core/thread_budget.h"
 #include "cwp/flightdata/collect.h"
+#include "cwp/learn/job_channel.h"
 #include "cwp/learn/threads.h"
 #include "cwp/pipeline/camera_setup.h"
 #include "cwp/pipeline/commands.h"
@@ -351,8 +354,15 @@ struct StageContext {
   const RunCommand& c;
   const RunPlan& p;
   const RunFiles& f;
-  bool resume = false;  ///< the encoder may resume from its checkpoint
+  bool resume = false;        ///< the encoder may resume from its checkpoint
+  JobChannel* job = nullptr;  ///< a job of several processes: rank 0 writes, the others join
+  bool writer() const { return !job || job->rank() == 0; }
 };
+
+// How long a process of a job waits for rank 0 to reach the next stage: the
+// stages between the distributed ones (D-learning, the baselines) take hours at
+// paper scale. A rank 0 that dies closes the store and ends the wait at once.
+constexpr double kStageWait_s = 7 * 24 * 3600.0;
 
 void CollectStage(const StageContext& x) {
   const fs::path cfg = x.f.Config("collect");
@@ -366,14 +376,31 @@ void CollectStage(const StageContext& x) {
 }
 
 void EncoderStage(const StageContext& x) {
-  const fs::path cfg = x.f.Config("encoder");
+  // The other processes of a job read the same section from a file of their own.
+  const fs::path cfg = x.writer() ? x.f.Config("encoder")
+                                  : fs::temp_directory_path() /
+                                        ("cwp_run_" + std::to_string(::getpid()) + "_encoder.json");
   WriteFileAtomic(cfg, x.p.encoder.dump(1) + "\n");
   TrainEncoderCommand tc;
   tc.data = x.f.data;
   tc.out = x.f.encoder;
   tc.config = cfg;
   tc.quiet = x.c.quiet;
+  tc.job = x.job;
   tc.resume = x.resume && fs::exists(x.f.encoder / "checkpoint.json");
+  if (x.job) {
+    if (!x.writer()) {
+      RunTrainEncoderCommand(tc);
+      fs::remove(cfg);
+      return;
+    }
+    // A job of several processes trains from the start (TrainEncoder refuses
+    // to resume across processes).
+    if (tc.resume && !x.c.quiet)
+      std::fprintf(stderr, "[run] encoder: %d processes; training from scratch\n", x.job->size());
+    if (tc.resume) fs::remove_all(x.f.encoder);
+    tc.resume = false;
+  }
   try {
     RunTrainEncoderCommand(tc);
   } catch (const Error& e) {
@@ -539,6 +566,7 @@ struct Condition {
 // top) and a perturbed one per evaluate.perturbed (within the encoder's training
 // augmentations) and evaluate.perturbed_outside (outside them).
 std::vector<Condition> EvaluationConditions(const StageContext& x, const fs::path& tmp) {
+  const bool write = x.writer();  // the other processes of a job read rank 0's files
   const json rep = ParseConfig(x.f.encoder / "encoder_report.json");
   json clean_cfg = ConfigFromRenderJson(rep.at("render"));
   const json& camera_override = x.p.evaluate_s.camera;
@@ -547,14 +575,14 @@ std::vector<Condition> EvaluationConditions(const StageContext& x, const fs::pat
   fs::path cam_cfg;
   if (!camera_override.empty()) {
     cam_cfg = x.f.Config("evaluate_camera");
-    WriteFileAtomic(cam_cfg, clean_cfg.dump(1) + "\n");
+    if (write) WriteFileAtomic(cam_cfg, clean_cfg.dump(1) + "\n");
   }
   std::vector<Condition> conditions = {{tmp, cam_cfg, false}};
   for (const auto& [key, stream] : PerturbedConditions(x.p.evaluate_s)) {
     json cfg = clean_cfg;
     for (const auto& [k, v] : stream->items()) cfg["camera"]["stream"][k] = v;
     const fs::path p = x.f.Config("evaluate_camera_" + std::string(key));
-    WriteFileAtomic(p, cfg.dump(1) + "\n");
+    if (write) WriteFileAtomic(p, cfg.dump(1) + "\n");
     conditions.push_back({tmp / key, p, true});
   }
   return conditions;
@@ -584,6 +612,7 @@ void EvaluateController(const StageContext& x, const std::string& k, const fs::p
   if (k != "pbvs") ec.config = cam;
   ec.out = out;
   ec.quiet = x.c.quiet;
+  ec.job = x.job;
   RunEvaluateCommand(ec);
 }
 
@@ -604,11 +633,16 @@ std::vector<std::pair<std::string, fs::path>> DLearningVariants(const StageConte
   return variants;
 }
 
+// In a job every process walks the same evaluations in the same order, each
+// split across the processes (RunEvaluateCommand); rank 0 writes them.
 void EvaluateStage(const StageContext& x) {
-  fs::remove_all(x.f.eval);
   const fs::path tmp = x.f.dir / "eval.part";
-  fs::remove_all(tmp);
+  if (x.writer()) {
+    fs::remove_all(x.f.eval);
+    fs::remove_all(tmp);
+  }
   const std::vector<Condition> conditions = EvaluationConditions(x, tmp);
+  if (x.job) x.job->Broadcast("evaluate/cameras", "written", kStageWait_s);
   for (const auto& [sub, pdir] : DLearningVariants(x))
     EvaluateController(x, "dlearning", pdir, conditions.front().cam_cfg, false, true, tmp / sub,
                        false);
@@ -635,7 +669,7 @@ void EvaluateStage(const StageContext& x) {
           EvaluateController(x, k, PolicyDir(x.f.dir, seeds, k, seeds[si]), cond.cam_cfg, false,
                              !cond.images_only, cond.out / "seeds" / std::to_string(seeds[si]) / k);
   }
-  RenameDurably(tmp, x.f.eval);
+  if (x.writer()) RenameDurably(tmp, x.f.eval);
 }
 
 void ReportStage(const StageContext& x) {
@@ -712,58 +746,126 @@ void WriteStageStamp(const RunFiles& f, int s, const std::string& key, double se
   WriteFileAtomic(f.Stamp(s), stamp.dump(1) + "\n");
 }
 
-}  // namespace
+// The stages a job splits across its processes: the encoder's training and the
+// evaluation's rollouts. The others run on rank 0 alone.
+constexpr bool kDistributedStage[] = {false, true, false, false, false, true, false};
+static_assert(std::size(kDistributedStage) + 1 == std::size(kStages));
 
-const char* const* RunStageNames() { return kStages; }
-
-int RunPipelineCommand(const RunCommand& c) {
-  const RunPlan plan = ReadRunPlan(c);
-  CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
-  const int from = c.from.empty() ? static_cast<int>(std::size(kStages)) : StageIndex(c.from);
-  const RunFiles f(c.out);
-  if (!c.check) {
-    EnsureDirectory(f.dir / "stages");
-    EnsureDirectory(f.dir / "config");
+// Joins the job of --world-size/--rank/--master (or the launcher's variables),
+// if any: every process must run the same config on the same --out, and see
+// rank 0's files there (a shared directory; rank 0 writes a token the others
+// read back).
+std::unique_ptr<JobChannel> JoinJob(const RunCommand& c, const RunPlan& plan, const RunFiles& f) {
+  const DistributedOptions d =
+      DistributedOptions::FromFlagsOrEnvironment(c.world_size, c.rank, c.master);
+  if (!d.enabled() || c.check) return nullptr;
+  auto job = std::make_unique<JobChannel>(d);
+  job->Agree("run (config, --scene, --from, --out)",
+             plan.config.dump() + "\n" + c.scene + "\n" + c.from + "\n" +
+                 fs::absolute(c.out).lexically_normal().string());
+  const fs::path token_file = f.dir / "stages" / "job_token";
+  const bool existed = fs::exists(f.dir);
+  try {
+    job->Step(
+        [&] {
+          if (job->rank() == 0) {
+            EnsureDirectory(f.dir / "stages");
+            const std::string token =
+                Hash(std::to_string(::getpid()) + "|" + d.master + "|" +
+                     std::to_string(std::chrono::steady_clock::now().time_since_epoch().count()));
+            WriteFileAtomic(token_file, token);
+            job->Broadcast("run/token", token, d.timeout_s);
+          } else {
+            const std::string token = job->Broadcast("run/token", "", d.timeout_s);
+            CWP_THROW_IF(!fs::exists(token_file) || ReadFile(token_file) != token, "rank ",
+                         job->rank(), " does not see rank 0's --out ", c.out.string(),
+                         " (the processes of a run share one directory: docs/distributed.md)");
+          }
+          return std::string();
+        },
+        {});
+  } catch (const std::exception&) {
+    if (job->rank() == 0 && !existed) fs::remove_all(f.dir);  // nothing left behind
+    throw;
   }
+  if (job->rank() == 0) fs::remove(token_file);
+  return job;
+}
+
+// A process of the job other than rank 0: waits for rank 0 at every stage and
+// joins the distributed ones it runs; writes nothing under --out.
+int FollowRankZero(const RunCommand& c, const RunPlan& plan, const RunFiles& f, JobChannel& job) {
+  for (int s = 0;; ++s) {  // the stages' decisions, then the run's outcome
+    const std::string decision = job.Broadcast("run/stage/" + std::to_string(s), "", kStageWait_s);
+    CWP_THROW_IF(decision.rfind("failed: ", 0) == 0, "distributed run: rank 0 ", decision);
+    if (!kStages[s]) break;
+    if (decision != "run" || !kDistributedStage[s]) continue;
+    if (!c.quiet)
+      std::fprintf(stderr, "[run rank %d] %-9s joining rank 0\n", job.rank(), kStages[s]);
+    ConfigureThreads(0);
+    kStageFns[s](StageContext{c, plan, f, false, &job});
+  }
+  return 0;
+}
+
+// Rank 0 (or the one process): every stage in order, from its cache when fresh.
+// In a job, each stage's decision is posted before the stage starts, and a
+// failure is posted in place of the next decision, so that no process waits for
+// a stage that will not come.
+int RunStages(const RunCommand& c, const RunPlan& plan, const RunFiles& f, JobChannel* job) {
+  const int from = c.from.empty() ? static_cast<int>(std::size(kStages)) : StageIndex(c.from);
   const std::vector<json> sections = StageSections(plan, c);
   const std::vector<StageFiles> files = StageFileLists(f);
   std::string key = Hash("cwp-run v" + std::to_string(kVersion));
   const auto t_all = std::chrono::steady_clock::now();
   bool ran_earlier = false;
-  for (int s = 0; kStages[s]; ++s) {
-    const std::string name = kStages[s];
-    key = Hash(key + "|" + name + "|" + sections[s].dump());
-    std::string why_not;
-    // A stage that reruns invalidates every later one (its outputs are their inputs).
-    const bool fresh = !ran_earlier && StageIsFresh(f, s, s < from, files[s], key, why_not);
-    ran_earlier = ran_earlier || !fresh;
-    if (c.check) {
-      std::printf("%-9s %s\n", name.c_str(), fresh ? "up to date" : "would run");
-      continue;
+  int posted = 0;  // stage decisions posted to the job
+  auto post = [&](const std::string& decision) {
+    if (job) job->Broadcast("run/stage/" + std::to_string(posted), decision, kStageWait_s);
+    ++posted;
+  };
+  try {
+    for (int s = 0; kStages[s]; ++s) {
+      const std::string name = kStages[s];
+      key = Hash(key + "|" + name + "|" + sections[s].dump());
+      std::string why_not;
+      // A stage that reruns invalidates every later one (its outputs are their inputs).
+      const bool fresh = !ran_earlier && StageIsFresh(f, s, s < from, files[s], key, why_not);
+      ran_earlier = ran_earlier || !fresh;
+      if (c.check) {
+        std::printf("%-9s %s\n", name.c_str(), fresh ? "up to date" : "would run");
+        continue;
+      }
+      post(fresh ? "skip" : "run");
+      if (fresh) {
+        if (!c.quiet) std::fprintf(stderr, "[run] %-9s up to date (skipped)\n", name.c_str());
+        continue;
+      }
+      if (!why_not.empty() && !c.quiet)
+        std::fprintf(stderr, "[run] %-9s rerun: %s\n", name.c_str(), why_not.c_str());
+      // This stage's stamp and every later one go before any output changes, so a
+      // kill from here on can never leave a later stage stamped on outputs that
+      // are about to be replaced.
+      for (int later = s; kStages[later]; ++later) RemoveDurably(f.Stamp(later));
+      RemoveStaleTemps(files[s].owned);
+      if (!c.quiet) std::fprintf(stderr, "[run] %-9s ...\n", name.c_str());
+      // Every stage starts from the same thread settings (libtorch on all cores,
+      // OpenBLAS on one), whichever stages ran before it in this process: the
+      // order of floating-point sums, hence the output bytes, depend on them, and
+      // a run resumed after a kill must give the bytes of an uninterrupted one.
+      ConfigureThreads(0);
+      const auto t0 = std::chrono::steady_clock::now();
+      kStageFns[s](StageContext{c, plan, f, s < from, job});
+      const double secs =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      WriteStageStamp(f, s, key, secs, files[s]);
+      if (!c.quiet) std::fprintf(stderr, "[run] %-9s done in %.1f s\n", name.c_str(), secs);
     }
-    if (fresh) {
-      if (!c.quiet) std::fprintf(stderr, "[run] %-9s up to date (skipped)\n", name.c_str());
-      continue;
-    }
-    if (!why_not.empty() && !c.quiet)
-      std::fprintf(stderr, "[run] %-9s rerun: %s\n", name.c_str(), why_not.c_str());
-    // This stage's stamp and every later one go before any output changes, so a
-    // kill from here on can never leave a later stage stamped on outputs that
-    // are about to be replaced.
-    for (int later = s; kStages[later]; ++later) RemoveDurably(f.Stamp(later));
-    RemoveStaleTemps(files[s].owned);
-    if (!c.quiet) std::fprintf(stderr, "[run] %-9s ...\n", name.c_str());
-    // Every stage starts from the same thread settings (libtorch on all cores,
-    // OpenBLAS on one), whichever stages ran before it in this process: the
-    // order of floating-point sums, hence the output bytes, depend on them, and
-    // a run resumed after a kill must give the bytes of an uninterrupted one.
-    ConfigureThreads(0);
-    const auto t0 = std::chrono::steady_clock::now();
-    kStageFns[s](StageContext{c, plan, f, s < from});
-    const double secs =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    WriteStageStamp(f, s, key, secs, files[s]);
-    if (!c.quiet) std::fprintf(stderr, "[run] %-9s done in %.1f s\n", name.c_str(), secs);
+    if (!c.check) post("done");
+  } catch (const std::exception& e) {
+    if (job && posted < static_cast<int>(std::size(kStages)))
+      post(std::string("failed: ") + e.what());
+    throw;
   }
   if (c.check) return 0;
   if (!c.quiet)
@@ -771,6 +873,24 @@ int RunPipelineCommand(const RunCommand& c) {
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t_all).count(),
                  f.dir.string().c_str());
   return 0;
+}
+
+}  // namespace
+
+const char* const* RunStageNames() { return kStages; }
+
+int RunPipelineCommand(const RunCommand& c) {
+  const RunPlan plan = ReadRunPlan(c);
+  CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
+  if (!c.from.empty()) StageIndex(c.from);  // an unknown stage is refused before anything runs
+  const RunFiles f(c.out);
+  const std::unique_ptr<JobChannel> job = JoinJob(c, plan, f);
+  if (job && job->rank() != 0) return FollowRankZero(c, plan, f, *job);
+  if (!c.check) {
+    EnsureDirectory(f.dir / "stages");
+    EnsureDirectory(f.dir / "config");
+  }
+  return RunStages(c, plan, f, job.get());
 }
 
 }  // namespace cwp

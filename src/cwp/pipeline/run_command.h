@@ -28,6 +28,13 @@ struct RunCommand {
   std::string scene;   ///< --scene FILE: the painting (collect, evaluation)
   bool check = false;  ///< --check: validate the config, print each stage's status, run nothing
   bool quiet = false;
+  /// A job of several processes (docs/distributed.md): rank 0 runs the
+  /// pipeline and writes --out, the others join the encoder's training and the
+  /// evaluation's rollouts, reading rank 0's files from the same --out (a shared
+  /// directory). world_size 0: WORLD_SIZE, RANK, MASTER_ADDR, MASTER_PORT.
+  int world_size = 0;
+  int rank = 0;
+  std::string master;
 };
 /// The stage names, in order.
 const char* const* RunStageNames();

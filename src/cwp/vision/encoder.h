@@ -30,6 +30,8 @@
 
 namespace cwp {
 
+class JobChannel;  // cwp/learn/job_channel.h
+
 struct EncoderOptions {
   int input_width = 64;   ///< [px]
   int input_height = 48;  ///< [px]
@@ -190,10 +192,14 @@ struct EncoderTrainSummary {
 /// whole batch (SyncBatchNorm), so the result is the one-process run's to float
 /// rounding (docs/distributed.md). Rank 0 alone validates and writes DIR;
 /// `resume` is refused.
+/// `job`, when given, is the job's channel (cwp run holds one for all its
+/// stages) and replaces a group of this training's own; `distributed` still
+/// says how BatchNorm is shared.
 EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& options, const FlightDataset& data,
                                  const std::filesystem::path& dir, bool resume,
                                  const EncoderProgressFn& progress = {},
-                                 const DistributedOptions& distributed = {});
+                                 const DistributedOptions& distributed = {},
+                                 const JobChannel* job = nullptr);
 
 /// Quality of `encoder` with `query` images/positions against the `reference`
 /// set (retrieval); correlations over up to max_pairs random query pairs (seeded).

@@ -17,6 +17,7 @@
 #include "cwp/core/json_seal.h"
 #include "cwp/core/json_strict.h"
 #include "cwp/learn/data_parallel.h"
+#include "cwp/learn/job_channel.h"
 #include "cwp/vision/encoder.h"
 #include "cwp/vision/encoder_impl.h"
 #include "cwp/vision/encoder_metadata.h"
@@ -397,7 +398,7 @@ void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const 
 EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDataset& data,
                                  const fs::path& dir, bool resume,
                                  const EncoderProgressFn& progress,
-                                 const DistributedOptions& distributed) {
+                                 const DistributedOptions& distributed, const JobChannel* job) {
   o.Validate();
   distributed.Validate();
   CWP_THROW_IF(resume && distributed.enabled(),
@@ -444,13 +445,13 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   plan.window = std::max(1, o.near_window_frames / o.frame_stride);
   plan.total_steps = (o.epochs - start_epoch) * plan.steps;
   plan.wall0 = wall0;
-  std::unique_ptr<DataParallelGroup> group;
-  if (distributed.enabled()) {
-    group = std::make_unique<DataParallelGroup>(distributed);
-    group->CheckSameAsRankZero("data", fingerprint);
-    group->CheckSameAsRankZero("options", options_json.dump());
+  std::unique_ptr<DataParallelGroup> own_group;
+  if (distributed.enabled() && !job) own_group = std::make_unique<DataParallelGroup>(distributed);
+  plan.group = job ? &job->group() : own_group.get();
+  if (plan.group) {
+    plan.group->CheckSameAsRankZero("data", fingerprint);
+    plan.group->CheckSameAsRankZero("options", options_json.dump());
   }
-  plan.group = group.get();
   if (distributed.sync_batchnorm) m.psi->SetBatchNormGroup(plan.group);
   for (int epoch = start_epoch + 1; epoch <= o.epochs; ++epoch) {
     const auto e0 = std::chrono::steady_clock::now();
