@@ -255,7 +255,7 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
                "` on `cwp encode-dataset` data)");
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
   const EvaluationOptions o = EvaluationOptionsOf(c);
-  if (o.threads > 1) ConfigureThreads(1);
+  ConfigureThreads(1);
   json config = c.config.empty() ? json::object() : ParseConfig(c.config);
   std::optional<ImageEncoder> encoder;
   std::optional<Policy> policy;
@@ -272,7 +272,16 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
                c.config.string(),
                ": camera.stream perturbs images, but --controller pbvs reads "
                "the true position and no images");
-  const EvaluatedController ec = MakeEvaluatedController(c, o, cam, encoder, policy);
+  EvaluatedController ec = MakeEvaluatedController(c, o, cam, encoder, policy);
+  // Every run's forward passes on one libtorch (and oneDNN) thread, whichever
+  // thread flies it: the parallelism is over runs (--threads, processes); a
+  // batch-1 forward split over threads is slower and sums in another order, so
+  // the results would depend on the thread count. OpenMP's thread count is per
+  // calling thread, so each run's thread sets it.
+  ec.factory = [inner = ec.factory] {
+    ConfigureThreads(1);
+    return inner();
+  };
   std::unique_ptr<JobChannel> own_job;
   JobChannel* job = c.job;
   if (!job) {

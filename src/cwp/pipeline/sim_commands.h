@@ -62,9 +62,9 @@ struct EvaluateCommand {
   unsigned long long seed = 1;
   std::filesystem::path config;  ///< optional JSON with "camera" and "scene" (as for collect)
   std::string scene;             ///< overrides the painting image
-  /// Threads the command uses (0: all cores): runs fly in parallel; with more than one, libtorch
-  /// runs each forward pass on one thread (several intra-op pools on two cores slow inference
-  /// tenfold). The results do not depend on it.
+  /// Threads the command uses (0: all cores): runs fly in parallel; libtorch runs each forward
+  /// pass on one thread (several intra-op pools on two cores slow inference tenfold). The
+  /// results do not depend on it.
   int threads = 1;
   std::filesystem::path out;
   bool quiet = false;
