@@ -14,36 +14,21 @@ the held-out Spearman correlation of the result.
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers"))
-from peer_common import write_bench_table  # noqa: E402
+from peer_common import run_ranks, write_bench_table  # noqa: E402
 
 HEADER = ["processes", "threads each", "BatchNorm", "epoch [s]", "samples/s", "vs 1 process, 1 thread",
           "training loss", "loss vs 1 process (relative)", "held-out Spearman"]
 
 
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def train(cwp, data, config, out, processes, threads, shard):
     common = [cwp, "train-encoder", "--quiet", "--data", data, "--config", config, "--out", out,
               "--threads", str(threads)]
-    if processes > 1:
-        port = free_port()
-        ranks = [subprocess.Popen(common + ["--world-size", str(processes), "--rank", str(r),
-                                            "--master", f"127.0.0.1:{port}"]
-                                  + (["--shard-batchnorm"] if shard else []))
-                 for r in range(processes - 1, -1, -1)]
-        codes = [p.wait() for p in ranks]
-    else:
-        codes = [subprocess.call(common)]
+    codes = run_ranks(common, processes, ["--shard-batchnorm"] if shard else [])
     if any(codes):
         sys.exit(f"encoder_data_parallel: training with {processes} processes failed: {codes}")
     report = json.load(open(os.path.join(out, "encoder_report.json")))

@@ -21,10 +21,8 @@ import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers"))
-from encoder_data_parallel import free_port  # noqa: E402
-from peer_common import write_bench_table  # noqa: E402
+from peer_common import run_ranks, write_bench_table  # noqa: E402
 
 HEADER = ["processes", "threads each", "runs", "wall [s]", "runs/s", "vs 1 process, 1 thread",
           "evaluation.json equals 1 process"]
@@ -36,14 +34,7 @@ def evaluate(cwp, encoder, out, processes, threads):
               "--vehicle", "quadrotor", "--random-starts", str(RANDOM_STARTS), "--threads", str(threads),
               "--out", out]
     t0 = time.monotonic()
-    if processes > 1:
-        port = free_port()
-        ranks = [subprocess.Popen(common + ["--world-size", str(processes), "--rank", str(r),
-                                            "--master", f"127.0.0.1:{port}"])
-                 for r in range(processes - 1, -1, -1)]
-        codes = [p.wait() for p in ranks]
-    else:
-        codes = [subprocess.call(common)]
+    codes = run_ranks(common, processes)
     wall = time.monotonic() - t0
     if any(codes):
         sys.exit(f"evaluation_data_parallel: the evaluation with {processes} processes failed: {codes}")

@@ -2,6 +2,8 @@
 and the cwp-bench-table file (docs/schemas/cwp-bench-table.schema.json)."""
 import json
 import os
+import socket
+import subprocess
 
 
 def machine():
@@ -41,3 +43,22 @@ def write_bench_table(path, title, command, config, header, rows, results):
     with open(path, "w") as f:
         json.dump(table, f, indent=1)
         f.write("\n")
+
+
+def free_port():
+    """A TCP port of the loopback nothing listens on now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_ranks(command, processes, rank_args=()):
+    """Runs `command` as one process, or as a job of `processes` on the loopback
+    (--world-size/--rank/--master, rank_args appended to every rank); the exit codes."""
+    if processes == 1:
+        return [subprocess.call(list(command))]
+    port = free_port()
+    ranks = [subprocess.Popen(list(command) + ["--world-size", str(processes), "--rank", str(r),
+                                               "--master", f"127.0.0.1:{port}"] + list(rank_args))
+             for r in range(processes - 1, -1, -1)]
+    return [p.wait() for p in ranks]

@@ -418,17 +418,7 @@ EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
   ForEachInParallel(std::min<int>(options.threads, std::max<size_t>(1, mine.size())), mine.size(),
                     [&](size_t k) { run_one(mine[k]); });
   summary.runs = std::move(runs);
-  if (shard.size == 1) {
-    SummarizeSets(&summary);
-  } else {  // the set summaries of the flown runs only
-    EvaluationSummary flown;
-    for (size_t i : mine) flown.runs.push_back(summary.runs[i]);
-    SummarizeSets(&flown);
-    summary.grid = flown.grid;
-    summary.random = flown.random;
-    summary.extrapolation = flown.extrapolation;
-    summary.overall = flown.overall;
-  }
+  if (shard.size == 1) SummarizeSets(&summary);  // a shard's: by MergeShardRuns at rank 0
   return summary;
 }
 

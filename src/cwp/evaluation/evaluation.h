@@ -183,7 +183,8 @@ EvaluationSummary Evaluate(const EvaluationOptions& options,
 /// The same with one camera per run from `camera_factory` (empty: no camera).
 /// With a `shard` of several processes only its runs are flown: the others keep
 /// their start (index, start_set, start_index, start) and 0 steps, and the set
-/// summaries cover the flown runs; MergeShards joins the processes' results.
+/// summaries are left empty; MergeShardRuns joins the processes' runs and
+/// summarizes them.
 EvaluationSummary EvaluateWithCameras(const EvaluationOptions& options,
                                       const ControllerFactory& controller_factory,
                                       const CameraFactory& camera_factory, const std::string& name,
