@@ -824,43 +824,114 @@ std::string TinyRunConfig(bool ablation) {
   })";
 }
 
+// The SHA-256 of every file under `dir`, keyed by the path relative to it.
+std::map<std::string, std::string> TreeHashes(const fs::path& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.is_regular_file())
+      out[fs::relative(e.path(), dir).generic_string()] = Sha256File(e.path());
+  return out;
+}
+
+// How a resumed run's file is compared with the uninterrupted run's. Every
+// file is compared byte for byte except:
+//  - JSON files that record wall-clock time (seconds, wall_s, wall_time_s,
+//    solve_seconds, the encoder's latency) or whether it resumed
+//    (resumed_from_epoch): compared with those keys removed (and their
+//    content_sha256, which covers them);
+//  - the stage stamps: each holds its stage's duration and the SHA-256 of the
+//    stage's files, which are compared themselves;
+//  - encoder/checkpoint-*.pt, and checkpoint.json's sha256 of it: libtorch
+//    writes the Adam state keyed by tensor addresses, so equal states differ
+//    in bytes (the encoder.pt trained from them is compared byte for byte);
+//  - report.html: it prints the encoder's latency.
+enum class Compare { kBytes, kJsonWithoutTimes, kSkip };
+Compare HowToCompare(const std::string& rel) {
+  auto ends_with = [&](const std::string& end) {
+    return rel.size() >= end.size() && rel.compare(rel.size() - end.size(), end.size(), end) == 0;
+  };
+  if (rel.rfind("stages/", 0) == 0 || rel == "report.html") return Compare::kSkip;
+  if (rel.rfind("encoder/checkpoint-", 0) == 0) return Compare::kSkip;
+  const bool timed = rel == "metrics.json" || ends_with("lyapunov.json") ||
+                     rel.rfind("encoder/", 0) == 0 || ends_with("report.json");
+  return timed && ends_with(".json") ? Compare::kJsonWithoutTimes : Compare::kBytes;
+}
+json WithoutTimes(json j) {
+  if (j.is_object()) {
+    for (const char* k :
+         {"seconds", "wall_s", "wall_time_s", "solve_seconds", "improvement_seconds",
+          "encode_latency_ms_median", "resumed_from_epoch", "content_sha256"})
+      j.erase(k);
+    if (j.value("format", "") == "cwp-encoder-checkpoint") j.erase("sha256");
+    for (auto& [k, v] : j.items()) v = WithoutTimes(v);
+  } else if (j.is_array()) {
+    for (auto& v : j) v = WithoutTimes(v);
+  }
+  return j;
+}
+
 // `cwp run` as a job of 2 processes sharing --out: rank 0 runs the stages and
-// writes, rank 1 joins the encoder's training and the evaluation's rollouts.
-// The evaluation then equals one process's on the same inputs byte for byte
-// (the same directory copied and its evaluation rerun by one process); the
+// writes, rank 1 joins the encoder's training, learns the D-learning ablation,
+// trains every other baseline and flies its share of the evaluation's runs.
+// The D-learning, baselines and evaluation outputs then equal one process's on
+// the same inputs (the same directory copied and rerun from D-learning by one
+// process): byte for byte, JSON files with wall-clock times without them; the
 // encoder's data-parallel training is compared with one process's in
 // Cli.TrainEncoderDataParallelWithTwoAndFourProcessesEndToEnd. Processes that
 // disagree on the run stop before anything is written.
 TEST(Cli, RunPipelineEndToEndAsAJobOfTwoProcesses) {
-  json cfg = json::parse(TinyRunConfig(false));
+  json cfg = json::parse(TinyRunConfig(/*ablation=*/true));
   cfg["encoder"]["training"]["epochs"] = 1;
   cfg["seeds"] = {1};
-  cfg["baselines"] = {{"algorithms", {"bc"}}, {"steps", 300}, {"hidden", 32}};
+  cfg["baselines"] = {
+      {"algorithms", {"bc", "td3bc"}}, {"steps", 300}, {"hidden", 32}, {"workers", 1}};
   cfg["evaluate"]["controllers"] = {"dlearning", "clone", "bc", "pbvs"};
   cfg["evaluate"]["threads"] = 1;
   cfg["evaluate"].erase("perturbed_outside");
   const fs::path config = Fresh("run_job.json");
   WriteFileAtomic(config, cfg.dump());
   const fs::path two = Fresh("run_job_two");
-  const std::string run = "run --quiet --config " + config.string();
+  const std::string run = "run --config " + config.string();
   const std::vector<RunResult> ranks = RunRanks(run + " --out " + two.string(), 2);
   for (int r = 0; r < 2; ++r)
     ASSERT_EQ(ranks[r].exit_code, 0) << "rank " << r << ": " << ranks[r].err;
+  EXPECT_THAT(ranks[1].err, HasSubstr("dlearning ablation: no trust region"));
+  EXPECT_THAT(ranks[1].err, HasSubstr("2 jobs (2 algorithms x 1 seeds, D-learning for 0 more "
+                                      "seeds), 1 in this process"));
   EXPECT_EQ(ReadJson(two / "encoder" / "encoder_report.json")["data_parallel_processes"], 2);
   EXPECT_TRUE(fs::exists(two / "report.html"));
+  EXPECT_TRUE(fs::exists(two / "baselines" / "td3bc" / "seed1" / "policy.pt"));
   EXPECT_FALSE(fs::exists(two / "stages" / "job_token"));
 
   const fs::path one = Fresh("run_job_one");
   fs::copy(two, one, fs::copy_options::recursive);
-  ASSERT_EQ(RunCwp(run + " --out " + one.string() + " --from evaluate").exit_code, 0);
-  int compared = 0;
-  for (const auto& e : fs::recursive_directory_iterator(two / "eval")) {
-    if (e.path().filename() != "evaluation.json") continue;
-    const fs::path mine = one / fs::relative(e.path(), two);
-    EXPECT_EQ(ReadFile(mine), ReadFile(e.path())) << mine;
+  ASSERT_EQ(RunCwp(run + " --quiet --out " + one.string() + " --from dlearning").exit_code, 0);
+  const auto job_files = TreeHashes(two), one_files = TreeHashes(one);
+  int compared = 0, evaluations = 0;
+  for (const auto& [rel, sha] : one_files) {
+    const bool learned = rel.rfind("policy", 0) == 0 || rel.rfind("baselines/", 0) == 0;
+    const bool evaluation =
+        rel.rfind("eval/", 0) == 0 && fs::path(rel).filename() == "evaluation.json";
+    if (!learned && !evaluation) continue;
+    ASSERT_TRUE(job_files.count(rel)) << rel << ": not written by the job";
+    // The outputs record their inputs' paths: the job's name its directory.
+    auto same_path = [&](std::string text) {
+      for (size_t at; (at = text.find(two.string())) != std::string::npos;)
+        text.replace(at, two.string().size(), one.string());
+      return text;
+    };
+    if (HowToCompare(rel) == Compare::kSkip) continue;
+    if (fs::path(rel).extension() == ".json")
+      EXPECT_EQ(WithoutTimes(ReadJson(one / rel)).dump(1),
+                same_path(WithoutTimes(ReadJson(two / rel)).dump(1)))
+          << rel;
+    else
+      EXPECT_EQ(job_files.at(rel), sha) << rel;
     ++compared;
+    evaluations += evaluation;
   }
-  EXPECT_GE(compared, 5);  // 4 controllers clean, the image ones perturbed
+  EXPECT_GE(compared, 30);
+  EXPECT_GE(evaluations, 6);  // 4 controllers clean, the image ones perturbed, the ablation
 
   const fs::path mixed = Fresh("run_job_mixed");
   const std::vector<RunResult> bad =
@@ -1283,15 +1354,6 @@ pid_t SpawnCwp(const std::vector<std::string>& args, const fs::path& err_file) {
   return pid;
 }
 
-// The SHA-256 of every file under `dir`, keyed by the path relative to it.
-std::map<std::string, std::string> TreeHashes(const fs::path& dir) {
-  std::map<std::string, std::string> out;
-  for (const auto& e : fs::recursive_directory_iterator(dir))
-    if (e.is_regular_file())
-      out[fs::relative(e.path(), dir).generic_string()] = Sha256File(e.path());
-  return out;
-}
-
 // The smallest pipeline that runs every stage (7 starts of 2 s, 2 encoder
 // epochs, one D-learning iteration, two baselines, three controllers on 2 starts).
 // The baselines train one at a time: with two concurrent jobs the DDPG
@@ -1315,43 +1377,6 @@ std::string KillTestConfig() {
                  "horizon_s": 3, "extrapolation_starts": 0,
                  "controllers": ["dlearning", "ddpg", "pbvs"]}
   })";
-}
-
-// How a resumed run's file is compared with the uninterrupted run's. Every
-// file is compared byte for byte except:
-//  - JSON files that record wall-clock time (seconds, wall_s, wall_time_s,
-//    solve_seconds, the encoder's latency) or whether it resumed
-//    (resumed_from_epoch): compared with those keys removed (and their
-//    content_sha256, which covers them);
-//  - the stage stamps: each holds its stage's duration and the SHA-256 of the
-//    stage's files, which are compared themselves;
-//  - encoder/checkpoint-*.pt, and checkpoint.json's sha256 of it: libtorch
-//    writes the Adam state keyed by tensor addresses, so equal states differ
-//    in bytes (the encoder.pt trained from them is compared byte for byte);
-//  - report.html: it prints the encoder's latency.
-enum class Compare { kBytes, kJsonWithoutTimes, kSkip };
-Compare HowToCompare(const std::string& rel) {
-  auto ends_with = [&](const std::string& end) {
-    return rel.size() >= end.size() && rel.compare(rel.size() - end.size(), end.size(), end) == 0;
-  };
-  if (rel.rfind("stages/", 0) == 0 || rel == "report.html") return Compare::kSkip;
-  if (rel.rfind("encoder/checkpoint-", 0) == 0) return Compare::kSkip;
-  const bool timed = rel == "metrics.json" || rel == "policy/lyapunov.json" ||
-                     rel.rfind("encoder/", 0) == 0 || ends_with("report.json");
-  return timed && ends_with(".json") ? Compare::kJsonWithoutTimes : Compare::kBytes;
-}
-json WithoutTimes(json j) {
-  if (j.is_object()) {
-    for (const char* k :
-         {"seconds", "wall_s", "wall_time_s", "solve_seconds", "improvement_seconds",
-          "encode_latency_ms_median", "resumed_from_epoch", "content_sha256"})
-      j.erase(k);
-    if (j.value("format", "") == "cwp-encoder-checkpoint") j.erase("sha256");
-    for (auto& [k, v] : j.items()) v = WithoutTimes(v);
-  } else if (j.is_array()) {
-    for (auto& v : j) v = WithoutTimes(v);
-  }
-  return j;
 }
 
 // `cwp run` killed with SIGKILL at random moments of every stage (3 kills per

@@ -29,6 +29,8 @@ void DistributedOptions::Validate() const {
   CWP_THROW_IF(rank < 0 || rank >= world_size, "distributed: rank must be in [0, ", world_size,
                "), got ", rank);
   CWP_THROW_IF(!(timeout_s > 0), "distributed: timeout must be positive, got ", timeout_s);
+  CWP_THROW_IF(!(silence_s > 0), "distributed: the silence limit must be positive, got ",
+               silence_s);
   if (!enabled()) return;
   CWP_THROW_IF(master.empty(), "distributed: a world of ", world_size,
                " processes needs the master's ADDR:PORT (--master or MASTER_ADDR/MASTER_PORT)");

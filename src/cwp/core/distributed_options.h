@@ -14,6 +14,10 @@ struct DistributedOptions {
   int rank = 0;              ///< this process, in [0, world_size); rank 0 writes the outputs
   std::string master;        ///< "ADDR:PORT" of rank 0's store (rank 0 listens on PORT)
   double timeout_s = 600.0;  ///< rendezvous and every collective wait at most this [s]
+  /// A process that rank 0 waits for and that has sent no sign of life (a
+  /// heartbeat every few seconds while it works on a step) for this long is
+  /// taken as gone, and the job stops naming it [s].
+  double silence_s = 120.0;
   /// BatchNorm's batch statistics over the whole batch (every process's shard),
   /// so the job computes what one process would; false: over each process's
   /// shard (two collectives a step instead of two per BatchNorm layer, and a

@@ -128,6 +128,13 @@ std::string DataParallelGroup::Await(const std::string& key, double timeout_s) c
   return std::string(v.begin(), v.end());
 }
 
+bool DataParallelGroup::Has(const std::string& key) const { return store_->check({key}); }
+
+std::string DataParallelGroup::Get(const std::string& key) const {
+  const std::vector<uint8_t> v = store_->get(key);
+  return std::string(v.begin(), v.end());
+}
+
 void DataParallelGroup::SumInPlace(const std::vector<torch::Tensor>& tensors) const {
   torch::NoGradGuard no_grad;
   std::vector<torch::Tensor> parts;

@@ -1,10 +1,62 @@
 #include "cwp/learn/job_channel.h"
 
+#include <algorithm>
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
+
 #include "cwp/core/error.h"
 #include "cwp/learn/data_parallel.h"
 
 namespace cwp {
 namespace {
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+std::string AliveKey(int rank) { return "cwp/alive/" + std::to_string(rank); }
+
+// While a process works on its part of a step it posts a counter under
+// cwp/alive/RANK every `period_s`, so that rank 0, waiting for that part for
+// hours, can tell a process at work from one that is gone (killed, its machine
+// down): a counter that has not moved for options.silence_s.
+class Heartbeat {
+ public:
+  Heartbeat(const DataParallelGroup& group, int rank, double period_s)
+      : thread_([this, &group, rank, period_s] { Beat(group, AliveKey(rank), period_s); }) {}
+  ~Heartbeat() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+  Heartbeat(const Heartbeat&) = delete;
+  Heartbeat& operator=(const Heartbeat&) = delete;
+
+ private:
+  void Beat(const DataParallelGroup& group, const std::string& key, double period_s) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (long n = 1; !stop_; ++n) {
+      lock.unlock();
+      try {
+        group.Post(key, std::to_string(n));
+      } catch (const std::exception&) {
+        // The store is gone: the step's own wait reports it.
+      }
+      lock.lock();
+      wake_.wait_for(lock, std::chrono::duration<double>(period_s), [this] { return stop_; });
+    }
+  }
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  bool stop_ = false;
+  std::thread thread_;  // last: it starts once the members it uses exist
+};
 
 // A gather's payload is one byte of status, then the process's text.
 constexpr char kDelivered = 'D', kFailed = 'F';
@@ -40,10 +92,12 @@ JobChannel::~JobChannel() {
   }
 }
 
+double JobChannel::Wait(double wait_s) const { return wait_s < 0 ? options_.timeout_s : wait_s; }
+
 int JobChannel::rank() const { return group_->rank(); }
 int JobChannel::size() const { return group_->size(); }
 
-std::vector<std::string> JobChannel::GatherToRankZero(const std::string& mine) {
+std::vector<std::string> JobChannel::GatherToRankZero(const std::string& mine, double wait_s) {
   const int gather = gathers_++;
   if (rank() != 0) {
     std::string message(1, kDelivered);
@@ -53,13 +107,39 @@ std::vector<std::string> JobChannel::GatherToRankZero(const std::string& mine) {
   }
   std::vector<std::string> all{mine};
   for (int r = 1; r < size(); ++r) {
-    std::string got = group_->Await(GatherKey(gather, r), options_.timeout_s);
+    std::string got = AwaitPart(GatherKey(gather, r), r, Wait(wait_s));
     CWP_THROW_IF(got.empty() || (got[0] != kDelivered && got[0] != kFailed),
                  "distributed job: rank ", r, " sent a malformed message");
     CWP_THROW_IF(got[0] == kFailed, "distributed job: rank ", r, " failed: ", got.substr(1));
     all.push_back(got.substr(1));
   }
   return all;
+}
+
+// Polls rather than blocking in the store's wait, so that it can watch rank r's
+// heartbeat meanwhile (from every 1 ms up to every 0.25 s: a step of the
+// evaluation is short, a training job hours long).
+std::string JobChannel::AwaitPart(const std::string& key, int r, double wait_s) const {
+  const Clock::time_point start = Clock::now();
+  Clock::time_point seen = start;
+  std::string beat;
+  const std::string alive = AliveKey(r);
+  for (double poll_s = 1e-3;; poll_s = std::min(0.25, 2 * poll_s)) {
+    if (group_->Has(key)) return group_->Get(key);
+    if (group_->Has(alive)) {
+      std::string b = group_->Get(alive);
+      if (b != beat) {
+        beat = std::move(b);
+        seen = Clock::now();
+      }
+    }
+    CWP_THROW_IF(SecondsSince(seen) > options_.silence_s, "distributed job: rank ", r,
+                 " has sent no sign of life for ", static_cast<long>(options_.silence_s),
+                 " s (stopped, killed or unreachable)");
+    CWP_THROW_IF(SecondsSince(start) > wait_s, "distributed job: rank 0 waited ",
+                 static_cast<long>(wait_s), " s for rank ", r, "'s part of the step");
+    std::this_thread::sleep_for(std::chrono::duration<double>(poll_s));
+  }
 }
 
 void JobChannel::Fail(const std::string& message) {
@@ -69,39 +149,43 @@ void JobChannel::Fail(const std::string& message) {
   group_->Post(GatherKey(gathers_++, rank()), failed);
 }
 
-void JobChannel::Conclude(const std::string& rank_zero_failure) {
+void JobChannel::Conclude(const std::string& rank_zero_failure, double wait_s) {
   std::string key = "conclude/";
   key += std::to_string(conclusions_++);
   const std::string outcome = Broadcast(
-      key, rank_zero_failure.empty() ? "ok" : "failed: " + rank_zero_failure, options_.timeout_s);
+      key, rank_zero_failure.empty() ? "ok" : "failed: " + rank_zero_failure, Wait(wait_s));
   CWP_THROW_IF(rank() != 0 && outcome != "ok", "distributed job: rank 0 ", outcome);
 }
 
 void JobChannel::Step(const std::function<std::string()>& part,
-                      const std::function<void(const std::vector<std::string>&)>& merge) {
+                      const std::function<void(const std::vector<std::string>&)>& merge,
+                      double wait_s) {
   std::string mine;
   try {
+    std::unique_ptr<Heartbeat> beat;
+    if (rank() != 0)
+      beat = std::make_unique<Heartbeat>(*group_, rank(), std::min(5.0, options_.silence_s / 4));
     mine = part();
   } catch (const std::exception& e) {
     if (rank() == 0)
-      Conclude(e.what());
+      Conclude(e.what(), wait_s);
     else
       Fail(e.what());
     throw;
   }
   if (rank() != 0) {
-    GatherToRankZero(mine);
-    Conclude("");  // throws with rank 0's failure
+    GatherToRankZero(mine, wait_s);
+    Conclude("", wait_s);  // throws with rank 0's failure
     return;
   }
   try {
-    const std::vector<std::string> all = GatherToRankZero(mine);
+    const std::vector<std::string> all = GatherToRankZero(mine, wait_s);
     if (merge) merge(all);
   } catch (const std::exception& e) {
-    Conclude(e.what());
+    Conclude(e.what(), wait_s);
     throw;
   }
-  Conclude("");
+  Conclude("", wait_s);
 }
 
 void JobChannel::Agree(const std::string& what, const std::string& value) {

@@ -3,6 +3,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <functional>
 #include <string>
 #include <thread>
@@ -18,7 +20,8 @@ using ::testing::HasSubstr;
 
 // Runs body(channel) on `world` threads, each one process of a job over a real
 // TCPStore on the loopback; returns each rank's error message ("" if none).
-std::vector<std::string> RunJob(int world, const std::function<void(JobChannel&)>& body) {
+std::vector<std::string> RunJob(int world, const std::function<void(JobChannel&)>& body,
+                                double silence_s = 120) {
   const std::string master = "127.0.0.1:" + std::to_string(testing_util::FreeTcpPort());
   std::vector<std::string> errors(world);
   std::vector<std::thread> ranks;
@@ -30,6 +33,7 @@ std::vector<std::string> RunJob(int world, const std::function<void(JobChannel&)
         o.rank = r;
         o.master = master;
         o.timeout_s = 60;
+        o.silence_s = silence_s;
         JobChannel job(o);
         body(job);
       } catch (const std::exception& e) {
@@ -89,6 +93,50 @@ TEST(JobChannel, AgreeStopsEveryProcessWhenOneDiffers) {
   EXPECT_THAT(errors[2], HasSubstr("rank 2's options differs from rank 0's"));
   EXPECT_THAT(errors[0], HasSubstr("rank 2 failed"));
   EXPECT_THAT(errors[1], HasSubstr("rank 0 failed"));
+}
+
+TEST(JobChannel, APartLongerThanTheSilenceLimitIsWaitedForByItsHeartbeat) {
+  // Rank 1 works three times the silence limit on its part; its heartbeat
+  // keeps rank 0 waiting, and the step succeeds.
+  std::vector<std::string> merged;
+  const auto errors = RunJob(
+      2,
+      [&](JobChannel& job) {
+        job.Step(
+            [&] {
+              if (job.rank() == 1) std::this_thread::sleep_for(std::chrono::milliseconds(3000));
+              return std::to_string(job.rank());
+            },
+            [&](const std::vector<std::string>& all) { merged = all; }, 3600);
+      },
+      /*silence_s=*/1.0);
+  EXPECT_THAT(errors, ::testing::Each(""));
+  EXPECT_EQ(merged, (std::vector<std::string>{"0", "1"}));
+}
+
+TEST(JobChannel, AProcessGoneSilentStopsTheStepNamingIt) {
+  // Rank 1 joins and then never works on the step (as a process whose machine
+  // stopped would): rank 0 stops after the silence limit, not the step's
+  // hour-long wait, naming it.
+  std::atomic<bool> rank_zero_done{false};
+  const auto errors = RunJob(
+      2,
+      [&](JobChannel& job) {
+        if (job.rank() == 1) {
+          while (!rank_zero_done) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+          return;
+        }
+        try {
+          job.Step([] { return std::string("0"); }, {}, 3600);
+        } catch (...) {
+          rank_zero_done = true;
+          throw;
+        }
+        rank_zero_done = true;
+      },
+      /*silence_s=*/1.0);
+  EXPECT_THAT(errors[0], HasSubstr("rank 1 has sent no sign of life for 1 s"));
+  EXPECT_EQ(errors[1], "");
 }
 
 }  // namespace

@@ -452,40 +452,56 @@ void LatentStage(const StageContext& x) {
         derived.jitter_sigma, floor, stride, stride * derived.frame_period_s);
 }
 
+// In a job the ablation is learned by rank 1 while rank 0 learns the policy;
+// each writes its own directory.
 void DLearningStage(const StageContext& x) {
   const json sampling = ParseConfig(x.f.dir / "latent_sampling.json");
   const DLearningOptions lo = DLearningForSeed(x.p.dlearn_s, sampling, x.p.seeds.front());
-  fs::remove_all(x.f.policy);    // no mix of an earlier mode's files
-  fs::remove_all(x.f.ablation);  // nor an earlier ablation
-  if (x.p.dlearn_s.mode == "online") {
-    OnlineImagesCommand oc;
-    oc.latent_csv = x.f.latent_csv;
-    oc.encoder = x.f.encoder;
-    oc.out = x.f.policy;
-    oc.options = lo;
-    oc.vehicle = x.p.evaluate_s.vehicle;
-    oc.scenario = x.p.co.scenario;
-    oc.stride = sampling.at("stride").get<int>();
-    oc.seed = x.p.seeds.front() * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
-    oc.scene = x.c.scene;
-    oc.flight_threads = x.p.evaluate_s.threads;
-    oc.quiet = x.c.quiet;
-    RunOnlineImagesCommand(oc);
-    return;
+  if (x.writer()) {
+    fs::remove_all(x.f.policy);    // no mix of an earlier mode's files
+    fs::remove_all(x.f.ablation);  // nor an earlier ablation
   }
+  if (x.job) x.job->Broadcast("dlearning/cleared", "yes", kStageWait_s);
+  const int rank = x.job ? x.job->rank() : 0;
+  const int ablation_rank = x.job ? 1 : 0;
+  const bool online = x.p.dlearn_s.mode == "online";
   LearnCommand lc;
   lc.data = {x.f.latent_csv};
   lc.out = x.f.policy;
   lc.quiet = x.c.quiet;
   lc.options = lo;
-  RunLearnCommand(lc);
-  if (!x.p.dlearn_s.ablation) return;
-  // Ablation: the same learning without the trust region and support band.
-  LearnCommand ab = lc;
-  ab.out = x.f.ablation;
-  ab.options.trust_weight = 0.0;
-  if (!x.c.quiet) std::fprintf(stderr, "[run] dlearning ablation: no trust region\n");
-  RunLearnCommand(ab);
+  auto part = [&] {
+    if (rank == 0 && online) {
+      OnlineImagesCommand oc;
+      oc.latent_csv = x.f.latent_csv;
+      oc.encoder = x.f.encoder;
+      oc.out = x.f.policy;
+      oc.options = lo;
+      oc.vehicle = x.p.evaluate_s.vehicle;
+      oc.scenario = x.p.co.scenario;
+      oc.stride = sampling.at("stride").get<int>();
+      oc.seed =
+          x.p.seeds.front() * 1000003ULL + 11;  // flights: a stream apart from the evaluation's
+      oc.scene = x.c.scene;
+      oc.flight_threads = x.p.evaluate_s.threads;
+      oc.quiet = x.c.quiet;
+      RunOnlineImagesCommand(oc);
+    } else if (rank == 0) {
+      RunLearnCommand(lc);
+    }
+    if (online || !x.p.dlearn_s.ablation || rank != ablation_rank) return std::string();
+    // Ablation: the same learning without the trust region and support band.
+    LearnCommand ab = lc;
+    ab.out = x.f.ablation;
+    ab.options.trust_weight = 0.0;
+    if (!x.c.quiet) std::fprintf(stderr, "[run] dlearning ablation: no trust region\n");
+    RunLearnCommand(ab);
+    return std::string();
+  };
+  if (x.job)
+    x.job->Step(part, {}, kStageWait_s);
+  else
+    part();
 }
 
 // The job that trains baseline `a` for seed `s`.
@@ -520,11 +536,24 @@ Job BaselineJob(const StageContext& x, const json& sampling, const std::string& 
   return {name, false, [rc] { RunTrainRlCommand(rc); }};
 }
 
+// The jobs of `all` this process runs: in a job of N processes, every N-th from
+// its rank (the D-learning seeds first, so that they spread too); each job
+// writes its own directory, the same bytes whichever process runs it.
+std::vector<Job> ShareOfProcess(const std::vector<Job>& all, const JobChannel* job) {
+  if (!job) return all;
+  std::vector<Job> mine;
+  for (size_t i = job->rank(); i < all.size(); i += job->size()) mine.push_back(all[i]);
+  return mine;
+}
+
 // D-learning for the other seeds (worker 0, in order) and every baseline for
-// every seed, `workers` at a time.
+// every seed, `workers` at a time; in a job, shared out between the processes.
 void BaselinesStage(const StageContext& x) {
-  fs::remove_all(x.f.baselines);
-  fs::remove_all(x.f.dir / "seeds");
+  if (x.writer()) {
+    fs::remove_all(x.f.baselines);
+    fs::remove_all(x.f.dir / "seeds");
+  }
+  if (x.job) x.job->Broadcast("baselines/cleared", "yes", kStageWait_s);
   const json sampling = ParseConfig(x.f.dir / "latent_sampling.json");
   const auto& seeds = x.p.seeds;
   std::vector<Job> jobs;
@@ -540,12 +569,24 @@ void BaselinesStage(const StageContext& x) {
   }
   for (const auto s : seeds)
     for (const auto& a : x.p.algorithms) jobs.push_back(BaselineJob(x, sampling, a, s));
+  const std::vector<Job> mine = ShareOfProcess(jobs, x.job);
   if (!x.c.quiet)
     std::fprintf(stderr,
                  "[run] baselines: %zu jobs (%zu algorithms x %zu seeds, D-learning for %zu "
-                 "more seeds) on %d workers\n",
-                 jobs.size(), x.p.algorithms.size(), seeds.size(), seeds.size() - 1, x.p.workers);
-  RunJobs(jobs, x.p.workers, x.c.quiet);
+                 "more seeds)%s on %d workers\n",
+                 jobs.size(), x.p.algorithms.size(), seeds.size(), seeds.size() - 1,
+                 x.job ? (", " + std::to_string(mine.size()) + " in this process").c_str() : "",
+                 x.p.workers);
+  if (x.job)
+    x.job->Step(
+        [&] {
+          RunJobs(mine, x.p.workers, x.c.quiet);
+          return std::string();
+        },
+        {}, kStageWait_s);
+  else
+    RunJobs(mine, x.p.workers, x.c.quiet);
+  if (!x.writer()) return;
   json summary = {{"format", "cwp-run-baselines"},
                   {"schema_version", 1},
                   {"seeds", seeds},
@@ -746,9 +787,10 @@ void WriteStageStamp(const RunFiles& f, int s, const std::string& key, double se
   WriteFileAtomic(f.Stamp(s), stamp.dump(1) + "\n");
 }
 
-// The stages a job splits across its processes: the encoder's training and the
-// evaluation's rollouts. The others run on rank 0 alone.
-constexpr bool kDistributedStage[] = {false, true, false, false, false, true, false};
+// The stages a job splits across its processes: the encoder's training, the
+// D-learning ablation, the baselines' (and the other seeds') training jobs and
+// the evaluation's rollouts. The others run on rank 0 alone.
+constexpr bool kDistributedStage[] = {false, true, false, true, true, true, false};
 static_assert(std::size(kDistributedStage) + 1 == std::size(kStages));
 
 // Joins the job of --world-size/--rank/--master (or the launcher's variables),

@@ -62,6 +62,9 @@ class DataParallelGroup {
   /// waiting at most `timeout_s` for some process to set it (cwp::Error then).
   void Post(const std::string& key, const std::string& value) const;
   std::string Await(const std::string& key, double timeout_s) const;
+  /// Whether `key` is set, without waiting; Get reads a set key.
+  bool Has(const std::string& key) const;
+  std::string Get(const std::string& key) const;
 
  private:
   void AllReduceSum(torch::Tensor& flat) const;
