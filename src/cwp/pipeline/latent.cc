@@ -6,6 +6,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/image_resize.h"
+#include "cwp/learn/threads.h"
 
 namespace cwp {
 
@@ -206,6 +207,13 @@ ControllerFactory LatentImageController::AsControllerFactory() const {
 ControllerFactory MakeLatentPolicyController(const ImageEncoder& encoder, const Policy& policy,
                                              const Eigen::VectorXd& s_star) {
   return LatentImageController(encoder, policy, s_star).AsControllerFactory();
+}
+
+ControllerFactory OnOneThreadPerRun(ControllerFactory factory) {
+  return [inner = std::move(factory)] {
+    ConfigureThreads(1);
+    return inner();
+  };
 }
 
 }  // namespace cwp

@@ -104,4 +104,12 @@ class LatentImageController {
 ControllerFactory MakeLatentPolicyController(const ImageEncoder& encoder, const Policy& policy,
                                              const Eigen::VectorXd& s_star);
 
+/// `factory`, each of whose controllers is made after setting libtorch (and so
+/// oneDNN's OpenMP) to one thread on the thread that will fly it. The
+/// parallelism of flights is over runs (threads, processes); a batch-1 forward
+/// split over threads is slower and sums in another order, so the results would
+/// depend on the thread count. OpenMP's thread count is per calling thread, so
+/// each run's thread sets it.
+ControllerFactory OnOneThreadPerRun(ControllerFactory factory);
+
 }  // namespace cwp

@@ -95,12 +95,12 @@ int RunOnlineImagesCommand(const OnlineImagesCommand& c) {
   const auto t0 = std::chrono::steady_clock::now();
   o.threads = BudgetedThreads(std::max(1, c.flight_threads));
   const FlyFunction fly = [&](const Policy& p, int k) {
-    // One libtorch thread per flight while several fly; the learner's own after.
-    if (o.threads > 1) ConfigureThreads(1);
+    // One libtorch thread per flight, on whichever thread flies it (this one
+    // too when one flies at a time); the learner's own after.
     const EvaluationSummary s =
-        EvaluateWithCameras(o, MakeLatentPolicyController(encoder, p, s_star), loop.cameras,
-                            std::string("c").append(std::to_string(k)));
-    if (o.threads > 1) ConfigureThreads(c.options.num_threads);
+        EvaluateWithCameras(o, OnOneThreadPerRun(MakeLatentPolicyController(encoder, p, s_star)),
+                            loop.cameras, std::string("c").append(std::to_string(k)));
+    ConfigureThreads(c.options.num_threads);
     WriteEvaluationCsv(c.out / "online" / ("flights_" + std::to_string(k) + ".csv"), s);
     flights.push_back({{"k", k},
                        {"runs", s.overall.runs},

@@ -273,15 +273,7 @@ int RunEvaluateCommand(const EvaluateCommand& c) {
                ": camera.stream perturbs images, but --controller pbvs reads "
                "the true position and no images");
   EvaluatedController ec = MakeEvaluatedController(c, o, cam, encoder, policy);
-  // Every run's forward passes on one libtorch (and oneDNN) thread, whichever
-  // thread flies it: the parallelism is over runs (--threads, processes); a
-  // batch-1 forward split over threads is slower and sums in another order, so
-  // the results would depend on the thread count. OpenMP's thread count is per
-  // calling thread, so each run's thread sets it.
-  ec.factory = [inner = ec.factory] {
-    ConfigureThreads(1);
-    return inner();
-  };
+  ec.factory = OnOneThreadPerRun(ec.factory);
   std::unique_ptr<JobChannel> own_job;
   JobChannel* job = c.job;
   if (!job) {
