@@ -18,7 +18,7 @@ cwp::EncoderOptions Options(const benchmark::State& state) {
   cwp::EncoderOptions o;
   o.input_width = static_cast<int>(state.range(0));
   o.input_height = static_cast<int>(state.range(1));
-  o.width_multiplier = state.range(2) / 100.0;
+  o.width_multiplier = state.range(2) / 1000.0;  // per mille: 375 is the default 0.375
   return o;
 }
 
@@ -62,20 +62,20 @@ void BM_TrainStep64(benchmark::State& state) {
 // Default encoder (64x48, width 0.5), the paper's full width, and larger inputs.
 // Last argument: libtorch threads (0: all cores).
 BENCHMARK(BM_EncodeBatch1)
-    ->Args({64, 48, 50, 0})
-    ->Args({64, 48, 50, 1})
-    ->Args({64, 48, 38, 0})
-    ->Args({64, 48, 38, 1})
-    ->Args({64, 48, 25, 0})
-    ->Args({64, 48, 100, 0})
-    ->Args({64, 64, 100, 0})
-    ->Args({128, 96, 50, 0})
-    ->Args({128, 128, 100, 0})
+    ->Args({64, 48, 500, 0})
+    ->Args({64, 48, 500, 1})
+    ->Args({64, 48, 375, 0})
+    ->Args({64, 48, 375, 1})
+    ->Args({64, 48, 250, 0})
+    ->Args({64, 48, 1000, 0})
+    ->Args({64, 64, 1000, 0})
+    ->Args({128, 96, 500, 0})
+    ->Args({128, 128, 1000, 0})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 BENCHMARK(BM_TrainStep64)
-    ->Args({64, 48, 50})
-    ->Args({64, 48, 100})
-    ->Args({128, 96, 50})
+    ->Args({64, 48, 500})
+    ->Args({64, 48, 1000})
+    ->Args({128, 96, 500})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
