@@ -36,8 +36,9 @@ struct EncoderOptions {
   int input_width = 64;   ///< [px]
   int input_height = 48;  ///< [px]
   /// ResNet-18 channel multiplier (1 = the paper's full width; Felton's code
-  /// defaults to 0.5). 0.375 meets the 4 ms batch-1 target on 2 cores (2.8 ms vs
-  /// 4.6 ms at 0.5) for Spearman 0.980 vs 0.982 on held-out flights; see README.
+  /// defaults to 0.5). 0.375 was chosen for the batch-1 latency (README's
+  /// encoder_bench table) at a held-out Spearman of 0.980 against 0.982 at 0.5
+  /// (docs/encoder.md).
   double width_multiplier = 0.375;
   int latent_dim = 32;
   int position_hidden = 128;  ///< phi's hidden width
