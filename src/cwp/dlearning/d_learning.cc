@@ -123,7 +123,7 @@ BehaviourCloneSummary CloneBehaviour(Policy::Impl& policy, const Eigen::MatrixXd
   };
   BehaviourCloneSummary best;
   best.validation_loss = validation();
-  auto best_net = Mlp(std::dynamic_pointer_cast<MlpImpl>(policy.net->clone()));
+  auto best_net = CloneMlp(policy.net);
   torch::optim::Adam opt(policy.net->parameters(), torch::optim::AdamOptions(o.bc_learning_rate));
   BatchSampler sampler(static_cast<int>(train_idx.size()), o.batch_size, rng);
   for (int step = 1; step <= o.bc_steps; ++step) {
@@ -137,7 +137,7 @@ BehaviourCloneSummary CloneBehaviour(Policy::Impl& policy, const Eigen::MatrixXd
       if (v < best.validation_loss) {
         best.validation_loss = v;
         best.steps = step;
-        best_net = Mlp(std::dynamic_pointer_cast<MlpImpl>(policy.net->clone()));
+        best_net = CloneMlp(policy.net);
       }
     }
   }

@@ -95,7 +95,7 @@ torch::Tensor Policy::Impl::PreActivation(const torch::Tensor& x) const {
 
 std::shared_ptr<Policy::Impl> Policy::Impl::Clone() const {
   auto c = std::make_shared<Impl>(*this);
-  c->net = Mlp(std::dynamic_pointer_cast<MlpImpl>(net->clone()));
+  c->net = CloneMlp(net);
   c->MakeTensors();  // own tensors (linear_t may be trained)
   return c;
 }
@@ -216,7 +216,10 @@ Policy Policy::Load(const fs::path& dir) {
       }
     }
   }
-  impl->net = Mlp(n, impl->hidden, m, impl->layers);
+  {
+    const auto lock = LockGlobalGenerator();  // the layers draw before they are loaded
+    impl->net = Mlp(n, impl->hidden, m, impl->layers);
+  }
   LoadModule(impl->net, dir / "policy.pt");
   impl->net->eval();
   impl->MakeTensors();

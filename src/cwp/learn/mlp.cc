@@ -39,13 +39,20 @@ void MlpImpl::ZeroOutput() {
   params.back().zero_();
 }
 
-Mlp MakeMlp(int in_features, int hidden, int out_features, int layers, std::uint64_t seed) {
-  // libtorch's default generator is process-wide: seeding and drawing the
-  // weights must not interleave with another thread's.
+std::unique_lock<std::mutex> LockGlobalGenerator() {
   static std::mutex mutex;
-  std::lock_guard<std::mutex> lock(mutex);
+  return std::unique_lock<std::mutex>(mutex);
+}
+
+Mlp MakeMlp(int in_features, int hidden, int out_features, int layers, std::uint64_t seed) {
+  const auto lock = LockGlobalGenerator();
   torch::manual_seed(seed);
   return Mlp(in_features, hidden, out_features, layers);
+}
+
+Mlp CloneMlp(const Mlp& net) {
+  const auto lock = LockGlobalGenerator();
+  return Mlp(std::dynamic_pointer_cast<MlpImpl>(net->clone()));
 }
 
 torch::Tensor ToTensor(const double* data, int64_t rows, int64_t cols) {

@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <torch/autograd.h>
 
+#include <atomic>
 #include <cstdlib>
 #include <string>
 #include <thread>
@@ -77,6 +78,34 @@ TEST(Mlp, AutogradMatchesCentralFiniteDifferences) {
 
 // ConfigureThreads sets libtorch's pool within the budget (core/thread_budget.h):
 // what is asked for when the budget allows it, the budget when it does not.
+// A seeded network is the same whatever other threads build at the time (the
+// pipeline's training jobs run side by side): a thread cloning networks and
+// loading-style constructions (fresh layers, drawn from libtorch's generator)
+// never draws inside MakeMlp's seeded sequence.
+TEST(Mlp, SameSeedSameWeightsWhileOtherThreadsBuildNetworks) {
+  auto flat = [](const Mlp& net) {
+    std::vector<torch::Tensor> p;
+    for (const auto& t : net->parameters()) p.push_back(t.detach().flatten());
+    return torch::cat(p);
+  };
+  const torch::Tensor reference = flat(MakeMlp(3, 64, 3, 4, 7));
+  std::atomic<bool> stop{false};
+  std::thread other([&] {
+    const Mlp source = MakeMlp(3, 64, 3, 4, 9);
+    while (!stop) {
+      CloneMlp(source);
+      const auto lock = LockGlobalGenerator();
+      Mlp(3, 32, 3, 4);  // as a loader builds its layers before reading the weights
+    }
+  });
+  int differing = 0;
+  for (int k = 0; k < 300; ++k)
+    differing += !torch::equal(flat(MakeMlp(3, 64, 3, 4, 7)), reference);
+  stop = true;
+  other.join();
+  EXPECT_EQ(differing, 0);
+}
+
 TEST(Threads, ConfigureSetsTorchThreadsWithinTheBudget) {
   const char* saved = std::getenv("CWP_MAX_THREADS");
   const std::string keep = saved ? saved : "";

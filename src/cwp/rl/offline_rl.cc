@@ -212,7 +212,7 @@ void SoftUpdate(const Mlp& target, const Mlp& source, double tau) {
   for (size_t i = 0; i < t.size(); ++i) t[i].mul_(1.0 - tau).add_(s[i], tau);
 }
 
-Mlp CloneNet(const Mlp& net) { return Mlp(std::dynamic_pointer_cast<MlpImpl>(net->clone())); }
+Mlp CloneNet(const Mlp& net) { return CloneMlp(net); }
 
 void SetRequiresGrad(const std::vector<Mlp>& nets, bool on) {
   for (const auto& n : nets)

@@ -13,6 +13,7 @@
 #include "cwp/core/image_resize.h"
 #include "cwp/core/json_seal.h"
 #include "cwp/core/json_strict.h"
+#include "cwp/learn/mlp.h"
 #include "cwp/vision/encoder_impl.h"
 #include "cwp/vision/encoder_metadata.h"
 
@@ -97,9 +98,13 @@ std::shared_ptr<ImageEncoder::Impl> MakeImpl(const EncoderOptions& options, std:
   options.Validate();
   auto impl = std::make_shared<ImageEncoder::Impl>();
   impl->options = options;
-  torch::manual_seed(seed);
-  impl->psi = ResNetEncoder(options.width_multiplier, options.latent_dim);
-  impl->phi = PositionEncoder(options.position_hidden, options.position_layers, options.latent_dim);
+  {
+    const auto lock = LockGlobalGenerator();
+    torch::manual_seed(seed);
+    impl->psi = ResNetEncoder(options.width_multiplier, options.latent_dim);
+    impl->phi =
+        PositionEncoder(options.position_hidden, options.position_layers, options.latent_dim);
+  }
   impl->psi->eval();
   impl->phi->eval();
   return impl;

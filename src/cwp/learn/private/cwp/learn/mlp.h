@@ -9,6 +9,7 @@
 #include <torch/types.h>
 
 #include <cstdint>
+#include <mutex>
 
 namespace cwp {
 
@@ -34,8 +35,21 @@ class MlpImpl : public torch::nn::Cloneable<MlpImpl> {
 };
 TORCH_MODULE(Mlp);
 
+/// libtorch draws every new module's initial weights from its process-wide
+/// generator, and Cloneable::clone() constructs fresh layers (drawing) before it
+/// copies the weights. This lock is held by every construction and clone of the
+/// training layers' networks (MakeMlp, CloneMlp, the encoder's networks, the
+/// loaders' networks whose weights are then read from file), so that threads
+/// building networks at once (the pipeline's training jobs) never draw inside
+/// another's seeded sequence, which made a DDPG job's initial weights depend on
+/// what another worker thread was loading at the time.
+std::unique_lock<std::mutex> LockGlobalGenerator();
+
 /// Deterministic initialization: seeds libtorch's generator before construction.
 Mlp MakeMlp(int in_features, int hidden, int out_features, int layers, std::uint64_t seed);
+/// A deep copy of `net` (its weights; the copy's fresh layers are drawn under
+/// LockGlobalGenerator).
+Mlp CloneMlp(const Mlp& net);
 
 /// Converts a row-major Eigen-like buffer (rows x cols doubles) to a tensor copy.
 torch::Tensor ToTensor(const double* data, int64_t rows, int64_t cols);
