@@ -1358,7 +1358,8 @@ pid_t SpawnCwp(const std::vector<std::string>& args, const fs::path& err_file) {
 // epochs, one D-learning iteration, two baselines, three controllers on 2 starts).
 // The baselines train one at a time: with two concurrent jobs the DDPG
 // critic's first losses once differed between two runs of the same stage (a
-// cross-thread dependence of the baselines stage, not of resuming).
+// cross-thread dependence of the baselines stage, not of resuming; see
+// docs/artefacts.md for the mechanism found since).
 std::string KillTestConfig() {
   return R"({
     "collect": {"collect": {"scenario": {"preset": "real", "grid_points": [2, 2, 2], "num_starts": 7},

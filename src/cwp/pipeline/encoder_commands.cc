@@ -223,11 +223,14 @@ DistributedOptions DistributedOf(const TrainEncoderCommand& c) {
 }
 
 // The control loop's case, one frame at batch 1: the median of 30 encodes [ms].
+// The median of 30 encodings of `probe` by the fused chain, psi as the control
+// step runs it in flight (ImageEncoder::MakeFused).
 double MedianEncodeLatencyMs(const ImageEncoder& encoder, const GrayImage& probe) {
+  const FusedEncoder fused = encoder.MakeFused();
   std::vector<double> ms;
   for (int i = 0; i < 30; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
-    (void)encoder.Encode(probe);
+    (void)fused.Encode(probe);
     ms.push_back(
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
