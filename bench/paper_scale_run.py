@@ -7,10 +7,10 @@ than one working session. This script runs `cwp run` on it in a persistent
 directory and, when it is stopped (a session's end, a kill), runs it again: `cwp
 run` keeps every finished stage and the encoder resumes from its last epoch, so the
 outputs equal an uninterrupted run's (docs/artefacts.md). Each invocation is one
-*segment*, run under /usr/bin/time -v (and `nice`, so that other work on the
-machine keeps its cores); the segments are appended to OUT/segments.json with
-their wall time, peak resident memory and exit status, and each one's log is
-OUT/segments/N.log.
+*segment*, run at `nice` (so that other work on the machine keeps its cores); the segments are recorded in OUT/segments.json with
+their wall time, peak resident memory (sampled every minute, so a segment
+stopped with its driver keeps what was seen) and exit status, and each one's
+log is OUT/segments/N.log.
 
     python3 bench/paper_scale_run.py --cwp build/cwp --out DIR [--nice 19]
     python3 bench/paper_scale_run.py --out DIR --status
@@ -29,6 +29,7 @@ import hashlib
 import json
 import os
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -73,46 +74,91 @@ def commit():
     return r.stdout.strip() if r.returncode == 0 else "unknown"
 
 
+def peak_mb_of(pid):
+    """The peak resident memory so far of process `pid` [MB] (VmHWM), or None."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def reconcile(out, segments):
+    """Records the segments whose driver was stopped with them (a session's end
+    kills both): their log and start file exist, their record does not. Their
+    wall time runs to the log's last write; their peak memory is the last one
+    sampled, if any."""
+    known = {s["segment"] for s in segments}
+    logs = os.path.join(out, "segments")
+    numbers = sorted(int(m.group(1)) for m in (re.match(r"(\d+)\.log$", f) for f in os.listdir(logs)) if m) \
+        if os.path.isdir(logs) else []
+    for n in numbers:
+        if n in known:
+            continue
+        start_file = os.path.join(logs, f"{n}.start")
+        start = float(open(start_file).read().split()[0]) if os.path.exists(start_file) else None
+        end = os.path.getmtime(os.path.join(logs, f"{n}.log"))
+        segments.append({"segment": n, "exit": None, "interrupted": True,
+                         "start_utc": datetime.datetime.utcfromtimestamp(start).isoformat(timespec="seconds") + "Z"
+                         if start else None,
+                         "wall_s": end - start if start else None, "peak_mb": None, "stages_after": []})
+    segments.sort(key=lambda s: s["segment"])
+    return segments
+
+
 def run_segment(a, out, run):
-    """One `cwp run` invocation, its log streamed to OUT/segments/N.log."""
-    segments = read_segments(out)
-    n = len(segments) + 1
+    """One `cwp run` invocation at `nice`, its log streamed to OUT/segments/N.log.
+    The record is written when the segment starts and every minute after, so a
+    driver stopped with it leaves its start, time so far and peak memory."""
     os.makedirs(os.path.join(out, "segments"), exist_ok=True)
+    segments = reconcile(out, read_segments(out))
+    n = max([s["segment"] for s in segments], default=0) + 1
     log = os.path.join(out, "segments", f"{n}.log")
-    timing = log + ".time"
-    cmd = ["nice", "-n", str(a.nice), "/usr/bin/time", "-v", "-o", timing, os.path.abspath(a.cwp), "run",
-           "--config", CONFIG, "--out", run]
-    record = {"segment": n, "start_utc": datetime.datetime.utcnow().isoformat(timespec="seconds") + "Z",
-              "commit": commit(), "config_sha256": sha256(CONFIG), "nice": a.nice,
-              "stages_before": done_stages(run) if os.path.isdir(run) else []}
-    print(f"paper_scale_run: segment {n}: {' '.join(cmd)} (log {log})", flush=True)
+    cmd = [os.path.abspath(a.cwp), "run", "--config", CONFIG, "--out", run]
+    start = time.time()
+    with open(os.path.join(out, "segments", f"{n}.start"), "w") as f:
+        f.write(f"{start}\n")
+    record = {"segment": n, "start_utc": datetime.datetime.utcfromtimestamp(start).isoformat(timespec="seconds")
+              + "Z", "commit": commit(), "config_sha256": sha256(CONFIG), "nice": a.nice, "exit": None,
+              "interrupted": True, "wall_s": 0.0, "peak_mb": None,
+              "stages_before": done_stages(run) if os.path.isdir(run) else [], "stages_after": []}
+    segments.append(record)
+    write_segments(out, segments)
+    print(f"paper_scale_run: segment {n}: nice -n {a.nice} {' '.join(cmd)} (log {log})", flush=True)
     t0 = time.monotonic()
     with open(log, "w") as f:
-        rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT).returncode
+        child = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, preexec_fn=lambda: os.nice(a.nice))
+        while True:
+            try:
+                rc = child.wait(timeout=60)
+                break
+            except subprocess.TimeoutExpired:
+                record["peak_mb"] = peak_mb_of(child.pid) or record["peak_mb"]
+                record["wall_s"] = time.monotonic() - t0
+                write_segments(out, segments)
     record["wall_s"] = time.monotonic() - t0
+    record["peak_mb"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     record["exit"] = rc
-    peak = None
-    if os.path.exists(timing):
-        m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", open(timing).read())
-        peak = int(m.group(1)) / 1024.0 if m else None
-    record["peak_mb"] = peak
+    record["interrupted"] = rc < 0
     record["stages_after"] = done_stages(run)
-    segments.append(record)
     write_segments(out, segments)
     return rc
 
 
 def status(out, run):
-    segments = read_segments(out)
+    segments = reconcile(out, read_segments(out))
     done = done_stages(run) if os.path.isdir(run) else []
-    print(f"paper_scale_run: {len(segments)} segment(s), {sum(s['wall_s'] for s in segments) / 3600:.2f} h "
+    print(f"paper_scale_run: {len(segments)} segment(s), {sum(s['wall_s'] or 0 for s in segments) / 3600:.2f} h "
           f"in all; stages done: {', '.join(done) or 'none'}")
     report = os.path.join(run, "encoder", "checkpoint.json")
     if "encoder" not in done and os.path.exists(report):
         c = json.load(open(report))
         print(f"paper_scale_run: encoder checkpoint at epoch {c.get('epoch')}")
     for s in segments:
-        print(f"  segment {s['segment']}: {s['start_utc']} {s['wall_s']:.0f} s, exit {s['exit']}, "
+        print(f"  segment {s['segment']}: {s['start_utc']} {s['wall_s'] or 0:.0f} s, exit {s['exit']}, "
               f"peak {s['peak_mb'] or 0:.0f} MB, stages after: {', '.join(s['stages_after'])}")
 
 
@@ -137,9 +183,9 @@ def report(a, out, run):
     missing = [s for s in STAGES if s not in done_stages(run)]
     if missing:
         sys.exit(f"paper_scale_run: error: {run}: the run is not complete (missing stages: {', '.join(missing)})")
-    segments = read_segments(out)
+    segments = reconcile(out, read_segments(out))
     rows, total = stage_rows(run)
-    peak = max(s["peak_mb"] or 0 for s in segments)
+    peak = max([s["peak_mb"] or 0 for s in segments], default=0)
     rows.append(["all stages", round(total, 1), f"{total / 3600:.1f} h of stage time; peak resident "
                  f"{peak:.0f} MB; {len(segments)} segment(s)"])
     print("| " + " | ".join(HEADER) + " |")
@@ -169,6 +215,8 @@ def main():
     if a.status:
         status(out, run)
         return
+    if a.metrics and not a.json:
+        sys.exit("paper_scale_run: error: --metrics goes with --json")
     if a.json:
         report(a, out, run)
         return

@@ -132,6 +132,8 @@ def run_binary(build, binary, title, machine, out_dir):
         result = json.load(open(tmp.name))
     rows = []
     for b in result["benchmarks"]:
+        if b.get("error_occurred"):
+            sys.exit(f"readme_benchmarks: error: {path}: {b['name']}: {b.get('error_message', 'failed')}")
         parts = b["run_name"].split("/")
         name, args = parts[0], [p for p in parts[1:] if ":" not in p and p != "real_time"]
         figures = [format_counter(k, v) for k, v in b.items() if k not in SKIP_KEYS and isinstance(v, (int, float))]
