@@ -121,11 +121,21 @@ std::vector<std::string> JobChannel::GatherToRankZero(const std::string& mine, d
 // evaluation is short, a training job hours long).
 std::string JobChannel::AwaitPart(const std::string& key, int r, double wait_s) const {
   const Clock::time_point start = Clock::now();
-  Clock::time_point seen = start;
+  Clock::time_point seen = start, polled = start;
   std::string beat;
-  const std::string alive = AliveKey(r);
+  const std::string alive = AliveKey(r), left = "cwp/leave/" + std::to_string(r);
   for (double poll_s = 1e-3;; poll_s = std::min(0.25, 2 * poll_s)) {
     if (group_->Has(key)) return group_->Get(key);
+    // A process posts its part (or its failure) before it leaves: look again.
+    if (group_->Has(left)) {
+      if (group_->Has(key)) return group_->Get(key);
+      throw Error("distributed job: rank " + std::to_string(r) +
+                  " left the job without its part of the step (it stopped; see its own error)");
+    }
+    // This process itself paused (stopped, starved) for a while: the beats it
+    // missed meanwhile are no evidence against rank r.
+    if (SecondsSince(polled) > options_.silence_s / 2) seen = Clock::now();
+    polled = Clock::now();
     if (group_->Has(alive)) {
       std::string b = group_->Get(alive);
       if (b != beat) {

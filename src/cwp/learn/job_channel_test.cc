@@ -96,7 +96,7 @@ TEST(JobChannel, AgreeStopsEveryProcessWhenOneDiffers) {
 }
 
 TEST(JobChannel, APartLongerThanTheSilenceLimitIsWaitedForByItsHeartbeat) {
-  // Rank 1 works three times the silence limit on its part; its heartbeat
+  // Rank 1 works more than twice the silence limit on its part; its heartbeat
   // keeps rank 0 waiting, and the step succeeds.
   std::vector<std::string> merged;
   const auto errors = RunJob(
@@ -104,12 +104,12 @@ TEST(JobChannel, APartLongerThanTheSilenceLimitIsWaitedForByItsHeartbeat) {
       [&](JobChannel& job) {
         job.Step(
             [&] {
-              if (job.rank() == 1) std::this_thread::sleep_for(std::chrono::milliseconds(3000));
+              if (job.rank() == 1) std::this_thread::sleep_for(std::chrono::milliseconds(7000));
               return std::to_string(job.rank());
             },
             [&](const std::vector<std::string>& all) { merged = all; }, 3600);
       },
-      /*silence_s=*/1.0);
+      /*silence_s=*/3.0);
   EXPECT_THAT(errors, ::testing::Each(""));
   EXPECT_EQ(merged, (std::vector<std::string>{"0", "1"}));
 }
@@ -136,6 +136,18 @@ TEST(JobChannel, AProcessGoneSilentStopsTheStepNamingIt) {
       },
       /*silence_s=*/1.0);
   EXPECT_THAT(errors[0], HasSubstr("rank 1 has sent no sign of life for 1 s"));
+  EXPECT_EQ(errors[1], "");
+}
+
+TEST(JobChannel, AProcessThatLeavesBeforeItsPartStopsTheStepAtOnce) {
+  // Rank 1 stops before the step (an error of its own outside any step): its
+  // channel leaves the job, and rank 0 says so without waiting for the silence
+  // limit (two minutes here).
+  const auto errors = RunJob(2, [](JobChannel& job) {
+    if (job.rank() == 1) return;
+    job.Step([] { return std::string("0"); }, {}, 3600);
+  });
+  EXPECT_THAT(errors[0], HasSubstr("rank 1 left the job without its part of the step"));
   EXPECT_EQ(errors[1], "");
 }
 

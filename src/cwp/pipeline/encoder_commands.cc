@@ -223,9 +223,11 @@ DistributedOptions DistributedOf(const TrainEncoderCommand& c) {
 }
 
 // The control loop's case, one frame at batch 1: the median of 30 encodes [ms].
-// The median of 30 encodings of `probe` by the fused chain, psi as the control
-// step runs it in flight (ImageEncoder::MakeFused).
-double MedianEncodeLatencyMs(const ImageEncoder& encoder, const GrayImage& probe) {
+// The median of 30 encodings of `probe` by the fused chain on one thread, psi
+// as the control step runs it in flight (ImageEncoder::MakeFused); the
+// command's thread setting `threads` is restored after.
+double MedianEncodeLatencyMs(const ImageEncoder& encoder, const GrayImage& probe, int threads) {
+  ConfigureThreads(1);
   const FusedEncoder fused = encoder.MakeFused();
   std::vector<double> ms;
   for (int i = 0; i < 30; ++i) {
@@ -234,6 +236,7 @@ double MedianEncodeLatencyMs(const ImageEncoder& encoder, const GrayImage& probe
     ms.push_back(
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
+  ConfigureThreads(threads);
   std::sort(ms.begin(), ms.end());
   return ms[ms.size() / 2];
 }
@@ -266,7 +269,7 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                " epoch(s) checkpointed in ", c.out.string(), ": rerun with --resume to continue");
 
   const ImageEncoder encoder = ImageEncoder::Load(c.out);
-  const double latency_ms = MedianEncodeLatencyMs(encoder, data.trajectories[0].images[0]);
+  const double latency_ms = MedianEncodeLatencyMs(encoder, data.trajectories[0].images[0], threads);
   const json pca = WriteLatentPca(c.out / "latent_pca.png", encoder, data);
   WriteLossFigure(c.out / "training_loss.png", s);
   const json report = {{"format", "cwp-encoder-report"},

@@ -452,16 +452,26 @@ void LatentStage(const StageContext& x) {
         derived.jitter_sigma, floor, stride, stride * derived.frame_period_s);
 }
 
+// Rank 0 removes a stage's earlier outputs before any process writes into them;
+// in a job that is a step, so a failure there ends the stage on every process.
+void ClearForTheStage(const StageContext& x, const std::vector<fs::path>& dirs) {
+  auto clear = [&] {
+    if (x.writer())
+      for (const auto& d : dirs) fs::remove_all(d);
+    return std::string();
+  };
+  if (x.job)
+    x.job->Step(clear, {});
+  else
+    clear();
+}
+
 // In a job the ablation is learned by rank 1 while rank 0 learns the policy;
 // each writes its own directory.
 void DLearningStage(const StageContext& x) {
   const json sampling = ParseConfig(x.f.dir / "latent_sampling.json");
   const DLearningOptions lo = DLearningForSeed(x.p.dlearn_s, sampling, x.p.seeds.front());
-  if (x.writer()) {
-    fs::remove_all(x.f.policy);    // no mix of an earlier mode's files
-    fs::remove_all(x.f.ablation);  // nor an earlier ablation
-  }
-  if (x.job) x.job->Broadcast("dlearning/cleared", "yes", kStageWait_s);
+  ClearForTheStage(x, {x.f.policy, x.f.ablation});  // no mix of an earlier mode's files
   const int rank = x.job ? x.job->rank() : 0;
   const int ablation_rank = x.job ? 1 : 0;
   const bool online = x.p.dlearn_s.mode == "online";
@@ -549,11 +559,7 @@ std::vector<Job> ShareOfProcess(const std::vector<Job>& all, const JobChannel* j
 // D-learning for the other seeds (worker 0, in order) and every baseline for
 // every seed, `workers` at a time; in a job, shared out between the processes.
 void BaselinesStage(const StageContext& x) {
-  if (x.writer()) {
-    fs::remove_all(x.f.baselines);
-    fs::remove_all(x.f.dir / "seeds");
-  }
-  if (x.job) x.job->Broadcast("baselines/cleared", "yes", kStageWait_s);
+  ClearForTheStage(x, {x.f.baselines, x.f.dir / "seeds"});
   const json sampling = ParseConfig(x.f.dir / "latent_sampling.json");
   const auto& seeds = x.p.seeds;
   std::vector<Job> jobs;
