@@ -42,7 +42,9 @@ TORCH_MODULE(Mlp);
 /// loaders' networks whose weights are then read from file), so that threads
 /// building networks at once (the pipeline's training jobs) never draw inside
 /// another's seeded sequence, which made a DDPG job's initial weights depend on
-/// what another worker thread was loading at the time.
+/// what another worker thread was loading at the time. (The encoder's training
+/// also draws its augmentation noise from that generator, seeded per epoch, so
+/// it runs alone in its process, as the pipeline's encoder stage does.)
 std::unique_lock<std::mutex> LockGlobalGenerator();
 
 /// Deterministic initialization: seeds libtorch's generator before construction.
