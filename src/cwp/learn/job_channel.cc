@@ -159,9 +159,22 @@ void JobChannel::Fail(const std::string& message) {
   group_->Post(GatherKey(gathers_++, rank()), failed);
 }
 
-void JobChannel::Conclude(const std::string& rank_zero_failure, double wait_s) {
+namespace {
+std::string ConcludeKey(int conclusion) {
   std::string key = "conclude/";
-  key += std::to_string(conclusions_++);
+  key += std::to_string(conclusion);
+  return key;
+}
+}  // namespace
+
+bool JobChannel::RankZeroFailedThisStep() const {
+  if (rank() == 0 || !in_step_) return false;
+  const std::string key = "cwp/broadcast/" + ConcludeKey(conclusions_);
+  return group_->Has(key) && group_->Get(key) != "ok";
+}
+
+void JobChannel::Conclude(const std::string& rank_zero_failure, double wait_s) {
+  const std::string key = ConcludeKey(conclusions_++);
   const std::string outcome = Broadcast(
       key, rank_zero_failure.empty() ? "ok" : "failed: " + rank_zero_failure, Wait(wait_s));
   CWP_THROW_IF(rank() != 0 && outcome != "ok", "distributed job: rank 0 ", outcome);
@@ -175,8 +188,11 @@ void JobChannel::Step(const std::function<std::string()>& part,
     std::unique_ptr<Heartbeat> beat;
     if (rank() != 0)
       beat = std::make_unique<Heartbeat>(*group_, rank(), std::min(5.0, options_.silence_s / 4));
+    in_step_ = true;
     mine = part();
+    in_step_ = false;
   } catch (const std::exception& e) {
+    in_step_ = false;
     if (rank() == 0)
       Conclude(e.what(), wait_s);
     else

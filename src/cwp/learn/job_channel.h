@@ -56,6 +56,11 @@ class JobChannel {
   /// the pipeline's training jobs, take hours at paper scale).
   void Step(const std::function<std::string()>& part,
             const std::function<void(const std::vector<std::string>&)>& merge, double wait_s = -1);
+  /// Within a Step's part on a process other than rank 0: whether rank 0 has
+  /// already ended the step with a failure (its own part threw), so that a
+  /// long part can stop between its jobs instead of finishing work nobody will
+  /// use. Does not wait; false on rank 0 and outside a step.
+  bool RankZeroFailedThisStep() const;
   /// A step that checks `value` against rank 0's (CheckSameAsRankZero) before
   /// any process starts the work it guards.
   void Agree(const std::string& what, const std::string& value);
@@ -79,6 +84,7 @@ class JobChannel {
   DistributedOptions options_;
   std::unique_ptr<DataParallelGroup> group_;
   int gathers_ = 0, checks_ = 0, conclusions_ = 0;
+  bool in_step_ = false;  ///< a Step's part is running
 };
 
 }  // namespace cwp

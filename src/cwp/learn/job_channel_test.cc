@@ -139,6 +139,29 @@ TEST(JobChannel, AProcessGoneSilentStopsTheStepNamingIt) {
   EXPECT_EQ(errors[1], "");
 }
 
+TEST(JobChannel, AProcessAtWorkLearnsThatRankZeroFailedTheStep) {
+  // Rank 0's part fails at once; rank 1, between the jobs of a long part, sees
+  // it and stops instead of finishing.
+  std::atomic<bool> seen{false};
+  const auto errors = RunJob(2, [&](JobChannel& job) {
+    EXPECT_FALSE(job.RankZeroFailedThisStep());  // outside a step
+    job.Step(
+        [&] {
+          if (job.rank() == 0) throw Error("the data set is corrupted");
+          for (int k = 0; k < 6000 && !seen; ++k) {
+            seen = job.RankZeroFailedThisStep();
+            std::this_thread::sleep_for(std::chrono::milliseconds(10));
+          }
+          if (seen) throw Error("stopped: rank 0 failed");
+          return std::string("finished");
+        },
+        {}, 3600);
+  });
+  EXPECT_TRUE(seen);
+  EXPECT_EQ(errors[0], "the data set is corrupted");
+  EXPECT_EQ(errors[1], "stopped: rank 0 failed");
+}
+
 TEST(JobChannel, AProcessThatLeavesBeforeItsPartStopsTheStepAtOnce) {
   // Rank 1 stops before the step (an error of its own outside any step): its
   // channel leaves the job, and rank 0 says so without waiting for the silence

@@ -75,13 +75,16 @@ RlOptions RlOptionsFromJson(const json& section, const std::string& algo, const 
 // Runs `jobs` on `workers` threads, each with one libtorch thread; the jobs
 // flagged `first` run on worker 0 only and before its other jobs (D-learning:
 // its semidefinite programs are solved one at a time). Rethrows the first error
-// after every worker has stopped, naming the job.
+// after every worker has stopped, naming the job. No job starts once
+// `cancelled` (if given) returns true: in a job of several processes, rank 0
+// has failed the stage.
 struct Job {
   std::string name;
   bool first = false;
   std::function<void()> run;
 };
-void RunJobs(const std::vector<Job>& jobs, int workers, bool quiet) {
+void RunJobs(const std::vector<Job>& jobs, int workers, bool quiet,
+             const std::function<bool()>& cancelled = {}) {
   std::vector<const Job*> pinned, shared;
   for (const auto& j : jobs) (j.first ? pinned : shared).push_back(&j);
   std::atomic<size_t> next{0};
@@ -106,6 +109,11 @@ void RunJobs(const std::vector<Job>& jobs, int workers, bool quiet) {
       {
         std::lock_guard<std::mutex> lock(mutex);
         if (!error.empty()) return;
+      }
+      if (cancelled && cancelled()) {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (error.empty()) error = "rank 0 failed the stage; this process stopped before " + j.name;
+        return;
       }
       try {
         j.run();
@@ -586,7 +594,7 @@ void BaselinesStage(const StageContext& x) {
   if (x.job)
     x.job->Step(
         [&] {
-          RunJobs(mine, x.p.workers, x.c.quiet);
+          RunJobs(mine, x.p.workers, x.c.quiet, [&] { return x.job->RankZeroFailedThisStep(); });
           return std::string();
         },
         {}, kStageWait_s);
