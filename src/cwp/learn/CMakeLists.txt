@@ -6,4 +6,6 @@ cwp_private_headers(cwp_learn learn)
 target_link_libraries(cwp_learn PUBLIC cwp_core "${TORCH_LIBRARIES}" PRIVATE ${CMAKE_DL_LIBS})
 cwp_add_test(mlp_test SOURCES mlp_test.cc LIBS cwp_learn)
 cwp_add_test(data_parallel_test SOURCES data_parallel_test.cc LIBS cwp_learn)
-cwp_add_test(job_channel_test SOURCES job_channel_test.cc LIBS cwp_learn)
+# The heartbeat and silence tests mostly sleep through their limits.
+cwp_add_test(job_channel_test SOURCES job_channel_test.cc LIBS cwp_learn
+             REALTIME "JobChannel.APartLongerThanTheSilenceLimit*:JobChannel.AProcessGoneSilent*")
