@@ -122,7 +122,8 @@ def run_segment(a, out, run):
     with open(os.path.join(out, "segments", f"{n}.start"), "w") as f:
         f.write(f"{start}\n")
     record = {"segment": n, "start_utc": datetime.datetime.utcfromtimestamp(start).isoformat(timespec="seconds")
-              + "Z", "commit": commit(), "config_sha256": sha256(CONFIG), "nice": a.nice, "exit": None,
+              + "Z", "commit": commit(), "cwp_sha256": sha256(os.path.abspath(a.cwp)),
+              "config_sha256": sha256(CONFIG), "nice": a.nice, "exit": None,
               "interrupted": True, "wall_s": 0.0, "peak_mb": None,
               "stages_before": done_stages(run) if os.path.isdir(run) else [], "stages_after": []}
     segments.append(record)
