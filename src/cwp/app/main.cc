@@ -423,7 +423,8 @@ void AddRun(CLI::App& app, Runner& run) {
   c_run->add_flag("--check", run_cmd->check,
                   "validate the config and print which stages would run; run nothing");
   c_run->add_flag("--quiet", run_cmd->quiet, "no progress on stderr");
-  AddJobFlags(*c_run, "processes of the job (the encoder and the evaluation are split)",
+  AddJobFlags(*c_run,
+              "processes of the job (the encoder, D-learning, baselines and evaluation are split)",
               run_cmd->world_size, run_cmd->rank, run_cmd->master);
   c_run->callback([&run, run_cmd] { run = [run_cmd] { return cwp::Commands().run(*run_cmd); }; });
 }

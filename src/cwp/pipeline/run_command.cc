@@ -363,7 +363,8 @@ struct StageContext {
   const RunPlan& p;
   const RunFiles& f;
   bool resume = false;        ///< the encoder may resume from its checkpoint
-  JobChannel* job = nullptr;  ///< a job of several processes: rank 0 writes, the others join
+  JobChannel* job = nullptr;  ///< a job of several processes: rank 0 runs every stage, the others
+                              ///< join the split ones
   bool writer() const { return !job || job->rank() == 0; }
 };
 
