@@ -118,7 +118,7 @@ SKIP_KEYS = {"name", "family_index", "per_family_instance_index", "run_name", "r
              "aggregate_name", "aggregate_unit"}
 
 
-def run_binary(build, binary, title, machine, out_dir):
+def run_binary(build, binary, title, out_dir):
     path = os.path.join(build, "bench", f"{binary}_bench")
     if not os.access(path, os.X_OK):
         sys.exit(f"readme_benchmarks: error: {path} is not an executable (build the benchmarks first)")
@@ -143,11 +143,11 @@ def run_binary(build, binary, title, machine, out_dir):
                      "; ".join(figures)])
     write_bench_table(os.path.join(out_dir, f"{binary}.json"), title, f"python3 bench/readme_benchmarks.py "
                       f"--build build --out docs/results/bench --only {binary}", {"binary": f"{binary}_bench"},
-                      HEADER, rows, [{"context": result["context"], "wall_s": wall, "machine": machine}])
+                      HEADER, rows, [{"context": result["context"], "wall_s": wall}])
     print(f"readme_benchmarks: {binary}_bench: {len(rows)} benchmarks in {wall:.0f} s", flush=True)
 
 
-def startup(build, runs, machine, out_dir):
+def startup(build, runs, out_dir):
     """Start-up: mean wall time of `runs` launches of four commands (the last fails on purpose)."""
     cwp = os.path.join(build, "cwp")
     with tempfile.TemporaryDirectory(prefix="cwp_startup_") as work:
@@ -179,7 +179,7 @@ def startup(build, runs, machine, out_dir):
     header = ["command", "runs", "wall time", "figure"]
     write_bench_table(os.path.join(out_dir, "startup.json"), "Start-up of a command",
                       "python3 bench/readme_benchmarks.py --build build --out docs/results/bench --only startup",
-                      {"runs": runs}, header, rows, [{"machine": machine}])
+                      {"runs": runs}, header, rows, [{}])
     print(f"readme_benchmarks: start-up: {len(rows)} commands x {runs} runs", flush=True)
 
 
@@ -195,14 +195,11 @@ def main():
         if name not in known:
             sys.exit(f"readme_benchmarks: error: --only {name}: not one of {', '.join(known)}")
     os.makedirs(a.out, exist_ok=True)
-    from peer_common import machine as machine_of  # noqa: E402
-
-    machine = machine_of()
     for binary, title in BINARIES:
         if not a.only or binary in a.only:
-            run_binary(a.build, binary, title, machine, a.out)
+            run_binary(a.build, binary, title, a.out)
     if not a.only or "startup" in a.only:
-        startup(a.build, a.startup_runs, machine, a.out)
+        startup(a.build, a.startup_runs, a.out)
 
 
 if __name__ == "__main__":

@@ -907,6 +907,12 @@ TEST(Cli, RunPipelineEndToEndAsAJobOfTwoProcesses) {
   fs::copy(two, one, fs::copy_options::recursive);
   ASSERT_EQ(RunCwp(run + " --quiet --out " + one.string() + " --from dlearning").exit_code, 0);
   const auto job_files = TreeHashes(two), one_files = TreeHashes(one);
+  // The outputs record their inputs' paths: the job's name its directory.
+  auto same_path = [&](std::string text) {
+    for (size_t at; (at = text.find(two.string())) != std::string::npos;)
+      text.replace(at, two.string().size(), one.string());
+    return text;
+  };
   int compared = 0, evaluations = 0;
   for (const auto& [rel, sha] : one_files) {
     const bool learned = rel.rfind("policy", 0) == 0 || rel.rfind("baselines/", 0) == 0;
@@ -914,12 +920,6 @@ TEST(Cli, RunPipelineEndToEndAsAJobOfTwoProcesses) {
         rel.rfind("eval/", 0) == 0 && fs::path(rel).filename() == "evaluation.json";
     if (!learned && !evaluation) continue;
     ASSERT_TRUE(job_files.count(rel)) << rel << ": not written by the job";
-    // The outputs record their inputs' paths: the job's name its directory.
-    auto same_path = [&](std::string text) {
-      for (size_t at; (at = text.find(two.string())) != std::string::npos;)
-        text.replace(at, two.string().size(), one.string());
-      return text;
-    };
     if (HowToCompare(rel) == Compare::kSkip) continue;
     if (fs::path(rel).extension() == ".json")
       EXPECT_EQ(WithoutTimes(ReadJson(one / rel)).dump(1),
