@@ -319,6 +319,31 @@ std::vector<T> ReadDataset(hid_t file_id, const std::string& name, hid_t mem_typ
   return out;
 }
 
+/// Rows start, start + stride, ... (`count` of them) of the (N, h, w) image
+/// dataset `ds` (named `name` in messages) as images.
+std::vector<GrayImage> ReadImageRows(hid_t ds, hsize_t start_row, hsize_t count, hsize_t stride,
+                                     hsize_t h, hsize_t w, const std::string& name,
+                                     const std::string& file) {
+  const H5Id space(H5Dget_space(ds));
+  const hsize_t start[3] = {start_row, 0, 0}, step[3] = {stride, 1, 1}, rows[3] = {count, h, w};
+  const hsize_t mem_dims[1] = {count * h * w};
+  const H5Id mem(H5Screate_simple(1, mem_dims, nullptr));
+  std::vector<std::uint8_t> bytes(static_cast<size_t>(count * h * w));
+  if (!space.ok() || !mem.ok() ||
+      H5Sselect_hyperslab(space.get(), H5S_SELECT_SET, start, step, rows, nullptr) < 0 ||
+      H5Dread(ds, H5T_NATIVE_UINT8, mem.get(), space.get(), H5P_DEFAULT, bytes.data()) < 0)
+    Fail(file, "checksum failure or corrupt data in dataset " + name);
+  std::vector<GrayImage> out;
+  out.reserve(static_cast<size_t>(count));
+  const size_t plane = static_cast<size_t>(h * w);
+  for (hsize_t i = 0; i < count; ++i) {
+    GrayImage g(static_cast<int>(w), static_cast<int>(h));
+    std::copy_n(bytes.data() + i * plane, plane, g.pixels.data());
+    out.push_back(std::move(g));
+  }
+  return out;
+}
+
 /// The (N, h, w) image dataset `name` read one trajectory at a time (rows
 /// [offsets[k], offsets[k+1]) into `images`(k)), so reading holds the frames once
 /// plus one trajectory's rows, not twice.
@@ -327,27 +352,10 @@ void ReadImagesByTrajectory(hid_t file_id, const std::string& name, hsize_t h, h
                             const std::function<std::vector<GrayImage>&(size_t)>& images) {
   const hsize_t n = static_cast<hsize_t>(offsets.back());
   const H5Id ds = OpenCheckedDataset<std::uint8_t>(file_id, name, {n, h, w}, file);
-  const H5Id space(H5Dget_space(ds.get()));
-  std::vector<std::uint8_t> rows;
-  for (size_t k = 0; k + 1 < offsets.size(); ++k) {
-    const hsize_t len = static_cast<hsize_t>(offsets[k + 1] - offsets[k]);
-    const hsize_t start[3] = {static_cast<hsize_t>(offsets[k]), 0, 0}, count[3] = {len, h, w};
-    const hsize_t mem_dims[1] = {len * h * w};
-    const H5Id mem(H5Screate_simple(1, mem_dims, nullptr));
-    rows.resize(static_cast<size_t>(len * h * w));
-    if (!mem.ok() ||
-        H5Sselect_hyperslab(space.get(), H5S_SELECT_SET, start, nullptr, count, nullptr) < 0 ||
-        H5Dread(ds.get(), H5T_NATIVE_UINT8, mem.get(), space.get(), H5P_DEFAULT, rows.data()) < 0)
-      Fail(file, "checksum failure or corrupt data in dataset " + name);
-    std::vector<GrayImage>& out = images(k);
-    out.reserve(static_cast<size_t>(len));
-    const size_t bytes = static_cast<size_t>(h * w);
-    for (hsize_t i = 0; i < len; ++i) {
-      GrayImage g(static_cast<int>(w), static_cast<int>(h));
-      std::copy_n(rows.data() + i * bytes, bytes, g.pixels.data());
-      out.push_back(std::move(g));
-    }
-  }
+  for (size_t k = 0; k + 1 < offsets.size(); ++k)
+    images(k) =
+        ReadImageRows(ds.get(), static_cast<hsize_t>(offsets[k]),
+                      static_cast<hsize_t>(offsets[k + 1] - offsets[k]), 1, h, w, name, file);
 }
 
 Eigen::MatrixXd RowsToMatrix(const std::vector<double>& v, long row0, long n, int cols) {
@@ -872,6 +880,19 @@ std::vector<double> ReadExtraColumns(hid_t f, const std::string& file, hsize_t n
   return extra;
 }
 
+// /trajectories/offset, checked to cut the N frames into T non-empty trajectories.
+std::vector<std::int64_t> ReadOffsets(hid_t f, const std::string& file, const FlightHeader& hd) {
+  std::vector<std::int64_t> offsets = ReadDataset<std::int64_t>(
+      f, "/trajectories/offset", H5T_NATIVE_INT64, {static_cast<hsize_t>(hd.T) + 1}, file);
+  if (offsets[0] != 0 || offsets[hd.T] != hd.N)
+    Fail(file, "inconsistent lengths: trajectory offsets do not span the " + std::to_string(hd.N) +
+                   " frames");
+  for (std::int64_t k = 0; k < hd.T; ++k)
+    if (offsets[k + 1] <= offsets[k])
+      Fail(file, "inconsistent lengths: trajectory " + std::to_string(k) + " has no frames");
+  return offsets;
+}
+
 // The frames of the file, cut into trajectories at `offsets`.
 struct FlightFrames {
   std::vector<std::int64_t> offsets;
@@ -910,16 +931,8 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, FrameImages i
   const std::vector<std::string> labels = ReadTrajectoryLabels(f, file, T);
   const hsize_t n = static_cast<hsize_t>(N), t = static_cast<hsize_t>(T);
   FlightFrames fr;
-  fr.offsets =
-      ReadDataset<std::int64_t>(f, "/trajectories/offset", H5T_NATIVE_INT64, {t + 1}, file);
+  fr.offsets = ReadOffsets(f, file, hd);
   fr.starts = ReadDataset<double>(f, "/trajectories/start", H5T_NATIVE_DOUBLE, {t, 3}, file);
-  const auto& offsets = fr.offsets;
-  if (offsets[0] != 0 || offsets[T] != N)
-    Fail(file, "inconsistent lengths: trajectory offsets do not span the " + std::to_string(N) +
-                   " frames");
-  for (std::int64_t k = 0; k < T; ++k)
-    if (offsets[k + 1] <= offsets[k])
-      Fail(file, "inconsistent lengths: trajectory " + std::to_string(k) + " has no frames");
   fr.tt = ReadDataset<double>(f, "/frames/t", H5T_NATIVE_DOUBLE, {n}, file);
   fr.p = ReadDataset<double>(f, "/frames/p_WB", H5T_NATIVE_DOUBLE, {n, 3}, file);
   fr.v = ReadDataset<double>(f, "/frames/v_WB", H5T_NATIVE_DOUBLE, {n, 3}, file);
@@ -940,6 +953,63 @@ FlightDataset ReadFlightDataset(const std::filesystem::path& path, FrameImages i
         [&](size_t k) -> std::vector<GrayImage>& { return data.trajectories[k].images_full; });
   data.Validate(file);
   return data;
+}
+
+struct FlightFrameReader::Impl {
+  std::string file;
+  H5Id h5, ds;
+  std::vector<std::int64_t> offsets;
+  hsize_t h = 0, w = 0;
+};
+
+FlightFrameReader::FlightFrameReader(const std::filesystem::path& path)
+    : impl_(std::make_shared<Impl>()) {
+  Impl& m = *impl_;
+  m.file = path.string();
+  m.h5 = OpenFlightFile(path);
+  FlightDataset header_only;
+  const FlightHeader hd = ReadFlightHeader(m.h5.get(), m.file, header_only);
+  if (hd.iw == 0) Fail(m.file, "no images (collected with --no-images?)");
+  m.offsets = ReadOffsets(m.h5.get(), m.file, hd);
+  m.h = static_cast<hsize_t>(hd.ih);
+  m.w = static_cast<hsize_t>(hd.iw);
+  m.ds = OpenCheckedDataset<std::uint8_t>(m.h5.get(), "/frames/image",
+                                          {static_cast<hsize_t>(hd.N), m.h, m.w}, m.file);
+}
+
+int FlightFrameReader::num_trajectories() const {
+  return static_cast<int>(impl_->offsets.size()) - 1;
+}
+int FlightFrameReader::width() const { return static_cast<int>(impl_->w); }
+int FlightFrameReader::height() const { return static_cast<int>(impl_->h); }
+
+std::vector<GrayImage> FlightFrameReader::Read(int trajectory, int stride) const {
+  const Impl& m = *impl_;
+  CWP_THROW_IF(trajectory < 0 || trajectory >= num_trajectories(), m.file, ": trajectory ",
+               trajectory, " out of range (the file has ", num_trajectories(), ")");
+  CWP_THROW_IF(stride < 1, m.file, ": frame stride must be >= 1, got ", stride);
+  const std::int64_t begin = m.offsets[trajectory], len = m.offsets[trajectory + 1] - begin;
+  const hsize_t count = static_cast<hsize_t>((len + stride - 1) / stride);
+  return ReadImageRows(m.ds.get(), static_cast<hsize_t>(begin), count, static_cast<hsize_t>(stride),
+                       m.h, m.w, "/frames/image", m.file);
+}
+
+TrajectoryFrames FramesOf(const FlightFrameReader& reader) {
+  return [reader](int trajectory, int stride) { return reader.Read(trajectory, stride); };
+}
+
+TrajectoryFrames FramesInMemory(const FlightDataset& data) {
+  return [&data](int trajectory, int stride) {
+    CWP_THROW_IF(trajectory < 0 || trajectory >= static_cast<int>(data.trajectories.size()),
+                 "flight dataset: trajectory ", trajectory, " out of range");
+    CWP_THROW_IF(stride < 1, "flight dataset: frame stride must be >= 1, got ", stride);
+    const FlightTrajectory& tr = data.trajectories[trajectory];
+    CWP_THROW_IF(tr.images.empty() && tr.size() > 0, "flight dataset: trajectory ", trajectory,
+                 " (", tr.label, ") has no images (collected with --no-images?)");
+    std::vector<GrayImage> out;
+    for (int i = 0; i < tr.size(); i += stride) out.push_back(tr.images[i]);
+    return out;
+  };
 }
 
 Dataset ToTrajectoryDataset(const FlightDataset& data, std::optional<Eigen::Vector3d> r_star) {

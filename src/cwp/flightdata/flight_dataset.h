@@ -50,6 +50,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -166,6 +167,39 @@ enum class FrameImages { kNone, kLearning, kAll };
 /// the frames read plus one trajectory's rows).
 FlightDataset ReadFlightDataset(const std::filesystem::path& path,
                                 FrameImages images = FrameImages::kLearning);
+
+/// The learning-resolution frames 0, stride, 2 stride, ... of one trajectory.
+/// Commands that visit the trajectories one at a time (encoder training, the
+/// latent dataset) take their frames through this, so that they can read them
+/// from the file instead of holding every frame.
+using TrajectoryFrames = std::function<std::vector<GrayImage>(int trajectory, int stride)>;
+
+/// Reads one trajectory's learning-resolution frames at a time from a flight
+/// dataset file (a strided HDF5 hyperslab: with stride s only every s-th frame
+/// is decompressed into memory). The file is checked as ReadFlightDataset checks
+/// it; it must hold images. Copies share the open file. Not thread-safe.
+class FlightFrameReader {
+ public:
+  /// Throws a one-line cwp::Error naming the file (as ReadFlightDataset), also
+  /// when it stores no images.
+  explicit FlightFrameReader(const std::filesystem::path& path);
+  int num_trajectories() const;
+  int width() const;
+  int height() const;
+  /// Frames 0, stride, 2 stride, ... of `trajectory`; throws cwp::Error for an
+  /// index out of range, a stride < 1, or a corrupt chunk.
+  std::vector<GrayImage> Read(int trajectory, int stride = 1) const;
+
+ private:
+  struct Impl;
+  std::shared_ptr<Impl> impl_;
+};
+
+/// The reader's frames.
+TrajectoryFrames FramesOf(const FlightFrameReader& reader);
+/// The frames held by `data` (read with FrameImages::kLearning or built in
+/// memory); `data` must outlive the function.
+TrajectoryFrames FramesInMemory(const FlightDataset& data);
 
 /// The foundation's trajectory dataset: x = p_WB - r* (n = 3), u = v_cmd (m = 3),
 /// one Trajectory per flight (label kept). Uses `r_star` when given, else

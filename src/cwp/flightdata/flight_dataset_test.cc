@@ -145,6 +145,48 @@ TEST_F(FlightDatasetTest, RoundTripIsExactWithImages) {
   EXPECT_FALSE(d.trajectories[0].images_full.empty());
 }
 
+TEST_F(FlightDatasetTest, FrameReaderReadsOneTrajectoryAtAStride) {
+  const FlightDataset d = MakeData(true, true);
+  const fs::path p = dir_ / "frames.h5";
+  WriteFlightDataset(p, d);
+  const FlightFrameReader reader(p);
+  ASSERT_EQ(reader.num_trajectories(), static_cast<int>(d.trajectories.size()));
+  EXPECT_EQ(reader.width(), d.trajectories[0].images[0].width);
+  EXPECT_EQ(reader.height(), d.trajectories[0].images[0].height);
+  const TrajectoryFrames from_file = FramesOf(reader), in_memory = FramesInMemory(d);
+  for (int k = 0; k < reader.num_trajectories(); ++k)
+    for (int stride : {1, 2, 3, 7, 1000}) {
+      const std::vector<GrayImage> a = from_file(k, stride), b = in_memory(k, stride);
+      const int n = d.trajectories[k].size();
+      ASSERT_EQ(static_cast<int>(a.size()), (n + stride - 1) / stride) << k << " " << stride;
+      ASSERT_EQ(a.size(), b.size());
+      for (size_t i = 0; i < a.size(); ++i) {
+        EXPECT_EQ(a[i].pixels, b[i].pixels) << k << " " << stride << " " << i;
+        EXPECT_EQ(a[i].pixels, d.trajectories[k].images[i * stride].pixels);
+      }
+    }
+  // Bad requests and files without frames: one-line errors naming what is wrong.
+  auto error = [](auto f) {
+    try {
+      f();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(error([&] { reader.Read(3); }).find("trajectory 3 out of range (the file has 3)"),
+            std::string::npos);
+  EXPECT_NE(error([&] { reader.Read(0, 0); }).find("stride must be >= 1"), std::string::npos);
+  EXPECT_NE(error([&] { in_memory(-1, 1); }).find("trajectory -1 out of range"), std::string::npos);
+  WriteFlightDataset(dir_ / "numeric.h5", MakeData(false));
+  const std::string none = error([&] { FlightFrameReader r(dir_ / "numeric.h5"); });
+  EXPECT_NE(none.find("numeric.h5: no images"), std::string::npos) << none;
+  EXPECT_NE(error([&] { FlightFrameReader r(dir_ / "absent.h5"); }).find("no such file"),
+            std::string::npos);
+  const FlightDataset numeric = ReadFlightDataset(dir_ / "numeric.h5");
+  EXPECT_NE(error([&] { FramesInMemory(numeric)(0, 1); }).find("has no images"), std::string::npos);
+}
+
 TEST_F(FlightDatasetTest, RoundTripWithoutImagesAndEmpty) {
   FlightDataset d = MakeData(false);
   d.r_star.reset();

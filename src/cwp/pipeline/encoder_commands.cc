@@ -196,12 +196,12 @@ namespace {
 // TrainEncoder with progress, SIGINT/SIGTERM ending the epoch early (the
 // checkpoint stays; --resume continues).
 EncoderTrainSummary TrainWithProgress(const EncoderTrainOptions& o, const FlightDataset& data,
-                                      const TrainEncoderCommand& c,
+                                      const TrajectoryFrames& frames, const TrainEncoderCommand& c,
                                       const DistributedOptions& distributed) {
   const StopSignals stop;
   Progress progress("train-encoder", c.quiet || distributed.rank > 0);
   return TrainEncoder(
-      o, data, c.out, c.resume,
+      o, data, frames, c.out, c.resume,
       [&](const EncoderTrainProgress& p) {
         char detail[64];
         std::snprintf(detail, sizeof detail, "steps (epoch %d/%d)  loss %.4f", p.epoch, p.epochs,
@@ -249,15 +249,16 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
   if (c.seed >= 0) o.seed = static_cast<std::uint64_t>(c.seed);
   o.Validate();
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
-  const FlightDataset data = ReadFlightDataset(c.data, FrameImages::kLearning);
+  // The numeric data whole, the frames from the file one trajectory at a time.
+  const FlightDataset data = ReadFlightDataset(c.data, FrameImages::kNone);
   CWP_THROW_IF(!data.r_star, c.data.string(),
                ": the dataset has no r* (not made by `cwp collect`?)");
-  CWP_THROW_IF(data.trajectories.empty() || data.trajectories[0].images.empty(), c.data.string(),
-               ": no images (collected with --no-images?)");
+  CWP_THROW_IF(data.trajectories.empty(), c.data.string(), ": no trajectories");
+  const FlightFrameReader frames(c.data);
   const DistributedOptions distributed = DistributedOf(c);
   const int threads = ConfigureThreads(c.threads);
   if (distributed.rank == 0) EnsureDirectory(c.out);
-  const EncoderTrainSummary s = TrainWithProgress(o, data, c, distributed);
+  const EncoderTrainSummary s = TrainWithProgress(o, data, FramesOf(frames), c, distributed);
   if (!c.quiet && distributed.rank == 0) std::fprintf(stderr, "\n");
   if (distributed.rank > 0) {  // rank 0 writes the outputs
     if (!c.quiet)
@@ -269,7 +270,8 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
                " epoch(s) checkpointed in ", c.out.string(), ": rerun with --resume to continue");
 
   const ImageEncoder encoder = ImageEncoder::Load(c.out);
-  const double latency_ms = MedianEncodeLatencyMs(encoder, data.trajectories[0].images[0], threads);
+  const double latency_ms =
+      MedianEncodeLatencyMs(encoder, frames.Read(0, data.trajectories[0].size())[0], threads);
   const json pca = WriteLatentPca(c.out / "latent_pca.png", encoder, data);
   WriteLossFigure(c.out / "training_loss.png", s);
   const json report = {{"format", "cwp-encoder-report"},
@@ -312,8 +314,9 @@ void WriteLatentCsv(const fs::path& data_path, const fs::path& encoder_dir, cons
                     int stride, bool quiet) {
   CWP_THROW_IF(stride < 1, "--stride must be >= 1, got ", stride);
   const ImageEncoder encoder = ImageEncoder::Load(encoder_dir);
-  const FlightDataset data = ReadFlightDataset(data_path, FrameImages::kLearning);
+  const FlightDataset data = ReadFlightDataset(data_path, FrameImages::kNone);
   CWP_THROW_IF(!data.r_star, data_path.string(), ": the dataset has no r*");
+  const FlightFrameReader frames(data_path);
   const json render = RenderSectionOf(data);
   CameraSetup cam =
       ParseCameraSetup(ConfigFromRenderJson(render), data_path.string() + " (render config)",
@@ -329,9 +332,10 @@ void WriteLatentCsv(const fs::path& data_path, const fs::path& encoder_dir, cons
   const Eigen::VectorXd s_star =
       encoder.Encode(DesiredImage(cam, renderer.MakeRenderFn(CameraMount()), *data.r_star));
   Progress progress("latent", quiet);
-  WriteCsv(csv, BuildLatentDataset(encoder, data, s_star, stride, [&](int done, int total) {
-             progress.Update(done, total, "trajectories encoded");
-           }));
+  WriteCsv(csv, BuildLatentDataset(encoder, data, FramesOf(frames), s_star, stride,
+                                   [&](int done, int total) {
+                                     progress.Update(done, total, "trajectories encoded");
+                                   }));
 }
 
 int RunEncodeDatasetCommand(const fs::path& data_path, const fs::path& encoder_dir,

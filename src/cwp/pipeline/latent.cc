@@ -13,6 +13,17 @@ namespace cwp {
 Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
                            const Eigen::VectorXd& s_star, int stride,
                            const std::function<void(int done, int total)>& progress) {
+  for (size_t k = 0; k < data.trajectories.size(); ++k) {
+    const FlightTrajectory& tr = data.trajectories[k];
+    CWP_THROW_IF(tr.images.empty() && tr.size() > 0, "latent dataset: trajectory ", k, " (",
+                 tr.label, ") has no images");
+  }
+  return BuildLatentDataset(encoder, data, FramesInMemory(data), s_star, stride, progress);
+}
+
+Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
+                           const TrajectoryFrames& frames, const Eigen::VectorXd& s_star,
+                           int stride, const std::function<void(int done, int total)>& progress) {
   const int d = encoder.options().latent_dim;
   CWP_THROW_IF(s_star.size() != d, "latent dataset: s* has ", s_star.size(),
                " entries, the encoder ", d);
@@ -22,20 +33,18 @@ Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& dat
   out.m = 3;
   for (size_t k = 0; k < data.trajectories.size(); ++k) {
     const FlightTrajectory& tr = data.trajectories[k];
-    CWP_THROW_IF(tr.images.empty() && tr.size() > 0, "latent dataset: trajectory ", k, " (",
-                 tr.label, ") has no images");
-    std::vector<GrayImage> frames;
+    const std::vector<GrayImage> images = frames(static_cast<int>(k), stride);
     std::vector<int> rows;
-    for (int i = 0; i < tr.size(); i += stride) {
-      frames.push_back(tr.images[i]);
-      rows.push_back(i);
-    }
+    for (int i = 0; i < tr.size(); i += stride) rows.push_back(i);
+    CWP_THROW_IF(images.size() != rows.size(), "latent dataset: trajectory ", k, " (", tr.label,
+                 ") has ", tr.size(), " frames in the data but ", images.size(),
+                 " images at stride ", stride, " (frames of another data set?)");
     const int total = static_cast<int>(data.trajectories.size());
     if (rows.size() < 2) {
       if (progress) progress(static_cast<int>(k) + 1, total);
       continue;
     }
-    const Eigen::MatrixXd s = encoder.EncodeBatch(frames);
+    const Eigen::MatrixXd s = encoder.EncodeBatch(images);
     Trajectory t;
     t.label = tr.label;
     t.t.resize(static_cast<Eigen::Index>(rows.size()));

@@ -24,6 +24,12 @@ namespace cwp {
 Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
                            const Eigen::VectorXd& s_star, int stride = 1,
                            const std::function<void(int done, int total)>& progress = {});
+/// The same with the frames read one trajectory at a time through `frames` (a
+/// FlightFrameReader: one trajectory's frames in memory; `data` needs none).
+Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
+                           const TrajectoryFrames& frames, const Eigen::VectorXd& s_star,
+                           int stride = 1,
+                           const std::function<void(int done, int total)>& progress = {});
 
 /// How the latent dataset is sampled, derived from the data instead of set:
 /// the encoder's frame-to-frame jitter sigma (per latent component, from second

@@ -196,6 +196,18 @@ struct EncoderTrainSummary {
 /// `job`, when given, is the job's channel (cwp run holds one for all its
 /// stages) and replaces a group of this training's own; `distributed` still
 /// says how BatchNorm is shared.
+///
+/// Memory: the frames are read one trajectory at a time through `frames` (a
+/// FlightFrameReader reads them from the file) and only every
+/// `frame_stride`-th is kept, as 1 byte a pixel at the input size, with the
+/// images of the held-out frames and of at most ~4000 training frames (the
+/// retrieval reference); `data` needs no images then (FrameImages::kNone).
+EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& options, const FlightDataset& data,
+                                 const TrajectoryFrames& frames, const std::filesystem::path& dir,
+                                 bool resume, const EncoderProgressFn& progress = {},
+                                 const DistributedOptions& distributed = {},
+                                 const JobChannel* job = nullptr);
+/// The same with the frames `data` holds (FramesInMemory).
 EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& options, const FlightDataset& data,
                                  const std::filesystem::path& dir, bool resume,
                                  const EncoderProgressFn& progress = {},

@@ -117,7 +117,10 @@ TEST(EncoderTest, Correlations) {
   EXPECT_NEAR(SpearmanCorrelation({5, 5, 7}, {1, 2, 3}), 0.8660254037844386, 1e-12);
 }
 
-// A small simulated dataset: 8 PBVS flights of the kinematic vehicle, 32x24 frames.
+fs::path SmallDatasetPath() { return cwp::testing_util::TestTempPath("encoder_test_data.h5"); }
+
+// A small simulated dataset: 8 PBVS flights of the kinematic vehicle, 32x24 frames
+// (written to SmallDatasetPath()).
 const FlightDataset& SmallDataset() {
   static const FlightDataset data = [] {
     CollectOptions o;
@@ -131,7 +134,7 @@ const FlightDataset& SmallDataset() {
     so.painting_centre_W = TargetPosition(o.scenario);
     so.painting_centre_W.x() = 0.0;
     const SceneRenderer renderer(so, CameraIntrinsics::TelloEdu().Scaled(32, 24));
-    const fs::path path = cwp::testing_util::TestTempPath("encoder_test_data.h5");
+    const fs::path path = SmallDatasetPath();
     {
       FlightDatasetWriter w(path);
       Collect(o, renderer.MakeRenderFn(CameraMount()), w);
@@ -226,6 +229,30 @@ TEST(EncoderTest, ResumeEqualsAnUninterruptedRunAndCorruptionIsRefused) {
     EXPECT_NE(std::string(e.what()).find("SHA-256 does not match checkpoint.json"),
               std::string::npos)
         << e.what();
+  }
+  // Frames read from the file one trajectory at a time, the numeric data without
+  // images: the same training, byte for byte.
+  const fs::path c = cwp::testing_util::TestTempPath("encoder_test_c");
+  fs::remove_all(c);
+  const FlightDataset numeric = ReadFlightDataset(SmallDatasetPath(), FrameImages::kNone);
+  const FlightFrameReader reader(SmallDatasetPath());
+  const EncoderTrainSummary streamed = TrainEncoder(o, numeric, FramesOf(reader), c, false);
+  EXPECT_EQ(ReadFile(c / "encoder.pt"), ReadFile(a / "encoder.pt"));
+  EXPECT_EQ(streamed.quality.spearman, resumed.quality.spearman);
+  EXPECT_EQ(streamed.quality.nn_median_cm, resumed.quality.nn_median_cm);
+  // Frames that do not match the data (one missing): refused, naming the trajectory.
+  const TrajectoryFrames short_frames = [&](int k, int stride) {
+    std::vector<GrayImage> v = reader.Read(k, stride);
+    if (k == 3) v.pop_back();
+    return v;
+  };
+  try {
+    TrainEncoder(o, numeric, short_frames, c, false);
+    FAIL() << "mismatched frames accepted";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("trajectory 3 has"), std::string::npos) << what;
+    EXPECT_NE(what.find("frames of another data set"), std::string::npos) << what;
   }
   // Other options: refused.
   EncoderTrainOptions other = o;

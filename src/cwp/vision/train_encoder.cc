@@ -14,6 +14,7 @@
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
 #include "cwp/core/hash.h"
+#include "cwp/core/image_resize.h"
 #include "cwp/core/json_seal.h"
 #include "cwp/core/json_strict.h"
 #include "cwp/learn/data_parallel.h"
@@ -28,30 +29,68 @@ using json = nlohmann::json;
 
 namespace {
 
-// The frames used for training or validation.
+// The frames used for training or validation. The frames are held as bytes at
+// the encoder's input size, 1 byte a pixel; a batch converts its rows to [0,1]
+// (UnitImages), so the float images of the whole set are never in memory.
 struct FrameSet {
   std::vector<int> traj, frame;           // origin of each sample
   std::vector<std::vector<int>> by_traj;  // sample indices per trajectory, in time order
-  std::vector<GrayImage> images;
   std::vector<Eigen::Vector3d> r;
-  torch::Tensor x_unit, r_m;  // (N,1,H,W) in [0,1]; (N,3) [m]
+  torch::Tensor x_bytes, r_m;     // (N,1,H,W) uint8; (N,3) [m]
+  std::vector<int> kept;          // the samples whose images are kept, ascending
+  std::vector<GrayImage> images;  // their images (as read)
+  int size() const { return static_cast<int>(traj.size()); }
 };
 
-FrameSet Gather(const FlightDataset& data, const std::vector<int>& trajectories, int stride,
-                const EncoderOptions& enc) {
+// Rows of FrameSet::x_bytes as (B,1,H,W) floats in [0,1]: the float operations
+// of ImagesToUnitTensor (a byte times 1/255 in float).
+torch::Tensor UnitImages(const torch::Tensor& bytes) {
+  return bytes.to(torch::kFloat32).mul_(1.0f / 255.0f);
+}
+
+// The number of frames 0, stride, ... of `trajectories`.
+long CountFrames(const FlightDataset& data, const std::vector<int>& trajectories, int stride) {
+  long n = 0;
+  for (int t : trajectories) n += (data.trajectories[t].size() + stride - 1) / stride;
+  return n;
+}
+
+// Frames 0, stride, ... of `trajectories`, read one trajectory at a time through
+// `frames`, keeping the images of every `keep_every`-th sample.
+FrameSet Gather(const FlightDataset& data, const TrajectoryFrames& frames,
+                const std::vector<int>& trajectories, int stride, const EncoderOptions& enc,
+                int keep_every) {
+  const long n = CountFrames(data, trajectories, stride);
   FrameSet s;
   s.by_traj.resize(trajectories.size());
+  const int W = enc.input_width, H = enc.input_height;
+  const size_t plane = static_cast<size_t>(W) * H;
+  s.x_bytes = torch::empty({n, 1, H, W}, torch::kUInt8);
+  std::uint8_t* out = s.x_bytes.data_ptr<std::uint8_t>();
   for (size_t ti = 0; ti < trajectories.size(); ++ti) {
     const FlightTrajectory& tr = data.trajectories[trajectories[ti]];
-    for (int i = 0; i < tr.size(); i += stride) {
-      s.by_traj[ti].push_back(static_cast<int>(s.images.size()));
+    std::vector<GrayImage> images = frames(trajectories[ti], stride);
+    CWP_THROW_IF(static_cast<long>(images.size()) != (tr.size() + stride - 1) / stride,
+                 "encoder training: trajectory ", trajectories[ti], " has ", tr.size(),
+                 " frames in the data but ", images.size(), " images at stride ", stride,
+                 " (frames of another data set?)");
+    for (size_t j = 0; j < images.size(); ++j) {
+      const int i = static_cast<int>(j) * stride;
+      const int sample = s.size();
+      GrayImage& g = images[j];
+      CWP_THROW_IF(g.empty(), "encoder: empty image ", sample);
+      const GrayImage& in = (g.width == W && g.height == H) ? g : ResizeArea(g, W, H);
+      std::copy_n(in.pixels.data(), plane, out + static_cast<size_t>(sample) * plane);
+      s.by_traj[ti].push_back(sample);
       s.traj.push_back(static_cast<int>(ti));
       s.frame.push_back(i);
-      s.images.push_back(tr.images[i]);
       s.r.push_back(tr.p_WB.row(i).transpose());
+      if (sample % keep_every == 0) {
+        s.kept.push_back(sample);
+        s.images.push_back(std::move(g));
+      }
     }
   }
-  s.x_unit = ImagesToUnitTensor(s.images, enc.input_width, enc.input_height);
   s.r_m = torch::empty({static_cast<long>(s.r.size()), 3}, torch::kFloat32);
   auto a = s.r_m.accessor<float, 2>();
   for (size_t i = 0; i < s.r.size(); ++i)
@@ -111,7 +150,7 @@ Terms ValidationLoss(ImageEncoder::Impl& m, const FrameSet& val, int batch, std:
   torch::NoGradGuard no_grad;
   m.psi->eval();
   m.phi->eval();
-  std::vector<int> perm(val.images.size());
+  std::vector<int> perm(val.size());
   std::iota(perm.begin(), perm.end(), 0);
   std::mt19937_64 rng(MixSeed(seed, 0x7A1));
   std::shuffle(perm.begin(), perm.end(), rng);
@@ -121,7 +160,7 @@ Terms ValidationLoss(ImageEncoder::Impl& m, const FrameSet& val, int batch, std:
     const size_t e = std::min(perm.size(), b + batch);
     torch::Tensor idx = torch::from_blob(perm.data() + b, {static_cast<long>(e - b)}, torch::kInt32)
                             .to(torch::kLong);
-    const torch::Tensor x = NormalizeImages(val.x_unit.index_select(0, idx));
+    const torch::Tensor x = NormalizeImages(UnitImages(val.x_bytes.index_select(0, idx)));
     const torch::Tensor r = val.r_m.index_select(0, idx);
     std::vector<Eigen::Vector3d> rr;
     for (size_t i = b; i < e; ++i) rr.push_back(val.r[perm[i]]);
@@ -293,7 +332,7 @@ Terms TrainEpoch(const EncoderTrainOptions& o, int epoch, const FrameSet& train,
                  const EncoderProgressFn& progress, bool& interrupted) {
   std::mt19937_64 rng(MixSeed(o.seed, static_cast<std::uint64_t>(epoch)));
   torch::manual_seed(MixSeed(o.seed ^ 0xA5A5, static_cast<std::uint64_t>(epoch)));
-  std::vector<int> perm(train.images.size());
+  std::vector<int> perm(train.size());
   std::iota(perm.begin(), perm.end(), 0);
   std::shuffle(perm.begin(), perm.end(), rng);
   m.psi->train();
@@ -305,7 +344,8 @@ Terms TrainEpoch(const EncoderTrainOptions& o, int epoch, const FrameSet& train,
         StepBatch(train, perm, cursor, plan.anchors, o.batch_size, plan.window, rng);
     const torch::Tensor it =
         torch::from_blob(idx.data(), {static_cast<long>(idx.size())}, torch::kLong);
-    const torch::Tensor x = NormalizeImages(Augment(train.x_unit.index_select(0, it), o, rng));
+    const torch::Tensor x =
+        NormalizeImages(Augment(UnitImages(train.x_bytes.index_select(0, it)), o, rng));
     std::vector<Eigen::Vector3d> rr;
     for (long i : idx) rr.push_back(train.r[i]);
     const torch::Tensor r = train.r_m.index_select(0, it);
@@ -375,14 +415,9 @@ void SaveTrainedEncoder(const fs::path& dir, const ImageEncoder& encoder, const 
                         const FrameSet& val, const EncoderTrainOptions& o, const json& options_json,
                         const std::string& fingerprint, EncoderTrainSummary& summary,
                         const DistributedOptions& distributed) {
-  std::vector<GrayImage> ref;
   std::vector<Eigen::Vector3d> ref_r;
-  const size_t ref_stride = std::max<size_t>(1, train.images.size() / 4000);
-  for (size_t i = 0; i < train.images.size(); i += ref_stride) {
-    ref.push_back(train.images[i]);
-    ref_r.push_back(train.r[i]);
-  }
-  summary.quality = MeasureEncoderQuality(encoder, val.images, val.r, ref, ref_r, o.seed);
+  for (int i : train.kept) ref_r.push_back(train.r[i]);
+  summary.quality = MeasureEncoderQuality(encoder, val.images, val.r, train.images, ref_r, o.seed);
   const json history = EncoderHistoryJson(summary.history);
   encoder.Save(dir, json{{"training", options_json},
                          {"data", fingerprint},
@@ -399,16 +434,23 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
                                  const fs::path& dir, bool resume,
                                  const EncoderProgressFn& progress,
                                  const DistributedOptions& distributed, const JobChannel* job) {
+  for (size_t t = 0; t < data.trajectories.size(); ++t)
+    CWP_THROW_IF(data.trajectories[t].images.empty() && data.trajectories[t].size() > 0,
+                 "encoder training: trajectory ", t,
+                 " has no images (collected with --no-images?)");
+  return TrainEncoder(o, data, FramesInMemory(data), dir, resume, progress, distributed, job);
+}
+
+EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDataset& data,
+                                 const TrajectoryFrames& frames, const fs::path& dir, bool resume,
+                                 const EncoderProgressFn& progress,
+                                 const DistributedOptions& distributed, const JobChannel* job) {
   o.Validate();
   distributed.Validate();
   CWP_THROW_IF(resume && distributed.enabled(),
                "encoder training: --resume is for one process (rerun the job from the start)");
   const bool writer = distributed.rank == 0;
   const auto wall0 = std::chrono::steady_clock::now();
-  for (size_t t = 0; t < data.trajectories.size(); ++t)
-    CWP_THROW_IF(data.trajectories[t].images.empty() && data.trajectories[t].size() > 0,
-                 "encoder training: trajectory ", t,
-                 " has no images (collected with --no-images?)");
   EncoderTrainSummary summary;
   summary.val_trajectories = ValidationTrajectories(static_cast<int>(data.trajectories.size()),
                                                     o.validation_fraction, o.seed);
@@ -416,10 +458,14 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   for (int t = 0; t < static_cast<int>(data.trajectories.size()); ++t)
     if (!std::binary_search(summary.val_trajectories.begin(), summary.val_trajectories.end(), t))
       train_traj.push_back(t);
-  const FrameSet train = Gather(data, train_traj, o.frame_stride, o.encoder);
-  const FrameSet val = Gather(data, summary.val_trajectories, o.frame_stride, o.encoder);
-  summary.train_images = static_cast<int>(train.images.size());
-  summary.val_images = static_cast<int>(val.images.size());
+  // The retrieval reference: at most ~4000 training frames, evenly spread.
+  const int reference_every =
+      static_cast<int>(std::max(1L, CountFrames(data, train_traj, o.frame_stride) / 4000));
+  const FrameSet train =
+      Gather(data, frames, train_traj, o.frame_stride, o.encoder, reference_every);
+  const FrameSet val = Gather(data, frames, summary.val_trajectories, o.frame_stride, o.encoder, 1);
+  summary.train_images = train.size();
+  summary.val_images = val.size();
   CWP_THROW_IF(summary.train_images < o.batch_size, "encoder training: only ", summary.train_images,
                " training frames for batch_size ", o.batch_size);
 
@@ -441,7 +487,7 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
 
   EpochPlan plan;
   plan.anchors = std::max(1, static_cast<int>(std::lround(o.batch_size * (1 - o.near_fraction))));
-  plan.steps = static_cast<int>((train.images.size() + plan.anchors - 1) / plan.anchors);
+  plan.steps = (train.size() + plan.anchors - 1) / plan.anchors;
   plan.window = std::max(1, o.near_window_frames / o.frame_stride);
   plan.total_steps = (o.epochs - start_epoch) * plan.steps;
   plan.wall0 = wall0;
