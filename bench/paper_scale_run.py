@@ -7,10 +7,13 @@ than one working session. This script runs `cwp run` on it in a persistent
 directory and, when it is stopped (a session's end, a kill), runs it again: `cwp
 run` keeps every finished stage and the encoder resumes from its last epoch, so the
 outputs equal an uninterrupted run's (docs/artefacts.md). Each invocation is one
-*segment*, run at `nice` (so that other work on the machine keeps its cores); the segments are recorded in OUT/segments.json with
-their wall time, peak resident memory (sampled every minute, so a segment
-stopped with its driver keeps what was seen) and exit status, and each one's
-log is OUT/segments/N.log.
+*segment*, `cwp run --until STAGE` for the next stage not done, run at `nice` (so
+that other work on the machine keeps its cores), so that a segment's peak memory
+is one stage's; the segments are recorded in OUT/segments.json with their stage,
+the binary's commit (a COMMIT file beside a copied binary), wall time, peak
+resident memory (sampled every minute, so a segment stopped with its driver keeps
+what was seen; the exact peak when it ends) and exit status, and each one's log
+is OUT/segments/N.log (the stages it ran are read from it).
 
     python3 bench/paper_scale_run.py --cwp build/cwp --out DIR [--nice 19]
     python3 bench/paper_scale_run.py --out DIR --status
@@ -18,8 +21,8 @@ log is OUT/segments/N.log.
 
 --json (once the run is complete) writes the time and memory table: every
 stage's own seconds (from its stamp in OUT/run/stages; the encoder's as the sum
-of its epochs, which spans segments), the data set's size and the largest peak
-resident memory of any segment; --metrics copies the run's metrics.json (the
+of its epochs, which spans segments), the peak resident memory of the segments
+that ran it (and which binaries they were), the data set's size; --metrics copies the run's metrics.json (the
 results table's source, `cwp tables`). Stage seconds are measured while other
 work may have shared the machine: the segments' record says when.
 """
@@ -29,7 +32,6 @@ import hashlib
 import json
 import os
 import re
-import resource
 import shutil
 import subprocess
 import sys
@@ -41,7 +43,7 @@ from peer_common import write_bench_table  # noqa: E402
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, "configs", "run_paper.json")
 STAGES = ["collect", "encoder", "latent", "dlearning", "baselines", "evaluate", "report"]
-HEADER = ["stage", "wall [s]", "what"]
+HEADER = ["stage", "wall [s]", "peak resident [MB]", "segments (binary)", "what"]
 
 
 def sha256(path):
@@ -109,20 +111,56 @@ def reconcile(out, segments):
     return segments
 
 
-def run_segment(a, out, run):
-    """One `cwp run` invocation at `nice`, its log streamed to OUT/segments/N.log.
-    The record is written when the segment starts and every minute after, so a
-    driver stopped with it leaves its start, time so far and peak memory."""
+def binary_commit(cwp):
+    """The commit the binary was built at: a COMMIT file beside it (a copied
+    binary), else None."""
+    path = os.path.join(os.path.dirname(os.path.abspath(cwp)), "COMMIT")
+    return open(path).read().strip() if os.path.exists(path) else None
+
+
+def stages_in_log(out, n):
+    """The stages segment n started, from its log's "[run] STAGE ..." lines."""
+    log = os.path.join(out, "segments", f"{n}.log")
+    if not os.path.exists(log):
+        return []
+    text = open(log, errors="replace").read()
+    return [s for s in STAGES if re.search(r"\[run\] " + s + r" +\.\.\.", text)]
+
+
+def wait_sampling(child, record, out, segments, t0):
+    """Waits for `child`, sampling its peak memory into `record` every minute;
+    returns (exit code, the child's own peak resident memory [MB])."""
+    last = time.monotonic()
+    while True:
+        pid, status, usage = os.wait4(child.pid, os.WNOHANG)
+        if pid:
+            child.returncode = os.waitstatus_to_exitcode(status)
+            return child.returncode, usage.ru_maxrss / 1024.0
+        if time.monotonic() - last >= 60:
+            last = time.monotonic()
+            record["peak_mb"] = peak_mb_of(child.pid) or record["peak_mb"]
+            record["wall_s"] = last - t0
+            write_segments(out, segments)
+        time.sleep(1)
+
+
+def run_segment(a, out, run, stage):
+    """One `cwp run --until STAGE` invocation at `nice` (so each segment runs one
+    stage, or part of the encoder's, and its peak memory is that stage's), its
+    log streamed to OUT/segments/N.log. The record is written when the segment
+    starts and every minute after, so a driver stopped with it leaves its start,
+    time so far and peak memory."""
     os.makedirs(os.path.join(out, "segments"), exist_ok=True)
     segments = reconcile(out, read_segments(out))
     n = max([s["segment"] for s in segments], default=0) + 1
     log = os.path.join(out, "segments", f"{n}.log")
-    cmd = [os.path.abspath(a.cwp), "run", "--config", CONFIG, "--out", run]
+    cmd = [os.path.abspath(a.cwp), "run", "--config", CONFIG, "--out", run, "--until", stage]
     start = time.time()
     with open(os.path.join(out, "segments", f"{n}.start"), "w") as f:
         f.write(f"{start}\n")
     record = {"segment": n, "start_utc": datetime.datetime.utcfromtimestamp(start).isoformat(timespec="seconds")
-              + "Z", "commit": commit(), "cwp_sha256": sha256(os.path.abspath(a.cwp)),
+              + "Z", "stage": stage, "commit": commit(), "binary_commit": binary_commit(a.cwp),
+              "cwp_sha256": sha256(os.path.abspath(a.cwp)),
               "config_sha256": sha256(CONFIG), "nice": a.nice, "exit": None,
               "interrupted": True, "wall_s": 0.0, "peak_mb": None,
               "stages_before": done_stages(run) if os.path.isdir(run) else [], "stages_after": []}
@@ -132,16 +170,9 @@ def run_segment(a, out, run):
     t0 = time.monotonic()
     with open(log, "w") as f:
         child = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, preexec_fn=lambda: os.nice(a.nice))
-        while True:
-            try:
-                rc = child.wait(timeout=60)
-                break
-            except subprocess.TimeoutExpired:
-                record["peak_mb"] = peak_mb_of(child.pid) or record["peak_mb"]
-                record["wall_s"] = time.monotonic() - t0
-                write_segments(out, segments)
+        rc, peak = wait_sampling(child, record, out, segments, t0)
     record["wall_s"] = time.monotonic() - t0
-    record["peak_mb"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    record["peak_mb"] = peak
     record["exit"] = rc
     record["interrupted"] = rc < 0
     record["stages_after"] = done_stages(run)
@@ -160,10 +191,19 @@ def status(out, run):
         print(f"paper_scale_run: encoder checkpoint at epoch {c.get('epoch')}")
     for s in segments:
         print(f"  segment {s['segment']}: {s['start_utc']} {s['wall_s'] or 0:.0f} s, exit {s['exit']}, "
-              f"peak {s['peak_mb'] or 0:.0f} MB, stages after: {', '.join(s['stages_after'])}")
+              f"peak {s['peak_mb'] or 0:.0f} MB, ran: {', '.join(stages_in_log(out, s['segment']))}")
 
 
-def stage_rows(run):
+def stage_peaks(out, segments, stage):
+    """The peak resident memory [MB] of the segments that ran `stage`, and those
+    segments as "N (binary commit)"; None when no segment's peak is known."""
+    ran = [s for s in segments if stage in stages_in_log(out, s["segment"])]
+    peaks = [s["peak_mb"] for s in ran if s.get("peak_mb")]
+    names = ", ".join(f"{s['segment']} ({(s.get('binary_commit') or '?')[:7]})" for s in ran)
+    return (round(max(peaks)) if peaks else None), names
+
+
+def stage_rows(out, run, segments):
     rows, total = [], 0.0
     for s in STAGES:
         stamp = json.load(open(os.path.join(run, "stages", s + ".json")))
@@ -176,7 +216,8 @@ def stage_rows(run):
         elif s == "collect":
             what = f"{os.path.getsize(os.path.join(run, 'data.h5')) / 2**20:.0f} MB data.h5"
         total += secs
-        rows.append([s, round(secs, 1), what])
+        peak, names = stage_peaks(out, segments, s)
+        rows.append([s, round(secs, 1), peak, names, what])
     return rows, total
 
 
@@ -185,10 +226,10 @@ def report(a, out, run):
     if missing:
         sys.exit(f"paper_scale_run: error: {run}: the run is not complete (missing stages: {', '.join(missing)})")
     segments = reconcile(out, read_segments(out))
-    rows, total = stage_rows(run)
+    rows, total = stage_rows(out, run, segments)
     peak = max([s["peak_mb"] or 0 for s in segments], default=0)
-    rows.append(["all stages", round(total, 1), f"{total / 3600:.1f} h of stage time; peak resident "
-                 f"{peak:.0f} MB; {len(segments)} segment(s)"])
+    rows.append(["all stages", round(total, 1), round(peak), f"{len(segments)}",
+                 f"{total / 3600:.1f} h of stage time"])
     print("| " + " | ".join(HEADER) + " |")
     print("|" + "---|" * len(HEADER))
     for row in rows:
@@ -224,7 +265,14 @@ def main():
     if not a.cwp or not os.access(a.cwp, os.X_OK):
         sys.exit("paper_scale_run: error: --cwp must name the cwp executable")
     os.makedirs(out, exist_ok=True)
-    rc = run_segment(a, out, run)
+    rc = 0
+    while rc == 0:
+        missing = [s for s in STAGES if s not in (done_stages(run) if os.path.isdir(run) else [])]
+        if not missing:
+            break
+        rc = run_segment(a, out, run, missing[0])
+        if rc == 0 and missing[0] not in done_stages(run):
+            sys.exit(f"paper_scale_run: error: cwp run --until {missing[0]} ended without stamping it")
     status(out, run)
     sys.exit(rc)
 

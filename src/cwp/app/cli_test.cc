@@ -938,8 +938,18 @@ TEST(Cli, RunPipelineEndToEndAsAJobOfTwoProcesses) {
       RunRanks(run + " --out " + mixed.string(), 2, {"", "--from report"});
   EXPECT_EQ(bad[0].exit_code, 1);
   EXPECT_EQ(bad[1].exit_code, 1);
-  EXPECT_THAT(bad[0].err, HasSubstr("rank 1's run (config, --scene, --from, --out) differs"));
+  EXPECT_THAT(bad[0].err,
+              HasSubstr("rank 1's run (config, --scene, --from, --until, --out) differs"));
   EXPECT_FALSE(fs::exists(mixed));
+
+  // A job stopped early by --until: rank 0's early "done" ends rank 1 too.
+  const fs::path part = Fresh("run_job_until");
+  const std::vector<RunResult> until =
+      RunRanks(run + " --out " + part.string() + " --until collect", 2);
+  for (int r = 0; r < 2; ++r)
+    EXPECT_EQ(until[r].exit_code, 0) << "rank " << r << ": " << until[r].err;
+  EXPECT_TRUE(fs::exists(part / "stages" / "collect.json"));
+  EXPECT_FALSE(fs::exists(part / "stages" / "encoder.json"));
 }
 
 // The whole pipeline on another painting, van Gogh's "The Starry Night"
@@ -957,9 +967,25 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   ASSERT_EQ(plan.exit_code, 0) << plan.err;
   EXPECT_THAT(plan.out, HasSubstr("collect   would run"));
   EXPECT_FALSE(fs::exists(dir / "data.h5"));
+  // --from after --until is refused before anything runs; --check with --until
+  // names the stages it leaves.
+  const RunResult crossed = RunCwp(args + " --from dlearning --until encoder");
+  EXPECT_EQ(crossed.exit_code, 1);
+  EXPECT_THAT(crossed.err, HasSubstr("--from dlearning comes after --until encoder"));
+  EXPECT_FALSE(fs::exists(dir));
+  EXPECT_THAT(RunCwp(args + " --until latent --check").out,
+              HasSubstr("dlearning not asked (--until latent)"));
 
+  // Stopped after the latent stage, then continued by a plain run.
+  const RunResult part = RunCwp(args + " --until latent");
+  ASSERT_EQ(part.exit_code, 0) << part.err;
+  EXPECT_THAT(part.err, HasSubstr("stopped after latent (--until)"));
+  EXPECT_TRUE(fs::exists(dir / "stages" / "latent.json"));
+  EXPECT_FALSE(fs::exists(dir / "stages" / "dlearning.json"));
+  EXPECT_FALSE(fs::exists(dir / "policy"));
   const RunResult r = RunCwp(args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("latent    up to date (skipped)"));
   for (const char* f : {"data.h5",
                         "encoder/encoder.pt",
                         "latent.csv",

@@ -419,6 +419,8 @@ void AddRun(CLI::App& app, Runner& run) {
   c_run->add_option(
       "--from", run_cmd->from,
       "rerun from this stage: collect, encoder, latent, dlearning, baselines, evaluate, report");
+  c_run->add_option("--until", run_cmd->until,
+                    "stop after this stage (a later run continues from the next one)");
   c_run->add_option("--scene", run_cmd->scene, "painting image (default assets/klimt.png)");
   c_run->add_flag("--check", run_cmd->check,
                   "validate the config and print which stages would run; run nothing");

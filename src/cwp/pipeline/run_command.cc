@@ -136,12 +136,19 @@ void RunJobs(const std::vector<Job>& jobs, int workers, bool quiet,
 
 std::string Hash(const std::string& s) { return Hex64(Fnv1a64(s.data(), s.size())); }
 
-int StageIndex(const std::string& name) {
+// The index of stage `name`, given by option `flag` (--from, --until).
+int StageIndex(const std::string& name, const char* flag) {
   for (int i = 0; kStages[i]; ++i)
     if (name == kStages[i]) return i;
   std::string all;
   for (int i = 0; kStages[i]; ++i) all += std::string(i ? ", " : "") + kStages[i];
-  throw Error("--from '" + name + "' is not a stage (stages: " + all + ")");
+  throw Error(std::string(flag) + " '" + name + "' is not a stage (stages: " + all + ")");
+}
+
+// The last stage to run: --until's, else the last.
+int LastStage(const RunCommand& c) {
+  return c.until.empty() ? static_cast<int>(std::size(kStages)) - 2
+                         : StageIndex(c.until, "--until");
 }
 
 // D-learning's options for one seed: the dlearning section's, with the noise
@@ -817,8 +824,8 @@ std::unique_ptr<JobChannel> JoinJob(const RunCommand& c, const RunPlan& plan, co
       DistributedOptions::FromFlagsOrEnvironment(c.world_size, c.rank, c.master);
   if (!d.enabled() || c.check) return nullptr;
   auto job = std::make_unique<JobChannel>(d);
-  job->Agree("run (config, --scene, --from, --out)",
-             plan.config.dump() + "\n" + c.scene + "\n" + c.from + "\n" +
+  job->Agree("run (config, --scene, --from, --until, --out)",
+             plan.config.dump() + "\n" + c.scene + "\n" + c.from + "\n" + c.until + "\n" +
                  fs::absolute(c.out).lexically_normal().string());
   const fs::path token_file = f.dir / "stages" / "job_token";
   const bool existed = fs::exists(f.dir);
@@ -855,7 +862,7 @@ int FollowRankZero(const RunCommand& c, const RunPlan& plan, const RunFiles& f, 
   for (int s = 0;; ++s) {  // the stages' decisions, then the run's outcome
     const std::string decision = job.Broadcast("run/stage/" + std::to_string(s), "", kStageWait_s);
     CWP_THROW_IF(decision.rfind("failed: ", 0) == 0, "distributed run: rank 0 ", decision);
-    if (!kStages[s]) break;
+    if (!kStages[s] || decision == "done") break;  // "done" early: rank 0's --until
     if (decision != "run" || !kDistributedStage[s]) continue;
     if (!c.quiet)
       std::fprintf(stderr, "[run rank %d] %-9s joining rank 0\n", job.rank(), kStages[s]);
@@ -870,7 +877,9 @@ int FollowRankZero(const RunCommand& c, const RunPlan& plan, const RunFiles& f, 
 // failure is posted in place of the next decision, so that no process waits for
 // a stage that will not come.
 int RunStages(const RunCommand& c, const RunPlan& plan, const RunFiles& f, JobChannel* job) {
-  const int from = c.from.empty() ? static_cast<int>(std::size(kStages)) : StageIndex(c.from);
+  const int from =
+      c.from.empty() ? static_cast<int>(std::size(kStages)) : StageIndex(c.from, "--from");
+  const int last = LastStage(c);
   const std::vector<json> sections = StageSections(plan, c);
   const std::vector<StageFiles> files = StageFileLists(f);
   std::string key = Hash("cwp-run v" + std::to_string(kVersion));
@@ -884,6 +893,10 @@ int RunStages(const RunCommand& c, const RunPlan& plan, const RunFiles& f, JobCh
   try {
     for (int s = 0; kStages[s]; ++s) {
       const std::string name = kStages[s];
+      if (s > last) {  // --until: the later stages are left as they are
+        if (c.check) std::printf("%-9s not asked (--until %s)\n", name.c_str(), c.until.c_str());
+        continue;
+      }
       key = Hash(key + "|" + name + "|" + sections[s].dump());
       std::string why_not;
       // A stage that reruns invalidates every later one (its outputs are their inputs).
@@ -925,9 +938,13 @@ int RunStages(const RunCommand& c, const RunPlan& plan, const RunFiles& f, JobCh
     throw;
   }
   if (c.check) return 0;
-  if (!c.quiet)
-    std::fprintf(stderr, "[run] finished in %.1f s -> %s/report.html\n",
-                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t_all).count(),
+  const double total_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_all).count();
+  if (!c.quiet && kStages[last + 1])
+    std::fprintf(stderr, "[run] stopped after %s (--until) in %.1f s; rerun without it to go on\n",
+                 kStages[last], total_s);
+  else if (!c.quiet)
+    std::fprintf(stderr, "[run] finished in %.1f s -> %s/report.html\n", total_s,
                  f.dir.string().c_str());
   return 0;
 }
@@ -939,7 +956,10 @@ const char* const* RunStageNames() { return kStages; }
 int RunPipelineCommand(const RunCommand& c) {
   const RunPlan plan = ReadRunPlan(c);
   CWP_THROW_IF(c.out.empty(), "--out: an output directory is required");
-  if (!c.from.empty()) StageIndex(c.from);  // an unknown stage is refused before anything runs
+  // Unknown stages, or --from after --until, are refused before anything runs.
+  const int last = LastStage(c);
+  CWP_THROW_IF(!c.from.empty() && StageIndex(c.from, "--from") > last, "--from ", c.from,
+               " comes after --until ", c.until, ": no stage would run");
   const RunFiles f(c.out);
   const std::unique_ptr<JobChannel> job = JoinJob(c, plan, f);
   if (job && job->rank() != 0) return FollowRankZero(c, plan, f, *job);

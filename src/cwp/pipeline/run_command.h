@@ -25,6 +25,7 @@ namespace cwp {
 struct RunCommand {
   std::filesystem::path config, out;
   std::string from;    ///< "" or a stage name: rerun from it
+  std::string until;   ///< "" or a stage name: stop after it (the later stages do not run)
   std::string scene;   ///< --scene FILE: the painting (collect, evaluation)
   bool check = false;  ///< --check: validate the config, print each stage's status, run nothing
   bool quiet = false;

@@ -107,18 +107,16 @@ int RunExportCsvCommand(const fs::path& data, const fs::path& out) {
 int RunContactSheetCommand(const fs::path& data, const fs::path& out, int trajectory, int frames) {
   CWP_THROW_IF(frames < 1, "--frames must be >= 1, got ", frames);
   CheckOutputDirectory(out);
-  const FlightDataset d = ReadFlightDataset(data, FrameImages::kLearning);
-  CWP_THROW_IF(trajectory < 0 || trajectory >= static_cast<int>(d.trajectories.size()), "--traj ",
-               trajectory, " out of range: ", data.string(), " has ", d.trajectories.size(),
+  const FlightFrameReader reader(data);  // one trajectory's frames, not the file's
+  CWP_THROW_IF(trajectory < 0 || trajectory >= reader.num_trajectories(), "--traj ", trajectory,
+               " out of range: ", data.string(), " has ", reader.num_trajectories(),
                " trajectories");
-  const FlightTrajectory& tr = d.trajectories[trajectory];
-  CWP_THROW_IF(tr.images.empty(), data.string(), ": trajectory ", trajectory,
-               " has no images (collected with --no-images?)");
+  const std::vector<GrayImage> images = reader.Read(trajectory);
   std::vector<GrayImage> picked;
-  const int n = static_cast<int>(tr.images.size());
+  const int n = static_cast<int>(images.size());
   const int m = std::min(frames, n);
   for (int k = 0; k < m; ++k)
-    picked.push_back(tr.images[m == 1 ? 0 : static_cast<size_t>(k) * (n - 1) / (m - 1)]);
+    picked.push_back(images[m == 1 ? 0 : static_cast<size_t>(k) * (n - 1) / (m - 1)]);
   WriteContactSheet(out / "contact_sheet.png", picked);
   return 0;
 }
