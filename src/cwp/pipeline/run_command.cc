@@ -419,9 +419,11 @@ void EncoderStage(const StageContext& x) {
   }
   try {
     RunTrainEncoderCommand(tc);
-  } catch (const Error& e) {
+  } catch (const EncoderCheckpointError& e) {
     if (!tc.resume) throw;
-    // A checkpoint of other options or data: start over.
+    // A checkpoint of other options or data, or a damaged one: start over. Any
+    // other failure (an interruption, a full disk) ends the stage with the
+    // checkpoint kept for the next run.
     if (!x.c.quiet)
       std::fprintf(stderr, "[run] encoder: cannot resume (%s); training from scratch\n", e.what());
     fs::remove_all(x.f.encoder);

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "cwp/core/distributed_options.h"
+#include "cwp/core/error.h"
 #include "cwp/core/image.h"
 #include "cwp/core/options_table.h"
 #include "cwp/flightdata/flight_dataset.h"
@@ -175,6 +176,14 @@ struct EncoderTrainSummary {
   std::vector<int> val_trajectories;
   EncoderQuality quality;  ///< on the validation images (after the last epoch)
   double wall_time_s = 0;  ///< this call
+};
+
+/// What TrainEncoder throws when `resume` finds no checkpoint it can continue
+/// (missing, corrupted, or made with other options or data); every other
+/// failure, an interruption included, is a plain cwp::Error.
+class EncoderCheckpointError : public Error {
+ public:
+  using Error::Error;
 };
 
 /// Trains psi and phi on `data` (which must carry images and r*). Writes into DIR:

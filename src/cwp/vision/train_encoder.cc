@@ -481,7 +481,12 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   const std::string fingerprint = DataFingerprint(data);
   int start_epoch = 0;
   if (resume) {
-    start_epoch = ResumeFromCheckpoint(dir, o, options_json, fingerprint, m, adam, summary.history);
+    try {
+      start_epoch =
+          ResumeFromCheckpoint(dir, o, options_json, fingerprint, m, adam, summary.history);
+    } catch (const Error& e) {
+      throw EncoderCheckpointError(e.what());
+    }
     summary.resumed_from_epoch = start_epoch;
   }
 
