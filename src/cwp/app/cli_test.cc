@@ -42,6 +42,7 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 const std::string kCwp = std::string(CWP_BINARY_DIR) + "/cwp";
 
@@ -1378,6 +1379,56 @@ pid_t SpawnCwp(const std::vector<std::string>& args, const fs::path& err_file) {
     ::_exit(127);
   }
   return pid;
+}
+
+// The epoch of DIR/encoder/checkpoint.json, or 0 while there is none.
+int CheckpointEpoch(const fs::path& dir) {
+  try {
+    return ReadJson(dir / "encoder" / "checkpoint.json")["epoch"].get<int>();
+  } catch (const std::exception&) {
+    return 0;
+  }
+}
+
+// Waits for `pid` to checkpoint epoch `epoch` of the encoder (true), or to end
+// first (false, its status in `status`).
+bool WaitForCheckpoint(pid_t pid, const fs::path& dir, int epoch, int& status) {
+  while (CheckpointEpoch(dir) < epoch) {
+    if (::waitpid(pid, &status, WNOHANG) == pid) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return true;
+}
+
+// Ctrl-C (SIGINT) in a resumed encoder stage ends `cwp run` with the
+// checkpoint kept: only a checkpoint that cannot be resumed (other options,
+// data, damage) makes the stage start over.
+TEST(Cli, RunInterruptedInAResumedEncoderKeepsItsCheckpoint) {
+  json cfg = json::parse(TinyRunConfig(false));
+  cfg["encoder"]["training"]["epochs"] = 40;  // far more than the test waits for
+  const fs::path config = Fresh("sigint_run.json");
+  WriteFileAtomic(config, cfg.dump());
+  const fs::path dir = Fresh("sigint_run_out"), log = Fresh("sigint_run.log");
+  const std::vector<std::string> args = {"run",        "--config", config.string(), "--out",
+                                         dir.string(), "--until",  "encoder"};
+  int status = 0;
+  pid_t pid = SpawnCwp(args, log);
+  ASSERT_TRUE(WaitForCheckpoint(pid, dir, 1, status)) << ReadFile(log);
+  ::kill(pid, SIGKILL);
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  // The rerun resumes; interrupted two epochs later, it fails and keeps them.
+  const int resumed_from = CheckpointEpoch(dir);
+  pid = SpawnCwp(args, log);
+  ASSERT_TRUE(WaitForCheckpoint(pid, dir, resumed_from + 2, status)) << ReadFile(log);
+  ::kill(pid, SIGINT);
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  const std::string err = ReadFile(log);
+  ASSERT_TRUE(WIFEXITED(status)) << err;
+  EXPECT_EQ(WEXITSTATUS(status), 1) << err;
+  EXPECT_THAT(err, HasSubstr("training interrupted"));
+  EXPECT_THAT(err, Not(HasSubstr("training from scratch")));
+  EXPECT_GE(CheckpointEpoch(dir), resumed_from + 2);
+  EXPECT_FALSE(fs::exists(dir / "stages" / "encoder.json"));
 }
 
 // The smallest pipeline that runs every stage (7 starts of 2 s, 2 encoder
