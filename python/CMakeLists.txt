@@ -17,10 +17,10 @@ install(FILES cwp/__init__.py DESTINATION ${CWP_PYTHON_INSTALL_DIR}/cwp)
 
 if(CWP_BUILD_TESTS)
   # pytest: the module's tests, those of the scripts (scripts/*_test.py) and of the
-  # benchmark peers (bench/peers/*_test.py).
+  # benchmarks and their peers (bench/*_test.py, bench/peers/*_test.py).
   add_test(NAME PythonTests
            COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider --import-mode=importlib
-                   ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/scripts ${CMAKE_SOURCE_DIR}/bench/peers)
+                   ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/scripts ${CMAKE_SOURCE_DIR}/bench)
   set_tests_properties(PythonTests PROPERTIES TIMEOUT 600
                        ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;CWP_BINARY_DIR=${CMAKE_BINARY_DIR};CWP_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
 endif()

@@ -1,0 +1,83 @@
+"""bench/paper_scale_run.py against a stand-in for `cwp run` (a script that stamps
+the stage it is asked for), so that the driver's bookkeeping — one stage per
+segment, a failed segment followed by a rerun, each stage's peak and binary —
+is checked without the hours of the real run."""
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+DRIVER = os.path.join(HERE, "paper_scale_run.py")
+STAGES = ["collect", "encoder", "latent", "dlearning", "baselines", "evaluate", "report"]
+
+# `cwp run --config C --out RUN --until STAGE`: prints the line `cwp run` prints
+# when a stage starts, writes the files the driver's report reads, stamps STAGE;
+# with FAKE_FAIL_AT=STAGE it fails there instead (no stamp).
+FAKE_CWP = textwrap.dedent("""\
+    #!/usr/bin/env python3
+    import json, os, sys
+    args = sys.argv[1:]
+    assert args[0] == "run", args
+    run, stage = args[args.index("--out") + 1], args[args.index("--until") + 1]
+    os.makedirs(os.path.join(run, "stages"), exist_ok=True)
+    print(f"[run] {stage:<9} ...", flush=True)
+    if os.environ.get("FAKE_FAIL_AT") == stage:
+        sys.exit(3)
+    if stage == "collect":
+        open(os.path.join(run, "data.h5"), "wb").write(b"x" * (3 << 20))
+    if stage == "encoder":
+        os.makedirs(os.path.join(run, "encoder"), exist_ok=True)
+        json.dump({"history": [{"wall_s": 2.0}, {"wall_s": 3.0}], "train_images": 40},
+                  open(os.path.join(run, "encoder", "encoder_report.json"), "w"))
+    if stage == "report":
+        json.dump({"format": "cwp-run-metrics"}, open(os.path.join(run, "metrics.json"), "w"))
+    json.dump({"seconds": 1.5}, open(os.path.join(run, "stages", stage + ".json"), "w"))
+    """)
+
+
+def fake_cwp(tmp_path):
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    exe = bin_dir / "cwp"
+    exe.write_text(FAKE_CWP)
+    exe.chmod(0o755)
+    (bin_dir / "COMMIT").write_text("abc1234def\n")
+    return str(exe)
+
+
+def driver(*args, env=None):
+    return subprocess.run([sys.executable, DRIVER, *args], capture_output=True, text=True,
+                          env={**os.environ, **(env or {})})
+
+
+def test_one_stage_per_segment_a_failure_then_a_rerun_and_the_table(tmp_path):
+    exe, out = fake_cwp(tmp_path), str(tmp_path / "paper")
+    failed = driver("--cwp", exe, "--out", out, env={"FAKE_FAIL_AT": "latent"})
+    assert failed.returncode == 3, failed.stderr
+    incomplete = driver("--out", out, "--json", str(tmp_path / "early.json"))
+    assert incomplete.returncode != 0
+    assert "the run is not complete (missing stages: latent, dlearning" in incomplete.stderr
+    assert not (tmp_path / "early.json").exists()
+
+    done = driver("--cwp", exe, "--out", out)
+    assert done.returncode == 0, done.stderr
+    segments = json.load(open(os.path.join(out, "segments.json")))["segments"]
+    assert [s["stage"] for s in segments] == ["collect", "encoder", "latent"] + STAGES[2:]
+    assert [s["exit"] for s in segments] == [0, 0, 3, 0, 0, 0, 0, 0]
+    assert all(s["binary_commit"] == "abc1234def" and s["peak_mb"] > 0 for s in segments)
+    assert "segment 3: " in done.stdout and "ran: latent" in done.stdout
+
+    table, metrics = tmp_path / "run.json", tmp_path / "metrics.json"
+    rep = driver("--out", out, "--json", str(table), "--metrics", str(metrics))
+    assert rep.returncode == 0, rep.stderr
+    t = json.load(open(table))
+    rows = {r[0]: r for r in t["rows"]}
+    assert list(rows) == STAGES + ["all stages"]
+    # The encoder's seconds are its epochs' sum; latent ran in segments 3 (failed) and 4.
+    assert rows["encoder"][1] == 5.0 and "2 epochs, 40 training frames" in rows["encoder"][4]
+    assert rows["latent"][3] == "3 (abc1234), 4 (abc1234)"
+    assert rows["collect"][2] > 0 and "3 MB data.h5" in rows["collect"][4]
+    assert rows["all stages"][1] == 5.0 + 6 * 1.5 and rows["all stages"][3] == "8"
+    assert json.load(open(metrics)) == {"format": "cwp-run-metrics"}
