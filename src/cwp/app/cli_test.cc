@@ -1426,6 +1426,7 @@ TEST(Cli, RunInterruptedInAResumedEncoderKeepsItsCheckpoint) {
   ASSERT_TRUE(WIFEXITED(status)) << err;
   EXPECT_EQ(WEXITSTATUS(status), 1) << err;
   EXPECT_THAT(err, HasSubstr("training interrupted"));
+  EXPECT_THAT(err, HasSubstr("rerun cwp run to continue from there"));
   EXPECT_THAT(err, Not(HasSubstr("training from scratch")));
   EXPECT_GE(CheckpointEpoch(dir), resumed_from + 2);
   EXPECT_FALSE(fs::exists(dir / "stages" / "encoder.json"));

@@ -267,7 +267,7 @@ int RunTrainEncoderCommand(const TrainEncoderCommand& c) {
     return 0;
   }
   CWP_THROW_IF(s.interrupted, "training interrupted; ", s.history.size(),
-               " epoch(s) checkpointed in ", c.out.string(), ": rerun with --resume to continue");
+               " epoch(s) checkpointed in ", c.out.string(), ": ", c.continue_hint);
 
   const ImageEncoder encoder = ImageEncoder::Load(c.out);
   const double latency_ms =

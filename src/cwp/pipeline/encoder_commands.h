@@ -31,6 +31,8 @@ struct TrainEncoderCommand {
   std::string master;            ///< ADDR:PORT of rank 0
   bool shard_batchnorm = false;  ///< BatchNorm over each process's shard (see DistributedOptions)
   const JobChannel* job = nullptr;  ///< cwp run's job, when set: replaces the three above
+  /// How to continue after an interruption, in its message.
+  std::string continue_hint = "rerun with --resume to continue";
 };
 /// Writes DIR/checkpoint.{pt,json} every epoch, then DIR/encoder.{pt,json},
 /// DIR/encoder_report.json (options, seed, data, per-epoch losses, held-out

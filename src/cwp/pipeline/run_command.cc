@@ -403,6 +403,7 @@ void EncoderStage(const StageContext& x) {
   tc.config = cfg;
   tc.quiet = x.c.quiet;
   tc.job = x.job;
+  tc.continue_hint = "rerun cwp run to continue from there";
   tc.resume = x.resume && fs::exists(x.f.encoder / "checkpoint.json");
   if (x.job) {
     if (!x.writer()) {
