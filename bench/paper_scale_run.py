@@ -33,6 +33,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -129,7 +130,26 @@ def stages_in_log(out, n):
 
 def wait_sampling(child, record, out, segments, t0):
     """Waits for `child`, sampling its peak memory into `record` every minute;
-    returns (exit code, the child's own peak resident memory [MB])."""
+    returns (exit code, the child's own peak resident memory [MB], whether the
+    driver was asked to stop). SIGINT and SIGTERM to the driver are passed on to
+    the child (cwp run ends the encoder's step and keeps its checkpoint) and the
+    child is waited for, so the record ends with its real exit and peak."""
+    stop = []
+
+    def forward(signum, _frame):
+        stop.append(signum)
+        child.send_signal(signum)
+
+    old = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        code, peak = wait_child(child, record, out, segments, t0)
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    return code, peak, bool(stop)
+
+
+def wait_child(child, record, out, segments, t0):
     last = time.monotonic()
     while True:
         pid, status, usage = os.wait4(child.pid, os.WNOHANG)
@@ -170,14 +190,14 @@ def run_segment(a, out, run, stage):
     t0 = time.monotonic()
     with open(log, "w") as f:
         child = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, preexec_fn=lambda: os.nice(a.nice))
-        rc, peak = wait_sampling(child, record, out, segments, t0)
+        rc, peak, stopped = wait_sampling(child, record, out, segments, t0)
     record["wall_s"] = time.monotonic() - t0
     record["peak_mb"] = peak
     record["exit"] = rc
-    record["interrupted"] = rc < 0
+    record["interrupted"] = rc < 0 or stopped or "training interrupted" in open(log, errors="replace").read()
     record["stages_after"] = done_stages(run)
     write_segments(out, segments)
-    return rc
+    return 130 if stopped and rc == 0 else rc
 
 
 def status(out, run):
@@ -194,12 +214,22 @@ def status(out, run):
               f"peak {s['peak_mb'] or 0:.0f} MB, ran: {', '.join(stages_in_log(out, s['segment']))}")
 
 
+def segment_stages(out, s):
+    """The stages segment `s` ran: its record's stage (one per segment), else
+    (records of an older driver) the stages its log shows starting."""
+    return [s["stage"]] if s.get("stage") else stages_in_log(out, s["segment"])
+
+
 def stage_peaks(out, segments, stage):
     """The peak resident memory [MB] of the segments that ran `stage`, and those
-    segments as "N (binary commit)"; None when no segment's peak is known."""
-    ran = [s for s in segments if stage in stages_in_log(out, s["segment"])]
+    segments as "N (binary commit)", "sampled" where the peak is the last of the
+    minutely samples (a segment stopped with its driver: no exit recorded), not
+    the exact one the driver reads when the segment ends;
+    None when no segment's peak is known."""
+    ran = [s for s in segments if stage in segment_stages(out, s)]
     peaks = [s["peak_mb"] for s in ran if s.get("peak_mb")]
-    names = ", ".join(f"{s['segment']} ({(s.get('binary_commit') or '?')[:7]})" for s in ran)
+    names = ", ".join(f"{s['segment']} ({(s.get('binary_commit') or '?')[:7]}"
+                      f"{'' if s.get('exit') is not None else ', sampled'})" for s in ran)
     return (round(max(peaks)) if peaks else None), names
 
 

@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DRIVER = os.path.join(HERE, "paper_scale_run.py")
@@ -25,6 +26,15 @@ FAKE_CWP = textwrap.dedent("""\
     print(f"[run] {stage:<9} ...", flush=True)
     if os.environ.get("FAKE_FAIL_AT") == stage:
         sys.exit(3)
+    if os.environ.get("FAKE_WAIT_AT") == stage:  # as the encoder: a signal ends it, exit 1
+        import signal, time
+        def interrupted(*_):
+            print("cwp: error: training interrupted; 3 epoch(s) checkpointed", flush=True)
+            sys.exit(1)
+        signal.signal(signal.SIGTERM, interrupted)
+        open(os.path.join(run, "waiting"), "w").close()
+        time.sleep(60)
+        sys.exit(4)
     if stage == "collect":
         open(os.path.join(run, "data.h5"), "wb").write(b"x" * (3 << 20))
     if stage == "encoder":
@@ -81,3 +91,35 @@ def test_one_stage_per_segment_a_failure_then_a_rerun_and_the_table(tmp_path):
     assert rows["collect"][2] > 0 and "3 MB data.h5" in rows["collect"][4]
     assert rows["all stages"][1] == 5.0 + 6 * 1.5 and rows["all stages"][3] == "8"
     assert json.load(open(metrics)) == {"format": "cwp-run-metrics"}
+
+    # A segment stopped with its driver (log and start file, no record): reconciled
+    # from its log, its peak marked as not exact.
+    seg = os.path.join(out, "segments")
+    open(os.path.join(seg, "9.log"), "w").write("[run] report    ...\n")
+    open(os.path.join(seg, "9.start"), "w").write("1766000000.0\n")
+    st = driver("--out", out, "--status")
+    assert "segment 9: " in st.stdout and "exit None" in st.stdout and "ran: report" in st.stdout
+    assert driver("--out", out, "--json", str(table)).returncode == 0
+    rows = {r[0]: r for r in json.load(open(table))["rows"]}
+    assert rows["report"][3] == "8 (abc1234), 9 (?, sampled)"
+
+
+def test_a_signal_to_the_driver_reaches_the_segment_and_is_recorded(tmp_path):
+    exe, out = fake_cwp(tmp_path), str(tmp_path / "paper")
+    p = subprocess.Popen([sys.executable, DRIVER, "--cwp", exe, "--out", out],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "FAKE_WAIT_AT": "encoder"})
+    waiting = os.path.join(out, "run", "waiting")
+    for _ in range(3000):
+        if os.path.exists(waiting):
+            break
+        time.sleep(0.01)
+    assert os.path.exists(waiting), "the stand-in never reached the encoder"
+    p.send_signal(15)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 1, err
+    segments = json.load(open(os.path.join(out, "segments.json")))["segments"]
+    assert [s["stage"] for s in segments] == ["collect", "encoder"]
+    encoder = segments[1]
+    assert encoder["exit"] == 1 and encoder["interrupted"] and encoder["peak_mb"] > 0
+    assert "encoder" not in encoder["stages_after"]

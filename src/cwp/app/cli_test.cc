@@ -1391,10 +1391,16 @@ int CheckpointEpoch(const fs::path& dir) {
 }
 
 // Waits for `pid` to checkpoint epoch `epoch` of the encoder (true), or to end
-// first (false, its status in `status`).
+// first or take over 5 minutes (false, killed then; its status in `status`).
 bool WaitForCheckpoint(pid_t pid, const fs::path& dir, int epoch, int& status) {
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::minutes(5);
   while (CheckpointEpoch(dir) < epoch) {
     if (::waitpid(pid, &status, WNOHANG) == pid) return false;
+    if (std::chrono::steady_clock::now() > give_up) {
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, &status, 0);
+      return false;
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   return true;

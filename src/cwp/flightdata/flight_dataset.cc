@@ -969,6 +969,7 @@ FlightFrameReader::FlightFrameReader(const std::filesystem::path& path)
   m.h5 = OpenFlightFile(path);
   FlightDataset header_only;
   const FlightHeader hd = ReadFlightHeader(m.h5.get(), m.file, header_only);
+  if (hd.T == 0) Fail(m.file, "no trajectories");
   if (hd.iw == 0) Fail(m.file, "no images (collected with --no-images?)");
   m.offsets = ReadOffsets(m.h5.get(), m.file, hd);
   m.h = static_cast<hsize_t>(hd.ih);

@@ -176,8 +176,10 @@ using TrajectoryFrames = std::function<std::vector<GrayImage>(int trajectory, in
 
 /// Reads one trajectory's learning-resolution frames at a time from a flight
 /// dataset file (a strided HDF5 hyperslab: with stride s only every s-th frame
-/// is decompressed into memory). The file is checked as ReadFlightDataset checks
-/// it; it must hold images. Copies share the open file. Not thread-safe.
+/// is kept in memory; HDF5 still decompresses the chunks, up to 64 frames each,
+/// that hold them). The file's header, trajectory offsets and image dataset are
+/// checked as ReadFlightDataset checks them (the numeric datasets are not read);
+/// it must hold images. Copies share the open file. Not thread-safe.
 class FlightFrameReader {
  public:
   /// Throws a one-line cwp::Error naming the file (as ReadFlightDataset), also

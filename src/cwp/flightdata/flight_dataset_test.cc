@@ -181,6 +181,10 @@ TEST_F(FlightDatasetTest, FrameReaderReadsOneTrajectoryAtAStride) {
   WriteFlightDataset(dir_ / "numeric.h5", MakeData(false));
   const std::string none = error([&] { FlightFrameReader r(dir_ / "numeric.h5"); });
   EXPECT_NE(none.find("numeric.h5: no images"), std::string::npos) << none;
+  WriteFlightDataset(dir_ / "empty.h5", FlightDataset{});
+  EXPECT_NE(
+      error([&] { FlightFrameReader r(dir_ / "empty.h5"); }).find("empty.h5: no trajectories"),
+      std::string::npos);
   EXPECT_NE(error([&] { FlightFrameReader r(dir_ / "absent.h5"); }).find("no such file"),
             std::string::npos);
   const FlightDataset numeric = ReadFlightDataset(dir_ / "numeric.h5");

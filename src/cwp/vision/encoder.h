@@ -180,7 +180,8 @@ struct EncoderTrainSummary {
 
 /// What TrainEncoder throws when `resume` finds no checkpoint it can continue
 /// (missing, corrupted, or made with other options or data); every other
-/// failure, an interruption included, is a plain cwp::Error.
+/// failure is a plain cwp::Error (an interruption is not a failure: it returns
+/// with `interrupted` set).
 class EncoderCheckpointError : public Error {
  public:
   using Error::Error;

@@ -223,7 +223,7 @@ TEST(EncoderTest, ResumeEqualsAnUninterruptedRunAndCorruptionIsRefused) {
   try {
     TrainEncoder(o, SmallDataset(), b, true);
     FAIL() << "corrupted checkpoint accepted";
-  } catch (const Error& e) {
+  } catch (const EncoderCheckpointError& e) {  // cwp run starts over on this type
     EXPECT_NE(std::string(e.what()).find(weights.filename().string()), std::string::npos)
         << e.what();
     EXPECT_NE(std::string(e.what()).find("SHA-256 does not match checkpoint.json"),
@@ -257,7 +257,7 @@ TEST(EncoderTest, ResumeEqualsAnUninterruptedRunAndCorruptionIsRefused) {
   // Other options: refused.
   EncoderTrainOptions other = o;
   other.learning_rate = 1e-4;
-  EXPECT_THROW(TrainEncoder(other, SmallDataset(), a, true), Error);
+  EXPECT_THROW(TrainEncoder(other, SmallDataset(), a, true), EncoderCheckpointError);
   // A truncated encoder.pt: refused on load, naming the file.
   fs::resize_file(a / "encoder.pt", fs::file_size(a / "encoder.pt") / 2);
   try {

@@ -79,8 +79,11 @@ FrameSet Gather(const FlightDataset& data, const TrajectoryFrames& frames,
       const int sample = s.size();
       GrayImage& g = images[j];
       CWP_THROW_IF(g.empty(), "encoder: empty image ", sample);
-      const GrayImage& in = (g.width == W && g.height == H) ? g : ResizeArea(g, W, H);
-      std::copy_n(in.pixels.data(), plane, out + static_cast<size_t>(sample) * plane);
+      GrayImage resized;
+      const bool resize = g.width != W || g.height != H;
+      if (resize) resized = ResizeArea(g, W, H);
+      std::copy_n((resize ? resized : g).pixels.data(), plane,
+                  out + static_cast<size_t>(sample) * plane);
       s.by_traj[ti].push_back(sample);
       s.traj.push_back(static_cast<int>(ti));
       s.frame.push_back(i);
@@ -218,10 +221,9 @@ namespace {
 // checking that it was made with these options from this data, that its seal
 // holds and that the weights file matches its SHA-256. Returns its epoch;
 // `history` gets its epochs' statistics.
-int ResumeFromCheckpoint(const fs::path& dir, const EncoderTrainOptions& o,
-                         const json& options_json, const std::string& fingerprint,
-                         ImageEncoder::Impl& m, torch::optim::Adam& adam,
-                         std::vector<EncoderEpochStats>& history) {
+int RestoreCheckpoint(const fs::path& dir, const EncoderTrainOptions& o, const json& options_json,
+                      const std::string& fingerprint, ImageEncoder::Impl& m,
+                      torch::optim::Adam& adam, std::vector<EncoderEpochStats>& history) {
   const fs::path ckpt_meta = dir / "checkpoint.json";
   CWP_THROW_IF(!fs::exists(ckpt_meta), ckpt_meta.string(), ": no checkpoint to resume from");
   const EncoderCheckpointMetadata meta =
@@ -256,6 +258,19 @@ int ResumeFromCheckpoint(const fs::path& dir, const EncoderTrainOptions& o,
                 what.substr(0, what.find('\n')) + ")");
   }
   return meta.epoch;
+}
+
+// RestoreCheckpoint, its every refusal an EncoderCheckpointError (what cwp run
+// starts over on).
+int ResumeFromCheckpoint(const fs::path& dir, const EncoderTrainOptions& o,
+                         const json& options_json, const std::string& fingerprint,
+                         ImageEncoder::Impl& m, torch::optim::Adam& adam,
+                         std::vector<EncoderEpochStats>& history) {
+  try {
+    return RestoreCheckpoint(dir, o, options_json, fingerprint, m, adam, history);
+  } catch (const Error& e) {
+    throw EncoderCheckpointError(e.what());
+  }
 }
 
 // Writes checkpoint.json and the weights of `epoch`. checkpoint.json names the
@@ -481,12 +496,7 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
   const std::string fingerprint = DataFingerprint(data);
   int start_epoch = 0;
   if (resume) {
-    try {
-      start_epoch =
-          ResumeFromCheckpoint(dir, o, options_json, fingerprint, m, adam, summary.history);
-    } catch (const Error& e) {
-      throw EncoderCheckpointError(e.what());
-    }
+    start_epoch = ResumeFromCheckpoint(dir, o, options_json, fingerprint, m, adam, summary.history);
     summary.resumed_from_epoch = start_epoch;
   }
 
