@@ -990,7 +990,7 @@ std::vector<GrayImage> FlightFrameReader::Read(int trajectory, int stride) const
                trajectory, " out of range (the file has ", num_trajectories(), ")");
   CWP_THROW_IF(stride < 1, m.file, ": frame stride must be >= 1, got ", stride);
   const std::int64_t begin = m.offsets[trajectory], len = m.offsets[trajectory + 1] - begin;
-  const hsize_t count = static_cast<hsize_t>((len + stride - 1) / stride);
+  const hsize_t count = static_cast<hsize_t>(FramesAtStride(len, stride));
   return ReadImageRows(m.ds.get(), static_cast<hsize_t>(begin), count, static_cast<hsize_t>(stride),
                        m.h, m.w, "/frames/image", m.file);
 }

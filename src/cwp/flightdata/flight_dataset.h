@@ -168,6 +168,9 @@ enum class FrameImages { kNone, kLearning, kAll };
 FlightDataset ReadFlightDataset(const std::filesystem::path& path,
                                 FrameImages images = FrameImages::kLearning);
 
+/// How many of frames 0, stride, 2 stride, ... a trajectory of n frames has.
+inline long FramesAtStride(long n, int stride) { return (n + stride - 1) / stride; }
+
 /// The learning-resolution frames 0, stride, 2 stride, ... of one trajectory.
 /// Commands that visit the trajectories one at a time (encoder training, the
 /// latent dataset) take their frames through this, so that they can read them

@@ -13,11 +13,6 @@ namespace cwp {
 Dataset BuildLatentDataset(const ImageEncoder& encoder, const FlightDataset& data,
                            const Eigen::VectorXd& s_star, int stride,
                            const std::function<void(int done, int total)>& progress) {
-  for (size_t k = 0; k < data.trajectories.size(); ++k) {
-    const FlightTrajectory& tr = data.trajectories[k];
-    CWP_THROW_IF(tr.images.empty() && tr.size() > 0, "latent dataset: trajectory ", k, " (",
-                 tr.label, ") has no images");
-  }
   return BuildLatentDataset(encoder, data, FramesInMemory(data), s_star, stride, progress);
 }
 

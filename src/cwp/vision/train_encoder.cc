@@ -51,7 +51,7 @@ torch::Tensor UnitImages(const torch::Tensor& bytes) {
 // The number of frames 0, stride, ... of `trajectories`.
 long CountFrames(const FlightDataset& data, const std::vector<int>& trajectories, int stride) {
   long n = 0;
-  for (int t : trajectories) n += (data.trajectories[t].size() + stride - 1) / stride;
+  for (int t : trajectories) n += FramesAtStride(data.trajectories[t].size(), stride);
   return n;
 }
 
@@ -70,7 +70,7 @@ FrameSet Gather(const FlightDataset& data, const TrajectoryFrames& frames,
   for (size_t ti = 0; ti < trajectories.size(); ++ti) {
     const FlightTrajectory& tr = data.trajectories[trajectories[ti]];
     std::vector<GrayImage> images = frames(trajectories[ti], stride);
-    CWP_THROW_IF(static_cast<long>(images.size()) != (tr.size() + stride - 1) / stride,
+    CWP_THROW_IF(static_cast<long>(images.size()) != FramesAtStride(tr.size(), stride),
                  "encoder training: trajectory ", trajectories[ti], " has ", tr.size(),
                  " frames in the data but ", images.size(), " images at stride ", stride,
                  " (frames of another data set?)");
@@ -449,10 +449,6 @@ EncoderTrainSummary TrainEncoder(const EncoderTrainOptions& o, const FlightDatas
                                  const fs::path& dir, bool resume,
                                  const EncoderProgressFn& progress,
                                  const DistributedOptions& distributed, const JobChannel* job) {
-  for (size_t t = 0; t < data.trajectories.size(); ++t)
-    CWP_THROW_IF(data.trajectories[t].images.empty() && data.trajectories[t].size() > 0,
-                 "encoder training: trajectory ", t,
-                 " has no images (collected with --no-images?)");
   return TrainEncoder(o, data, FramesInMemory(data), dir, resume, progress, distributed, job);
 }
 
