@@ -22,6 +22,7 @@
 #include "cwp/core/thread_budget.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/learn/job_channel.h"
+#include "cwp/learn/job_pool.h"
 #include "cwp/learn/threads.h"
 #include "cwp/pipeline/camera_setup.h"
 #include "cwp/pipeline/commands.h"
@@ -72,66 +73,23 @@ RlOptions RlOptionsFromJson(const json& section, const std::string& algo, const 
   return o;
 }
 
-// Runs `jobs` on `workers` threads, each with one libtorch thread; the jobs
-// flagged `first` run on worker 0 only and before its other jobs (D-learning:
-// its semidefinite programs are solved one at a time). Rethrows the first error
-// after every worker has stopped, naming the job. No job starts once
-// `cancelled` (if given) returns true: in a job of several processes, rank 0
-// has failed the stage.
-struct Job {
-  std::string name;
-  bool first = false;
-  std::function<void()> run;
-};
-void RunJobs(const std::vector<Job>& jobs, int workers, bool quiet,
-             const std::function<bool()>& cancelled = {}) {
-  std::vector<const Job*> pinned, shared;
-  for (const auto& j : jobs) (j.first ? pinned : shared).push_back(&j);
-  std::atomic<size_t> next{0};
-  std::atomic<int> done{0};
-  std::mutex mutex;
-  std::string error;
-  const auto t0 = std::chrono::steady_clock::now();
-  auto finish = [&](const Job& j) {
-    const int d = ++done;
-    if (!quiet) {
-      std::lock_guard<std::mutex> lock(mutex);
-      std::fprintf(stderr, "[run] baselines: %d/%zu done (%s) after %s\n", d, jobs.size(),
-                   j.name.c_str(),
-                   FormatDuration(
-                       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count())
-                       .c_str());
-    }
-  };
-  auto work = [&](int w) {
-    ConfigureThreads(1);  // per thread: OpenMP's thread count is per calling thread
-    auto guarded = [&](const Job& j) {
-      {
-        std::lock_guard<std::mutex> lock(mutex);
-        if (!error.empty()) return;
-      }
-      if (cancelled && cancelled()) {
-        std::lock_guard<std::mutex> lock(mutex);
-        if (error.empty()) error = "rank 0 failed the stage; this process stopped before " + j.name;
-        return;
-      }
-      try {
-        j.run();
-        finish(j);
-      } catch (const std::exception& e) {
-        std::lock_guard<std::mutex> lock(mutex);
-        if (error.empty()) error = j.name + ": " + e.what();
-      }
+// Runs the baselines stage's `jobs` on `workers` threads (RunJobPool), printing
+// each job's end unless `quiet`. In a job of several processes, `job` tells a
+// worker process to start no more jobs once rank 0 has failed the stage.
+void RunJobs(const std::vector<PoolJob>& jobs, int workers, bool quiet,
+             const JobChannel* job = nullptr) {
+  JobPoolOptions o;
+  o.workers = workers;
+  if (job)
+    o.stop_reason = [job] {
+      return job->RankZeroFailedThisStep() ? std::string("rank 0 failed the stage") : std::string();
     };
-    if (w == 0)
-      for (const Job* j : pinned) guarded(*j);
-    for (size_t i = next++; i < shared.size(); i = next++) guarded(*shared[i]);
-  };
-  std::vector<std::thread> threads;
-  for (int w = 1; w < std::max(1, workers); ++w) threads.emplace_back(work, w);
-  work(0);
-  for (auto& t : threads) t.join();
-  if (!error.empty()) throw Error(error);
+  if (!quiet)
+    o.on_done = [n = jobs.size()](const PoolJob& j, int done, double elapsed_s) {
+      std::fprintf(stderr, "[run] baselines: %d/%zu done (%s) after %s\n", done, n, j.name.c_str(),
+                   FormatDuration(elapsed_s).c_str());
+    };
+  RunJobPool(jobs, o);
 }
 
 std::string Hash(const std::string& s) { return Hex64(Fnv1a64(s.data(), s.size())); }
@@ -534,8 +492,8 @@ void DLearningStage(const StageContext& x) {
 }
 
 // The job that trains baseline `a` for seed `s`.
-Job BaselineJob(const StageContext& x, const json& sampling, const std::string& a,
-                std::uint64_t s) {
+PoolJob BaselineJob(const StageContext& x, const json& sampling, const std::string& a,
+                    std::uint64_t s) {
   const fs::path out = x.f.baselines / a / ("seed" + std::to_string(s));
   RlOptions ro = x.p.rl_options.at(a);
   ro.seed = s;
@@ -568,9 +526,9 @@ Job BaselineJob(const StageContext& x, const json& sampling, const std::string& 
 // The jobs of `all` this process runs: in a job of N processes, every N-th from
 // its rank (the D-learning seeds first, so that they spread too); each job
 // writes its own directory, the same bytes whichever process runs it.
-std::vector<Job> ShareOfProcess(const std::vector<Job>& all, const JobChannel* job) {
+std::vector<PoolJob> ShareOfProcess(const std::vector<PoolJob>& all, const JobChannel* job) {
   if (!job) return all;
-  std::vector<Job> mine;
+  std::vector<PoolJob> mine;
   for (size_t i = job->rank(); i < all.size(); i += job->size()) mine.push_back(all[i]);
   return mine;
 }
@@ -581,7 +539,7 @@ void BaselinesStage(const StageContext& x) {
   ClearForTheStage(x, {x.f.baselines, x.f.dir / "seeds"});
   const json sampling = ParseConfig(x.f.dir / "latent_sampling.json");
   const auto& seeds = x.p.seeds;
-  std::vector<Job> jobs;
+  std::vector<PoolJob> jobs;
   for (size_t k = 1; k < seeds.size(); ++k) {
     LearnCommand lc;
     lc.data = {x.f.latent_csv};
@@ -594,7 +552,7 @@ void BaselinesStage(const StageContext& x) {
   }
   for (const auto s : seeds)
     for (const auto& a : x.p.algorithms) jobs.push_back(BaselineJob(x, sampling, a, s));
-  const std::vector<Job> mine = ShareOfProcess(jobs, x.job);
+  const std::vector<PoolJob> mine = ShareOfProcess(jobs, x.job);
   if (!x.c.quiet)
     std::fprintf(stderr,
                  "[run] baselines: %zu jobs (%zu algorithms x %zu seeds, D-learning for %zu "
@@ -605,7 +563,7 @@ void BaselinesStage(const StageContext& x) {
   if (x.job)
     x.job->Step(
         [&] {
-          RunJobs(mine, x.p.workers, x.c.quiet, [&] { return x.job->RankZeroFailedThisStep(); });
+          RunJobs(mine, x.p.workers, x.c.quiet, x.job);
           return std::string();
         },
         {}, kStageWait_s);
