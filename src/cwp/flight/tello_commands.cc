@@ -629,9 +629,10 @@ int RunTelloEmulatorCommand(const TelloEmulatorCommand& c) {
 int RunReplayCommand(const ReplayCommand& c) {
   CheckOutputDirectory(c.out);
   const fs::path replay_csv = c.out / "replay.csv";
-  const FlightDataset d = ReadFlightDataset(c.data, FrameImages::kLearning);
-  CWP_THROW_IF(d.trajectories.empty() || d.trajectories[0].images.empty(), c.data.string(),
-               " has no images");
+  // Frames are read one trajectory at a time: a long real flight's frames need
+  // not all be in memory at once.
+  const FlightDataset d = ReadFlightDataset(c.data, FrameImages::kNone);
+  const FlightFrameReader reader(c.data);
   const LatentImageController latent = LoadLatentController(c.policy, c.encoder, c.target);
   const auto it = std::find(d.extra_columns.begin(), d.extra_columns.end(), "v_ctrl_x");
   const int c_ctrl =
@@ -641,9 +642,11 @@ int RunReplayCommand(const ReplayCommand& c) {
   double max_diff = 0;
   long frames = 0, compared = 0;
   char row[512];
-  for (const FlightTrajectory& tr : d.trajectories) {
+  for (size_t k = 0; k < d.trajectories.size(); ++k) {
+    const FlightTrajectory& tr = d.trajectories[k];
+    const std::vector<GrayImage> images = reader.Read(static_cast<int>(k));
     for (int i = 0; i < tr.size(); ++i, ++frames) {
-      const auto [e, u] = latent.Act(latent.Learning(tr.images[i]));
+      const auto [e, u] = latent.Act(latent.Learning(images[i]));
       Eigen::Vector3d rec = Eigen::Vector3d::Constant(kNaN);
       if (c_ctrl >= 0) rec = tr.extra.row(i).segment<3>(c_ctrl).transpose();
       if (rec.allFinite()) {
