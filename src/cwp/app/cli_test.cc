@@ -1091,21 +1091,21 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   ASSERT_EQ(tables.exit_code, 0) << tables.err;
   EXPECT_THAT(tables.out, HasSubstr("c_0: behaviour clone of the data"));
   EXPECT_THAT(tables.out, HasSubstr("| evaluation of c_k |"));  // eta, b, decrease per iteration
-  // An encoder stage interrupted after its last checkpoint resumes from it
-  // (no retraining), and every later stage reruns on its output.
-  fs::remove(dir / "stages" / "encoder.json");
-  fs::remove(dir / "encoder" / "encoder.json");
-  const RunResult resumed = RunCwp(args);
-  ASSERT_EQ(resumed.exit_code, 0) << resumed.err;
-  EXPECT_THAT(resumed.err, HasSubstr("collect   up to date"));
-  EXPECT_THAT(resumed.err, HasSubstr("latent    done"));
-  EXPECT_THAT(resumed.err, HasSubstr("report    done"));
-  EXPECT_EQ(ReadJson(dir / "encoder" / "encoder_report.json")["resumed_from_epoch"], 10);
   // --from reruns from a stage on.
   const RunResult from = RunCwp(args + " --from report");
   ASSERT_EQ(from.exit_code, 0) << from.err;
   EXPECT_THAT(from.err, HasSubstr("evaluate  up to date"));
   EXPECT_THAT(from.err, HasSubstr("report    done"));
+  // An encoder stage interrupted after its last checkpoint resumes from it
+  // (no retraining), and the next stage reruns on its output (the stages after
+  // it rerun in the online run below).
+  fs::remove(dir / "stages" / "encoder.json");
+  fs::remove(dir / "encoder" / "encoder.json");
+  const RunResult resumed = RunCwp(args + " --until latent");
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.err;
+  EXPECT_THAT(resumed.err, HasSubstr("collect   up to date"));
+  EXPECT_THAT(resumed.err, HasSubstr("latent    done"));
+  EXPECT_EQ(ReadJson(dir / "encoder" / "encoder_report.json")["resumed_from_epoch"], 10);
   // The learned image controller flies the emulated Tello (SDK 2.0 over
   // loopback, 960x720 H.264 video of the same scene): takeoff, servo, land.
   {
