@@ -1097,8 +1097,9 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_THAT(from.err, HasSubstr("evaluate  up to date"));
   EXPECT_THAT(from.err, HasSubstr("report    done"));
   // An encoder stage interrupted after its last checkpoint resumes from it
-  // (no retraining), and the next stage reruns on its output (the stages after
-  // it rerun in the online run below).
+  // (no retraining: the same latent codes), the next stage reruns on its
+  // output, and the stages after it are due.
+  const std::string latent_before = ReadFile(dir / "latent.csv");
   fs::remove(dir / "stages" / "encoder.json");
   fs::remove(dir / "encoder" / "encoder.json");
   const RunResult resumed = RunCwp(args + " --until latent");
@@ -1106,6 +1107,8 @@ TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   EXPECT_THAT(resumed.err, HasSubstr("collect   up to date"));
   EXPECT_THAT(resumed.err, HasSubstr("latent    done"));
   EXPECT_EQ(ReadJson(dir / "encoder" / "encoder_report.json")["resumed_from_epoch"], 10);
+  EXPECT_TRUE(ReadFile(dir / "latent.csv") == latent_before) << "the resumed encoder retrained";
+  EXPECT_THAT(RunCwp(args + " --check").out, HasSubstr("dlearning would run"));
   // The learned image controller flies the emulated Tello (SDK 2.0 over
   // loopback, 960x720 H.264 video of the same scene): takeoff, servo, land.
   {

@@ -633,6 +633,8 @@ int RunReplayCommand(const ReplayCommand& c) {
   // not all be in memory at once.
   const FlightDataset d = ReadFlightDataset(c.data, FrameImages::kNone);
   const FlightFrameReader reader(c.data);
+  CWP_THROW_IF(reader.num_trajectories() != static_cast<int>(d.trajectories.size()),
+               c.data.string(), " changed while it was read");
   const LatentImageController latent = LoadLatentController(c.policy, c.encoder, c.target);
   const auto it = std::find(d.extra_columns.begin(), d.extra_columns.end(), "v_ctrl_x");
   const int c_ctrl =
@@ -645,6 +647,8 @@ int RunReplayCommand(const ReplayCommand& c) {
   for (size_t k = 0; k < d.trajectories.size(); ++k) {
     const FlightTrajectory& tr = d.trajectories[k];
     const std::vector<GrayImage> images = reader.Read(static_cast<int>(k));
+    CWP_THROW_IF(static_cast<int>(images.size()) != tr.size(), c.data.string(),
+                 " changed while it was read");
     for (int i = 0; i < tr.size(); ++i, ++frames) {
       const auto [e, u] = latent.Act(latent.Learning(images[i]));
       Eigen::Vector3d rec = Eigen::Vector3d::Constant(kNaN);

@@ -193,10 +193,15 @@ void JobChannel::Step(const std::function<std::string()>& part,
     in_step_ = false;
   } catch (const std::exception& e) {
     in_step_ = false;
-    if (rank() == 0)
-      Conclude(e.what(), wait_s);
-    else
-      Fail(e.what());
+    // The part's error is the one to report: telling the others may fail too
+    // (rank 0's store gone with its process), and must not replace it.
+    try {
+      if (rank() == 0)
+        Conclude(e.what(), wait_s);
+      else
+        Fail(e.what());
+    } catch (const std::exception&) {
+    }
     throw;
   }
   if (rank() != 0) {

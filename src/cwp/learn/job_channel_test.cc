@@ -2,6 +2,8 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <chrono>
@@ -172,6 +174,45 @@ TEST(JobChannel, AProcessThatLeavesBeforeItsPartStopsTheStepAtOnce) {
   });
   EXPECT_THAT(errors[0], HasSubstr("rank 1 left the job without its part of the step"));
   EXPECT_EQ(errors[1], "");
+}
+
+// Rank 0 is a child process that joins the job and dies; rank 1's part then
+// fails. Telling rank 0 fails as well (its store went with it), and the part's
+// own error is the one rank 1 reports, not the store's.
+TEST(JobChannel, APartsErrorIsReportedWhenRankZeroIsGone) {
+  DistributedOptions o;
+  o.world_size = 2;
+  o.master = "127.0.0.1:" + std::to_string(testing_util::FreeTcpPort());
+  o.timeout_s = 60;
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    // Gone as a crashed process goes: without leaving the job, and without
+    // running the destructors of the parent's objects or gtest's output.
+    o.rank = 0;
+    try {
+      new JobChannel(o);  // NOLINT: never destroyed, on purpose
+    } catch (...) {
+      ::_exit(1);
+    }
+    ::_exit(0);
+  }
+  std::string error;
+  int status = -1;
+  try {
+    o.rank = 1;
+    JobChannel job(o);
+    job.Step(
+        [&]() -> std::string {
+          EXPECT_EQ(::waitpid(child, &status, 0), child);
+          throw Error("the part failed");
+        },
+        {}, 3600);
+  } catch (const std::exception& e) {
+    error = e.what();
+  }
+  EXPECT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(error, "the part failed");
 }
 
 }  // namespace

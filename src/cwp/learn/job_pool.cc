@@ -30,6 +30,9 @@ void RunJobPool(const std::vector<PoolJob>& jobs, const JobPoolOptions& options)
   std::vector<const PoolJob*> pinned, shared;
   for (const auto& j : jobs) (j.first ? pinned : shared).push_back(&j);
   std::atomic<size_t> next{0};
+  // Set when handling a failure failed too (no memory for its message, a lock
+  // that cannot be taken): the pool then stops with a message of its own.
+  std::atomic<bool> failed_to_report{false};
   int done = 0;
   std::mutex mutex;
   std::string error;
@@ -40,47 +43,43 @@ void RunJobPool(const std::vector<PoolJob>& jobs, const JobPoolOptions& options)
   };
   const auto stopped = [&] {
     std::lock_guard<std::mutex> lock(mutex);
-    return !error.empty();
+    return !error.empty() || failed_to_report;
   };
+  // Runs `j` unless the pool has stopped; throws only while handling a failure.
   auto guarded = [&](const PoolJob& j) {
     if (stopped()) return;
     try {
       const std::string reason = options.stop_reason ? options.stop_reason() : std::string();
-      if (!reason.empty()) {
-        fail(reason + "; stopped before " + j.name);
-        return;
-      }
+      if (!reason.empty()) return fail(reason + "; stopped before " + j.name);
     } catch (...) {
-      fail("stopped before " + j.name + ": the check whether to stop failed: " + CurrentMessage());
-      return;
+      return fail("stopped before " + j.name +
+                  ": the check whether to stop failed: " + CurrentMessage());
     }
     try {
       j.run();
     } catch (...) {
-      fail(j.name + ": " + CurrentMessage());
-      return;
+      return fail(j.name + ": " + CurrentMessage());
     }
-    std::lock_guard<std::mutex> lock(mutex);
-    ++done;
-    if (options.on_done) {
-      const std::chrono::duration<double> elapsed = std::chrono::steady_clock::now() - t0;
-      try {
+    try {
+      std::lock_guard<std::mutex> lock(mutex);
+      ++done;
+      if (options.on_done) {
+        const std::chrono::duration<double> elapsed = std::chrono::steady_clock::now() - t0;
         options.on_done(j, done, elapsed.count());
-      } catch (...) {  // progress is not worth a job: keep the first error only
-        if (error.empty()) error = j.name + ": reporting progress: " + CurrentMessage();
       }
+    } catch (...) {
+      fail(j.name + ": after it finished: " + CurrentMessage());
     }
   };
-  auto work = [&](int w) {
+  auto work = [&](int w) noexcept {
     try {
       ConfigureThreads(1);  // per thread: OpenMP's thread count is per calling thread
+      if (w == 0)
+        for (const PoolJob* j : pinned) guarded(*j);
+      for (size_t i = next++; i < shared.size(); i = next++) guarded(*shared[i]);
     } catch (...) {
-      fail("worker " + std::to_string(w) + ": " + CurrentMessage());
-      return;
+      failed_to_report = true;
     }
-    if (w == 0)
-      for (const PoolJob* j : pinned) guarded(*j);
-    for (size_t i = next++; i < shared.size(); i = next++) guarded(*shared[i]);
   };
   std::vector<std::thread> threads;
   try {
@@ -91,6 +90,7 @@ void RunJobPool(const std::vector<PoolJob>& jobs, const JobPoolOptions& options)
   work(0);  // returns at once after a failure to start the others
   for (auto& t : threads) t.join();
   if (!error.empty()) throw Error(error);
+  if (failed_to_report) throw Error("job pool: a failure could not be reported (out of memory?)");
 }
 
 }  // namespace cwp

@@ -17,6 +17,7 @@ namespace {
 
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
+using ::testing::MatchesRegex;
 
 // The message RunJobPool throws, "" if it returns.
 std::string ErrorOf(const std::vector<PoolJob>& jobs, const JobPoolOptions& o) {
@@ -93,7 +94,23 @@ TEST(JobPool, AnExceptionOfAnyTypeIsAnErrorNotATermination) {
   for (int i = 0; i < 6; ++i) jobs.push_back({"job" + std::to_string(i), false, [] { throw 42; }});
   JobPoolOptions o;
   o.workers = 3;
-  EXPECT_THAT(ErrorOf(jobs, o), HasSubstr("an exception that is not a std::exception"));
+  EXPECT_THAT(ErrorOf(jobs, o),
+              MatchesRegex("job[0-5]: an exception that is not a std::exception"));
+}
+
+// A progress callback that throws fails the pool as its job would, and no
+// worker count below one leaves the jobs unrun.
+TEST(JobPool, AThrowingProgressCallbackIsAFailureAndZeroWorkersIsOne) {
+  std::mutex mutex;
+  std::vector<std::string> ran;
+  const auto jobs = Recording(3, ran, mutex);
+  JobPoolOptions o;
+  o.workers = 0;
+  o.on_done = [](const PoolJob& j, int, double) {
+    if (j.name == "b") throw std::runtime_error("stderr closed");
+  };
+  EXPECT_EQ(ErrorOf(jobs, o), "b: after it finished: stderr closed");
+  EXPECT_THAT(ran, ElementsAre("a", "b"));
 }
 
 TEST(JobPool, AStopReasonStopsThePoolBeforeTheNextJob) {

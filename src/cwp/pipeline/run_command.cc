@@ -82,7 +82,8 @@ void RunJobs(const std::vector<PoolJob>& jobs, int workers, bool quiet,
   o.workers = workers;
   if (job)
     o.stop_reason = [job] {
-      return job->RankZeroFailedThisStep() ? std::string("rank 0 failed the stage") : std::string();
+      return job->RankZeroFailedThisStep() ? std::string("rank 0 failed the stage; this process")
+                                           : std::string();
     };
   if (!quiet)
     o.on_done = [n = jobs.size()](const PoolJob& j, int done, double elapsed_s) {
