@@ -87,6 +87,9 @@ if(CWP_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
+  configure_file(cmake/test_paths.cc.in ${CWP_GENERATED_DIR}/test_paths.cc @ONLY)
+  add_library(cwp_test_paths STATIC ${CWP_GENERATED_DIR}/test_paths.cc)
+  target_include_directories(cwp_test_paths PRIVATE ${PROJECT_SOURCE_DIR}/src)
 endif()
 # A layer's private headers live in src/cwp/<layer>/private/cwp/<layer>/ and are
 # included as "cwp/<layer>/X.h" from that root, which is on the include path of
@@ -117,10 +120,9 @@ function(cwp_add_test name)
   endif()
   cmake_parse_arguments(ARG "" "REALTIME;LONG" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
-  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} cwp_test_paths GTest::gtest GTest::gmock
+                                        GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${CWP_PRIVATE_INCLUDE_DIRS})
-  target_compile_definitions(${name} PRIVATE
-    CWP_BINARY_DIR="${CMAKE_BINARY_DIR}" CWP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   set(others "")
   foreach(kind REALTIME LONG)
     if(ARG_${kind})

@@ -27,6 +27,7 @@
 #include "cwp/core/file_util.h"
 #include "cwp/core/image_resize.h"
 #include "cwp/core/sha256.h"
+#include "cwp/core/test_paths.h"
 #include "cwp/core/test_temp.h"
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/flightdata/flight_dataset.h"
@@ -44,7 +45,7 @@ using json = nlohmann::json;
 using ::testing::HasSubstr;
 using ::testing::Not;
 
-const std::string kCwp = std::string(CWP_BINARY_DIR) + "/cwp";
+const std::string kCwp = std::string(cwp::testing_util::BinaryDir()) + "/cwp";
 
 struct RunResult {
   int exit_code;
@@ -72,7 +73,7 @@ RunResult RunCwp(const std::string& args, const std::string& stdin_text = "") {
 // (playwright-core, installed by scripts/install-deps.sh): loads offline, every
 // figure shown, no horizontal overflow, contents and a collapsed configuration.
 void ExpectReportLaysOutInABrowser(const fs::path& report) {
-  const fs::path tool = fs::path(CWP_SOURCE_DIR) / "tools" / "browser-test";
+  const fs::path tool = fs::path(cwp::testing_util::SourceDir()) / "tools" / "browser-test";
   ASSERT_TRUE(fs::exists(tool / "node_modules" / "playwright-core"))
       << "playwright-core is not installed in " << tool << ": run scripts/install-deps.sh";
   const fs::path log = cwp::testing_util::TestTempPath("cli_browser.log");
@@ -959,7 +960,7 @@ TEST(Cli, RunPipelineEndToEndAsAJobOfTwoProcesses) {
 TEST(Cli, RunPipelineEndToEndOnAnotherSceneWithCachingResumeAndFrom) {
   const fs::path config = Fresh("run_tiny.json");
   WriteFileAtomic(config, TinyRunConfig(false));
-  const fs::path scene = fs::path(CWP_SOURCE_DIR) / "assets" / "starry_night.jpg";
+  const fs::path scene = fs::path(cwp::testing_util::SourceDir()) / "assets" / "starry_night.jpg";
   const fs::path dir = Fresh("run_tiny_out");
   const std::string args =
       "run --config " + config.string() + " --out " + dir.string() + " --scene " + scene.string();
@@ -1333,7 +1334,7 @@ TEST(Cli, StrictJsonAndSizeCapsRefuseBadConfigs) {
 // The committed configs parse and plan (the paper-scale one is too big to run here).
 TEST(Cli, CommittedRunConfigsValidate) {
   for (const char* name : {"run_default.json", "run_paper.json"}) {
-    const fs::path cfg = fs::path(CWP_SOURCE_DIR) / "configs" / name;
+    const fs::path cfg = fs::path(cwp::testing_util::SourceDir()) / "configs" / name;
     const RunResult r = RunCwp("run --config " + cfg.string() + " --out " +
                                Fresh(std::string("plan_") + name).string() + " --check");
     EXPECT_EQ(r.exit_code, 0) << name << ": " << r.err;
@@ -1350,7 +1351,7 @@ TEST(Cli, RunPipelineEndToEndOnAPhotograph) {
   const fs::path dir = Fresh("run_rocket_out");
   const RunResult r =
       RunCwp("run --config " + config.string() + " --quiet --out " + dir.string() + " --scene " +
-             (fs::path(CWP_SOURCE_DIR) / "assets" / "rocket.jpg").string());
+             (fs::path(cwp::testing_util::SourceDir()) / "assets" / "rocket.jpg").string());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json m = ReadJson(dir / "metrics.json");
   ExpectClosesTheLoop(dir);

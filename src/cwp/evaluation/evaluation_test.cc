@@ -13,6 +13,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
+#include "cwp/core/test_paths.h"
 
 namespace cwp {
 namespace {
@@ -237,7 +238,8 @@ TEST(Evaluation, FreshControllerPerRun) {
 TEST(Evaluation, JsonAndCsvContainEveryRun) {
   EvaluationOptions o = Small("kinematic");
   const auto s = Evaluate(o, MakePbvsController(TargetPosition(o.scenario)), {}, "pbvs, v1");
-  const auto dir = std::filesystem::path(CWP_BINARY_DIR) / "test_tmp" / "evaluation";
+  const auto dir =
+      std::filesystem::path(cwp::testing_util::BinaryDir()) / "test_tmp" / "evaluation";
   std::filesystem::remove_all(dir);
   WriteEvaluationJson(dir / "eval.json", s);
   WriteEvaluationCsv(dir / "eval.csv", s);

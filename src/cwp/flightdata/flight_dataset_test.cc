@@ -10,6 +10,7 @@
 #include <random>
 
 #include "cwp/core/error.h"
+#include "cwp/core/test_paths.h"
 #include "cwp/core/test_temp.h"
 
 namespace cwp {
@@ -432,7 +433,8 @@ TEST_F(FlightDatasetTest, ChunksPastTheCapAreRefusedBeforeTheRead) {
 // /trajectories/offset claims 4294967295 stored bytes in a 34 KB file; libhdf5
 // would allocate and clear 4 GiB to read it.
 TEST_F(FlightDatasetTest, ADatasetStoringMoreThanTheFileIsRefusedBeforeTheRead) {
-  const std::string p = std::string(CWP_SOURCE_DIR) + "/fuzz/libhdf5/chunk_size_4gib.h5";
+  const std::string p =
+      std::string(cwp::testing_util::SourceDir()) + "/fuzz/libhdf5/chunk_size_4gib.h5";
   EXPECT_EQ(ReadError(p), p + ": dataset /trajectories/offset claims to store 4294967295 bytes " +
                               "in a file of 34502 (corrupt file)");
 }

@@ -17,9 +17,11 @@ add_library(cwp_render camera.cc scene_renderer.cc perturbation.cc camera_stream
 set_target_properties(cwp_render PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
 target_link_libraries(cwp_render PUBLIC cwp_sim cwp_core Eigen3::Eigen
                                  PRIVATE visp_core visp_io visp_robot visp_visual_features PNG::PNG)
-target_compile_definitions(cwp_render PRIVATE
-  CWP_RENDER_DEFAULT_SCENE="${PROJECT_SOURCE_DIR}/assets/klimt.png"
-  CWP_RENDER_INSTALLED_SCENE="${CMAKE_INSTALL_FULL_DATADIR}/cwp/assets/klimt.png")
+# On the one file that reads them: the source tree's path in a definition makes
+# a compilation differ from clone to clone, which ccache cannot share.
+set(scene_paths CWP_RENDER_DEFAULT_SCENE="${PROJECT_SOURCE_DIR}/assets/klimt.png"
+                CWP_RENDER_INSTALLED_SCENE="${CMAKE_INSTALL_FULL_DATADIR}/cwp/assets/klimt.png")
+set_source_files_properties(scene_renderer.cc PROPERTIES COMPILE_DEFINITIONS "${scene_paths}")
 
 cwp_add_test(camera_test SOURCES camera_test.cc LIBS cwp_render)
 cwp_add_test(scene_renderer_test SOURCES scene_renderer_test.cc LIBS cwp_render)

@@ -5,6 +5,7 @@
 #include <filesystem>
 
 #include "cwp/core/error.h"
+#include "cwp/core/test_paths.h"
 #include "cwp/render/image_io.h"
 
 namespace cwp {
@@ -19,7 +20,8 @@ TEST(ContactSheetTest, WrittenAndReReadable) {
         g.at(u, v) = static_cast<std::uint8_t>((u * 4 + v + 20 * i) % 200);
     frames.push_back(g);
   }
-  const std::filesystem::path dir = std::filesystem::path(CWP_BINARY_DIR) / "contact_sheet_test";
+  const std::filesystem::path dir =
+      std::filesystem::path(cwp::testing_util::BinaryDir()) / "contact_sheet_test";
   std::filesystem::remove_all(dir);
   const std::filesystem::path path = dir / "sub" / "sheet.png";
   ContactSheetOptions o;

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "cwp/core/error.h"
+#include "cwp/core/test_paths.h"
 #include "cwp/render/image_io.h"
 #include "cwp/sim/scenario.h"
 
@@ -229,7 +230,8 @@ TEST(SceneRendererTest, RandomPosesRenderSafely) {
 }
 
 TEST(SceneRendererTest, BadSceneFileRefused) {
-  const std::filesystem::path dir = std::filesystem::path(CWP_BINARY_DIR) / "scene_renderer_test";
+  const std::filesystem::path dir =
+      std::filesystem::path(cwp::testing_util::BinaryDir()) / "scene_renderer_test";
   std::filesystem::create_directories(dir);
   const CameraIntrinsics k = CameraIntrinsics::PaperSim().Scaled(64, 36);
   auto expect_refused = [&](const std::filesystem::path& p) {

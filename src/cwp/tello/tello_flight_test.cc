@@ -12,6 +12,7 @@
 
 #include "cwp/core/error.h"
 #include "cwp/core/image_resize.h"
+#include "cwp/core/test_paths.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/sim/scenario.h"
 #include "cwp/tello/emulator.h"
@@ -125,7 +126,8 @@ TEST(TelloFlight, FullFlightTakeoffServoLandRecordedAt960x720) {
   emu.SetClientPorts(link.state_port(), link.video_port(), mocap.port());
   emu.Start();
 
-  const fs::path out = fs::path(CWP_BINARY_DIR) / "test_out" / "tello_full_flight.h5";
+  const fs::path out =
+      fs::path(cwp::testing_util::BinaryDir()) / "test_out" / "tello_full_flight.h5";
   fs::remove(out);
   FlightDatasetWriter writer(out);
   writer.SetMetadata(R"({"test":"full flight"})", 1, kTarget);
