@@ -30,7 +30,7 @@ void RunJobPool(const std::vector<PoolJob>& jobs, const JobPoolOptions& options)
   std::vector<const PoolJob*> pinned, shared;
   for (const auto& j : jobs) (j.first ? pinned : shared).push_back(&j);
   std::atomic<size_t> next{0};
-  // Set when handling a failure failed too (no memory for its message, a lock
+  // Set when reporting a failure failed too (no memory for its message, a lock
   // that cannot be taken): the pool then stops with a message of its own.
   std::atomic<bool> failed_to_report{false};
   int done = 0;
@@ -40,6 +40,14 @@ void RunJobPool(const std::vector<PoolJob>& jobs, const JobPoolOptions& options)
   const auto fail = [&](const std::string& message) {
     std::lock_guard<std::mutex> lock(mutex);
     if (error.empty()) error = message;
+  };
+  // fail(message()) from a handler; if that fails too, the flag.
+  const auto report = [&](const auto& message) noexcept {
+    try {
+      fail(message());
+    } catch (...) {
+      failed_to_report = true;
+    }
   };
   const auto stopped = [&] {
     std::lock_guard<std::mutex> lock(mutex);
@@ -78,14 +86,14 @@ void RunJobPool(const std::vector<PoolJob>& jobs, const JobPoolOptions& options)
         for (const PoolJob* j : pinned) guarded(*j);
       for (size_t i = next++; i < shared.size(); i = next++) guarded(*shared[i]);
     } catch (...) {
-      failed_to_report = true;
+      report([&] { return "worker " + std::to_string(w) + ": " + CurrentMessage(); });
     }
   };
   std::vector<std::thread> threads;
   try {
     for (int w = 1; w < std::max(1, options.workers); ++w) threads.emplace_back(work, w);
   } catch (...) {
-    fail("starting the pool's threads: " + CurrentMessage());
+    report([] { return "starting the pool's threads: " + CurrentMessage(); });
   }
   work(0);  // returns at once after a failure to start the others
   for (auto& t : threads) t.join();
