@@ -29,18 +29,23 @@ std::string ErrorOf(const std::vector<PoolJob>& jobs, const JobPoolOptions& o) {
   return "";
 }
 
-// Jobs named a, b, ... that append their name to `ran`.
-std::vector<PoolJob> Recording(int n, std::vector<std::string>& ran, std::mutex& mutex) {
-  std::vector<PoolJob> jobs;
-  for (int i = 0; i < n; ++i) {
-    const std::string name(1, static_cast<char>('a' + i));
-    jobs.push_back({name, false, [&ran, &mutex, name] {
-                      std::lock_guard<std::mutex> lock(mutex);
-                      ran.push_back(name);
-                    }});
+// Jobs named a, b, ... that append their name to `ran` when they run.
+struct Recorder {
+  std::mutex mutex;
+  std::vector<std::string> ran;
+
+  std::vector<PoolJob> Jobs(int n) {
+    std::vector<PoolJob> jobs;
+    for (int i = 0; i < n; ++i) {
+      const std::string name(1, static_cast<char>('a' + i));
+      jobs.push_back({name, false, [this, name] {
+                        std::lock_guard<std::mutex> lock(mutex);
+                        ran.push_back(name);
+                      }});
+    }
+    return jobs;
   }
-  return jobs;
-}
+};
 
 TEST(JobPool, EveryJobRunsOnceAndPinnedJobsRunFirstOnTheCallingThread) {
   std::mutex mutex;
@@ -77,14 +82,13 @@ TEST(JobPool, EveryJobRunsOnceAndPinnedJobsRunFirstOnTheCallingThread) {
 }
 
 TEST(JobPool, AFailingJobIsNamedAndNoFurtherJobStarts) {
-  std::mutex mutex;
-  std::vector<std::string> ran;
-  auto jobs = Recording(4, ran, mutex);
+  Recorder r;
+  auto jobs = r.Jobs(4);
   jobs[1].run = [] { throw std::runtime_error("diverged"); };
   JobPoolOptions o;
   o.workers = 1;
   EXPECT_EQ(ErrorOf(jobs, o), "b: diverged");
-  EXPECT_THAT(ran, ElementsAre("a"));
+  EXPECT_THAT(r.ran, ElementsAre("a"));
 }
 
 // A job throwing something that is not a std::exception, on a thread of the
@@ -101,42 +105,39 @@ TEST(JobPool, AnExceptionOfAnyTypeIsAnErrorNotATermination) {
 // A progress callback that throws fails the pool as its job would, and no
 // worker count below one leaves the jobs unrun.
 TEST(JobPool, AThrowingProgressCallbackIsAFailureAndZeroWorkersIsOne) {
-  std::mutex mutex;
-  std::vector<std::string> ran;
-  const auto jobs = Recording(3, ran, mutex);
+  Recorder r;
+  const auto jobs = r.Jobs(3);
   JobPoolOptions o;
   o.workers = 0;
   o.on_done = [](const PoolJob& j, int, double) {
     if (j.name == "b") throw std::runtime_error("stderr closed");
   };
   EXPECT_EQ(ErrorOf(jobs, o), "b: after it finished: stderr closed");
-  EXPECT_THAT(ran, ElementsAre("a", "b"));
+  EXPECT_THAT(r.ran, ElementsAre("a", "b"));
 }
 
 TEST(JobPool, AStopReasonStopsThePoolBeforeTheNextJob) {
-  std::mutex mutex;
-  std::vector<std::string> ran;
-  const auto jobs = Recording(3, ran, mutex);
+  Recorder r;
+  const auto jobs = r.Jobs(3);
   JobPoolOptions o;
   o.workers = 1;
-  o.stop_reason = [&] { return ran.empty() ? std::string() : std::string("rank 0 failed"); };
+  o.stop_reason = [&] { return r.ran.empty() ? std::string() : std::string("rank 0 failed"); };
   EXPECT_EQ(ErrorOf(jobs, o), "rank 0 failed; stopped before b");
-  EXPECT_THAT(ran, ElementsAre("a"));
+  EXPECT_THAT(r.ran, ElementsAre("a"));
 }
 
 // The stop check of a job of several processes asks rank 0's store, which
 // throws once rank 0 is gone: on every thread of the pool, an error, named.
 TEST(JobPool, AStopCheckThatThrowsIsAnErrorNotATermination) {
-  std::mutex mutex;
-  std::vector<std::string> ran;
-  const auto jobs = Recording(8, ran, mutex);
+  Recorder r;
+  const auto jobs = r.Jobs(8);
   JobPoolOptions o;
   o.workers = 3;
   o.stop_reason = []() -> std::string { throw std::runtime_error("connection reset by peer"); };
   const std::string e = ErrorOf(jobs, o);
   EXPECT_THAT(e, HasSubstr("the check whether to stop failed: connection reset by peer"));
   EXPECT_THAT(e, HasSubstr("stopped before "));
-  EXPECT_TRUE(ran.empty());
+  EXPECT_TRUE(r.ran.empty());
 }
 
 }  // namespace
