@@ -212,6 +212,23 @@ def status(out, run):
     for s in segments:
         print(f"  segment {s['segment']}: {s['start_utc']} {s['wall_s'] or 0:.0f} s, exit {s['exit']}, "
               f"peak {s['peak_mb'] or 0:.0f} MB, ran: {', '.join(stages_in_log(out, s['segment']))}")
+    if segments and segments[-1]["exit"] is None:
+        last = last_progress(out, segments[-1]["segment"])
+        if last:
+            print(f"  segment {segments[-1]['segment']}, its log {last[1]:.0f} s ago: {last[0]}")
+
+
+def last_progress(out, n):
+    """The last progress line ("[...] ...") of segment n's log and the seconds
+    since the log was written (a running stage writes at least every minute), or
+    None. The encoder's line carries its own estimate of the time left."""
+    log = os.path.join(out, "segments", f"{n}.log")
+    if not os.path.exists(log):
+        return None
+    with open(log, "rb") as f:
+        f.seek(max(0, os.path.getsize(log) - 4096))
+        lines = [l for l in f.read().decode(errors="replace").splitlines() if l.startswith("[")]
+    return (lines[-1].strip(), time.time() - os.path.getmtime(log)) if lines else None
 
 
 def segment_stages(out, s):

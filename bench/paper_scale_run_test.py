@@ -99,6 +99,7 @@ def test_one_stage_per_segment_a_failure_then_a_rerun_and_the_table(tmp_path):
     open(os.path.join(seg, "9.start"), "w").write("1766000000.0\n")
     st = driver("--out", out, "--status")
     assert "segment 9: " in st.stdout and "exit None" in st.stdout and "ran: report" in st.stdout
+    assert "segment 9, its log " in st.stdout and "s ago: [run] report    ..." in st.stdout
     assert driver("--out", out, "--json", str(table)).returncode == 0
     rows = {r[0]: r for r in json.load(open(table))["rows"]}
     assert rows["report"][3] == "8 (abc1234), 9 (?, sampled)"
