@@ -2,13 +2,17 @@
 # Builds the libFuzzer targets of every parser (fuzz/CMakeLists.txt: Debian's
 # clang, AddressSanitizer + UndefinedBehaviorSanitizer) and runs them.
 #
-# Usage: bash scripts/fuzz.sh [--smoke] [--runs N | --seconds S] [--no-build] [TARGET...]
+# Usage: bash scripts/fuzz.sh [--smoke] [--runs N | --seconds S] [--no-build] [--json FILE] [TARGET...]
 #   --smoke       a fixed seed and a fixed number of executions per target (a few
 #                 seconds each) on a fresh copy of the seed corpus (the
 #                 ctest FuzzSmoke)
 #   --runs N      N executions per target (libFuzzer -runs=N)
 #   --seconds S   S seconds per target (-max_total_time=S; the default: 60)
 #   --no-build    run the targets already built (e.g. several runs in parallel)
+#   --json FILE   also record the results in FILE (a cwp-bench-table, what
+#                 `cwp tables` prints; scripts/fuzz_table.py): a target already
+#                 there is replaced, the others kept; written after the runs,
+#                 also when one crashed
 #   TARGET        a name of fuzz/<name>_fuzz.cc (default: every target)
 # Environment:
 #   CWP_FUZZ_BUILD_DIR  build directory (default: build-fuzz in the repository)
@@ -29,6 +33,7 @@ smoke=0
 build_step=1
 runs=""
 seconds=""
+json=""
 targets=()
 die() { echo "fuzz.sh: error: $*" >&2; exit 2; }
 while [ $# -gt 0 ]; do
@@ -37,7 +42,8 @@ while [ $# -gt 0 ]; do
     --no-build) build_step=0 ;;
     --runs) [ $# -ge 2 ] || die "--runs needs a number"; runs=$2; shift ;;
     --seconds) [ $# -ge 2 ] || die "--seconds needs a number"; seconds=$2; shift ;;
-    -h|--help) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --json) [ $# -ge 2 ] || die "--json needs a file"; json=$2; shift ;;
+    -h|--help) sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     -*) die "unknown option '$1' (see --help)" ;;
     *) targets+=("$1") ;;
   esac
@@ -82,6 +88,8 @@ export LSAN_OPTIONS="suppressions=$root/fuzz/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 
 failed=()
+results=$(mktemp)
+trap 'rm -f "$results"' EXIT
 printf '%-18s %12s %10s %8s %9s %8s\n' target executions exec/s wall_s peak_rss crashes
 for t in "${targets[@]}"; do
   work="$build/runs/$t"
@@ -119,6 +127,9 @@ for t in "${targets[@]}"; do
   printf '%-18s %12s %10s %4d.%01d %7sMB %8s\n' "$t" "$(stat number_of_executed_units)" \
     "$(stat average_exec_per_sec)" $((wall_ms / 1000)) $((wall_ms % 1000 / 100)) \
     "$(stat peak_rss_mb)" "$crashes"
+  printf '%s\t%s\t%s\t%d.%01d\t%s\t%s\n' "$t" "$(stat number_of_executed_units)" \
+    "$(stat average_exec_per_sec)" $((wall_ms / 1000)) $((wall_ms % 1000 / 100)) \
+    "$(stat peak_rss_mb)" "$crashes" >>"$results"
   if [ $rc -ne 0 ]; then
     failed+=("$t")
     grep -m1 -E 'ERROR: |runtime error|SUMMARY' "$work/log" >&2 || true
@@ -126,6 +137,12 @@ for t in "${targets[@]}"; do
     echo "  log: $work/log" >&2
   fi
 done
+if [ -n "$json" ]; then
+  if [ $smoke -eq 1 ]; then limit="smoke"; elif [ -n "$runs" ]; then limit="$runs executions"; else
+    limit="$seconds s"; fi
+  python3 "$root/scripts/fuzz_table.py" "$json" "$results" "$limit" || die "writing $json failed"
+  echo "fuzz.sh: results in $json"
+fi
 if [ ${#failed[@]} -gt 0 ]; then
   echo "fuzz.sh: ${#failed[@]} target(s) crashed: ${failed[*]}" >&2
   exit 1
