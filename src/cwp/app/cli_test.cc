@@ -42,6 +42,7 @@ namespace cwp {
 namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
+using ::testing::ContainsRegex;
 using ::testing::HasSubstr;
 using ::testing::Not;
 
@@ -1468,6 +1469,83 @@ std::string KillTestConfig() {
   })";
 }
 
+// Every file of the run in `dir` equals the uninterrupted run's in `ref`
+// (HowToCompare), and no temporary is left; counts the files compared byte for
+// byte and as JSON without their times.
+void ExpectSameRunOutputs(const fs::path& ref, const fs::path& dir, int& bytes, int& json_files) {
+  const auto a = TreeHashes(ref), b = TreeHashes(dir);
+  for (const auto& [rel, sha] : b) {
+    EXPECT_FALSE(IsAtomicTemp(rel)) << rel << ": a temporary left behind";
+    EXPECT_TRUE(a.count(rel)) << rel << ": not in the uninterrupted run";
+  }
+  for (const auto& [rel, sha] : a) {
+    ASSERT_TRUE(b.count(rel)) << rel << ": missing after the kills";
+    switch (HowToCompare(rel)) {
+      case Compare::kBytes:
+        EXPECT_EQ(b.at(rel), sha) << rel << " differs from the uninterrupted run";
+        ++bytes;
+        break;
+      case Compare::kJsonWithoutTimes:
+        EXPECT_EQ(WithoutTimes(ReadJson(dir / rel)).dump(1),
+                  WithoutTimes(ReadJson(ref / rel)).dump(1))
+            << rel;
+        ++json_files;
+        break;
+      case Compare::kSkip:
+        break;
+    }
+  }
+}
+
+// `cwp run` killed with SIGKILL in the baselines stage and in the evaluation,
+// each time once the stage's journal records a finished unit: the rerun keeps
+// those units (it says so) and ends with the outputs of an uninterrupted run.
+TEST(Cli, RunResumesTheBaselinesAndTheEvaluationUnitByUnit) {
+  ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+  const fs::path config = Fresh("unit_resume.json");
+  WriteFileAtomic(config, KillTestConfig());
+  const fs::path dir = Fresh("unit_resume_out"), ref = Fresh("unit_resume_ref");
+  const fs::path log = Fresh("unit_resume.log");
+  const RunResult r = RunCwp("run --config " + config.string() + " --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  fs::copy(dir, ref, fs::copy_options::recursive);
+  // The earlier stages stay as they are; the baselines stage and the later ones rerun.
+  for (const char* s : {"baselines", "evaluate", "report"})
+    fs::remove(dir / "stages" / (std::string(s) + ".json"));
+  const fs::path journals[] = {dir / "baselines" / "journal-0.json",
+                               dir / "eval.part" / "journal-0.json"};
+  for (const fs::path& journal : journals) {
+    const pid_t pid = SpawnCwp({"run", "--config", config.string(), "--out", dir.string()}, log);
+    ASSERT_GT(pid, 0);
+    int status = 0;
+    bool exited = false;
+    while (!fs::exists(journal) && !exited) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      exited = ::waitpid(pid, &status, WNOHANG) == pid;
+    }
+    ASSERT_FALSE(exited) << journal << " never written; log:\n" << ReadFile(log);
+    ::kill(pid, SIGKILL);
+    ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before the kill:\n" << ReadFile(log);
+    if (journal == journals[1]) {  // the launch after the kill in the baselines
+      EXPECT_THAT(ReadFile(log),
+                  HasSubstr("[run] baselines 1 unit(s) finished by an earlier run kept"));
+    }
+  }
+  const RunResult done = RunCwp("run --config " + config.string() + " --out " + dir.string());
+  ASSERT_EQ(done.exit_code, 0) << done.err;
+  // The second kill came in the evaluation, so the baselines had finished then;
+  // the final run resumes the evaluation with at least the unit that was recorded.
+  EXPECT_THAT(done.err, HasSubstr("[run] baselines up to date"));
+  EXPECT_THAT(done.err, ContainsRegex("\\[run\\] evaluate  [1-9][0-9]* unit\\(s\\) finished by an "
+                                      "earlier run kept"));
+  EXPECT_FALSE(fs::exists(dir / "eval.part"));
+  EXPECT_FALSE(fs::exists(journals[0]));
+  int bytes = 0, json_files = 0;
+  ExpectSameRunOutputs(ref, dir, bytes, json_files);
+  EXPECT_GT(bytes, 20);
+}
+
 // `cwp run` killed with SIGKILL at random moments of every stage (3 kills per
 // stage, times drawn from a fixed seed within the stage's duration in an
 // uninterrupted run), rerun after each kill, then run to the end: its outputs
@@ -1559,29 +1637,8 @@ TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
     per_stage += " " + s + ":" + std::to_string(n) + "/" + std::to_string(attempts[s]);
   EXPECT_GE(total, 20) << per_stage;
   for (const char* s : stages) EXPECT_GE(kills[s], 1) << s << ";" << per_stage;
-  const auto a = TreeHashes(ref), b = TreeHashes(dir);
-  for (const auto& [rel, sha] : b) {
-    EXPECT_FALSE(IsAtomicTemp(rel)) << rel << ": a temporary left behind";
-    EXPECT_TRUE(a.count(rel)) << rel << ": not in the uninterrupted run";
-  }
   int bytes = 0, json_files = 0;
-  for (const auto& [rel, sha] : a) {
-    ASSERT_TRUE(b.count(rel)) << rel << ": missing after the kills";
-    switch (HowToCompare(rel)) {
-      case Compare::kBytes:
-        EXPECT_EQ(b.at(rel), sha) << rel << " differs from the uninterrupted run";
-        ++bytes;
-        break;
-      case Compare::kJsonWithoutTimes:
-        EXPECT_EQ(WithoutTimes(ReadJson(dir / rel)).dump(1),
-                  WithoutTimes(ReadJson(ref / rel)).dump(1))
-            << rel;
-        ++json_files;
-        break;
-      case Compare::kSkip:
-        break;
-    }
-  }
+  ExpectSameRunOutputs(ref, dir, bytes, json_files);
   EXPECT_GT(bytes, 20);
   std::fprintf(stderr,
                "[kill test] %d kills (%s), %d files equal byte for byte, %d JSON files equal "

@@ -7,7 +7,9 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "cwp/core/error.h"
 #include "cwp/core/file_util.h"
@@ -27,6 +29,7 @@
 #include "cwp/pipeline/online_command.h"
 #include "cwp/pipeline/run_config.h"
 #include "cwp/pipeline/sim_commands.h"
+#include "cwp/pipeline/stage_journal.h"
 #include "cwp/report/controllers.h"
 #include "cwp/report/report.h"
 #include "cwp/report/run_report.h"
@@ -324,9 +327,11 @@ struct StageContext {
   const RunCommand& c;
   const RunPlan& p;
   const RunFiles& f;
-  bool resume = false;        ///< the encoder may resume from its checkpoint
+  bool resume = false;        ///< not forced by --from: the encoder may resume from its checkpoint,
+                              ///< the baselines and evaluation keep the units they finished
   JobChannel* job = nullptr;  ///< a job of several processes: rank 0 runs every stage, the others
                               ///< join the split ones
+  std::string key;            ///< the stage's cache key (rank 0; the others learn it)
   bool writer() const { return !job || job->rank() == 0; }
 };
 
@@ -440,6 +445,64 @@ void ClearForTheStage(const StageContext& x, const std::vector<fs::path>& dirs) 
     clear();
 }
 
+// The units of a stage that resumes unit by unit (the baselines' jobs, the
+// evaluations) this process must still run, and its journal of those it ends.
+class StageUnits {
+ public:
+  StageUnits(std::set<std::string> finished, std::unique_ptr<StageJournal> journal)
+      : finished_(std::move(finished)), journal_(std::move(journal)) {}
+  bool Finished(const std::string& unit) const { return finished_.count(unit) > 0; }
+  /// Records `unit` as finished (a process without a journal records nothing).
+  void Finish(const std::string& unit) const {
+    if (journal_) journal_->Finish(unit);
+  }
+
+ private:
+  std::set<std::string> finished_;
+  std::unique_ptr<StageJournal> journal_;
+};
+
+// Prepares a stage that resumes unit by unit: rank 0 keeps the units recorded
+// in `journal_dir` under this stage's key when the stage may resume (not forced
+// by --from), and otherwise removes the stage's earlier outputs `dirs` (which
+// hold `journal_dir`); in a job it then tells every process the key and the
+// units kept, so that all skip the same ones. Every process that writes
+// (`journaled`: rank 0, or any process for the baselines' jobs, each writing
+// its own directory) records its units in its own journal.
+StageUnits PrepareStageUnits(const StageContext& x, const char* stage, const fs::path& journal_dir,
+                             const std::vector<fs::path>& dirs, bool journaled) {
+  std::set<std::string> kept;
+  auto prepare = [&] {
+    if (!x.writer()) return std::string();
+    std::string why;
+    if (x.resume) kept = FinishedUnits(journal_dir, x.key, &why);
+    if (!why.empty() && !x.c.quiet)
+      std::fprintf(stderr, "[run] %-9s starting over: %s\n", stage, why.c_str());
+    if (kept.empty())
+      for (const auto& d : dirs) fs::remove_all(d);
+    else if (!x.c.quiet)
+      std::fprintf(stderr, "[run] %-9s %zu unit(s) finished by an earlier run kept\n", stage,
+                   kept.size());
+    EnsureDirectory(journal_dir);
+    return std::string();
+  };
+  std::string key = x.key;
+  if (x.job) {
+    x.job->Step(prepare, {});
+    const json k = json::parse(x.job->Broadcast(
+        std::string(stage) + "/units",
+        x.writer() ? json{{"key", key}, {"units", kept}}.dump() : std::string(), kStageWait_s));
+    key = k.at("key").get<std::string>();
+    kept = k.at("units").get<std::set<std::string>>();
+  } else {
+    prepare();
+  }
+  const bool own_journal = journaled || x.writer();
+  return StageUnits(std::move(kept), own_journal ? std::make_unique<StageJournal>(
+                                                       journal_dir, x.job ? x.job->rank() : 0, key)
+                                                 : nullptr);
+}
+
 // In a job the ablation is learned by rank 1 while rank 0 learns the policy;
 // each writes its own directory.
 void DLearningStage(const StageContext& x) {
@@ -488,10 +551,15 @@ void DLearningStage(const StageContext& x) {
     part();
 }
 
+// Where the baseline `algorithm` trained for `seed` lives.
+fs::path BaselineDir(const RunFiles& f, const std::string& algorithm, std::uint64_t seed) {
+  return f.baselines / algorithm / ("seed" + std::to_string(seed));
+}
+
 // The job that trains baseline `a` for seed `s`.
 PoolJob BaselineJob(const StageContext& x, const json& sampling, const std::string& a,
                     std::uint64_t s) {
-  const fs::path out = x.f.baselines / a / ("seed" + std::to_string(s));
+  const fs::path out = BaselineDir(x.f, a, s);
   RlOptions ro = x.p.rl_options.at(a);
   ro.seed = s;
   ro.num_threads = 1;
@@ -530,10 +598,24 @@ std::vector<PoolJob> ShareOfProcess(const std::vector<PoolJob>& all, const JobCh
   return mine;
 }
 
+// Each job of the baselines stage writes its own directory `out`, starting
+// from none (a job killed before its end leaves some of its files), and is
+// recorded in `units` once its files are written.
+PoolJob ResumableJob(PoolJob job, const fs::path& out, const StageUnits& units) {
+  job.run = [run = std::move(job.run), out, name = job.name, &units] {
+    fs::remove_all(out);
+    run();
+    units.Finish(name);
+  };
+  return job;
+}
+
 // D-learning for the other seeds (worker 0, in order) and every baseline for
-// every seed, `workers` at a time; in a job, shared out between the processes.
+// every seed, `workers` at a time, but those an earlier run of the stage
+// finished; in a job, shared out between the processes.
 void BaselinesStage(const StageContext& x) {
-  ClearForTheStage(x, {x.f.baselines, x.f.dir / "seeds"});
+  const StageUnits units =
+      PrepareStageUnits(x, "baselines", x.f.baselines, {x.f.baselines, x.f.dir / "seeds"}, true);
   const json sampling = ParseConfig(x.f.dir / "latent_sampling.json");
   const auto& seeds = x.p.seeds;
   std::vector<PoolJob> jobs;
@@ -544,17 +626,22 @@ void BaselinesStage(const StageContext& x) {
     lc.quiet = true;
     lc.options = DLearningForSeed(x.p.dlearn_s, sampling, seeds[k]);
     lc.options.num_threads = 1;
-    jobs.push_back(
-        {"dlearning seed " + std::to_string(seeds[k]), true, [lc] { RunLearnCommand(lc); }});
+    jobs.push_back(ResumableJob(
+        {"dlearning seed " + std::to_string(seeds[k]), true, [lc] { RunLearnCommand(lc); }}, lc.out,
+        units));
   }
   for (const auto s : seeds)
-    for (const auto& a : x.p.algorithms) jobs.push_back(BaselineJob(x, sampling, a, s));
+    for (const auto& a : x.p.algorithms)
+      jobs.push_back(ResumableJob(BaselineJob(x, sampling, a, s), BaselineDir(x.f, a, s), units));
+  const size_t all = jobs.size();
+  std::erase_if(jobs, [&](const PoolJob& j) { return units.Finished(j.name); });
   const std::vector<PoolJob> mine = ShareOfProcess(jobs, x.job);
   if (!x.c.quiet)
     std::fprintf(stderr,
                  "[run] baselines: %zu jobs (%zu algorithms x %zu seeds, D-learning for %zu "
-                 "more seeds)%s on %d workers\n",
-                 jobs.size(), x.p.algorithms.size(), seeds.size(), seeds.size() - 1,
+                 "more seeds)%s%s on %d workers\n",
+                 all, x.p.algorithms.size(), seeds.size(), seeds.size() - 1,
+                 jobs.size() < all ? (", " + std::to_string(jobs.size()) + " to run").c_str() : "",
                  x.job ? (", " + std::to_string(mine.size()) + " in this process").c_str() : "",
                  x.p.workers);
   if (x.job)
@@ -573,6 +660,7 @@ void BaselinesStage(const StageContext& x) {
                   {"algorithms", json::object()}};
   for (const auto& a : x.p.algorithms)
     summary["algorithms"][a] = RlOptionsJson(x.p.rl_options.at(a));
+  RemoveJournals(x.f.baselines);
   WriteJson(x.f.baselines / "summary.json", summary);
 }
 
@@ -655,18 +743,26 @@ std::vector<std::pair<std::string, fs::path>> DLearningVariants(const StageConte
 }
 
 // In a job every process walks the same evaluations in the same order, each
-// split across the processes (RunEvaluateCommand); rank 0 writes them.
+// split across the processes (RunEvaluateCommand); rank 0 writes them. They
+// are built in eval.part/, renamed to eval/ when all are done; each one
+// finished is kept for a rerun after a kill (StageUnits).
 void EvaluateStage(const StageContext& x) {
   const fs::path tmp = x.f.dir / "eval.part";
-  if (x.writer()) {
-    fs::remove_all(x.f.eval);
-    fs::remove_all(tmp);
-  }
+  if (x.writer()) fs::remove_all(x.f.eval);
+  const StageUnits units = PrepareStageUnits(x, "evaluate", tmp, {tmp}, false);
   const std::vector<Condition> conditions = EvaluationConditions(x, tmp);
   if (x.job) x.job->Broadcast("evaluate/cameras", "written", kStageWait_s);
+  // One evaluation into `out`, unless an earlier run of the stage finished it.
+  auto evaluate = [&](const std::string& k, const fs::path& policy, const fs::path& cam, bool grid,
+                      bool clean, const fs::path& out, bool extrapolate = true) {
+    const std::string unit = out.lexically_relative(tmp).generic_string();
+    if (units.Finished(unit)) return;
+    if (x.writer()) fs::remove_all(out);
+    EvaluateController(x, k, policy, cam, grid, clean, out, extrapolate);
+    if (x.writer()) units.Finish(unit);
+  };
   for (const auto& [sub, pdir] : DLearningVariants(x))
-    EvaluateController(x, "dlearning", pdir, conditions.front().cam_cfg, false, true, tmp / sub,
-                       false);
+    evaluate("dlearning", pdir, conditions.front().cam_cfg, false, true, tmp / sub, false);
   // The training grid is flown by evaluate.grid_controllers only (and never in
   // the perturbed conditions: it is the training set and would double the
   // stage's time); every controller flies the held-out starts.
@@ -679,18 +775,20 @@ void EvaluateStage(const StageContext& x) {
       const bool on_grid =
           grid && !cond.images_only &&
           std::find(grid_controllers.begin(), grid_controllers.end(), k) != grid_controllers.end();
-      EvaluateController(x, k,
-                         IsLearned(k) ? PolicyDir(x.f.dir, seeds, k, seeds.front()) : fs::path(),
-                         cond.cam_cfg, on_grid, !cond.images_only, cond.out / k);
+      evaluate(k, IsLearned(k) ? PolicyDir(x.f.dir, seeds, k, seeds.front()) : fs::path(),
+               cond.cam_cfg, on_grid, !cond.images_only, cond.out / k);
     }
     // The other seeds of every learned controller, on the held-out starts.
     for (size_t si = 1; si < seeds.size(); ++si)
       for (const auto& k : x.p.evaluate_s.controllers)
         if (IsLearned(k))
-          EvaluateController(x, k, PolicyDir(x.f.dir, seeds, k, seeds[si]), cond.cam_cfg, false,
-                             !cond.images_only, cond.out / "seeds" / std::to_string(seeds[si]) / k);
+          evaluate(k, PolicyDir(x.f.dir, seeds, k, seeds[si]), cond.cam_cfg, false,
+                   !cond.images_only, cond.out / "seeds" / std::to_string(seeds[si]) / k);
   }
-  if (x.writer()) RenameDurably(tmp, x.f.eval);
+  if (x.writer()) {
+    RemoveJournals(tmp);
+    RenameDurably(tmp, x.f.eval);
+  }
 }
 
 void ReportStage(const StageContext& x) {
@@ -730,8 +828,8 @@ std::vector<StageFiles> StageFileLists(const RunFiles& f) {
           {{f.policy / "policy.json", f.policy / "report.json"}, {f.policy, f.ablation}},
           {{f.baselines / "summary.json"}, {f.baselines, d / "seeds"}},
           {{f.eval},
-           {f.eval, f.Config("evaluate_camera"), f.Config("evaluate_camera_perturbed"),
-            f.Config("evaluate_camera_perturbed_outside")}},
+           {f.eval, d / "eval.part", f.Config("evaluate_camera"),
+            f.Config("evaluate_camera_perturbed"), f.Config("evaluate_camera_perturbed_outside")}},
           {{d / "report.html", d / "metrics.json"},
            {d / "report.html", d / "metrics.json", d / "figures"}}};
 }
@@ -825,7 +923,7 @@ int FollowRankZero(const RunCommand& c, const RunPlan& plan, const RunFiles& f, 
     if (!c.quiet)
       std::fprintf(stderr, "[run rank %d] %-9s joining rank 0\n", job.rank(), kStages[s]);
     ConfigureThreads(0);
-    kStageFns[s](StageContext{c, plan, f, false, &job});
+    kStageFns[s](StageContext{c, plan, f, false, &job, {}});  // the key: from rank 0
   }
   return 0;
 }
@@ -883,7 +981,7 @@ int RunStages(const RunCommand& c, const RunPlan& plan, const RunFiles& f, JobCh
       // a run resumed after a kill must give the bytes of an uninterrupted one.
       ConfigureThreads(0);
       const auto t0 = std::chrono::steady_clock::now();
-      kStageFns[s](StageContext{c, plan, f, s < from, job});
+      kStageFns[s](StageContext{c, plan, f, s < from, job, key});
       const double secs =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       WriteStageStamp(f, s, key, secs, files[s]);

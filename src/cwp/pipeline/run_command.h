@@ -13,8 +13,10 @@
 // skipped, so a rerun after an edit redoes only what changed; a stage that runs
 // makes every later stage run. `--from STAGE` reruns from STAGE on. The stamp is
 // written last, so an interrupted stage is rerun on the next call (its partial
-// outputs are replaced: evaluation writes to DIR/eval.part and renames), and
-// an interrupted encoder stage resumes from its last epoch checkpoint. Each stage is one of the
+// outputs are replaced: evaluation writes to DIR/eval.part and renames); an
+// interrupted encoder stage resumes from its last epoch checkpoint, and the
+// baselines and evaluation stages keep the jobs and evaluations they finished
+// (stage_journal.h) unless --from forces them. Each stage is one of the
 // standalone commands (collect, train-encoder, encode-dataset, learn, evaluate), with the same
 // outputs.
 #include <filesystem>
