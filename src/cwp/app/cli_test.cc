@@ -32,6 +32,7 @@
 #include "cwp/dlearning/d_learning.h"
 #include "cwp/flightdata/flight_dataset.h"
 #include "cwp/flightdata/flight_journal.h"
+#include "cwp/pipeline/stage_journal.h"
 #include "cwp/render/image_io.h"
 #include "cwp/report/exit_codes.h"
 #include "cwp/systems/system.h"
@@ -935,6 +936,52 @@ TEST(Cli, RunPipelineEndToEndAsAJobOfTwoProcesses) {
   }
   EXPECT_GE(compared, 30);
   EXPECT_GE(evaluations, 6);  // 4 controllers clean, the image ones perturbed, the ablation
+
+  // The job interrupted in its baselines (rank 1 had finished bc) and in its
+  // evaluation (all but pbvs done), as the stages' journals would record it:
+  // rerun as a job, it keeps those units, runs the rest and ends as before.
+  const fs::path resumed = Fresh("run_job_resumed");
+  fs::copy(two, resumed, fs::copy_options::recursive);
+  const std::string baselines_key = ReadJson(resumed / "stages" / "baselines.json")["key"];
+  const std::string evaluate_key = ReadJson(resumed / "stages" / "evaluate.json")["key"];
+  for (const char* st : {"baselines", "evaluate", "report"})
+    fs::remove(resumed / "stages" / (std::string(st) + ".json"));
+  fs::remove_all(resumed / "baselines" / "td3bc");
+  fs::remove(resumed / "baselines" / "summary.json");
+  StageJournal(resumed / "baselines", 1, baselines_key).Finish("bc seed 1");
+  fs::rename(resumed / "eval", resumed / "eval.part");
+  fs::remove_all(resumed / "eval.part" / "pbvs");
+  StageJournal evaluations_done(resumed / "eval.part", 0, evaluate_key);
+  int kept = 0;
+  for (const auto& e : fs::recursive_directory_iterator(resumed / "eval.part"))
+    if (e.path().filename() == "evaluation.json") {
+      evaluations_done.Finish(
+          e.path().parent_path().lexically_relative(resumed / "eval.part").generic_string());
+      ++kept;
+    }
+  const std::vector<RunResult> again = RunRanks(run + " --out " + resumed.string(), 2);
+  for (int r = 0; r < 2; ++r)
+    ASSERT_EQ(again[r].exit_code, 0) << "rank " << r << ": " << again[r].err;
+  EXPECT_THAT(again[0].err, HasSubstr("[run] baselines 1 unit(s) finished by an earlier run kept"));
+  EXPECT_THAT(again[0].err, HasSubstr("[run] evaluate  " + std::to_string(kept) +
+                                      " unit(s) finished by an earlier run kept"));
+  EXPECT_THAT(again[1].err, HasSubstr("2 jobs (2 algorithms x 1 seeds, D-learning for 0 more "
+                                      "seeds), 1 to run, 0 in this process"));
+  EXPECT_FALSE(fs::exists(resumed / "eval.part"));
+  EXPECT_FALSE(fs::exists(resumed / "baselines" / "journal-1.json"));
+  auto resumed_path = [&](std::string text) {
+    for (size_t at; (at = text.find(two.string())) != std::string::npos;)
+      text.replace(at, two.string().size(), resumed.string());
+    return text;
+  };
+  const auto resumed_files = TreeHashes(resumed);
+  for (const char* rel :
+       {"baselines/td3bc/seed1/policy.pt", "eval/pbvs/evaluation.csv", "eval/bc/evaluation.csv"})
+    EXPECT_EQ(resumed_files.at(rel), job_files.at(rel)) << rel;
+  EXPECT_EQ(
+      WithoutTimes(ReadJson(resumed / "eval" / "pbvs" / "evaluation.json")).dump(1),
+      resumed_path(WithoutTimes(ReadJson(two / "eval" / "pbvs" / "evaluation.json")).dump(1)));
+  EXPECT_EQ(resumed_files.size(), job_files.size());
 
   const fs::path mixed = Fresh("run_job_mixed");
   const std::vector<RunResult> bad =
