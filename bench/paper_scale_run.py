@@ -226,8 +226,12 @@ def last_progress(out, n):
     if not os.path.exists(log):
         return None
     with open(log, "rb") as f:
-        f.seek(max(0, os.path.getsize(log) - 4096))
-        lines = [l for l in f.read().decode(errors="replace").splitlines() if l.startswith("[")]
+        offset = max(0, os.path.getsize(log) - 4096)
+        f.seek(offset)
+        lines = f.read().decode(errors="replace").splitlines()
+    if offset > 0:
+        lines = lines[1:]  # the first may be the end of a line read from its middle
+    lines = [l for l in lines if l.startswith("[")]
     return (lines[-1].strip(), time.time() - os.path.getmtime(log)) if lines else None
 
 

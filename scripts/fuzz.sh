@@ -34,6 +34,7 @@ build_step=1
 runs=""
 seconds=""
 json=""
+timeout_s=25  # libFuzzer's -timeout: an input running longer is a hang
 targets=()
 die() { echo "fuzz.sh: error: $*" >&2; exit 2; }
 while [ $# -gt 0 ]; do
@@ -117,7 +118,7 @@ for t in "${targets[@]}"; do
   # Scratch files of a target (flight_dataset writes its input to a file) stay in
   # its work directory, also when a crash skips their removal.
   mkdir -p "$work/tmp"
-  (cd "$work" && TMPDIR="$work/tmp" "$build/${t}_fuzz" "${limit[@]}" -timeout=25 -print_final_stats=1 \
+  (cd "$work" && TMPDIR="$work/tmp" "$build/${t}_fuzz" "${limit[@]}" -timeout="$timeout_s" -print_final_stats=1 \
     -artifact_prefix="$work/" corpus "$root/fuzz/corpus/$t") >"$work/log" 2>&1 || rc=$?
   wall_ms=$((($(date +%s%N) - start) / 1000000))
   stat() { sed -n "s/^stat::$1: *//p" "$work/log" | tail -1; }
@@ -138,9 +139,10 @@ for t in "${targets[@]}"; do
   fi
 done
 if [ -n "$json" ]; then
-  if [ $smoke -eq 1 ]; then limit="smoke"; elif [ -n "$runs" ]; then limit="$runs executions"; else
-    limit="$seconds s"; fi
-  python3 "$root/scripts/fuzz_table.py" "$json" "$results" "$limit" || die "writing $json failed"
+  if [ -n "$runs" ]; then limit="$runs executions"; elif [ $smoke -eq 1 ]; then limit="smoke (fixed seed)"
+  else limit="$seconds s"; fi
+  python3 "$root/scripts/fuzz_table.py" "$json" "$results" "$limit" "$timeout_s" ||
+    die "writing $json failed"
   echo "fuzz.sh: results in $json"
 fi
 if [ ${#failed[@]} -gt 0 ]; then

@@ -2,12 +2,12 @@
 """Records fuzz.sh's results in a cwp-bench-table file (what `cwp tables` prints,
 so that the README's fuzzing table is generated, not typed).
 
-    python3 scripts/fuzz_table.py FILE RESULTS_TSV LIMIT
+    python3 scripts/fuzz_table.py FILE RESULTS_TSV LIMIT TIMEOUT_S
 
 RESULTS_TSV has one line per target run: target, executions, exec/s, wall time
 [s], peak RSS [MB], crashes, tab-separated (a number left empty, as libFuzzer
 prints no final stats after a crash, is null). LIMIT says how each was bounded
-("1e7 executions", "60 s", "smoke"). A target already in FILE is replaced and the
+("1e7 executions", "60 s", "smoke"); TIMEOUT_S is libFuzzer's -timeout. A target already in FILE is replaced and the
 others are kept, so that a campaign can run its targets in several invocations
 (one at a time, or the slow ones in another mode); each row's result records its
 commit, date, limit and niceness beside the machine.
@@ -41,13 +41,14 @@ def number(text, what, target):
     try:
         return float(text) if "." in text else int(text)
     except ValueError:
-        sys.exit(f"fuzz_table.py: error: {target}: {what} '{text}' is not a number (see its log)")
+        where = f"{target}: " if target else ""
+        sys.exit(f"fuzz_table.py: error: {where}{what} '{text}' is not a number")
 
 
 def main():
-    if len(sys.argv) != 4:
-        sys.exit("usage: fuzz_table.py FILE RESULTS_TSV LIMIT")
-    path, tsv, limit = sys.argv[1:]
+    if len(sys.argv) != 5:
+        sys.exit("usage: fuzz_table.py FILE RESULTS_TSV LIMIT TIMEOUT_S")
+    path, tsv, limit, timeout_s = sys.argv[1:]
     rows, results = {}, {}
     if os.path.exists(path):
         old = json.load(open(path))
@@ -55,7 +56,8 @@ def main():
             sys.exit(f"fuzz_table.py: error: {path} is not a table fuzz.sh wrote (another format or header)")
         rows = {r[0]: r for r in old["rows"]}
         results = {r["target"]: r for r in old["results"]}
-    stamp = {"commit": git_commit(), "date_utc": datetime.datetime.utcnow().isoformat(timespec="seconds") + "Z",
+    now = datetime.datetime.now(datetime.timezone.utc).replace(tzinfo=None)
+    stamp = {"commit": git_commit(), "date_utc": now.isoformat(timespec="seconds") + "Z",
              "clang": clang_version(), "niceness": os.nice(0), "machine": machine()}
     for line in open(tsv):
         f = line.rstrip("\n").split("\t")
@@ -68,7 +70,8 @@ def main():
     order = sorted(rows)
     write_bench_table(path, "The libFuzzer targets (ASan + UBSan): one run each from the seed corpus",
                       "bash scripts/fuzz.sh --runs N --json FILE [TARGET...]",
-                      {"sanitizers": "address,undefined", "timeout_s": 25},
+                      {"sanitizers": "address,undefined",
+                       "timeout_s": number(timeout_s, "TIMEOUT_S", "")},
                       HEADER, [rows[t] for t in order], [results[t] for t in order])
 
 

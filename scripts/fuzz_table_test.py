@@ -11,7 +11,7 @@ SCRIPT = pathlib.Path(__file__).resolve().parent / "fuzz_table.py"
 def run(table, tsv_text, limit, tmp):
     tsv = tmp / "results.tsv"
     tsv.write_text(tsv_text)
-    return subprocess.run([sys.executable, str(SCRIPT), str(table), str(tsv), limit],
+    return subprocess.run([sys.executable, str(SCRIPT), str(table), str(tsv), limit, "25"],
                           capture_output=True, text=True)
 
 

@@ -910,78 +910,104 @@ TEST(Cli, RunPipelineEndToEndAsAJobOfTwoProcesses) {
   const fs::path one = Fresh("run_job_one");
   fs::copy(two, one, fs::copy_options::recursive);
   ASSERT_EQ(RunCwp(run + " --quiet --out " + one.string() + " --from dlearning").exit_code, 0);
-  const auto job_files = TreeHashes(two), one_files = TreeHashes(one);
-  // The outputs record their inputs' paths: the job's name its directory.
-  auto same_path = [&](std::string text) {
-    for (size_t at; (at = text.find(two.string())) != std::string::npos;)
-      text.replace(at, two.string().size(), one.string());
-    return text;
+  const auto job_files = TreeHashes(two);
+  // The files of `dir` for which `compare(rel)` holds equal the job's: byte for
+  // byte, JSON without wall-clock times and with the job's directory in the
+  // paths they record read as `dir` (on both sides: a kept unit was copied from
+  // the job). Counts them and the evaluations.
+  auto expect_as_the_job = [&](const fs::path& dir, auto compare, int& compared, int& evaluations) {
+    auto same_path = [&](std::string text) {
+      for (size_t at; (at = text.find(two.string())) != std::string::npos;)
+        text.replace(at, two.string().size(), dir.string());
+      return text;
+    };
+    for (const auto& [rel, sha] : TreeHashes(dir)) {
+      if (!compare(rel)) continue;
+      ASSERT_TRUE(job_files.count(rel)) << rel << ": not written by the job";
+      if (HowToCompare(rel) == Compare::kSkip) continue;
+      if (fs::path(rel).extension() == ".json")
+        EXPECT_EQ(same_path(WithoutTimes(ReadJson(dir / rel)).dump(1)),
+                  same_path(WithoutTimes(ReadJson(two / rel)).dump(1)))
+            << rel;
+      else
+        EXPECT_EQ(job_files.at(rel), sha) << rel;
+      ++compared;
+      evaluations += rel.rfind("eval/", 0) == 0 && fs::path(rel).filename() == "evaluation.json";
+    }
   };
   int compared = 0, evaluations = 0;
-  for (const auto& [rel, sha] : one_files) {
-    const bool learned = rel.rfind("policy", 0) == 0 || rel.rfind("baselines/", 0) == 0;
-    const bool evaluation =
-        rel.rfind("eval/", 0) == 0 && fs::path(rel).filename() == "evaluation.json";
-    if (!learned && !evaluation) continue;
-    ASSERT_TRUE(job_files.count(rel)) << rel << ": not written by the job";
-    if (HowToCompare(rel) == Compare::kSkip) continue;
-    if (fs::path(rel).extension() == ".json")
-      EXPECT_EQ(WithoutTimes(ReadJson(one / rel)).dump(1),
-                same_path(WithoutTimes(ReadJson(two / rel)).dump(1)))
-          << rel;
-    else
-      EXPECT_EQ(job_files.at(rel), sha) << rel;
-    ++compared;
-    evaluations += evaluation;
-  }
+  expect_as_the_job(
+      one,
+      [](const std::string& rel) {
+        return rel.rfind("policy", 0) == 0 || rel.rfind("baselines/", 0) == 0 ||
+               (rel.rfind("eval/", 0) == 0 && fs::path(rel).filename() == "evaluation.json");
+      },
+      compared, evaluations);
   EXPECT_GE(compared, 30);
   EXPECT_GE(evaluations, 6);  // 4 controllers clean, the image ones perturbed, the ablation
 
-  // The job interrupted in its baselines (rank 1 had finished bc) and in its
+  // The job interrupted in its baselines (rank 1 had finished bc), then in its
   // evaluation (all but pbvs done), as the stages' journals would record it:
-  // rerun as a job, it keeps those units, runs the rest and ends as before.
+  // rerun as a job each time, it keeps those units, runs the rest and ends as
+  // the uninterrupted job did.
   const fs::path resumed = Fresh("run_job_resumed");
   fs::copy(two, resumed, fs::copy_options::recursive);
-  const std::string baselines_key = ReadJson(resumed / "stages" / "baselines.json")["key"];
-  const std::string evaluate_key = ReadJson(resumed / "stages" / "evaluate.json")["key"];
+  const auto rerun_and_compare = [&](const char* stage_kept, int kept) {
+    const std::vector<RunResult> again = RunRanks(run + " --out " + resumed.string(), 2);
+    for (int r = 0; r < 2; ++r)
+      EXPECT_EQ(again[r].exit_code, 0) << "rank " << r << ": " << again[r].err;
+    EXPECT_THAT(again[0].err, HasSubstr(std::string("[run] ") + stage_kept + std::to_string(kept) +
+                                        " unit(s) finished by an earlier run kept"));
+    // Only that stage kept units: a stage after one that ran starts over.
+    size_t times = 0;
+    for (size_t at = 0;
+         (at = again[0].err.find("finished by an earlier run kept", at)) != std::string::npos; ++at)
+      ++times;
+    EXPECT_EQ(times, 1u) << again[0].err;
+    EXPECT_FALSE(fs::exists(resumed / "eval.part"));
+    EXPECT_TRUE(FinishedUnits(resumed / "baselines", "any").empty());
+    int resumed_compared = 0, resumed_evaluations = 0;
+    expect_as_the_job(
+        resumed,
+        [](const std::string& rel) {
+          return rel.rfind("baselines/", 0) == 0 || rel.rfind("eval/", 0) == 0;
+        },
+        resumed_compared, resumed_evaluations);
+    EXPECT_GE(resumed_compared, 20);
+    EXPECT_EQ(resumed_evaluations, evaluations);
+    EXPECT_EQ(TreeHashes(resumed).size(), job_files.size());
+    return again;
+  };
+  const auto stamp_key = [&](const char* stage) -> std::string {
+    return ReadJson(resumed / "stages" / (std::string(stage) + ".json"))["key"];
+  };
+  const std::string baselines_key = stamp_key("baselines");
   for (const char* st : {"baselines", "evaluate", "report"})
     fs::remove(resumed / "stages" / (std::string(st) + ".json"));
   fs::remove_all(resumed / "baselines" / "td3bc");
   fs::remove(resumed / "baselines" / "summary.json");
-  StageJournal(resumed / "baselines", 1, baselines_key).Finish("bc seed 1");
+  StageJournal(resumed / "baselines", 1, baselines_key)
+      .Finish("bc seed 1", resumed / "baselines" / "bc" / "seed1");
+  const auto after_baselines = rerun_and_compare("baselines ", 1);
+  ASSERT_EQ(after_baselines.size(), 2u);
+  EXPECT_THAT(after_baselines[1].err, HasSubstr("2 jobs (2 algorithms x 1 seeds, D-learning for 0 "
+                                                "more seeds), 1 to run, 0 in this process"));
+
+  const std::string evaluate_key = stamp_key("evaluate");
+  for (const char* st : {"evaluate", "report"})
+    fs::remove(resumed / "stages" / (std::string(st) + ".json"));
   fs::rename(resumed / "eval", resumed / "eval.part");
   fs::remove_all(resumed / "eval.part" / "pbvs");
   StageJournal evaluations_done(resumed / "eval.part", 0, evaluate_key);
   int kept = 0;
   for (const auto& e : fs::recursive_directory_iterator(resumed / "eval.part"))
     if (e.path().filename() == "evaluation.json") {
-      evaluations_done.Finish(
-          e.path().parent_path().lexically_relative(resumed / "eval.part").generic_string());
+      const fs::path unit = e.path().parent_path();
+      evaluations_done.Finish(unit.lexically_relative(resumed / "eval.part").generic_string(),
+                              unit);
       ++kept;
     }
-  const std::vector<RunResult> again = RunRanks(run + " --out " + resumed.string(), 2);
-  for (int r = 0; r < 2; ++r)
-    ASSERT_EQ(again[r].exit_code, 0) << "rank " << r << ": " << again[r].err;
-  EXPECT_THAT(again[0].err, HasSubstr("[run] baselines 1 unit(s) finished by an earlier run kept"));
-  EXPECT_THAT(again[0].err, HasSubstr("[run] evaluate  " + std::to_string(kept) +
-                                      " unit(s) finished by an earlier run kept"));
-  EXPECT_THAT(again[1].err, HasSubstr("2 jobs (2 algorithms x 1 seeds, D-learning for 0 more "
-                                      "seeds), 1 to run, 0 in this process"));
-  EXPECT_FALSE(fs::exists(resumed / "eval.part"));
-  EXPECT_FALSE(fs::exists(resumed / "baselines" / "journal-1.json"));
-  auto resumed_path = [&](std::string text) {
-    for (size_t at; (at = text.find(two.string())) != std::string::npos;)
-      text.replace(at, two.string().size(), resumed.string());
-    return text;
-  };
-  const auto resumed_files = TreeHashes(resumed);
-  for (const char* rel :
-       {"baselines/td3bc/seed1/policy.pt", "eval/pbvs/evaluation.csv", "eval/bc/evaluation.csv"})
-    EXPECT_EQ(resumed_files.at(rel), job_files.at(rel)) << rel;
-  EXPECT_EQ(
-      WithoutTimes(ReadJson(resumed / "eval" / "pbvs" / "evaluation.json")).dump(1),
-      resumed_path(WithoutTimes(ReadJson(two / "eval" / "pbvs" / "evaluation.json")).dump(1)));
-  EXPECT_EQ(resumed_files.size(), job_files.size());
+  rerun_and_compare("evaluate  ", kept);
 
   const fs::path mixed = Fresh("run_job_mixed");
   const std::vector<RunResult> bad =
@@ -1559,35 +1585,59 @@ TEST(Cli, RunResumesTheBaselinesAndTheEvaluationUnitByUnit) {
   // The earlier stages stay as they are; the baselines stage and the later ones rerun.
   for (const char* s : {"baselines", "evaluate", "report"})
     fs::remove(dir / "stages" / (std::string(s) + ".json"));
-  const fs::path journals[] = {dir / "baselines" / "journal-0.json",
-                               dir / "eval.part" / "journal-0.json"};
-  for (const fs::path& journal : journals) {
+  // Runs `cwp run` until `journal` appears, then kills it; returns the units
+  // the journal holds then and the launch's log.
+  const auto kill_when_journaled = [&](const fs::path& journal) {
     const pid_t pid = SpawnCwp({"run", "--config", config.string(), "--out", dir.string()}, log);
-    ASSERT_GT(pid, 0);
+    EXPECT_GT(pid, 0);
     int status = 0;
     bool exited = false;
     while (!fs::exists(journal) && !exited) {
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
       exited = ::waitpid(pid, &status, WNOHANG) == pid;
     }
-    ASSERT_FALSE(exited) << journal << " never written; log:\n" << ReadFile(log);
-    ::kill(pid, SIGKILL);
-    ASSERT_EQ(::waitpid(pid, &status, 0), pid);
-    ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before the kill:\n" << ReadFile(log);
-    if (journal == journals[1]) {  // the launch after the kill in the baselines
-      EXPECT_THAT(ReadFile(log),
-                  HasSubstr("[run] baselines 1 unit(s) finished by an earlier run kept"));
+    EXPECT_FALSE(exited) << journal << " never written; log:\n" << ReadFile(log);
+    if (!exited) {
+      ::kill(pid, SIGKILL);
+      EXPECT_EQ(::waitpid(pid, &status, 0), pid);
+      EXPECT_TRUE(WIFSIGNALED(status)) << "the run ended before the kill:\n" << ReadFile(log);
     }
+    std::vector<std::string> units;
+    if (fs::exists(journal)) {
+      const json recorded = ReadJson(journal);
+      for (const auto& [name, unit] : recorded["units"].items()) units.push_back(name);
+    }
+    return std::make_pair(units, ReadFile(log));
+  };
+  const auto [in_baselines, first] = kill_when_journaled(dir / "baselines" / "journal-0.json");
+  ASSERT_EQ(in_baselines.size(), 1u) << "the two 50-step jobs ended within a millisecond";
+  const auto [in_evaluation, second] = kill_when_journaled(dir / "eval.part" / "journal-0.json");
+  ASSERT_GE(in_evaluation.size(), 1u);
+  // The launch after the kill in the baselines kept the job that had finished
+  // and ran the other one only.
+  EXPECT_THAT(second, HasSubstr("[run] baselines 1 unit(s) finished by an earlier run kept"));
+  EXPECT_THAT(second, HasSubstr("2 jobs (2 algorithms x 1 seeds, D-learning for 0 more seeds), "
+                                "1 to run on 1 workers"));
+  // The evaluations finished before the second kill are kept as they are: the
+  // final run leaves their files alone (the same inodes after eval.part's rename).
+  std::map<std::string, ino_t> inodes;
+  for (const auto& u : in_evaluation) {
+    struct stat st {};
+    ASSERT_EQ(::stat((dir / "eval.part" / u / "evaluation.json").c_str(), &st), 0) << u;
+    inodes[u] = st.st_ino;
   }
   const RunResult done = RunCwp("run --config " + config.string() + " --out " + dir.string());
   ASSERT_EQ(done.exit_code, 0) << done.err;
-  // The second kill came in the evaluation, so the baselines had finished then;
-  // the final run resumes the evaluation with at least the unit that was recorded.
   EXPECT_THAT(done.err, HasSubstr("[run] baselines up to date"));
-  EXPECT_THAT(done.err, ContainsRegex("\\[run\\] evaluate  [1-9][0-9]* unit\\(s\\) finished by an "
-                                      "earlier run kept"));
+  EXPECT_THAT(done.err, HasSubstr("[run] evaluate  " + std::to_string(in_evaluation.size()) +
+                                  " unit(s) finished by an earlier run kept"));
+  for (const auto& [u, ino] : inodes) {
+    struct stat st {};
+    ASSERT_EQ(::stat((dir / "eval" / u / "evaluation.json").c_str(), &st), 0) << u;
+    EXPECT_EQ(st.st_ino, ino) << u << " was evaluated again";
+  }
   EXPECT_FALSE(fs::exists(dir / "eval.part"));
-  EXPECT_FALSE(fs::exists(journals[0]));
+  EXPECT_FALSE(fs::exists(dir / "baselines" / "journal-0.json"));
   int bytes = 0, json_files = 0;
   ExpectSameRunOutputs(ref, dir, bytes, json_files);
   EXPECT_GT(bytes, 20);

@@ -16,7 +16,6 @@
 #include "cwp/core/hash.h"
 #include "cwp/core/json_seal.h"
 #include "cwp/core/json_strict.h"
-#include "cwp/core/sha256.h"
 #include "cwp/core/thread_budget.h"
 #include "cwp/flightdata/collect.h"
 #include "cwp/learn/job_channel.h"
@@ -134,23 +133,6 @@ fs::path PolicyDir(const fs::path& dir, const std::vector<std::uint64_t>& seeds,
 }
 bool IsLearned(const std::string& k) { return IsController(k) && ControllerNamed(k).learned; }
 
-// The SHA-256 of every regular file under `paths` (files, or directories taken
-// whole; absent ones are skipped), keyed by the path relative to `dir`.
-// Temporaries of a killed writer (NAME.tmp.XXXXXX) are not outputs.
-json StageManifest(const fs::path& dir, const std::vector<fs::path>& paths) {
-  std::map<std::string, std::string> files;
-  auto add = [&](const fs::path& f) {
-    if (!IsAtomicTemp(f)) files[fs::relative(f, dir).generic_string()] = Sha256File(f);
-  };
-  for (const auto& p : paths) {
-    if (fs::is_regular_file(p)) add(p);
-    if (!fs::is_directory(p)) continue;
-    for (const auto& e : fs::recursive_directory_iterator(p))
-      if (e.is_regular_file()) add(e.path());
-  }
-  return files;
-}
-
 // Removes the temporaries a killed writer left among `paths` (inside the
 // directories, and beside the files).
 void RemoveStaleTemps(const std::vector<fs::path>& paths) {
@@ -167,19 +149,6 @@ void RemoveStaleTemps(const std::vector<fs::path>& paths) {
           stale.push_back(e.path());
     }
     for (const auto& f : stale) fs::remove(f, ec);
-  }
-}
-
-// Throws cwp::Error naming the first file of the stamp's manifest that is
-// missing or whose SHA-256 differs.
-void VerifyStageManifest(const fs::path& dir, const json& stamp_json, const fs::path& stamp) {
-  CWP_THROW_IF(!stamp_json.contains("sha256") || !stamp_json["sha256"].is_object(), stamp.string(),
-               ": no manifest (written by an older cwp)");
-  for (const auto& [rel, sha] : stamp_json["sha256"].items()) {
-    const fs::path f = dir / rel;
-    CWP_THROW_IF(!fs::is_regular_file(f), f.string(), ": missing (listed in ", stamp.string(), ")");
-    CWP_THROW_IF(!sha.is_string() || Sha256File(f) != sha.get<std::string>(), rel,
-                 ": SHA-256 does not match ", stamp.string(), " (file modified or truncated)");
   }
 }
 
@@ -327,11 +296,13 @@ struct StageContext {
   const RunCommand& c;
   const RunPlan& p;
   const RunFiles& f;
-  bool resume = false;        ///< not forced by --from: the encoder may resume from its checkpoint,
-                              ///< the baselines and evaluation keep the units they finished
+  bool resume = false;        ///< not forced by --from: the encoder may resume from its checkpoint
   JobChannel* job = nullptr;  ///< a job of several processes: rank 0 runs every stage, the others
                               ///< join the split ones
   std::string key;            ///< the stage's cache key (rank 0; the others learn it)
+  /// Neither forced by --from nor after a stage that ran: the baselines and the
+  /// evaluation keep the units an earlier run of theirs finished (rank 0).
+  bool keep_units = false;
   bool writer() const { return !job || job->rank() == 0; }
 };
 
@@ -452,9 +423,10 @@ class StageUnits {
   StageUnits(std::set<std::string> finished, std::unique_ptr<StageJournal> journal)
       : finished_(std::move(finished)), journal_(std::move(journal)) {}
   bool Finished(const std::string& unit) const { return finished_.count(unit) > 0; }
-  /// Records `unit` as finished (a process without a journal records nothing).
-  void Finish(const std::string& unit) const {
-    if (journal_) journal_->Finish(unit);
+  /// Records `unit`, which wrote `dir`, as finished (a process without a
+  /// journal records nothing).
+  void Finish(const std::string& unit, const fs::path& dir) const {
+    if (journal_) journal_->Finish(unit, dir);
   }
 
  private:
@@ -463,21 +435,21 @@ class StageUnits {
 };
 
 // Prepares a stage that resumes unit by unit: rank 0 keeps the units recorded
-// in `journal_dir` under this stage's key when the stage may resume (not forced
-// by --from), and otherwise removes the stage's earlier outputs `dirs` (which
-// hold `journal_dir`); in a job it then tells every process the key and the
-// units kept, so that all skip the same ones. Every process that writes
-// (`journaled`: rank 0, or any process for the baselines' jobs, each writing
-// its own directory) records its units in its own journal.
+// in `journal_dir` under this stage's key whose files verify (x.keep_units),
+// and otherwise removes the stage's earlier outputs `dirs` (which hold
+// `journal_dir`); in a job it then tells every process the key and the units
+// kept, so that all skip the same ones. Rank 0 records the units it finishes in
+// its journal; so does every other process when `workers_write` (the baselines:
+// each job writes its own directory, on whichever process runs it).
 StageUnits PrepareStageUnits(const StageContext& x, const char* stage, const fs::path& journal_dir,
-                             const std::vector<fs::path>& dirs, bool journaled) {
+                             const std::vector<fs::path>& dirs, bool workers_write) {
   std::set<std::string> kept;
   auto prepare = [&] {
     if (!x.writer()) return std::string();
-    std::string why;
-    if (x.resume) kept = FinishedUnits(journal_dir, x.key, &why);
-    if (!why.empty() && !x.c.quiet)
-      std::fprintf(stderr, "[run] %-9s starting over: %s\n", stage, why.c_str());
+    std::vector<std::string> notes;
+    if (x.keep_units) kept = FinishedUnits(journal_dir, x.key, &notes);
+    if (!x.c.quiet)
+      for (const auto& n : notes) std::fprintf(stderr, "[run] %-9s %s\n", stage, n.c_str());
     if (kept.empty())
       for (const auto& d : dirs) fs::remove_all(d);
     else if (!x.c.quiet)
@@ -497,7 +469,7 @@ StageUnits PrepareStageUnits(const StageContext& x, const char* stage, const fs:
   } else {
     prepare();
   }
-  const bool own_journal = journaled || x.writer();
+  const bool own_journal = workers_write || x.writer();
   return StageUnits(std::move(kept), own_journal ? std::make_unique<StageJournal>(
                                                        journal_dir, x.job ? x.job->rank() : 0, key)
                                                  : nullptr);
@@ -551,15 +523,10 @@ void DLearningStage(const StageContext& x) {
     part();
 }
 
-// Where the baseline `algorithm` trained for `seed` lives.
-fs::path BaselineDir(const RunFiles& f, const std::string& algorithm, std::uint64_t seed) {
-  return f.baselines / algorithm / ("seed" + std::to_string(seed));
-}
-
 // The job that trains baseline `a` for seed `s`.
 PoolJob BaselineJob(const StageContext& x, const json& sampling, const std::string& a,
                     std::uint64_t s) {
-  const fs::path out = BaselineDir(x.f, a, s);
+  const fs::path out = PolicyDir(x.f.dir, x.p.seeds, a, s);
   RlOptions ro = x.p.rl_options.at(a);
   ro.seed = s;
   ro.num_threads = 1;
@@ -605,7 +572,7 @@ PoolJob ResumableJob(PoolJob job, const fs::path& out, const StageUnits& units) 
   job.run = [run = std::move(job.run), out, name = job.name, &units] {
     fs::remove_all(out);
     run();
-    units.Finish(name);
+    units.Finish(name, out);
   };
   return job;
 }
@@ -632,7 +599,8 @@ void BaselinesStage(const StageContext& x) {
   }
   for (const auto s : seeds)
     for (const auto& a : x.p.algorithms)
-      jobs.push_back(ResumableJob(BaselineJob(x, sampling, a, s), BaselineDir(x.f, a, s), units));
+      jobs.push_back(
+          ResumableJob(BaselineJob(x, sampling, a, s), PolicyDir(x.f.dir, seeds, a, s), units));
   const size_t all = jobs.size();
   std::erase_if(jobs, [&](const PoolJob& j) { return units.Finished(j.name); });
   const std::vector<PoolJob> mine = ShareOfProcess(jobs, x.job);
@@ -759,7 +727,7 @@ void EvaluateStage(const StageContext& x) {
     if (units.Finished(unit)) return;
     if (x.writer()) fs::remove_all(out);
     EvaluateController(x, k, policy, cam, grid, clean, out, extrapolate);
-    if (x.writer()) units.Finish(unit);
+    if (x.writer()) units.Finish(unit, out);
   };
   for (const auto& [sub, pdir] : DLearningVariants(x))
     evaluate("dlearning", pdir, conditions.front().cam_cfg, false, true, tmp / sub, false);
@@ -847,7 +815,8 @@ bool StageIsFresh(const RunFiles& f, int s, bool before_from, const StageFiles& 
     const json j = ReadJsonFile(stamp);
     CheckJsonSeal(j, stamp);
     if (j.value("key", "") != key) return false;
-    VerifyStageManifest(f.dir, j, stamp);
+    CWP_THROW_IF(!j.contains("sha256"), stamp.string(), ": no manifest (written by an older cwp)");
+    VerifyFileManifest(f.dir, j["sha256"], stamp);
     return true;
   } catch (const std::exception& e) {
     why_not = e.what();
@@ -860,7 +829,7 @@ void WriteStageStamp(const RunFiles& f, int s, const std::string& key, double se
                      const StageFiles& files) {
   json stamp = {{"format", "cwp-run-stage"}, {"schema_version", 2},
                 {"stage", kStages[s]},       {"key", key},
-                {"seconds", secs},           {"sha256", StageManifest(f.dir, files.owned)}};
+                {"seconds", secs},           {"sha256", FileManifest(f.dir, files.owned)}};
   SealJson(stamp);
   WriteFileAtomic(f.Stamp(s), stamp.dump(1) + "\n");
 }
@@ -923,7 +892,7 @@ int FollowRankZero(const RunCommand& c, const RunPlan& plan, const RunFiles& f, 
     if (!c.quiet)
       std::fprintf(stderr, "[run rank %d] %-9s joining rank 0\n", job.rank(), kStages[s]);
     ConfigureThreads(0);
-    kStageFns[s](StageContext{c, plan, f, false, &job, {}});  // the key: from rank 0
+    kStageFns[s](StageContext{c, plan, f, false, &job, {}, false});  // rank 0 decides
   }
   return 0;
 }
@@ -956,6 +925,7 @@ int RunStages(const RunCommand& c, const RunPlan& plan, const RunFiles& f, JobCh
       key = Hash(key + "|" + name + "|" + sections[s].dump());
       std::string why_not;
       // A stage that reruns invalidates every later one (its outputs are their inputs).
+      const bool upstream_ran = ran_earlier;
       const bool fresh = !ran_earlier && StageIsFresh(f, s, s < from, files[s], key, why_not);
       ran_earlier = ran_earlier || !fresh;
       if (c.check) {
@@ -981,7 +951,7 @@ int RunStages(const RunCommand& c, const RunPlan& plan, const RunFiles& f, JobCh
       // a run resumed after a kill must give the bytes of an uninterrupted one.
       ConfigureThreads(0);
       const auto t0 = std::chrono::steady_clock::now();
-      kStageFns[s](StageContext{c, plan, f, s < from, job, key});
+      kStageFns[s](StageContext{c, plan, f, s < from, job, key, s < from && !upstream_ran});
       const double secs =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       WriteStageStamp(f, s, key, secs, files[s]);
