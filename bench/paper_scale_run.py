@@ -15,6 +15,12 @@ resident memory (sampled every minute, so a segment stopped with its driver keep
 what was seen; the exact peak when it ends) and exit status, and each one's log
 is OUT/segments/N.log (the stages it ran are read from it).
 
+Linux's autogroup scheduling (kernel.sched_autogroup_enabled, on here) shares the
+cores between sessions first and applies nice only within one: a driver started
+in a session of its own (setsid, so that it outlives the shell that started it)
+would take half the machine from the other work whatever its segments' nice.
+So a driver that leads its session also sets its session's group to --nice.
+
     python3 bench/paper_scale_run.py --cwp build/cwp --out DIR [--nice 19]
     python3 bench/paper_scale_run.py --out DIR --status
     python3 bench/paper_scale_run.py --out DIR --json FILE [--metrics FILE]
@@ -294,6 +300,22 @@ def report(a, out, run):
         shutil.copyfile(os.path.join(run, "metrics.json"), a.metrics)
 
 
+def nice_own_session(nice):
+    """Sets this session's autogroup to `nice` when the driver leads its session
+    (under setsid), so that nice also holds against other sessions' work; a
+    driver in the shell's session leaves the shell's group alone. Returns what
+    it did, for the log."""
+    path = "/proc/self/autogroup"
+    if os.getsid(0) != os.getpid() or not os.path.exists(path):
+        return None
+    try:
+        with open(path, "w") as f:
+            f.write(str(nice))
+    except OSError as e:
+        return f"could not set {path} to nice {nice}: {e}"
+    return f"session group at nice {nice} ({open(path).read().strip()})"
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cwp", help="the cwp executable (to run a segment)")
@@ -316,6 +338,9 @@ def main():
     if not a.cwp or not os.access(a.cwp, os.X_OK):
         sys.exit("paper_scale_run: error: --cwp must name the cwp executable")
     os.makedirs(out, exist_ok=True)
+    did = nice_own_session(a.nice)
+    if did:
+        print(f"paper_scale_run: {did}", flush=True)
     rc = 0
     while rc == 0:
         missing = [s for s in STAGES if s not in (done_stages(run) if os.path.isdir(run) else [])]

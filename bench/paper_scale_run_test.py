@@ -124,3 +124,17 @@ def test_a_signal_to_the_driver_reaches_the_segment_and_is_recorded(tmp_path):
     encoder = segments[1]
     assert encoder["exit"] == 1 and encoder["interrupted"] and encoder["peak_mb"] > 0
     assert "encoder" not in encoder["stages_after"]
+
+
+def test_a_driver_leading_its_session_sets_the_sessions_group_to_its_nice(tmp_path):
+    if not os.path.exists("/proc/self/autogroup"):
+        import pytest
+        pytest.skip("no autogroup scheduling in this kernel")
+    exe, out = fake_cwp(tmp_path), str(tmp_path / "paper")
+    led = subprocess.run([sys.executable, DRIVER, "--cwp", exe, "--out", out, "--nice", "17"],
+                         capture_output=True, text=True, start_new_session=True)
+    assert led.returncode == 0, led.stderr
+    assert "paper_scale_run: session group at nice 17 (/autogroup-" in led.stdout
+    # In the caller's session the driver leaves the caller's group alone.
+    shared = driver("--cwp", exe, "--out", str(tmp_path / "again"))
+    assert shared.returncode == 0 and "session group" not in shared.stdout
