@@ -1570,16 +1570,29 @@ void ExpectSameRunOutputs(const fs::path& ref, const fs::path& dir, int& bytes, 
   }
 }
 
+// The paths of a kill test and its uninterrupted run: `config` (KillTestConfig),
+// `dir` run to the end (the killed runs use the same path: outputs record the
+// paths of their inputs), `ref` for a copy of it, `log` for a killed run's
+// stderr. libtorch's OpenMP threads spin while they wait; on a machine shared
+// with other jobs that makes the encoder 20x slower, not different.
+struct KillTestRun {
+  fs::path config, dir, ref, log;
+  RunResult first;
+};
+KillTestRun RunKillTestConfig(const std::string& name) {
+  ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+  KillTestRun k{
+      Fresh(name + ".json"), Fresh(name + "_out"), Fresh(name + "_ref"), Fresh(name + ".log"), {}};
+  WriteFileAtomic(k.config, KillTestConfig());
+  k.first = RunCwp("run --config " + k.config.string() + " --out " + k.dir.string());
+  return k;
+}
+
 // `cwp run` killed with SIGKILL in the baselines stage and in the evaluation,
 // each time once the stage's journal records a finished unit: the rerun keeps
 // those units (it says so) and ends with the outputs of an uninterrupted run.
 TEST(Cli, RunResumesTheBaselinesAndTheEvaluationUnitByUnit) {
-  ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
-  const fs::path config = Fresh("unit_resume.json");
-  WriteFileAtomic(config, KillTestConfig());
-  const fs::path dir = Fresh("unit_resume_out"), ref = Fresh("unit_resume_ref");
-  const fs::path log = Fresh("unit_resume.log");
-  const RunResult r = RunCwp("run --config " + config.string() + " --out " + dir.string());
+  const auto [config, dir, ref, log, r] = RunKillTestConfig("unit_resume");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   fs::copy(dir, ref, fs::copy_options::recursive);
   // The earlier stages stay as they are; the baselines stage and the later ones rerun.
@@ -1648,16 +1661,8 @@ TEST(Cli, RunResumesTheBaselinesAndTheEvaluationUnitByUnit) {
 // uninterrupted run), rerun after each kill, then run to the end: its outputs
 // equal the uninterrupted run's (HowToCompare), and no temporary is left.
 TEST(Cli, RunEndToEndResumesAfterKillNineAtRandomMoments) {
-  // libtorch's OpenMP threads spin while they wait; on a machine shared with
-  // other jobs that makes the encoder 20x slower, not different.
-  ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
   const auto t_start = std::chrono::steady_clock::now();
-  const fs::path config = Fresh("kill_run.json");
-  WriteFileAtomic(config, KillTestConfig());
-  // Both runs write to the same path (outputs record the paths of their inputs).
-  const fs::path dir = Fresh("kill_run_out"), ref = Fresh("kill_run_ref");
-  const fs::path log = Fresh("kill_run.log");
-  const RunResult r = RunCwp("run --config " + config.string() + " --out " + dir.string());
+  const auto [config, dir, ref, log, r] = RunKillTestConfig("kill_run");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   fs::rename(dir, ref);
   const char* const stages[] = {"collect",   "encoder",  "latent", "dlearning",
